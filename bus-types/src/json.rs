@@ -1,0 +1,415 @@
+//! The JSON view of every sample type: what MCAP channels, `mpf echo` and Python tools see.
+//!
+//! Hand-written rather than derived so the view stays readable (names as strings, only the
+//! filled entries of fixed arrays) and so reading a foreign file reports the exact field path.
+
+use crate::{
+    ControllerCommand, FixedName, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
+    ObjectPoseEstimate, Pose, RigidBody, StageStamp, TraceHeader, MAX_RIGID_BODIES,
+    MAX_RUNNER_UPS, MAX_STAGES,
+};
+use serde_json::{json, Map, Value};
+
+/// A JSON document that does not match a sample type: names the field path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JsonError {
+    /// Dotted path to the offending field (`bodies[2].pose.translation`).
+    pub path: String,
+    pub message: String,
+}
+
+impl core::fmt::Display for JsonError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "field `{}`: {}", self.path, self.message)
+    }
+}
+
+impl std::error::Error for JsonError {}
+
+/// The JSON view of a sample type.
+pub trait BusJson: Sized {
+    fn to_json(&self) -> Value;
+    fn from_json(value: &Value) -> Result<Self, JsonError>;
+    /// A JSON schema (draft 2020-12) that every `to_json` output validates against.
+    fn json_schema() -> Value;
+}
+
+fn err(path: &str, message: impl Into<String>) -> JsonError {
+    JsonError { path: path.to_string(), message: message.into() }
+}
+
+fn field<'a>(obj: &'a Value, path: &str, key: &str) -> Result<&'a Value, JsonError> {
+    let full = if path.is_empty() { key.to_string() } else { format!("{path}.{key}") };
+    obj.as_object()
+        .ok_or_else(|| err(path, "expected an object"))?
+        .get(key)
+        .ok_or_else(|| err(&full, "missing"))
+}
+
+fn sub(path: &str, key: &str) -> String {
+    if path.is_empty() { key.to_string() } else { format!("{path}.{key}") }
+}
+
+fn get_u64(obj: &Value, path: &str, key: &str) -> Result<u64, JsonError> {
+    field(obj, path, key)?.as_u64().ok_or_else(|| err(&sub(path, key), "expected an unsigned integer"))
+}
+
+fn get_u32(obj: &Value, path: &str, key: &str) -> Result<u32, JsonError> {
+    let v = get_u64(obj, path, key)?;
+    u32::try_from(v).map_err(|_| err(&sub(path, key), format!("{v} does not fit in u32")))
+}
+
+fn get_f64(obj: &Value, path: &str, key: &str) -> Result<f64, JsonError> {
+    // NaN and infinities are written as null by serde_json; they read back as NaN so that
+    // validation downstream rejects them instead of the reader inventing a value.
+    match field(obj, path, key)? {
+        Value::Null => Ok(f64::NAN),
+        v => v.as_f64().ok_or_else(|| err(&sub(path, key), "expected a number")),
+    }
+}
+
+fn get_array<'a>(obj: &'a Value, path: &str, key: &str) -> Result<&'a Vec<Value>, JsonError> {
+    field(obj, path, key)?.as_array().ok_or_else(|| err(&sub(path, key), "expected an array"))
+}
+
+fn get_f64_array<const N: usize>(obj: &Value, path: &str, key: &str) -> Result<[f64; N], JsonError> {
+    let items = get_array(obj, path, key)?;
+    let here = sub(path, key);
+    if items.len() != N {
+        return Err(err(&here, format!("expected {N} numbers, found {}", items.len())));
+    }
+    let mut out = [0.0; N];
+    for (i, item) in items.iter().enumerate() {
+        out[i] = match item {
+            Value::Null => f64::NAN,
+            v => v.as_f64().ok_or_else(|| err(&format!("{here}[{i}]"), "expected a number"))?,
+        };
+    }
+    Ok(out)
+}
+
+fn get_name(obj: &Value, path: &str, key: &str) -> Result<FixedName, JsonError> {
+    let s = field(obj, path, key)?.as_str().ok_or_else(|| err(&sub(path, key), "expected a string"))?;
+    Ok(FixedName::new(s))
+}
+
+fn pose_to_json(pose: &Pose) -> Value {
+    json!({ "translation": pose.translation, "rotation_xyzw": pose.rotation_xyzw })
+}
+
+fn pose_from_json(obj: &Value, path: &str, key: &str) -> Result<Pose, JsonError> {
+    let here = sub(path, key);
+    let value = field(obj, path, key)?;
+    Ok(Pose {
+        translation: get_f64_array::<3>(value, &here, "translation")?,
+        rotation_xyzw: get_f64_array::<4>(value, &here, "rotation_xyzw")?,
+    })
+}
+
+fn pose_schema() -> Value {
+    json!({
+        "type": "object",
+        "required": ["translation", "rotation_xyzw"],
+        "properties": {
+            "translation": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 3, "maxItems": 3,
+                            "description": "metres"},
+            "rotation_xyzw": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 4, "maxItems": 4,
+                              "description": "unit quaternion x, y, z, w"}
+        }
+    })
+}
+
+fn trace_to_json(trace: &TraceHeader) -> Value {
+    let stamps: Vec<Value> = trace
+        .stamps()
+        .iter()
+        .map(|s| json!({ "node": s.node.as_string(), "recv_ns": s.recv_ns, "send_ns": s.send_ns }))
+        .collect();
+    json!({ "origin_seq": trace.origin_seq, "capture_ns": trace.capture_ns, "stamps": stamps })
+}
+
+fn trace_from_json(obj: &Value) -> Result<TraceHeader, JsonError> {
+    let path = "trace";
+    let value = field(obj, "", path)?;
+    let mut trace = TraceHeader::new(get_u64(value, path, "origin_seq")?, get_u64(value, path, "capture_ns")?);
+    let stamps = get_array(value, path, "stamps")?;
+    if stamps.len() > MAX_STAGES {
+        return Err(err("trace.stamps", format!("at most {MAX_STAGES} stamps, found {}", stamps.len())));
+    }
+    for (i, stamp) in stamps.iter().enumerate() {
+        let here = format!("trace.stamps[{i}]");
+        trace.push_stamp(StageStamp {
+            node: get_name(stamp, &here, "node")?,
+            recv_ns: get_u64(stamp, &here, "recv_ns")?,
+            send_ns: get_u64(stamp, &here, "send_ns")?,
+        });
+    }
+    Ok(trace)
+}
+
+fn trace_schema() -> Value {
+    json!({
+        "type": "object",
+        "required": ["origin_seq", "capture_ns", "stamps"],
+        "properties": {
+            "origin_seq": {"type": "integer", "minimum": 0},
+            "capture_ns": {"type": "integer", "minimum": 0},
+            "stamps": {"type": "array", "maxItems": MAX_STAGES, "items": {
+                "type": "object", "required": ["node", "recv_ns", "send_ns"],
+                "properties": {"node": {"type": "string"}, "recv_ns": {"type": "integer"}, "send_ns": {"type": "integer"}}
+            }}
+        }
+    })
+}
+
+fn object_schema(title: &str, properties: Value) -> Value {
+    let mut props: Map<String, Value> = properties.as_object().cloned().unwrap_or_default();
+    props.insert("trace".into(), trace_schema());
+    let required: Vec<Value> = props.keys().cloned().map(Value::String).collect();
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "required": required,
+        "properties": props
+    })
+}
+
+const U32: fn() -> Value = || json!({"type": "integer", "minimum": 0, "maximum": u32::MAX});
+
+impl BusJson for MocapFrame {
+    fn to_json(&self) -> Value {
+        let bodies: Vec<Value> = self
+            .bodies()
+            .iter()
+            .map(|b| {
+                json!({
+                    "id": b.id, "name": b.name.as_string(), "valid": b.is_valid(), "flags": b.flags,
+                    "mean_error_m": b.mean_error_m, "pose": pose_to_json(&b.pose)
+                })
+            })
+            .collect();
+        json!({ "trace": trace_to_json(&self.trace), "frame_number": self.frame_number, "bodies": bodies })
+    }
+
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        let mut frame = MocapFrame {
+            trace: trace_from_json(value)?,
+            frame_number: get_u64(value, "", "frame_number")?,
+            ..Default::default()
+        };
+        let bodies = get_array(value, "", "bodies")?;
+        if bodies.len() > MAX_RIGID_BODIES {
+            return Err(err("bodies", format!("at most {MAX_RIGID_BODIES} bodies, found {}", bodies.len())));
+        }
+        for (i, body) in bodies.iter().enumerate() {
+            let here = format!("bodies[{i}]");
+            frame.bodies[i] = RigidBody {
+                id: get_u32(body, &here, "id")?,
+                flags: get_u32(body, &here, "flags")?,
+                mean_error_m: get_f64(body, &here, "mean_error_m")? as f32,
+                reserved: 0,
+                name: get_name(body, &here, "name")?,
+                pose: pose_from_json(body, &here, "pose")?,
+            };
+        }
+        frame.n_bodies = bodies.len() as u32;
+        Ok(frame)
+    }
+
+    fn json_schema() -> Value {
+        object_schema("mpf.MocapFrame.v1", json!({
+            "frame_number": {"type": "integer", "minimum": 0},
+            "bodies": {"type": "array", "maxItems": MAX_RIGID_BODIES, "items": {
+                "type": "object",
+                "required": ["id", "name", "valid", "flags", "mean_error_m", "pose"],
+                "properties": {
+                    "id": U32(), "name": {"type": "string"}, "valid": {"type": "boolean"},
+                    "flags": U32(), "mean_error_m": {"type": "number"}, "pose": pose_schema()
+                }
+            }}
+        }))
+    }
+}
+
+impl BusJson for ObjectPoseEstimate {
+    fn to_json(&self) -> Value {
+        json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "flags": self.flags,
+                "pose": pose_to_json(&self.pose) })
+    }
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        Ok(ObjectPoseEstimate {
+            trace: trace_from_json(value)?,
+            object_id: get_u32(value, "", "object_id")?,
+            flags: get_u32(value, "", "flags")?,
+            pose: pose_from_json(value, "", "pose")?,
+        })
+    }
+    fn json_schema() -> Value {
+        object_schema("mpf.ObjectPoseEstimate.v1",
+            json!({ "object_id": U32(), "flags": U32(), "pose": pose_schema() }))
+    }
+}
+
+impl BusJson for HandInObject {
+    fn to_json(&self) -> Value {
+        json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "flags": self.flags,
+                "object_pose_age_ns": self.object_pose_age_ns, "pose": pose_to_json(&self.pose) })
+    }
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        Ok(HandInObject {
+            trace: trace_from_json(value)?,
+            object_id: get_u32(value, "", "object_id")?,
+            flags: get_u32(value, "", "flags")?,
+            object_pose_age_ns: get_u64(value, "", "object_pose_age_ns")?,
+            pose: pose_from_json(value, "", "pose")?,
+        })
+    }
+    fn json_schema() -> Value {
+        object_schema("mpf.HandInObject.v1", json!({
+            "object_id": U32(), "flags": U32(), "object_pose_age_ns": {"type": "integer", "minimum": 0},
+            "pose": pose_schema()
+        }))
+    }
+}
+
+fn candidate_to_json(c: &GraspCandidate) -> Value {
+    json!({ "preshape": c.preshape, "cluster": c.cluster, "probability": c.probability,
+            "wrist_pose": pose_to_json(&c.wrist_pose) })
+}
+
+fn candidate_from_json(obj: &Value, path: &str) -> Result<GraspCandidate, JsonError> {
+    Ok(GraspCandidate {
+        preshape: get_u32(obj, path, "preshape")?,
+        cluster: get_u32(obj, path, "cluster")?,
+        probability: get_f64(obj, path, "probability")? as f32,
+        reserved: 0,
+        wrist_pose: pose_from_json(obj, path, "wrist_pose")?,
+    })
+}
+
+fn candidate_schema() -> Value {
+    json!({ "type": "object", "required": ["preshape", "cluster", "probability", "wrist_pose"],
+            "properties": { "preshape": U32(), "cluster": U32(), "probability": {"type": "number"},
+                            "wrist_pose": pose_schema() } })
+}
+
+impl BusJson for GraspPrediction {
+    fn to_json(&self) -> Value {
+        let runner_ups: Vec<Value> = self.runner_ups.iter().map(candidate_to_json).collect();
+        json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "flags": self.flags,
+                "best": candidate_to_json(&self.best), "runner_ups": runner_ups })
+    }
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        let runner_ups_json = get_array(value, "", "runner_ups")?;
+        if runner_ups_json.len() != MAX_RUNNER_UPS {
+            return Err(err("runner_ups", format!("expected {MAX_RUNNER_UPS} entries, found {}", runner_ups_json.len())));
+        }
+        let mut runner_ups = [GraspCandidate::default(); MAX_RUNNER_UPS];
+        for (i, c) in runner_ups_json.iter().enumerate() {
+            runner_ups[i] = candidate_from_json(c, &format!("runner_ups[{i}]"))?;
+        }
+        Ok(GraspPrediction {
+            trace: trace_from_json(value)?,
+            object_id: get_u32(value, "", "object_id")?,
+            flags: get_u32(value, "", "flags")?,
+            best: candidate_from_json(field(value, "", "best")?, "best")?,
+            runner_ups,
+        })
+    }
+    fn json_schema() -> Value {
+        object_schema("mpf.GraspPrediction.v1", json!({
+            "object_id": U32(), "flags": U32(), "best": candidate_schema(),
+            "runner_ups": {"type": "array", "items": candidate_schema(), "minItems": MAX_RUNNER_UPS, "maxItems": MAX_RUNNER_UPS}
+        }))
+    }
+}
+
+impl BusJson for ControllerCommand {
+    fn to_json(&self) -> Value {
+        json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "preshape": self.preshape,
+                "flags": self.flags, "pronation_rad": self.pronation_rad, "flexion_rad": self.flexion_rad,
+                "wrist_target": pose_to_json(&self.wrist_target) })
+    }
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        Ok(ControllerCommand {
+            trace: trace_from_json(value)?,
+            object_id: get_u32(value, "", "object_id")?,
+            preshape: get_u32(value, "", "preshape")?,
+            flags: get_u32(value, "", "flags")?,
+            reserved: 0,
+            pronation_rad: get_f64(value, "", "pronation_rad")?,
+            flexion_rad: get_f64(value, "", "flexion_rad")?,
+            wrist_target: pose_from_json(value, "", "wrist_target")?,
+        })
+    }
+    fn json_schema() -> Value {
+        object_schema("mpf.ControllerCommand.v1", json!({
+            "object_id": U32(), "preshape": U32(), "flags": U32(),
+            "pronation_rad": {"type": "number"}, "flexion_rad": {"type": "number"},
+            "wrist_target": pose_schema()
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{flags, BusSample, TopicType, TopicTypeVisitor};
+
+    fn sample_frame() -> MocapFrame {
+        let mut frame = MocapFrame { trace: TraceHeader::new(42, 1_000), frame_number: 9, ..Default::default() };
+        frame.trace.push_stamp(StageStamp { node: FixedName::new("source"), recv_ns: 1_000, send_ns: 1_500 });
+        frame.bodies[0] = RigidBody {
+            id: 1, flags: flags::VALID, mean_error_m: 0.0002, reserved: 0, name: FixedName::new("hand"),
+            pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        };
+        frame.n_bodies = 1;
+        frame
+    }
+
+    #[test]
+    fn mocap_frame_round_trips() {
+        let frame = sample_frame();
+        let back = MocapFrame::from_json(&frame.to_json()).unwrap();
+        assert_eq!(back, frame);
+    }
+
+    struct RoundTripDefault;
+    impl TopicTypeVisitor for RoundTripDefault {
+        type Output = ();
+        fn visit<T: BusSample>(self) {
+            let value = T::default().to_json();
+            let back = T::from_json(&value).unwrap();
+            assert_eq!(back.to_json(), value);
+            assert_eq!(T::json_schema()["title"], T::TOPIC_TYPE.type_name());
+        }
+    }
+
+    #[test]
+    fn every_type_round_trips_and_names_its_schema() {
+        for t in TopicType::ALL {
+            t.visit(RoundTripDefault);
+        }
+    }
+
+    #[test]
+    fn errors_name_the_field_path() {
+        let mut value = sample_frame().to_json();
+        value["bodies"][0]["pose"]["translation"] = json!([1.0, 2.0]);
+        let e = MocapFrame::from_json(&value).unwrap_err();
+        assert_eq!(e.path, "bodies[0].pose.translation");
+        let mut value = sample_frame().to_json();
+        value.as_object_mut().unwrap().remove("frame_number");
+        assert_eq!(MocapFrame::from_json(&value).unwrap_err().path, "frame_number");
+    }
+
+    #[test]
+    fn nan_reads_back_as_nan_not_zero() {
+        let mut frame = sample_frame();
+        frame.bodies[0].pose.translation[0] = f64::NAN;
+        let back = MocapFrame::from_json(&frame.to_json()).unwrap();
+        assert!(back.bodies[0].pose.translation[0].is_nan());
+        assert!(back.bodies[0].pose.validate().is_err());
+    }
+}

@@ -1,0 +1,37 @@
+//! The sample types that cross process boundaries on the mpf bus.
+//!
+//! Every type here is `#[repr(C)]`, holds only primitives and fixed-size arrays, and derives
+//! iceoryx2's `ZeroCopySend` with an explicit, versioned `#[type_name]`: iceoryx2 checks
+//! compatibility by name, size and alignment only, so a layout change must change the name.
+//! A Python `ctypes` mirror (`tests/python/bus_types.py`) depends on the layouts; the layout
+//! tests at the bottom of each module pin sizes and offsets.
+//!
+//! This crate knows nothing of ports or services: it is plain data, JSON views of it (for MCAP
+//! channels and `mpf echo`) and conversions to and from nalgebra.
+
+mod json;
+mod pose;
+mod samples;
+mod topic_type;
+mod trace;
+
+pub use json::{JsonError, BusJson};
+pub use pose::{Pose, PoseError};
+pub use samples::{
+    ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
+    ObjectPoseEstimate, RigidBody, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
+};
+pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};
+pub use trace::{FixedName, StageStamp, TraceHeader, MAX_STAGES};
+
+/// Flag bits shared by the sample types' `flags` fields.
+pub mod flags {
+    /// The pose is a real measurement (a rigid body tracked, an estimate available).
+    pub const VALID: u32 = 1 << 0;
+    /// The object pose used for this sample was older than the edge's maximum age.
+    pub const STALE: u32 = 1 << 1;
+    /// The input carried a NaN or a non-unit quaternion; the pose fields are not to be used.
+    pub const REJECTED_INPUT: u32 = 1 << 2;
+    /// Gaussian noise was added to the pose (robustness runs).
+    pub const AUGMENTED: u32 = 1 << 3;
+}

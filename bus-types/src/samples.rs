@@ -1,0 +1,201 @@
+//! The sample types themselves: one struct per kind of topic.
+
+use crate::{FixedName, Pose, TraceHeader};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// How many rigid bodies one mocap frame can carry.
+pub const MAX_RIGID_BODIES: usize = 8;
+/// How many runner-up grasps a prediction carries besides the best one.
+pub const MAX_RUNNER_UPS: usize = 2;
+
+/// One tracked rigid body in a mocap frame (world frame, Z up).
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct RigidBody {
+    /// Streaming id (NatNet) or the synthetic rig's body id.
+    pub id: u32,
+    /// [`crate::flags::VALID`] when tracked in this frame; an untracked body keeps its last
+    /// pose but is never to be used as a measurement.
+    pub flags: u32,
+    /// Mean marker residual in metres (0 where the source does not report it).
+    pub mean_error_m: f32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// The body's name from the model definitions (`hand`, `025_mug`, ...).
+    pub name: FixedName,
+    /// The body's pose in the world frame.
+    pub pose: Pose,
+}
+
+impl RigidBody {
+    /// Whether the body was tracked in this frame.
+    pub fn is_valid(&self) -> bool {
+        self.flags & crate::flags::VALID != 0
+    }
+}
+
+/// One motion-capture frame: every tracked rigid body at one capture instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.MocapFrame.v1")]
+#[repr(C)]
+pub struct MocapFrame {
+    pub trace: TraceHeader,
+    /// The source's own frame number (NatNet frame number, rig frame index).
+    pub frame_number: u64,
+    /// How many entries of `bodies` are filled.
+    pub n_bodies: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    pub bodies: [RigidBody; MAX_RIGID_BODIES],
+}
+
+impl MocapFrame {
+    /// The filled bodies (a corrupt count from a foreign writer is clamped).
+    pub fn bodies(&self) -> &[RigidBody] {
+        &self.bodies[..(self.n_bodies as usize).min(MAX_RIGID_BODIES)]
+    }
+
+    /// The body with the given id, if the frame carries it.
+    pub fn body_by_id(&self, id: u32) -> Option<&RigidBody> {
+        self.bodies().iter().find(|body| body.id == id)
+    }
+}
+
+/// An object's pose as an estimator (camera, mocap) reports it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.ObjectPoseEstimate.v1")]
+#[repr(C)]
+pub struct ObjectPoseEstimate {
+    pub trace: TraceHeader,
+    /// Index of the object in the catalogue.
+    pub object_id: u32,
+    /// [`crate::flags::VALID`] when an estimate is available.
+    pub flags: u32,
+    /// The object's pose in the world frame.
+    pub pose: Pose,
+}
+
+/// The hand's pose expressed in the object's frame: `inv(T_world_obj) * T_world_hand`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.HandInObject.v1")]
+#[repr(C)]
+pub struct HandInObject {
+    pub trace: TraceHeader,
+    pub object_id: u32,
+    /// VALID, STALE, REJECTED_INPUT, AUGMENTED (see [`crate::flags`]).
+    pub flags: u32,
+    /// Age of the object pose used, relative to the hand sample's capture time (ns).
+    pub object_pose_age_ns: u64,
+    /// `T_obj_hand`.
+    pub pose: Pose,
+}
+
+/// One candidate grasp: a pre-shape, a cluster manifold and its mean wrist pose.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct GraspCandidate {
+    /// Index into the object's pre-shape list (the model file names them).
+    pub preshape: u32,
+    /// Cluster index within the model's output classes.
+    pub cluster: u32,
+    /// Softmax probability of this class.
+    pub probability: f32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// The cluster's wrist pose in the object frame.
+    pub wrist_pose: Pose,
+}
+
+/// MPFNet's answer for one hand sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.GraspPrediction.v1")]
+#[repr(C)]
+pub struct GraspPrediction {
+    pub trace: TraceHeader,
+    pub object_id: u32,
+    /// VALID when the prediction may be acted on; STALE or REJECTED_INPUT otherwise.
+    pub flags: u32,
+    pub best: GraspCandidate,
+    pub runner_ups: [GraspCandidate; MAX_RUNNER_UPS],
+}
+
+/// What a controller asks of the prosthesis: a wrist target and a pre-shape.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.ControllerCommand.v1")]
+#[repr(C)]
+pub struct ControllerCommand {
+    pub trace: TraceHeader,
+    pub object_id: u32,
+    /// The pre-shape to form.
+    pub preshape: u32,
+    /// VALID when the command may be executed.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Wrist pronation (+) / supination (-) target in radians.
+    pub pronation_rad: f64,
+    /// Wrist flexion (+) / extension (-) target in radians.
+    pub flexion_rad: f64,
+    /// The target wrist pose in the current hand frame.
+    pub wrist_target: Pose,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, offset_of, size_of};
+    use iceoryx2::prelude::ZeroCopySend;
+
+    // The Python ctypes mirror (tests/python/bus_types.py) asserts the same numbers.
+    #[test]
+    fn layouts_are_pinned() {
+        assert_eq!(size_of::<RigidBody>(), 88);
+        assert_eq!(offset_of!(RigidBody, mean_error_m), 8);
+        assert_eq!(offset_of!(RigidBody, name), 16);
+        assert_eq!(offset_of!(RigidBody, pose), 32);
+
+        assert_eq!(size_of::<MocapFrame>(), 280 + 16 + 88 * MAX_RIGID_BODIES);
+        assert_eq!(offset_of!(MocapFrame, frame_number), 280);
+        assert_eq!(offset_of!(MocapFrame, n_bodies), 288);
+        assert_eq!(offset_of!(MocapFrame, bodies), 296);
+
+        assert_eq!(size_of::<ObjectPoseEstimate>(), 280 + 8 + 56);
+        assert_eq!(offset_of!(ObjectPoseEstimate, pose), 288);
+
+        assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56);
+        assert_eq!(offset_of!(HandInObject, object_pose_age_ns), 288);
+        assert_eq!(offset_of!(HandInObject, pose), 296);
+
+        assert_eq!(size_of::<GraspCandidate>(), 72);
+        assert_eq!(offset_of!(GraspCandidate, wrist_pose), 16);
+        assert_eq!(size_of::<GraspPrediction>(), 280 + 8 + 72 * 3);
+        assert_eq!(offset_of!(GraspPrediction, best), 288);
+        assert_eq!(offset_of!(GraspPrediction, runner_ups), 360);
+
+        assert_eq!(size_of::<ControllerCommand>(), 280 + 16 + 16 + 56);
+        assert_eq!(offset_of!(ControllerCommand, pronation_rad), 296);
+        assert_eq!(offset_of!(ControllerCommand, wrist_target), 312);
+
+        for align in [
+            align_of::<MocapFrame>(),
+            align_of::<ObjectPoseEstimate>(),
+            align_of::<HandInObject>(),
+            align_of::<GraspPrediction>(),
+            align_of::<ControllerCommand>(),
+        ] {
+            assert_eq!(align, 8);
+        }
+    }
+
+    #[test]
+    fn type_names_are_explicit_and_versioned() {
+        // SAFETY: type_name only reads a constant string.
+        unsafe {
+            assert_eq!(<MocapFrame as ZeroCopySend>::type_name(), "mpf.MocapFrame.v1");
+            assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v1");
+            assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v1");
+            assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v1");
+            assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! The closed set of topic types, and a visitor to run generic code for a type known only at
+//! run time (from a pipeline file or a recording's channel).
+
+use crate::{
+    BusJson, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,
+    TraceHeader,
+};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// What every bus sample type provides beyond its layout.
+pub trait BusSample:
+    ZeroCopySend + BusJson + Copy + Default + core::fmt::Debug + Send + 'static
+{
+    /// The run-time tag of this type.
+    const TOPIC_TYPE: TopicType;
+    /// The sample's trace header.
+    fn trace(&self) -> &TraceHeader;
+    /// The sample's trace header, for stamping.
+    fn trace_mut(&mut self) -> &mut TraceHeader;
+}
+
+/// Every type a topic can carry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TopicType {
+    MocapFrame,
+    ObjectPoseEstimate,
+    HandInObject,
+    GraspPrediction,
+    ControllerCommand,
+}
+
+/// Generic code to run for a [`TopicType`] chosen at run time.
+pub trait TopicTypeVisitor {
+    type Output;
+    fn visit<T: BusSample>(self) -> Self::Output;
+}
+
+impl TopicType {
+    /// All topic types, in declaration order.
+    pub const ALL: [TopicType; 5] = [
+        TopicType::MocapFrame,
+        TopicType::ObjectPoseEstimate,
+        TopicType::HandInObject,
+        TopicType::GraspPrediction,
+        TopicType::ControllerCommand,
+    ];
+
+    /// The short name used in pipeline files and descriptors (`MocapFrame`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TopicType::MocapFrame => "MocapFrame",
+            TopicType::ObjectPoseEstimate => "ObjectPoseEstimate",
+            TopicType::HandInObject => "HandInObject",
+            TopicType::GraspPrediction => "GraspPrediction",
+            TopicType::ControllerCommand => "ControllerCommand",
+        }
+    }
+
+    /// The versioned iceoryx2 type name, also the MCAP schema name (`mpf.MocapFrame.v1`).
+    pub fn type_name(self) -> &'static str {
+        self.visit(TypeNameOf)
+    }
+
+    /// Parses either the short or the versioned name.
+    pub fn from_name(name: &str) -> Option<TopicType> {
+        TopicType::ALL.into_iter().find(|t| t.name() == name || t.type_name() == name)
+    }
+
+    /// Runs `visitor` with this type as a generic parameter.
+    pub fn visit<V: TopicTypeVisitor>(self, visitor: V) -> V::Output {
+        match self {
+            TopicType::MocapFrame => visitor.visit::<MocapFrame>(),
+            TopicType::ObjectPoseEstimate => visitor.visit::<ObjectPoseEstimate>(),
+            TopicType::HandInObject => visitor.visit::<HandInObject>(),
+            TopicType::GraspPrediction => visitor.visit::<GraspPrediction>(),
+            TopicType::ControllerCommand => visitor.visit::<ControllerCommand>(),
+        }
+    }
+
+    /// The JSON schema (draft 2020-12) of this type's JSON view.
+    pub fn json_schema(self) -> serde_json::Value {
+        self.visit(SchemaOf)
+    }
+
+    /// Size in bytes of the `#[repr(C)]` layout.
+    pub fn size(self) -> usize {
+        self.visit(SizeOf)
+    }
+}
+
+impl core::fmt::Display for TopicType {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+struct TypeNameOf;
+impl TopicTypeVisitor for TypeNameOf {
+    type Output = &'static str;
+    fn visit<T: BusSample>(self) -> &'static str {
+        // SAFETY: `type_name` only returns the constant from `#[type_name]`.
+        unsafe { <T as ZeroCopySend>::type_name() }
+    }
+}
+
+struct SchemaOf;
+impl TopicTypeVisitor for SchemaOf {
+    type Output = serde_json::Value;
+    fn visit<T: BusSample>(self) -> serde_json::Value {
+        T::json_schema()
+    }
+}
+
+struct SizeOf;
+impl TopicTypeVisitor for SizeOf {
+    type Output = usize;
+    fn visit<T: BusSample>(self) -> usize {
+        core::mem::size_of::<T>()
+    }
+}
+
+macro_rules! impl_bus_sample {
+    ($($ty:ident),*) => {$(
+        impl BusSample for $ty {
+            const TOPIC_TYPE: TopicType = TopicType::$ty;
+            fn trace(&self) -> &TraceHeader { &self.trace }
+            fn trace_mut(&mut self) -> &mut TraceHeader { &mut self.trace }
+        }
+    )*};
+}
+impl_bus_sample!(MocapFrame, ObjectPoseEstimate, HandInObject, GraspPrediction, ControllerCommand);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for t in TopicType::ALL {
+            assert_eq!(TopicType::from_name(t.name()), Some(t));
+            assert_eq!(TopicType::from_name(t.type_name()), Some(t));
+            assert!(t.type_name().starts_with("mpf.") && t.type_name().ends_with(".v1"));
+        }
+        assert_eq!(TopicType::from_name("Mocapframe"), None);
+    }
+}
