@@ -1,1 +1,31 @@
-//! placeholder
+//! The one place for bus plumbing. Every node binary and the launcher go through this crate;
+//! no other crate names iceoryx2.
+//!
+//! - [`NodeSpec`]: what the launcher tells a node (its id, bus domain, ports, config), as JSON.
+//! - [`BusDomain`]: an isolated iceoryx2 domain (prefix + root path) per pipeline run.
+//! - [`TopicQos`] and [`create_topic`]: the launcher creates every service up front.
+//! - [`NodeContext`]: opens a node's ports, waits on a WaitSet (never spins), stamps trace
+//!   headers, and turns SIGINT/SIGTERM into one last drain before a clean exit.
+//! - [`run_node`]: the whole `main` of a node binary, minus its own logic.
+//!
+//! The runner is generic over the iceoryx2 service variant, so tests can run nodes in-process
+//! on `local::Service` without touching `/dev/shm`.
+
+mod clock;
+mod context;
+mod domain;
+mod logging;
+mod ports;
+mod spec;
+
+pub use clock::now_ns;
+pub use context::{run_node, NodeContext, Next, Wake};
+pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
+pub use logging::init_tracing;
+pub use ports::{AnyInbox, AnySample, Inbox, Outbox, Received, Waitable};
+pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef};
+
+/// The iceoryx2 service variant nodes use between processes.
+pub type IpcService = iceoryx2::service::ipc::Service;
+/// The in-process service variant, for tests.
+pub type LocalService = iceoryx2::service::local::Service;

@@ -1,0 +1,249 @@
+//! The node runner: opens ports from the spec, waits without spinning, drains on shutdown.
+
+use crate::domain::BusDomain;
+use crate::ports::{AnyInbox, Inbox, OpenAnyInbox, Outbox, Waitable};
+use crate::spec::NodeSpec;
+use crate::IpcService;
+use anyhow::{anyhow, bail, Context};
+use bus_types::BusSample;
+use iceoryx2::node::Node;
+use iceoryx2::prelude::{CallbackProgression, SynchronousMultiplexing, WaitSetBuilder};
+use iceoryx2::service::Service;
+use iceoryx2::waitset::WaitSetRunResult;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Why the node's step function is being called.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Once, before the first wait.
+    Started,
+    /// An input was notified: drain the inboxes.
+    Input,
+    /// The requested wait elapsed.
+    Timeout,
+    /// SIGINT/SIGTERM: drain what is queued, flush, and return; this is the last call.
+    Shutdown,
+}
+
+/// What the node wants after a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Next {
+    /// Sleep until an input arrives (or a shutdown request).
+    Wait,
+    /// Sleep at most this long.
+    WaitFor(Duration),
+    /// Finish now (the shutdown step still runs).
+    Stop,
+}
+
+/// Below this, a timed wait is a plain sleep: the reactor's timeout is millisecond-grained.
+const PRECISE_SLEEP_BELOW: Duration = Duration::from_millis(2);
+
+/// A node's handle on its pipeline: its spec and its bus node.
+pub struct NodeContext<S: Service = IpcService> {
+    pub spec: NodeSpec,
+    node: Node<S>,
+}
+
+impl<S: Service + 'static> NodeContext<S>
+where
+    iceoryx2::port::listener::Listener<S>: SynchronousMultiplexing,
+{
+    /// Joins the spec's bus domain, first cleaning up after dead nodes (a crashed predecessor).
+    pub fn new(spec: NodeSpec) -> anyhow::Result<Self> {
+        let domain = BusDomain { prefix: spec.bus_prefix.clone(), root: PathBuf::from(&spec.bus_root) };
+        let dead = domain.cleanup_dead_nodes::<S>()?;
+        if dead > 0 {
+            tracing::info!(dead, "cleaned up dead bus nodes before start");
+        }
+        let node = domain.node::<S>(&spec.node_id)?;
+        // Installs iceoryx2's SIGINT/SIGTERM handler now rather than at the first wait, so a
+        // signal during start-up is seen as a request to stop, not a kill.
+        let _ = node.wait(Duration::ZERO);
+        Ok(Self { spec, node })
+    }
+
+    /// The node's config as its own type.
+    pub fn config<T: serde::de::DeserializeOwned>(&self) -> anyhow::Result<T> {
+        self.spec.config()
+    }
+
+    /// Opens the single-topic input `name` with its declared type `T`.
+    pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
+        let input = self.spec.input(name)?;
+        let [topic] = input.topics.as_slice() else {
+            bail!("input `{name}` of node `{}` reads {} topics; a typed input reads exactly one", self.spec.node_id, input.topics.len());
+        };
+        let ty = topic.topic_type()?;
+        if ty != T::TOPIC_TYPE {
+            bail!("input `{name}` of node `{}` is wired to `{}` ({ty}), but the node reads {}", self.spec.node_id, topic.name, T::TOPIC_TYPE);
+        }
+        Inbox::open(&self.node, &topic.name, input.buffer_size)
+    }
+
+    /// Opens input `name` if it is wired (optional inputs).
+    pub fn subscribe_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Inbox<S, T>>> {
+        if self.spec.inputs.iter().any(|i| i.name == name) {
+            self.subscribe(name).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Opens every topic of every input, whatever its type (loggers).
+    pub fn subscribe_all(&self) -> anyhow::Result<Vec<Box<dyn AnyInbox<S>>>> {
+        let mut inboxes = Vec::new();
+        for input in &self.spec.inputs {
+            for topic in &input.topics {
+                let ty = topic.topic_type()?;
+                inboxes.push(ty.visit(OpenAnyInbox { node: &self.node, topic: &topic.name, buffer_size: input.buffer_size })?);
+            }
+        }
+        Ok(inboxes)
+    }
+
+    /// Opens output `name`, checking it carries `T`.
+    pub fn publish<T: BusSample>(&self, name: &str) -> anyhow::Result<Outbox<S, T>> {
+        let output = self.spec.output(name)?;
+        let ty = output.topic.topic_type()?;
+        if ty != T::TOPIC_TYPE {
+            bail!("output `{name}` of node `{}` is declared as {ty}, but the node writes {}", self.spec.node_id, T::TOPIC_TYPE);
+        }
+        Outbox::open(&self.node, &output.topic.name, &self.spec.node_id)
+    }
+
+    /// Runs the node: calls `step` once at start, then after every wake-up, and a last time
+    /// with [`Wake::Shutdown`] on SIGINT/SIGTERM or after it returned [`Next::Stop`].
+    pub fn run(
+        &self,
+        inputs: &[&dyn Waitable<S>],
+        mut step: impl FnMut(Wake) -> anyhow::Result<Next>,
+    ) -> anyhow::Result<()> {
+        let mut next = step(Wake::Started)?;
+        if inputs.is_empty() {
+            self.run_without_inputs(&mut next, &mut step)?;
+        } else {
+            self.run_with_inputs(inputs, &mut next, &mut step)?;
+        }
+        tracing::debug!("draining before exit");
+        step(Wake::Shutdown)?;
+        Ok(())
+    }
+
+    fn run_without_inputs(
+        &self,
+        next: &mut Next,
+        step: &mut impl FnMut(Wake) -> anyhow::Result<Next>,
+    ) -> anyhow::Result<()> {
+        loop {
+            let wait = match *next {
+                Next::Stop => return Ok(()),
+                Next::Wait => Duration::from_millis(100),
+                Next::WaitFor(d) => d,
+            };
+            if wait < PRECISE_SLEEP_BELOW {
+                std::thread::sleep(wait);
+                if self.node.wait(Duration::ZERO).is_err() {
+                    return Ok(());
+                }
+            } else if self.node.wait(wait).is_err() {
+                return Ok(());
+            }
+            *next = if *next == Next::Wait { Next::Wait } else { step(Wake::Timeout)? };
+        }
+    }
+
+    fn run_with_inputs(
+        &self,
+        inputs: &[&dyn Waitable<S>],
+        next: &mut Next,
+        step: &mut impl FnMut(Wake) -> anyhow::Result<Next>,
+    ) -> anyhow::Result<()> {
+        let waitset = WaitSetBuilder::new().create::<S>().map_err(|e| anyhow!("cannot create a wait set: {e:?}"))?;
+        let mut guards = Vec::with_capacity(inputs.len());
+        for input in inputs {
+            guards.push(waitset.attach_notification(input.listener()).map_err(|e| anyhow!("cannot attach an input to the wait set: {e:?}"))?);
+        }
+        // Samples may already be queued (history, or sent before we attached).
+        *next = match *next {
+            Next::Stop => return Ok(()),
+            _ => step(Wake::Input)?,
+        };
+        loop {
+            let timeout = match *next {
+                Next::Stop => return Ok(()),
+                Next::Wait => Duration::MAX,
+                Next::WaitFor(d) => d,
+            };
+            let mut notified = false;
+            let result = waitset
+                .wait_and_process_once_with_timeout(
+                    |_| {
+                        notified = true;
+                        CallbackProgression::Continue
+                    },
+                    timeout,
+                )
+                .map_err(|e| anyhow!("waiting for input failed: {e:?}"))?;
+            if matches!(result, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                return Ok(());
+            }
+            // Notifications coalesce: consume them all, then drain every inbox in the step.
+            for input in inputs {
+                let _ = input.listener().try_wait(|_| {});
+            }
+            *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
+        }
+    }
+}
+
+/// The whole `main` of a node binary: reads `--spec FILE` (or `MPF_NODE_SPEC`), sets up
+/// tracing, joins the bus and calls `body`; errors are logged with their chain and give exit
+/// code 1.
+pub fn run_node(kind: &str, body: impl FnOnce(NodeContext<IpcService>) -> anyhow::Result<()>) -> ExitCode {
+    crate::logging::init_tracing();
+    let result = (|| {
+        let spec_path = spec_path_from_args(kind)?;
+        let spec = NodeSpec::read(&spec_path)?;
+        if spec.kind != kind {
+            bail!("spec {} is for a `{}` node, but this binary runs `{kind}` nodes", spec_path.display(), spec.kind);
+        }
+        let node_id = spec.node_id.clone();
+        let context = NodeContext::<IpcService>::new(spec).with_context(|| format!("node `{node_id}` cannot join the bus"))?;
+        tracing::info!(node = %node_id, kind, pid = std::process::id(), "started");
+        body(context).with_context(|| format!("node `{node_id}` ({kind}) failed"))?;
+        tracing::info!(node = %node_id, "stopped cleanly");
+        Ok(())
+    })();
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn spec_path_from_args(kind: &str) -> anyhow::Result<PathBuf> {
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--spec" => return args.next().map(PathBuf::from).ok_or_else(|| anyhow!("--spec needs a file")),
+            "-h" | "--help" => {
+                println!(
+                    "mpf node `{kind}`\n\nStarted by the launcher (`mpf run PIPELINE`, `mpf attach RUN FILE`), which\n\
+                     writes the node's spec (bus domain, ports, config) and passes it here.\n\n\
+                     Usage: --spec FILE   (or the MPF_NODE_SPEC environment variable)\n\
+                     Logs: RUST_LOG=debug for more detail."
+                );
+                std::process::exit(0);
+            }
+            other => bail!("unexpected argument `{other}`; node binaries take only --spec FILE"),
+        }
+    }
+    std::env::var_os("MPF_NODE_SPEC")
+        .map(PathBuf::from)
+        .ok_or_else(|| anyhow!("no node spec given: node binaries are started by `mpf run`, which passes --spec FILE"))
+}

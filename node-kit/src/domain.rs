@@ -1,0 +1,177 @@
+//! An isolated iceoryx2 domain per pipeline run, and the services of its topics.
+
+use anyhow::{anyhow, Context};
+use bus_types::{BusSample, TopicType, TopicTypeVisitor};
+use iceoryx2::config::Config;
+use iceoryx2::node::{Node, NodeBuilder, NodeState};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::{CallbackProgression, FileName, NodeName, Path as IoxPath, SemanticString, ServiceName};
+use iceoryx2::service::Service;
+use std::path::PathBuf;
+
+/// A bus domain: every service of one pipeline run lives under this prefix and root path, so
+/// two runs with the same topic names never see each other.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BusDomain {
+    /// Prefix of every shared-memory file (`mpf_<run>_`).
+    pub prefix: String,
+    /// Directory of the domain's non-shm files (service configs, node dirs, event sockets).
+    pub root: PathBuf,
+}
+
+impl BusDomain {
+    /// The iceoryx2 config for this domain.
+    pub fn config(&self) -> anyhow::Result<Config> {
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(self.prefix.as_bytes())
+            .map_err(|e| anyhow!("bus prefix `{}` is not a valid file name: {e:?}", self.prefix))?;
+        let mut root = self.root.to_string_lossy().into_owned();
+        if !root.ends_with('/') {
+            root.push('/');
+        }
+        let root_path = IoxPath::new(root.as_bytes()).map_err(|e| anyhow!("bus root `{root}` is not a valid path: {e:?}"))?;
+        config.global.set_root_path(&root_path);
+        Ok(config)
+    }
+
+    /// Creates an iceoryx2 node named `name` in this domain.
+    pub fn node<S: Service>(&self, name: &str) -> anyhow::Result<Node<S>> {
+        std::fs::create_dir_all(&self.root).with_context(|| format!("cannot create bus root {}", self.root.display()))?;
+        let node_name = NodeName::new(name).map_err(|e| anyhow!("invalid node name `{name}`: {e:?}"))?;
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&self.config()?)
+            .create::<S>()
+            .map_err(|e| anyhow!("cannot create bus node `{name}` in domain {}: {e:?}", self.prefix))
+    }
+
+    /// Removes the resources of nodes whose process died (kill -9, crash); returns how many
+    /// dead nodes were found.
+    pub fn cleanup_dead_nodes<S: Service>(&self) -> anyhow::Result<usize> {
+        let config = self.config()?;
+        let mut dead = Vec::new();
+        Node::<S>::list(&config, |state| {
+            if let NodeState::Dead(view) = state {
+                dead.push(view);
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| anyhow!("cannot list bus nodes of domain {}: {e:?}", self.prefix))?;
+        let found = dead.len();
+        for view in dead {
+            if let Err(e) = view.try_remove_stale_resources() {
+                tracing::warn!("could not clean up a dead bus node: {e:?}");
+            }
+        }
+        Ok(found)
+    }
+
+    /// How many nodes of this domain are alive (other processes included).
+    pub fn alive_nodes<S: Service>(&self) -> anyhow::Result<Vec<String>> {
+        let config = self.config()?;
+        let mut alive = Vec::new();
+        Node::<S>::list(&config, |state| {
+            if let NodeState::Alive(view) = state {
+                let name = view.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default();
+                alive.push(name);
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| anyhow!("cannot list bus nodes of domain {}: {e:?}", self.prefix))?;
+        Ok(alive)
+    }
+
+    /// The shared-memory files of this domain in `/dev/shm`.
+    pub fn shm_files(&self) -> Vec<PathBuf> {
+        shm_files_with_prefix(&self.prefix)
+    }
+
+    /// Deletes every file of the domain: its shm files and its root directory. Call only when
+    /// no process of the run is alive.
+    pub fn remove_files(&self) {
+        for file in self.shm_files() {
+            let _ = std::fs::remove_file(file);
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+    }
+}
+
+/// Shared-memory files whose name starts with `prefix`.
+pub fn shm_files_with_prefix(prefix: &str) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return Vec::new() };
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect();
+    files.sort();
+    files
+}
+
+/// How a topic's services are sized; derived from the pipeline by the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicQos {
+    /// The largest subscriber buffer any subscriber may ask for.
+    pub buffer_size: usize,
+    /// Past samples delivered to a late subscriber.
+    pub history: usize,
+    /// Subscriber slots, spares for attached nodes included.
+    pub max_subscribers: usize,
+    /// Publisher slots (two, so a restarted publisher can join before its dead predecessor is
+    /// cleaned up).
+    pub max_publishers: usize,
+    /// Node slots on the service.
+    pub max_nodes: usize,
+}
+
+/// Keeps a topic's pub/sub and event services alive while it is held.
+pub struct TopicHandles {
+    _keep_alive: Box<dyn std::any::Any>,
+}
+
+struct CreateTopic<'a, S: Service> {
+    node: &'a Node<S>,
+    topic: &'a str,
+    qos: TopicQos,
+}
+
+impl<S: Service + 'static> TopicTypeVisitor for CreateTopic<'_, S> {
+    type Output = anyhow::Result<TopicHandles>;
+    fn visit<T: BusSample>(self) -> anyhow::Result<TopicHandles> {
+        let name = service_name(self.topic)?;
+        let pubsub = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(self.qos.max_publishers)
+            .max_subscribers(self.qos.max_subscribers)
+            .subscriber_max_buffer_size(self.qos.buffer_size)
+            .history_size(self.qos.history)
+            .subscriber_max_borrowed_samples(2)
+            .enable_safe_overflow(true)
+            .max_nodes(self.qos.max_nodes)
+            .create()
+            .map_err(|e| anyhow!("cannot create topic `{}` ({}): {e:?}", self.topic, T::TOPIC_TYPE))?;
+        let event = self
+            .node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(self.qos.max_publishers)
+            .max_listeners(self.qos.max_subscribers)
+            .max_nodes(self.qos.max_nodes)
+            .create()
+            .map_err(|e| anyhow!("cannot create the event service of topic `{}`: {e:?}", self.topic))?;
+        Ok(TopicHandles { _keep_alive: Box::new((pubsub, event)) })
+    }
+}
+
+/// Creates the pub/sub service of `topic` (type `ty`) and its paired event service.
+pub fn create_topic<S: Service + 'static>(node: &Node<S>, topic: &str, ty: TopicType, qos: TopicQos) -> anyhow::Result<TopicHandles> {
+    ty.visit(CreateTopic { node, topic, qos })
+}
+
+/// The iceoryx2 service name of a topic.
+pub(crate) fn service_name(topic: &str) -> anyhow::Result<ServiceName> {
+    let name = format!("mpf/{topic}");
+    ServiceName::new(&name).map_err(|e| anyhow!("invalid topic name `{topic}`: {e:?}"))
+}

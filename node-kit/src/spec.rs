@@ -1,0 +1,88 @@
+//! What the launcher hands a node process: written as JSON, passed as `--spec FILE`.
+
+use bus_types::TopicType;
+use serde::{Deserialize, Serialize};
+
+/// A topic and the type it carries.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TopicRef {
+    /// `node.output`.
+    pub name: String,
+    /// The short type name (`MocapFrame`).
+    #[serde(rename = "type")]
+    pub ty: String,
+}
+
+impl TopicRef {
+    /// The topic's type; an unknown name is an error naming the topic.
+    pub fn topic_type(&self) -> anyhow::Result<TopicType> {
+        TopicType::from_name(&self.ty).ok_or_else(|| {
+            anyhow::anyhow!("topic `{}` has unknown type `{}`; this binary knows {:?}", self.name, self.ty,
+                TopicType::ALL.map(|t| t.name()))
+        })
+    }
+}
+
+/// One named input: the topic(s) it reads and how many samples it may queue.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputSpec {
+    pub name: String,
+    pub topics: Vec<TopicRef>,
+    pub buffer_size: usize,
+}
+
+/// One named output and its topic.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OutputSpec {
+    pub name: String,
+    pub topic: TopicRef,
+}
+
+/// Everything a node process needs to join its pipeline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeSpec {
+    /// The pipeline run this node belongs to.
+    pub run_id: String,
+    /// The node's id in the pipeline.
+    pub node_id: String,
+    pub kind: String,
+    /// iceoryx2 prefix of the run's domain.
+    pub bus_prefix: String,
+    /// iceoryx2 root path of the run's domain.
+    pub bus_root: String,
+    pub inputs: Vec<InputSpec>,
+    pub outputs: Vec<OutputSpec>,
+    /// The node's config as validated by its kind (defaults filled in).
+    pub config: serde_json::Value,
+}
+
+impl NodeSpec {
+    /// Reads a spec file, naming the file in every error.
+    pub fn read(path: &std::path::Path) -> anyhow::Result<NodeSpec> {
+        use anyhow::Context;
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read node spec {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("node spec {} is not valid", path.display()))
+    }
+
+    /// The node's config as its own type.
+    pub fn config<T: serde::de::DeserializeOwned>(&self) -> anyhow::Result<T> {
+        serde_json::from_value(self.config.clone())
+            .map_err(|e| anyhow::anyhow!("node `{}` ({}): invalid config: {e}", self.node_id, self.kind))
+    }
+
+    /// The input named `name`.
+    pub fn input(&self, name: &str) -> anyhow::Result<&InputSpec> {
+        self.inputs.iter().find(|i| i.name == name).ok_or_else(|| {
+            anyhow::anyhow!("node `{}` has no input `{name}` wired; inputs: {:?}", self.node_id,
+                self.inputs.iter().map(|i| &i.name).collect::<Vec<_>>())
+        })
+    }
+
+    /// The output named `name`.
+    pub fn output(&self, name: &str) -> anyhow::Result<&OutputSpec> {
+        self.outputs.iter().find(|o| o.name == name).ok_or_else(|| {
+            anyhow::anyhow!("node `{}` has no output `{name}`; outputs: {:?}", self.node_id,
+                self.outputs.iter().map(|o| &o.name).collect::<Vec<_>>())
+        })
+    }
+}

@@ -1,0 +1,79 @@
+//! What the pipeline needs to know of a node kind: its ports and how to check its config.
+
+use bus_types::TopicType;
+use serde::{de::DeserializeOwned, Serialize};
+
+/// Where a node sits in the graph; shutdown stops sources first and sinks last.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeRole {
+    Source,
+    Transform,
+    Sink,
+}
+
+/// A named, typed port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PortDescriptor {
+    pub name: &'static str,
+    pub ty: TopicType,
+    /// Whether an input must be wired (outputs ignore this).
+    pub required: bool,
+}
+
+/// A config value the kind's config type refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigIssue {
+    /// Path inside the config table (`["backend"]`); empty for the table itself.
+    pub path: Vec<String>,
+    pub message: String,
+}
+
+/// Everything the validator knows of one node kind.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeKindDescriptor {
+    /// The `kind` written in pipeline files (`frame-transformer`).
+    pub kind: &'static str,
+    /// The executable the launcher spawns (`mpf-frame-transformer`).
+    pub binary: &'static str,
+    pub role: NodeRole,
+    /// One line for `mpf kinds` and error messages.
+    pub summary: &'static str,
+    pub inputs: &'static [PortDescriptor],
+    /// Whether any input name and type is accepted (loggers); `*` is then allowed.
+    pub accepts_any_input: bool,
+    pub outputs: &'static [PortDescriptor],
+    /// Validates a `config` table and returns it as JSON with defaults filled in.
+    pub validate_config: fn(&toml::Value) -> Result<serde_json::Value, ConfigIssue>,
+}
+
+/// Validates `value` as config type `T` and returns it re-serialised as JSON (defaults filled).
+///
+/// The issue's path names the offending field, so the caller can point at its line.
+pub fn validate_config_as<T: DeserializeOwned + Serialize>(
+    value: &toml::Value,
+) -> Result<serde_json::Value, ConfigIssue> {
+    let parsed: T = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+        let mut path: Vec<String> = e
+            .path()
+            .iter()
+            .filter_map(|seg| match seg {
+                serde_path_to_error::Segment::Map { key } => Some(key.clone()),
+                serde_path_to_error::Segment::Seq { index } => Some(index.to_string()),
+                serde_path_to_error::Segment::Enum { variant } => Some(variant.clone()),
+                serde_path_to_error::Segment::Unknown => None,
+            })
+            .collect();
+        let message = e.inner().to_string();
+        // serde names an unknown field only in its message; point at that key.
+        if let Some(rest) = message.strip_prefix("unknown field `") {
+            if let Some(end) = rest.find('`') {
+                let key = rest[..end].to_string();
+                if path.last() != Some(&key) {
+                    path.push(key);
+                }
+            }
+        }
+        ConfigIssue { path, message }
+    })?;
+    serde_json::to_value(&parsed).map_err(|e| ConfigIssue { path: Vec::new(), message: e.to_string() })
+}

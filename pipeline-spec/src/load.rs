@@ -1,0 +1,142 @@
+//! Reading a pipeline file and what it includes, then applying `--set` overrides.
+
+use crate::diagnostics::{Diagnostic, Diagnostics, SourceMap};
+use crate::kinds::NodeKindDescriptor;
+use crate::model::Pipeline;
+use crate::tree::{from_de_table, At, Entry, Sv, SvKind};
+use std::path::{Path, PathBuf};
+
+/// A `--set path=value` override: `transformer.config.max_age_ms=50`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// `node.key.key`, or `bus.key` / `pipeline.key`.
+    pub path: Vec<String>,
+    /// The value as written; parsed as TOML, or taken as a string when it is not TOML.
+    pub value: String,
+}
+
+/// Parses `path=value` as given on the command line.
+pub fn parse_override(text: &str) -> Result<Override, String> {
+    let (path, value) = text
+        .split_once('=')
+        .ok_or_else(|| format!("override `{text}` has no `=`; write it as node.key=value"))?;
+    let path: Vec<String> = path.trim().split('.').map(|s| s.trim().to_string()).collect();
+    if path.len() < 2 || path.iter().any(|s| s.is_empty()) {
+        return Err(format!("override `{text}`: the path must name a node and a key, like source.config.speed=2.0"));
+    }
+    Ok(Override { path, value: value.trim().to_string() })
+}
+
+/// How to load a pipeline.
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    pub overrides: Vec<Override>,
+}
+
+/// Loads, merges and validates a pipeline file against the given node kinds.
+pub fn load_pipeline(
+    path: &Path,
+    kinds: &[NodeKindDescriptor],
+    options: &LoadOptions,
+) -> Result<Pipeline, Diagnostics> {
+    let mut sources = SourceMap::default();
+    let mut stack = Vec::new();
+    let mut tree = load_with_includes(path, &mut sources, &mut stack).map_err(|d| Diagnostics(vec![d]))?;
+    for over in &options.overrides {
+        apply_override(&mut tree, over, &mut sources);
+    }
+    crate::validate::validate(&tree, &sources, kinds, path)
+}
+
+fn apply_override(tree: &mut Sv, over: &Override, sources: &mut SourceMap) {
+    let text = format!("{}={}", over.path.join("."), over.value);
+    let value_offset = text.len() - over.value.len();
+    let file = sources.add(PathBuf::from("<--set>"), text);
+    let at = At { file, offset: value_offset };
+    // Parsed as the value of a one-key table so every TOML value kind is accepted; anything
+    // that is not TOML (`--set source.config.file=a.mcap`) is taken as a plain string.
+    let wrapped = format!("v = {}", over.value);
+    let kind = toml::de::DeTable::parse(&wrapped)
+        .ok()
+        .and_then(|table| from_de_table(file, table.get_ref(), 0).get("v").map(|e| e.value.kind.clone()))
+        .unwrap_or_else(|| SvKind::String(over.value.clone()));
+    let value = Sv { at, kind };
+    let mut path = over.path.clone();
+    if path[0] != "bus" && path[0] != "pipeline" {
+        path.insert(0, "nodes".to_string());
+    }
+    tree.set_path(&path, value);
+}
+
+fn load_with_includes(path: &Path, sources: &mut SourceMap, stack: &mut Vec<PathBuf>) -> Result<Sv, Diagnostic> {
+    let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+    if stack.contains(&canonical) {
+        let chain: Vec<String> = stack.iter().chain([&canonical]).map(|p| p.display().to_string()).collect();
+        return Err(Diagnostic { location: None, node: None, message: format!("include cycle: {}", chain.join(" -> ")) });
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| Diagnostic {
+        location: None,
+        node: None,
+        message: format!("cannot read pipeline file {}: {e}", path.display()),
+    })?;
+    let file = sources.add(path.to_path_buf(), text);
+    let text = sources.text(file).to_string();
+    let parsed = toml::de::DeTable::parse(&text).map_err(|e| Diagnostic {
+        location: e.span().map(|span| sources.locate(file, span.start)),
+        node: None,
+        message: format!("invalid TOML: {}", e.message().trim()),
+    })?;
+    let own = from_de_table(file, parsed.get_ref(), 0);
+
+    stack.push(canonical);
+    let mut merged: Option<Sv> = None;
+    if let Some(include) = own.get("include") {
+        let items: Vec<&Sv> = match &include.value.kind {
+            SvKind::Array(items) => items.iter().collect(),
+            SvKind::String(_) => vec![&include.value],
+            _ => {
+                return Err(Diagnostic {
+                    location: Some(sources.locate(file, include.value.at.offset)),
+                    node: None,
+                    message: "`include` must be a file name or a list of file names".into(),
+                })
+            }
+        };
+        for item in items {
+            let SvKind::String(name) = &item.kind else {
+                return Err(Diagnostic {
+                    location: Some(sources.locate(file, item.at.offset)),
+                    node: None,
+                    message: format!("`include` entries must be strings, found a {}", item.type_name()),
+                });
+            };
+            let base_dir = path.parent().unwrap_or(Path::new("."));
+            let included_path = base_dir.join(name);
+            if !included_path.exists() {
+                return Err(Diagnostic {
+                    location: Some(sources.locate(file, item.at.offset)),
+                    node: None,
+                    message: format!("included file `{}` does not exist", included_path.display()),
+                });
+            }
+            let included = load_with_includes(&included_path, sources, stack)?;
+            match &mut merged {
+                Some(m) => m.merge(included),
+                None => merged = Some(included),
+            }
+        }
+    }
+    stack.pop();
+
+    let mut own = own;
+    if let SvKind::Table(entries) = &mut own.kind {
+        entries.retain(|e: &Entry| e.key != "include");
+    }
+    Ok(match merged {
+        Some(mut base) => {
+            base.merge(own);
+            base
+        }
+        None => own,
+    })
+}

@@ -1,0 +1,136 @@
+//! The validated pipeline: plain data with public fields, what the launcher consumes.
+
+use bus_types::TopicType;
+use std::path::PathBuf;
+
+/// A validated pipeline graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pipeline {
+    /// `[pipeline] name`, or the file stem.
+    pub name: String,
+    /// Every file the pipeline was assembled from, the top file first.
+    pub files: Vec<PathBuf>,
+    pub bus: BusSettings,
+    /// Nodes in dependency order: every node after all the nodes it reads from.
+    pub nodes: Vec<NodeDecl>,
+    /// Every topic (one per node output), sorted by name.
+    pub topics: Vec<Topic>,
+}
+
+impl Pipeline {
+    /// The node with id `id`.
+    pub fn node(&self, id: &str) -> Option<&NodeDecl> {
+        self.nodes.iter().find(|n| n.id == id)
+    }
+
+    /// The topic named `name` (`node.output`).
+    pub fn topic(&self, name: &str) -> Option<&Topic> {
+        self.topics.iter().find(|t| t.name == name)
+    }
+}
+
+/// `[bus]`: how services are sized. Every field has a default.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BusSettings {
+    /// Samples a subscriber can queue before the oldest is overwritten (`buffer_size`, 1024).
+    pub buffer_size: usize,
+    /// Past samples a late subscriber receives on connect (`history`, 1: the latest pose).
+    pub history: usize,
+    /// Subscriber slots reserved on every topic for loggers and controllers attached later
+    /// (`spare_subscribers`, 4).
+    pub spare_subscribers: usize,
+    /// Node processes attachable beyond the pipeline's own (`spare_nodes`, 8).
+    pub spare_nodes: usize,
+}
+
+impl Default for BusSettings {
+    fn default() -> Self {
+        Self { buffer_size: 1024, history: 1, spare_subscribers: 4, spare_nodes: 8 }
+    }
+}
+
+/// When a node that exited is started again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RestartWhen {
+    Never,
+    OnFailure,
+    Always,
+}
+
+/// `restart = { policy = "on-failure", max_restarts = 5, backoff_ms = 100 }`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RestartPolicy {
+    pub when: RestartWhen,
+    /// Restarts allowed before the node counts as failed for good.
+    pub max_restarts: u32,
+    /// Wait before the first restart; doubled after each one (capped at 10 s).
+    pub backoff_ms: u64,
+}
+
+impl Default for RestartPolicy {
+    fn default() -> Self {
+        Self { when: RestartWhen::OnFailure, max_restarts: 5, backoff_ms: 100 }
+    }
+}
+
+/// Where an input's samples come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum InputSource {
+    /// One topic, written `node.output` in the file.
+    Topic(String),
+    /// `*`: every topic of the pipeline (loggers).
+    Wildcard,
+}
+
+/// One input of a node after validation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputDecl {
+    /// The input's name (the key in `inputs`).
+    pub name: String,
+    pub source: InputSource,
+    /// The topics it resolves to (one, or all of them for a wildcard).
+    pub topics: Vec<String>,
+}
+
+/// One node after validation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeDecl {
+    pub id: String,
+    pub kind: String,
+    /// The executable the launcher spawns.
+    pub binary: String,
+    pub inputs: Vec<InputDecl>,
+    /// Output names (topics are `id.output`).
+    pub outputs: Vec<String>,
+    /// The node's config, validated by its kind and defaults filled in.
+    pub config: serde_json::Value,
+    pub restart: RestartPolicy,
+    /// Whether the pipeline fails when this node fails for good (`required`, true).
+    pub required: bool,
+    /// How long the node may take to drain and exit after SIGTERM (`shutdown_grace_ms`, 3000).
+    pub shutdown_grace_ms: u64,
+}
+
+/// One topic: a node output and everyone reading it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Topic {
+    /// `node.output`.
+    pub name: String,
+    pub ty: TopicType,
+    pub publisher: String,
+    /// `(node id, input name)` of every subscriber in the pipeline.
+    pub subscribers: Vec<(String, String)>,
+}
+
+impl Topic {
+    /// The iceoryx2 service name of this topic.
+    pub fn service_name(&self) -> String {
+        service_name_of(&self.name)
+    }
+}
+
+/// The iceoryx2 service name for a topic name (`mpf/node.output`).
+pub fn service_name_of(topic: &str) -> String {
+    format!("mpf/{topic}")
+}
+

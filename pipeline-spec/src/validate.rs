@@ -1,0 +1,419 @@
+//! From a merged, spanned tree to a typed [`Pipeline`], collecting every problem.
+
+use crate::diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
+use crate::kinds::NodeKindDescriptor;
+use crate::model::{
+    BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic,
+};
+use crate::tree::{At, Entry, Sv, SvKind};
+use bus_types::TopicType;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+const TOP_KEYS: &[&str] = &["pipeline", "bus", "nodes"];
+const PIPELINE_KEYS: &[&str] = &["name", "description"];
+const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes"];
+const NODE_KEYS: &[&str] =
+    &["kind", "description", "inputs", "outputs", "config", "restart", "required", "shutdown_grace_ms"];
+const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms"];
+const POLICIES: &[&str] = &["never", "on-failure", "always"];
+
+struct Checker<'a> {
+    sources: &'a SourceMap,
+    diagnostics: Vec<Diagnostic>,
+}
+
+impl Checker<'_> {
+    fn location(&self, at: At) -> Location {
+        self.sources.locate(at.file, at.offset)
+    }
+
+    fn report(&mut self, at: At, node: Option<&str>, message: impl Into<String>) {
+        let location = Some(self.location(at));
+        self.diagnostics.push(Diagnostic { location, node: node.map(str::to_string), message: message.into() });
+    }
+
+    fn known_keys(&mut self, table: &Sv, allowed: &[&str], what: &str, node: Option<&str>) {
+        for entry in table.entries().unwrap_or_default() {
+            if !allowed.contains(&entry.key.as_str()) {
+                self.report(
+                    entry.key_at,
+                    node,
+                    format!("unknown field `{}` in {what}, expected one of: {}", entry.key, allowed.join(", ")),
+                );
+            }
+        }
+    }
+
+    fn table<'t>(&mut self, entry: &'t Entry, node: Option<&str>) -> Option<&'t Sv> {
+        if entry.value.entries().is_some() {
+            Some(&entry.value)
+        } else {
+            self.report(entry.value.at, node, format!("`{}` must be a table, found a {}", entry.key, entry.value.type_name()));
+            None
+        }
+    }
+
+    fn string(&mut self, entry: &Entry, node: Option<&str>) -> Option<String> {
+        match &entry.value.kind {
+            SvKind::String(s) => Some(s.clone()),
+            _ => {
+                self.report(entry.value.at, node, format!("`{}` must be a string, found a {}", entry.key, entry.value.type_name()));
+                None
+            }
+        }
+    }
+
+    fn count(&mut self, entry: &Entry, node: Option<&str>, min: i64) -> Option<u64> {
+        match entry.value.kind {
+            SvKind::Integer(v) if v >= min => Some(v as u64),
+            SvKind::Integer(v) => {
+                self.report(entry.value.at, node, format!("`{}` must be at least {min}, found {v}", entry.key));
+                None
+            }
+            _ => {
+                self.report(entry.value.at, node, format!("`{}` must be an integer, found a {}", entry.key, entry.value.type_name()));
+                None
+            }
+        }
+    }
+}
+
+struct RawNode<'t> {
+    id: String,
+    key_at: At,
+    kind: Option<&'t NodeKindDescriptor>,
+    inputs: Vec<(&'t Entry, Option<String>)>,
+    outputs: Vec<String>,
+    config: serde_json::Value,
+    restart: RestartPolicy,
+    required: bool,
+    shutdown_grace_ms: u64,
+}
+
+pub(crate) fn validate(
+    tree: &Sv,
+    sources: &SourceMap,
+    kinds: &[NodeKindDescriptor],
+    top: &Path,
+) -> Result<Pipeline, Diagnostics> {
+    let mut c = Checker { sources, diagnostics: Vec::new() };
+    c.known_keys(tree, TOP_KEYS, "the pipeline file", None);
+
+    let mut name = top.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "pipeline".into());
+    if let Some(entry) = tree.get("pipeline") {
+        if let Some(table) = c.table(entry, None) {
+            c.known_keys(table, PIPELINE_KEYS, "[pipeline]", None);
+            if let Some(n) = table.get("name").and_then(|e| c.string(e, None)) {
+                name = n;
+            }
+        }
+    }
+
+    let mut bus = BusSettings::default();
+    if let Some(entry) = tree.get("bus") {
+        if let Some(table) = c.table(entry, None) {
+            c.known_keys(table, BUS_KEYS, "[bus]", None);
+            for e in table.entries().unwrap_or_default() {
+                let target = match e.key.as_str() {
+                    "buffer_size" => &mut bus.buffer_size,
+                    "history" => &mut bus.history,
+                    "spare_subscribers" => &mut bus.spare_subscribers,
+                    "spare_nodes" => &mut bus.spare_nodes,
+                    _ => continue,
+                };
+                let min = if e.key == "buffer_size" { 1 } else { 0 };
+                if let Some(v) = c.count(e, None, min) {
+                    *target = v as usize;
+                }
+            }
+        }
+    }
+
+    let mut raw_nodes = Vec::new();
+    match tree.get("nodes") {
+        None => c.report(tree.at, None, "the pipeline has no `[nodes.<id>]` tables"),
+        Some(entry) => {
+            if let Some(table) = c.table(entry, None) {
+                for node_entry in table.entries().unwrap_or_default() {
+                    if let Some(raw) = check_node(&mut c, node_entry, kinds) {
+                        raw_nodes.push(raw);
+                    }
+                }
+            }
+        }
+    }
+
+    let nodes = wire(&mut c, raw_nodes);
+    if !c.diagnostics.is_empty() {
+        return Err(Diagnostics(c.diagnostics));
+    }
+    let (nodes, topics) = nodes;
+    let files = sources.paths().filter(|p| *p != Path::new("<--set>")).map(Path::to_path_buf).collect();
+    Ok(Pipeline { name, files, bus, nodes, topics })
+}
+
+fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDescriptor]) -> Option<RawNode<'t>> {
+    let id = entry.key.clone();
+    let node = Some(id.as_str());
+    if id.is_empty() || !id.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
+        c.report(entry.key_at, node, "node ids may contain only letters, digits, `-` and `_`");
+    }
+    let table = c.table(entry, node)?;
+    c.known_keys(table, NODE_KEYS, "a node", node);
+
+    let kind = match table.get("kind") {
+        None => {
+            c.report(entry.key_at, node, "missing field `kind`");
+            None
+        }
+        Some(kind_entry) => c.string(kind_entry, node).and_then(|k| {
+            let found = kinds.iter().find(|d| d.kind == k);
+            if found.is_none() {
+                let known: Vec<&str> = kinds.iter().map(|d| d.kind).collect();
+                c.report(kind_entry.value.at, node, format!("unknown node kind `{k}`, expected one of: {}", known.join(", ")));
+            }
+            found
+        }),
+    };
+
+    let mut inputs = Vec::new();
+    if let Some(inputs_entry) = table.get("inputs") {
+        if let Some(inputs_table) = c.table(inputs_entry, node) {
+            for input in inputs_table.entries().unwrap_or_default() {
+                let source = c.string(input, node);
+                inputs.push((input, source));
+            }
+        }
+    }
+
+    let mut outputs: Vec<String> = kind.map(|k| k.outputs.iter().map(|p| p.name.to_string()).collect()).unwrap_or_default();
+    if let Some(outputs_entry) = table.get("outputs") {
+        match &outputs_entry.value.kind {
+            SvKind::Array(items) => {
+                let mut chosen = Vec::new();
+                for item in items {
+                    match (&item.kind, kind) {
+                        (SvKind::String(s), Some(k)) if k.outputs.iter().any(|p| p.name == s) => chosen.push(s.clone()),
+                        (SvKind::String(s), Some(k)) => {
+                            let known: Vec<&str> = k.outputs.iter().map(|p| p.name).collect();
+                            c.report(item.at, node, format!("kind `{}` has no output `{s}`, expected one of: {}", k.kind, known.join(", ")));
+                        }
+                        (SvKind::String(_), None) => {}
+                        _ => c.report(item.at, node, format!("outputs must be strings, found a {}", item.type_name())),
+                    }
+                }
+                outputs = chosen;
+            }
+            _ => c.report(outputs_entry.value.at, node, "`outputs` must be a list of output names"),
+        }
+    }
+
+    let mut config = serde_json::Value::Null;
+    if let Some(k) = kind {
+        let empty = Sv { at: entry.key_at, kind: SvKind::Table(Vec::new()) };
+        let (config_sv, config_at) = match table.get("config") {
+            Some(e) => (c.table(e, node).unwrap_or(&empty), e.key_at),
+            None => (&empty, entry.key_at),
+        };
+        match (k.validate_config)(&config_sv.to_toml()) {
+            Ok(value) => config = value,
+            Err(issue) => {
+                let (_, key_at, matched) = config_sv.find_path(&issue.path);
+                let at = if matched > 0 { key_at.unwrap_or(config_at) } else { config_at };
+                let field = if issue.path.is_empty() { String::new() } else { format!(" `{}`", issue.path.join(".")) };
+                c.report(at, node, format!("invalid config{field} for kind `{}`: {}", k.kind, issue.message));
+            }
+        }
+    }
+
+    let mut restart = RestartPolicy::default();
+    if let Some(restart_entry) = table.get("restart") {
+        match &restart_entry.value.kind {
+            SvKind::String(policy) => {
+                if let Some(when) = parse_policy(c, policy, restart_entry.value.at, node) {
+                    restart.when = when;
+                }
+            }
+            SvKind::Table(_) => {
+                c.known_keys(&restart_entry.value, RESTART_KEYS, "`restart`", node);
+                for e in restart_entry.value.entries().unwrap_or_default() {
+                    match e.key.as_str() {
+                        "policy" => {
+                            if let Some(p) = c.string(e, node) {
+                                if let Some(when) = parse_policy(c, &p, e.value.at, node) {
+                                    restart.when = when;
+                                }
+                            }
+                        }
+                        "max_restarts" => {
+                            if let Some(v) = c.count(e, node, 0) {
+                                restart.max_restarts = v.min(u32::MAX as u64) as u32;
+                            }
+                        }
+                        "backoff_ms" => {
+                            if let Some(v) = c.count(e, node, 0) {
+                                restart.backoff_ms = v;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            _ => c.report(restart_entry.value.at, node, "`restart` must be a policy name or a table"),
+        }
+    }
+
+    let mut required = true;
+    if let Some(e) = table.get("required") {
+        match e.value.kind {
+            SvKind::Boolean(b) => required = b,
+            _ => c.report(e.value.at, node, format!("`required` must be true or false, found a {}", e.value.type_name())),
+        }
+    }
+    let shutdown_grace_ms = table.get("shutdown_grace_ms").and_then(|e| c.count(e, node, 0)).unwrap_or(3000);
+
+    Some(RawNode { id, key_at: entry.key_at, kind, inputs, outputs, config, restart, required, shutdown_grace_ms })
+}
+
+fn parse_policy(c: &mut Checker<'_>, text: &str, at: At, node: Option<&str>) -> Option<RestartWhen> {
+    match text {
+        "never" => Some(RestartWhen::Never),
+        "on-failure" => Some(RestartWhen::OnFailure),
+        "always" => Some(RestartWhen::Always),
+        other => {
+            c.report(at, node, format!("unknown restart policy `{other}`, expected one of: {}", POLICIES.join(", ")));
+            None
+        }
+    }
+}
+
+/// Resolves inputs to topics, checks types, orders the nodes.
+fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic>) {
+    // Topic name -> (type, publisher).
+    let mut produced: BTreeMap<String, (TopicType, String)> = BTreeMap::new();
+    for node in &raw {
+        let Some(kind) = node.kind else { continue };
+        for output in &node.outputs {
+            if let Some(port) = kind.outputs.iter().find(|p| p.name == output) {
+                produced.insert(format!("{}.{}", node.id, output), (port.ty, node.id.clone()));
+            }
+        }
+    }
+    let node_ids: BTreeSet<&str> = raw.iter().map(|n| n.id.as_str()).collect();
+
+    let mut decls = Vec::new();
+    let mut depends: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for node in &raw {
+        let id = node.id.as_str();
+        let Some(kind) = node.kind else { continue };
+        let mut inputs = Vec::new();
+        let mut seen_sources: BTreeMap<String, String> = BTreeMap::new();
+        for (entry, source) in &node.inputs {
+            let Some(source) = source else { continue };
+            let declared = kind.inputs.iter().find(|p| p.name == entry.key);
+            if declared.is_none() && !kind.accepts_any_input {
+                let known: Vec<&str> = kind.inputs.iter().map(|p| p.name).collect();
+                let expected = if known.is_empty() { "it has no inputs".to_string() } else { format!("expected one of: {}", known.join(", ")) };
+                c.report(entry.key_at, Some(id), format!("kind `{}` has no input `{}`, {expected}", kind.kind, entry.key));
+                continue;
+            }
+            if source == "*" {
+                if !kind.accepts_any_input {
+                    c.report(entry.value.at, Some(id), format!("input `{}`: `*` (every topic) is only accepted by kinds that take any input, like logger", entry.key));
+                    continue;
+                }
+                let topics: Vec<String> = produced.iter().filter(|(_, (_, publisher))| publisher != id).map(|(t, _)| t.clone()).collect();
+                for topic in &topics {
+                    if let Some((_, publisher)) = produced.get(topic) {
+                        depends.entry(id.to_string()).or_default().insert(publisher.clone());
+                    }
+                }
+                inputs.push(InputDecl { name: entry.key.clone(), source: InputSource::Wildcard, topics });
+                continue;
+            }
+            let Some((src_node, src_output)) = source.split_once('.') else {
+                c.report(entry.value.at, Some(id), format!("input `{}` = \"{source}\": write the source as `node.output`", entry.key));
+                continue;
+            };
+            if !node_ids.contains(src_node) {
+                c.report(entry.value.at, Some(id), format!("input `{}` reads from `{source}`, but there is no node `{src_node}`", entry.key));
+                continue;
+            }
+            let Some((ty, _)) = produced.get(source) else {
+                let outputs: Vec<String> = produced.keys().filter(|t| t.starts_with(&format!("{src_node}."))).cloned().collect();
+                c.report(entry.value.at, Some(id), format!(
+                    "input `{}` reads from `{source}`, but node `{src_node}` has no output `{src_output}`; it has: {}",
+                    entry.key, if outputs.is_empty() { "none".to_string() } else { outputs.join(", ") }));
+                continue;
+            };
+            if src_node == id {
+                c.report(entry.value.at, Some(id), format!("input `{}` reads the node's own output `{source}`", entry.key));
+                continue;
+            }
+            if let Some(port) = declared {
+                if port.ty != *ty {
+                    c.report(entry.value.at, Some(id), format!(
+                        "type mismatch: input `{}` takes {} but `{source}` carries {}", entry.key, port.ty, ty));
+                    continue;
+                }
+            }
+            if let Some(previous) = seen_sources.insert(source.clone(), entry.key.clone()) {
+                c.report(entry.value.at, Some(id), format!("duplicate input: `{source}` is already wired to input `{previous}`"));
+                continue;
+            }
+            depends.entry(id.to_string()).or_default().insert(src_node.to_string());
+            inputs.push(InputDecl { name: entry.key.clone(), source: InputSource::Topic(source.clone()), topics: vec![source.clone()] });
+        }
+        for port in kind.inputs.iter().filter(|p| p.required) {
+            if !node.inputs.iter().any(|(e, _)| e.key == port.name) {
+                c.report(node.key_at, Some(id), format!("missing input `{}` ({}) required by kind `{}`", port.name, port.ty, kind.kind));
+            }
+        }
+        decls.push(NodeDecl {
+            id: id.to_string(),
+            kind: kind.kind.to_string(),
+            binary: kind.binary.to_string(),
+            inputs,
+            outputs: node.outputs.clone(),
+            config: node.config.clone(),
+            restart: node.restart,
+            required: node.required,
+            shutdown_grace_ms: node.shutdown_grace_ms,
+        });
+    }
+
+    // Kahn's algorithm, ties broken by file order, so shutdown order is predictable.
+    let mut ordered: Vec<NodeDecl> = Vec::new();
+    let mut remaining = decls;
+    while !remaining.is_empty() {
+        let done: BTreeSet<String> = ordered.iter().map(|n| n.id.clone()).collect();
+        let ready = remaining.iter().position(|n| {
+            depends.get(&n.id).map(|deps| deps.iter().all(|d| done.contains(d) || !node_ids.contains(d.as_str()))).unwrap_or(true)
+        });
+        match ready {
+            Some(i) => ordered.push(remaining.remove(i)),
+            None => {
+                let ids: Vec<&str> = remaining.iter().map(|n| n.id.as_str()).collect();
+                let at = raw.iter().find(|r| r.id == ids[0]).map(|r| r.key_at).unwrap_or(At { file: 0, offset: 0 });
+                c.report(at, Some(ids[0]), format!("the inputs form a cycle among nodes: {}", ids.join(", ")));
+                break;
+            }
+        }
+    }
+
+    let mut topics: Vec<Topic> = produced
+        .into_iter()
+        .map(|(name, (ty, publisher))| Topic { name, ty, publisher, subscribers: Vec::new() })
+        .collect();
+    for node in &ordered {
+        for input in &node.inputs {
+            for topic_name in &input.topics {
+                if let Some(topic) = topics.iter_mut().find(|t| &t.name == topic_name) {
+                    topic.subscribers.push((node.id.clone(), input.name.clone()));
+                }
+            }
+        }
+    }
+    (ordered, topics)
+}
