@@ -1,1 +1,24 @@
-//! placeholder
+//! MCAP recordings: what the logger writes, what replay and evaluation read.
+//!
+//! - [`RecordingWriter`]: one JSON + jsonschema channel per bus topic, plus Foxglove well-known
+//!   views (`/tf` transforms, `PoseInFrame` poses) so a file opens in Foxglove's 3D panel.
+//!   Chunks are closed by [`RecordingWriter::flush`] so a killed writer loses only the tail.
+//! - [`read_recording`]: every message of a file in order; a truncated file yields its intact
+//!   part together with a [`ReadError`] saying where it broke.
+//!
+//! Conventions (see `mcap-foxglove.md` in the reference notes): `log_time` = when recorded,
+//! `publish_time` = capture time, `sequence` = the source frame's sequence number, message
+//! `timestamp` = capture time on every view of one frame.
+
+mod foxglove;
+mod reader;
+mod writer;
+
+pub use foxglove::{foxglove_schema, views_of};
+pub use reader::{read_recording, ReadError, Recording, RecordedMessage};
+pub use writer::{RecordingWriter, WriteError, WriterOptions};
+
+/// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).
+pub fn mcap_topic(bus_topic: &str) -> String {
+    format!("/{}", bus_topic.replace('.', "/"))
+}

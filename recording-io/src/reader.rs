@@ -1,0 +1,169 @@
+//! Reading recordings, keeping the intact part of a damaged file.
+
+use enumset::enum_set;
+use mcap::read::Options;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A recording could not be read, or could be read only in part.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("cannot read recording {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not an MCAP file ({source}); record one with `mpf run` and a logger node")]
+    NotMcap { path: PathBuf, source: mcap::McapError },
+    #[error("{path} is damaged or truncated after {intact_messages} intact messages ({source}); the intact part is used")]
+    Truncated { path: PathBuf, intact_messages: usize, source: mcap::McapError },
+    #[error("{path}: message {index} on `{topic}` is not valid JSON: {source}")]
+    BadJson { path: PathBuf, index: usize, topic: String, source: serde_json::Error },
+}
+
+/// One message of a recording.
+#[derive(Debug, Clone)]
+pub struct RecordedMessage {
+    pub topic: String,
+    /// The channel's schema name (`mpf.MocapFrame.v1`, `foxglove.PoseInFrame`), empty if none.
+    pub schema_name: String,
+    pub message_encoding: String,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: Vec<u8>,
+}
+
+impl RecordedMessage {
+    /// Parses the payload as JSON.
+    pub fn json(&self) -> Result<serde_json::Value, serde_json::Error> {
+        serde_json::from_slice(&self.data)
+    }
+}
+
+/// What was read of a recording.
+#[derive(Debug)]
+pub struct Recording {
+    pub path: PathBuf,
+    /// Messages in file order.
+    pub messages: Vec<RecordedMessage>,
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Set when the file broke off; `messages` then holds the intact part.
+    pub damage: Option<ReadError>,
+}
+
+/// Reads every message of `path` whose topic passes `keep`.
+pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    let mut recording = Recording { path: path.to_path_buf(), messages: Vec::new(), metadata: BTreeMap::new(), damage: None };
+
+    let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
+        .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;
+    let mut intact = 0usize;
+    for message in stream {
+        match message {
+            Ok(message) => {
+                intact += 1;
+                if !keep(&message.channel.topic) {
+                    continue;
+                }
+                recording.messages.push(RecordedMessage {
+                    topic: message.channel.topic.clone(),
+                    schema_name: message.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    message_encoding: message.channel.message_encoding.clone(),
+                    sequence: message.sequence,
+                    log_time: message.log_time,
+                    publish_time: message.publish_time,
+                    data: message.data.into_owned(),
+                });
+            }
+            Err(source) => {
+                if intact == 0 && matches!(source, mcap::McapError::BadMagic) {
+                    return Err(ReadError::NotMcap { path: path.to_path_buf(), source });
+                }
+                recording.damage = Some(ReadError::Truncated { path: path.to_path_buf(), intact_messages: intact, source });
+                break;
+            }
+        }
+    }
+
+    // Metadata sits outside chunks; a linear pass finds it (stopping quietly where the
+    // message pass already reported damage).
+    if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic)) {
+        for record in reader {
+            match record {
+                Ok(mcap::records::Record::Metadata(m)) => {
+                    recording.metadata.insert(m.name, m.metadata);
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+    Ok(recording)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{RecordingWriter, WriterOptions};
+    use bus_types::{BusJson, MocapFrame, TopicType, TraceHeader};
+
+    fn write_frames(path: &Path, n: u64, flush_every: u64) -> RecordingWriter {
+        let mut writer = RecordingWriter::create(path, WriterOptions::default()).unwrap();
+        for i in 0..n {
+            let frame = MocapFrame { trace: TraceHeader::new(i, 1_000 + i), frame_number: i, ..Default::default() };
+            writer.write_sample("source.mocap", TopicType::MocapFrame, &frame.to_json(), 1_000 + i).unwrap();
+            if (i + 1) % flush_every == 0 {
+                writer.flush().unwrap();
+            }
+        }
+        writer
+    }
+
+    #[test]
+    fn round_trip_with_metadata() {
+        let dir = std::env::temp_dir().join(format!("mpf-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("round.mcap");
+        let mut writer = write_frames(&path, 50, 1000);
+        writer.write_metadata("mpf.logger", BTreeMap::from([("gaps".to_string(), "0".to_string())])).unwrap();
+        writer.finish().unwrap();
+        let recording = read_recording(&path, |t| t == "/source/mocap").unwrap();
+        assert!(recording.damage.is_none());
+        assert_eq!(recording.messages.len(), 50);
+        assert_eq!(recording.messages[7].sequence, 7);
+        let frame = MocapFrame::from_json(&recording.messages[7].json().unwrap()).unwrap();
+        assert_eq!(frame.frame_number, 7);
+        assert_eq!(recording.metadata["mpf.logger"]["gaps"], "0");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn truncated_file_keeps_flushed_chunks() {
+        let dir = std::env::temp_dir().join(format!("mpf-trunc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.mcap");
+        let writer = write_frames(&path, 100, 10);
+        // Simulate a crash: the writer never finishes; cut the file mid-way as well.
+        std::mem::forget(writer);
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let recording = read_recording(&path, |t| t == "/source/mocap").unwrap();
+        assert!(matches!(recording.damage, Some(ReadError::Truncated { .. })), "{:?}", recording.damage);
+        let n = recording.messages.len();
+        assert!(n >= 30 && n < 100, "kept {n} messages");
+        // Kept messages are a prefix, in order.
+        for (i, m) in recording.messages.iter().enumerate() {
+            assert_eq!(m.sequence as usize, i);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn not_mcap_is_a_clear_error() {
+        let path = std::env::temp_dir().join(format!("mpf-notmcap-{}.mcap", std::process::id()));
+        std::fs::write(&path, b"hello, this is not an mcap file").unwrap();
+        let err = read_recording(&path, |_| true).unwrap_err();
+        assert!(err.to_string().contains("is not an MCAP file"), "{err}");
+        std::fs::remove_file(&path).unwrap();
+    }
+}

@@ -1,0 +1,160 @@
+//! Writing recordings: our channels, Foxglove views, metadata, bounded loss on a crash.
+
+use crate::foxglove::{foxglove_schema, views_of};
+use crate::mcap_topic;
+use bus_types::TopicType;
+use mcap::records::{MessageHeader, Metadata};
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// A recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("cannot create recording {path}: {source}")]
+    Create { path: PathBuf, source: std::io::Error },
+    #[error("cannot write recording {path}: {source}")]
+    Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("recording {path} was already finished")]
+    Finished { path: PathBuf },
+}
+
+/// How a recording is written.
+#[derive(Debug, Clone)]
+pub struct WriterOptions {
+    /// zstd by default; `None` writes uncompressed chunks.
+    pub compression: Option<mcap::Compression>,
+    /// Chunk size in bytes before a chunk is closed on its own (flushes close it earlier).
+    pub chunk_size: u64,
+    /// Add Foxglove views (`/tf`, poses) beside our own channels.
+    pub foxglove_views: bool,
+    /// The frame name object-frame poses are expressed in (the object's `/tf` child frame).
+    pub object_frame: String,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self { compression: Some(mcap::Compression::Zstd), chunk_size: 256 * 1024, foxglove_views: true, object_frame: "object".into() }
+    }
+}
+
+/// An MCAP file being written.
+pub struct RecordingWriter {
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    path: PathBuf,
+    options: WriterOptions,
+    schemas: HashMap<String, u16>,
+    channels: HashMap<String, u16>,
+    messages_written: u64,
+}
+
+impl RecordingWriter {
+    /// Creates (or truncates) `path`.
+    pub fn create(path: &Path, options: WriterOptions) -> Result<Self, WriteError> {
+        let file = File::create(path).map_err(|source| WriteError::Create { path: path.to_path_buf(), source })?;
+        let writer = mcap::WriteOptions::new()
+            .compression(options.compression)
+            .chunk_size(Some(options.chunk_size))
+            .compression_threads(0)
+            .profile("")
+            .library(concat!("mpf ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|source| WriteError::Mcap { path: path.to_path_buf(), source })?;
+        Ok(Self { writer: Some(writer), path: path.to_path_buf(), options, schemas: HashMap::new(), channels: HashMap::new(), messages_written: 0 })
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> WriteError {
+        WriteError::Mcap { path: self.path.clone(), source }
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, WriteError> {
+        let path = self.path.clone();
+        self.writer.as_mut().ok_or(WriteError::Finished { path })
+    }
+
+    fn channel(&mut self, topic: &str, schema_name: &str, schema: &[u8]) -> Result<u16, WriteError> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match self.schemas.get(schema_name) {
+            Some(id) => *id,
+            None => {
+                let id = self.writer()?.add_schema(schema_name, "jsonschema", schema).map_err(|e| self.mcap_err(e))?;
+                self.schemas.insert(schema_name.to_string(), id);
+                id
+            }
+        };
+        let id = self.writer()?.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.mcap_err(e))?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    /// Writes one JSON message on `topic`, registering the channel and schema on first use.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write_json(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &[u8],
+        message: &serde_json::Value,
+        sequence: u64,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
+        let channel_id = self.channel(topic, schema_name, schema)?;
+        let data = serde_json::to_vec(message).expect("a serde_json::Value always serialises");
+        let header = MessageHeader { channel_id, sequence: sequence as u32, log_time: log_time_ns, publish_time: publish_time_ns };
+        self.writer()?.write_to_known_channel(&header, &data).map_err(|e| self.mcap_err(e))?;
+        self.messages_written += 1;
+        Ok(())
+    }
+
+    /// Writes a bus sample on its own channel, then its Foxglove views.
+    pub fn write_sample(&mut self, bus_topic: &str, ty: TopicType, sample: &serde_json::Value, log_time_ns: u64) -> Result<(), WriteError> {
+        let topic = mcap_topic(bus_topic);
+        let sequence = sample.pointer("/trace/origin_seq").and_then(|v| v.as_u64()).unwrap_or(0);
+        let capture_ns = sample.pointer("/trace/capture_ns").and_then(|v| v.as_u64()).unwrap_or(log_time_ns);
+        let schema = serde_json::to_vec(&ty.json_schema()).expect("schemas serialise");
+        self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, capture_ns)?;
+        if self.options.foxglove_views {
+            for view in views_of(ty, &topic, sample, &self.options.object_frame) {
+                let schema = foxglove_schema(view.schema).unwrap_or("{}").as_bytes();
+                self.write_json(&view.topic, view.schema, schema, &view.message, sequence, log_time_ns, capture_ns)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes a metadata record (name -> string map).
+    pub fn write_metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), WriteError> {
+        let metadata = Metadata { name: name.to_string(), metadata: entries };
+        self.writer()?.write_metadata(&metadata).map_err(|e| self.mcap_err(e))
+    }
+
+    /// Closes the open chunk and flushes it to disk, so a crash after this loses nothing
+    /// written before it.
+    pub fn flush(&mut self) -> Result<(), WriteError> {
+        self.writer()?.flush().map_err(|e| self.mcap_err(e))
+    }
+
+    /// How many messages (own channels and views) were written.
+    pub fn messages_written(&self) -> u64 {
+        self.messages_written
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes the summary and closes the file; the result is checked, unlike a drop.
+    pub fn finish(mut self) -> Result<u64, WriteError> {
+        let path = self.path.clone();
+        let mut writer = self.writer.take().ok_or(WriteError::Finished { path: path.clone() })?;
+        writer.finish().map_err(|source| WriteError::Mcap { path: path.clone(), source })?;
+        let mut inner = writer.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|e| WriteError::Mcap { path, source: mcap::McapError::Io(e) })?;
+        Ok(self.messages_written)
+    }
+}
