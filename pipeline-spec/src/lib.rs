@@ -25,3 +25,7 @@ pub use load::{load_pipeline, parse_override, LoadOptions, Override};
 pub use model::{
     BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic,
 };
+
+/// The TOML value type node configs are validated from (re-exported so node crates need no
+/// TOML dependency of their own).
+pub use toml::Value as TomlValue;

@@ -1,1 +1,245 @@
-//! placeholder
+//! The logger node: every sample of its inputs into one MCAP file.
+//!
+//! It never loses a sample silently. Every sample carries its source frame's `origin_seq`;
+//! per topic the logger counts samples received, sequence gaps (frames lost upstream or in a
+//! full buffer) and repeats (history re-delivered after a restart). The counts go into the
+//! file's `mpf.logger` metadata at a clean stop and onto a `/mpf/logger_stats` channel at
+//! every flush, so even a killed logger's file says what it saw. Chunks are closed every
+//! `flush_interval_ms`, bounding what a kill can lose.
+
+use bus_types::TopicType;
+use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
+use recording_io::{RecordingWriter, WriterOptions};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// `[nodes.<id>.config]` of a logger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Output file; `{run_id}` and `{node}` are replaced (default `recordings/{run_id}.mcap`).
+    #[serde(default = "default_file")]
+    pub file: String,
+    /// Close the open chunk this often (ms), so a killed logger loses at most this much.
+    #[serde(default = "default_flush_interval_ms")]
+    pub flush_interval_ms: u64,
+    /// `zstd` (default), `lz4` or `none`.
+    #[serde(default = "default_compression")]
+    pub compression: String,
+    /// Also write Foxglove views (`/tf`, poses) for the 3D panel (default true).
+    #[serde(default = "yes")]
+    pub foxglove_views: bool,
+    /// Frame name of object-frame poses in the views (default `object`).
+    #[serde(default = "default_object_frame")]
+    pub object_frame: String,
+}
+
+fn default_file() -> String {
+    "recordings/{run_id}.mcap".into()
+}
+fn default_flush_interval_ms() -> u64 {
+    500
+}
+fn default_compression() -> String {
+    "zstd".into()
+}
+fn yes() -> bool {
+    true
+}
+fn default_object_frame() -> String {
+    "object".into()
+}
+
+impl Config {
+    /// The output path for a run and node id.
+    pub fn path_for(&self, run_id: &str, node: &str) -> PathBuf {
+        PathBuf::from(self.file.replace("{run_id}", run_id).replace("{node}", node))
+    }
+
+    /// The writer options this config asks for.
+    pub fn writer_options(&self) -> anyhow::Result<WriterOptions> {
+        let compression = match self.compression.as_str() {
+            "zstd" => Some(mcap::Compression::Zstd),
+            "lz4" => Some(mcap::Compression::Lz4),
+            "none" => None,
+            other => anyhow::bail!("unknown compression `{other}`, expected one of: zstd, lz4, none"),
+        };
+        Ok(WriterOptions { compression, foxglove_views: self.foxglove_views, object_frame: self.object_frame.clone(), ..Default::default() })
+    }
+}
+
+fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipeline_spec::ConfigIssue> {
+    let json = validate_config_as::<Config>(value)?;
+    let config: Config = serde_json::from_value(json.clone()).map_err(|e| pipeline_spec::ConfigIssue { path: vec![], message: e.to_string() })?;
+    config.writer_options().map_err(|e| pipeline_spec::ConfigIssue { path: vec!["compression".into()], message: e.to_string() })?;
+    Ok(json)
+}
+
+/// What the pipeline validator knows of this kind.
+pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
+    kind: "logger",
+    binary: "mpf-logger",
+    role: NodeRole::Sink,
+    summary: "records its inputs (any names, any types; `*` for every topic) into one MCAP file",
+    inputs: &[],
+    accepts_any_input: true,
+    outputs: &[],
+    validate_config: validate,
+};
+
+/// Sequence accounting for one topic.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct TopicCounts {
+    pub received: u64,
+    /// Source frames missing between consecutive samples.
+    pub gaps: u64,
+    /// Samples whose sequence was not above the last one (history re-delivered, replays).
+    pub repeats: u64,
+    pub first_seq: Option<u64>,
+    pub last_seq: Option<u64>,
+}
+
+impl TopicCounts {
+    /// Accounts for one sample with sequence `seq`.
+    pub fn observe(&mut self, seq: u64) {
+        self.received += 1;
+        match self.last_seq {
+            None => self.first_seq = Some(seq),
+            Some(last) if seq > last => self.gaps += seq - last - 1,
+            Some(_) => {
+                self.repeats += 1;
+                return;
+            }
+        }
+        self.last_seq = Some(seq);
+    }
+}
+
+/// The logger's logic: counts and writes; the node binary feeds it samples and flush ticks.
+pub struct Logger {
+    writer: Option<RecordingWriter>,
+    pub counts: BTreeMap<String, TopicCounts>,
+    topic_types: BTreeMap<String, TopicType>,
+}
+
+impl Logger {
+    /// Opens the output file and records the run's identity as metadata.
+    pub fn create(path: &std::path::Path, options: WriterOptions, run_metadata: BTreeMap<String, String>) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+        }
+        let mut writer = RecordingWriter::create(path, options)?;
+        writer.write_metadata("mpf.run", run_metadata)?;
+        Ok(Self { writer: Some(writer), counts: BTreeMap::new(), topic_types: BTreeMap::new() })
+    }
+
+    /// Registers a topic so it shows in the counts even if nothing arrives.
+    pub fn expect_topic(&mut self, topic: &str, ty: TopicType) {
+        self.counts.entry(topic.to_string()).or_default();
+        self.topic_types.insert(topic.to_string(), ty);
+    }
+
+    fn writer(&mut self) -> anyhow::Result<&mut RecordingWriter> {
+        self.writer.as_mut().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))
+    }
+
+    /// Records one sample.
+    pub fn record(&mut self, sample: &node_kit::AnySample) -> anyhow::Result<()> {
+        self.counts.entry(sample.topic.clone()).or_default().observe(sample.trace.origin_seq);
+        self.writer()?.write_sample(&sample.topic, sample.ty, &sample.json, sample.recv_ns)?;
+        Ok(())
+    }
+
+    fn stats_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.counts).unwrap_or_default()
+    }
+
+    /// Closes the open chunk, preceded by a stats message, so a kill loses nothing before it.
+    pub fn flush(&mut self, now_ns: u64) -> anyhow::Result<()> {
+        let stats = serde_json::json!({ "topics": self.stats_json() });
+        let schema = br#"{"type":"object","properties":{"topics":{"type":"object"}}}"#;
+        self.writer()?.write_json("/mpf/logger_stats", "mpf.LoggerStats.v1", schema, &stats, 0, now_ns, now_ns)?;
+        self.writer()?.flush()?;
+        Ok(())
+    }
+
+    /// Totals over every topic.
+    pub fn totals(&self) -> TopicCounts {
+        self.counts.values().fold(TopicCounts::default(), |mut acc, c| {
+            acc.received += c.received;
+            acc.gaps += c.gaps;
+            acc.repeats += c.repeats;
+            acc
+        })
+    }
+
+    /// Writes the counts as `mpf.logger` metadata and the summary; checks the result.
+    pub fn finish(&mut self) -> anyhow::Result<std::path::PathBuf> {
+        let mut metadata = BTreeMap::new();
+        for (topic, c) in &self.counts {
+            metadata.insert(format!("{topic}.received"), c.received.to_string());
+            metadata.insert(format!("{topic}.gaps"), c.gaps.to_string());
+            metadata.insert(format!("{topic}.repeats"), c.repeats.to_string());
+            if let (Some(first), Some(last)) = (c.first_seq, c.last_seq) {
+                metadata.insert(format!("{topic}.first_seq"), first.to_string());
+                metadata.insert(format!("{topic}.last_seq"), last.to_string());
+            }
+        }
+        let totals = self.totals();
+        metadata.insert("total.received".into(), totals.received.to_string());
+        metadata.insert("total.gaps".into(), totals.gaps.to_string());
+        metadata.insert("total.repeats".into(), totals.repeats.to_string());
+        let mut writer = self.writer.take().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))?;
+        writer.write_metadata("mpf.logger", metadata)?;
+        let path = writer.path().to_path_buf();
+        writer.finish()?;
+        Ok(path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bus_types::{BusJson, MocapFrame, TraceHeader};
+
+    #[test]
+    fn counts_gaps_and_repeats_exactly() {
+        let mut c = TopicCounts::default();
+        for seq in [3, 4, 5, 9, 10, 8, 10, 11] {
+            c.observe(seq);
+        }
+        assert_eq!(c, TopicCounts { received: 8, gaps: 3, repeats: 2, first_seq: Some(3), last_seq: Some(11) });
+    }
+
+    #[test]
+    fn writes_samples_stats_and_metadata() {
+        let dir = std::env::temp_dir().join(format!("mpf-logger-{}", std::process::id()));
+        let path = dir.join("out.mcap");
+        let mut logger = Logger::create(&path, WriterOptions::default(), BTreeMap::from([("run_id".into(), "t".into())])).unwrap();
+        logger.expect_topic("idle.topic", TopicType::HandInObject);
+        for seq in [0u64, 1, 2, 4] {
+            let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
+            let sample = node_kit::AnySample { topic: "source.mocap".into(), ty: TopicType::MocapFrame, trace: frame.trace, json: frame.to_json(), recv_ns: 20 + seq };
+            logger.record(&sample).unwrap();
+        }
+        logger.flush(100).unwrap();
+        logger.finish().unwrap();
+        let recording = recording_io::read_recording(&path, |_| true).unwrap();
+        assert!(recording.damage.is_none());
+        assert_eq!(recording.messages.iter().filter(|m| m.topic == "/source/mocap").count(), 4);
+        assert_eq!(recording.messages.iter().filter(|m| m.topic == "/mpf/logger_stats").count(), 1);
+        let meta = &recording.metadata["mpf.logger"];
+        assert_eq!(meta["source.mocap.gaps"], "1");
+        assert_eq!(meta["idle.topic.received"], "0");
+        assert_eq!(recording.metadata["mpf.run"]["run_id"], "t");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn rejects_unknown_compression_at_validation() {
+        let value: toml::Value = toml::from_str("compression = \"brotli\"").unwrap();
+        let issue = (DESCRIPTOR.validate_config)(&value).unwrap_err();
+        assert_eq!(issue.path, vec!["compression".to_string()]);
+    }
+}

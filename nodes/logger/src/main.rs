@@ -1,1 +1,47 @@
-fn main() {}
+//! `mpf-logger`: started by the launcher; see the library for the logic.
+
+use mpf_logger::{Config, Logger, DESCRIPTOR};
+use node_kit::{now_ns, Next, Wake, Waitable};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+fn main() -> std::process::ExitCode {
+    node_kit::run_node(DESCRIPTOR.kind, |ctx| {
+        let config: Config = ctx.config()?;
+        let path = config.path_for(&ctx.spec.run_id, &ctx.spec.node_id);
+        let inboxes = ctx.subscribe_all()?;
+        let topics: Vec<&str> = inboxes.iter().map(|i| i.topic()).collect();
+        let run_metadata = BTreeMap::from([
+            ("run_id".to_string(), ctx.spec.run_id.clone()),
+            ("logger_node".to_string(), ctx.spec.node_id.clone()),
+            ("topics".to_string(), topics.join(",")),
+        ]);
+        let mut logger = Logger::create(&path, config.writer_options()?, run_metadata)?;
+        for inbox in &inboxes {
+            logger.expect_topic(inbox.topic(), inbox.topic_type());
+        }
+        tracing::info!(file = %path.display(), topics = ?topics, "recording");
+        let flush_every = Duration::from_millis(config.flush_interval_ms.max(10));
+        let mut last_flush = std::time::Instant::now();
+        let waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
+        ctx.run(&waitables, |wake| {
+            for inbox in &inboxes {
+                while let Some(sample) = inbox.receive_any()? {
+                    logger.record(&sample)?;
+                }
+            }
+            if wake == Wake::Shutdown {
+                return Ok(Next::Stop);
+            }
+            if last_flush.elapsed() >= flush_every {
+                logger.flush(now_ns())?;
+                last_flush = std::time::Instant::now();
+            }
+            Ok(Next::WaitFor(flush_every.saturating_sub(last_flush.elapsed())))
+        })?;
+        let totals = logger.totals();
+        let path = logger.finish()?;
+        tracing::info!(file = %path.display(), received = totals.received, gaps = totals.gaps, repeats = totals.repeats, "recording complete");
+        Ok(())
+    })
+}
