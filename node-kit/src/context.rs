@@ -121,6 +121,9 @@ where
         inputs: &[&dyn Waitable<S>],
         mut step: impl FnMut(Wake) -> anyhow::Result<Next>,
     ) -> anyhow::Result<()> {
+        if let Some(ready) = &self.spec.ready_file {
+            std::fs::write(ready, std::process::id().to_string()).with_context(|| format!("cannot write ready file {ready}"))?;
+        }
         let mut next = step(Wake::Started)?;
         if inputs.is_empty() {
             self.run_without_inputs(&mut next, &mut step)?;

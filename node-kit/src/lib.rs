@@ -29,3 +29,5 @@ pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef};
 pub type IpcService = iceoryx2::service::ipc::Service;
 /// The in-process service variant, for tests.
 pub type LocalService = iceoryx2::service::local::Service;
+/// An iceoryx2 node (a process's membership in a domain), for the launcher to hold.
+pub type BusNode<S = IpcService> = iceoryx2::node::Node<S>;

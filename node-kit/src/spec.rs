@@ -54,6 +54,10 @@ pub struct NodeSpec {
     pub outputs: Vec<OutputSpec>,
     /// The node's config as validated by its kind (defaults filled in).
     pub config: serde_json::Value,
+    /// Written by the runner once every port is open, so the launcher can start upstream
+    /// nodes only when their readers are listening (no sample lost at start-up).
+    #[serde(default)]
+    pub ready_file: Option<String>,
 }
 
 impl NodeSpec {

@@ -31,6 +31,9 @@ pub fn parse_override(text: &str) -> Result<Override, String> {
 #[derive(Debug, Clone, Default)]
 pub struct LoadOptions {
     pub overrides: Vec<Override>,
+    /// Topics that exist outside the file (a running pipeline's, for `mpf attach`): inputs
+    /// may read them and `*` includes them.
+    pub external_topics: Vec<(String, bus_types::TopicType)>,
 }
 
 /// Loads, merges and validates a pipeline file against the given node kinds.
@@ -45,7 +48,7 @@ pub fn load_pipeline(
     for over in &options.overrides {
         apply_override(&mut tree, over, &mut sources);
     }
-    crate::validate::validate(&tree, &sources, kinds, path)
+    crate::validate::validate(&tree, &sources, kinds, path, &options.external_topics)
 }
 
 fn apply_override(tree: &mut Sv, over: &Override, sources: &mut SourceMap) {

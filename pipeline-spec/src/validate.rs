@@ -96,6 +96,7 @@ pub(crate) fn validate(
     sources: &SourceMap,
     kinds: &[NodeKindDescriptor],
     top: &Path,
+    external_topics: &[(String, TopicType)],
 ) -> Result<Pipeline, Diagnostics> {
     let mut c = Checker { sources, diagnostics: Vec::new() };
     c.known_keys(tree, TOP_KEYS, "the pipeline file", None);
@@ -144,7 +145,7 @@ pub(crate) fn validate(
         }
     }
 
-    let nodes = wire(&mut c, raw_nodes);
+    let nodes = wire(&mut c, raw_nodes, external_topics);
     if !c.diagnostics.is_empty() {
         return Err(Diagnostics(c.diagnostics));
     }
@@ -289,9 +290,12 @@ fn parse_policy(c: &mut Checker<'_>, text: &str, at: At, node: Option<&str>) -> 
 }
 
 /// Resolves inputs to topics, checks types, orders the nodes.
-fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic>) {
-    // Topic name -> (type, publisher).
+fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>, external_topics: &[(String, TopicType)]) -> (Vec<NodeDecl>, Vec<Topic>) {
+    // Topic name -> (type, publisher); external topics have no publisher in this file.
     let mut produced: BTreeMap<String, (TopicType, String)> = BTreeMap::new();
+    for (name, ty) in external_topics {
+        produced.insert(name.clone(), (*ty, String::new()));
+    }
     for node in &raw {
         let Some(kind) = node.kind else { continue };
         for output in &node.outputs {
@@ -325,7 +329,7 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic
                 }
                 let topics: Vec<String> = produced.iter().filter(|(_, (_, publisher))| publisher != id).map(|(t, _)| t.clone()).collect();
                 for topic in &topics {
-                    if let Some((_, publisher)) = produced.get(topic) {
+                    if let Some((_, publisher)) = produced.get(topic).filter(|(_, p)| !p.is_empty()) {
                         depends.entry(id.to_string()).or_default().insert(publisher.clone());
                     }
                 }
@@ -336,7 +340,7 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic
                 c.report(entry.value.at, Some(id), format!("input `{}` = \"{source}\": write the source as `node.output`", entry.key));
                 continue;
             };
-            if !node_ids.contains(src_node) {
+            if !node_ids.contains(src_node) && !produced.contains_key(source.as_str()) {
                 c.report(entry.value.at, Some(id), format!("input `{}` reads from `{source}`, but there is no node `{src_node}`", entry.key));
                 continue;
             }
@@ -362,7 +366,9 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic
                 c.report(entry.value.at, Some(id), format!("duplicate input: `{source}` is already wired to input `{previous}`"));
                 continue;
             }
-            depends.entry(id.to_string()).or_default().insert(src_node.to_string());
+            if node_ids.contains(src_node) {
+                depends.entry(id.to_string()).or_default().insert(src_node.to_string());
+            }
             inputs.push(InputDecl { name: entry.key.clone(), source: InputSource::Topic(source.clone()), topics: vec![source.clone()] });
         }
         for port in kind.inputs.iter().filter(|p| p.required) {
@@ -404,6 +410,7 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>) -> (Vec<NodeDecl>, Vec<Topic
 
     let mut topics: Vec<Topic> = produced
         .into_iter()
+        .filter(|(_, (_, publisher))| !publisher.is_empty())
         .map(|(name, (ty, publisher))| Topic { name, ty, publisher, subscribers: Vec::new() })
         .collect();
     for node in &ordered {

@@ -1,1 +1,182 @@
-//! helpers
+//! Helpers for the multi-process tests: build the binaries once, run `mpf` in an isolated run
+//! directory, make small recordings, read MCAP files back. Every child is killed and reaped
+//! when its handle drops.
+
+use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
+use nalgebra::{Isometry3, Vector3};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// The directory with `mpf` and the node binaries of this profile, built once per test run.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        // target/<profile>/deps/<test-binary> -> target/<profile>
+        let exe = std::env::current_exe().expect("test binary path");
+        let dir = exe.parent().and_then(Path::parent).expect("target/<profile>").to_path_buf();
+        let release = dir.ends_with("release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut build = Command::new(cargo);
+        build.current_dir(workspace_root()).args(["build", "--workspace", "--bins"]);
+        if release {
+            build.arg("--release");
+        }
+        let status = build.status().expect("cargo build runs");
+        assert!(status.success(), "building the node binaries failed");
+        dir
+    })
+}
+
+/// A scratch directory removed on drop.
+pub struct Scratch {
+    pub path: PathBuf,
+}
+
+impl Scratch {
+    pub fn new(name: &str) -> Self {
+        let path = std::env::temp_dir().join(format!("mpf-it-{name}-{}-{}", std::process::id(), unique()));
+        std::fs::create_dir_all(&path).unwrap();
+        Self { path }
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+fn unique() -> u64 {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    COUNTER.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+}
+
+/// A unique run id for a test (ids also name the bus domain).
+pub fn run_id(name: &str) -> String {
+    format!("t{}{}{}", name, std::process::id() % 100_000, unique())
+}
+
+/// `mpf` with the test's run directory.
+pub fn mpf(run_root: &Path) -> Command {
+    let mut command = Command::new(bin_dir().join("mpf"));
+    command.current_dir(workspace_root()).env("MPF_RUN_DIR", run_root).env_remove("RUST_LOG");
+    command
+}
+
+/// A child process killed and reaped on drop.
+pub struct Running {
+    pub child: Option<Child>,
+}
+
+impl Running {
+    pub fn spawn(mut command: Command) -> Self {
+        let child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+        Self { child: Some(child) }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().unwrap().id()
+    }
+
+    pub fn signal(&self, signal: i32) {
+        // SAFETY: plain syscall on our own unreaped child.
+        unsafe {
+            libc::kill(self.pid() as i32, signal);
+        }
+    }
+
+    /// Waits for exit (at most `timeout`), returning its output.
+    pub fn wait(mut self, timeout: Duration) -> Output {
+        let mut child = self.child.take().unwrap();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let output = child.wait_with_output().unwrap();
+                panic!("process did not exit within {timeout:?}\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Polls `condition` until it holds or `timeout` passes.
+pub fn wait_until(timeout: Duration, mut condition: impl FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if condition() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    condition()
+}
+
+/// Writes a recording of `n_frames` mocap frames at `rate_hz`: a hand moving in a straight
+/// line towards a fixed object, both tracked.
+pub fn write_reach_recording(path: &Path, n_frames: u64, rate_hz: f64) {
+    let mut writer = recording_io::RecordingWriter::create(path, recording_io::WriterOptions::default()).unwrap();
+    let period_ns = (1e9 / rate_hz) as u64;
+    let object = Isometry3::new(Vector3::new(0.5, 0.3, 0.0), Vector3::new(0.0, 0.0, 0.7));
+    for i in 0..n_frames {
+        let s = i as f64 / n_frames.max(1) as f64;
+        let hand = Isometry3::new(Vector3::new(0.1 + 0.35 * s, 0.1 + 0.2 * s, 0.2 - 0.1 * s), Vector3::new(0.1 * s, 0.2, 0.3 * s));
+        let capture = 1_700_000_000_000_000_000 + i * period_ns;
+        let mut frame = MocapFrame { trace: TraceHeader::new(i, capture), frame_number: 1000 + i, n_bodies: 2, ..Default::default() };
+        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: Pose::from_isometry(&hand), ..Default::default() };
+        frame.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: Pose::from_isometry(&object), ..Default::default() };
+        writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture).unwrap();
+        if i % 240 == 239 {
+            writer.flush().unwrap();
+        }
+    }
+    writer.finish().unwrap();
+}
+
+/// Every message of a recording with the given MCAP topic, as JSON.
+pub fn messages_on(recording: &recording_io::Recording, topic: &str) -> Vec<serde_json::Value> {
+    recording.messages.iter().filter(|m| m.topic == topic).map(|m| m.json().unwrap()).collect()
+}
+
+/// A pipeline file written for a test.
+pub fn write_pipeline(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Process ids of live processes whose command line contains `needle`.
+pub fn processes_with(needle: &str) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        let stat = std::fs::read_to_string(entry.path().join("stat")).unwrap_or_default();
+        let zombie = stat.rsplit_once(')').and_then(|(_, r)| r.split_whitespace().next()) == Some("Z");
+        if cmdline.contains(needle) && !zombie {
+            pids.push(pid);
+        }
+    }
+    pids
+}

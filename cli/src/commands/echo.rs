@@ -1,0 +1,70 @@
+//! `mpf echo`: live samples of a topic, one JSON line each.
+
+use super::parse_duration;
+use node_kit::{InputSpec, IpcService, Next, NodeContext, NodeSpec, Waitable};
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Print the samples of a running pipeline's topic as JSON lines (the latest one at once).
+///
+/// Example: mpf echo 1a2b3c4d transformer.hand_in_object --count 5
+#[derive(Debug, clap::Args)]
+pub struct EchoArgs {
+    /// The run: its id, a unique id prefix, or its pipeline name (see `mpf ps`).
+    pub run: String,
+    /// The topic, `node.output` (as `mpf check` lists them).
+    pub topic: String,
+    /// Stop after this many samples.
+    #[arg(long)]
+    pub count: Option<u64>,
+    /// Stop after this long.
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Duration>,
+}
+
+pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
+    let run = launcher::find_run(run_root, &args.run)?;
+    let wanted = args.topic.trim_start_matches('/').replace('/', ".");
+    let topic = run.topics.iter().find(|t| t.name == wanted).cloned().ok_or_else(|| {
+        anyhow::anyhow!("run {} has no topic `{wanted}`; it has: {}", run.run_id,
+            run.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "))
+    })?;
+    let spec = NodeSpec {
+        run_id: run.run_id.clone(),
+        node_id: format!("echo-{}", std::process::id()),
+        kind: "echo".into(),
+        bus_prefix: run.bus_prefix.clone(),
+        bus_root: run.bus_root.clone(),
+        inputs: vec![InputSpec { name: "echo".into(), topics: vec![topic], buffer_size: run.buffer_size }],
+        outputs: Vec::new(),
+        config: serde_json::Value::Null,
+        ready_file: None,
+    };
+    let context = NodeContext::<IpcService>::new(spec)?;
+    let inboxes = context.subscribe_all()?;
+    let waitables: Vec<&dyn Waitable<IpcService>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<IpcService>).collect();
+    let started = Instant::now();
+    let mut printed = 0u64;
+    let stdout = std::io::stdout();
+    context.run(&waitables, |_| {
+        let mut out = stdout.lock();
+        for inbox in &inboxes {
+            while let Some(sample) = inbox.receive_any()? {
+                writeln!(out, "{}", sample.json)?;
+                printed += 1;
+                if args.count.is_some_and(|c| printed >= c) {
+                    return Ok(Next::Stop);
+                }
+            }
+        }
+        out.flush()?;
+        Ok(match args.duration {
+            Some(d) if started.elapsed() >= d => Next::Stop,
+            Some(d) => Next::WaitFor(d - started.elapsed()),
+            None => Next::WaitFor(Duration::from_millis(500)),
+        })
+    })?;
+    Ok(ExitCode::SUCCESS)
+}

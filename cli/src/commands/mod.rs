@@ -1,0 +1,127 @@
+//! Subcommands.
+
+mod attach;
+mod check;
+mod doctor;
+mod echo;
+mod graph;
+mod kinds;
+mod ps;
+mod run;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Predict, while a hand is still reaching, how it will grasp an object.
+///
+/// Pipelines (pipelines/*.toml) wire node processes that exchange pose samples over
+/// iceoryx2 shared memory. Logs: set RUST_LOG (e.g. RUST_LOG=debug).
+#[derive(Debug, Parser)]
+#[command(name = "mpf", version, propagate_version = true)]
+pub struct Cli {
+    /// Where run directories (logs, specs, bus files) live.
+    #[arg(long, global = true, env = "MPF_RUN_DIR", default_value = "/tmp/mpf/runs")]
+    pub run_dir: PathBuf,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    Run(run::RunArgs),
+    Check(check::CheckArgs),
+    Graph(graph::GraphArgs),
+    Ps(ps::PsArgs),
+    Attach(attach::AttachArgs),
+    Echo(echo::EchoArgs),
+    Doctor(doctor::DoctorArgs),
+    Kinds(kinds::KindsArgs),
+}
+
+/// Runs a parsed command line; the exit code says whether a required node failed.
+pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Run(args) => run::execute(args, &cli.run_dir),
+        Command::Check(args) => check::execute(args),
+        Command::Graph(args) => graph::execute(args),
+        Command::Ps(args) => ps::execute(args, &cli.run_dir),
+        Command::Attach(args) => attach::execute(args, &cli.run_dir),
+        Command::Echo(args) => echo::execute(args, &cli.run_dir),
+        Command::Doctor(args) => doctor::execute(args, &cli.run_dir),
+        Command::Kinds(args) => kinds::execute(args),
+    }
+}
+
+/// Arguments shared by every command that reads a pipeline file.
+#[derive(Debug, clap::Args)]
+pub struct PipelineArgs {
+    /// The pipeline file (pipelines/*.toml).
+    pub file: PathBuf,
+    /// Override a field: NODE.KEY=VALUE (e.g. source.config.speed=2.0); repeatable.
+    #[arg(long = "set", value_name = "NODE.KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+impl PipelineArgs {
+    /// Loads and validates the pipeline, printing every problem found.
+    pub fn load(&self) -> anyhow::Result<pipeline_spec::Pipeline> {
+        self.load_with(Vec::new())
+    }
+
+    pub fn load_with(&self, external_topics: Vec<(String, bus_types::TopicType)>) -> anyhow::Result<pipeline_spec::Pipeline> {
+        let overrides = self.overrides.iter().map(|o| pipeline_spec::parse_override(o)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
+        let options = pipeline_spec::LoadOptions { overrides, external_topics };
+        pipeline_spec::load_pipeline(&self.file, &crate::node_kinds(), &options).map_err(|diagnostics| {
+            let n = diagnostics.0.len();
+            anyhow::anyhow!("{diagnostics}\n{} invalid: {n} problem{}", self.file.display(), if n == 1 { "" } else { "s" })
+        })
+    }
+}
+
+/// Parses `10s`, `500ms`, `2m`, `1h` or a plain number of seconds.
+pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
+    let text = text.trim();
+    let (number, unit) = match text.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => text.split_at(i),
+        None => (text, "s"),
+    };
+    let value: f64 = number.trim().parse().map_err(|_| format!("`{text}` is not a duration; write e.g. 10s, 500ms, 2m"))?;
+    let seconds = match unit {
+        "ms" => value / 1000.0,
+        "s" => value,
+        "m" | "min" => value * 60.0,
+        "h" => value * 3600.0,
+        other => return Err(format!("unknown unit `{other}` in `{text}`; use ms, s, m or h")),
+    };
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        return Err(format!("`{text}` is not a duration"));
+    }
+    Ok(std::time::Duration::from_secs_f64(seconds))
+}
+
+/// The directory holding the node binaries: beside the running `mpf`.
+pub fn default_bin_dir() -> PathBuf {
+    std::env::current_exe().ok().and_then(|p| p.parent().map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("."))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn durations() {
+        assert_eq!(parse_duration("10s").unwrap().as_secs(), 10);
+        assert_eq!(parse_duration("250ms").unwrap().as_millis(), 250);
+        assert_eq!(parse_duration("2m").unwrap().as_secs(), 120);
+        assert_eq!(parse_duration("3").unwrap().as_secs(), 3);
+        assert!(parse_duration("ten").is_err());
+        assert!(parse_duration("5 parsecs").is_err());
+    }
+}

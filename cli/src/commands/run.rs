@@ -1,0 +1,58 @@
+//! `mpf run`: launch a pipeline and supervise it to the end.
+
+use super::{default_bin_dir, parse_duration, PipelineArgs};
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Run a pipeline: every node its own process on a fresh shared-memory bus domain.
+///
+/// Stops when the sources finish (a replay's end), after --duration, or on Ctrl-C; then
+/// stops nodes in graph order so every queued sample is drained and the logger closes its
+/// file last. Exit status 1 if a required node failed.
+///
+/// Examples:
+///   mpf run pipelines/flow.toml
+///   mpf run pipelines/flow.toml --duration 10s --set source.config.speed=2.0
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    /// Stop after this long (e.g. 30s, 2m); default: until the sources finish or Ctrl-C.
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Duration>,
+    /// Name the run instead of a generated id (used by `mpf ps/attach/echo`).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Directory of the node binaries (default: beside this `mpf`).
+    #[arg(long, env = "MPF_BIN_DIR")]
+    pub bin_dir: Option<std::path::PathBuf>,
+    /// How long each node may take to open its ports at start-up.
+    #[arg(long, value_parser = parse_duration, default_value = "10s")]
+    pub ready_timeout: Duration,
+}
+
+pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
+    let pipeline = args.pipeline.load()?;
+    let options = launcher::LaunchOptions {
+        run_root: run_root.to_path_buf(),
+        bin_dir: args.bin_dir.unwrap_or_else(default_bin_dir),
+        duration: args.duration,
+        run_id: args.run_id,
+        ready_timeout: args.ready_timeout,
+    };
+    let outcome = launcher::run_pipeline(&pipeline, &crate::node_kinds(), &options)?;
+    print_outcome(&outcome);
+    Ok(if outcome.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// The end-of-run table: each node, its restarts and how it ended.
+pub fn print_outcome(outcome: &launcher::RunOutcome) {
+    println!("run {} stopped: {:?}", outcome.run_id, outcome.reason);
+    println!("{:<20} {:>8}  {:<10} last exit", "node", "restarts", "status");
+    for node in &outcome.nodes {
+        let status = if node.failed { if node.required { "FAILED" } else { "failed" } } else { "ok" };
+        println!("{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"));
+    }
+    println!("logs: {}", outcome.run_dir.join("logs").display());
+}

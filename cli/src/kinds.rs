@@ -1,0 +1,8 @@
+//! Every node kind this build knows: the registry the validator and launcher consult.
+
+use pipeline_spec::NodeKindDescriptor;
+
+/// The node kinds, as their crates describe them.
+pub fn node_kinds() -> Vec<NodeKindDescriptor> {
+    vec![mpf_mocap_source::DESCRIPTOR, mpf_frame_transformer::DESCRIPTOR, mpf_logger::DESCRIPTOR]
+}

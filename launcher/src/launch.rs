@@ -1,0 +1,344 @@
+//! A whole launch: run directory, bus domain and services, node specs, supervision, cleanup.
+
+use crate::runs::{self, RunRecord};
+use crate::signals;
+use crate::supervisor::{Decision, ManagedNode, NodeStatus, Supervisor, SupervisorEvent};
+use anyhow::{bail, Context};
+use node_kit::{create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef};
+use pipeline_spec::{NodeKindDescriptor, NodeRole, Pipeline};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How to launch.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// Where run directories live (`$MPF_RUN_DIR` or `/tmp/mpf/runs`).
+    pub run_root: PathBuf,
+    /// Where the node binaries are (by default, beside the `mpf` executable).
+    pub bin_dir: PathBuf,
+    /// Stop after this long (None: until the sources finish or a signal).
+    pub duration: Option<Duration>,
+    /// Use this run id instead of a fresh one.
+    pub run_id: Option<String>,
+    /// How long a node may take to open its ports.
+    pub ready_timeout: Duration,
+}
+
+/// Why a launch stopped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StopReason {
+    /// Every source finished (a replay reached its end).
+    SourcesFinished,
+    /// Every node finished.
+    AllNodesFinished,
+    DurationElapsed,
+    Signal,
+    /// A required node failed for good.
+    RequiredNodeFailed(String),
+    /// `mpf attach`: the pipeline it joined stopped.
+    TargetRunEnded,
+}
+
+/// The result of a launch.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub run_id: String,
+    pub run_dir: PathBuf,
+    pub reason: StopReason,
+    /// Per node: restarts and how it ended.
+    pub nodes: Vec<NodeReport>,
+}
+
+/// How one node fared.
+#[derive(Debug, Clone)]
+pub struct NodeReport {
+    pub id: String,
+    pub required: bool,
+    pub restarts: u32,
+    pub failed: bool,
+    pub last_exit: Option<String>,
+    pub log: PathBuf,
+}
+
+impl RunOutcome {
+    /// True unless a required node failed.
+    pub fn success(&self) -> bool {
+        !self.nodes.iter().any(|n| n.required && n.failed) && !matches!(self.reason, StopReason::RequiredNodeFailed(_))
+    }
+}
+
+/// Checks every node binary exists before anything starts; names each missing one.
+pub fn check_binaries(pipeline: &Pipeline, bin_dir: &Path) -> anyhow::Result<()> {
+    let missing: Vec<String> = pipeline
+        .nodes
+        .iter()
+        .filter(|n| !bin_dir.join(&n.binary).is_file())
+        .map(|n| format!("node `{}` (kind {}) needs `{}`", n.id, n.kind, n.binary))
+        .collect();
+    if !missing.is_empty() {
+        let profile = if bin_dir.ends_with("debug") { "cargo build --workspace" } else { "cargo build --release --workspace" };
+        bail!("node binaries not found in {}:\n  {}\nbuild them with `{profile}` (or point --bin-dir at them)", bin_dir.display(), missing.join("\n  "));
+    }
+    Ok(())
+}
+
+fn qos(pipeline: &Pipeline, subscribers: usize) -> TopicQos {
+    TopicQos {
+        buffer_size: pipeline.bus.buffer_size,
+        history: pipeline.bus.history,
+        max_subscribers: subscribers + pipeline.bus.spare_subscribers,
+        max_publishers: 2,
+        max_nodes: pipeline.nodes.len() + pipeline.bus.spare_nodes + 4,
+    }
+}
+
+fn topic_refs(pipeline: &Pipeline, known: &[TopicRef]) -> BTreeMap<String, TopicRef> {
+    let mut refs: BTreeMap<String, TopicRef> = known.iter().map(|t| (t.name.clone(), t.clone())).collect();
+    for topic in &pipeline.topics {
+        refs.insert(topic.name.clone(), TopicRef { name: topic.name.clone(), ty: topic.ty.name().to_string() });
+    }
+    refs
+}
+
+struct Prepared {
+    supervisor: Supervisor,
+    _topics: Vec<TopicHandles>,
+    _bus_node: node_kit::BusNode,
+}
+
+/// Creates the topics of `pipeline` in `domain`, writes the node specs and builds the
+/// supervisor (nothing started yet).
+fn prepare(
+    pipeline: &Pipeline,
+    kinds: &[NodeKindDescriptor],
+    options: &LaunchOptions,
+    run_id: &str,
+    domain: &BusDomain,
+    launch_dir: &Path,
+    known_topics: &[TopicRef],
+) -> anyhow::Result<Prepared> {
+    let specs_dir = launch_dir.join("specs");
+    let logs_dir = launch_dir.join("logs");
+    for dir in [&specs_dir, &logs_dir] {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let dead = domain.cleanup_dead_nodes::<IpcService>()?;
+    if dead > 0 {
+        tracing::info!(dead, "cleaned up dead bus nodes before start");
+    }
+    let bus_node = domain.node::<IpcService>(&format!("launcher-{}", std::process::id()))?;
+    let mut handles = Vec::new();
+    for topic in &pipeline.topics {
+        handles.push(create_topic(&bus_node, &topic.name, topic.ty, qos(pipeline, topic.subscribers.len()))?);
+        tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
+    }
+    let refs = topic_refs(pipeline, known_topics);
+    let mut managed = Vec::new();
+    for node in &pipeline.nodes {
+        let inputs = node
+            .inputs
+            .iter()
+            .map(|input| InputSpec {
+                name: input.name.clone(),
+                topics: input.topics.iter().filter_map(|t| refs.get(t).cloned()).collect(),
+                buffer_size: pipeline.bus.buffer_size,
+            })
+            .collect();
+        let outputs = node
+            .outputs
+            .iter()
+            .filter_map(|o| {
+                let name = format!("{}.{o}", node.id);
+                refs.get(&name).map(|topic| OutputSpec { name: o.clone(), topic: topic.clone() })
+            })
+            .collect();
+        let ready_path = specs_dir.join(format!("{}.ready", node.id));
+        let spec = NodeSpec {
+            run_id: run_id.to_string(),
+            node_id: node.id.clone(),
+            kind: node.kind.clone(),
+            bus_prefix: domain.prefix.clone(),
+            bus_root: domain.root.to_string_lossy().into_owned(),
+            inputs,
+            outputs,
+            config: node.config.clone(),
+            ready_file: Some(ready_path.to_string_lossy().into_owned()),
+        };
+        let spec_path = specs_dir.join(format!("{}.json", node.id));
+        std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?).with_context(|| format!("cannot write {}", spec_path.display()))?;
+        let is_source = kinds.iter().find(|k| k.kind == node.kind).is_some_and(|k| k.role == NodeRole::Source);
+        managed.push(ManagedNode::new(
+            node.id.clone(),
+            options.bin_dir.join(&node.binary),
+            spec_path,
+            logs_dir.join(format!("{}.log", node.id)),
+            ready_path,
+            node.restart,
+            node.required,
+            is_source,
+            Duration::from_millis(node.shutdown_grace_ms),
+        ));
+    }
+    Ok(Prepared { supervisor: Supervisor { nodes: managed }, _topics: handles, _bus_node: bus_node })
+}
+
+fn report_event(event: &SupervisorEvent) {
+    match event {
+        SupervisorEvent::Exited { node, exit, decision, log_tail } => {
+            let tail = if log_tail.is_empty() { String::new() } else { format!("\n  last lines:\n    {}", log_tail.join("\n    ")) };
+            match decision {
+                Decision::Restart { after } => tracing::warn!("node `{node}` {exit}; restarting in {after:?}{tail}"),
+                Decision::Finished => tracing::info!("node `{node}` finished"),
+                Decision::Failed => tracing::error!("node `{node}` {exit} and will not be restarted{tail}"),
+            }
+        }
+        SupervisorEvent::Restarted { node, pid, restarts } => tracing::info!("node `{node}` restarted (pid {pid}, restart {restarts})"),
+    }
+}
+
+/// Supervises until a stop condition, then shuts down in order.
+fn supervise(supervisor: &mut Supervisor, options: &LaunchOptions, target: Option<&RunRecord>) -> StopReason {
+    let started = Instant::now();
+    let mut last_target_check = Instant::now();
+    let has_sources = supervisor.nodes.iter().any(|n| n.is_source);
+    let reason = loop {
+        if signals::stop_requests() > 0 {
+            break StopReason::Signal;
+        }
+        if options.duration.is_some_and(|d| started.elapsed() >= d) {
+            break StopReason::DurationElapsed;
+        }
+        for event in supervisor.poll() {
+            report_event(&event);
+        }
+        if let Some(failed) = supervisor.nodes.iter().find(|n| n.required && n.status == NodeStatus::Failed) {
+            break StopReason::RequiredNodeFailed(failed.id.clone());
+        }
+        let done = |n: &ManagedNode| matches!(n.status, NodeStatus::Finished | NodeStatus::Failed);
+        if has_sources && supervisor.nodes.iter().filter(|n| n.is_source).all(done) {
+            break StopReason::SourcesFinished;
+        }
+        if supervisor.nodes.iter().all(done) {
+            break StopReason::AllNodesFinished;
+        }
+        if let Some(target) = target {
+            if last_target_check.elapsed() > Duration::from_millis(200) {
+                last_target_check = Instant::now();
+                if !target.is_alive() {
+                    break StopReason::TargetRunEnded;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    tracing::info!(?reason, "stopping: sources first, the rest after they drain");
+    supervisor.shutdown();
+    reason
+}
+
+fn outcome(run_id: &str, run_dir: &Path, reason: StopReason, supervisor: &Supervisor) -> RunOutcome {
+    RunOutcome {
+        run_id: run_id.to_string(),
+        run_dir: run_dir.to_path_buf(),
+        reason,
+        nodes: supervisor
+            .nodes
+            .iter()
+            .map(|n| NodeReport {
+                id: n.id.clone(),
+                required: n.required,
+                restarts: n.restarts,
+                failed: n.status == NodeStatus::Failed,
+                last_exit: n.last_exit.map(|e| e.to_string()),
+                log: n.log_path.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Runs a pipeline to its end: fresh domain, services up front, nodes supervised, ordered
+/// drain, bus files removed.
+pub fn run_pipeline(pipeline: &Pipeline, kinds: &[NodeKindDescriptor], options: &LaunchOptions) -> anyhow::Result<RunOutcome> {
+    check_binaries(pipeline, &options.bin_dir)?;
+    signals::install();
+    let run_id = options.run_id.clone().unwrap_or_else(runs::new_run_id);
+    let run_dir = runs::run_dir(&options.run_root, &run_id);
+    if run_dir.join("run.json").exists() {
+        if let Ok(existing) = std::fs::read_to_string(run_dir.join("run.json")).map(|t| serde_json::from_str::<RunRecord>(&t)) {
+            if existing.as_ref().is_ok_and(|r| r.is_alive()) {
+                bail!("run `{run_id}` is already running under {}", run_dir.display());
+            }
+        }
+        let _ = std::fs::remove_dir_all(&run_dir);
+    }
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
+    let domain = BusDomain { prefix: format!("mpf_{run_id}_"), root: run_dir.join("bus") };
+
+    let mut prepared = prepare(pipeline, kinds, options, &run_id, &domain, &run_dir, &[])?;
+    let record = RunRecord {
+        run_id: run_id.clone(),
+        pipeline: pipeline.name.clone(),
+        pipeline_file: pipeline.files.first().map(|p| p.display().to_string()).unwrap_or_default(),
+        launcher_pid: std::process::id(),
+        started_unix_ms: node_kit::now_ns() / 1_000_000,
+        bus_prefix: domain.prefix.clone(),
+        bus_root: domain.root.to_string_lossy().into_owned(),
+        buffer_size: pipeline.bus.buffer_size,
+        topics: pipeline.topics.iter().map(|t| TopicRef { name: t.name.clone(), ty: t.ty.name().to_string() }).collect(),
+        nodes: pipeline.nodes.iter().map(|n| n.id.clone()).collect(),
+    };
+    runs::write_record(&run_dir, &record)?;
+    tracing::info!(run = %run_id, pipeline = %pipeline.name, dir = %run_dir.display(), "run started");
+
+    let reason = match prepared.supervisor.start_all(options.ready_timeout) {
+        Ok(()) => supervise(&mut prepared.supervisor, options, None),
+        Err(e) => {
+            tracing::error!("{e:#}");
+            prepared.supervisor.shutdown();
+            let failed = prepared.supervisor.nodes.iter().find(|n| n.status == NodeStatus::Failed).map(|n| n.id.clone()).unwrap_or_default();
+            StopReason::RequiredNodeFailed(failed)
+        }
+    };
+    let result = outcome(&run_id, &run_dir, reason, &prepared.supervisor);
+    drop(prepared);
+    cleanup_domain(&domain);
+    Ok(result)
+}
+
+/// Removes a domain's bus files once none of its nodes is alive.
+fn cleanup_domain(domain: &BusDomain) {
+    let _ = domain.cleanup_dead_nodes::<IpcService>();
+    match domain.alive_nodes::<IpcService>() {
+        Ok(alive) if alive.is_empty() => domain.remove_files(),
+        Ok(alive) => tracing::warn!(?alive, "bus nodes still alive in the domain; leaving its files"),
+        Err(e) => tracing::warn!("cannot list the domain's nodes: {e:#}"),
+    }
+}
+
+/// Starts extra nodes inside a running pipeline's domain, supervises them until a signal or
+/// until that pipeline stops.
+pub fn attach_to_run(target: &RunRecord, fragment: &Pipeline, kinds: &[NodeKindDescriptor], options: &LaunchOptions) -> anyhow::Result<RunOutcome> {
+    check_binaries(fragment, &options.bin_dir)?;
+    signals::install();
+    for node in &fragment.nodes {
+        if target.nodes.contains(&node.id) {
+            bail!("node id `{}` is already used by run `{}`; give the attached node another id", node.id, target.run_id);
+        }
+    }
+    let attach_id = format!("attach-{}", runs::new_run_id());
+    let target_dir = runs::run_dir(&options.run_root, &target.run_id);
+    let launch_dir = target_dir.join(&attach_id);
+    let domain = target.domain();
+    let mut prepared = prepare(fragment, kinds, options, &target.run_id, &domain, &launch_dir, &target.topics)?;
+    tracing::info!(run = %target.run_id, nodes = ?fragment.nodes.iter().map(|n| &n.id).collect::<Vec<_>>(), "attaching");
+    let reason = match prepared.supervisor.start_all(options.ready_timeout) {
+        Ok(()) => supervise(&mut prepared.supervisor, options, Some(target)),
+        Err(e) => {
+            tracing::error!("{e:#}");
+            prepared.supervisor.shutdown();
+            StopReason::RequiredNodeFailed(String::new())
+        }
+    };
+    Ok(outcome(&attach_id, &launch_dir, reason, &prepared.supervisor))
+}

@@ -1,0 +1,343 @@
+//! Node processes: spawn, reap, restart with back-off, ordered shutdown with drain.
+
+use anyhow::{bail, Context};
+use pipeline_spec::{RestartPolicy, RestartWhen};
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How a node process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExitKind {
+    Success,
+    Code(i32),
+    Signal(i32),
+}
+
+impl ExitKind {
+    fn from_status(status: std::process::ExitStatus) -> Self {
+        match (status.code(), status.signal()) {
+            (Some(0), _) => ExitKind::Success,
+            (Some(code), _) => ExitKind::Code(code),
+            (None, Some(signal)) => ExitKind::Signal(signal),
+            (None, None) => ExitKind::Code(-1),
+        }
+    }
+}
+
+impl core::fmt::Display for ExitKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ExitKind::Success => write!(f, "exited cleanly"),
+            ExitKind::Code(code) => write!(f, "exited with status {code}"),
+            ExitKind::Signal(9) => write!(f, "was killed (SIGKILL)"),
+            ExitKind::Signal(signal) => write!(f, "was killed by signal {signal}"),
+        }
+    }
+}
+
+/// What to do after a node exited.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    Restart { after: Duration },
+    /// Done for good, successfully.
+    Finished,
+    /// Done for good, failed.
+    Failed,
+}
+
+/// Longest wait between restarts.
+pub const MAX_BACKOFF: Duration = Duration::from_secs(10);
+
+/// The restart policy as a pure function: `restarts` is how many restarts already happened.
+pub fn decide(policy: &RestartPolicy, exit: ExitKind, restarts: u32) -> Decision {
+    let can_restart = restarts < policy.max_restarts;
+    let backoff = Duration::from_millis(policy.backoff_ms.saturating_mul(1u64 << restarts.min(20))).min(MAX_BACKOFF);
+    match (policy.when, exit) {
+        (RestartWhen::Always, _) if can_restart => Decision::Restart { after: backoff },
+        (_, ExitKind::Success) => Decision::Finished,
+        (RestartWhen::OnFailure, _) if can_restart => Decision::Restart { after: backoff },
+        _ => Decision::Failed,
+    }
+}
+
+/// Where a managed node stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeStatus {
+    NotStarted,
+    Running,
+    RestartPending,
+    Finished,
+    Failed,
+}
+
+/// One node process under supervision.
+pub struct ManagedNode {
+    pub id: String,
+    pub binary: PathBuf,
+    pub spec_path: PathBuf,
+    pub log_path: PathBuf,
+    pub ready_path: PathBuf,
+    pub restart: RestartPolicy,
+    pub required: bool,
+    pub is_source: bool,
+    pub grace: Duration,
+    pub status: NodeStatus,
+    pub restarts: u32,
+    pub last_exit: Option<ExitKind>,
+    child: Option<Child>,
+    restart_at: Option<Instant>,
+    starts: u32,
+}
+
+impl ManagedNode {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(id: String, binary: PathBuf, spec_path: PathBuf, log_path: PathBuf, ready_path: PathBuf,
+               restart: RestartPolicy, required: bool, is_source: bool, grace: Duration) -> Self {
+        Self { id, binary, spec_path, log_path, ready_path, restart, required, is_source, grace,
+               status: NodeStatus::NotStarted, restarts: 0, last_exit: None, child: None, restart_at: None, starts: 0 }
+    }
+
+    /// The process id while running.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(|c| c.id())
+    }
+
+    fn spawn(&mut self) -> anyhow::Result<()> {
+        self.starts += 1;
+        let _ = std::fs::remove_file(&self.ready_path);
+        let mut log = OpenOptions::new().create(true).append(true).open(&self.log_path)
+            .with_context(|| format!("cannot open log {}", self.log_path.display()))?;
+        writeln!(log, "--- mpf: start #{} of node `{}` ---", self.starts, self.id)?;
+        let stderr = log.try_clone()?;
+        let parent = std::process::id() as libc::pid_t;
+        let mut command = Command::new(&self.binary);
+        command.arg("--spec").arg(&self.spec_path).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        // SAFETY: only async-signal-safe calls between fork and exec.
+        unsafe {
+            command.pre_exec(move || {
+                // Own process group: a terminal's Ctrl-C reaches the launcher only, which then
+                // stops the nodes in graph order.
+                libc::setpgid(0, 0);
+                // No node outlives the launcher: SIGTERM (drain and exit) when it dies.
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+        let child = command.spawn().with_context(|| format!("cannot start node `{}` ({})", self.id, self.binary.display()))?;
+        tracing::debug!(node = %self.id, pid = child.id(), "spawned");
+        self.child = Some(child);
+        self.status = NodeStatus::Running;
+        self.restart_at = None;
+        Ok(())
+    }
+
+    fn is_ready(&self) -> bool {
+        self.ready_path.exists()
+    }
+
+    /// The last lines the node wrote in its current (or last) start.
+    pub fn log_tail(&self, lines: usize) -> Vec<String> {
+        let text = std::fs::read_to_string(&self.log_path).unwrap_or_default();
+        let since_start = text.rsplit_once("--- mpf: start #").map(|(_, rest)| rest.split_once('\n').map(|(_, r)| r).unwrap_or("")).unwrap_or(&text);
+        let all: Vec<&str> = since_start.lines().collect();
+        all[all.len().saturating_sub(lines)..].iter().map(|s| s.to_string()).collect()
+    }
+
+    fn signal(&self, signal: libc::c_int) {
+        if let Some(pid) = self.pid() {
+            // SAFETY: plain syscall on a child we have not reaped yet (the pid is still ours).
+            unsafe {
+                libc::kill(pid as libc::pid_t, signal);
+            }
+        }
+    }
+
+    fn try_reap(&mut self) -> Option<ExitKind> {
+        let child = self.child.as_mut()?;
+        match child.try_wait() {
+            Ok(Some(status)) => {
+                self.child = None;
+                let exit = ExitKind::from_status(status);
+                self.last_exit = Some(exit);
+                Some(exit)
+            }
+            Ok(None) => None,
+            Err(_) => None,
+        }
+    }
+}
+
+/// Something the supervision loop should tell the user about.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SupervisorEvent {
+    Exited { node: String, exit: ExitKind, decision: Decision, log_tail: Vec<String> },
+    Restarted { node: String, pid: u32, restarts: u32 },
+}
+
+/// Every node of one launch, in graph order (sources first).
+pub struct Supervisor {
+    pub nodes: Vec<ManagedNode>,
+}
+
+impl Supervisor {
+    /// Starts the nodes sinks-first, each only after the ones it feeds are listening.
+    pub fn start_all(&mut self, ready_timeout: Duration) -> anyhow::Result<()> {
+        for index in (0..self.nodes.len()).rev() {
+            let node = &mut self.nodes[index];
+            node.spawn()?;
+            let deadline = Instant::now() + ready_timeout;
+            loop {
+                if node.is_ready() {
+                    tracing::info!(node = %node.id, pid = node.pid().unwrap_or(0), "node started");
+                    break;
+                }
+                if let Some(exit) = node.try_reap() {
+                    node.status = NodeStatus::Failed;
+                    bail!("node `{}` {exit} during start-up; its last lines ({}):\n{}", node.id, node.log_path.display(), node.log_tail(15).join("\n"));
+                }
+                if Instant::now() > deadline {
+                    bail!("node `{}` did not open its ports within {:?}; see {}", node.id, ready_timeout, node.log_path.display());
+                }
+                if crate::signals::stop_requests() > 0 {
+                    bail!("interrupted during start-up");
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reaps exited nodes and restarts those whose back-off elapsed.
+    pub fn poll(&mut self) -> Vec<SupervisorEvent> {
+        let mut events = Vec::new();
+        for node in &mut self.nodes {
+            if node.status == NodeStatus::Running {
+                if let Some(exit) = node.try_reap() {
+                    let decision = decide(&node.restart, exit, node.restarts);
+                    let log_tail = if exit == ExitKind::Success { Vec::new() } else { node.log_tail(10) };
+                    match decision {
+                        Decision::Restart { after } => {
+                            node.status = NodeStatus::RestartPending;
+                            node.restart_at = Some(Instant::now() + after);
+                        }
+                        Decision::Finished => node.status = NodeStatus::Finished,
+                        Decision::Failed => node.status = NodeStatus::Failed,
+                    }
+                    events.push(SupervisorEvent::Exited { node: node.id.clone(), exit, decision, log_tail });
+                }
+            }
+            if node.status == NodeStatus::RestartPending && node.restart_at.is_some_and(|t| Instant::now() >= t) {
+                node.restarts += 1;
+                match node.spawn() {
+                    Ok(()) => events.push(SupervisorEvent::Restarted { node: node.id.clone(), pid: node.pid().unwrap_or(0), restarts: node.restarts }),
+                    Err(e) => {
+                        tracing::error!("{e:#}");
+                        node.status = NodeStatus::Failed;
+                    }
+                }
+            }
+        }
+        events
+    }
+
+    /// Stops every node in graph order: SIGTERM, wait for it to drain and exit (up to its
+    /// grace period), SIGKILL if it does not; then the next. A further stop request makes it
+    /// kill everything at once.
+    pub fn shutdown(&mut self) {
+        for node in &mut self.nodes {
+            if node.status == NodeStatus::RestartPending {
+                node.status = NodeStatus::Finished;
+            }
+        }
+        let escalate_at = crate::signals::stop_requests() + 1;
+        for index in 0..self.nodes.len() {
+            if crate::signals::stop_requests() >= escalate_at.max(2) {
+                self.kill_all();
+                return;
+            }
+            let node = &mut self.nodes[index];
+            if node.child.is_none() {
+                continue;
+            }
+            node.signal(libc::SIGTERM);
+            let deadline = Instant::now() + node.grace;
+            loop {
+                if let Some(exit) = node.try_reap() {
+                    tracing::info!(node = %node.id, "stopped ({exit})");
+                    if node.status == NodeStatus::Running {
+                        node.status = if exit == ExitKind::Success { NodeStatus::Finished } else { NodeStatus::Failed };
+                    }
+                    break;
+                }
+                if Instant::now() > deadline {
+                    tracing::warn!(node = %node.id, "did not stop within {:?}; killing it", node.grace);
+                    node.signal(libc::SIGKILL);
+                    if let Some(child) = node.child.as_mut() {
+                        let _ = child.wait();
+                    }
+                    node.child = None;
+                    node.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
+                    node.status = NodeStatus::Failed;
+                    break;
+                }
+                if crate::signals::stop_requests() >= escalate_at.max(2) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        self.kill_all();
+    }
+
+    /// SIGKILL and reap whatever is still running.
+    pub fn kill_all(&mut self) {
+        for node in &mut self.nodes {
+            if node.child.is_some() {
+                node.signal(libc::SIGKILL);
+                if let Some(child) = node.child.as_mut() {
+                    let _ = child.wait();
+                }
+                node.child = None;
+                node.status = NodeStatus::Failed;
+                node.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
+            }
+        }
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn policy(when: RestartWhen, max_restarts: u32) -> RestartPolicy {
+        RestartPolicy { when, max_restarts, backoff_ms: 100 }
+    }
+
+    #[test]
+    fn restart_policy_table() {
+        use Decision::*;
+        let crash = ExitKind::Signal(9);
+        assert_eq!(decide(&policy(RestartWhen::Never, 5), crash, 0), Failed);
+        assert_eq!(decide(&policy(RestartWhen::Never, 5), ExitKind::Success, 0), Finished);
+        assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), ExitKind::Success, 0), Finished);
+        assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), crash, 0), Restart { after: Duration::from_millis(100) });
+        assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), ExitKind::Code(1), 3), Restart { after: Duration::from_millis(800) });
+        assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), crash, 5), Failed);
+        assert_eq!(decide(&policy(RestartWhen::Always, 2), ExitKind::Success, 1), Restart { after: Duration::from_millis(200) });
+        assert_eq!(decide(&policy(RestartWhen::Always, 2), ExitKind::Success, 2), Finished);
+        assert_eq!(decide(&policy(RestartWhen::OnFailure, 100), crash, 30), Restart { after: MAX_BACKOFF });
+    }
+}
