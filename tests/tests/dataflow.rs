@@ -72,3 +72,215 @@ fn samples_flow_source_to_transformer_to_logger_without_loss() {
     assert_eq!(messages_on(&recording, "/tf").len(), 480);
     assert_eq!(messages_on(&recording, "/transformer/hand_in_object/pose").len(), 480);
 }
+
+fn start_run(scratch: &Scratch, pipeline: &std::path::Path, id: &str, extra: &[&str]) -> Running {
+    let mut c = mpf(&scratch.path.join("runs"));
+    c.args(["run"]).arg(pipeline).args(["--run-id", id]).args(extra);
+    Running::spawn(c)
+}
+
+fn wait_for_run(scratch: &Scratch, id: &str) {
+    let ok = wait_until(Duration::from_secs(20), || {
+        let out = mpf(&scratch.path.join("runs")).args(["ps"]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with(id) && l.contains("running"))
+    });
+    assert!(ok, "run {id} did not show up in `mpf ps`");
+    // The launcher writes run.json before starting nodes; wait until the logger is up too.
+    let ready = scratch.path.join("runs").join(id).join("specs").join("source.ready");
+    assert!(wait_until(Duration::from_secs(20), || ready.exists()), "source never became ready");
+}
+
+fn stdout_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn kill_9_of_the_transformer_restarts_it_and_the_gap_count_is_exact() {
+    let scratch = Scratch::new("kill9");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 960, 240.0); // 4 s
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("kill");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(800));
+    let spec = scratch.path.join("runs").join(&id).join("specs").join("transformer.json");
+    let pids = processes_with(&spec.display().to_string());
+    assert_eq!(pids.len(), 1, "one transformer process");
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pids[0] as i32, libc::SIGKILL);
+    }
+    let out = run.wait(Duration::from_secs(60));
+    let stdout = stdout_of(&out);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let transformer_line = stdout.lines().find(|l| l.starts_with("transformer")).unwrap();
+    assert!(transformer_line.split_whitespace().nth(1) == Some("1"), "one restart: {transformer_line}");
+
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let source: Vec<u64> = messages_on(&recording, "/source/mocap").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    assert_eq!(source.len(), 960);
+    let seen: std::collections::BTreeSet<u64> = hand.iter().copied().collect();
+    let lost = source.iter().filter(|s| !seen.contains(s)).count() as u64;
+    let meta = &recording.metadata["mpf.logger"];
+    assert!(lost > 0, "the kill lost frames");
+    assert!(seen.len() > 480, "the flow resumed after the restart ({} frames transformed)", seen.len());
+    assert_eq!(meta["transformer.hand_in_object.gaps"].parse::<u64>().unwrap(), lost, "gap count is exactly what was lost");
+    assert_eq!(meta["transformer.hand_in_object.repeats"].parse::<u64>().unwrap(), (hand.len() - seen.len()) as u64);
+    assert_eq!(meta["source.mocap.gaps"], "0");
+    let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("transformer.log")).unwrap();
+    assert_eq!(log.matches("--- mpf: start #").count(), 2, "started twice");
+}
+
+#[test]
+fn sigint_drains_in_order_and_leaves_a_complete_mcap() {
+    let scratch = Scratch::new("sigint");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 2400, 240.0); // 10 s, stopped early
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("int");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1000));
+    run.signal(libc::SIGINT);
+    let out = run.wait(Duration::from_secs(30));
+    assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
+    assert!(stdout_of(&out).contains("Signal"), "{}", stdout_of(&out));
+
+    let bytes = std::fs::read(&output).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
+    assert!(summary.stats.is_some());
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    assert!(recording.damage.is_none());
+    let source = messages_on(&recording, "/source/mocap");
+    let hand = messages_on(&recording, "/transformer/hand_in_object");
+    assert!(source.len() > 100 && source.len() < 2400, "stopped mid-way: {}", source.len());
+    // Drained in order: everything the source sent reached the transformer and the logger.
+    assert_eq!(hand.len(), source.len(), "transformer drained every frame before exiting");
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+    // The Python `mcap` package reads it, summary included (and the views validate).
+    python_check(&output, &["--expect-topic", "/source/mocap", "--expect-count", &source.len().to_string()]);
+}
+
+/// Runs `tests/python/check_mcap.py` on a file; fails with set-up advice if Python lacks the
+/// packages (`pip install -r tests/python/requirements.txt`).
+fn python_check(file: &std::path::Path, args: &[&str]) {
+    let script = workspace_root().join("tests/python/check_mcap.py");
+    let out = std::process::Command::new("python3").arg(&script).arg(file).args(args).output().expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "python check failed (install its packages with `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn two_pipelines_with_the_same_topics_do_not_see_each_other() {
+    let scratch = Scratch::new("two");
+    let (rec_a, rec_b) = (scratch.path.join("a.mcap"), scratch.path.join("b.mcap"));
+    write_reach_recording(&rec_a, 300, 240.0);
+    write_reach_recording(&rec_b, 500, 240.0);
+    let (out_a, out_b) = (scratch.path.join("out-a.mcap"), scratch.path.join("out-b.mcap"));
+    let pipe_a = write_pipeline(&scratch.path, "a.toml", &flow_pipeline(&rec_a, &out_a, 1.0, ""));
+    let pipe_b = write_pipeline(&scratch.path, "b.toml", &flow_pipeline(&rec_b, &out_b, 1.0, ""));
+    let run_a = start_run(&scratch, &pipe_a, &run_id("a"), &[]);
+    let run_b = start_run(&scratch, &pipe_b, &run_id("b"), &[]);
+    let (oa, ob) = (run_a.wait(Duration::from_secs(60)), run_b.wait(Duration::from_secs(60)));
+    assert!(oa.status.success() && ob.status.success(), "{}\n{}", String::from_utf8_lossy(&oa.stderr), String::from_utf8_lossy(&ob.stderr));
+    for (file, n) in [(&out_a, 300usize), (&out_b, 500usize)] {
+        let recording = recording_io::read_recording(file, |_| true).unwrap();
+        assert_eq!(messages_on(&recording, "/source/mocap").len(), n);
+        assert_eq!(messages_on(&recording, "/transformer/hand_in_object").len(), n);
+        assert_eq!(recording.metadata["mpf.logger"]["total.repeats"], "0");
+    }
+}
+
+#[test]
+fn killing_the_launcher_leaves_no_node_running() {
+    let scratch = Scratch::new("orphan");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 480, 240.0);
+    let output = scratch.path.join("out.mcap");
+    let text = flow_pipeline(&recording, &output, 1.0, "").replace("speed = 1", "speed = 1\nloop = true");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &text);
+    let id = run_id("orph");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    let run_dir = scratch.path.join("runs").join(&id).display().to_string();
+    assert_eq!(processes_with(&run_dir).len(), 3, "three nodes running");
+    run.signal(libc::SIGKILL);
+    let _ = run.wait(Duration::from_secs(5));
+    assert!(wait_until(Duration::from_secs(10), || processes_with(&run_dir).is_empty()), "orphans: {:?}", processes_with(&run_dir));
+    // The nodes were told to stop, not killed: the logger closed its file properly.
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    assert!(recording.damage.is_none(), "{:?}", recording.damage);
+    // The dead launcher's run shows as ended, and the doctor finds its bus files.
+    let ps = mpf(&scratch.path.join("runs")).args(["ps", "--all"]).output().unwrap();
+    assert!(stdout_of(&ps).lines().any(|l| l.starts_with(&id) && l.contains("ended")), "{}", stdout_of(&ps));
+    let doctor = mpf(&scratch.path.join("runs")).args(["doctor", "--fix"]).output().unwrap();
+    assert!(stdout_of(&doctor).contains("removed"), "{}", stdout_of(&doctor));
+    let prefix = format!("mpf_{id}_");
+    let leftover: Vec<_> = std::fs::read_dir("/dev/shm").unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).collect();
+    assert!(leftover.is_empty(), "doctor removed the shm files");
+}
+
+#[test]
+fn a_truncated_recording_is_reported_and_its_intact_part_replayed() {
+    let scratch = Scratch::new("trunc");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 960, 240.0);
+    let bytes = std::fs::read(&recording).unwrap();
+    std::fs::write(&recording, &bytes[..bytes.len() / 2]).unwrap();
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 4.0, ""));
+    let id = run_id("tr");
+    let out = start_run(&scratch, &pipeline, &id, &[]).wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("source.log")).unwrap();
+    assert!(log.contains("is damaged or truncated after") && log.contains("replaying the"), "{log}");
+    let replayed = messages_on(&recording_io::read_recording(&output, |_| true).unwrap(), "/source/mocap").len();
+    assert!(replayed > 200 && replayed < 960, "replayed the intact part: {replayed}");
+}
+
+#[test]
+fn an_attached_subscriber_gets_history_at_once_then_live_samples() {
+    let scratch = Scratch::new("attach");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 20, 2.0); // a frame every 0.5 s
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("att");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1200));
+
+    // History: the latest pose arrives at once, long before the next frame is due.
+    let started = std::time::Instant::now();
+    let echo = mpf(&scratch.path.join("runs")).args(["echo", &id, "transformer.hand_in_object", "--count", "1"]).output().unwrap();
+    assert!(echo.status.success(), "{}", String::from_utf8_lossy(&echo.stderr));
+    assert!(started.elapsed() < Duration::from_millis(450) + Duration::from_millis(400), "history sample took {:?}", started.elapsed());
+    let first: serde_json::Value = serde_json::from_str(stdout_of(&echo).lines().next().unwrap()).unwrap();
+    assert!(first["trace"]["origin_seq"].as_u64().unwrap() >= 1);
+
+    // An attached logger records history plus live samples without restarting the run.
+    let attached_out = scratch.path.join("attached.mcap");
+    let fragment = write_pipeline(&scratch.path, "attach.toml", &format!(
+        "[nodes.late-logger]\nkind = \"logger\"\ninputs = {{ hand = \"transformer.hand_in_object\" }}\n[nodes.late-logger.config]\nfile = \"{}\"\n",
+        attached_out.display()));
+    let attach = mpf(&scratch.path.join("runs")).args(["attach", &id]).arg(&fragment).args(["--duration", "2s"]).output().unwrap();
+    assert!(attach.status.success(), "{}\n{}", stdout_of(&attach), String::from_utf8_lossy(&attach.stderr));
+    let late = recording_io::read_recording(&attached_out, |_| true).unwrap();
+    let seqs: Vec<u64> = messages_on(&late, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    assert!(seqs.len() >= 4, "history + live samples: {seqs:?}");
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous: {seqs:?}");
+    assert!(seqs[0] >= first["trace"]["origin_seq"].as_u64().unwrap(), "{seqs:?}");
+    let out = run.wait(Duration::from_secs(30));
+    assert!(out.status.success());
+    // The main run's logger saw every frame: attaching did not disturb it.
+    let main = recording_io::read_recording(&output, |_| true).unwrap();
+    assert_eq!(messages_on(&main, "/transformer/hand_in_object").len(), 20);
+}

@@ -1,0 +1,58 @@
+"""Reads an mpf recording with the official Python `mcap` package, as a user's tools would.
+
+Checks: the summary is present, message counts per topic, and every Foxglove view message
+validates against the official Foxglove JSON schema embedded in its channel (and every mpf
+message against ours).
+
+Usage: check_mcap.py FILE [--expect-topic TOPIC --expect-count N]
+"""
+
+import argparse
+import json
+import sys
+
+import jsonschema
+from mcap.reader import make_reader
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("file")
+    parser.add_argument("--expect-topic")
+    parser.add_argument("--expect-count", type=int)
+    args = parser.parse_args()
+
+    with open(args.file, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        if summary is None:
+            print(f"{args.file}: no summary section", file=sys.stderr)
+            return 1
+        counts = {}
+        validators = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if schema is None or schema.encoding != "jsonschema":
+                continue
+            if schema.id not in validators:
+                validators[schema.id] = jsonschema.Draft202012Validator(json.loads(schema.data))
+            body = json.loads(message.data)
+            errors = list(validators[schema.id].iter_errors(body))
+            if errors:
+                print(f"{channel.topic} ({schema.name}): {errors[0].message}", file=sys.stderr)
+                return 1
+    stats = summary.statistics
+    print(f"{args.file}: {stats.message_count} messages, {len(summary.channels)} channels; per topic: {counts}")
+    if stats.message_count != sum(counts.values()):
+        print("summary message count disagrees with the messages read", file=sys.stderr)
+        return 1
+    if args.expect_topic is not None:
+        got = counts.get(args.expect_topic, 0)
+        if args.expect_count is not None and got != args.expect_count:
+            print(f"{args.expect_topic}: expected {args.expect_count} messages, read {got}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
