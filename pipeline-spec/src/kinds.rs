@@ -77,3 +77,31 @@ pub fn validate_config_as<T: DeserializeOwned + Serialize>(
     })?;
     serde_json::to_value(&parsed).map_err(|e| ConfigIssue { path: Vec::new(), message: e.to_string() })
 }
+
+/// A config validator for one variant of a tagged config.
+pub type VariantValidator = fn(&toml::Value) -> Result<serde_json::Value, ConfigIssue>;
+
+/// Validates a config whose field `tag` picks a variant (`backend = "replay"`), each variant
+/// validated by its own function, so errors keep the path of the offending field (serde's
+/// internally tagged enums lose it).
+pub fn validate_tagged_config(
+    value: &toml::Value,
+    tag: &str,
+    variants: &[(&str, VariantValidator)],
+) -> Result<serde_json::Value, ConfigIssue> {
+    let names: Vec<&str> = variants.iter().map(|(n, _)| *n).collect();
+    let mut table = value.as_table().cloned().ok_or_else(|| ConfigIssue { path: vec![], message: "config must be a table".into() })?;
+    let chosen = match table.remove(tag) {
+        None => return Err(ConfigIssue { path: vec![], message: format!("missing field `{tag}`, expected one of: {}", names.join(", ")) }),
+        Some(toml::Value::String(s)) => s,
+        Some(other) => return Err(ConfigIssue { path: vec![tag.into()], message: format!("`{tag}` must be a string, found {}", other.type_str()) }),
+    };
+    let Some((_, validate)) = variants.iter().find(|(n, _)| *n == chosen) else {
+        return Err(ConfigIssue { path: vec![tag.into()], message: format!("unknown variant `{chosen}`, expected one of: {}", names.join(", ")) });
+    };
+    let mut json = validate(&toml::Value::Table(table))?;
+    if let Some(object) = json.as_object_mut() {
+        object.insert(tag.to_string(), serde_json::Value::String(chosen));
+    }
+    Ok(json)
+}

@@ -20,7 +20,7 @@ mod tree;
 mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
-pub use kinds::{validate_config_as, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor};
+pub use kinds::{validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, VariantValidator};
 pub use load::{load_pipeline, parse_override, LoadOptions, Override};
 pub use model::{
     BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic,

@@ -9,7 +9,7 @@ mod replay;
 pub use replay::{load_frames, ReplayConfig, ReplaySchedule};
 
 use bus_types::TopicType;
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue};
 use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a mocap-source: `backend = "replay"` and that backend's fields.
@@ -29,8 +29,12 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     inputs: &[],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: false }],
-    validate_config: validate_config_as::<Config>,
+    validate_config: validate,
 };
+
+fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
+    validate_tagged_config(value, "backend", &[("replay", validate_config_as::<ReplayConfig>)])
+}
 
 #[cfg(test)]
 mod tests {
