@@ -1,0 +1,193 @@
+//! Latency through three processes on the bus, read from the trace headers the logger
+//! recorded: source send -> transformer receive (hop 1), transformer send -> logger receive
+//! (hop 2), and source receive -> logger receive (end to end).
+
+use anyhow::{bail, Context};
+use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
+use nalgebra::{Isometry3, Vector3};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, clap::Args)]
+pub struct TransportArgs {
+    /// Frame rates to measure, side by side (Hz).
+    #[arg(long, value_delimiter = ',', default_value = "240,1000")]
+    rates: Vec<f64>,
+    /// Seconds per rate.
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
+    /// Scratch directory (recordings, run dirs).
+    #[arg(long, default_value = "/tmp/mpf-bench")]
+    work_dir: PathBuf,
+}
+
+fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u64> {
+    let n = (rate_hz * seconds) as u64;
+    let mut writer = recording_io::RecordingWriter::create(path, recording_io::WriterOptions::default())?;
+    let period = 1e9 / rate_hz;
+    let object = Pose::from_isometry(&Isometry3::new(Vector3::new(0.5, 0.3, 0.0), Vector3::new(0.0, 0.0, 0.7)));
+    for i in 0..n {
+        let s = (i as f64 * 0.001).sin();
+        let hand = Pose::from_isometry(&Isometry3::new(Vector3::new(0.2 + 0.1 * s, 0.1, 0.2), Vector3::new(0.1 * s, 0.2, 0.3)));
+        let capture = 1_700_000_000_000_000_000 + (i as f64 * period) as u64;
+        let mut frame = MocapFrame { trace: TraceHeader::new(i, capture), frame_number: i, n_bodies: 2, ..Default::default() };
+        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
+        frame.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: object, ..Default::default() };
+        writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture)?;
+        if i % 1000 == 999 {
+            writer.flush()?;
+        }
+    }
+    writer.finish()?;
+    Ok(n)
+}
+
+fn percentile(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[index] as f64 / 1000.0
+}
+
+/// Resident and peak-resident memory (kB) of a process.
+fn memory_kb(pid: u32) -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| status.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok());
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+fn node_pids(run_dir: &Path) -> Vec<(String, u32)> {
+    let mut found = Vec::new();
+    let needle = run_dir.display().to_string();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if let Some(spec) = cmdline.split_whitespace().find(|a| a.starts_with(&needle) && a.ends_with(".json")) {
+            let node = Path::new(spec).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            found.push((node, pid));
+        }
+    }
+    found.sort();
+    found
+}
+
+struct RateResult {
+    rate: f64,
+    frames: u64,
+    recorded: usize,
+    gaps: String,
+    hop1: Vec<u64>,
+    hop2: Vec<u64>,
+    end_to_end: Vec<u64>,
+    memory: Vec<(String, u64, u64, u64)>, // node, rss early, rss late, peak
+}
+
+fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
+    let dir = args.work_dir.join(format!("rate-{rate}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let recording = dir.join("in.mcap");
+    let frames = write_recording(&recording, rate, args.seconds)?;
+    let output = dir.join("out.mcap");
+    let pipeline = dir.join("bench.toml");
+    std::fs::write(&pipeline, format!(
+        "[bus]\nbuffer_size = 4096\n[nodes.source]\nkind = \"mocap-source\"\nconfig = {{ backend = \"replay\", file = \"{}\" }}\n\
+         [nodes.transformer]\nkind = \"frame-transformer\"\ninputs = {{ mocap = \"source.mocap\" }}\n\
+         [nodes.logger]\nkind = \"logger\"\ninputs = {{ all = \"*\" }}\nconfig = {{ file = \"{}\", foxglove_views = false }}\n",
+        recording.display(), output.display()))?;
+    let run_root = dir.join("runs");
+    let run_id = format!("bench{}", rate as u64);
+    let mut child = Command::new(bin_dir.join("mpf"))
+        .env("MPF_RUN_DIR", &run_root)
+        .args(["run"]).arg(&pipeline).args(["--run-id", &run_id])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .context("cannot start mpf")?;
+    let run_dir = run_root.join(&run_id);
+    let started = Instant::now();
+    let mut early: Vec<(String, u64)> = Vec::new();
+    let mut late: Vec<(String, u64, u64)> = Vec::new();
+    while child.try_wait()?.is_none() {
+        std::thread::sleep(Duration::from_millis(250));
+        let pids = node_pids(&run_dir);
+        let sample: Vec<(String, u64, u64)> = pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
+        if early.is_empty() && started.elapsed() > Duration::from_secs_f64(args.seconds * 0.2 + 1.0) && sample.len() == 3 {
+            early = sample.iter().map(|(n, rss, _)| (n.clone(), *rss)).collect();
+        }
+        if sample.len() == 3 {
+            late = sample;
+        }
+    }
+    let recording = recording_io::read_recording(&output, |t| t == "/transformer/hand_in_object")?;
+    let meta = recording_io::read_recording(&output, |_| false)?.metadata;
+    let mut result = RateResult {
+        rate,
+        frames,
+        recorded: recording.messages.len(),
+        gaps: meta.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or_else(|| "?".into()),
+        hop1: Vec::new(),
+        hop2: Vec::new(),
+        end_to_end: Vec::new(),
+        memory: Vec::new(),
+    };
+    for message in &recording.messages {
+        let json = message.json()?;
+        let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
+        if stamps.len() != 2 {
+            continue;
+        }
+        let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
+        let logger_recv = message.log_time;
+        result.hop1.push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
+        result.hop2.push(logger_recv.saturating_sub(get(1, "send_ns")));
+        result.end_to_end.push(logger_recv.saturating_sub(get(0, "recv_ns")));
+    }
+    for list in [&mut result.hop1, &mut result.hop2, &mut result.end_to_end] {
+        list.sort_unstable();
+    }
+    for (node, rss_late, hwm) in late {
+        let rss_early = early.iter().find(|(n, _)| *n == node).map(|(_, r)| *r).unwrap_or(0);
+        result.memory.push((node, rss_early, rss_late, hwm));
+    }
+    if result.recorded == 0 {
+        bail!("no samples recorded at {rate} Hz; see {}", run_dir.join("logs").display());
+    }
+    Ok(result)
+}
+
+pub fn run(args: TransportArgs) -> anyhow::Result<()> {
+    let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    if !bin_dir.join("mpf").is_file() {
+        bail!("`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first", bin_dir.display());
+    }
+    let mut results = Vec::new();
+    for rate in &args.rates {
+        eprintln!("measuring {rate} Hz for {} s ...", args.seconds);
+        results.push(measure(*rate, &args, &bin_dir)?);
+    }
+    let base = &results[0];
+    println!("| rate | frames | recorded | gaps | hop 1 p50 / p99 (us) | hop 2 p50 / p99 (us) | end-to-end p50 / p99 (us) | e2e p50 vs {} Hz |", base.rate);
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in &results {
+        println!(
+            "| {} Hz | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2}x |",
+            r.rate, r.frames, r.recorded, r.gaps,
+            percentile(&r.hop1, 0.5), percentile(&r.hop1, 0.99),
+            percentile(&r.hop2, 0.5), percentile(&r.hop2, 0.99),
+            percentile(&r.end_to_end, 0.5), percentile(&r.end_to_end, 0.99),
+            percentile(&r.end_to_end, 0.5) / percentile(&base.end_to_end, 0.5),
+        );
+    }
+    println!();
+    println!("| rate | node | RSS at 20 % (MiB) | RSS at end (MiB) | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|");
+    for r in &results {
+        for (node, early, late, peak) in &r.memory {
+            println!("| {} Hz | {node} | {:.1} | {:.1} | {:.1} |", r.rate, *early as f64 / 1024.0, *late as f64 / 1024.0, *peak as f64 / 1024.0);
+        }
+    }
+    Ok(())
+}
