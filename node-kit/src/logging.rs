@@ -9,6 +9,7 @@ pub fn init_tracing() {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
 }
