@@ -5,7 +5,7 @@
 
 use crate::{
     ControllerCommand, FixedName, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
-    ObjectPoseEstimate, Pose, RigidBody, StageStamp, TraceHeader, MAX_RIGID_BODIES,
+    ObjectPoseEstimate, Pose, RigidBody, StageStamp, TraceHeader, TrialAnnotation, MAX_RIGID_BODIES,
     MAX_RUNNER_UPS, MAX_STAGES,
 };
 use serde_json::{json, Map, Value};
@@ -348,6 +348,43 @@ impl BusJson for ControllerCommand {
             "object_id": U32(), "preshape": U32(), "flags": U32(),
             "pronation_rad": {"type": "number"}, "flexion_rad": {"type": "number"},
             "wrist_target": pose_schema()
+        }))
+    }
+}
+
+impl BusJson for TrialAnnotation {
+    fn to_json(&self) -> Value {
+        json!({ "trace": trace_to_json(&self.trace), "trial": self.trial, "subject": self.subject,
+                "object_id": self.object_id, "preshape": self.preshape, "grasp_id": self.grasp_id,
+                "placement": self.placement, "rest_start_ns": self.rest_start_ns,
+                "reach_start_ns": self.reach_start_ns, "contact_ns": self.contact_ns, "end_ns": self.end_ns,
+                "object_yaw_rad": self.object_yaw_rad, "grasp_in_object": pose_to_json(&self.grasp_in_object),
+                "object_in_world": pose_to_json(&self.object_in_world) })
+    }
+    fn from_json(value: &Value) -> Result<Self, JsonError> {
+        Ok(TrialAnnotation {
+            trace: trace_from_json(value)?,
+            trial: get_u32(value, "", "trial")?,
+            subject: get_u32(value, "", "subject")?,
+            object_id: get_u32(value, "", "object_id")?,
+            preshape: get_u32(value, "", "preshape")?,
+            grasp_id: get_u32(value, "", "grasp_id")?,
+            placement: get_u32(value, "", "placement")?,
+            rest_start_ns: get_u64(value, "", "rest_start_ns")?,
+            reach_start_ns: get_u64(value, "", "reach_start_ns")?,
+            contact_ns: get_u64(value, "", "contact_ns")?,
+            end_ns: get_u64(value, "", "end_ns")?,
+            object_yaw_rad: get_f64(value, "", "object_yaw_rad")?,
+            grasp_in_object: pose_from_json(value, "", "grasp_in_object")?,
+            object_in_world: pose_from_json(value, "", "object_in_world")?,
+        })
+    }
+    fn json_schema() -> Value {
+        let ns = json!({"type": "integer", "minimum": 0});
+        object_schema("mpf.TrialAnnotation.v1", json!({
+            "trial": U32(), "subject": U32(), "object_id": U32(), "preshape": U32(), "grasp_id": U32(),
+            "placement": U32(), "rest_start_ns": ns, "reach_start_ns": ns, "contact_ns": ns, "end_ns": ns,
+            "object_yaw_rad": {"type": "number"}, "grasp_in_object": pose_schema(), "object_in_world": pose_schema()
         }))
     }
 }

@@ -19,7 +19,7 @@ pub use json::{JsonError, BusJson};
 pub use pose::{Pose, PoseError};
 pub use samples::{
     ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
-    ObjectPoseEstimate, RigidBody, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
+    ObjectPoseEstimate, RigidBody, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
 };
 pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};
 pub use trace::{FixedName, StageStamp, TraceHeader, MAX_STAGES};

@@ -140,6 +140,35 @@ pub struct ControllerCommand {
     pub wrist_target: Pose,
 }
 
+/// The truth of one approach-grasp trial, as a rig's operator (or the synthetic rig) records
+/// it: who reached for what, which grasp it ended in, and when.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("mpf.TrialAnnotation.v1")]
+#[repr(C)]
+pub struct TrialAnnotation {
+    pub trace: TraceHeader,
+    /// Trial index within the session.
+    pub trial: u32,
+    pub subject: u32,
+    pub object_id: u32,
+    pub preshape: u32,
+    /// Grasp index within its (object, pre-shape) pair.
+    pub grasp_id: u32,
+    /// Placement index (0..16).
+    pub placement: u32,
+    /// Capture times (ns): the trial's first frame, the hand leaving rest, contact, last frame.
+    pub rest_start_ns: u64,
+    pub reach_start_ns: u64,
+    pub contact_ns: u64,
+    pub end_ns: u64,
+    /// The object's yaw on the table (rad).
+    pub object_yaw_rad: f64,
+    /// The commanded wrist grasp pose in the object frame.
+    pub grasp_in_object: Pose,
+    /// The object's pose in the world.
+    pub object_in_world: Pose,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,6 +205,12 @@ mod tests {
         assert_eq!(offset_of!(ControllerCommand, pronation_rad), 296);
         assert_eq!(offset_of!(ControllerCommand, wrist_target), 312);
 
+        assert_eq!(size_of::<TrialAnnotation>(), 456);
+        assert_eq!(offset_of!(TrialAnnotation, rest_start_ns), 304);
+        assert_eq!(offset_of!(TrialAnnotation, object_yaw_rad), 336);
+        assert_eq!(offset_of!(TrialAnnotation, grasp_in_object), 344);
+        assert_eq!(offset_of!(TrialAnnotation, object_in_world), 400);
+
         for align in [
             align_of::<MocapFrame>(),
             align_of::<ObjectPoseEstimate>(),
@@ -196,6 +231,7 @@ mod tests {
             assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v1");
             assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v1");
             assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");
+            assert_eq!(<TrialAnnotation as ZeroCopySend>::type_name(), "mpf.TrialAnnotation.v1");
         }
     }
 }

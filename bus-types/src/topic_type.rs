@@ -3,7 +3,7 @@
 
 use crate::{
     BusJson, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,
-    TraceHeader,
+    TraceHeader, TrialAnnotation,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -27,6 +27,7 @@ pub enum TopicType {
     HandInObject,
     GraspPrediction,
     ControllerCommand,
+    TrialAnnotation,
 }
 
 /// Generic code to run for a [`TopicType`] chosen at run time.
@@ -37,12 +38,13 @@ pub trait TopicTypeVisitor {
 
 impl TopicType {
     /// All topic types, in declaration order.
-    pub const ALL: [TopicType; 5] = [
+    pub const ALL: [TopicType; 6] = [
         TopicType::MocapFrame,
         TopicType::ObjectPoseEstimate,
         TopicType::HandInObject,
         TopicType::GraspPrediction,
         TopicType::ControllerCommand,
+        TopicType::TrialAnnotation,
     ];
 
     /// The short name used in pipeline files and descriptors (`MocapFrame`).
@@ -53,6 +55,7 @@ impl TopicType {
             TopicType::HandInObject => "HandInObject",
             TopicType::GraspPrediction => "GraspPrediction",
             TopicType::ControllerCommand => "ControllerCommand",
+            TopicType::TrialAnnotation => "TrialAnnotation",
         }
     }
 
@@ -74,6 +77,7 @@ impl TopicType {
             TopicType::HandInObject => visitor.visit::<HandInObject>(),
             TopicType::GraspPrediction => visitor.visit::<GraspPrediction>(),
             TopicType::ControllerCommand => visitor.visit::<ControllerCommand>(),
+            TopicType::TrialAnnotation => visitor.visit::<TrialAnnotation>(),
         }
     }
 
@@ -128,7 +132,7 @@ macro_rules! impl_bus_sample {
         }
     )*};
 }
-impl_bus_sample!(MocapFrame, ObjectPoseEstimate, HandInObject, GraspPrediction, ControllerCommand);
+impl_bus_sample!(MocapFrame, ObjectPoseEstimate, HandInObject, GraspPrediction, ControllerCommand, TrialAnnotation);
 
 #[cfg(test)]
 mod tests {

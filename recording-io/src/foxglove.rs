@@ -97,7 +97,7 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
                 });
             }
         }
-        TopicType::ControllerCommand => {}
+        TopicType::ControllerCommand | TopicType::TrialAnnotation => {}
     }
     views
 }

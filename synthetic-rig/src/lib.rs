@@ -1,0 +1,21 @@
+//! The synthetic motion-capture rig: human reach-to-grasp trials for the 19 YCB objects.
+//!
+//! The paper's capture data is not public, so every accuracy number of mpf is measured on
+//! this rig's output. Every parameter comes from `NOTES.md` (of the paper folder) and was fixed
+//! before anything was trained on it. Pure code: no I/O, no clock; the same
+//! [`SessionOptions`] give the same frames.
+//!
+//! - [`grasps`]: 100 distinct wrist grasp poses per (object, pre-shape) pair.
+//! - [`protocol`]: subjects, placements, the trial plan.
+//! - [`kinematics`]: rest, reach (minimum-jerk transport through a pre-grasp via-point,
+//!   rotation leading translation, wobble), contact hold, return.
+//! - [`session`]: the measurement model (noise, dropouts) and the frames of each trial.
+
+pub mod grasps;
+pub mod kinematics;
+pub mod protocol;
+pub mod random;
+pub mod session;
+
+pub use protocol::{SessionOptions, TrialPlan};
+pub use session::{Session, TrialRecording};

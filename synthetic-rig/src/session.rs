@@ -1,0 +1,275 @@
+//! A session: trial after trial, the frames a mocap system would have measured.
+//!
+//! Measurement model: wrist position noise 0.15 mm per axis and orientation noise about
+//! 0.2 degrees on every frame, the object likewise; occasional tracking dropouts of 10-80 ms
+//! while the hand is near the object, flagged invalid (the body keeps its last measured pose,
+//! as Motive streams it) and never invented.
+
+use crate::kinematics::TrialMotion;
+use crate::protocol::{plan_session, subjects, SessionOptions, Subject, TrialPlan};
+use crate::random::Rng;
+use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader, TrialAnnotation};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use object_catalogue::Catalogue;
+
+/// Capture time of a session's first frame (2026-01-01T00:00:00Z): fixed, so the same seed
+/// gives the same file.
+pub const SESSION_EPOCH_NS: u64 = 1_767_225_600_000_000_000;
+/// Rigid-body ids and names of the rig.
+pub const HAND_BODY: (u32, &str) = (1, "hand");
+pub const OBJECT_BODY: (u32, &str) = (2, "object");
+
+const POSITION_NOISE_M: f64 = 0.000_15;
+const ORIENTATION_NOISE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0 / 1.732_050_8;
+/// Share of trials with one hand dropout near the object.
+const DROPOUT_PROBABILITY: f64 = 0.35;
+/// The hand counts as near the object within this distance of its grasp position.
+const NEAR_OBJECT_M: f64 = 0.15;
+
+/// One trial's annotation and frames.
+#[derive(Debug, Clone)]
+pub struct TrialRecording {
+    pub plan: TrialPlan,
+    pub annotation: TrialAnnotation,
+    pub frames: Vec<MocapFrame>,
+    /// Frame indices (within `frames`) of the reach start and of contact.
+    pub reach_start_frame: usize,
+    pub contact_frame: usize,
+    /// The noise-free wrist pose at every frame (for checks).
+    pub truth: Vec<Isometry3<f64>>,
+    pub motion: TrialMotion,
+}
+
+/// Generates a session's trials one by one, in order; the same options give the same frames.
+pub struct Session {
+    plan: Vec<TrialPlan>,
+    subjects: Vec<Subject>,
+    options: SessionOptions,
+    next_trial: usize,
+    next_frame: u64,
+}
+
+impl Session {
+    pub fn new(catalogue: &Catalogue, options: SessionOptions) -> Result<Session, String> {
+        if !(options.rate_hz.is_finite() && options.rate_hz >= 30.0 && options.rate_hz <= 2000.0) {
+            return Err(format!("frame rate {} Hz is out of range; use 120, 240 or 360", options.rate_hz));
+        }
+        let plan = plan_session(catalogue, &options)?;
+        Ok(Session { subjects: subjects(options.seed, options.subjects), plan, options, next_trial: 0, next_frame: 0 })
+    }
+
+    /// Number of trials the session holds.
+    pub fn trial_count(&self) -> usize {
+        self.plan.len()
+    }
+
+    /// The plan of every trial.
+    pub fn plan(&self) -> &[TrialPlan] {
+        &self.plan
+    }
+
+    /// Capture time of frame `index` of the session.
+    pub fn capture_ns(&self, index: u64) -> u64 {
+        SESSION_EPOCH_NS + (index as f64 * 1e9 / self.options.rate_hz).round() as u64
+    }
+
+    fn measure(pose: &Isometry3<f64>, rng: &mut Rng) -> Pose {
+        let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * POSITION_NOISE_M;
+        let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * ORIENTATION_NOISE_RAD;
+        let noisy = Isometry3::from_parts(Translation3::from(pose.translation.vector + dp), UnitQuaternion::from_scaled_axis(dr) * pose.rotation);
+        Pose::from_isometry(&noisy)
+    }
+}
+
+impl Iterator for Session {
+    type Item = TrialRecording;
+
+    fn next(&mut self) -> Option<TrialRecording> {
+        let plan = self.plan.get(self.next_trial)?.clone();
+        self.next_trial += 1;
+        let subject = &self.subjects[plan.subject as usize];
+        let mut rng = Rng::derive(self.options.seed, "trial", plan.index as u64);
+        let object_pose = plan.object_pose();
+        let grasp_world = plan.grasp_world();
+        let motion = TrialMotion::new(subject.start, grasp_world, subject, &mut rng);
+        let period = 1.0 / self.options.rate_hz;
+        let n_frames = (motion.phases.total() / period).ceil() as usize + 1;
+        let reach_start_frame = (motion.phases.rest / period).ceil() as usize;
+        let contact_frame = ((motion.phases.contact() / period).round() as usize).min(n_frames - 1);
+
+        // A dropout window (frames) while the hand is near the object, in some trials.
+        let mut truth = Vec::with_capacity(n_frames);
+        for i in 0..n_frames {
+            truth.push(motion.pose_at(i as f64 * period));
+        }
+        let mut dropout = None;
+        if rng.unit() < DROPOUT_PROBABILITY {
+            let near: Vec<usize> = (reach_start_frame..n_frames)
+                .filter(|&i| (truth[i].translation.vector - grasp_world.translation.vector).norm() < NEAR_OBJECT_M)
+                .collect();
+            if let (Some(&first), Some(&last)) = (near.first(), near.last()) {
+                let length = ((rng.uniform(0.010, 0.080) / period).round() as usize).max(1);
+                let start = first + rng.below((last - first + 1).saturating_sub(length).max(1));
+                dropout = Some(start..start + length);
+            }
+        }
+
+        let first_frame = self.next_frame;
+        let mut frames = Vec::with_capacity(n_frames);
+        let mut last_hand = Pose::from_isometry(&truth[0]);
+        for (i, true_hand) in truth.iter().enumerate() {
+            let seq = first_frame + i as u64;
+            let mut frame = MocapFrame { trace: TraceHeader::new(seq, self.capture_ns(seq)), frame_number: seq, n_bodies: 2, ..Default::default() };
+            let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
+            if hand_tracked {
+                last_hand = Self::measure(true_hand, &mut rng);
+            }
+            frame.bodies[0] = RigidBody {
+                id: HAND_BODY.0,
+                flags: if hand_tracked { flags::VALID } else { 0 },
+                mean_error_m: if hand_tracked { 0.000_2 } else { 0.0 },
+                reserved: 0,
+                name: FixedName::new(HAND_BODY.1),
+                pose: last_hand,
+            };
+            frame.bodies[1] = RigidBody {
+                id: OBJECT_BODY.0,
+                flags: flags::VALID,
+                mean_error_m: 0.000_15,
+                reserved: 0,
+                name: FixedName::new(OBJECT_BODY.1),
+                pose: Self::measure(&object_pose, &mut rng),
+            };
+            frames.push(frame);
+        }
+        self.next_frame += n_frames as u64;
+
+        let capture = |i: usize| self.capture_ns(first_frame + i as u64);
+        let annotation = TrialAnnotation {
+            trace: TraceHeader::new(plan.index as u64, capture(0)),
+            trial: plan.index,
+            subject: plan.subject,
+            object_id: plan.grasp.object_id,
+            preshape: plan.grasp.preshape,
+            grasp_id: plan.grasp.id,
+            placement: plan.placement.index,
+            rest_start_ns: capture(0),
+            reach_start_ns: capture(reach_start_frame),
+            contact_ns: capture(contact_frame),
+            end_ns: capture(n_frames - 1),
+            object_yaw_rad: plan.object_yaw,
+            grasp_in_object: Pose::from_isometry(&plan.grasp.pose),
+            object_in_world: Pose::from_isometry(&object_pose),
+        };
+        Some(TrialRecording { plan, annotation, frames, reach_start_frame, contact_frame, truth, motion })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session(trials: usize, seed: u64) -> Vec<TrialRecording> {
+        let options = SessionOptions { seed, max_trials: Some(trials), ..Default::default() };
+        Session::new(&Catalogue::ycb(), options).unwrap().collect()
+    }
+
+    fn speeds(trial: &TrialRecording, rate: f64) -> Vec<f64> {
+        trial.truth.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm() * rate).collect()
+    }
+
+    #[test]
+    fn reach_kinematics_match_the_published_statistics() {
+        let trials = session(300, 11);
+        let rate = 240.0;
+        let mut peak_ratios = Vec::new();
+        for trial in &trials {
+            let m = &trial.motion;
+            let v = speeds(trial, rate);
+            let reach = &v[trial.reach_start_frame..trial.contact_frame];
+            let (peak_index, peak) = reach.iter().enumerate().fold((0, 0.0), |best, (i, &s)| if s > best.1 { (i, s) } else { best });
+            let expected = 1.875 * m.path_length() / m.phases.reach;
+            peak_ratios.push(peak / expected);
+            assert!((peak / expected - 1.0).abs() <= 0.15, "trial {}: peak {peak:.3} m/s vs 1.875 D/T = {expected:.3}", trial.plan.index);
+            let peak_time = (peak_index as f64 + 0.5) / rate / m.phases.reach;
+            assert!((0.35..=0.55).contains(&peak_time), "trial {}: peak at {peak_time:.2} of the reach", trial.plan.index);
+            // Low-velocity phase: after the via-point the hand moves slowly.
+            let late_start = ((m.via_time() * m.phases.reach) * rate) as usize;
+            let late_max = reach[late_start.min(reach.len() - 1)..].iter().cloned().fold(0.0, f64::max);
+            assert!(late_max < 0.5 * peak, "trial {}: late speed {late_max:.3} vs peak {peak:.3}", trial.plan.index);
+            // Durations in range.
+            assert!((0.55..=1.5).contains(&m.phases.reach));
+            // Every reach ends on its grasp: within 2 mm and 1 degree, measured with noise.
+            let grasp = trial.plan.grasp_world();
+            let contact = &trial.frames[trial.contact_frame].bodies[0];
+            if contact.is_valid() {
+                let measured = contact.pose.to_isometry().unwrap();
+                assert!((measured.translation.vector - grasp.translation.vector).norm() < 0.002);
+                assert!(measured.rotation.angle_to(&grasp.rotation).to_degrees() < 1.0);
+            }
+            let exact = m.pose_at(m.phases.contact());
+            assert!((exact.translation.vector - grasp.translation.vector).norm() < 1e-9);
+            assert!(exact.rotation.angle_to(&grasp.rotation) < 1e-9);
+        }
+        let mean_ratio = peak_ratios.iter().sum::<f64>() / peak_ratios.len() as f64;
+        assert!((mean_ratio - 1.0).abs() < 0.1, "mean peak ratio {mean_ratio}");
+    }
+
+    #[test]
+    fn rotation_leads_translation() {
+        let trials = session(100, 5);
+        let (mut rotation_mid, mut translation_mid) = (0.0, 0.0);
+        for trial in &trials {
+            let m = &trial.motion;
+            let grasp = trial.plan.grasp_world();
+            let p = m.phases;
+            let at = |frac: f64| m.pose_at(p.rest + frac * p.reach);
+            let start_dist = (trial.truth[0].translation.vector - grasp.translation.vector).norm();
+            let start_angle = trial.truth[0].rotation.angle_to(&grasp.rotation).max(1e-6);
+            let mid = at(0.5);
+            translation_mid += 1.0 - (mid.translation.vector - grasp.translation.vector).norm() / start_dist;
+            rotation_mid += 1.0 - mid.rotation.angle_to(&grasp.rotation) / start_angle;
+            // When the rotation is done (but for the wobble) the hand is still travelling.
+            assert!((0.7..=0.9).contains(&m.rotation_end()));
+            let late = at(m.rotation_end());
+            assert!(late.rotation.angle_to(&grasp.rotation).to_degrees() < 5.0);
+            assert!((late.translation.vector - grasp.translation.vector).norm() > 0.000_5);
+        }
+        assert!(rotation_mid > translation_mid, "mid-reach: rotation {rotation_mid:.1} vs translation {translation_mid:.1} (sums over trials)");
+    }
+
+    #[test]
+    fn dropouts_are_flagged_short_and_near_the_object() {
+        let trials = session(200, 7);
+        let mut with_dropout = 0;
+        for trial in &trials {
+            let invalid: Vec<usize> = (0..trial.frames.len()).filter(|&i| !trial.frames[i].bodies[0].is_valid()).collect();
+            if invalid.is_empty() {
+                continue;
+            }
+            with_dropout += 1;
+            let span = (invalid.last().unwrap() - invalid.first().unwrap() + 1) as f64 / 240.0;
+            assert!(span <= 0.081 && invalid.len() as f64 / 240.0 >= 0.004, "dropout of {span} s");
+            let grasp = trial.plan.grasp_world().translation.vector;
+            for &i in &invalid {
+                assert!((trial.truth[i].translation.vector - grasp).norm() < NEAR_OBJECT_M + 1e-9);
+                // Not invented: an invalid body repeats the last measured pose.
+                assert_eq!(trial.frames[i].bodies[0].pose, trial.frames[invalid[0] - 1].bodies[0].pose);
+            }
+        }
+        assert!((40..=100).contains(&with_dropout), "{with_dropout} of 200 trials have a dropout");
+    }
+
+    #[test]
+    fn same_seed_same_frames_and_continuous_clock() {
+        let a = session(5, 3);
+        let b = session(5, 3);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.frames, y.frames);
+            assert_eq!(x.annotation, y.annotation);
+        }
+        let all: Vec<&MocapFrame> = a.iter().flat_map(|t| t.frames.iter()).collect();
+        assert!(all.windows(2).all(|w| w[1].frame_number == w[0].frame_number + 1 && w[1].trace.capture_ns > w[0].trace.capture_ns));
+        assert_ne!(session(1, 4)[0].frames, a[0].frames);
+    }
+}
