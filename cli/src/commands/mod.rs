@@ -8,6 +8,7 @@ mod graph;
 mod kinds;
 mod ps;
 mod run;
+mod synth;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -37,6 +38,7 @@ pub enum Command {
     Echo(echo::EchoArgs),
     Doctor(doctor::DoctorArgs),
     Kinds(kinds::KindsArgs),
+    Synth(synth::SynthArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -50,6 +52,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Echo(args) => echo::execute(args, &cli.run_dir),
         Command::Doctor(args) => doctor::execute(args, &cli.run_dir),
         Command::Kinds(args) => kinds::execute(args),
+        Command::Synth(args) => synth::execute(args),
     }
 }
 

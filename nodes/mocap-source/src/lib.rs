@@ -1,23 +1,28 @@
-//! The mocap-source node: motion-capture frames onto the bus.
+//! The mocap-source node: motion-capture frames (and trial annotations) onto the bus.
 //!
-//! Backends are chosen by `config.backend`; this crate has `replay` (an MCAP recording). The
-//! replay keeps one clock for the whole recording, keyed on capture time: frame `i` is due at
-//! `start + (capture_i - capture_first) / speed`, so rate proportions survive any speed.
+//! Backends are chosen by `config.backend`: `replay` (an MCAP recording) and `synthetic` (the
+//! synthetic rig, live). Both feed one [`Schedule`] keyed on capture time.
 
 mod replay;
+mod schedule;
+mod synthetic;
 
-pub use replay::{load_frames, ReplayConfig, ReplaySchedule};
+pub use replay::{load_recording, LoadedRecording, ReplayConfig};
+pub use schedule::{Schedule, SourceItem, FAST_BATCH};
+pub use synthetic::{trial_items, SyntheticConfig};
 
 use bus_types::TopicType;
 use pipeline_spec::{validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue};
 use serde::{Deserialize, Serialize};
 
-/// `[nodes.<id>.config]` of a mocap-source: `backend = "replay"` and that backend's fields.
+/// `[nodes.<id>.config]` of a mocap-source: `backend = "..."` and that backend's fields.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "backend", rename_all = "kebab-case")]
 pub enum Config {
     /// Replays the mocap frames of an MCAP recording.
     Replay(ReplayConfig),
+    /// Streams the synthetic rig.
+    Synthetic(SyntheticConfig),
 }
 
 /// What the pipeline validator knows of this kind.
@@ -25,15 +30,25 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "mocap-source",
     binary: "mpf-mocap-source",
     role: NodeRole::Source,
-    summary: "motion-capture frames from a recording (backend = \"replay\")",
+    summary: "motion-capture frames and trial annotations (backend = \"replay\" | \"synthetic\")",
     inputs: &[],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: false }],
+    outputs: &[
+        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: false },
+        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
+    ],
     validate_config: validate,
 };
 
+fn validate_synthetic(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
+    let json = validate_config_as::<SyntheticConfig>(value)?;
+    let config: SyntheticConfig = serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
+    config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
+    Ok(json)
+}
+
 fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
-    validate_tagged_config(value, "backend", &[("replay", validate_config_as::<ReplayConfig>)])
+    validate_tagged_config(value, "backend", &[("replay", validate_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)])
 }
 
 #[cfg(test)]
@@ -49,11 +64,21 @@ mod tests {
         let ok = validate("backend = \"replay\"\nfile = \"a.mcap\"").unwrap();
         assert_eq!(ok["speed"], 1.0);
         assert_eq!(ok["loop"], false);
+        let parsed: Config = serde_json::from_value(ok).unwrap();
+        assert!(matches!(parsed, Config::Replay(_)));
         let unknown = validate("backend = \"replay\"\nfile = \"a.mcap\"\nsped = 2.0").unwrap_err();
         assert_eq!(unknown.path.last().map(String::as_str), Some("sped"), "{unknown:?}");
         let bad_backend = validate("backend = \"tape\"").unwrap_err();
         assert!(bad_backend.message.contains("unknown variant `tape`"), "{bad_backend:?}");
         let missing = validate("backend = \"replay\"").unwrap_err();
         assert!(missing.message.contains("missing field `file`"), "{missing:?}");
+    }
+
+    #[test]
+    fn synthetic_config_is_checked_against_the_catalogue() {
+        let ok = validate("backend = \"synthetic\"\nobjects = [\"mug\"]\ntrials = 3").unwrap();
+        assert!(matches!(serde_json::from_value::<Config>(ok).unwrap(), Config::Synthetic(_)));
+        let bad = validate("backend = \"synthetic\"\nobjects = [\"teapot\"]").unwrap_err();
+        assert!(bad.message.contains("unknown object `teapot`"), "{bad:?}");
     }
 }

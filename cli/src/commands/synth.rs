@@ -1,0 +1,102 @@
+//! `mpf synth`: a synthetic capture session written to MCAP.
+
+use anyhow::Context;
+use bus_types::{BusJson, TopicType};
+use object_catalogue::Catalogue;
+use recording_io::{RecordingWriter, WriterOptions};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use synthetic_rig::{Session, SessionOptions};
+
+/// Generate a synthetic capture session (human reach-to-grasp trials) as an MCAP recording.
+///
+/// Writes the mocap frames (`/rig/mocap`, our schema), Foxglove views (`/tf`, `/pose/hand`,
+/// `/pose/object`) and one trial annotation per trial (`/rig/trials`: subject, object,
+/// pre-shape, grasp id and pose, placement, start and contact times). The same seed gives a
+/// byte-identical file.
+///
+/// Examples:
+///   mpf synth --out recordings/full.mcap                       # the full 4200-trial session
+///   mpf synth --out small.mcap --objects mug,tomato_soup_can --trials 12
+#[derive(Debug, clap::Args)]
+pub struct SynthArgs {
+    /// Output MCAP file.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Seed of everything random (grasps, plan, motions, noise).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Number of virtual subjects.
+    #[arg(long, default_value_t = 8)]
+    pub subjects: u32,
+    /// Objects to include, comma separated (full YCB names or short ones like `mug`); default all 19.
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Vec<String>,
+    /// Keep only the first N trials of the shuffled plan (default: every grasp once).
+    #[arg(long)]
+    pub trials: Option<usize>,
+    /// Grasp poses per (object, pre-shape) pair.
+    #[arg(long, default_value_t = 100)]
+    pub grasps_per_pair: usize,
+    /// Frame rate in Hz (120, 240 or 360).
+    #[arg(long, default_value_t = 240.0)]
+    pub rate: f64,
+    /// Leave out the Foxglove views (smaller files for training data).
+    #[arg(long)]
+    pub no_views: bool,
+}
+
+impl SynthArgs {
+    pub fn session_options(&self) -> SessionOptions {
+        SessionOptions {
+            seed: self.seed,
+            subjects: self.subjects,
+            objects: self.objects.clone(),
+            grasps_per_pair: self.grasps_per_pair,
+            max_trials: self.trials,
+            rate_hz: self.rate,
+        }
+    }
+}
+
+pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
+    let catalogue = Catalogue::ycb();
+    let session = Session::new(&catalogue, args.session_options()).map_err(anyhow::Error::msg)?;
+    let n_trials = session.trial_count();
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let options = WriterOptions { foxglove_views: !args.no_views, ..Default::default() };
+    let mut writer = RecordingWriter::create(&args.out, options)?;
+    let mut metadata = BTreeMap::from([
+        ("seed".to_string(), args.seed.to_string()),
+        ("subjects".to_string(), args.subjects.to_string()),
+        ("trials".to_string(), n_trials.to_string()),
+        ("rate_hz".to_string(), args.rate.to_string()),
+        ("grasps_per_pair".to_string(), args.grasps_per_pair.to_string()),
+        ("objects".to_string(), if args.objects.is_empty() { "all".into() } else { args.objects.join(",") }),
+        ("generator".to_string(), concat!("mpf synth ", env!("CARGO_PKG_VERSION")).to_string()),
+    ]);
+    metadata.insert("preshapes".into(), catalogue.preshapes.join(","));
+    metadata.insert("object_names".into(), catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(","));
+    writer.write_metadata("mpf.synth", metadata)?;
+
+    let progress = indicatif::ProgressBar::new(n_trials as u64).with_style(
+        indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} trials  {elapsed} (eta {eta})").expect("valid template"),
+    );
+    let mut frames = 0u64;
+    for trial in session {
+        writer.write_sample("rig.trials", TopicType::TrialAnnotation, &trial.annotation.to_json(), trial.annotation.rest_start_ns)?;
+        for frame in &trial.frames {
+            writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
+        }
+        frames += trial.frames.len() as u64;
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    let messages = writer.finish()?;
+    let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    println!("{}: {n_trials} trials, {frames} frames, {messages} messages, {:.1} MB", args.out.display(), size as f64 / 1e6);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,193 @@
+//! One clock for everything a source replays, keyed on capture time.
+//!
+//! An item with capture time `c` is due at `start + (c + loop_offset - base) / speed`, so the
+//! proportions between frames and annotations survive any speed. Released items are re-stamped:
+//! frames get `origin_seq` = frames released so far (across loops) and `capture_ns` = the host
+//! time they were due (the live time they stand for); annotations have their times mapped the
+//! same way. The recorded frame number is kept.
+
+use bus_types::{MocapFrame, TraceHeader, TrialAnnotation};
+use std::collections::VecDeque;
+use std::time::Duration;
+
+/// Something a source publishes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SourceItem {
+    Frame(MocapFrame),
+    Trial(TrialAnnotation),
+}
+
+impl SourceItem {
+    /// The recorded capture time.
+    pub fn capture_ns(&self) -> u64 {
+        match self {
+            SourceItem::Frame(f) => f.trace.capture_ns,
+            SourceItem::Trial(t) => t.rest_start_ns,
+        }
+    }
+}
+
+/// Items released per call when replaying as fast as possible, so shutdown stays responsive.
+pub const FAST_BATCH: usize = 64;
+
+/// The pacing of a stream of items.
+#[derive(Debug)]
+pub struct Schedule {
+    queue: VecDeque<SourceItem>,
+    /// Capture time mapped to the start (the first item's).
+    base_ns: Option<u64>,
+    start_wall_ns: Option<u64>,
+    /// Added to capture times of later loop passes.
+    loop_offset_ns: u64,
+    /// 0 = as fast as possible.
+    speed: f64,
+    frames_released: u64,
+    trials_released: u64,
+}
+
+impl Schedule {
+    pub fn new(speed: f64) -> Self {
+        Self { queue: VecDeque::new(), base_ns: None, start_wall_ns: None, loop_offset_ns: 0, speed: speed.max(0.0), frames_released: 0, trials_released: 0 }
+    }
+
+    /// Queues items (in capture order) for the current pass.
+    pub fn push(&mut self, items: impl IntoIterator<Item = SourceItem>) {
+        for item in items {
+            if self.base_ns.is_none() {
+                self.base_ns = Some(item.capture_ns());
+            }
+            self.queue.push_back(item);
+        }
+    }
+
+    /// Starts a new pass whose capture times continue `pass_ns` after the previous pass's.
+    pub fn next_pass(&mut self, pass_ns: u64) {
+        self.loop_offset_ns += pass_ns;
+    }
+
+    /// Items still queued.
+    pub fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
+    fn wall_of(&self, capture_ns: u64) -> u64 {
+        let base = self.base_ns.unwrap_or(capture_ns);
+        let start = self.start_wall_ns.unwrap_or(0);
+        let dt = (capture_ns + self.loop_offset_ns).saturating_sub(base);
+        start + (dt as f64 / self.speed) as u64
+    }
+
+    /// Every item due at `now_ns`, re-stamped.
+    pub fn due(&mut self, now_ns: u64) -> Vec<SourceItem> {
+        if self.start_wall_ns.is_none() {
+            self.start_wall_ns = Some(now_ns);
+        }
+        let mut out = Vec::new();
+        while let Some(item) = self.queue.front() {
+            let due_ns = if self.speed == 0.0 { now_ns } else { self.wall_of(item.capture_ns()) };
+            if due_ns > now_ns || (self.speed == 0.0 && out.len() >= FAST_BATCH) {
+                break;
+            }
+            let item = self.queue.pop_front().expect("front exists");
+            out.push(match item {
+                SourceItem::Frame(mut frame) => {
+                    frame.trace = TraceHeader::new(self.frames_released, due_ns);
+                    self.frames_released += 1;
+                    SourceItem::Frame(frame)
+                }
+                SourceItem::Trial(mut trial) => {
+                    let map = |t: u64| if self.speed == 0.0 { due_ns + t.saturating_sub(trial.rest_start_ns) } else { self.wall_of(t) };
+                    trial.reach_start_ns = map(trial.reach_start_ns);
+                    trial.contact_ns = map(trial.contact_ns);
+                    trial.end_ns = map(trial.end_ns);
+                    trial.rest_start_ns = due_ns;
+                    trial.trace = TraceHeader::new(self.trials_released, due_ns);
+                    self.trials_released += 1;
+                    SourceItem::Trial(trial)
+                }
+            });
+        }
+        out
+    }
+
+    /// How long until the next queued item is due; `None` when nothing is queued.
+    pub fn next_due_in(&self, now_ns: u64) -> Option<Duration> {
+        let item = self.queue.front()?;
+        if self.speed == 0.0 {
+            return Some(Duration::ZERO);
+        }
+        Some(Duration::from_nanos(self.wall_of(item.capture_ns()).saturating_sub(now_ns)))
+    }
+
+    /// Frames released so far.
+    pub fn frames_released(&self) -> u64 {
+        self.frames_released
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(n: u64, period_ns: u64) -> Vec<SourceItem> {
+        (0..n).map(|i| SourceItem::Frame(MocapFrame { trace: TraceHeader::new(i, 1_000_000 + i * period_ns), frame_number: 100 + i, ..Default::default() })).collect()
+    }
+
+    fn seqs(items: &[SourceItem]) -> Vec<u64> {
+        items.iter().filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.origin_seq) } else { None }).collect()
+    }
+
+    #[test]
+    fn releases_on_the_recorded_clock_scaled_by_speed() {
+        let mut schedule = Schedule::new(2.0);
+        schedule.push(frames(10, 4_000_000));
+        let start = 5_000_000_000;
+        assert_eq!(schedule.due(start).len(), 1);
+        assert_eq!(schedule.next_due_in(start), Some(Duration::from_millis(2)));
+        let batch = schedule.due(start + 7_000_000);
+        assert_eq!(seqs(&batch), vec![1, 2, 3]);
+        let SourceItem::Frame(third) = batch[2] else { panic!() };
+        assert_eq!(third.trace.capture_ns, start + 6_000_000);
+        assert_eq!(third.frame_number, 103);
+        assert_eq!(schedule.due(start + 1_000_000_000).len(), 6);
+        assert_eq!(schedule.next_due_in(start), None);
+    }
+
+    #[test]
+    fn later_passes_continue_the_clock_and_the_sequence() {
+        let mut schedule = Schedule::new(1.0);
+        schedule.push(frames(5, 4_000_000));
+        let mut first = schedule.due(10_000_000_000);
+        first.extend(schedule.due(11_000_000_000));
+        assert_eq!(schedule.queued(), 0);
+        schedule.next_pass(5 * 4_000_000);
+        schedule.push(frames(5, 4_000_000));
+        let second = schedule.due(20_000_000_000);
+        let all: Vec<SourceItem> = first.into_iter().chain(second).collect();
+        assert_eq!(seqs(&all), (0..10).collect::<Vec<_>>());
+        let captures: Vec<u64> = all.iter().map(|i| if let SourceItem::Frame(f) = i { f.trace.capture_ns } else { 0 }).collect();
+        assert!(captures.windows(2).all(|w| w[1] - w[0] == 4_000_000), "{captures:?}");
+    }
+
+    #[test]
+    fn annotations_share_the_clock() {
+        let mut schedule = Schedule::new(2.0);
+        let trial = TrialAnnotation { rest_start_ns: 1_000_000, reach_start_ns: 3_000_000, contact_ns: 9_000_000, end_ns: 11_000_000, ..Default::default() };
+        let mut items = vec![SourceItem::Trial(trial)];
+        items.extend(frames(3, 4_000_000));
+        schedule.push(items);
+        let out = schedule.due(100);
+        let SourceItem::Trial(t) = out[0] else { panic!() };
+        assert_eq!((t.rest_start_ns, t.reach_start_ns, t.contact_ns), (100, 100 + 1_000_000, 100 + 4_000_000));
+    }
+
+    #[test]
+    fn as_fast_as_possible_batches() {
+        let mut schedule = Schedule::new(0.0);
+        schedule.push(frames(100, 4_000_000));
+        assert_eq!(schedule.due(0).len(), FAST_BATCH);
+        assert_eq!(schedule.next_due_in(0), Some(Duration::ZERO));
+        assert_eq!(schedule.due(0).len(), 100 - FAST_BATCH);
+        assert_eq!(schedule.next_due_in(0), None);
+    }
+}

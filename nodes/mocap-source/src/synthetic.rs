@@ -1,0 +1,74 @@
+//! `backend = "synthetic"`: the synthetic rig streamed live, trial after trial.
+
+use crate::schedule::SourceItem;
+use serde::{Deserialize, Serialize};
+use synthetic_rig::{Session, SessionOptions};
+
+/// `backend = "synthetic"`: the same trials `mpf synth` writes for the same options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SyntheticConfig {
+    #[serde(default = "one_u64")]
+    pub seed: u64,
+    #[serde(default = "eight")]
+    pub subjects: u32,
+    /// Objects to include (names or short names); all 19 when empty.
+    #[serde(default)]
+    pub objects: Vec<String>,
+    /// Stop after this many trials (default: the whole plan, every grasp once).
+    #[serde(default)]
+    pub trials: Option<usize>,
+    #[serde(default = "hundred")]
+    pub grasps_per_pair: usize,
+    /// Frame rate (120, 240 or 360 Hz).
+    #[serde(default = "rate")]
+    pub rate_hz: f64,
+    /// Pace factor (1 = real time); 0 = as fast as possible.
+    #[serde(default = "one_f64")]
+    pub speed: f64,
+    /// Start the session again when it ends.
+    #[serde(default, rename = "loop")]
+    pub loop_playback: bool,
+}
+
+fn one_u64() -> u64 {
+    1
+}
+fn eight() -> u32 {
+    8
+}
+fn hundred() -> usize {
+    100
+}
+fn rate() -> f64 {
+    240.0
+}
+fn one_f64() -> f64 {
+    1.0
+}
+
+impl SyntheticConfig {
+    pub fn session_options(&self) -> SessionOptions {
+        SessionOptions {
+            seed: self.seed,
+            subjects: self.subjects,
+            objects: self.objects.clone(),
+            grasps_per_pair: self.grasps_per_pair,
+            max_trials: self.trials,
+            rate_hz: self.rate_hz,
+        }
+    }
+
+    /// Checks the options by planning the session (unknown objects, bad rates).
+    pub fn check(&self) -> Result<(), String> {
+        Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ())
+    }
+}
+
+/// The items of one trial: its annotation, then its frames.
+pub fn trial_items(trial: &synthetic_rig::TrialRecording) -> Vec<SourceItem> {
+    let mut items = Vec::with_capacity(trial.frames.len() + 1);
+    items.push(SourceItem::Trial(trial.annotation));
+    items.extend(trial.frames.iter().copied().map(SourceItem::Frame));
+    items
+}
