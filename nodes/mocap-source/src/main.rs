@@ -36,6 +36,7 @@ fn main() -> std::process::ExitCode {
         };
         let mut first_pass = true;
         let mut frames_sent = 0u64;
+        let mut exhausted = false;
         ctx.run(&[], |_wake| {
             // Keep the schedule fed: a trial ahead for the rig, the next pass of a loop.
             if schedule.queued() == 0 {
@@ -46,6 +47,8 @@ fn main() -> std::process::ExitCode {
                                 schedule.next_pass(*pass_ns);
                             }
                             schedule.push(items.iter().copied());
+                        } else {
+                            exhausted = true;
                         }
                     }
                     Feed::Rig { session, options, looping } => {
@@ -59,8 +62,9 @@ fn main() -> std::process::ExitCode {
                             }
                             None => None,
                         };
-                        if let Some(trial) = trial {
-                            schedule.push(trial_items(&trial));
+                        match trial {
+                            Some(trial) => schedule.push(trial_items(&trial)),
+                            None => exhausted = true,
                         }
                     }
                 }
@@ -88,7 +92,7 @@ fn main() -> std::process::ExitCode {
             }
             Ok(match schedule.next_due_in(now_ns()) {
                 Some(wait) => Next::WaitFor(wait),
-                None if schedule.queued() == 0 && matches!(&feed, Feed::Recording { looping: false, .. }) => Next::Stop,
+                None if exhausted => Next::Stop,
                 None => Next::WaitFor(std::time::Duration::ZERO),
             })
         })?;
