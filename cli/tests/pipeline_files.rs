@@ -58,7 +58,7 @@ fn includes_merge_and_overrides_apply() {
     assert_eq!(plain.files.len(), 2, "the include was read");
     assert_eq!(plain.bus.buffer_size, 1024);
     let logger = plain.node("logger").unwrap();
-    assert_eq!(logger.inputs[0].topics, ["source.mocap", "transformer.hand_in_object"], "wildcard resolved");
+    assert_eq!(logger.inputs[0].topics, ["source.mocap", "source.trials", "transformer.hand_in_object"], "wildcard resolved");
 
     let overrides = vec![parse_override("source.config.speed=3.5").unwrap(), parse_override("source.config.file=other.mcap").unwrap()];
     let over = load_pipeline(&file, &kinds, &LoadOptions { overrides, external_topics: vec![] }).unwrap();
