@@ -40,6 +40,10 @@ pub enum Next {
 
 /// Below this, a timed wait is a plain sleep: the reactor's timeout is millisecond-grained.
 const PRECISE_SLEEP_BELOW: Duration = Duration::from_millis(2);
+/// The longest a node with inputs sleeps without looking at them. A wake-up lost by the event
+/// service (seen once in a 60 s, 240 Hz benchmark: a node slept 17 s with samples queued)
+/// then costs at most this much latency instead of a stall.
+pub const INPUT_WATCHDOG: Duration = Duration::from_millis(20);
 
 /// A node's handle on its pipeline: its spec and its bus node.
 pub struct NodeContext<S: Service = IpcService> {
@@ -177,8 +181,8 @@ where
         loop {
             let timeout = match *next {
                 Next::Stop => return Ok(()),
-                Next::Wait => Duration::MAX,
-                Next::WaitFor(d) => d,
+                Next::Wait => INPUT_WATCHDOG,
+                Next::WaitFor(d) => d.min(INPUT_WATCHDOG),
             };
             let mut notified = false;
             let result = waitset
