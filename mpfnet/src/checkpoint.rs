@@ -1,0 +1,281 @@
+//! One safetensors file holds every object's network and everything needed to use it: the
+//! input kind and normalisation, the classes (pre-shape, cluster, wrist pose), the pre-shape
+//! names, the training config and the hash of the dataset it was trained on.
+//!
+//! Tensors (row-major, as safetensors stores them): `obj{id}.layer{l}.weight` [out, in] and
+//! `.bias` [out] (f32), `obj{id}.input_mean` / `.input_std` [in], `obj{id}.class_preshape` /
+//! `.class_cluster` [M] (u32), `obj{id}.class_translation` [M, 3], `.class_rotation` [M, 4]
+//! (x y z w). Metadata: `format = mpf.mpfnet.v1`, `input = 3d | 7d`, `k`, `preshapes`,
+//! `objects`, `train_config`, `dataset_hash` and free-form `notes`.
+
+use crate::network::{Linear, Network};
+use crate::train::TrainConfig;
+use faer::Mat;
+use safetensors::tensor::{Dtype, TensorView};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+pub const FORMAT: &str = "mpf.mpfnet.v1";
+
+/// 3-D (translation) or 7-D (quaternion + translation) input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputKind {
+    ThreeD,
+    SevenD,
+}
+
+impl InputKind {
+    pub fn dims(self) -> usize {
+        match self {
+            InputKind::ThreeD => 3,
+            InputKind::SevenD => 7,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            InputKind::ThreeD => "3d",
+            InputKind::SevenD => "7d",
+        }
+    }
+    pub fn parse(text: &str) -> Option<Self> {
+        match text {
+            "3d" | "3" => Some(InputKind::ThreeD),
+            "7d" | "7" => Some(InputKind::SevenD),
+            _ => None,
+        }
+    }
+}
+
+/// One object's network and classes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectModel {
+    pub object_id: u32,
+    pub object_name: String,
+    pub network: Network,
+    pub input_mean: Vec<f32>,
+    pub input_std: Vec<f32>,
+    pub class_preshape: Vec<u32>,
+    pub class_cluster: Vec<u32>,
+    pub class_translation: Vec<[f32; 3]>,
+    pub class_rotation: Vec<[f32; 4]>,
+}
+
+impl ObjectModel {
+    /// Normalises a raw input.
+    pub fn normalise(&self, raw: &[f32]) -> Vec<f32> {
+        raw.iter().zip(&self.input_mean).zip(&self.input_std).map(|((x, m), s)| (x - m) / s).collect()
+    }
+
+    pub fn classes(&self) -> usize {
+        self.class_preshape.len()
+    }
+}
+
+/// A whole model file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelFile {
+    pub input: InputKind,
+    pub k: usize,
+    pub preshapes: Vec<String>,
+    pub objects: Vec<ObjectModel>,
+    pub train_config: TrainConfig,
+    pub dataset_hash: String,
+    pub notes: BTreeMap<String, String>,
+}
+
+/// A model file that cannot be used; names the file and what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot read model {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not a safetensors model: {message}")]
+    Format { path: PathBuf, message: String },
+    #[error("model {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn f32_bytes(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+fn u32_bytes(values: &[u32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+impl ModelFile {
+    /// Serialises to safetensors bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let mut buffers: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
+        let mut objects_meta = Vec::new();
+        for o in &self.objects {
+            let p = format!("obj{}", o.object_id);
+            for (l, layer) in o.network.layers.iter().enumerate() {
+                let (rows, cols) = (layer.outputs(), layer.inputs());
+                let row_major: Vec<f32> = (0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| layer.weight[(i, j)]).collect();
+                buffers.push((format!("{p}.layer{l}.weight"), Dtype::F32, vec![rows, cols], f32_bytes(&row_major)));
+                buffers.push((format!("{p}.layer{l}.bias"), Dtype::F32, vec![rows], f32_bytes(&layer.bias)));
+            }
+            let m = o.classes();
+            buffers.push((format!("{p}.input_mean"), Dtype::F32, vec![o.input_mean.len()], f32_bytes(&o.input_mean)));
+            buffers.push((format!("{p}.input_std"), Dtype::F32, vec![o.input_std.len()], f32_bytes(&o.input_std)));
+            buffers.push((format!("{p}.class_preshape"), Dtype::U32, vec![m], u32_bytes(&o.class_preshape)));
+            buffers.push((format!("{p}.class_cluster"), Dtype::U32, vec![m], u32_bytes(&o.class_cluster)));
+            buffers.push((format!("{p}.class_translation"), Dtype::F32, vec![m, 3], f32_bytes(&o.class_translation.concat())));
+            buffers.push((format!("{p}.class_rotation"), Dtype::F32, vec![m, 4], f32_bytes(&o.class_rotation.concat())));
+            objects_meta.push(serde_json::json!({ "id": o.object_id, "name": o.object_name, "layers": o.network.layers.len(), "classes": m }));
+        }
+        let mut views = Vec::new();
+        for (name, dtype, shape, bytes) in &buffers {
+            views.push((name.clone(), TensorView::new(*dtype, shape.clone(), bytes).map_err(|e| e.to_string())?));
+        }
+        let mut metadata = HashMap::new();
+        metadata.insert("format".into(), FORMAT.into());
+        metadata.insert("input".into(), self.input.name().into());
+        metadata.insert("k".into(), self.k.to_string());
+        metadata.insert("preshapes".into(), serde_json::to_string(&self.preshapes).unwrap_or_default());
+        metadata.insert("objects".into(), serde_json::Value::Array(objects_meta).to_string());
+        metadata.insert("train_config".into(), serde_json::to_string(&self.train_config).unwrap_or_default());
+        metadata.insert("dataset_hash".into(), self.dataset_hash.clone());
+        metadata.insert("notes".into(), serde_json::to_string(&self.notes).unwrap_or_default());
+        safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())
+    }
+
+    /// Writes the file.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let bytes = self.to_bytes().map_err(|message| CheckpointError::Format { path: path.to_path_buf(), message })?;
+        std::fs::write(path, bytes).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })
+    }
+
+    /// Reads and checks a file: every dimension must chain, and match the input kind.
+    pub fn load(path: &Path) -> Result<ModelFile, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        Self::from_bytes(&bytes).map_err(|e| match e {
+            Err(message) => CheckpointError::Format { path: path.to_path_buf(), message },
+            Ok(message) => CheckpointError::Invalid { path: path.to_path_buf(), message },
+        })
+    }
+
+    /// Parses bytes; `Err(Err(_))` = not our format, `Err(Ok(_))` = inconsistent content.
+    pub fn from_bytes(bytes: &[u8]) -> Result<ModelFile, Result<String, String>> {
+        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| Err(e.to_string()))?;
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| Err(e.to_string()))?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        let get = |key: &str| meta.get(key).cloned().ok_or_else(|| Err(format!("metadata `{key}` is missing")));
+        if get("format")? != FORMAT {
+            return Err(Err(format!("format `{}` is not {FORMAT}", get("format")?)));
+        }
+        let input = InputKind::parse(&get("input")?).ok_or_else(|| Ok(format!("unknown input kind `{}`, expected 3d or 7d", meta["input"])))?;
+        let k: usize = get("k")?.parse().map_err(|_| Ok("metadata `k` is not a number".to_string()))?;
+        let preshapes: Vec<String> = serde_json::from_str(&get("preshapes")?).map_err(|e| Ok(format!("metadata `preshapes`: {e}")))?;
+        let train_config: TrainConfig = serde_json::from_str(&get("train_config")?).map_err(|e| Ok(format!("metadata `train_config`: {e}")))?;
+        let notes: BTreeMap<String, String> = meta.get("notes").and_then(|n| serde_json::from_str(n).ok()).unwrap_or_default();
+        let objects_meta: Vec<serde_json::Value> = serde_json::from_str(&get("objects")?).map_err(|e| Ok(format!("metadata `objects`: {e}")))?;
+        let f32s = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Result<String, String>> {
+            let t = tensors.tensor(name).map_err(|_| Ok(format!("tensor `{name}` is missing")))?;
+            if t.dtype() != Dtype::F32 || t.shape() != shape {
+                return Err(Ok(format!("tensor `{name}` is {:?} {:?}, expected F32 {shape:?}", t.dtype(), t.shape())));
+            }
+            Ok(t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+        };
+        let u32s = |name: &str, len: usize| -> Result<Vec<u32>, Result<String, String>> {
+            let t = tensors.tensor(name).map_err(|_| Ok(format!("tensor `{name}` is missing")))?;
+            if t.dtype() != Dtype::U32 || t.shape() != [len] {
+                return Err(Ok(format!("tensor `{name}` is {:?} {:?}, expected U32 [{len}]", t.dtype(), t.shape())));
+            }
+            Ok(t.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+        };
+        let mut objects = Vec::new();
+        for om in &objects_meta {
+            let id = om["id"].as_u64().ok_or_else(|| Ok("an object entry has no id".to_string()))? as u32;
+            let name = om["name"].as_str().unwrap_or("").to_string();
+            let n_layers = om["layers"].as_u64().unwrap_or(0) as usize;
+            let p = format!("obj{id}");
+            let mut layers = Vec::new();
+            let mut expected_inputs = input.dims();
+            for l in 0..n_layers {
+                let wname = format!("{p}.layer{l}.weight");
+                let t = tensors.tensor(&wname).map_err(|_| Ok(format!("tensor `{wname}` is missing")))?;
+                let shape = t.shape().to_vec();
+                if shape.len() != 2 || shape[1] != expected_inputs {
+                    return Err(Ok(format!("object {id} ({name}): layer {l} weight is {shape:?}, but its input has {expected_inputs} values (input kind {})", input.name())));
+                }
+                let (rows, cols) = (shape[0], shape[1]);
+                let w = f32s(&wname, &[rows, cols])?;
+                let bias = f32s(&format!("{p}.layer{l}.bias"), &[rows])?;
+                layers.push(Linear { weight: Mat::from_fn(rows, cols, |i, j| w[i * cols + j]), bias });
+                expected_inputs = rows;
+            }
+            if layers.is_empty() {
+                return Err(Ok(format!("object {id} ({name}) has no layers")));
+            }
+            let m = expected_inputs;
+            let class_preshape = u32s(&format!("{p}.class_preshape"), m).map_err(|e| e.map(|msg| format!("object {id} ({name}): the network has {m} outputs but {msg}")))?;
+            if let Some(bad) = class_preshape.iter().find(|&&c| c as usize >= preshapes.len()) {
+                return Err(Ok(format!("object {id} ({name}): pre-shape {bad} is not among the {} named", preshapes.len())));
+            }
+            let translation = f32s(&format!("{p}.class_translation"), &[m, 3])?;
+            let rotation = f32s(&format!("{p}.class_rotation"), &[m, 4])?;
+            objects.push(ObjectModel {
+                object_id: id,
+                object_name: name,
+                network: Network { layers },
+                input_mean: f32s(&format!("{p}.input_mean"), &[input.dims()])?,
+                input_std: f32s(&format!("{p}.input_std"), &[input.dims()])?,
+                class_preshape,
+                class_cluster: u32s(&format!("{p}.class_cluster"), m)?,
+                class_translation: translation.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+                class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
+            });
+        }
+        Ok(ModelFile { input, k, preshapes, objects, train_config, dataset_hash: meta.get("dataset_hash").cloned().unwrap_or_default(), notes })
+    }
+
+    /// The model of object `id`.
+    pub fn object(&self, id: u32) -> Option<&ObjectModel> {
+        self.objects.iter().find(|o| o.object_id == id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> ModelFile {
+        let network = Network::new(&[7, 16, 16, 16, 16, 4], 1);
+        let object = ObjectModel {
+            object_id: 13,
+            object_name: "025_mug".into(),
+            network,
+            input_mean: vec![0.1; 7],
+            input_std: vec![2.0; 7],
+            class_preshape: vec![0, 0, 1, 1],
+            class_cluster: vec![0, 1, 0, 1],
+            class_translation: vec![[0.1, 0.0, 0.05]; 4],
+            class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 4],
+        };
+        ModelFile { input: InputKind::SevenD, k: 2, preshapes: vec!["power".into(), "hook".into()], objects: vec![object], train_config: TrainConfig::default(), dataset_hash: "abc".into(), notes: BTreeMap::from([("noise".into(), "none".into())]) }
+    }
+
+    #[test]
+    fn round_trips_exactly() {
+        let m = model();
+        let back = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap();
+        assert_eq!(back, m);
+    }
+
+    #[test]
+    fn a_model_whose_dimensions_do_not_match_is_refused_with_a_reason() {
+        let mut m = model();
+        m.input = InputKind::ThreeD; // weights take 7 inputs
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        assert!(err.contains("layer 0 weight is [16, 7], but its input has 3 values"), "{err}");
+        let mut m = model();
+        m.objects[0].class_preshape.pop();
+        m.objects[0].class_cluster.pop();
+        m.objects[0].class_translation.pop();
+        m.objects[0].class_rotation.pop();
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        assert!(err.contains("the network has 4 outputs"), "{err}");
+        assert!(ModelFile::from_bytes(b"not a model").unwrap_err().is_err());
+    }
+}

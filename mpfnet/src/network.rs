@@ -1,0 +1,238 @@
+//! The network: layers, forward, backward.
+
+use crate::SeededRng;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+
+/// `y = W x + b`, with `W` of shape (out, in).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear {
+    pub weight: Mat<f32>,
+    pub bias: Vec<f32>,
+}
+
+impl Linear {
+    /// He-initialised weights (suited to ReLU), zero bias.
+    pub fn init(inputs: usize, outputs: usize, rng: &mut SeededRng) -> Self {
+        let scale = (2.0 / inputs as f64).sqrt();
+        Self { weight: Mat::from_fn(outputs, inputs, |_, _| (rng.normal() * scale) as f32), bias: vec![0.0; outputs] }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.weight.ncols()
+    }
+    pub fn outputs(&self) -> usize {
+        self.weight.nrows()
+    }
+}
+
+/// The gradients of every layer's weight and bias.
+#[derive(Debug, Clone)]
+pub struct Gradients {
+    pub weight: Vec<Mat<f32>>,
+    pub bias: Vec<Vec<f32>>,
+}
+
+/// An MLP with ReLU after every layer but the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    pub layers: Vec<Linear>,
+}
+
+fn add_bias_and_activate(z: &mut Mat<f32>, bias: &[f32], relu: bool) {
+    for j in 0..z.ncols() {
+        for (i, b) in bias.iter().enumerate() {
+            let v = z[(i, j)] + b;
+            z[(i, j)] = if relu && v < 0.0 { 0.0 } else { v };
+        }
+    }
+}
+
+impl Network {
+    /// A network with the given widths (`[in, hidden..., out]`).
+    pub fn new(widths: &[usize], seed: u64) -> Self {
+        let mut rng = SeededRng::new(seed);
+        Self { layers: widths.windows(2).map(|w| Linear::init(w[0], w[1], &mut rng)).collect() }
+    }
+
+    pub fn widths(&self) -> Vec<usize> {
+        let mut w = vec![self.layers[0].inputs()];
+        w.extend(self.layers.iter().map(Linear::outputs));
+        w
+    }
+
+    pub fn parameter_count(&self) -> usize {
+        self.layers.iter().map(|l| l.inputs() * l.outputs() + l.outputs()).sum()
+    }
+
+    /// Every layer's output for a batch `x` of shape (in, batch): hidden layers after ReLU,
+    /// the last one the logits.
+    pub fn forward_all(&self, x: MatRef<'_, f32>) -> Vec<Mat<f32>> {
+        let mut outputs: Vec<Mat<f32>> = Vec::with_capacity(self.layers.len());
+        for (l, layer) in self.layers.iter().enumerate() {
+            let input = if l == 0 { x } else { outputs[l - 1].as_ref() };
+            let mut z = Mat::<f32>::zeros(layer.outputs(), input.ncols());
+            matmul(z.as_mut(), Accum::Replace, layer.weight.as_ref(), input, 1.0f32, Par::Seq);
+            add_bias_and_activate(&mut z, &layer.bias, l + 1 < self.layers.len());
+            outputs.push(z);
+        }
+        outputs
+    }
+
+    /// Logits (M, batch) of a batch (in, batch).
+    pub fn forward(&self, x: MatRef<'_, f32>) -> Mat<f32> {
+        self.forward_all(x).pop().expect("at least one layer")
+    }
+
+    /// Mean softmax cross-entropy of a batch against `labels`, and its gradients.
+    pub fn loss_and_gradients(&self, x: MatRef<'_, f32>, labels: &[usize]) -> (f32, Gradients) {
+        let outputs = self.forward_all(x);
+        let batch = x.ncols();
+        let logits = outputs.last().expect("layers");
+        let mut delta = Mat::<f32>::zeros(logits.nrows(), batch);
+        let mut loss = 0.0f64;
+        for j in 0..batch {
+            let max = (0..logits.nrows()).map(|i| logits[(i, j)]).fold(f32::MIN, f32::max);
+            let sum: f64 = (0..logits.nrows()).map(|i| ((logits[(i, j)] - max) as f64).exp()).sum();
+            for i in 0..logits.nrows() {
+                let p = ((logits[(i, j)] - max) as f64).exp() / sum;
+                delta[(i, j)] = ((p - if i == labels[j] { 1.0 } else { 0.0 }) / batch as f64) as f32;
+            }
+            loss -= ((logits[(labels[j], j)] - max) as f64) - sum.ln();
+        }
+        let mut weight = vec![Mat::<f32>::zeros(0, 0); self.layers.len()];
+        let mut bias = vec![Vec::new(); self.layers.len()];
+        for l in (0..self.layers.len()).rev() {
+            let input = if l == 0 { x } else { outputs[l - 1].as_ref() };
+            let mut dw = Mat::<f32>::zeros(self.layers[l].outputs(), self.layers[l].inputs());
+            matmul(dw.as_mut(), Accum::Replace, delta.as_ref(), input.transpose(), 1.0f32, Par::Seq);
+            bias[l] = (0..delta.nrows()).map(|i| (0..batch).map(|j| delta[(i, j)]).sum()).collect();
+            weight[l] = dw;
+            if l > 0 {
+                let mut d_input = Mat::<f32>::zeros(self.layers[l].inputs(), batch);
+                matmul(d_input.as_mut(), Accum::Replace, self.layers[l].weight.as_ref().transpose(), delta.as_ref(), 1.0f32, Par::Seq);
+                // Through the ReLU of layer l-1: zero where its output was clamped.
+                let activated = &outputs[l - 1];
+                for j in 0..batch {
+                    for i in 0..d_input.nrows() {
+                        if activated[(i, j)] <= 0.0 {
+                            d_input[(i, j)] = 0.0;
+                        }
+                    }
+                }
+                delta = d_input;
+            }
+        }
+        ((loss / batch as f64) as f32, Gradients { weight, bias })
+    }
+
+    /// Logits of one sample, with plain loops (no allocation beyond two buffers): the online
+    /// path. `scratch` is reused between calls.
+    pub fn forward_one(&self, x: &[f32], scratch: &mut (Vec<f32>, Vec<f32>)) -> Vec<f32> {
+        let (a, b) = scratch;
+        a.clear();
+        a.extend_from_slice(x);
+        for (l, layer) in self.layers.iter().enumerate() {
+            b.clear();
+            b.extend_from_slice(&layer.bias);
+            let w = layer.weight.as_ref();
+            for (i, &xi) in a.iter().enumerate() {
+                if xi == 0.0 {
+                    continue;
+                }
+                // Column i is contiguous in the column-major weight.
+                let column = w.col(i);
+                for (o, out) in b.iter_mut().enumerate() {
+                    *out += column[o] * xi;
+                }
+            }
+            if l + 1 < self.layers.len() {
+                for v in b.iter_mut() {
+                    if *v < 0.0 {
+                        *v = 0.0;
+                    }
+                }
+            }
+            std::mem::swap(a, b);
+        }
+        a.clone()
+    }
+}
+
+/// Softmax of logits.
+pub fn softmax(logits: &[f32]) -> Vec<f32> {
+    let max = logits.iter().copied().fold(f32::MIN, f32::max);
+    let exp: Vec<f32> = logits.iter().map(|v| (v - max).exp()).collect();
+    let sum: f32 = exp.iter().sum();
+    exp.into_iter().map(|v| v / sum).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(rng: &mut SeededRng, inputs: usize, n: usize) -> Mat<f32> {
+        Mat::from_fn(inputs, n, |_, _| rng.normal() as f32)
+    }
+
+    #[test]
+    fn backward_matches_finite_differences() {
+        // f64-like accuracy from f32 needs a small net and a relative check.
+        let net = Network::new(&[7, 6, 5, 5, 4, 3], 11);
+        let mut rng = SeededRng::new(5);
+        let x = batch(&mut rng, 7, 4);
+        let labels = [0, 2, 1, 2];
+        let (_, grads) = net.loss_and_gradients(x.as_ref(), &labels);
+        let eps = 1e-2f32;
+        let mut checked = 0;
+        for l in 0..net.layers.len() {
+            for (i, j) in [(0, 0), (1, 2), (2, 1)] {
+                if i >= net.layers[l].outputs() || j >= net.layers[l].inputs() {
+                    continue;
+                }
+                let mut plus = net.clone();
+                plus.layers[l].weight[(i, j)] += eps;
+                let mut minus = net.clone();
+                minus.layers[l].weight[(i, j)] -= eps;
+                let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0 - minus.loss_and_gradients(x.as_ref(), &labels).0) / (2.0 * eps);
+                let analytic = grads.weight[l][(i, j)];
+                assert!((numeric - analytic).abs() < 2e-3 + 0.05 * analytic.abs(), "layer {l} w[{i},{j}]: {numeric} vs {analytic}");
+                checked += 1;
+            }
+            let mut plus = net.clone();
+            plus.layers[l].bias[0] += eps;
+            let mut minus = net.clone();
+            minus.layers[l].bias[0] -= eps;
+            let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0 - minus.loss_and_gradients(x.as_ref(), &labels).0) / (2.0 * eps);
+            assert!((numeric - grads.bias[l][0]).abs() < 2e-3 + 0.05 * grads.bias[l][0].abs(), "layer {l} bias: {numeric} vs {}", grads.bias[l][0]);
+        }
+        assert!(checked >= 12);
+    }
+
+    #[test]
+    fn single_sample_path_equals_batch_path() {
+        let net = Network::new(&[7, 32, 32, 32, 32, 10], 3);
+        let mut rng = SeededRng::new(9);
+        let x = batch(&mut rng, 7, 3);
+        let logits = net.forward(x.as_ref());
+        let mut scratch = (Vec::new(), Vec::new());
+        for j in 0..3 {
+            let sample: Vec<f32> = (0..7).map(|i| x[(i, j)]).collect();
+            let one = net.forward_one(&sample, &mut scratch);
+            for i in 0..10 {
+                assert!((one[i] - logits[(i, j)]).abs() < 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn known_values_of_a_hand_built_layer() {
+        // y = relu-free single layer: W = [[1, 2], [-1, 0.5]], b = [0.5, -1], x = [2, 1]
+        let layer = Linear { weight: Mat::from_fn(2, 2, |i, j| [[1.0, 2.0], [-1.0, 0.5]][i][j]), bias: vec![0.5, -1.0] };
+        let net = Network { layers: vec![layer] };
+        let out = net.forward_one(&[2.0, 1.0], &mut (Vec::new(), Vec::new()));
+        assert_eq!(out, vec![4.5, -2.5]);
+        let p = softmax(&out);
+        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-6 && p[0] > 0.99);
+    }
+}
