@@ -2,6 +2,8 @@
 //! of a library crate.
 
 pub mod commands;
+pub mod dataset;
+pub mod experiment;
 mod kinds;
 
 pub use commands::{execute, Cli};

@@ -101,6 +101,42 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
     Ok(recording)
 }
 
+/// Calls `on_message(topic, schema name, log time, payload)` for every message of `path` in file
+/// order without keeping them, so recordings larger than memory can be processed. Returns the
+/// damage, if the file broke off (everything before it was delivered).
+pub fn stream_recording(path: &Path, mut on_message: impl FnMut(&str, &str, u64, &[u8])) -> Result<Option<ReadError>, ReadError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
+        .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;
+    let mut intact = 0usize;
+    for message in stream {
+        match message {
+            Ok(message) => {
+                intact += 1;
+                let schema = message.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
+                on_message(&message.channel.topic, schema, message.log_time, &message.data);
+            }
+            Err(source) => {
+                if intact == 0 && matches!(source, mcap::McapError::BadMagic) {
+                    return Err(ReadError::NotMcap { path: path.to_path_buf(), source });
+                }
+                return Ok(Some(ReadError::Truncated { path: path.to_path_buf(), intact_messages: intact, source }));
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// A 64-bit FNV-1a hash of a file's bytes, to name the dataset a model was trained on.
+pub fn file_hash(path: &Path) -> Result<String, ReadError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes {
+        h = (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01B3);
+    }
+    Ok(format!("fnv1a64:{h:016x}:{}", bytes.len()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

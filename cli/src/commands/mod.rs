@@ -9,6 +9,9 @@ mod kinds;
 mod ps;
 mod run;
 mod synth;
+mod train;
+mod eval;
+mod plot;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -39,6 +42,8 @@ pub enum Command {
     Doctor(doctor::DoctorArgs),
     Kinds(kinds::KindsArgs),
     Synth(synth::SynthArgs),
+    Train(train::TrainArgs),
+    Eval(eval::EvalArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -53,6 +58,8 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Doctor(args) => doctor::execute(args, &cli.run_dir),
         Command::Kinds(args) => kinds::execute(args),
         Command::Synth(args) => synth::execute(args),
+        Command::Train(args) => train::execute(args),
+        Command::Eval(args) => eval::execute(args),
     }
 }
 

@@ -1,0 +1,176 @@
+//! `mpf eval`: MPFNet beside kNN under the point, trial and subject protocols.
+
+use super::plot::{line_chart, Series};
+use super::train::{by_object, parse_input, parse_noise, ModelArgs};
+use crate::dataset::load_field;
+use crate::experiment::{combine, run_object, ExperimentConfig};
+use anyhow::bail;
+use motion_field::eval::{Evaluation, Protocol};
+use motion_field::{FieldOptions, PoseMetric};
+use mpfnet::checkpoint::InputKind;
+use object_catalogue::Catalogue;
+use std::fmt::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Evaluate MPFNet and the kNN baseline on a recording: for every combination of protocol,
+/// input, K and noise, train on the protocol's training part and score the held-out part.
+/// Writes `results.md`, `results.csv` and SVG plots into --out-dir.
+///
+/// Protocols: `point` (random points; the paper's, flattering), `trial` (whole trials held
+/// out), `subject` (leave one subject out, every subject in turn).
+///
+/// Examples:
+///   mpf eval --data recordings/full.mcap --protocol point,trial --input 7d,3d --out-dir results/main
+///   mpf eval --data recordings/full.mcap --k 1,5,10,20,50,100 --input 3d,7d --noise none,default \
+///            --protocol point,trial --out-dir results/paper-table
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Protocols: point, trial, subject.
+    #[arg(long, value_delimiter = ',', default_value = "point,trial")]
+    pub protocol: Vec<String>,
+    /// Inputs to compare: 7d, 3d.
+    #[arg(long = "inputs", value_delimiter = ',', default_value = "7d")]
+    pub inputs: Vec<String>,
+    /// K values to compare.
+    #[arg(long = "ks", value_delimiter = ',', default_value = "100")]
+    pub ks: Vec<usize>,
+    /// Noise settings to compare: none, default.
+    #[arg(long = "noises", value_delimiter = ',', default_value = "none")]
+    pub noises: Vec<String>,
+    /// Share held out by the point and trial protocols.
+    #[arg(long, default_value_t = 0.2)]
+    pub test_fraction: f64,
+    /// Neighbours of the kNN baseline.
+    #[arg(long, default_value_t = 5)]
+    pub knn: usize,
+    /// Only these objects.
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Vec<String>,
+    /// Where to write the results.
+    #[arg(long, default_value = "results/latest")]
+    pub out_dir: PathBuf,
+    #[command(flatten)]
+    pub model: ModelArgs,
+}
+
+struct Row {
+    protocol: String,
+    input: InputKind,
+    k: usize,
+    noise: String,
+    mpfnet: Evaluation,
+    knn: Evaluation,
+    train_seconds: f64,
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1}", 100.0 * v)
+}
+
+pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
+    let catalogue = Catalogue::ycb();
+    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
+    let dataset = load_field(&args.data, &FieldOptions::default(), &bar)?;
+    bar.finish_and_clear();
+    let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
+    let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
+    let mut protocols = Vec::new();
+    for p in &args.protocol {
+        match p.as_str() {
+            "point" => protocols.push(vec![Protocol::Point]),
+            "trial" => protocols.push(vec![Protocol::Trial]),
+            "subject" => protocols.push(subjects.iter().map(|s| Protocol::Subject(*s)).collect()),
+            other => bail!("unknown protocol `{other}`, expected point, trial or subject"),
+        }
+    }
+    let inputs: Vec<InputKind> = args.inputs.iter().map(|i| parse_input(i).map_err(anyhow::Error::msg)).collect::<Result<_, _>>()?;
+    let runs: usize = protocols.iter().map(Vec::len).sum::<usize>() * inputs.len() * args.ks.len() * args.noises.len() * groups.len();
+    let progress = indicatif::ProgressBar::new(runs as u64).with_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} object runs {elapsed} (eta {eta}) {msg}").expect("valid template"),
+    );
+    let mut rows = Vec::new();
+    for folds in &protocols {
+        for &input in &inputs {
+            for &k in &args.ks {
+                for noise_name in &args.noises {
+                    let noise = parse_noise(noise_name, args.model.seed)?;
+                    let (mut mpfnet, mut knn, mut seconds) = (Vec::new(), Vec::new(), 0.0);
+                    for &protocol in folds {
+                        let config = ExperimentConfig {
+                            k, input, noise, protocol, test_fraction: args.test_fraction, train: args.model.train_config(),
+                            knn_neighbours: args.knn, metric: PoseMetric::default(), seed: args.model.seed,
+                        };
+                        for (object_id, points) in &groups {
+                            progress.set_message(format!("{} {} K={k} noise={noise_name} object {object_id}", protocol.name(), input.name()));
+                            let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
+                            let result = run_object(&owned, *object_id, &config);
+                            seconds += result.train_seconds;
+                            mpfnet.push(result.mpfnet);
+                            knn.push(result.knn);
+                            progress.inc(1);
+                        }
+                    }
+                    let protocol = match folds[0] { Protocol::Subject(_) => "subject".to_string(), p => p.name() };
+                    rows.push(Row { protocol, input, k, noise: noise_name.clone(), mpfnet: combine(&mpfnet), knn: combine(&knn), train_seconds: seconds });
+                }
+            }
+        }
+    }
+    progress.finish_and_clear();
+    std::fs::create_dir_all(&args.out_dir)?;
+
+    let mut md = String::new();
+    let _ = writeln!(md, "# mpf eval\n\nData: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.\n",
+        args.data.display(), dataset.hash, dataset.trials, dataset.points.len(), groups.len(), args.model.hidden, args.model.epochs, args.model.seed);
+    let _ = writeln!(md, "Command: `mpf {}`\n", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+    let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut csv = String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
+    for row in &rows {
+        for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
+            let stays = e.median_stays_right_from().map(|v| format!("{:.0} %", 100.0 * v)).unwrap_or("-".into());
+            let _ = writeln!(md, "| {} | {} | {} | {} | {method} | {} | {} | {:.2} | {:.1} | {stays} | {} |", row.protocol, row.input.name(), row.k, row.noise,
+                pct(e.overall.accuracy()), pct(e.overall.preshape_accuracy()), e.overall.error_cm(), e.overall.rotation_deg(), e.overall.points);
+            let _ = writeln!(csv, "{},{},{},{},{method},all,{},{:.4},{:.4},{:.3},{:.2}", row.protocol, row.input.name(), row.k, row.noise, e.overall.points, e.overall.accuracy(), e.overall.preshape_accuracy(), e.overall.error_cm(), e.overall.rotation_deg());
+            for (t, m) in e.by_tenth.iter().enumerate() {
+                let _ = writeln!(csv, "{},{},{},{},{method},{t},{},{:.4},{:.4},{:.3},{:.2}", row.protocol, row.input.name(), row.k, row.noise, m.points, m.accuracy(), m.preshape_accuracy(), m.error_cm(), m.rotation_deg());
+            }
+        }
+    }
+    let _ = writeln!(md, "\nMPFNet training time, all objects: {}\n", rows.iter().map(|r| format!("{} {} K={} {}: {:.0} s", r.protocol, r.input.name(), r.k, r.noise, r.train_seconds)).collect::<Vec<_>>().join("; "));
+    let _ = writeln!(md, "## Accuracy by tenth of the retained approach window (MPFNet)\n");
+    let _ = writeln!(md, "| protocol | input | K | noise | {} |", (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(md, "|---|---|---|---|{}", "---|".repeat(10));
+    for row in &rows {
+        let _ = writeln!(md, "| {} | {} | {} | {} | {} |", row.protocol, row.input.name(), row.k, row.noise, row.mpfnet.by_tenth.iter().map(|m| pct(m.accuracy())).collect::<Vec<_>>().join(" | "));
+    }
+    let _ = writeln!(md, "\n![accuracy vs progress](accuracy_vs_progress.svg)\n");
+
+    let series: Vec<Series> = rows.iter().map(|r| Series {
+        label: format!("{} {} K={} {}", r.protocol, r.input.name(), r.k, r.noise),
+        points: r.mpfnet.by_tenth.iter().enumerate().map(|(t, m)| (t as f64 * 10.0 + 5.0, m.accuracy())).collect(),
+    }).collect();
+    std::fs::write(args.out_dir.join("accuracy_vs_progress.svg"), line_chart("MPFNet accuracy along the approach", "progress through the retained window (%)", "accuracy", &series, (0.0, 1.0), false))?;
+    if args.ks.len() > 1 {
+        let mut by_config: std::collections::BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>)> = Default::default();
+        for r in &rows {
+            let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
+            entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
+            entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
+        }
+        let acc: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
+        let err: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
+        let max_err = err.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(1.0, f64::max);
+        std::fs::write(args.out_dir.join("accuracy_vs_k.svg"), line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true))?;
+        std::fs::write(args.out_dir.join("error_vs_k.svg"), line_chart("MPFNet error distance vs K", "K (clusters per pre-shape)", "error (cm)", &err, (0.0, max_err * 1.1), true))?;
+        let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
+    }
+    std::fs::write(args.out_dir.join("results.md"), &md)?;
+    std::fs::write(args.out_dir.join("results.csv"), &csv)?;
+    print!("{md}");
+    println!("written to {}", args.out_dir.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,138 @@
+//! `mpf train`: one MPFNet per object, all in one model file.
+
+use crate::dataset::load_field;
+use crate::experiment::fit_object;
+use anyhow::{bail, Context};
+use motion_field::augment::NoiseOptions;
+use motion_field::{FieldOptions, FieldPoint, PoseMetric};
+use mpfnet::checkpoint::{InputKind, ModelFile};
+use mpfnet::TrainConfig;
+use object_catalogue::Catalogue;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Train MPFNet on a recording's motion prior field: one network per object, saved with its
+/// classes, normalisation and training config in one safetensors file.
+///
+/// Example (the default model):
+///   mpf synth --out recordings/full.mcap --no-views
+///   mpf train --data recordings/full.mcap --out models/mpfnet-7d-k100.safetensors
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// A recording with mocap frames and trial annotations (`mpf synth` writes one).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The model file to write.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Network input: 7d (quaternion + translation) or 3d (translation).
+    #[arg(long, default_value = "7d", value_parser = parse_input)]
+    pub input: InputKind,
+    /// Cluster manifolds per pre-shape (100 = one class per grasp).
+    #[arg(long, default_value_t = 100)]
+    pub k: usize,
+    /// Training noise: `none` or `default` (2 cm, 5 degrees, two noisy copies per point).
+    #[arg(long, default_value = "none")]
+    pub noise: String,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Only these objects (names or short names); default all in the recording.
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Vec<String>,
+}
+
+/// The network and its training; shared by `mpf train` and `mpf eval`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ModelArgs {
+    /// Hidden layer widths.
+    #[arg(long, value_delimiter = ',', default_value = "256,256,256,256")]
+    pub hidden: Vec<usize>,
+    /// Maximum epochs (early stopping on a 10 % validation split ends most runs sooner).
+    #[arg(long, default_value_t = 40)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 256)]
+    pub batch_size: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn parse_input(text: &str) -> Result<InputKind, String> {
+    InputKind::parse(text).ok_or_else(|| format!("unknown input `{text}`, expected 3d or 7d"))
+}
+
+pub fn parse_noise(text: &str, seed: u64) -> anyhow::Result<Option<NoiseOptions>> {
+    match text {
+        "none" => Ok(None),
+        "default" => Ok(Some(NoiseOptions { seed, ..Default::default() })),
+        other => bail!("unknown noise `{other}`, expected none or default"),
+    }
+}
+
+impl ModelArgs {
+    pub fn train_config(&self) -> TrainConfig {
+        TrainConfig { hidden: self.hidden.clone(), max_epochs: self.epochs, batch_size: self.batch_size, seed: self.seed, ..Default::default() }
+    }
+}
+
+/// Points grouped by object, restricted to `wanted` (names) if any.
+pub fn by_object<'a>(points: &'a [FieldPoint], catalogue: &Catalogue, wanted: &[String]) -> anyhow::Result<BTreeMap<u32, Vec<&'a FieldPoint>>> {
+    let mut ids = Vec::new();
+    for name in wanted {
+        ids.push(catalogue.object(name).with_context(|| format!("unknown object `{name}`"))?.id);
+    }
+    let mut groups: BTreeMap<u32, Vec<&FieldPoint>> = BTreeMap::new();
+    for p in points {
+        if ids.is_empty() || ids.contains(&p.object_id) {
+            groups.entry(p.object_id).or_default().push(p);
+        }
+    }
+    if groups.is_empty() {
+        bail!("no field points for the requested objects");
+    }
+    Ok(groups)
+}
+
+pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
+    let catalogue = Catalogue::ycb();
+    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
+    let dataset = load_field(&args.data, &FieldOptions::default(), &bar)?;
+    bar.finish_and_clear();
+    if let Some(damage) = &dataset.damage {
+        tracing::warn!("{damage}");
+    }
+    tracing::info!(trials = dataset.trials, points = dataset.points.len(), skipped = dataset.skipped.len(), "field built");
+    let noise = parse_noise(&args.noise, args.model.seed)?;
+    let config = args.model.train_config();
+    let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
+    let progress = indicatif::ProgressBar::new(groups.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} objects {elapsed} {msg}").expect("valid template"),
+    );
+    let mut objects = Vec::new();
+    for (object_id, points) in &groups {
+        let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
+        let (model, report, _, _) = fit_object(points, *object_id, &name, args.k, args.input, noise.as_ref(), &config, &PoseMetric::default(), |epoch, train, val| {
+            progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
+        });
+        tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
+        objects.push(model);
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    let file = ModelFile {
+        input: args.input,
+        k: args.k,
+        preshapes: catalogue.preshapes.clone(),
+        objects,
+        train_config: config,
+        dataset_hash: dataset.hash.clone(),
+        notes: BTreeMap::from([("noise".to_string(), args.noise.clone()), ("data".to_string(), args.data.display().to_string())]),
+    };
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    file.save(&args.out)?;
+    let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    println!("{}: {} objects, {:.1} MB, trained on {} ({} trials, {} points)", args.out.display(), file.objects.len(), size as f64 / 1e6, dataset.hash, dataset.trials, dataset.points.len());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,84 @@
+//! From a recording to the motion prior field: trials by their annotations, streamed so a
+//! full session never sits in memory as frames.
+
+use anyhow::{bail, Context};
+use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
+use motion_field::field::{trial_points, FieldSkip};
+use motion_field::{FieldOptions, FieldPoint, TrialData};
+use std::path::Path;
+
+/// The field of a recording and what went into it.
+pub struct Dataset {
+    pub points: Vec<FieldPoint>,
+    pub trials: usize,
+    pub skipped: Vec<FieldSkip>,
+    pub hash: String,
+    pub damage: Option<String>,
+}
+
+/// Reads `path`, segments its trials by their annotations and builds the field.
+pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::ProgressBar) -> anyhow::Result<Dataset> {
+    let frame_schema = TopicType::MocapFrame.type_name();
+    let trial_schema = TopicType::TrialAnnotation.type_name();
+    let mut pending: Vec<(TrialAnnotation, Vec<MocapFrame>)> = Vec::new();
+    let mut points = Vec::new();
+    let mut skipped = Vec::new();
+    let mut trials = 0usize;
+    let mut failure: Option<anyhow::Error> = None;
+    let finish = |annotation: &TrialAnnotation, frames: Vec<MocapFrame>, points: &mut Vec<FieldPoint>, skipped: &mut Vec<FieldSkip>| {
+        let data = TrialData { trial: annotation.trial, subject: annotation.subject, object_id: annotation.object_id, preshape: annotation.preshape, frames };
+        match trial_points(&data, options) {
+            Ok(p) => points.extend(p),
+            Err(skip) => skipped.push(skip),
+        }
+    };
+    let damage = recording_io::stream_recording(path, |_topic, schema, _log_time, payload| {
+        if failure.is_some() {
+            return;
+        }
+        if schema == trial_schema {
+            match serde_json::from_slice(payload).map_err(anyhow::Error::from).and_then(|j| Ok(TrialAnnotation::from_json(&j)?)) {
+                Ok(a) => {
+                    pending.push((a, Vec::new()));
+                    trials += 1;
+                    progress.inc(1);
+                }
+                Err(e) => failure = Some(e.context(format!("{}: a trial annotation is not valid", path.display()))),
+            }
+        } else if schema == frame_schema {
+            let frame = match serde_json::from_slice(payload).map_err(anyhow::Error::from).and_then(|j| Ok(MocapFrame::from_json(&j)?)) {
+                Ok(f) => f,
+                Err(e) => {
+                    failure = Some(e.context(format!("{}: a mocap frame is not valid", path.display())));
+                    return;
+                }
+            };
+            let t = frame.trace.capture_ns;
+            let mut i = 0;
+            while i < pending.len() {
+                let (annotation, frames) = &mut pending[i];
+                if t >= annotation.reach_start_ns && t <= annotation.contact_ns {
+                    frames.push(frame);
+                }
+                if t > annotation.contact_ns {
+                    let (annotation, frames) = pending.remove(i);
+                    finish(&annotation, frames, &mut points, &mut skipped);
+                } else {
+                    i += 1;
+                }
+            }
+        }
+    })
+    .with_context(|| format!("cannot read {}", path.display()))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    for (annotation, frames) in pending.drain(..) {
+        finish(&annotation, frames, &mut points, &mut skipped);
+    }
+    if trials == 0 {
+        bail!("{} has no trial annotations (schema {trial_schema}); the field needs to know which grasp each reach ended in — record with `mpf synth`, or annotate the trials of a real session", path.display());
+    }
+    let hash = recording_io::file_hash(path)?;
+    Ok(Dataset { points, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
+}
