@@ -12,15 +12,20 @@ pub struct SegmenterOptions {
     pub rest_speed: f64,
     pub move_speed: f64,
     pub contact_fraction: f64,
-    /// A reach must end within this distance (m) of the object's origin.
+    /// A reach must end within this distance (m) of the object's origin...
     pub near_object: f64,
+    /// ...and this much (m) closer to it than where it started.
+    pub min_approach: f64,
     /// Frames of the centred moving average applied to positions before differentiating.
     pub smoothing: usize,
+    /// A movement must stay above `move_speed` this long (s); shorter spikes (a tracker
+    /// glitch, a subject change between trials) are not reaches.
+    pub min_movement_s: f64,
 }
 
 impl Default for SegmenterOptions {
     fn default() -> Self {
-        Self { rest_speed: 0.03, move_speed: 0.15, contact_fraction: 0.05, near_object: 0.30, smoothing: 9 }
+        Self { rest_speed: 0.03, move_speed: 0.15, contact_fraction: 0.05, near_object: 0.45, min_approach: 0.05, smoothing: 9, min_movement_s: 0.15 }
     }
 }
 
@@ -29,6 +34,37 @@ impl Default for SegmenterOptions {
 pub struct Segment {
     pub start: usize,
     pub contact: usize,
+}
+
+/// Positions with tracking dropouts bridged by linear interpolation (`valid[i]` false marks a
+/// dropout); a held last position would read as the hand stopping, an early "contact".
+pub fn bridge_dropouts(positions: &[[f64; 3]], valid: &[bool]) -> Vec<[f64; 3]> {
+    let mut out = positions.to_vec();
+    let mut i = 0;
+    while i < out.len() {
+        if valid[i] {
+            i += 1;
+            continue;
+        }
+        let gap_start = i;
+        while i < out.len() && !valid[i] {
+            i += 1;
+        }
+        let before = gap_start.checked_sub(1).map(|b| positions[b]);
+        let after = (i < positions.len()).then(|| positions[i]);
+        for (k, slot) in out[gap_start..i].iter_mut().enumerate() {
+            *slot = match (before, after) {
+                (Some(a), Some(b)) => {
+                    let w = (k + 1) as f64 / (i - gap_start + 1) as f64;
+                    [a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w]
+                }
+                (Some(a), None) => a,
+                (None, Some(b)) => b,
+                (None, None) => *slot,
+            };
+        }
+    }
+    out
 }
 
 /// Speeds (m/s) of a position track sampled at `rate_hz`, after a centred moving average.
@@ -66,8 +102,9 @@ pub fn kinematic_segments(positions: &[[f64; 3]], object_distance: &[f64], rate_
     let mut segments = Vec::new();
     let mut i = 0;
     while i < v.len() {
-        // Next movement onset.
-        let Some(onset) = (i..v.len()).find(|&k| v[k] > options.move_speed) else { break };
+        // Next movement onset: fast for long enough.
+        let min_frames = ((options.min_movement_s * rate_hz) as usize).max(1);
+        let Some(onset) = (i..v.len()).find(|&k| v[k] > options.move_speed && k + min_frames <= v.len() && v[k..k + min_frames].iter().all(|&s| s > options.move_speed)) else { break };
         let start = (i..onset).rev().find(|&k| v[k] < options.rest_speed).unwrap_or(i);
         // Peak, then the first minimum under a fraction of it.
         let mut peak_index = onset;
@@ -87,7 +124,9 @@ pub fn kinematic_segments(positions: &[[f64; 3]], object_distance: &[f64], rate_
             k += 1;
         }
         let Some(contact) = contact else { break };
-        if object_distance[contact] < options.near_object {
+        // A reach ends near the object, at least `min_approach` closer than it started (a
+        // return moves away from it).
+        if object_distance[contact] < options.near_object && object_distance[contact] < object_distance[start] - options.min_approach {
             segments.push(Segment { start, contact });
         }
         // Skip past this movement: wait until the speed settles under rest again.
@@ -99,6 +138,14 @@ pub fn kinematic_segments(positions: &[[f64; 3]], object_distance: &[f64], rate_
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dropouts_are_bridged_linearly() {
+        let p = [[0.0, 0.0, 0.0], [9.0, 9.0, 9.0], [9.0, 9.0, 9.0], [3.0, 0.0, 0.0]];
+        let bridged = bridge_dropouts(&p, &[true, false, false, true]);
+        assert_eq!(bridged[1], [1.0, 0.0, 0.0]);
+        assert_eq!(bridged[2], [2.0, 0.0, 0.0]);
+    }
 
     #[test]
     fn finds_reaches_not_returns() {
@@ -130,5 +177,51 @@ mod tests {
             assert!((s.start as i64 - true_start as i64).abs() < 15, "{s:?} vs {true_start}");
             assert!((s.contact as i64 - true_contact as i64).abs() < 15, "{s:?} vs {true_contact}");
         }
+    }
+}
+
+#[cfg(test)]
+mod rig_tests {
+    use super::*;
+    use synthetic_rig::{Session, SessionOptions};
+
+    /// The kinematic segmenter, given only the hand and object tracks of a continuous
+    /// session, finds the rig's own trial markers.
+    #[test]
+    fn kinematic_segments_match_the_rig_markers() {
+        let options = SessionOptions { seed: 21, max_trials: Some(40), ..Default::default() };
+        let trials: Vec<_> = Session::new(&object_catalogue::Catalogue::ycb(), options).unwrap().collect();
+        let mut raw = Vec::new();
+        let mut valid = Vec::new();
+        let mut objects = Vec::new();
+        let mut markers = Vec::new();
+        for trial in &trials {
+            let offset = raw.len();
+            markers.push((offset + trial.reach_start_frame, offset + trial.contact_frame));
+            for frame in &trial.frames {
+                raw.push(frame.bodies[0].pose.translation);
+                valid.push(frame.bodies[0].is_valid());
+                objects.push(frame.bodies[1].pose.translation);
+            }
+        }
+        let positions = bridge_dropouts(&raw, &valid);
+        let distance: Vec<f64> = positions.iter().zip(&objects).map(|(p, o)| ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)).sqrt()).collect();
+        let found = kinematic_segments(&positions, &distance, 240.0, &SegmenterOptions::default());
+        let tolerance = (0.08 * 240.0) as i64; // 80 ms
+        let mut matched = 0;
+        for (start, contact) in &markers {
+            if found.iter().any(|s| (s.start as i64 - *start as i64).abs() <= tolerance && (s.contact as i64 - *contact as i64).abs() <= tolerance) {
+                matched += 1;
+            }
+        }
+        if (matched as f64) < 0.9 * markers.len() as f64 {
+            for (start, contact) in &markers {
+                if let Some(near) = found.iter().min_by_key(|s| (s.start as i64 - *start as i64).abs()) {
+                    eprintln!("MISS? start {} contact {}", near.start as i64 - *start as i64, near.contact as i64 - *contact as i64);
+                }
+            }
+        }
+        assert!(matched as f64 >= 0.9 * markers.len() as f64, "{matched} of {} trials found within 80 ms ({} segments)", markers.len(), found.len());
+        assert!(found.len() <= markers.len() + 2, "returns are not taken for reaches: {} segments", found.len());
     }
 }
