@@ -32,7 +32,8 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             Err(skip) => skipped.push(skip),
         }
     };
-    let damage = recording_io::stream_recording(path, |_topic, schema, _log_time, payload| {
+    let damage = recording_io::stream_messages(path, |message| {
+        let (schema, payload) = (message.schema_name, message.data);
         if failure.is_some() {
             return;
         }

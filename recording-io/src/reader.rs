@@ -50,41 +50,35 @@ pub struct Recording {
     pub damage: Option<ReadError>,
 }
 
+/// One message as it streams past.
+#[derive(Debug, Clone, Copy)]
+pub struct MessageRef<'a> {
+    pub topic: &'a str,
+    pub schema_name: &'a str,
+    pub message_encoding: &'a str,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: &'a [u8],
+}
+
 /// Reads every message of `path` whose topic passes `keep`.
 pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     let mut recording = Recording { path: path.to_path_buf(), messages: Vec::new(), metadata: BTreeMap::new(), damage: None };
-
-    let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
-        .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;
-    let mut intact = 0usize;
-    for message in stream {
-        match message {
-            Ok(message) => {
-                intact += 1;
-                if !keep(&message.channel.topic) {
-                    continue;
-                }
-                recording.messages.push(RecordedMessage {
-                    topic: message.channel.topic.clone(),
-                    schema_name: message.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                    message_encoding: message.channel.message_encoding.clone(),
-                    sequence: message.sequence,
-                    log_time: message.log_time,
-                    publish_time: message.publish_time,
-                    data: message.data.into_owned(),
-                });
-            }
-            Err(source) => {
-                if intact == 0 && matches!(source, mcap::McapError::BadMagic) {
-                    return Err(ReadError::NotMcap { path: path.to_path_buf(), source });
-                }
-                recording.damage = Some(ReadError::Truncated { path: path.to_path_buf(), intact_messages: intact, source });
-                break;
-            }
+    recording.damage = stream_messages(path, |m| {
+        if keep(m.topic) {
+            recording.messages.push(RecordedMessage {
+                topic: m.topic.to_string(),
+                schema_name: m.schema_name.to_string(),
+                message_encoding: m.message_encoding.to_string(),
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                data: m.data.to_vec(),
+            });
         }
-    }
-
+    })?;
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     // Metadata sits outside chunks; a linear pass finds it (stopping quietly where the
     // message pass already reported damage).
     if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic)) {
@@ -101,10 +95,10 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
     Ok(recording)
 }
 
-/// Calls `on_message(topic, schema name, log time, payload)` for every message of `path` in file
-/// order without keeping them, so recordings larger than memory can be processed. Returns the
-/// damage, if the file broke off (everything before it was delivered).
-pub fn stream_recording(path: &Path, mut on_message: impl FnMut(&str, &str, u64, &[u8])) -> Result<Option<ReadError>, ReadError> {
+/// Calls `on_message` for every message of `path` in file order without keeping them, so
+/// recordings larger than memory can be processed. Returns the damage, if the file broke off
+/// (everything before it was delivered).
+pub fn stream_messages(path: &Path, mut on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
     let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
         .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;
@@ -113,8 +107,15 @@ pub fn stream_recording(path: &Path, mut on_message: impl FnMut(&str, &str, u64,
         match message {
             Ok(message) => {
                 intact += 1;
-                let schema = message.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-                on_message(&message.channel.topic, schema, message.log_time, &message.data);
+                on_message(MessageRef {
+                    topic: &message.channel.topic,
+                    schema_name: message.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
+                    message_encoding: &message.channel.message_encoding,
+                    sequence: message.sequence,
+                    log_time: message.log_time,
+                    publish_time: message.publish_time,
+                    data: &message.data,
+                });
             }
             Err(source) => {
                 if intact == 0 && matches!(source, mcap::McapError::BadMagic) {

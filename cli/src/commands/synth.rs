@@ -48,15 +48,19 @@ pub struct SynthArgs {
 }
 
 impl SynthArgs {
+    /// The same options the live `synthetic` source takes, so both produce the same trials.
     pub fn session_options(&self) -> SessionOptions {
-        SessionOptions {
+        mpf_mocap_source::SyntheticConfig {
             seed: self.seed,
             subjects: self.subjects,
             objects: self.objects.clone(),
+            trials: self.trials,
             grasps_per_pair: self.grasps_per_pair,
-            max_trials: self.trials,
             rate_hz: self.rate,
+            speed: 1.0,
+            loop_playback: false,
         }
+        .session_options()
     }
 }
 
