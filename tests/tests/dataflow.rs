@@ -284,3 +284,27 @@ fn an_attached_subscriber_gets_history_at_once_then_live_samples() {
     let main = recording_io::read_recording(&output, |_| true).unwrap();
     assert_eq!(messages_on(&main, "/transformer/hand_in_object").len(), 20);
 }
+
+#[test]
+fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
+    let scratch = Scratch::new("demo");
+    let output = scratch.path.join("demo.mcap");
+    let id = run_id("demo");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--duration", "4s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let hand = messages_on(&recording, "/transformer/hand_in_object");
+    let predictions = messages_on(&recording, "/infer/prediction");
+    assert!(predictions.len() > 500, "{} predictions in 4 s", predictions.len());
+    assert_eq!(predictions.len(), hand.len(), "one prediction per hand sample");
+    for (h, p) in hand.iter().zip(&predictions) {
+        assert_eq!(h["trace"]["origin_seq"], p["trace"]["origin_seq"]);
+        assert_eq!(h["flags"].as_u64().unwrap() & 1, p["flags"].as_u64().unwrap() & 1, "valid prediction iff valid input");
+        assert_eq!(h["object_id"], p["object_id"], "the trial's object, from its annotation");
+        assert_eq!(p["trace"]["stamps"].as_array().unwrap().len(), 3, "source, transformer, infer");
+    }
+    assert!(!messages_on(&recording, "/infer/prediction/wrist").is_empty(), "Foxglove view of the predicted grasp");
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+}

@@ -5,7 +5,7 @@
 //! a frame in which either body is untracked, or carries a NaN or non-unit quaternion, gives a
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
-use bus_types::{flags, HandInObject, MocapFrame, Pose, TopicType};
+use bus_types::{flags, HandInObject, MocapFrame, Pose, TopicType, TrialAnnotation};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +19,8 @@ pub struct Config {
     /// Name of the object's rigid body (default `object`).
     #[serde(default = "default_object_body")]
     pub object_body: String,
-    /// Catalogue index of the object, written into every output (default 0).
+    /// Catalogue index of the object, written into every output (default 0) until a trial
+    /// annotation (optional `trials` input) names the object of the current trial.
     #[serde(default)]
     pub object_id: u32,
 }
@@ -43,7 +44,10 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     binary: "mpf-frame-transformer",
     role: NodeRole::Transform,
     summary: "hand pose in the object frame from mocap frames",
-    inputs: &[PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true }],
+    inputs: &[
+        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true },
+        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
+    ],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "hand_in_object", ty: TopicType::HandInObject, required: false }],
     validate_config: validate_config_as::<Config>,
@@ -61,18 +65,26 @@ pub struct TransformStats {
 #[derive(Debug)]
 pub struct FrameTransformer {
     config: Config,
+    /// The object of the current trial, from the latest annotation.
+    current_object: Option<u32>,
     pub stats: TransformStats,
 }
 
 impl FrameTransformer {
     pub fn new(config: Config) -> Self {
-        Self { config, stats: TransformStats::default() }
+        Self { config, current_object: None, stats: TransformStats::default() }
+    }
+
+    /// A trial started: its object is the one the following frames are expressed in.
+    pub fn on_trial(&mut self, trial: &TrialAnnotation) {
+        self.current_object = Some(trial.object_id);
     }
 
     /// The hand-in-object sample for one frame (its trace copied from the frame).
     pub fn on_frame(&mut self, frame: &MocapFrame) -> HandInObject {
         self.stats.frames += 1;
-        let mut out = HandInObject { trace: frame.trace, object_id: self.config.object_id, ..Default::default() };
+        let object_id = self.current_object.unwrap_or(self.config.object_id);
+        let mut out = HandInObject { trace: frame.trace, object_id, ..Default::default() };
         let by_name = |name: &str| frame.bodies().iter().find(|b| b.name.as_string() == name);
         let (Some(hand), Some(object)) = (by_name(&self.config.hand_body), by_name(&self.config.object_body)) else {
             self.stats.untracked += 1;
@@ -144,6 +156,15 @@ mod tests {
         frame.bodies[0].pose.translation[2] = f64::NAN;
         assert_eq!(transformer.on_frame(&frame).flags, flags::REJECTED_INPUT);
         assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2 });
+    }
+
+    #[test]
+    fn trial_annotations_name_the_object() {
+        let mut transformer = FrameTransformer::new(Config { object_id: 3, ..Config::default() });
+        let frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
+        assert_eq!(transformer.on_frame(&frame).object_id, 3);
+        transformer.on_trial(&TrialAnnotation { object_id: 13, ..Default::default() });
+        assert_eq!(transformer.on_frame(&frame).object_id, 13);
     }
 
     #[test]

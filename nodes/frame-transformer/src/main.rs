@@ -1,6 +1,6 @@
 //! `mpf-frame-transformer`: started by the launcher; see the library for the logic.
 
-use bus_types::{HandInObject, MocapFrame};
+use bus_types::{HandInObject, MocapFrame, TrialAnnotation};
 use mpf_frame_transformer::{FrameTransformer, DESCRIPTOR};
 use node_kit::Next;
 
@@ -8,8 +8,17 @@ fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let mut transformer = FrameTransformer::new(ctx.config()?);
         let mocap = ctx.subscribe::<MocapFrame>("mocap")?;
+        let trials = ctx.subscribe_optional::<TrialAnnotation>("trials")?;
         let hand_in_object = ctx.publish::<HandInObject>("hand_in_object")?;
-        ctx.run(&[&mocap], |_wake| {
+        let mut inputs: Vec<&dyn node_kit::Waitable<_>> = vec![&mocap];
+        if let Some(t) = &trials {
+            inputs.push(t);
+        }
+        ctx.run(&inputs, |_wake| {
+            // Annotations first: a trial's annotation is sent before its frames.
+            while let Some(trial) = trials.as_ref().map(|t| t.receive()).transpose()?.flatten() {
+                transformer.on_trial(&trial.sample);
+            }
             while let Some(frame) = mocap.receive()? {
                 hand_in_object.send(transformer.on_frame(&frame.sample), frame.recv_ns)?;
             }
