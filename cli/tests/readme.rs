@@ -26,9 +26,20 @@ fn the_main_command_runs_a_shipped_pipeline() {
     let main_command = readme_command("# 1. Build every binary");
     let pipeline = main_command.split_whitespace().find(|w| w.ends_with(".toml")).expect("a pipeline file");
     let loaded = pipeline_spec::load_pipeline(&root().join(pipeline), &mpf::node_kinds(), &Default::default()).unwrap();
-    let source = loaded.node("source").unwrap();
-    let file = source.config["file"].as_str().unwrap();
-    assert!(root().join(file).is_file(), "the shipped recording {file} is committed");
+    // Every file a node of the main pipeline reads (a recording, a model) is committed.
+    let mut files = 0;
+    for node in &loaded.nodes {
+        for key in ["file", "model"] {
+            if let Some(path) = node.config.get(key).and_then(|v| v.as_str()) {
+                if node.kind == "logger" {
+                    continue;
+                }
+                assert!(root().join(path).is_file(), "node `{}` reads {path}, which must be committed", node.id);
+                files += 1;
+            }
+        }
+    }
+    assert!(files >= 1, "the main pipeline reads a shipped file");
 }
 
 #[test]
