@@ -308,3 +308,18 @@ fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
     assert!(!messages_on(&recording, "/infer/prediction/wrist").is_empty(), "Foxglove view of the predicted grasp");
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
+
+#[test]
+fn a_model_that_does_not_fit_stops_mpfnet_infer_at_start_up_with_the_reason() {
+    let scratch = Scratch::new("badmodel");
+    let bad = scratch.path.join("not-a-model.safetensors");
+    std::fs::write(&bad, b"definitely not safetensors").unwrap();
+    let id = run_id("bad");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"]).arg(format!("infer.config.model={}", bad.display()))
+        .args(["--set", "infer.restart.policy=never", "--set"]).arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(60));
+    assert!(!out.status.success(), "a required node failed: non-zero exit");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("infer") && stderr.contains("not-a-model.safetensors") && stderr.contains("is not a safetensors model"), "{stderr}");
+}
