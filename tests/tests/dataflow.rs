@@ -323,3 +323,34 @@ fn a_model_that_does_not_fit_stops_mpfnet_infer_at_start_up_with_the_reason() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("infer") && stderr.contains("not-a-model.safetensors") && stderr.contains("is not a safetensors model"), "{stderr}");
 }
+
+#[test]
+fn kill_9_of_mpfnet_infer_restarts_it_and_predictions_resume() {
+    let scratch = Scratch::new("killinfer");
+    let output = scratch.path.join("out.mcap");
+    let id = run_id("ki");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", output.display()));
+    let run = Running::spawn(command);
+    let spec = scratch.path.join("runs").join(&id).join("specs").join("infer.json");
+    let ready = scratch.path.join("runs").join(&id).join("specs").join("source.ready");
+    assert!(wait_until(Duration::from_secs(30), || ready.exists()), "the demo started");
+    std::thread::sleep(Duration::from_millis(1500));
+    let pids = processes_with(&spec.display().to_string());
+    assert_eq!(pids.len(), 1);
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pids[0] as i32, libc::SIGKILL);
+    }
+    let out = run.wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
+    assert!(stdout_of(&out).lines().any(|l| l.starts_with("infer") && l.split_whitespace().nth(1) == Some("1")), "{}", stdout_of(&out));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let predicted: std::collections::BTreeSet<u64> = messages_on(&recording, "/infer/prediction").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let last_hand = *hand.last().unwrap();
+    assert!(predicted.iter().any(|&s| s + 240 > last_hand), "predictions resumed until the end");
+    let lost = hand.iter().filter(|s| !predicted.contains(s)).count() as u64;
+    assert!(lost > 0, "the kill lost some samples");
+    assert_eq!(recording.metadata["mpf.logger"]["infer.prediction.gaps"].parse::<u64>().unwrap(), lost, "the logger counted exactly those");
+}
