@@ -5,7 +5,8 @@
 //! a frame in which either body is untracked, or carries a NaN or non-unit quaternion, gives a
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
-use bus_types::{flags, HandInObject, MocapFrame, Pose, TopicType, TrialAnnotation};
+use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation};
+use std::collections::VecDeque;
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +24,14 @@ pub struct Config {
     /// annotation (optional `trials` input) names the object of the current trial.
     #[serde(default)]
     pub object_id: u32,
+    /// With the `object` input wired (an estimator's poses): the oldest object pose (ms) a
+    /// hand sample may be joined with; older gives a STALE sample, not a silently wrong one.
+    #[serde(default = "default_max_age")]
+    pub max_object_age_ms: f64,
+}
+
+fn default_max_age() -> f64 {
+    100.0
 }
 
 fn default_hand_body() -> String {
@@ -34,7 +43,7 @@ fn default_object_body() -> String {
 
 impl Default for Config {
     fn default() -> Self {
-        Self { hand_body: default_hand_body(), object_body: default_object_body(), object_id: 0 }
+        Self { hand_body: default_hand_body(), object_body: default_object_body(), object_id: 0, max_object_age_ms: default_max_age() }
     }
 }
 
@@ -47,6 +56,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     inputs: &[
         PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true },
         PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
+        PortDescriptor { name: "object", ty: TopicType::ObjectPoseEstimate, required: false },
     ],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "hand_in_object", ty: TopicType::HandInObject, required: false }],
@@ -67,12 +77,34 @@ pub struct FrameTransformer {
     config: Config,
     /// The object of the current trial, from the latest annotation.
     current_object: Option<u32>,
+    /// Estimated object poses (when joined with an estimator), oldest first.
+    estimates: Option<VecDeque<ObjectPoseEstimate>>,
     pub stats: TransformStats,
 }
 
 impl FrameTransformer {
     pub fn new(config: Config) -> Self {
-        Self { config, current_object: None, stats: TransformStats::default() }
+        Self { config, current_object: None, estimates: None, stats: TransformStats::default() }
+    }
+
+    /// Take the object pose from an estimator's stream instead of the mocap frame.
+    pub fn use_estimates(&mut self) {
+        self.estimates = Some(VecDeque::new());
+    }
+
+    /// An estimated object pose arrived (capture-time ordered).
+    pub fn on_estimate(&mut self, estimate: &ObjectPoseEstimate) {
+        if let Some(buffer) = &mut self.estimates {
+            buffer.push_back(*estimate);
+            while buffer.len() > 64 {
+                buffer.pop_front();
+            }
+        }
+    }
+
+    /// The latest valid estimate captured no later than `capture_ns`.
+    fn estimate_at(&self, capture_ns: u64) -> Option<&ObjectPoseEstimate> {
+        self.estimates.as_ref()?.iter().rev().find(|e| e.trace.capture_ns <= capture_ns && e.flags & flags::VALID != 0)
     }
 
     /// A trial started: its object is the one the following frames are expressed in.
@@ -86,18 +118,32 @@ impl FrameTransformer {
         let object_id = self.current_object.unwrap_or(self.config.object_id);
         let mut out = HandInObject { trace: frame.trace, object_id, ..Default::default() };
         let by_name = |name: &str| frame.bodies().iter().find(|b| b.name.as_string() == name);
-        let (Some(hand), Some(object)) = (by_name(&self.config.hand_body), by_name(&self.config.object_body)) else {
+        let Some(hand) = by_name(&self.config.hand_body).filter(|h| h.is_valid()) else {
             self.stats.untracked += 1;
             return out;
         };
-        if !hand.is_valid() || !object.is_valid() {
-            self.stats.untracked += 1;
-            return out;
-        }
-        match (hand.pose.to_isometry(), object.pose.to_isometry()) {
+        let object_pose = if self.estimates.is_some() {
+            let Some(estimate) = self.estimate_at(frame.trace.capture_ns) else {
+                out.flags = flags::STALE;
+                out.object_pose_age_ns = u64::MAX;
+                return out;
+            };
+            out.object_pose_age_ns = frame.trace.capture_ns - estimate.trace.capture_ns;
+            estimate.pose
+        } else {
+            match by_name(&self.config.object_body).filter(|o| o.is_valid()) {
+                Some(object) => object.pose,
+                None => {
+                    self.stats.untracked += 1;
+                    return out;
+                }
+            }
+        };
+        let stale = out.object_pose_age_ns as f64 > self.config.max_object_age_ms * 1e6;
+        match (hand.pose.to_isometry(), object_pose.to_isometry()) {
             (Ok(world_hand), Ok(world_object)) => {
                 out.pose = Pose::from_isometry(&(world_object.inverse() * world_hand));
-                out.flags = flags::VALID;
+                out.flags = if stale { flags::STALE } else { flags::VALID };
             }
             _ => {
                 self.stats.rejected += 1;
@@ -165,6 +211,26 @@ mod tests {
         assert_eq!(transformer.on_frame(&frame).object_id, 3);
         transformer.on_trial(&TrialAnnotation { object_id: 13, ..Default::default() });
         assert_eq!(transformer.on_frame(&frame).object_id, 13);
+    }
+
+    #[test]
+    fn joined_estimates_are_used_until_they_are_too_old() {
+        let mut transformer = FrameTransformer::new(Config::default());
+        transformer.use_estimates();
+        let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
+        frame.trace.capture_ns = 1_000_000_000;
+        assert_eq!(transformer.on_frame(&frame).flags, flags::STALE, "no estimate yet");
+        let estimate = |capture_ns: u64| ObjectPoseEstimate { trace: bus_types::TraceHeader::new(0, capture_ns), object_id: 0, flags: flags::VALID,
+            pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] } };
+        transformer.on_estimate(&estimate(960_000_000));
+        transformer.on_estimate(&estimate(1_100_000_000)); // newer than the hand sample: not used
+        let out = transformer.on_frame(&frame);
+        assert_eq!(out.flags, flags::VALID);
+        assert_eq!(out.object_pose_age_ns, 40_000_000);
+        assert!((out.pose.translation[0] + 0.5).abs() < 1e-12, "in the estimated object's frame");
+        frame.trace.capture_ns = 1_090_000_000; // 130 ms after the usable estimate
+        let out = transformer.on_frame(&frame);
+        assert_eq!(out.flags, flags::STALE, "too old: flagged, not silently wrong");
     }
 
     #[test]

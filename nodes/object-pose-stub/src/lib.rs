@@ -1,0 +1,215 @@
+//! The object-pose-stub node: the object pose as an RGB pose estimator would report it,
+//! derived from the mocap object pose with the error model of NOTES.md: a per-trial constant
+//! bias (1-5 cm, 1-5 degrees), per-frame jitter, a 30 Hz camera, about 33 ms latency and
+//! dropouts, all seeded. `passthrough` forwards mocap-grade poses at the mocap rate.
+//!
+//! The logic runs on capture time only (no wall clock): camera frames are taken on the mocap
+//! clock and released once a mocap frame shows the latency has passed.
+
+use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TraceHeader, TrialAnnotation};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use synthetic_rig::random::Rng;
+
+/// `[nodes.<id>.config]` of an object-pose-stub.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// `estimated` (the error model) or `passthrough` (mocap-grade poses, every frame).
+    #[serde(default = "estimated")]
+    pub mode: String,
+    #[serde(default = "object")]
+    pub object_body: String,
+    #[serde(default = "thirty")]
+    pub rate_hz: f64,
+    #[serde(default = "latency")]
+    pub latency_ms: f64,
+    /// Per-trial bias ranges: translation (m) and rotation (degrees), drawn uniformly.
+    #[serde(default = "bias_t")]
+    pub bias_translation_m: [f64; 2],
+    #[serde(default = "bias_r")]
+    pub bias_rotation_deg: [f64; 2],
+    /// Per-frame jitter sigmas.
+    #[serde(default = "jitter_t")]
+    pub jitter_translation_m: f64,
+    #[serde(default = "jitter_r")]
+    pub jitter_rotation_deg: f64,
+    /// Share of camera frames with no estimate.
+    #[serde(default = "dropout")]
+    pub dropout_probability: f64,
+    #[serde(default = "one")]
+    pub seed: u64,
+}
+
+fn estimated() -> String { "estimated".into() }
+fn object() -> String { "object".into() }
+fn thirty() -> f64 { 30.0 }
+fn latency() -> f64 { 33.0 }
+fn bias_t() -> [f64; 2] { [0.01, 0.05] }
+fn bias_r() -> [f64; 2] { [1.0, 5.0] }
+fn jitter_t() -> f64 { 0.003 }
+fn jitter_r() -> f64 { 0.5 }
+fn dropout() -> f64 { 0.03 }
+fn one() -> u64 { 1 }
+
+impl Default for Config {
+    fn default() -> Self {
+        serde_json::from_value(serde_json::json!({})).expect("every field has a default")
+    }
+}
+
+fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipeline_spec::ConfigIssue> {
+    let json = validate_config_as::<Config>(value)?;
+    let mode = json["mode"].as_str().unwrap_or_default();
+    if mode != "estimated" && mode != "passthrough" {
+        return Err(pipeline_spec::ConfigIssue { path: vec!["mode".into()], message: format!("unknown mode `{mode}`, expected estimated or passthrough") });
+    }
+    Ok(json)
+}
+
+/// What the pipeline validator knows of this kind.
+pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
+    kind: "object-pose-stub",
+    binary: "mpf-object-pose-stub",
+    role: NodeRole::Transform,
+    summary: "object pose as an RGB estimator would give it (bias, jitter, 30 Hz, latency, dropouts)",
+    inputs: &[
+        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true },
+        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
+    ],
+    accepts_any_input: false,
+    outputs: &[PortDescriptor { name: "object", ty: TopicType::ObjectPoseEstimate, required: false }],
+    validate_config: validate,
+};
+
+/// The estimator stub's logic.
+pub struct PoseEstimatorStub {
+    config: Config,
+    rng: Rng,
+    bias: Isometry3<f64>,
+    object_id: u32,
+    next_camera_ns: Option<u64>,
+    /// Camera frames taken: the estimate stream is a source of its own (a 30 Hz camera), so its
+    /// samples are numbered by camera frame and a consumer can count lost estimates.
+    camera_frames: u64,
+    pending: VecDeque<(u64, ObjectPoseEstimate)>,
+}
+
+impl PoseEstimatorStub {
+    pub fn new(config: Config) -> Self {
+        let mut stub = Self { rng: Rng::derive(config.seed, "object-pose-stub", 0), config, bias: Isometry3::identity(), object_id: 0, next_camera_ns: None, camera_frames: 0, pending: VecDeque::new() };
+        stub.draw_bias();
+        stub
+    }
+
+    fn draw_bias(&mut self) {
+        let [t0, t1] = self.config.bias_translation_m;
+        let [r0, r1] = self.config.bias_rotation_deg;
+        let translation = self.rng.unit_vector() * self.rng.uniform(t0, t1);
+        let rotation = UnitQuaternion::from_scaled_axis(self.rng.unit_vector() * self.rng.uniform(r0, r1).to_radians());
+        self.bias = Isometry3::from_parts(translation.into(), rotation);
+    }
+
+    /// The current bias (for checks).
+    pub fn bias(&self) -> &Isometry3<f64> {
+        &self.bias
+    }
+
+    /// A new trial: a new constant bias, and its object.
+    pub fn on_trial(&mut self, trial: &TrialAnnotation) {
+        self.object_id = trial.object_id;
+        self.draw_bias();
+    }
+
+    /// Estimates released by this frame's capture time (in order).
+    pub fn on_frame(&mut self, frame: &MocapFrame) -> Vec<ObjectPoseEstimate> {
+        let now = frame.trace.capture_ns;
+        let passthrough = self.config.mode == "passthrough";
+        let body = frame.bodies().iter().find(|b| b.name.as_string() == self.config.object_body);
+        let period_ns = (1e9 / self.config.rate_hz.max(1.0)) as u64;
+        let camera_due = passthrough || self.next_camera_ns.is_none_or(|t| now >= t);
+        if camera_due {
+            self.next_camera_ns = Some(self.next_camera_ns.map(|t| t + period_ns).unwrap_or(now + period_ns).max(now));
+            let mut estimate = ObjectPoseEstimate { trace: TraceHeader::new(self.camera_frames, now), object_id: self.object_id, flags: 0, pose: Pose::IDENTITY };
+            self.camera_frames += 1;
+            let measured = body.filter(|b| b.is_valid()).and_then(|b| b.pose.to_isometry().ok());
+            let dropped = !passthrough && self.rng.unit() < self.config.dropout_probability;
+            if let (Some(pose), false) = (measured, dropped) {
+                let estimated = if passthrough {
+                    pose
+                } else {
+                    let jt = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.jitter_translation_m;
+                    let jr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.jitter_rotation_deg.to_radians();
+                    let jitter = Isometry3::from_parts(jt.into(), UnitQuaternion::from_scaled_axis(jr));
+                    pose * self.bias * jitter
+                };
+                estimate.pose = Pose::from_isometry(&estimated);
+                estimate.flags = flags::VALID;
+            }
+            let latency_ns = if passthrough { 0 } else { (self.config.latency_ms * 1e6) as u64 };
+            self.pending.push_back((now + latency_ns, estimate));
+        }
+        let mut out = Vec::new();
+        while self.pending.front().is_some_and(|(due, _)| *due <= now) {
+            out.push(self.pending.pop_front().expect("front").1);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bus_types::{FixedName, RigidBody};
+
+    fn frame(seq: u64, capture_ns: u64) -> MocapFrame {
+        let mut f = MocapFrame { trace: TraceHeader::new(seq, capture_ns), n_bodies: 1, ..Default::default() };
+        f.bodies[0] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: Pose { translation: [0.5, 0.2, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] }, ..Default::default() };
+        f
+    }
+
+    #[test]
+    fn thirty_hertz_with_latency_bias_and_jitter() {
+        let mut stub = PoseEstimatorStub::new(Config { dropout_probability: 0.0, ..Config::default() });
+        let period = 1_000_000_000 / 240;
+        let mut released = Vec::new();
+        for i in 0..2400u64 {
+            for e in stub.on_frame(&frame(i, i * period)) {
+                released.push((i * period, e));
+            }
+        }
+        // 10 s at 30 Hz, the last 33 ms still pending.
+        assert!((298..=300).contains(&released.len()), "{}", released.len());
+        for (released_at, e) in &released {
+            let age = released_at - e.trace.capture_ns;
+            assert!((33_000_000..33_000_000 + period + 1).contains(&age), "latency {age}");
+            assert_eq!(e.flags, flags::VALID);
+        }
+        // The bias is constant within the trial: the mean error is the bias's 1-5 cm.
+        let mean: Vec<f64> = (0..3).map(|k| released.iter().map(|(_, e)| e.pose.translation[k]).sum::<f64>() / released.len() as f64).collect();
+        let error = ((mean[0] - 0.5).powi(2) + (mean[1] - 0.2).powi(2) + mean[2].powi(2)).sqrt();
+        assert!((0.009..=0.051).contains(&error), "bias {error}");
+    }
+
+    #[test]
+    fn dropouts_and_untracked_objects_give_invalid_estimates() {
+        let mut stub = PoseEstimatorStub::new(Config { dropout_probability: 1.0, latency_ms: 0.0, ..Config::default() });
+        let e = stub.on_frame(&frame(0, 0));
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].flags & flags::VALID, 0);
+        let mut stub = PoseEstimatorStub::new(Config { mode: "passthrough".into(), ..Config::default() });
+        let mut untracked = frame(1, 10);
+        untracked.bodies[0].flags = 0;
+        assert_eq!(stub.on_frame(&untracked)[0].flags & flags::VALID, 0);
+        let exact = stub.on_frame(&frame(2, 20));
+        assert_eq!(exact[0].pose.translation, [0.5, 0.2, 0.0], "passthrough is exact");
+    }
+
+    #[test]
+    fn config_is_checked() {
+        let bad: toml::Value = toml::from_str("mode = \"guess\"").unwrap();
+        assert_eq!((DESCRIPTOR.validate_config)(&bad).unwrap_err().path, vec!["mode".to_string()]);
+    }
+}
