@@ -134,6 +134,11 @@ fn prepare(
         tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
     }
     let refs = topic_refs(pipeline, known_topics);
+    let pipeline_summary: serde_json::Map<String, serde_json::Value> = pipeline
+        .nodes
+        .iter()
+        .map(|n| (n.id.clone(), serde_json::json!({ "kind": n.kind, "config": n.config })))
+        .collect();
     let mut managed = Vec::new();
     for node in &pipeline.nodes {
         let inputs = node
@@ -164,6 +169,7 @@ fn prepare(
             outputs,
             config: node.config.clone(),
             ready_file: Some(ready_path.to_string_lossy().into_owned()),
+            pipeline: serde_json::Value::Object(pipeline_summary.clone()),
         };
         let spec_path = specs_dir.join(format!("{}.json", node.id));
         std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?).with_context(|| format!("cannot write {}", spec_path.display()))?;

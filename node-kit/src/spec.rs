@@ -58,6 +58,10 @@ pub struct NodeSpec {
     /// nodes only when their readers are listening (no sample lost at start-up).
     #[serde(default)]
     pub ready_file: Option<String>,
+    /// Every node of the launch with its kind and config (`{id: {kind, config}}`), so a logger
+    /// can record the seeds and parameters a run used.
+    #[serde(default)]
+    pub pipeline: serde_json::Value,
 }
 
 impl NodeSpec {

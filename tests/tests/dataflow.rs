@@ -68,6 +68,10 @@ fn samples_flow_source_to_transformer_to_logger_without_loss() {
         assert_eq!(stamps[0]["node"], "source");
         assert_eq!(stamps[1]["node"], "transformer");
     }
+    // The recording says how it was made: every node's kind and config.
+    let pipeline = &recording.metadata["mpf.pipeline"];
+    assert!(pipeline["source"].contains("\"backend\":\"replay\""), "{pipeline:?}");
+    assert!(pipeline["transformer"].contains("frame-transformer"));
     // Foxglove views are there.
     assert_eq!(messages_on(&recording, "/tf").len(), 480);
     assert_eq!(messages_on(&recording, "/transformer/hand_in_object/pose").len(), 480);

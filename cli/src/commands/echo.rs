@@ -41,6 +41,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         outputs: Vec::new(),
         config: serde_json::Value::Null,
         ready_file: None,
+        pipeline: serde_json::Value::Null,
     };
     let context = NodeContext::<IpcService>::new(spec)?;
     let inboxes = context.subscribe_all()?;

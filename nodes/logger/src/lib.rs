@@ -134,6 +134,12 @@ impl Logger {
         Ok(Self { writer: Some(writer), counts: BTreeMap::new(), topic_types: BTreeMap::new() })
     }
 
+    /// Writes a metadata record.
+    pub fn write_metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> anyhow::Result<()> {
+        self.writer()?.write_metadata(name, entries)?;
+        Ok(())
+    }
+
     /// Registers a topic so it shows in the counts even if nothing arrives.
     pub fn expect_topic(&mut self, topic: &str, ty: TopicType) {
         self.counts.entry(topic.to_string()).or_default();

@@ -17,6 +17,12 @@ fn main() -> std::process::ExitCode {
             ("topics".to_string(), topics.join(",")),
         ]);
         let mut logger = Logger::create(&path, config.writer_options()?, run_metadata)?;
+        // Every node's kind and config (seeds, sigmas, files), so the recording says how it
+        // was made.
+        if let Some(nodes) = ctx.spec.pipeline.as_object() {
+            let entries = nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect();
+            logger.write_metadata("mpf.pipeline", entries)?;
+        }
         for inbox in &inboxes {
             logger.expect_topic(inbox.topic(), inbox.topic_type());
         }

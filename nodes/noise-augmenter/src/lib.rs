@@ -1,0 +1,100 @@
+//! The noise-augmenter node: Gaussian noise on the translation and rotation of hand-in-object
+//! poses, for robustness runs. Seeded; its config (seed, sigmas) is written into every
+//! recording of the run by the logger (`mpf.pipeline` metadata), so a replay is reproducible.
+//! Noisy samples carry the AUGMENTED flag; invalid samples pass through untouched.
+
+use bus_types::{flags, HandInObject, Pose, TopicType};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use serde::{Deserialize, Serialize};
+use synthetic_rig::random::Rng;
+
+/// `[nodes.<id>.config]` of a noise-augmenter (defaults: NOTES.md's 2 cm and 5 degrees).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default = "sigma_t")]
+    pub translation_sigma_m: f64,
+    #[serde(default = "sigma_r")]
+    pub rotation_sigma_deg: f64,
+    #[serde(default = "one")]
+    pub seed: u64,
+}
+
+fn sigma_t() -> f64 {
+    0.02
+}
+fn sigma_r() -> f64 {
+    5.0
+}
+fn one() -> u64 {
+    1
+}
+
+/// What the pipeline validator knows of this kind.
+pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
+    kind: "noise-augmenter",
+    binary: "mpf-noise-augmenter",
+    role: NodeRole::Transform,
+    summary: "seeded Gaussian noise on hand-in-object poses (robustness runs)",
+    inputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true }],
+    accepts_any_input: false,
+    outputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: false }],
+    validate_config: validate_config_as::<Config>,
+};
+
+/// The augmenter's logic.
+pub struct NoiseAugmenter {
+    config: Config,
+    rng: Rng,
+}
+
+impl NoiseAugmenter {
+    pub fn new(config: Config) -> Self {
+        Self { rng: Rng::derive(config.seed, "noise-augmenter", 0), config }
+    }
+
+    /// The sample with noise added (VALID samples only).
+    pub fn augment(&mut self, sample: &HandInObject) -> HandInObject {
+        let mut out = *sample;
+        if sample.flags & flags::VALID == 0 {
+            return out;
+        }
+        let Ok(pose) = sample.pose.to_isometry() else {
+            out.flags = (out.flags & !flags::VALID) | flags::REJECTED_INPUT;
+            return out;
+        };
+        let dt = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.translation_sigma_m;
+        let dr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.rotation_sigma_deg.to_radians();
+        let noisy = Isometry3::from_parts((pose.translation.vector + dt).into(), UnitQuaternion::from_scaled_axis(dr) * pose.rotation);
+        out.pose = Pose::from_isometry(&noisy);
+        out.flags |= flags::AUGMENTED;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeded_noise_of_the_requested_size_on_valid_samples_only() {
+        let sample = HandInObject { flags: flags::VALID, pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] }, ..Default::default() };
+        let config = Config { translation_sigma_m: 0.02, rotation_sigma_deg: 5.0, seed: 4 };
+        let mut a = NoiseAugmenter::new(config.clone());
+        let mut b = NoiseAugmenter::new(config);
+        let n = 3000;
+        let mut sq = 0.0;
+        for _ in 0..n {
+            let x = a.augment(&sample);
+            assert_eq!(x, b.augment(&sample), "same seed, same noise");
+            assert_eq!(x.flags, flags::VALID | flags::AUGMENTED);
+            assert!(x.pose.validate().is_ok());
+            sq += (0..3).map(|k| (x.pose.translation[k] - sample.pose.translation[k]).powi(2)).sum::<f64>();
+        }
+        let sigma = (sq / n as f64 / 3.0).sqrt();
+        assert!((sigma - 0.02).abs() < 0.001, "{sigma}");
+        let invalid = HandInObject { flags: flags::STALE, ..sample };
+        assert_eq!(a.augment(&invalid), invalid, "untouched");
+    }
+}
