@@ -37,7 +37,8 @@ fn every_invalid_pipeline_reports_its_line_column_and_message() {
 #[test]
 fn every_shipped_pipeline_validates() {
     let kinds = mpf::node_kinds();
-    let replay = load_pipeline(&pipelines_dir().join("replay.toml"), &kinds, &LoadOptions::default()).unwrap();
+    // Fragments for `mpf attach` are checked against the demo graph's topics.
+    let replay = load_pipeline(&pipelines_dir().join("demo.toml"), &kinds, &LoadOptions::default()).unwrap();
     for file in toml_files(&pipelines_dir()) {
         // Fragments for `mpf attach` read the topics of a running pipeline.
         let external = replay.topics.iter().map(|t| (t.name.clone(), t.ty)).collect();

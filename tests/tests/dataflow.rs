@@ -358,3 +358,32 @@ fn kill_9_of_mpfnet_infer_restarts_it_and_predictions_resume() {
     assert!(lost > 0, "the kill lost some samples");
     assert_eq!(recording.metadata["mpf.logger"]["infer.prediction.gaps"].parse::<u64>().unwrap(), lost, "the logger counted exactly those");
 }
+
+#[test]
+fn a_wrist_controller_attached_mid_run_commands_the_wrist_and_its_commands_are_logged() {
+    let scratch = Scratch::new("controller");
+    let id = run_id("ctl");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", scratch.path.join("main.mcap").display()));
+    let run = Running::spawn(command);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1000));
+    let commands_file = scratch.path.join("commands.mcap");
+    let attach = mpf(&scratch.path.join("runs"))
+        .args(["attach", &id, "pipelines/attach-controller.toml", "--duration", "3s", "--set"])
+        .arg(format!("command-logger.config.file={}", commands_file.display()))
+        .output()
+        .unwrap();
+    assert!(attach.status.success(), "{}\n{}", stdout_of(&attach), String::from_utf8_lossy(&attach.stderr));
+    let recording = recording_io::read_recording(&commands_file, |_| true).unwrap();
+    let hand = messages_on(&recording, "/transformer/hand_in_object");
+    let commands = messages_on(&recording, "/controller/command");
+    assert!(hand.len() > 240, "live hand samples: {}", hand.len());
+    // Contiguous from the first sample on: nothing lost while attached.
+    let seqs: Vec<u64> = hand.iter().map(|h| h["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous");
+    assert!(!commands.is_empty(), "the controller commanded the wrist");
+    assert!(commands.iter().all(|c| c["flags"] == 1 && c["pronation_rad"].as_f64().unwrap().abs() <= std::f64::consts::PI));
+    let out = run.wait(Duration::from_secs(60));
+    assert!(out.status.success(), "the main run was not disturbed: {}", String::from_utf8_lossy(&out.stderr));
+}

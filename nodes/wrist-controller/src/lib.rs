@@ -1,0 +1,125 @@
+//! The wrist-controller node: an example of an extra subscriber the graph did not plan for
+//! (attach it to a running pipeline with `mpf attach`). It turns each confident prediction into
+//! a wrist target relative to the current hand pose — pronation/supination about the fingers'
+//! axis (hand z), flexion/extension about the thumb axis (hand y) — and a pre-shape command,
+//! at most `rate_hz` commands per second of capture time.
+
+use bus_types::{flags, ControllerCommand, GraspPrediction, HandInObject, Pose, TopicType};
+use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use serde::{Deserialize, Serialize};
+
+/// `[nodes.<id>.config]` of a wrist-controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Most commands per second (capture time).
+    #[serde(default = "fifty")]
+    pub rate_hz: f64,
+    /// Predictions less probable than this are not acted on.
+    #[serde(default = "min_probability")]
+    pub min_probability: f32,
+}
+
+fn fifty() -> f64 {
+    50.0
+}
+fn min_probability() -> f32 {
+    0.3
+}
+
+/// What the pipeline validator knows of this kind.
+pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
+    kind: "wrist-controller",
+    binary: "mpf-wrist-controller",
+    role: NodeRole::Sink,
+    summary: "predictions -> rate-limited wrist target (pronation, flexion) and pre-shape commands",
+    inputs: &[
+        PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: true },
+        PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true },
+    ],
+    accepts_any_input: false,
+    outputs: &[PortDescriptor { name: "command", ty: TopicType::ControllerCommand, required: false }],
+    validate_config: validate_config_as::<Config>,
+};
+
+/// The controller's logic.
+pub struct WristController {
+    config: Config,
+    hand: Option<HandInObject>,
+    last_command_ns: Option<u64>,
+}
+
+impl WristController {
+    pub fn new(config: Config) -> Self {
+        Self { config, hand: None, last_command_ns: None }
+    }
+
+    /// The latest hand pose in the object frame.
+    pub fn on_hand(&mut self, hand: &HandInObject) {
+        if hand.flags & flags::VALID != 0 {
+            self.hand = Some(*hand);
+        }
+    }
+
+    /// A command for this prediction, if it is valid, confident, and the rate allows one.
+    pub fn on_prediction(&mut self, prediction: &GraspPrediction) -> Option<ControllerCommand> {
+        if prediction.flags & flags::VALID == 0 || prediction.best.probability < self.config.min_probability {
+            return None;
+        }
+        let hand = self.hand?;
+        let now = prediction.trace.capture_ns;
+        let period = (1e9 / self.config.rate_hz.max(1e-3)) as u64;
+        if self.last_command_ns.is_some_and(|last| now < last + period) {
+            return None;
+        }
+        let current = hand.pose.to_isometry().ok()?;
+        let target = prediction.best.wrist_pose.to_isometry().ok()?;
+        let relative = current.inverse() * target;
+        // Rotation about hand z (fingers' axis) = pronation; about hand y = flexion.
+        let (_roll_x, pitch_y, yaw_z) = relative.rotation.euler_angles();
+        self.last_command_ns = Some(now);
+        Some(ControllerCommand {
+            trace: prediction.trace,
+            object_id: prediction.object_id,
+            preshape: prediction.best.preshape,
+            flags: flags::VALID,
+            reserved: 0,
+            pronation_rad: yaw_z,
+            flexion_rad: pitch_y,
+            wrist_target: Pose::from_isometry(&relative),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bus_types::{GraspCandidate, TraceHeader};
+    use nalgebra::{Isometry3, Vector3};
+
+    fn prediction(capture_ns: u64, target: Isometry3<f64>, probability: f32) -> GraspPrediction {
+        GraspPrediction {
+            trace: TraceHeader::new(0, capture_ns),
+            flags: flags::VALID,
+            best: GraspCandidate { preshape: 2, cluster: 5, probability, reserved: 0, wrist_pose: Pose::from_isometry(&target) },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn pronation_and_flexion_from_the_relative_wrist_pose_rate_limited() {
+        let mut controller = WristController::new(Config { rate_hz: 10.0, min_probability: 0.3 });
+        let hand = Isometry3::new(Vector3::new(0.1, 0.0, 0.2), Vector3::zeros());
+        controller.on_hand(&HandInObject { flags: flags::VALID, pose: Pose::from_isometry(&hand), ..Default::default() });
+        let target = hand * Isometry3::new(Vector3::zeros(), Vector3::new(0.0, 0.0, 0.4));
+        let command = controller.on_prediction(&prediction(1_000_000_000, target, 0.9)).unwrap();
+        assert!((command.pronation_rad - 0.4).abs() < 1e-9 && command.flexion_rad.abs() < 1e-9);
+        assert_eq!(command.preshape, 2);
+        assert!(controller.on_prediction(&prediction(1_050_000_000, target, 0.9)).is_none(), "rate limited to 10 Hz");
+        assert!(controller.on_prediction(&prediction(1_100_000_000, target, 0.9)).is_some());
+        assert!(controller.on_prediction(&prediction(2_000_000_000, target, 0.1)).is_none(), "not confident");
+        let flex = hand * Isometry3::new(Vector3::zeros(), Vector3::new(0.0, 0.3, 0.0));
+        let command = controller.on_prediction(&prediction(3_000_000_000, flex, 0.9)).unwrap();
+        assert!((command.flexion_rad - 0.3).abs() < 1e-9 && command.pronation_rad.abs() < 1e-9);
+    }
+}
