@@ -74,6 +74,13 @@ where
         self.spec.config()
     }
 
+    /// Where a node leaves a summary for `mpf run` to print at exit (`<run dir>/summaries`),
+    /// when started by the launcher.
+    pub fn summary_dir(&self) -> Option<PathBuf> {
+        let ready = PathBuf::from(self.spec.ready_file.as_ref()?);
+        Some(ready.parent()?.parent()?.join("summaries"))
+    }
+
     /// Opens the single-topic input `name` with its declared type `T`.
     pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
         let input = self.spec.input(name)?;

@@ -310,6 +310,9 @@ fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
         assert_eq!(p["trace"]["stamps"].as_array().unwrap().len(), 3, "source, transformer, infer");
     }
     assert!(!messages_on(&recording, "/infer/prediction/wrist").is_empty(), "Foxglove view of the predicted grasp");
+    // The online evaluation is printed at exit, scored against the trial annotations.
+    let stdout = stdout_of(&out);
+    assert!(stdout.contains("## Online evaluation") && stdout.contains("Pre-shape accuracy over the reach:") && stdout.contains("| reach progress |"), "{stdout}");
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
 

@@ -55,4 +55,14 @@ pub fn print_outcome(outcome: &launcher::RunOutcome) {
         println!("{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"));
     }
     println!("logs: {}", outcome.run_dir.join("logs").display());
+    // Summaries nodes left for the user (the online evaluation).
+    if let Ok(entries) = std::fs::read_dir(outcome.run_dir.join("summaries")) {
+        let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+        files.sort();
+        for file in files {
+            if let Ok(text) = std::fs::read_to_string(&file) {
+                println!("\n{text}");
+            }
+        }
+    }
 }

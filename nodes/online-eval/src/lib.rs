@@ -1,0 +1,142 @@
+//! The online-eval node: when a source carries trial annotations (the synthetic rig, an
+//! annotated recording), every live prediction is scored against the trial's truth — pre-shape
+//! right or wrong, distance from the predicted wrist position to the true grasp — by tenth of
+//! the reach (hand leaving rest to contact), plus end-to-end latency from the trace headers.
+//! At exit it writes a Markdown summary into the run directory, which `mpf run` prints.
+
+use bus_types::{flags, GraspPrediction, TopicType, TrialAnnotation};
+use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write;
+
+/// `[nodes.<id>.config]` of an online-eval node (no fields yet).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {}
+
+/// What the pipeline validator knows of this kind.
+pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
+    kind: "online-eval",
+    binary: "mpf-online-eval",
+    role: NodeRole::Sink,
+    summary: "scores live predictions against trial annotations; a summary at exit",
+    inputs: &[
+        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: true },
+        PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: true },
+    ],
+    accepts_any_input: false,
+    outputs: &[],
+    validate_config: validate_config_as::<Config>,
+};
+
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+struct Tenth {
+    predictions: u64,
+    preshape_right: u64,
+    error_m_sum: f64,
+}
+
+/// The running score.
+#[derive(Debug, Default)]
+pub struct OnlineEvaluation {
+    trials: Vec<TrialAnnotation>,
+    by_tenth: [Tenth; 10],
+    outside_reach: u64,
+    invalid: u64,
+    latencies_ns: Vec<u64>,
+}
+
+impl OnlineEvaluation {
+    pub fn on_trial(&mut self, trial: &TrialAnnotation) {
+        self.trials.push(*trial);
+    }
+
+    /// Scores one prediction; `recv_ns` is when this node took it (for end-to-end latency).
+    pub fn on_prediction(&mut self, prediction: &GraspPrediction, recv_ns: u64) {
+        if let Some(first) = prediction.trace.stamps().first() {
+            self.latencies_ns.push(recv_ns.saturating_sub(first.recv_ns));
+        }
+        if prediction.flags & flags::VALID == 0 {
+            self.invalid += 1;
+            return;
+        }
+        let t = prediction.trace.capture_ns;
+        let Some(trial) = self.trials.iter().rev().find(|a| a.rest_start_ns <= t && t <= a.end_ns) else {
+            self.outside_reach += 1;
+            return;
+        };
+        if t < trial.reach_start_ns || t > trial.contact_ns || trial.contact_ns <= trial.reach_start_ns {
+            self.outside_reach += 1;
+            return;
+        }
+        let progress = (t - trial.reach_start_ns) as f64 / (trial.contact_ns - trial.reach_start_ns) as f64;
+        let tenth = &mut self.by_tenth[((progress * 10.0) as usize).min(9)];
+        tenth.predictions += 1;
+        tenth.preshape_right += (prediction.best.preshape == trial.preshape) as u64;
+        let (p, g) = (prediction.best.wrist_pose.translation, trial.grasp_in_object.translation);
+        tenth.error_m_sum += ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2) + (p[2] - g[2]).powi(2)).sqrt();
+    }
+
+    /// Pre-shape accuracy over the whole reach (None before any scored prediction).
+    pub fn preshape_accuracy(&self) -> Option<f64> {
+        let (n, right) = self.by_tenth.iter().fold((0, 0), |(n, r), t| (n + t.predictions, r + t.preshape_right));
+        (n > 0).then(|| right as f64 / n as f64)
+    }
+
+    fn percentile(sorted: &[u64], p: f64) -> f64 {
+        if sorted.is_empty() {
+            return f64::NAN;
+        }
+        sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
+    }
+
+    /// The Markdown summary.
+    pub fn summary(&self, node: &str) -> String {
+        let mut latencies = self.latencies_ns.clone();
+        latencies.sort_unstable();
+        let scored: u64 = self.by_tenth.iter().map(|t| t.predictions).sum();
+        let mut md = String::new();
+        let _ = writeln!(md, "## Online evaluation (`{node}`)\n");
+        let _ = writeln!(md, "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.", self.trials.len(), self.outside_reach, self.invalid);
+        if let Some(acc) = self.preshape_accuracy() {
+            let _ = writeln!(md, "Pre-shape accuracy over the reach: {:.1} %.", 100.0 * acc);
+        }
+        let _ = writeln!(md, "End-to-end latency (source receive -> this node): p50 {:.0} us, p99 {:.0} us.\n", Self::percentile(&latencies, 0.5), Self::percentile(&latencies, 0.99));
+        let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm |");
+        let _ = writeln!(md, "|---|---|---|---|");
+        for (i, t) in self.by_tenth.iter().enumerate() {
+            if t.predictions == 0 {
+                continue;
+            }
+            let _ = writeln!(md, "| {}-{} % | {} | {:.1} | {:.2} |", i * 10, i * 10 + 10, t.predictions, 100.0 * t.preshape_right as f64 / t.predictions as f64, 100.0 * t.error_m_sum / t.predictions as f64);
+        }
+        md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bus_types::{GraspCandidate, Pose, StageStamp, TraceHeader};
+
+    #[test]
+    fn scores_by_progress_of_the_reach() {
+        let mut eval = OnlineEvaluation::default();
+        let grasp = Pose { translation: [0.1, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+        eval.on_trial(&TrialAnnotation { preshape: 2, rest_start_ns: 0, reach_start_ns: 1000, contact_ns: 2000, end_ns: 3000, grasp_in_object: grasp, ..Default::default() });
+        let prediction = |t: u64, preshape: u32, x: f64| {
+            let mut trace = TraceHeader::new(0, t);
+            trace.push_stamp(StageStamp { recv_ns: t, send_ns: t + 10, ..Default::default() });
+            GraspPrediction { trace, flags: flags::VALID, best: GraspCandidate { preshape, wrist_pose: Pose { translation: [x, 0.0, 0.0], ..grasp }, ..Default::default() }, ..Default::default() }
+        };
+        eval.on_prediction(&prediction(500, 2, 0.1), 600); // at rest: not scored
+        eval.on_prediction(&prediction(1050, 1, 0.2), 1100); // 5 % into the reach, wrong, 10 cm off
+        eval.on_prediction(&prediction(1950, 2, 0.1), 2000); // 95 %, right, exact
+        assert_eq!(eval.outside_reach, 1);
+        assert_eq!(eval.preshape_accuracy(), Some(0.5));
+        assert_eq!(eval.by_tenth[0].predictions, 1);
+        assert!((eval.by_tenth[0].error_m_sum - 0.1).abs() < 1e-12);
+        let summary = eval.summary("eval");
+        assert!(summary.contains("Pre-shape accuracy over the reach: 50.0 %") && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 |"), "{summary}");
+    }
+}

@@ -1,0 +1,30 @@
+//! `mpf-online-eval`: started by the launcher; see the library for the logic.
+
+use bus_types::{GraspPrediction, TrialAnnotation};
+use mpf_online_eval::{Config, OnlineEvaluation, DESCRIPTOR};
+use node_kit::Next;
+
+fn main() -> std::process::ExitCode {
+    node_kit::run_node(DESCRIPTOR.kind, |ctx| {
+        let _config: Config = ctx.config()?;
+        let mut eval = OnlineEvaluation::default();
+        let trials = ctx.subscribe::<TrialAnnotation>("trials")?;
+        let predictions = ctx.subscribe::<GraspPrediction>("prediction")?;
+        ctx.run(&[&trials, &predictions], |_wake| {
+            while let Some(t) = trials.receive()? {
+                eval.on_trial(&t.sample);
+            }
+            while let Some(p) = predictions.receive()? {
+                eval.on_prediction(&p.sample, p.recv_ns);
+            }
+            Ok(Next::Wait)
+        })?;
+        let summary = eval.summary(&ctx.spec.node_id);
+        if let Some(dir) = ctx.summary_dir() {
+            std::fs::create_dir_all(&dir)?;
+            std::fs::write(dir.join(format!("{}.md", ctx.spec.node_id)), &summary)?;
+        }
+        tracing::info!("\n{summary}");
+        Ok(())
+    })
+}
