@@ -390,3 +390,27 @@ fn a_wrist_controller_attached_mid_run_commands_the_wrist_and_its_commands_are_l
     let out = run.wait(Duration::from_secs(60));
     assert!(out.status.success(), "the main run was not disturbed: {}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn a_python_subscriber_reads_predictions_from_a_running_pipeline() {
+    let scratch = Scratch::new("python");
+    let id = run_id("py");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
+    let run = Running::spawn(command);
+    wait_for_run(&scratch, &id);
+    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scratch.path.join("runs").join(&id).join("run.json")).unwrap()).unwrap();
+    let out = std::process::Command::new("python3")
+        .current_dir(workspace_root().join("tests/python"))
+        .args(["subscribe_predictions.py", record["bus_prefix"].as_str().unwrap(), record["bus_root"].as_str().unwrap(), "infer.prediction", "20", "10"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "python subscriber failed (its packages: `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 20);
+    assert!(lines.windows(2).all(|w| w[1]["origin_seq"].as_u64() > w[0]["origin_seq"].as_u64()), "in order");
+    assert!(lines.iter().all(|l| l["stamps"] == 3), "the trace header reads through the ctypes mirror");
+    let out = run.wait(Duration::from_secs(60));
+    assert!(out.status.success());
+}
