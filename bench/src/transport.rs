@@ -29,11 +29,22 @@ fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u6
     let object = Pose::from_isometry(&Isometry3::new(Vector3::new(0.5, 0.3, 0.0), Vector3::new(0.0, 0.0, 0.7)));
     for i in 0..n {
         let s = (i as f64 * 0.001).sin();
-        let hand = Pose::from_isometry(&Isometry3::new(Vector3::new(0.2 + 0.1 * s, 0.1, 0.2), Vector3::new(0.1 * s, 0.2, 0.3)));
+        let hand = Pose::from_isometry(&Isometry3::new(
+            Vector3::new(0.2 + 0.1 * s, 0.1, 0.2),
+            Vector3::new(0.1 * s, 0.2, 0.3),
+        ));
         let capture = 1_700_000_000_000_000_000 + (i as f64 * period) as u64;
-        let mut frame = MocapFrame { trace: TraceHeader::new(i, capture), frame_number: i, n_bodies: 2, ..Default::default() };
-        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
-        frame.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: object, ..Default::default() };
+        let mut frame =
+            MocapFrame { trace: TraceHeader::new(i, capture), frame_number: i, n_bodies: 2, ..Default::default() };
+        frame.bodies[0] =
+            RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
+        frame.bodies[1] = RigidBody {
+            id: 2,
+            flags: flags::VALID,
+            name: FixedName::new("object"),
+            pose: object,
+            ..Default::default()
+        };
         writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture)?;
         if i % 1000 == 999 {
             writer.flush()?;
@@ -54,7 +65,13 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
 /// Resident and peak-resident memory (kB) of a process.
 fn memory_kb(pid: u32) -> Option<(u64, u64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let field = |name: &str| status.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok());
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+    };
     Some((field("VmRSS:")?, field("VmHWM:")?))
 }
 
@@ -102,7 +119,9 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
     let run_id = format!("bench{}", rate as u64);
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", &run_root)
-        .args(["run"]).arg(&pipeline).args(["--run-id", &run_id])
+        .args(["run"])
+        .arg(&pipeline)
+        .args(["--run-id", &run_id])
         .stdout(std::process::Stdio::null())
         .spawn()
         .context("cannot start mpf")?;
@@ -113,8 +132,12 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
     while child.try_wait()?.is_none() {
         std::thread::sleep(Duration::from_millis(250));
         let pids = node_pids(&run_dir);
-        let sample: Vec<(String, u64, u64)> = pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
-        if early.is_empty() && started.elapsed() > Duration::from_secs_f64(args.seconds * 0.2 + 1.0) && sample.len() == 3 {
+        let sample: Vec<(String, u64, u64)> =
+            pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
+        if early.is_empty()
+            && started.elapsed() > Duration::from_secs_f64(args.seconds * 0.2 + 1.0)
+            && sample.len() == 3
+        {
             early = sample.iter().map(|(n, rss, _)| (n.clone(), *rss)).collect();
         }
         if sample.len() == 3 {
@@ -161,7 +184,10 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
 pub fn run(args: TransportArgs) -> anyhow::Result<()> {
     let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
     if !bin_dir.join("mpf").is_file() {
-        bail!("`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first", bin_dir.display());
+        bail!(
+            "`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first",
+            bin_dir.display()
+        );
     }
     let mut results = Vec::new();
     for rate in &args.rates {
@@ -174,10 +200,16 @@ pub fn run(args: TransportArgs) -> anyhow::Result<()> {
     for r in &results {
         println!(
             "| {} Hz | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2}x |",
-            r.rate, r.frames, r.recorded, r.gaps,
-            percentile(&r.hop1, 0.5), percentile(&r.hop1, 0.99),
-            percentile(&r.hop2, 0.5), percentile(&r.hop2, 0.99),
-            percentile(&r.end_to_end, 0.5), percentile(&r.end_to_end, 0.99),
+            r.rate,
+            r.frames,
+            r.recorded,
+            r.gaps,
+            percentile(&r.hop1, 0.5),
+            percentile(&r.hop1, 0.99),
+            percentile(&r.hop2, 0.5),
+            percentile(&r.hop2, 0.99),
+            percentile(&r.end_to_end, 0.5),
+            percentile(&r.end_to_end, 0.99),
             percentile(&r.end_to_end, 0.5) / percentile(&base.end_to_end, 0.5),
         );
     }
@@ -186,7 +218,13 @@ pub fn run(args: TransportArgs) -> anyhow::Result<()> {
     println!("|---|---|---|---|---|");
     for r in &results {
         for (node, early, late, peak) in &r.memory {
-            println!("| {} Hz | {node} | {:.1} | {:.1} | {:.1} |", r.rate, *early as f64 / 1024.0, *late as f64 / 1024.0, *peak as f64 / 1024.0);
+            println!(
+                "| {} Hz | {node} | {:.1} | {:.1} | {:.1} |",
+                r.rate,
+                *early as f64 / 1024.0,
+                *late as f64 / 1024.0,
+                *peak as f64 / 1024.0
+            );
         }
     }
     Ok(())

@@ -4,9 +4,8 @@
 //! filled entries of fixed arrays) and so reading a foreign file reports the exact field path.
 
 use crate::{
-    ControllerCommand, FixedName, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
-    ObjectPoseEstimate, Pose, RigidBody, StageStamp, TraceHeader, TrialAnnotation, MAX_RIGID_BODIES,
-    MAX_RUNNER_UPS, MAX_STAGES,
+    ControllerCommand, FixedName, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, Pose,
+    RigidBody, StageStamp, TraceHeader, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS, MAX_STAGES,
 };
 use serde_json::{json, Map, Value};
 
@@ -40,14 +39,15 @@ fn err(path: &str, message: impl Into<String>) -> JsonError {
 
 fn field<'a>(obj: &'a Value, path: &str, key: &str) -> Result<&'a Value, JsonError> {
     let full = if path.is_empty() { key.to_string() } else { format!("{path}.{key}") };
-    obj.as_object()
-        .ok_or_else(|| err(path, "expected an object"))?
-        .get(key)
-        .ok_or_else(|| err(&full, "missing"))
+    obj.as_object().ok_or_else(|| err(path, "expected an object"))?.get(key).ok_or_else(|| err(&full, "missing"))
 }
 
 fn sub(path: &str, key: &str) -> String {
-    if path.is_empty() { key.to_string() } else { format!("{path}.{key}") }
+    if path.is_empty() {
+        key.to_string()
+    } else {
+        format!("{path}.{key}")
+    }
 }
 
 fn get_u64(obj: &Value, path: &str, key: &str) -> Result<u64, JsonError> {
@@ -218,17 +218,20 @@ impl BusJson for MocapFrame {
     }
 
     fn json_schema() -> Value {
-        object_schema("mpf.MocapFrame.v1", json!({
-            "frame_number": {"type": "integer", "minimum": 0},
-            "bodies": {"type": "array", "maxItems": MAX_RIGID_BODIES, "items": {
-                "type": "object",
-                "required": ["id", "name", "valid", "flags", "mean_error_m", "pose"],
-                "properties": {
-                    "id": U32(), "name": {"type": "string"}, "valid": {"type": "boolean"},
-                    "flags": U32(), "mean_error_m": {"type": "number"}, "pose": pose_schema()
-                }
-            }}
-        }))
+        object_schema(
+            "mpf.MocapFrame.v1",
+            json!({
+                "frame_number": {"type": "integer", "minimum": 0},
+                "bodies": {"type": "array", "maxItems": MAX_RIGID_BODIES, "items": {
+                    "type": "object",
+                    "required": ["id", "name", "valid", "flags", "mean_error_m", "pose"],
+                    "properties": {
+                        "id": U32(), "name": {"type": "string"}, "valid": {"type": "boolean"},
+                        "flags": U32(), "mean_error_m": {"type": "number"}, "pose": pose_schema()
+                    }
+                }}
+            }),
+        )
     }
 }
 
@@ -246,8 +249,7 @@ impl BusJson for ObjectPoseEstimate {
         })
     }
     fn json_schema() -> Value {
-        object_schema("mpf.ObjectPoseEstimate.v1",
-            json!({ "object_id": U32(), "flags": U32(), "pose": pose_schema() }))
+        object_schema("mpf.ObjectPoseEstimate.v1", json!({ "object_id": U32(), "flags": U32(), "pose": pose_schema() }))
     }
 }
 
@@ -266,10 +268,13 @@ impl BusJson for HandInObject {
         })
     }
     fn json_schema() -> Value {
-        object_schema("mpf.HandInObject.v1", json!({
-            "object_id": U32(), "flags": U32(), "object_pose_age_ns": {"type": "integer", "minimum": 0},
-            "pose": pose_schema()
-        }))
+        object_schema(
+            "mpf.HandInObject.v1",
+            json!({
+                "object_id": U32(), "flags": U32(), "object_pose_age_ns": {"type": "integer", "minimum": 0},
+                "pose": pose_schema()
+            }),
+        )
     }
 }
 
@@ -303,7 +308,10 @@ impl BusJson for GraspPrediction {
     fn from_json(value: &Value) -> Result<Self, JsonError> {
         let runner_ups_json = get_array(value, "", "runner_ups")?;
         if runner_ups_json.len() != MAX_RUNNER_UPS {
-            return Err(err("runner_ups", format!("expected {MAX_RUNNER_UPS} entries, found {}", runner_ups_json.len())));
+            return Err(err(
+                "runner_ups",
+                format!("expected {MAX_RUNNER_UPS} entries, found {}", runner_ups_json.len()),
+            ));
         }
         let mut runner_ups = [GraspCandidate::default(); MAX_RUNNER_UPS];
         for (i, c) in runner_ups_json.iter().enumerate() {
@@ -318,10 +326,13 @@ impl BusJson for GraspPrediction {
         })
     }
     fn json_schema() -> Value {
-        object_schema("mpf.GraspPrediction.v1", json!({
-            "object_id": U32(), "flags": U32(), "best": candidate_schema(),
-            "runner_ups": {"type": "array", "items": candidate_schema(), "minItems": MAX_RUNNER_UPS, "maxItems": MAX_RUNNER_UPS}
-        }))
+        object_schema(
+            "mpf.GraspPrediction.v1",
+            json!({
+                "object_id": U32(), "flags": U32(), "best": candidate_schema(),
+                "runner_ups": {"type": "array", "items": candidate_schema(), "minItems": MAX_RUNNER_UPS, "maxItems": MAX_RUNNER_UPS}
+            }),
+        )
     }
 }
 
@@ -344,11 +355,14 @@ impl BusJson for ControllerCommand {
         })
     }
     fn json_schema() -> Value {
-        object_schema("mpf.ControllerCommand.v1", json!({
-            "object_id": U32(), "preshape": U32(), "flags": U32(),
-            "pronation_rad": {"type": "number"}, "flexion_rad": {"type": "number"},
-            "wrist_target": pose_schema()
-        }))
+        object_schema(
+            "mpf.ControllerCommand.v1",
+            json!({
+                "object_id": U32(), "preshape": U32(), "flags": U32(),
+                "pronation_rad": {"type": "number"}, "flexion_rad": {"type": "number"},
+                "wrist_target": pose_schema()
+            }),
+        )
     }
 }
 
@@ -381,11 +395,14 @@ impl BusJson for TrialAnnotation {
     }
     fn json_schema() -> Value {
         let ns = json!({"type": "integer", "minimum": 0});
-        object_schema("mpf.TrialAnnotation.v1", json!({
-            "trial": U32(), "subject": U32(), "object_id": U32(), "preshape": U32(), "grasp_id": U32(),
-            "placement": U32(), "rest_start_ns": ns, "reach_start_ns": ns, "contact_ns": ns, "end_ns": ns,
-            "object_yaw_rad": {"type": "number"}, "grasp_in_object": pose_schema(), "object_in_world": pose_schema()
-        }))
+        object_schema(
+            "mpf.TrialAnnotation.v1",
+            json!({
+                "trial": U32(), "subject": U32(), "object_id": U32(), "preshape": U32(), "grasp_id": U32(),
+                "placement": U32(), "rest_start_ns": ns, "reach_start_ns": ns, "contact_ns": ns, "end_ns": ns,
+                "object_yaw_rad": {"type": "number"}, "grasp_in_object": pose_schema(), "object_in_world": pose_schema()
+            }),
+        )
     }
 }
 
@@ -398,7 +415,11 @@ mod tests {
         let mut frame = MocapFrame { trace: TraceHeader::new(42, 1_000), frame_number: 9, ..Default::default() };
         frame.trace.push_stamp(StageStamp { node: FixedName::new("source"), recv_ns: 1_000, send_ns: 1_500 });
         frame.bodies[0] = RigidBody {
-            id: 1, flags: flags::VALID, mean_error_m: 0.0002, reserved: 0, name: FixedName::new("hand"),
+            id: 1,
+            flags: flags::VALID,
+            mean_error_m: 0.0002,
+            reserved: 0,
+            name: FixedName::new("hand"),
             pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
         };
         frame.n_bodies = 1;

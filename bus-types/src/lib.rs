@@ -15,11 +15,11 @@ mod samples;
 mod topic_type;
 mod trace;
 
-pub use json::{JsonError, BusJson};
+pub use json::{BusJson, JsonError};
 pub use pose::{Pose, PoseError};
 pub use samples::{
-    ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame,
-    ObjectPoseEstimate, RigidBody, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
+    ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, RigidBody,
+    TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
 };
 pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};
 pub use trace::{FixedName, StageStamp, TraceHeader, MAX_STAGES};

@@ -2,15 +2,13 @@
 //! run time (from a pipeline file or a recording's channel).
 
 use crate::{
-    BusJson, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,
-    TraceHeader, TrialAnnotation,
+    BusJson, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, TraceHeader,
+    TrialAnnotation,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
 /// What every bus sample type provides beyond its layout.
-pub trait BusSample:
-    ZeroCopySend + BusJson + Copy + Default + core::fmt::Debug + Send + 'static
-{
+pub trait BusSample: ZeroCopySend + BusJson + Copy + Default + core::fmt::Debug + Send + 'static {
     /// The run-time tag of this type.
     const TOPIC_TYPE: TopicType;
     /// The sample's trace header.

@@ -25,8 +25,17 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     let mut skipped = Vec::new();
     let mut trials = 0usize;
     let mut failure: Option<anyhow::Error> = None;
-    let finish = |annotation: &TrialAnnotation, frames: Vec<MocapFrame>, points: &mut Vec<FieldPoint>, skipped: &mut Vec<FieldSkip>| {
-        let data = TrialData { trial: annotation.trial, subject: annotation.subject, object_id: annotation.object_id, preshape: annotation.preshape, frames };
+    let finish = |annotation: &TrialAnnotation,
+                  frames: Vec<MocapFrame>,
+                  points: &mut Vec<FieldPoint>,
+                  skipped: &mut Vec<FieldSkip>| {
+        let data = TrialData {
+            trial: annotation.trial,
+            subject: annotation.subject,
+            object_id: annotation.object_id,
+            preshape: annotation.preshape,
+            frames,
+        };
         match trial_points(&data, options) {
             Ok(p) => points.extend(p),
             Err(skip) => skipped.push(skip),
@@ -38,7 +47,10 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             return;
         }
         if schema == trial_schema {
-            match serde_json::from_slice(payload).map_err(anyhow::Error::from).and_then(|j| Ok(TrialAnnotation::from_json(&j)?)) {
+            match serde_json::from_slice(payload)
+                .map_err(anyhow::Error::from)
+                .and_then(|j| Ok(TrialAnnotation::from_json(&j)?))
+            {
                 Ok(a) => {
                     pending.push((a, Vec::new()));
                     trials += 1;
@@ -47,7 +59,10 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
                 Err(e) => failure = Some(e.context(format!("{}: a trial annotation is not valid", path.display()))),
             }
         } else if schema == frame_schema {
-            let frame = match serde_json::from_slice(payload).map_err(anyhow::Error::from).and_then(|j| Ok(MocapFrame::from_json(&j)?)) {
+            let frame = match serde_json::from_slice(payload)
+                .map_err(anyhow::Error::from)
+                .and_then(|j| Ok(MocapFrame::from_json(&j)?))
+            {
                 Ok(f) => f,
                 Err(e) => {
                     failure = Some(e.context(format!("{}: a mocap frame is not valid", path.display())));

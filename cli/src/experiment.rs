@@ -44,12 +44,24 @@ fn normalisation(features: &[Vec<f32>]) -> (Vec<f32>, Vec<f32>) {
     let dims = features.first().map(Vec::len).unwrap_or(0);
     let n = features.len().max(1) as f64;
     let mean: Vec<f64> = (0..dims).map(|d| features.iter().map(|f| f[d] as f64).sum::<f64>() / n).collect();
-    let std: Vec<f64> = (0..dims).map(|d| (features.iter().map(|f| (f[d] as f64 - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
+    let std: Vec<f64> = (0..dims)
+        .map(|d| (features.iter().map(|f| (f[d] as f64 - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6))
+        .collect();
     (mean.iter().map(|v| *v as f32).collect(), std.iter().map(|v| *v as f32).collect())
 }
 
 /// Trains an object's model on `points` (all of them) with `k` clusters per pre-shape.
-pub fn fit_object(points: &[&FieldPoint], object_id: u32, object_name: &str, k: usize, input: InputKind, noise: Option<&NoiseOptions>, config: &TrainConfig, metric: &PoseMetric, progress: impl FnMut(usize, f32, f32)) -> (ObjectModel, TrainReport, ClassTable, std::collections::BTreeMap<u32, usize>) {
+pub fn fit_object(
+    points: &[&FieldPoint],
+    object_id: u32,
+    object_name: &str,
+    k: usize,
+    input: InputKind,
+    noise: Option<&NoiseOptions>,
+    config: &TrainConfig,
+    metric: &PoseMetric,
+    progress: impl FnMut(usize, f32, f32),
+) -> (ObjectModel, TrainReport, ClassTable, std::collections::BTreeMap<u32, usize>) {
     let (table, class_of_trial) = ClassTable::from_training(points, k, metric, config.seed);
     let owned: Vec<FieldPoint> = points.iter().map(|p| (*p).clone()).collect();
     let training = match noise {
@@ -59,7 +71,8 @@ pub fn fit_object(points: &[&FieldPoint], object_id: u32, object_name: &str, k: 
     let refs: Vec<&FieldPoint> = training.iter().collect();
     let raw = features(&refs, input);
     let (mean, std) = normalisation(&raw);
-    let normalised: Vec<Vec<f32>> = raw.iter().map(|f| f.iter().zip(&mean).zip(&std).map(|((x, m), s)| (x - m) / s).collect()).collect();
+    let normalised: Vec<Vec<f32>> =
+        raw.iter().map(|f| f.iter().zip(&mean).zip(&std).map(|((x, m), s)| (x - m) / s).collect()).collect();
     let labels: Vec<usize> = training.iter().map(|p| class_of_trial[&p.trial]).collect();
     let (network, report) = train(&normalised, &labels, table.classes.len(), config, progress);
     let model = ObjectModel {
@@ -95,17 +108,37 @@ pub fn run_object(points: &[FieldPoint], object_id: u32, config: &ExperimentConf
     let train_points: Vec<&FieldPoint> = train_idx.iter().map(|&i| &points[i]).collect();
     let test_points: Vec<&FieldPoint> = test_idx.iter().map(|&i| &points[i]).collect();
     let started = std::time::Instant::now();
-    let (model, report, table, class_of_trial) = fit_object(&train_points, object_id, "", config.k, config.input, config.noise.as_ref(), &config.train, &config.metric, |_, _, _| {});
+    let (model, report, table, class_of_trial) = fit_object(
+        &train_points,
+        object_id,
+        "",
+        config.k,
+        config.input,
+        config.noise.as_ref(),
+        &config.train,
+        &config.metric,
+        |_, _, _| {},
+    );
     let train_seconds = started.elapsed().as_secs_f64();
     let labels: Vec<usize> = test_points
         .iter()
-        .map(|p| class_of_trial.get(&p.trial).copied().or_else(|| table.nearest_of_preshape(p.preshape, &p.grasp, &config.metric)).unwrap_or(0))
+        .map(|p| {
+            class_of_trial
+                .get(&p.trial)
+                .copied()
+                .or_else(|| table.nearest_of_preshape(p.preshape, &p.grasp, &config.metric))
+                .unwrap_or(0)
+        })
         .collect();
     let mpfnet_predictions = predict(&model, &test_points, config.input);
-    let knn_train: Vec<KnnPoint> = train_points.iter().map(|p| KnnPoint { pose: p.pose, class: class_of_trial[&p.trial] }).collect();
+    let knn_train: Vec<KnnPoint> =
+        train_points.iter().map(|p| KnnPoint { pose: p.pose, class: class_of_trial[&p.trial] }).collect();
     let knn_predictions: Vec<usize> = test_points
         .iter()
-        .map(|p| knn_classify(&knn_train, &p.pose, config.knn_neighbours, config.input == InputKind::SevenD, &config.metric).unwrap_or(0))
+        .map(|p| {
+            knn_classify(&knn_train, &p.pose, config.knn_neighbours, config.input == InputKind::SevenD, &config.metric)
+                .unwrap_or(0)
+        })
         .collect();
     ObjectResult {
         object_id,

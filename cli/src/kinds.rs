@@ -4,5 +4,14 @@ use pipeline_spec::NodeKindDescriptor;
 
 /// The node kinds, as their crates describe them.
 pub fn node_kinds() -> Vec<NodeKindDescriptor> {
-    vec![mpf_mocap_source::DESCRIPTOR, mpf_frame_transformer::DESCRIPTOR, mpf_mpfnet_infer::DESCRIPTOR, mpf_object_pose_stub::DESCRIPTOR, mpf_noise_augmenter::DESCRIPTOR, mpf_wrist_controller::DESCRIPTOR, mpf_online_eval::DESCRIPTOR, mpf_logger::DESCRIPTOR]
+    vec![
+        mpf_mocap_source::DESCRIPTOR,
+        mpf_frame_transformer::DESCRIPTOR,
+        mpf_mpfnet_infer::DESCRIPTOR,
+        mpf_object_pose_stub::DESCRIPTOR,
+        mpf_noise_augmenter::DESCRIPTOR,
+        mpf_wrist_controller::DESCRIPTOR,
+        mpf_online_eval::DESCRIPTOR,
+        mpf_logger::DESCRIPTOR,
+    ]
 }

@@ -9,7 +9,12 @@ fn pipelines_dir() -> PathBuf {
 }
 
 fn toml_files(dir: &Path) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
     files.sort();
     files
 }
@@ -20,15 +25,21 @@ fn every_invalid_pipeline_reports_its_line_column_and_message() {
     assert!(files.len() >= 12, "the invalid cases are there");
     for file in files {
         let text = std::fs::read_to_string(&file).unwrap();
-        let expect = text.lines().next().and_then(|l| l.strip_prefix("# expect: ")).unwrap_or_else(|| panic!("{} lacks an `# expect:` line", file.display()));
+        let expect = text
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect: "))
+            .unwrap_or_else(|| panic!("{} lacks an `# expect:` line", file.display()));
         let (position, message) = expect.split_once(' ').unwrap();
         let (line, column) = position.split_once(':').unwrap();
         let (line, column): (usize, usize) = (line.parse().unwrap(), column.parse().unwrap());
-        let diagnostics = load_pipeline(&file, &mpf::node_kinds(), &LoadOptions::default()).expect_err(&format!("{} must be rejected", file.display()));
+        let diagnostics = load_pipeline(&file, &mpf::node_kinds(), &LoadOptions::default())
+            .expect_err(&format!("{} must be rejected", file.display()));
         let found = diagnostics.0.iter().any(|d| {
             let location = d.location.as_ref();
             let rendered = d.to_string();
-            location.is_some_and(|l| l.line == line && l.column == column && l.file == file) && rendered.contains(message)
+            location.is_some_and(|l| l.line == line && l.column == column && l.file == file)
+                && rendered.contains(message)
         });
         assert!(found, "{}: expected `{line}:{column} {message}`, got:\n{diagnostics}", file.display());
     }
@@ -55,13 +66,24 @@ fn includes_merge_and_overrides_apply() {
     let file = pipelines_dir().join("replay.toml");
     let plain = load_pipeline(&file, &kinds, &LoadOptions::default()).unwrap();
     assert_eq!(plain.name, "replay");
-    assert_eq!(plain.nodes.iter().map(|n| n.id.as_str()).collect::<Vec<_>>(), ["source", "transformer", "logger"], "graph order");
+    assert_eq!(
+        plain.nodes.iter().map(|n| n.id.as_str()).collect::<Vec<_>>(),
+        ["source", "transformer", "logger"],
+        "graph order"
+    );
     assert_eq!(plain.files.len(), 2, "the include was read");
     assert_eq!(plain.bus.buffer_size, 1024);
     let logger = plain.node("logger").unwrap();
-    assert_eq!(logger.inputs[0].topics, ["source.mocap", "source.trials", "transformer.hand_in_object"], "wildcard resolved");
+    assert_eq!(
+        logger.inputs[0].topics,
+        ["source.mocap", "source.trials", "transformer.hand_in_object"],
+        "wildcard resolved"
+    );
 
-    let overrides = vec![parse_override("source.config.speed=3.5").unwrap(), parse_override("source.config.file=other.mcap").unwrap()];
+    let overrides = vec![
+        parse_override("source.config.speed=3.5").unwrap(),
+        parse_override("source.config.file=other.mcap").unwrap(),
+    ];
     let over = load_pipeline(&file, &kinds, &LoadOptions { overrides, external_topics: vec![] }).unwrap();
     assert_eq!(over.node("source").unwrap().config["speed"], 3.5);
     assert_eq!(over.node("source").unwrap().config["file"], "other.mcap");

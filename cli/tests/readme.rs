@@ -11,12 +11,16 @@ fn root() -> &'static Path {
 fn readme_command(after_comment: &str) -> String {
     let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
     let mut lines = readme.lines().skip_while(|l| !l.starts_with(after_comment)).skip(1);
-    lines.find(|l| !l.trim_start().starts_with('#')).unwrap_or_else(|| panic!("README has no command after `{after_comment}`")).trim().to_string()
+    lines
+        .find(|l| !l.trim_start().starts_with('#'))
+        .unwrap_or_else(|| panic!("README has no command after `{after_comment}`"))
+        .trim()
+        .to_string()
 }
 
 #[test]
 fn ci_runs_the_readme_test_command() {
-    let test_command = readme_command("# 2. Run the tests");
+    let test_command = readme_command("# 2. Run the suite");
     let ci = std::fs::read_to_string(root().join(".ci/run")).unwrap();
     assert!(ci.lines().any(|l| l.trim() == test_command), ".ci/run must run `{test_command}`");
 }
@@ -54,7 +58,9 @@ fn the_tour_uses_real_subcommands() {
             in_code = !in_code;
             continue;
         }
-        let Some(rest) = line.strip_prefix("mpf ").or_else(|| line.strip_prefix("target/release/mpf ")) else { continue };
+        let Some(rest) = line.strip_prefix("mpf ").or_else(|| line.strip_prefix("target/release/mpf ")) else {
+            continue;
+        };
         if !in_code {
             continue;
         }

@@ -18,13 +18,21 @@ fn scratch(name: &str) -> PathBuf {
 
 fn run(command: &mut Command) -> String {
     let out = command.output().unwrap();
-    assert!(out.status.success(), "{:?} failed:\n{}\n{}", command, String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{:?} failed:\n{}\n{}",
+        command,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 fn tiny_session(dir: &Path) -> PathBuf {
     let data = dir.join("tiny.mcap");
-    run(mpf().args(["synth", "--objects", "mug", "--grasps-per-pair", "4", "--no-views", "--seed", "3", "--out"]).arg(&data));
+    run(mpf()
+        .args(["synth", "--objects", "mug", "--grasps-per-pair", "4", "--no-views", "--seed", "3", "--out"])
+        .arg(&data));
     data
 }
 
@@ -33,7 +41,11 @@ fn a_model_trained_on_a_tiny_field_classifies_its_own_training_points() {
     let dir = scratch("train");
     let data = tiny_session(&dir);
     let model_path = dir.join("model.safetensors");
-    run(mpf().args(["train", "--hidden", "32,32,32,32", "--epochs", "150", "--k", "100", "--data"]).arg(&data).arg("--out").arg(&model_path));
+    run(mpf()
+        .args(["train", "--hidden", "32,32,32,32", "--epochs", "150", "--k", "100", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&model_path));
     let model = ModelFile::load(&model_path).unwrap();
     assert_eq!(model.objects.len(), 1);
     let mug = model.object(13).expect("the mug's network");
@@ -44,13 +56,24 @@ fn a_model_trained_on_a_tiny_field_classifies_its_own_training_points() {
     let points: Vec<&motion_field::FieldPoint> = dataset.points.iter().collect();
     let predicted = mpf::experiment::predict(mug, &points, model.input);
     let correct_preshape = points.iter().zip(&predicted).filter(|(p, c)| mug.class_preshape[**c] == p.preshape).count();
-    assert!(correct_preshape as f64 / points.len() as f64 > 0.95, "{correct_preshape} of {} pre-shapes right", points.len());
+    assert!(
+        correct_preshape as f64 / points.len() as f64 > 0.95,
+        "{correct_preshape} of {} pre-shapes right",
+        points.len()
+    );
     // Each class's pose is its trial's grasp: the predicted pose lands near the true grasp.
-    let near = points.iter().zip(&predicted).filter(|(p, c)| {
-        let t = mug.class_translation[**c];
-        let d = ((t[0] as f64 - p.grasp.translation[0]).powi(2) + (t[1] as f64 - p.grasp.translation[1]).powi(2) + (t[2] as f64 - p.grasp.translation[2]).powi(2)).sqrt();
-        d < 0.01
-    }).count();
+    let near = points
+        .iter()
+        .zip(&predicted)
+        .filter(|(p, c)| {
+            let t = mug.class_translation[**c];
+            let d = ((t[0] as f64 - p.grasp.translation[0]).powi(2)
+                + (t[1] as f64 - p.grasp.translation[1]).powi(2)
+                + (t[2] as f64 - p.grasp.translation[2]).powi(2))
+            .sqrt();
+            d < 0.01
+        })
+        .count();
     assert!(near as f64 / points.len() as f64 > 0.9, "{near} of {} within 1 cm of their grasp", points.len());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -60,11 +83,32 @@ fn eval_writes_tables_and_plots_for_every_protocol() {
     let dir = scratch("eval");
     let data = tiny_session(&dir);
     let out_dir = dir.join("results");
-    let stdout = run(mpf().args(["eval", "--protocol", "point,trial,subject", "--inputs", "7d,3d", "--ks", "2,100", "--hidden", "16,16,16,16", "--epochs", "5", "--data"]).arg(&data).arg("--out-dir").arg(&out_dir));
+    let stdout = run(mpf()
+        .args([
+            "eval",
+            "--protocol",
+            "point,trial,subject",
+            "--inputs",
+            "7d,3d",
+            "--ks",
+            "2,100",
+            "--hidden",
+            "16,16,16,16",
+            "--epochs",
+            "5",
+            "--data",
+        ])
+        .arg(&data)
+        .arg("--out-dir")
+        .arg(&out_dir));
     assert!(stdout.contains("| point | 7d | 100 | none | MPFNet |"), "{stdout}");
     assert!(stdout.contains("| subject | 3d | 2 | none | kNN |"), "{stdout}");
     let csv = std::fs::read_to_string(out_dir.join("results.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 3 * 2 * 2 * 2 * 11, "header + protocol x input x K x method x (all + 10 tenths)");
+    assert_eq!(
+        csv.lines().count(),
+        1 + 3 * 2 * 2 * 2 * 11,
+        "header + protocol x input x K x method x (all + 10 tenths)"
+    );
     for plot in ["accuracy_vs_progress.svg", "accuracy_vs_k.svg", "error_vs_k.svg"] {
         let svg = std::fs::read_to_string(out_dir.join(plot)).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("polyline"), "{plot}");
@@ -78,9 +122,12 @@ fn a_recording_without_trials_is_a_clear_error() {
     let path = dir.join("frames-only.mcap");
     let mut writer = recording_io::RecordingWriter::create(&path, Default::default()).unwrap();
     let frame = bus_types::MocapFrame::default();
-    writer.write_sample("rig.mocap", bus_types::TopicType::MocapFrame, &bus_types::BusJson::to_json(&frame), 1).unwrap();
+    writer
+        .write_sample("rig.mocap", bus_types::TopicType::MocapFrame, &bus_types::BusJson::to_json(&frame), 1)
+        .unwrap();
     writer.finish().unwrap();
-    let out = mpf().args(["train", "--data"]).arg(&path).args(["--out"]).arg(dir.join("m.safetensors")).output().unwrap();
+    let out =
+        mpf().args(["train", "--data"]).arg(&path).args(["--out"]).arg(dir.join("m.safetensors")).output().unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("has no trial annotations"), "{stderr}");

@@ -4,7 +4,9 @@ use crate::runs::{self, RunRecord};
 use crate::signals;
 use crate::supervisor::{Decision, ManagedNode, NodeStatus, Supervisor, SupervisorEvent};
 use anyhow::{bail, Context};
-use node_kit::{create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef};
+use node_kit::{
+    create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef,
+};
 use pipeline_spec::{NodeKindDescriptor, NodeRole, Pipeline};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -77,8 +79,13 @@ pub fn check_binaries(pipeline: &Pipeline, bin_dir: &Path) -> anyhow::Result<()>
         .map(|n| format!("node `{}` (kind {}) needs `{}`", n.id, n.kind, n.binary))
         .collect();
     if !missing.is_empty() {
-        let profile = if bin_dir.ends_with("debug") { "cargo build --workspace" } else { "cargo build --release --workspace" };
-        bail!("node binaries not found in {}:\n  {}\nbuild them with `{profile}` (or point --bin-dir at them)", bin_dir.display(), missing.join("\n  "));
+        let profile =
+            if bin_dir.ends_with("debug") { "cargo build --workspace" } else { "cargo build --release --workspace" };
+        bail!(
+            "node binaries not found in {}:\n  {}\nbuild them with `{profile}` (or point --bin-dir at them)",
+            bin_dir.display(),
+            missing.join("\n  ")
+        );
     }
     Ok(())
 }
@@ -172,7 +179,8 @@ fn prepare(
             pipeline: serde_json::Value::Object(pipeline_summary.clone()),
         };
         let spec_path = specs_dir.join(format!("{}.json", node.id));
-        std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?).with_context(|| format!("cannot write {}", spec_path.display()))?;
+        std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)
+            .with_context(|| format!("cannot write {}", spec_path.display()))?;
         let is_source = kinds.iter().find(|k| k.kind == node.kind).is_some_and(|k| k.role == NodeRole::Source);
         managed.push(ManagedNode::new(
             node.id.clone(),
@@ -192,14 +200,20 @@ fn prepare(
 fn report_event(event: &SupervisorEvent) {
     match event {
         SupervisorEvent::Exited { node, exit, decision, log_tail } => {
-            let tail = if log_tail.is_empty() { String::new() } else { format!("\n  last lines:\n    {}", log_tail.join("\n    ")) };
+            let tail = if log_tail.is_empty() {
+                String::new()
+            } else {
+                format!("\n  last lines:\n    {}", log_tail.join("\n    "))
+            };
             match decision {
                 Decision::Restart { after } => tracing::warn!("node `{node}` {exit}; restarting in {after:?}{tail}"),
                 Decision::Finished => tracing::info!("node `{node}` finished"),
                 Decision::Failed => tracing::error!("node `{node}` {exit} and will not be restarted{tail}"),
             }
         }
-        SupervisorEvent::Restarted { node, pid, restarts } => tracing::info!("node `{node}` restarted (pid {pid}, restart {restarts})"),
+        SupervisorEvent::Restarted { node, pid, restarts } => {
+            tracing::info!("node `{node}` restarted (pid {pid}, restart {restarts})")
+        }
     }
 }
 
@@ -265,13 +279,19 @@ fn outcome(run_id: &str, run_dir: &Path, reason: StopReason, supervisor: &Superv
 
 /// Runs a pipeline to its end: fresh domain, services up front, nodes supervised, ordered
 /// drain, bus files removed.
-pub fn run_pipeline(pipeline: &Pipeline, kinds: &[NodeKindDescriptor], options: &LaunchOptions) -> anyhow::Result<RunOutcome> {
+pub fn run_pipeline(
+    pipeline: &Pipeline,
+    kinds: &[NodeKindDescriptor],
+    options: &LaunchOptions,
+) -> anyhow::Result<RunOutcome> {
     check_binaries(pipeline, &options.bin_dir)?;
     signals::install();
     let run_id = options.run_id.clone().unwrap_or_else(runs::new_run_id);
     let run_dir = runs::run_dir(&options.run_root, &run_id);
     if run_dir.join("run.json").exists() {
-        if let Ok(existing) = std::fs::read_to_string(run_dir.join("run.json")).map(|t| serde_json::from_str::<RunRecord>(&t)) {
+        if let Ok(existing) =
+            std::fs::read_to_string(run_dir.join("run.json")).map(|t| serde_json::from_str::<RunRecord>(&t))
+        {
             if existing.as_ref().is_ok_and(|r| r.is_alive()) {
                 bail!("run `{run_id}` is already running under {}", run_dir.display());
             }
@@ -291,7 +311,11 @@ pub fn run_pipeline(pipeline: &Pipeline, kinds: &[NodeKindDescriptor], options: 
         bus_prefix: domain.prefix.clone(),
         bus_root: domain.root.to_string_lossy().into_owned(),
         buffer_size: pipeline.bus.buffer_size,
-        topics: pipeline.topics.iter().map(|t| TopicRef { name: t.name.clone(), ty: t.ty.name().to_string() }).collect(),
+        topics: pipeline
+            .topics
+            .iter()
+            .map(|t| TopicRef { name: t.name.clone(), ty: t.ty.name().to_string() })
+            .collect(),
         nodes: pipeline.nodes.iter().map(|n| n.id.clone()).collect(),
     };
     runs::write_record(&run_dir, &record)?;
@@ -302,7 +326,13 @@ pub fn run_pipeline(pipeline: &Pipeline, kinds: &[NodeKindDescriptor], options: 
         Err(e) => {
             tracing::error!("{e:#}");
             prepared.supervisor.shutdown();
-            let failed = prepared.supervisor.nodes.iter().find(|n| n.status == NodeStatus::Failed).map(|n| n.id.clone()).unwrap_or_default();
+            let failed = prepared
+                .supervisor
+                .nodes
+                .iter()
+                .find(|n| n.status == NodeStatus::Failed)
+                .map(|n| n.id.clone())
+                .unwrap_or_default();
             StopReason::RequiredNodeFailed(failed)
         }
     };
@@ -324,12 +354,21 @@ fn cleanup_domain(domain: &BusDomain) {
 
 /// Starts extra nodes inside a running pipeline's domain, supervises them until a signal or
 /// until that pipeline stops.
-pub fn attach_to_run(target: &RunRecord, fragment: &Pipeline, kinds: &[NodeKindDescriptor], options: &LaunchOptions) -> anyhow::Result<RunOutcome> {
+pub fn attach_to_run(
+    target: &RunRecord,
+    fragment: &Pipeline,
+    kinds: &[NodeKindDescriptor],
+    options: &LaunchOptions,
+) -> anyhow::Result<RunOutcome> {
     check_binaries(fragment, &options.bin_dir)?;
     signals::install();
     for node in &fragment.nodes {
         if target.nodes.contains(&node.id) {
-            bail!("node id `{}` is already used by run `{}`; give the attached node another id", node.id, target.run_id);
+            bail!(
+                "node id `{}` is already used by run `{}`; give the attached node another id",
+                node.id,
+                target.run_id
+            );
         }
     }
     let attach_id = format!("attach-{}", runs::new_run_id());

@@ -88,7 +88,11 @@ pub fn find_run(root: &Path, query: &str) -> anyhow::Result<RunRecord> {
     match matches.as_slice() {
         [one] => Ok((*one).clone()),
         [] => Err(anyhow!("no running pipeline matches `{query}`; running: {}", describe(&live))),
-        many => Err(anyhow!("`{query}` matches {} runs ({}); give the run id", many.len(), describe(&many.iter().map(|r| (*r).clone()).collect::<Vec<_>>()))),
+        many => Err(anyhow!(
+            "`{query}` matches {} runs ({}); give the run id",
+            many.len(),
+            describe(&many.iter().map(|r| (*r).clone()).collect::<Vec<_>>())
+        )),
     }
 }
 
@@ -99,6 +103,8 @@ fn describe(runs: &[RunRecord]) -> String {
 /// Writes `run.json` atomically (a reader never sees half a record).
 pub fn write_record(dir: &Path, record: &RunRecord) -> anyhow::Result<()> {
     let tmp = dir.join("run.json.tmp");
-    std::fs::write(&tmp, serde_json::to_vec_pretty(record)?).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, dir.join("run.json")).with_context(|| format!("cannot write the run record in {}", dir.display()))
+    std::fs::write(&tmp, serde_json::to_vec_pretty(record)?)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, dir.join("run.json"))
+        .with_context(|| format!("cannot write the run record in {}", dir.display()))
 }

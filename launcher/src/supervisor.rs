@@ -42,7 +42,9 @@ impl core::fmt::Display for ExitKind {
 /// What to do after a node exited.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Decision {
-    Restart { after: Duration },
+    Restart {
+        after: Duration,
+    },
     /// Done for good, successfully.
     Finished,
     /// Done for good, failed.
@@ -95,10 +97,34 @@ pub struct ManagedNode {
 
 impl ManagedNode {
     #[allow(clippy::too_many_arguments)]
-    pub fn new(id: String, binary: PathBuf, spec_path: PathBuf, log_path: PathBuf, ready_path: PathBuf,
-               restart: RestartPolicy, required: bool, is_source: bool, grace: Duration) -> Self {
-        Self { id, binary, spec_path, log_path, ready_path, restart, required, is_source, grace,
-               status: NodeStatus::NotStarted, restarts: 0, last_exit: None, child: None, restart_at: None, starts: 0 }
+    pub fn new(
+        id: String,
+        binary: PathBuf,
+        spec_path: PathBuf,
+        log_path: PathBuf,
+        ready_path: PathBuf,
+        restart: RestartPolicy,
+        required: bool,
+        is_source: bool,
+        grace: Duration,
+    ) -> Self {
+        Self {
+            id,
+            binary,
+            spec_path,
+            log_path,
+            ready_path,
+            restart,
+            required,
+            is_source,
+            grace,
+            status: NodeStatus::NotStarted,
+            restarts: 0,
+            last_exit: None,
+            child: None,
+            restart_at: None,
+            starts: 0,
+        }
     }
 
     /// The process id while running.
@@ -109,7 +135,10 @@ impl ManagedNode {
     fn spawn(&mut self) -> anyhow::Result<()> {
         self.starts += 1;
         let _ = std::fs::remove_file(&self.ready_path);
-        let mut log = OpenOptions::new().create(true).append(true).open(&self.log_path)
+        let mut log = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log_path)
             .with_context(|| format!("cannot open log {}", self.log_path.display()))?;
         writeln!(log, "--- mpf: start #{} of node `{}` ---", self.starts, self.id)?;
         let stderr = log.try_clone()?;
@@ -130,7 +159,8 @@ impl ManagedNode {
                 Ok(())
             });
         }
-        let child = command.spawn().with_context(|| format!("cannot start node `{}` ({})", self.id, self.binary.display()))?;
+        let child =
+            command.spawn().with_context(|| format!("cannot start node `{}` ({})", self.id, self.binary.display()))?;
         tracing::debug!(node = %self.id, pid = child.id(), "spawned");
         self.child = Some(child);
         self.status = NodeStatus::Running;
@@ -145,7 +175,10 @@ impl ManagedNode {
     /// The last lines the node wrote in its current (or last) start.
     pub fn log_tail(&self, lines: usize) -> Vec<String> {
         let text = std::fs::read_to_string(&self.log_path).unwrap_or_default();
-        let since_start = text.rsplit_once("--- mpf: start #").map(|(_, rest)| rest.split_once('\n').map(|(_, r)| r).unwrap_or("")).unwrap_or(&text);
+        let since_start = text
+            .rsplit_once("--- mpf: start #")
+            .map(|(_, rest)| rest.split_once('\n').map(|(_, r)| r).unwrap_or(""))
+            .unwrap_or(&text);
         let all: Vec<&str> = since_start.lines().collect();
         all[all.len().saturating_sub(lines)..].iter().map(|s| s.to_string()).collect()
     }
@@ -200,10 +233,20 @@ impl Supervisor {
                 }
                 if let Some(exit) = node.try_reap() {
                     node.status = NodeStatus::Failed;
-                    bail!("node `{}` {exit} during start-up; its last lines ({}):\n{}", node.id, node.log_path.display(), node.log_tail(15).join("\n"));
+                    bail!(
+                        "node `{}` {exit} during start-up; its last lines ({}):\n{}",
+                        node.id,
+                        node.log_path.display(),
+                        node.log_tail(15).join("\n")
+                    );
                 }
                 if Instant::now() > deadline {
-                    bail!("node `{}` did not open its ports within {:?}; see {}", node.id, ready_timeout, node.log_path.display());
+                    bail!(
+                        "node `{}` did not open its ports within {:?}; see {}",
+                        node.id,
+                        ready_timeout,
+                        node.log_path.display()
+                    );
                 }
                 if crate::signals::stop_requests() > 0 {
                     bail!("interrupted during start-up");
@@ -236,7 +279,11 @@ impl Supervisor {
             if node.status == NodeStatus::RestartPending && node.restart_at.is_some_and(|t| Instant::now() >= t) {
                 node.restarts += 1;
                 match node.spawn() {
-                    Ok(()) => events.push(SupervisorEvent::Restarted { node: node.id.clone(), pid: node.pid().unwrap_or(0), restarts: node.restarts }),
+                    Ok(()) => events.push(SupervisorEvent::Restarted {
+                        node: node.id.clone(),
+                        pid: node.pid().unwrap_or(0),
+                        restarts: node.restarts,
+                    }),
                     Err(e) => {
                         tracing::error!("{e:#}");
                         node.status = NodeStatus::Failed;
@@ -334,9 +381,15 @@ mod tests {
         assert_eq!(decide(&policy(RestartWhen::Never, 5), ExitKind::Success, 0), Finished);
         assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), ExitKind::Success, 0), Finished);
         assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), crash, 0), Restart { after: Duration::from_millis(100) });
-        assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), ExitKind::Code(1), 3), Restart { after: Duration::from_millis(800) });
+        assert_eq!(
+            decide(&policy(RestartWhen::OnFailure, 5), ExitKind::Code(1), 3),
+            Restart { after: Duration::from_millis(800) }
+        );
         assert_eq!(decide(&policy(RestartWhen::OnFailure, 5), crash, 5), Failed);
-        assert_eq!(decide(&policy(RestartWhen::Always, 2), ExitKind::Success, 1), Restart { after: Duration::from_millis(200) });
+        assert_eq!(
+            decide(&policy(RestartWhen::Always, 2), ExitKind::Success, 1),
+            Restart { after: Duration::from_millis(200) }
+        );
         assert_eq!(decide(&policy(RestartWhen::Always, 2), ExitKind::Success, 2), Finished);
         assert_eq!(decide(&policy(RestartWhen::OnFailure, 100), crash, 30), Restart { after: MAX_BACKOFF });
     }

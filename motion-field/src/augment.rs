@@ -26,7 +26,10 @@ pub fn perturb(pose: &FieldPose, options: &NoiseOptions, rng: &mut Rng) -> Field
     let iso = pose.to_isometry();
     let dt = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * options.translation_sigma_m;
     let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * options.rotation_sigma_rad;
-    let noisy = nalgebra::Isometry3::from_parts((iso.translation.vector + dt).into(), UnitQuaternion::from_scaled_axis(dr) * iso.rotation);
+    let noisy = nalgebra::Isometry3::from_parts(
+        (iso.translation.vector + dt).into(),
+        UnitQuaternion::from_scaled_axis(dr) * iso.rotation,
+    );
     FieldPose::from_isometry(&noisy)
 }
 

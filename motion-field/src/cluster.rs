@@ -33,7 +33,11 @@ pub fn average_rotation(rotations: &[[f64; 4]]) -> [f64; 4] {
         m += v * v.transpose();
     }
     let eigen = SymmetricEigen::new(m);
-    let (index, _) = eigen.eigenvalues.iter().enumerate().fold((0, f64::MIN), |best, (i, &v)| if v > best.1 { (i, v) } else { best });
+    let (index, _) = eigen
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .fold((0, f64::MIN), |best, (i, &v)| if v > best.1 { (i, v) } else { best });
     let v = eigen.eigenvectors.column(index);
     let q = UnitQuaternion::from_quaternion(Quaternion::new(v[3], v[0], v[1], v[2]));
     let q = q.quaternion();
@@ -116,7 +120,8 @@ pub fn cluster_grasps(poses: &[FieldPose], k: usize, metric: &PoseMetric, seed: 
             }
         }
         for (j, centre) in centres.iter_mut().enumerate() {
-            let members: Vec<&FieldPose> = poses.iter().zip(&assignment).filter(|(_, a)| **a == j).map(|(p, _)| p).collect();
+            let members: Vec<&FieldPose> =
+                poses.iter().zip(&assignment).filter(|(_, a)| **a == j).map(|(p, _)| p).collect();
             if !members.is_empty() {
                 *centre = mean_pose(&members);
             }
@@ -148,7 +153,9 @@ mod tests {
 
     #[test]
     fn separates_obvious_groups_reproducibly_and_k_equal_n_is_identity() {
-        let poses: Vec<FieldPose> = (0..30).map(|i| pose(if i < 15 { 0.0 } else { 0.5 } + 0.001 * i as f64, if i < 15 { 0.1 } else { 2.0 })).collect();
+        let poses: Vec<FieldPose> = (0..30)
+            .map(|i| pose(if i < 15 { 0.0 } else { 0.5 } + 0.001 * i as f64, if i < 15 { 0.1 } else { 2.0 }))
+            .collect();
         let metric = PoseMetric::default();
         let c = cluster_grasps(&poses, 2, &metric, 7);
         assert!(c.assignment[..15].iter().all(|&a| a == c.assignment[0]));

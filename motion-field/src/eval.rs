@@ -31,7 +31,12 @@ pub struct ClassTable {
 impl ClassTable {
     /// Clusters the grasps of the training trials (one grasp per trial) into `k` per
     /// pre-shape; returns the table and each training trial's class.
-    pub fn from_training(points: &[&FieldPoint], k: usize, metric: &PoseMetric, seed: u64) -> (ClassTable, BTreeMap<u32, usize>) {
+    pub fn from_training(
+        points: &[&FieldPoint],
+        k: usize,
+        metric: &PoseMetric,
+        seed: u64,
+    ) -> (ClassTable, BTreeMap<u32, usize>) {
         let mut by_preshape: BTreeMap<u32, BTreeMap<u32, FieldPose>> = BTreeMap::new();
         for p in points {
             by_preshape.entry(p.preshape).or_default().insert(p.trial, p.grasp);
@@ -90,21 +95,34 @@ pub fn split(points: &[FieldPoint], protocol: Protocol, test_fraction: f64, seed
     match protocol {
         Protocol::Point => {
             for i in 0..points.len() {
-                if rng.unit() < test_fraction { test.push(i) } else { train.push(i) }
+                if rng.unit() < test_fraction {
+                    test.push(i)
+                } else {
+                    train.push(i)
+                }
             }
         }
         Protocol::Trial => {
             let mut trials: Vec<u32> = points.iter().map(|p| p.trial).collect();
             trials.sort_unstable();
             trials.dedup();
-            let held: std::collections::BTreeSet<u32> = trials.into_iter().filter(|_| rng.unit() < test_fraction).collect();
+            let held: std::collections::BTreeSet<u32> =
+                trials.into_iter().filter(|_| rng.unit() < test_fraction).collect();
             for (i, p) in points.iter().enumerate() {
-                if held.contains(&p.trial) { test.push(i) } else { train.push(i) }
+                if held.contains(&p.trial) {
+                    test.push(i)
+                } else {
+                    train.push(i)
+                }
             }
         }
         Protocol::Subject(s) => {
             for (i, p) in points.iter().enumerate() {
-                if p.subject == s { test.push(i) } else { train.push(i) }
+                if p.subject == s {
+                    test.push(i)
+                } else {
+                    train.push(i)
+                }
             }
         }
     }
@@ -173,7 +191,11 @@ impl Evaluation {
             seq.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut from = None;
             for (progress, correct) in seq.iter().rev() {
-                if *correct { from = Some(*progress) } else { break }
+                if *correct {
+                    from = Some(*progress)
+                } else {
+                    break;
+                }
             }
             eval.stays_right_from.push(from);
         }
@@ -202,7 +224,8 @@ mod tests {
 
     #[test]
     fn splits_hold_out_whole_trials_and_subjects() {
-        let points: Vec<FieldPoint> = (0..40).flat_map(|t| (0..5).map(move |j| point(t, t % 4, j as f64 / 4.0, t as f64))).collect();
+        let points: Vec<FieldPoint> =
+            (0..40).flat_map(|t| (0..5).map(move |j| point(t, t % 4, j as f64 / 4.0, t as f64))).collect();
         let (train, test) = split(&points, Protocol::Trial, 0.25, 1);
         let train_trials: std::collections::BTreeSet<u32> = train.iter().map(|&i| points[i].trial).collect();
         assert!(test.iter().all(|&i| !train_trials.contains(&points[i].trial)));
@@ -213,10 +236,12 @@ mod tests {
 
     #[test]
     fn metrics_by_tenth_and_stays_right() {
-        let classes = ClassTable { classes: vec![
-            GraspClass { preshape: 0, cluster: 0, pose: point(0, 0, 0.0, 0.0).grasp },
-            GraspClass { preshape: 1, cluster: 0, pose: point(0, 0, 0.0, 0.1).grasp },
-        ] };
+        let classes = ClassTable {
+            classes: vec![
+                GraspClass { preshape: 0, cluster: 0, pose: point(0, 0, 0.0, 0.0).grasp },
+                GraspClass { preshape: 1, cluster: 0, pose: point(0, 0, 0.0, 0.1).grasp },
+            ],
+        };
         let test: Vec<FieldPoint> = (0..5).map(|j| point(7, 0, j as f64 / 4.0, 0.0)).collect();
         let refs: Vec<&FieldPoint> = test.iter().collect();
         // Wrong, wrong, right, wrong, right: stays right only from the last point.

@@ -144,10 +144,26 @@ mod tests {
             let frames = (0..n)
                 .map(|i| {
                     let s = (i as f64 / (n - 1) as f64).powi(2);
-                    let hand = Isometry3::new(Vector3::new(0.0 + 0.35 * s, 0.0 + 0.15 * s, 0.1), Vector3::new(0.0, 0.0, 0.5 * s));
-                    let mut f = MocapFrame { trace: TraceHeader::new(i as u64, i as u64), n_bodies: 2, ..Default::default() };
-                    f.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: Pose::from_isometry(&hand), ..Default::default() };
-                    f.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: Pose::from_isometry(&object), ..Default::default() };
+                    let hand = Isometry3::new(
+                        Vector3::new(0.0 + 0.35 * s, 0.0 + 0.15 * s, 0.1),
+                        Vector3::new(0.0, 0.0, 0.5 * s),
+                    );
+                    let mut f =
+                        MocapFrame { trace: TraceHeader::new(i as u64, i as u64), n_bodies: 2, ..Default::default() };
+                    f.bodies[0] = RigidBody {
+                        id: 1,
+                        flags: flags::VALID,
+                        name: FixedName::new("hand"),
+                        pose: Pose::from_isometry(&hand),
+                        ..Default::default()
+                    };
+                    f.bodies[1] = RigidBody {
+                        id: 2,
+                        flags: flags::VALID,
+                        name: FixedName::new("object"),
+                        pose: Pose::from_isometry(&object),
+                        ..Default::default()
+                    };
                     f
                 })
                 .collect();
@@ -182,6 +198,9 @@ mod tests {
         }
         frames[196].bodies[0].pose.translation[0] = f64::NAN;
         let trial = TrialData { trial: 9, subject: 0, object_id: 0, preshape: 0, frames };
-        assert_eq!(trial_points(&trial, &FieldOptions::default()), Err(FieldSkip::TooFewValidFrames { trial: 9, valid: 4 }));
+        assert_eq!(
+            trial_points(&trial, &FieldOptions::default()),
+            Err(FieldSkip::TooFewValidFrames { trial: 9, valid: 4 })
+        );
     }
 }

@@ -12,7 +12,13 @@ pub struct KnnPoint {
 
 /// The class voted by the `k` nearest points (ties to the nearest); 3-D inputs compare
 /// translations only.
-pub fn knn_classify(train: &[KnnPoint], query: &FieldPose, k: usize, seven_d: bool, metric: &PoseMetric) -> Option<usize> {
+pub fn knn_classify(
+    train: &[KnnPoint],
+    query: &FieldPose,
+    k: usize,
+    seven_d: bool,
+    metric: &PoseMetric,
+) -> Option<usize> {
     let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
     for p in train {
         let d = if seven_d { metric.distance(&p.pose, query) } else { p.pose.distance_to(query).0 };
@@ -40,7 +46,12 @@ mod tests {
     #[test]
     fn votes_the_majority_of_the_nearest() {
         let at = |x: f64| FieldPose { translation: [x, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
-        let train = [KnnPoint { pose: at(0.0), class: 1 }, KnnPoint { pose: at(0.01), class: 1 }, KnnPoint { pose: at(0.02), class: 2 }, KnnPoint { pose: at(1.0), class: 3 }];
+        let train = [
+            KnnPoint { pose: at(0.0), class: 1 },
+            KnnPoint { pose: at(0.01), class: 1 },
+            KnnPoint { pose: at(0.02), class: 2 },
+            KnnPoint { pose: at(1.0), class: 3 },
+        ];
         assert_eq!(knn_classify(&train, &at(0.015), 3, true, &PoseMetric::default()), Some(1));
         assert_eq!(knn_classify(&train, &at(0.9), 1, false, &PoseMetric::default()), Some(3));
     }

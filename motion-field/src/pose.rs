@@ -19,7 +19,10 @@ impl FieldPose {
 
     pub fn to_isometry(&self) -> Isometry3<f64> {
         let [x, y, z, w] = self.rotation_xyzw;
-        Isometry3::from_parts(Translation3::from(Vector3::from(self.translation)), UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.translation)),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        )
     }
 
     /// The network input: 3-D (translation) or 7-D (quaternion then translation).

@@ -25,7 +25,15 @@ pub struct SegmenterOptions {
 
 impl Default for SegmenterOptions {
     fn default() -> Self {
-        Self { rest_speed: 0.03, move_speed: 0.15, contact_fraction: 0.05, near_object: 0.45, min_approach: 0.05, smoothing: 9, min_movement_s: 0.15 }
+        Self {
+            rest_speed: 0.03,
+            move_speed: 0.15,
+            contact_fraction: 0.05,
+            near_object: 0.45,
+            min_approach: 0.05,
+            smoothing: 9,
+            min_movement_s: 0.15,
+        }
     }
 }
 
@@ -97,14 +105,25 @@ pub fn speeds(positions: &[[f64; 3]], rate_hz: f64, smoothing: usize) -> Vec<f64
 
 /// Reach segments found from kinematics alone. `object_distance[i]` is the hand's distance to
 /// the object at frame `i`.
-pub fn kinematic_segments(positions: &[[f64; 3]], object_distance: &[f64], rate_hz: f64, options: &SegmenterOptions) -> Vec<Segment> {
+pub fn kinematic_segments(
+    positions: &[[f64; 3]],
+    object_distance: &[f64],
+    rate_hz: f64,
+    options: &SegmenterOptions,
+) -> Vec<Segment> {
     let v = speeds(positions, rate_hz, options.smoothing);
     let mut segments = Vec::new();
     let mut i = 0;
     while i < v.len() {
         // Next movement onset: fast for long enough.
         let min_frames = ((options.min_movement_s * rate_hz) as usize).max(1);
-        let Some(onset) = (i..v.len()).find(|&k| v[k] > options.move_speed && k + min_frames <= v.len() && v[k..k + min_frames].iter().all(|&s| s > options.move_speed)) else { break };
+        let Some(onset) = (i..v.len()).find(|&k| {
+            v[k] > options.move_speed
+                && k + min_frames <= v.len()
+                && v[k..k + min_frames].iter().all(|&s| s > options.move_speed)
+        }) else {
+            break;
+        };
         let start = (i..onset).rev().find(|&k| v[k] < options.rest_speed).unwrap_or(i);
         // Peak, then the first minimum under a fraction of it.
         let mut peak_index = onset;
@@ -126,7 +145,9 @@ pub fn kinematic_segments(positions: &[[f64; 3]], object_distance: &[f64], rate_
         let Some(contact) = contact else { break };
         // A reach ends near the object, at least `min_approach` closer than it started (a
         // return moves away from it).
-        if object_distance[contact] < options.near_object && object_distance[contact] < object_distance[start] - options.min_approach {
+        if object_distance[contact] < options.near_object
+            && object_distance[contact] < object_distance[start] - options.min_approach
+        {
             segments.push(Segment { start, contact });
         }
         // Skip past this movement: wait until the speed settles under rest again.
@@ -205,23 +226,39 @@ mod rig_tests {
             }
         }
         let positions = bridge_dropouts(&raw, &valid);
-        let distance: Vec<f64> = positions.iter().zip(&objects).map(|(p, o)| ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)).sqrt()).collect();
+        let distance: Vec<f64> = positions
+            .iter()
+            .zip(&objects)
+            .map(|(p, o)| ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)).sqrt())
+            .collect();
         let found = kinematic_segments(&positions, &distance, 240.0, &SegmenterOptions::default());
         let tolerance = (0.08 * 240.0) as i64; // 80 ms
         let mut matched = 0;
         for (start, contact) in &markers {
-            if found.iter().any(|s| (s.start as i64 - *start as i64).abs() <= tolerance && (s.contact as i64 - *contact as i64).abs() <= tolerance) {
+            if found.iter().any(|s| {
+                (s.start as i64 - *start as i64).abs() <= tolerance
+                    && (s.contact as i64 - *contact as i64).abs() <= tolerance
+            }) {
                 matched += 1;
             }
         }
         if (matched as f64) < 0.9 * markers.len() as f64 {
             for (start, contact) in &markers {
                 if let Some(near) = found.iter().min_by_key(|s| (s.start as i64 - *start as i64).abs()) {
-                    eprintln!("MISS? start {} contact {}", near.start as i64 - *start as i64, near.contact as i64 - *contact as i64);
+                    eprintln!(
+                        "MISS? start {} contact {}",
+                        near.start as i64 - *start as i64,
+                        near.contact as i64 - *contact as i64
+                    );
                 }
             }
         }
-        assert!(matched as f64 >= 0.9 * markers.len() as f64, "{matched} of {} trials found within 80 ms ({} segments)", markers.len(), found.len());
+        assert!(
+            matched as f64 >= 0.9 * markers.len() as f64,
+            "{matched} of {} trials found within 80 ms ({} segments)",
+            markers.len(),
+            found.len()
+        );
         assert!(found.len() <= markers.len() + 2, "returns are not taken for reaches: {} segments", found.len());
     }
 }

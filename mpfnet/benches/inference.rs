@@ -22,7 +22,9 @@ fn bench(c: &mut Criterion) {
         let net = Network::new(&[7, width, width, width, width, 300], 1);
         let x = Mat::from_fn(7, 1024, |i, j| ((i * 31 + j * 7) % 17) as f32 / 17.0 - 0.5);
         batch.throughput(Throughput::Elements(1024));
-        batch.bench_with_input(BenchmarkId::new("forward", width), &width, |b, _| b.iter(|| black_box(net.forward(black_box(x.as_ref())))));
+        batch.bench_with_input(BenchmarkId::new("forward", width), &width, |b, _| {
+            b.iter(|| black_box(net.forward(black_box(x.as_ref()))))
+        });
     }
     batch.finish();
 }

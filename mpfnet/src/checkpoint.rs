@@ -111,7 +111,8 @@ impl ModelFile {
             let p = format!("obj{}", o.object_id);
             for (l, layer) in o.network.layers.iter().enumerate() {
                 let (rows, cols) = (layer.outputs(), layer.inputs());
-                let row_major: Vec<f32> = (0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| layer.weight[(i, j)]).collect();
+                let row_major: Vec<f32> =
+                    (0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| layer.weight[(i, j)]).collect();
                 buffers.push((format!("{p}.layer{l}.weight"), Dtype::F32, vec![rows, cols], f32_bytes(&row_major)));
                 buffers.push((format!("{p}.layer{l}.bias"), Dtype::F32, vec![rows], f32_bytes(&layer.bias)));
             }
@@ -120,8 +121,18 @@ impl ModelFile {
             buffers.push((format!("{p}.input_std"), Dtype::F32, vec![o.input_std.len()], f32_bytes(&o.input_std)));
             buffers.push((format!("{p}.class_preshape"), Dtype::U32, vec![m], u32_bytes(&o.class_preshape)));
             buffers.push((format!("{p}.class_cluster"), Dtype::U32, vec![m], u32_bytes(&o.class_cluster)));
-            buffers.push((format!("{p}.class_translation"), Dtype::F32, vec![m, 3], f32_bytes(&o.class_translation.concat())));
-            buffers.push((format!("{p}.class_rotation"), Dtype::F32, vec![m, 4], f32_bytes(&o.class_rotation.concat())));
+            buffers.push((
+                format!("{p}.class_translation"),
+                Dtype::F32,
+                vec![m, 3],
+                f32_bytes(&o.class_translation.concat()),
+            ));
+            buffers.push((
+                format!("{p}.class_rotation"),
+                Dtype::F32,
+                vec![m, 4],
+                f32_bytes(&o.class_rotation.concat()),
+            ));
             objects_meta.push(serde_json::json!({ "id": o.object_id, "name": o.object_name, "layers": o.network.layers.len(), "classes": m }));
         }
         let mut views = Vec::new();
@@ -164,12 +175,17 @@ impl ModelFile {
         if get("format")? != FORMAT {
             return Err(Err(format!("format `{}` is not {FORMAT}", get("format")?)));
         }
-        let input = InputKind::parse(&get("input")?).ok_or_else(|| Ok(format!("unknown input kind `{}`, expected 3d or 7d", meta["input"])))?;
+        let input = InputKind::parse(&get("input")?)
+            .ok_or_else(|| Ok(format!("unknown input kind `{}`, expected 3d or 7d", meta["input"])))?;
         let k: usize = get("k")?.parse().map_err(|_| Ok("metadata `k` is not a number".to_string()))?;
-        let preshapes: Vec<String> = serde_json::from_str(&get("preshapes")?).map_err(|e| Ok(format!("metadata `preshapes`: {e}")))?;
-        let train_config: TrainConfig = serde_json::from_str(&get("train_config")?).map_err(|e| Ok(format!("metadata `train_config`: {e}")))?;
-        let notes: BTreeMap<String, String> = meta.get("notes").and_then(|n| serde_json::from_str(n).ok()).unwrap_or_default();
-        let objects_meta: Vec<serde_json::Value> = serde_json::from_str(&get("objects")?).map_err(|e| Ok(format!("metadata `objects`: {e}")))?;
+        let preshapes: Vec<String> =
+            serde_json::from_str(&get("preshapes")?).map_err(|e| Ok(format!("metadata `preshapes`: {e}")))?;
+        let train_config: TrainConfig =
+            serde_json::from_str(&get("train_config")?).map_err(|e| Ok(format!("metadata `train_config`: {e}")))?;
+        let notes: BTreeMap<String, String> =
+            meta.get("notes").and_then(|n| serde_json::from_str(n).ok()).unwrap_or_default();
+        let objects_meta: Vec<serde_json::Value> =
+            serde_json::from_str(&get("objects")?).map_err(|e| Ok(format!("metadata `objects`: {e}")))?;
         let f32s = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Result<String, String>> {
             let t = tensors.tensor(name).map_err(|_| Ok(format!("tensor `{name}` is missing")))?;
             if t.dtype() != Dtype::F32 || t.shape() != shape {
@@ -209,9 +225,13 @@ impl ModelFile {
                 return Err(Ok(format!("object {id} ({name}) has no layers")));
             }
             let m = expected_inputs;
-            let class_preshape = u32s(&format!("{p}.class_preshape"), m).map_err(|e| e.map(|msg| format!("object {id} ({name}): the network has {m} outputs but {msg}")))?;
+            let class_preshape = u32s(&format!("{p}.class_preshape"), m)
+                .map_err(|e| e.map(|msg| format!("object {id} ({name}): the network has {m} outputs but {msg}")))?;
             if let Some(bad) = class_preshape.iter().find(|&&c| c as usize >= preshapes.len()) {
-                return Err(Ok(format!("object {id} ({name}): pre-shape {bad} is not among the {} named", preshapes.len())));
+                return Err(Ok(format!(
+                    "object {id} ({name}): pre-shape {bad} is not among the {} named",
+                    preshapes.len()
+                )));
             }
             let translation = f32s(&format!("{p}.class_translation"), &[m, 3])?;
             let rotation = f32s(&format!("{p}.class_rotation"), &[m, 4])?;
@@ -227,7 +247,15 @@ impl ModelFile {
                 class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
             });
         }
-        Ok(ModelFile { input, k, preshapes, objects, train_config, dataset_hash: meta.get("dataset_hash").cloned().unwrap_or_default(), notes })
+        Ok(ModelFile {
+            input,
+            k,
+            preshapes,
+            objects,
+            train_config,
+            dataset_hash: meta.get("dataset_hash").cloned().unwrap_or_default(),
+            notes,
+        })
     }
 
     /// The model of object `id`.
@@ -253,7 +281,15 @@ mod tests {
             class_translation: vec![[0.1, 0.0, 0.05]; 4],
             class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 4],
         };
-        ModelFile { input: InputKind::SevenD, k: 2, preshapes: vec!["power".into(), "hook".into()], objects: vec![object], train_config: TrainConfig::default(), dataset_hash: "abc".into(), notes: BTreeMap::from([("noise".into(), "none".into())]) }
+        ModelFile {
+            input: InputKind::SevenD,
+            k: 2,
+            preshapes: vec!["power".into(), "hook".into()],
+            objects: vec![object],
+            train_config: TrainConfig::default(),
+            dataset_hash: "abc".into(),
+            notes: BTreeMap::from([("noise".into(), "none".into())]),
+        }
     }
 
     #[test]

@@ -14,8 +14,8 @@ pub mod checkpoint;
 mod network;
 mod train;
 
-pub use network::{Gradients, Linear, Network};
 pub use network::softmax;
+pub use network::{Gradients, Linear, Network};
 pub use train::{train, Adam, TrainConfig, TrainReport};
 
 /// A small seeded generator (SplitMix64) for initialisation and shuffling, so a training run

@@ -110,7 +110,14 @@ impl Network {
             weight[l] = dw;
             if l > 0 {
                 let mut d_input = Mat::<f32>::zeros(self.layers[l].inputs(), batch);
-                matmul(d_input.as_mut(), Accum::Replace, self.layers[l].weight.as_ref().transpose(), delta.as_ref(), 1.0f32, Par::Seq);
+                matmul(
+                    d_input.as_mut(),
+                    Accum::Replace,
+                    self.layers[l].weight.as_ref().transpose(),
+                    delta.as_ref(),
+                    1.0f32,
+                    Par::Seq,
+                );
                 // Through the ReLU of layer l-1: zero where its output was clamped.
                 let activated = &outputs[l - 1];
                 for j in 0..batch {
@@ -194,17 +201,28 @@ mod tests {
                 plus.layers[l].weight[(i, j)] += eps;
                 let mut minus = net.clone();
                 minus.layers[l].weight[(i, j)] -= eps;
-                let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0 - minus.loss_and_gradients(x.as_ref(), &labels).0) / (2.0 * eps);
+                let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0
+                    - minus.loss_and_gradients(x.as_ref(), &labels).0)
+                    / (2.0 * eps);
                 let analytic = grads.weight[l][(i, j)];
-                assert!((numeric - analytic).abs() < 2e-3 + 0.05 * analytic.abs(), "layer {l} w[{i},{j}]: {numeric} vs {analytic}");
+                assert!(
+                    (numeric - analytic).abs() < 2e-3 + 0.05 * analytic.abs(),
+                    "layer {l} w[{i},{j}]: {numeric} vs {analytic}"
+                );
                 checked += 1;
             }
             let mut plus = net.clone();
             plus.layers[l].bias[0] += eps;
             let mut minus = net.clone();
             minus.layers[l].bias[0] -= eps;
-            let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0 - minus.loss_and_gradients(x.as_ref(), &labels).0) / (2.0 * eps);
-            assert!((numeric - grads.bias[l][0]).abs() < 2e-3 + 0.05 * grads.bias[l][0].abs(), "layer {l} bias: {numeric} vs {}", grads.bias[l][0]);
+            let numeric = (plus.loss_and_gradients(x.as_ref(), &labels).0
+                - minus.loss_and_gradients(x.as_ref(), &labels).0)
+                / (2.0 * eps);
+            assert!(
+                (numeric - grads.bias[l][0]).abs() < 2e-3 + 0.05 * grads.bias[l][0].abs(),
+                "layer {l} bias: {numeric} vs {}",
+                grads.bias[l][0]
+            );
         }
         assert!(checked >= 12);
     }
@@ -228,7 +246,8 @@ mod tests {
     #[test]
     fn known_values_of_a_hand_built_layer() {
         // y = relu-free single layer: W = [[1, 2], [-1, 0.5]], b = [0.5, -1], x = [2, 1]
-        let layer = Linear { weight: Mat::from_fn(2, 2, |i, j| [[1.0, 2.0], [-1.0, 0.5]][i][j]), bias: vec![0.5, -1.0] };
+        let layer =
+            Linear { weight: Mat::from_fn(2, 2, |i, j| [[1.0, 2.0], [-1.0, 0.5]][i][j]), bias: vec![0.5, -1.0] };
         let net = Network { layers: vec![layer] };
         let out = net.forward_one(&[2.0, 1.0], &mut (Vec::new(), Vec::new()));
         assert_eq!(out, vec![4.5, -2.5]);

@@ -22,7 +22,15 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { hidden: vec![256; 4], batch_size: 256, max_epochs: 60, learning_rate: 1e-3, patience: 6, validation_fraction: 0.1, seed: 1 }
+        Self {
+            hidden: vec![256; 4],
+            batch_size: 256,
+            max_epochs: 60,
+            learning_rate: 1e-3,
+            patience: 6,
+            validation_fraction: 0.1,
+            seed: 1,
+        }
     }
 }
 
@@ -129,7 +137,14 @@ pub fn train(
     let validation = validation.to_vec();
     let mut adam = Adam::new(&net, config.learning_rate);
     let mut best = (f32::INFINITY, 0usize, net.clone());
-    let mut report = TrainReport { epochs_run: 0, best_epoch: 0, best_validation_loss: f32::NAN, final_training_loss: f32::NAN, training_points: training.len(), validation_points: validation.len() };
+    let mut report = TrainReport {
+        epochs_run: 0,
+        best_epoch: 0,
+        best_validation_loss: f32::NAN,
+        final_training_loss: f32::NAN,
+        training_points: training.len(),
+        validation_points: validation.len(),
+    };
     for epoch in 0..config.max_epochs {
         rng.shuffle(&mut training);
         let mut epoch_loss = 0.0f64;
@@ -142,7 +157,8 @@ pub fn train(
         }
         let training_loss = (epoch_loss / training.len().max(1) as f64) as f32;
         // Without a validation split the training loss decides.
-        let validation_loss = if validation.is_empty() { training_loss } else { mean_loss(&net, features, labels, &validation, 1024) };
+        let validation_loss =
+            if validation.is_empty() { training_loss } else { mean_loss(&net, features, labels, &validation, 1024) };
         progress(epoch, training_loss, validation_loss);
         report.epochs_run = epoch + 1;
         report.final_training_loss = training_loss;
@@ -174,15 +190,26 @@ mod tests {
                 labels.push(c);
             }
         }
-        let config = TrainConfig { hidden: vec![32; 4], batch_size: 32, max_epochs: 80, validation_fraction: 0.0, patience: 80, ..Default::default() };
+        let config = TrainConfig {
+            hidden: vec![32; 4],
+            batch_size: 32,
+            max_epochs: 80,
+            validation_fraction: 0.0,
+            patience: 80,
+            ..Default::default()
+        };
         let mut losses = Vec::new();
         let (net, report) = train(&features, &labels, 4, &config, |_, t, _| losses.push(t));
         assert!(losses.last().unwrap() < &(losses[0] * 0.2), "loss fell: {losses:?}");
         let mut scratch = (Vec::new(), Vec::new());
-        let correct = features.iter().zip(&labels).filter(|(x, &y)| {
-            let logits = net.forward_one(x, &mut scratch);
-            logits.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i) == Some(y)
-        }).count();
+        let correct = features
+            .iter()
+            .zip(&labels)
+            .filter(|(x, &y)| {
+                let logits = net.forward_one(x, &mut scratch);
+                logits.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i) == Some(y)
+            })
+            .count();
         assert!(correct as f64 / features.len() as f64 > 0.97, "{correct} of {} right", features.len());
         assert_eq!(report.training_points, 240);
     }

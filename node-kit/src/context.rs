@@ -85,11 +85,20 @@ where
     pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
         let input = self.spec.input(name)?;
         let [topic] = input.topics.as_slice() else {
-            bail!("input `{name}` of node `{}` reads {} topics; a typed input reads exactly one", self.spec.node_id, input.topics.len());
+            bail!(
+                "input `{name}` of node `{}` reads {} topics; a typed input reads exactly one",
+                self.spec.node_id,
+                input.topics.len()
+            );
         };
         let ty = topic.topic_type()?;
         if ty != T::TOPIC_TYPE {
-            bail!("input `{name}` of node `{}` is wired to `{}` ({ty}), but the node reads {}", self.spec.node_id, topic.name, T::TOPIC_TYPE);
+            bail!(
+                "input `{name}` of node `{}` is wired to `{}` ({ty}), but the node reads {}",
+                self.spec.node_id,
+                topic.name,
+                T::TOPIC_TYPE
+            );
         }
         Inbox::open(&self.node, &topic.name, input.buffer_size)
     }
@@ -109,7 +118,11 @@ where
         for input in &self.spec.inputs {
             for topic in &input.topics {
                 let ty = topic.topic_type()?;
-                inboxes.push(ty.visit(OpenAnyInbox { node: &self.node, topic: &topic.name, buffer_size: input.buffer_size })?);
+                inboxes.push(ty.visit(OpenAnyInbox {
+                    node: &self.node,
+                    topic: &topic.name,
+                    buffer_size: input.buffer_size,
+                })?);
             }
         }
         Ok(inboxes)
@@ -120,7 +133,11 @@ where
         let output = self.spec.output(name)?;
         let ty = output.topic.topic_type()?;
         if ty != T::TOPIC_TYPE {
-            bail!("output `{name}` of node `{}` is declared as {ty}, but the node writes {}", self.spec.node_id, T::TOPIC_TYPE);
+            bail!(
+                "output `{name}` of node `{}` is declared as {ty}, but the node writes {}",
+                self.spec.node_id,
+                T::TOPIC_TYPE
+            );
         }
         Outbox::open(&self.node, &output.topic.name, &self.spec.node_id)
     }
@@ -133,7 +150,8 @@ where
         mut step: impl FnMut(Wake) -> anyhow::Result<Next>,
     ) -> anyhow::Result<()> {
         if let Some(ready) = &self.spec.ready_file {
-            std::fs::write(ready, std::process::id().to_string()).with_context(|| format!("cannot write ready file {ready}"))?;
+            std::fs::write(ready, std::process::id().to_string())
+                .with_context(|| format!("cannot write ready file {ready}"))?;
         }
         let mut next = step(Wake::Started)?;
         if inputs.is_empty() {
@@ -178,7 +196,11 @@ where
         let waitset = WaitSetBuilder::new().create::<S>().map_err(|e| anyhow!("cannot create a wait set: {e:?}"))?;
         let mut guards = Vec::with_capacity(inputs.len());
         for input in inputs {
-            guards.push(waitset.attach_notification(input.listener()).map_err(|e| anyhow!("cannot attach an input to the wait set: {e:?}"))?);
+            guards.push(
+                waitset
+                    .attach_notification(input.listener())
+                    .map_err(|e| anyhow!("cannot attach an input to the wait set: {e:?}"))?,
+            );
         }
         // Samples may already be queued (history, or sent before we attached).
         *next = match *next {
@@ -225,7 +247,8 @@ pub fn run_node(kind: &str, body: impl FnOnce(NodeContext<IpcService>) -> anyhow
             bail!("spec {} is for a `{}` node, but this binary runs `{kind}` nodes", spec_path.display(), spec.kind);
         }
         let node_id = spec.node_id.clone();
-        let context = NodeContext::<IpcService>::new(spec).with_context(|| format!("node `{node_id}` cannot join the bus"))?;
+        let context =
+            NodeContext::<IpcService>::new(spec).with_context(|| format!("node `{node_id}` cannot join the bus"))?;
         tracing::info!(node = %node_id, kind, pid = std::process::id(), "started");
         body(context).with_context(|| format!("node `{node_id}` ({kind}) failed"))?;
         tracing::info!(node = %node_id, "stopped cleanly");

@@ -3,8 +3,8 @@
 use anyhow::{anyhow, Context};
 use bus_types::{BusSample, TopicType, TopicTypeVisitor};
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::node::NodeView;
+use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::prelude::{CallbackProgression, FileName, NodeName, Path as IoxPath, SemanticString, ServiceName};
 use iceoryx2::service::Service;
 use std::path::PathBuf;
@@ -29,14 +29,16 @@ impl BusDomain {
         if !root.ends_with('/') {
             root.push('/');
         }
-        let root_path = IoxPath::new(root.as_bytes()).map_err(|e| anyhow!("bus root `{root}` is not a valid path: {e:?}"))?;
+        let root_path =
+            IoxPath::new(root.as_bytes()).map_err(|e| anyhow!("bus root `{root}` is not a valid path: {e:?}"))?;
         config.global.set_root_path(&root_path);
         Ok(config)
     }
 
     /// Creates an iceoryx2 node named `name` in this domain.
     pub fn node<S: Service>(&self, name: &str) -> anyhow::Result<Node<S>> {
-        std::fs::create_dir_all(&self.root).with_context(|| format!("cannot create bus root {}", self.root.display()))?;
+        std::fs::create_dir_all(&self.root)
+            .with_context(|| format!("cannot create bus root {}", self.root.display()))?;
         let node_name = NodeName::new(name).map_err(|e| anyhow!("invalid node name `{name}`: {e:?}"))?;
         NodeBuilder::new()
             .name(&node_name)
@@ -166,7 +168,12 @@ impl<S: Service + 'static> TopicTypeVisitor for CreateTopic<'_, S> {
 }
 
 /// Creates the pub/sub service of `topic` (type `ty`) and its paired event service.
-pub fn create_topic<S: Service + 'static>(node: &Node<S>, topic: &str, ty: TopicType, qos: TopicQos) -> anyhow::Result<TopicHandles> {
+pub fn create_topic<S: Service + 'static>(
+    node: &Node<S>,
+    topic: &str,
+    ty: TopicType,
+    qos: TopicQos,
+) -> anyhow::Result<TopicHandles> {
     ty.visit(CreateTopic { node, topic, qos })
 }
 

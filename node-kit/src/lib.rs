@@ -19,7 +19,7 @@ mod ports;
 mod spec;
 
 pub use clock::now_ns;
-pub use context::{run_node, NodeContext, Next, Wake};
+pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use logging::init_tracing;
 pub use ports::{AnyInbox, AnySample, Inbox, Outbox, Received, Waitable};

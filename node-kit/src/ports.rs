@@ -36,21 +36,28 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
             anyhow!("cannot open topic `{topic}` ({}) to publish: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
         })?;
-        let publisher = pubsub.publisher_builder().create().map_err(|e| anyhow!("cannot create a publisher on `{topic}`: {e:?}"))?;
-        let event = node.service_builder(&name).event().open().map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
-        let notifier = event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
+        let publisher = pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot create a publisher on `{topic}`: {e:?}"))?;
+        let event = node
+            .service_builder(&name)
+            .event()
+            .open()
+            .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
+        let notifier =
+            event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
         Ok(Self { publisher, notifier, stage: FixedName::new(stage), topic: topic.to_string() })
     }
 
     /// Stamps `sample` with this stage (`recv_ns` as given, `send_ns` now), publishes it and
     /// wakes the readers. Returns how many subscribers received it.
     pub fn send(&self, mut sample: T, recv_ns: u64) -> anyhow::Result<usize> {
-        let sample_slot = self.publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
+        let sample_slot =
+            self.publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
         sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
-        let delivered = sample_slot
-            .write_payload(sample)
-            .send()
-            .map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
+        let delivered =
+            sample_slot.write_payload(sample).send().map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
         self.notifier.notify().map_err(|e| anyhow!("cannot notify readers of `{}`: {e:?}", self.topic))?;
         Ok(delivered)
     }
@@ -85,7 +92,11 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
             .buffer_size(buffer_size)
             .create()
             .map_err(|e| anyhow!("cannot subscribe to `{topic}` with a buffer of {buffer_size}: {e:?}"))?;
-        let event = node.service_builder(&name).event().open().map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
+        let event = node
+            .service_builder(&name)
+            .event()
+            .open()
+            .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
         let listener = event.listener_builder().create().map_err(|e| anyhow!("cannot listen on `{topic}`: {e:?}"))?;
         Ok(Self { subscriber, listener, topic: topic.to_string() })
     }

@@ -17,8 +17,12 @@ impl TopicRef {
     /// The topic's type; an unknown name is an error naming the topic.
     pub fn topic_type(&self) -> anyhow::Result<TopicType> {
         TopicType::from_name(&self.ty).ok_or_else(|| {
-            anyhow::anyhow!("topic `{}` has unknown type `{}`; this binary knows {:?}", self.name, self.ty,
-                TopicType::ALL.map(|t| t.name()))
+            anyhow::anyhow!(
+                "topic `{}` has unknown type `{}`; this binary knows {:?}",
+                self.name,
+                self.ty,
+                TopicType::ALL.map(|t| t.name())
+            )
         })
     }
 }
@@ -68,7 +72,8 @@ impl NodeSpec {
     /// Reads a spec file, naming the file in every error.
     pub fn read(path: &std::path::Path) -> anyhow::Result<NodeSpec> {
         use anyhow::Context;
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read node spec {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read node spec {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("node spec {} is not valid", path.display()))
     }
 
@@ -81,16 +86,22 @@ impl NodeSpec {
     /// The input named `name`.
     pub fn input(&self, name: &str) -> anyhow::Result<&InputSpec> {
         self.inputs.iter().find(|i| i.name == name).ok_or_else(|| {
-            anyhow::anyhow!("node `{}` has no input `{name}` wired; inputs: {:?}", self.node_id,
-                self.inputs.iter().map(|i| &i.name).collect::<Vec<_>>())
+            anyhow::anyhow!(
+                "node `{}` has no input `{name}` wired; inputs: {:?}",
+                self.node_id,
+                self.inputs.iter().map(|i| &i.name).collect::<Vec<_>>()
+            )
         })
     }
 
     /// The output named `name`.
     pub fn output(&self, name: &str) -> anyhow::Result<&OutputSpec> {
         self.outputs.iter().find(|o| o.name == name).ok_or_else(|| {
-            anyhow::anyhow!("node `{}` has no output `{name}`; outputs: {:?}", self.node_id,
-                self.outputs.iter().map(|o| &o.name).collect::<Vec<_>>())
+            anyhow::anyhow!(
+                "node `{}` has no output `{name}`; outputs: {:?}",
+                self.node_id,
+                self.outputs.iter().map(|o| &o.name).collect::<Vec<_>>()
+            )
         })
     }
 }

@@ -21,14 +21,31 @@ pub enum CatalogueError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     /// Standing cylinder.
-    Cylinder { diameter: f64, height: f64 },
+    Cylinder {
+        diameter: f64,
+        height: f64,
+    },
     /// Box with x, y horizontal and z up.
-    Box { x: f64, y: f64, z: f64 },
+    Box {
+        x: f64,
+        y: f64,
+        z: f64,
+    },
     /// Cylinder lying along x.
-    Lying { diameter: f64, length: f64 },
-    Bowl { diameter: f64, height: f64 },
+    Lying {
+        diameter: f64,
+        length: f64,
+    },
+    Bowl {
+        diameter: f64,
+        height: f64,
+    },
     /// Flat object lying on the table (z thin).
-    Flat { x: f64, y: f64, z: f64 },
+    Flat {
+        x: f64,
+        y: f64,
+        z: f64,
+    },
 }
 
 impl Shape {
@@ -44,7 +61,9 @@ impl Shape {
     /// Half extents of the bounding box (m), for scene views.
     pub fn half_extents(&self) -> [f64; 3] {
         match *self {
-            Shape::Cylinder { diameter, height } | Shape::Bowl { diameter, height } => [diameter / 2.0, diameter / 2.0, height / 2.0],
+            Shape::Cylinder { diameter, height } | Shape::Bowl { diameter, height } => {
+                [diameter / 2.0, diameter / 2.0, height / 2.0]
+            }
             Shape::Box { x, y, z } | Shape::Flat { x, y, z } => [x / 2.0, y / 2.0, z / 2.0],
             Shape::Lying { diameter, length } => [length / 2.0, diameter / 2.0, diameter / 2.0],
         }
@@ -101,21 +120,48 @@ impl Catalogue {
         for (index, o) in file.object.into_iter().enumerate() {
             let err = |message: String| CatalogueError::Object { object: o.name.clone(), message };
             let mm = |i: usize| o.size_mm.get(i).copied().map(|v| v / 1000.0);
-            let need = |n: usize| if o.size_mm.len() == n { Ok(()) } else { Err(err(format!("shape `{}` takes {n} sizes, found {}", o.shape, o.size_mm.len()))) };
+            let need = |n: usize| {
+                if o.size_mm.len() == n {
+                    Ok(())
+                } else {
+                    Err(err(format!("shape `{}` takes {n} sizes, found {}", o.shape, o.size_mm.len())))
+                }
+            };
             let shape = match o.shape.as_str() {
-                "cylinder" => { need(2)?; Shape::Cylinder { diameter: mm(0).unwrap(), height: mm(1).unwrap() } }
-                "bowl" => { need(2)?; Shape::Bowl { diameter: mm(0).unwrap(), height: mm(1).unwrap() } }
-                "lying" => { need(2)?; Shape::Lying { diameter: mm(0).unwrap(), length: mm(1).unwrap() } }
-                "box" => { need(3)?; Shape::Box { x: mm(0).unwrap(), y: mm(1).unwrap(), z: mm(2).unwrap() } }
-                "flat" => { need(3)?; Shape::Flat { x: mm(0).unwrap(), y: mm(1).unwrap(), z: mm(2).unwrap() } }
-                other => return Err(err(format!("unknown shape `{other}`, expected one of: cylinder, box, lying, bowl, flat"))),
+                "cylinder" => {
+                    need(2)?;
+                    Shape::Cylinder { diameter: mm(0).unwrap(), height: mm(1).unwrap() }
+                }
+                "bowl" => {
+                    need(2)?;
+                    Shape::Bowl { diameter: mm(0).unwrap(), height: mm(1).unwrap() }
+                }
+                "lying" => {
+                    need(2)?;
+                    Shape::Lying { diameter: mm(0).unwrap(), length: mm(1).unwrap() }
+                }
+                "box" => {
+                    need(3)?;
+                    Shape::Box { x: mm(0).unwrap(), y: mm(1).unwrap(), z: mm(2).unwrap() }
+                }
+                "flat" => {
+                    need(3)?;
+                    Shape::Flat { x: mm(0).unwrap(), y: mm(1).unwrap(), z: mm(2).unwrap() }
+                }
+                other => {
+                    return Err(err(format!(
+                        "unknown shape `{other}`, expected one of: cylinder, box, lying, bowl, flat"
+                    )))
+                }
             };
             if o.size_mm.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(err("sizes must be positive".into()));
             }
             let mut preshapes = Vec::new();
             for p in &o.preshapes {
-                let id = file.preshapes.iter().position(|q| q == p).ok_or_else(|| err(format!("unknown pre-shape `{p}`, expected one of: {}", file.preshapes.join(", "))))?;
+                let id = file.preshapes.iter().position(|q| q == p).ok_or_else(|| {
+                    err(format!("unknown pre-shape `{p}`, expected one of: {}", file.preshapes.join(", ")))
+                })?;
                 preshapes.push(id as u32);
             }
             if preshapes.is_empty() {
@@ -154,7 +200,10 @@ mod tests {
         let mug = catalogue.object("mug").unwrap();
         assert_eq!(mug.name, "025_mug");
         assert!(mug.handle);
-        assert_eq!(mug.preshapes.iter().map(|p| catalogue.preshape_name(*p)).collect::<Vec<_>>(), ["power", "hook", "pinch"]);
+        assert_eq!(
+            mug.preshapes.iter().map(|p| catalogue.preshape_name(*p)).collect::<Vec<_>>(),
+            ["power", "hook", "pinch"]
+        );
         assert_eq!(mug.shape, Shape::Cylinder { diameter: 0.080, height: 0.082 });
     }
 

@@ -90,14 +90,30 @@ pub fn validate_tagged_config(
     variants: &[(&str, VariantValidator)],
 ) -> Result<serde_json::Value, ConfigIssue> {
     let names: Vec<&str> = variants.iter().map(|(n, _)| *n).collect();
-    let mut table = value.as_table().cloned().ok_or_else(|| ConfigIssue { path: vec![], message: "config must be a table".into() })?;
+    let mut table = value
+        .as_table()
+        .cloned()
+        .ok_or_else(|| ConfigIssue { path: vec![], message: "config must be a table".into() })?;
     let chosen = match table.remove(tag) {
-        None => return Err(ConfigIssue { path: vec![], message: format!("missing field `{tag}`, expected one of: {}", names.join(", ")) }),
+        None => {
+            return Err(ConfigIssue {
+                path: vec![],
+                message: format!("missing field `{tag}`, expected one of: {}", names.join(", ")),
+            })
+        }
         Some(toml::Value::String(s)) => s,
-        Some(other) => return Err(ConfigIssue { path: vec![tag.into()], message: format!("`{tag}` must be a string, found {}", other.type_str()) }),
+        Some(other) => {
+            return Err(ConfigIssue {
+                path: vec![tag.into()],
+                message: format!("`{tag}` must be a string, found {}", other.type_str()),
+            })
+        }
     };
     let Some((_, validate)) = variants.iter().find(|(n, _)| *n == chosen) else {
-        return Err(ConfigIssue { path: vec![tag.into()], message: format!("unknown variant `{chosen}`, expected one of: {}", names.join(", ")) });
+        return Err(ConfigIssue {
+            path: vec![tag.into()],
+            message: format!("unknown variant `{chosen}`, expected one of: {}", names.join(", ")),
+        });
     };
     let mut json = validate(&toml::Value::Table(table))?;
     if let Some(object) = json.as_object_mut() {

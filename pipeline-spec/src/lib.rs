@@ -20,11 +20,12 @@ mod tree;
 mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
-pub use kinds::{validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, VariantValidator};
-pub use load::{load_pipeline, parse_override, LoadOptions, Override};
-pub use model::{
-    BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic,
+pub use kinds::{
+    validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor,
+    VariantValidator,
 };
+pub use load::{load_pipeline, parse_override, LoadOptions, Override};
+pub use model::{BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
 
 /// The TOML value type node configs are validated from (re-exported so node crates need no
 /// TOML dependency of their own).

@@ -17,9 +17,8 @@ pub struct Override {
 
 /// Parses `path=value` as given on the command line.
 pub fn parse_override(text: &str) -> Result<Override, String> {
-    let (path, value) = text
-        .split_once('=')
-        .ok_or_else(|| format!("override `{text}` has no `=`; write it as node.key=value"))?;
+    let (path, value) =
+        text.split_once('=').ok_or_else(|| format!("override `{text}` has no `=`; write it as node.key=value"))?;
     let path: Vec<String> = path.trim().split('.').map(|s| s.trim().to_string()).collect();
     if path.len() < 2 || path.iter().any(|s| s.is_empty()) {
         return Err(format!("override `{text}`: the path must name a node and a key, like source.config.speed=2.0"));
@@ -75,7 +74,11 @@ fn load_with_includes(path: &Path, sources: &mut SourceMap, stack: &mut Vec<Path
     let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
     if stack.contains(&canonical) {
         let chain: Vec<String> = stack.iter().chain([&canonical]).map(|p| p.display().to_string()).collect();
-        return Err(Diagnostic { location: None, node: None, message: format!("include cycle: {}", chain.join(" -> ")) });
+        return Err(Diagnostic {
+            location: None,
+            node: None,
+            message: format!("include cycle: {}", chain.join(" -> ")),
+        });
     }
     let text = std::fs::read_to_string(path).map_err(|e| Diagnostic {
         location: None,

@@ -133,4 +133,3 @@ impl Topic {
 pub fn service_name_of(topic: &str) -> String {
     format!("mpf/{topic}")
 }
-

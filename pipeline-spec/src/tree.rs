@@ -72,7 +72,9 @@ impl Sv {
             SvKind::Integer(i) => toml::Value::Integer(*i),
             SvKind::Float(f) => toml::Value::Float(*f),
             SvKind::Boolean(b) => toml::Value::Boolean(*b),
-            SvKind::Datetime(d) => d.parse().map(toml::Value::Datetime).unwrap_or_else(|_| toml::Value::String(d.clone())),
+            SvKind::Datetime(d) => {
+                d.parse().map(toml::Value::Datetime).unwrap_or_else(|_| toml::Value::String(d.clone()))
+            }
             SvKind::Array(items) => toml::Value::Array(items.iter().map(Sv::to_toml).collect()),
             SvKind::Table(entries) => {
                 let mut table = toml::Table::new();
@@ -180,9 +182,9 @@ fn from_de_value(file: usize, value: &DeValue<'_>, offset: usize) -> Sv {
         }
         DeValue::Boolean(b) => SvKind::Boolean(*b),
         DeValue::Datetime(d) => SvKind::Datetime(d.to_string()),
-        DeValue::Array(items) => SvKind::Array(
-            items.iter().map(|v| from_de_value(file, v.get_ref(), v.span().start)).collect(),
-        ),
+        DeValue::Array(items) => {
+            SvKind::Array(items.iter().map(|v| from_de_value(file, v.get_ref(), v.span().start)).collect())
+        }
         DeValue::Table(table) => return from_de_table(file, table, offset),
     };
     Sv { at, kind }

@@ -2,9 +2,7 @@
 
 use crate::diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
 use crate::kinds::NodeKindDescriptor;
-use crate::model::{
-    BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic,
-};
+use crate::model::{BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
 use crate::tree::{At, Entry, Sv, SvKind};
 use bus_types::TopicType;
 use std::collections::{BTreeMap, BTreeSet};
@@ -49,7 +47,11 @@ impl Checker<'_> {
         if entry.value.entries().is_some() {
             Some(&entry.value)
         } else {
-            self.report(entry.value.at, node, format!("`{}` must be a table, found a {}", entry.key, entry.value.type_name()));
+            self.report(
+                entry.value.at,
+                node,
+                format!("`{}` must be a table, found a {}", entry.key, entry.value.type_name()),
+            );
             None
         }
     }
@@ -58,7 +60,11 @@ impl Checker<'_> {
         match &entry.value.kind {
             SvKind::String(s) => Some(s.clone()),
             _ => {
-                self.report(entry.value.at, node, format!("`{}` must be a string, found a {}", entry.key, entry.value.type_name()));
+                self.report(
+                    entry.value.at,
+                    node,
+                    format!("`{}` must be a string, found a {}", entry.key, entry.value.type_name()),
+                );
                 None
             }
         }
@@ -72,7 +78,11 @@ impl Checker<'_> {
                 None
             }
             _ => {
-                self.report(entry.value.at, node, format!("`{}` must be an integer, found a {}", entry.key, entry.value.type_name()));
+                self.report(
+                    entry.value.at,
+                    node,
+                    format!("`{}` must be an integer, found a {}", entry.key, entry.value.type_name()),
+                );
                 None
             }
         }
@@ -172,7 +182,11 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
             let found = kinds.iter().find(|d| d.kind == k);
             if found.is_none() {
                 let known: Vec<&str> = kinds.iter().map(|d| d.kind).collect();
-                c.report(kind_entry.value.at, node, format!("unknown node kind `{k}`, expected one of: {}", known.join(", ")));
+                c.report(
+                    kind_entry.value.at,
+                    node,
+                    format!("unknown node kind `{k}`, expected one of: {}", known.join(", ")),
+                );
             }
             found
         }),
@@ -188,7 +202,8 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
         }
     }
 
-    let mut outputs: Vec<String> = kind.map(|k| k.outputs.iter().map(|p| p.name.to_string()).collect()).unwrap_or_default();
+    let mut outputs: Vec<String> =
+        kind.map(|k| k.outputs.iter().map(|p| p.name.to_string()).collect()).unwrap_or_default();
     if let Some(outputs_entry) = table.get("outputs") {
         match &outputs_entry.value.kind {
             SvKind::Array(items) => {
@@ -198,7 +213,11 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
                         (SvKind::String(s), Some(k)) if k.outputs.iter().any(|p| p.name == s) => chosen.push(s.clone()),
                         (SvKind::String(s), Some(k)) => {
                             let known: Vec<&str> = k.outputs.iter().map(|p| p.name).collect();
-                            c.report(item.at, node, format!("kind `{}` has no output `{s}`, expected one of: {}", k.kind, known.join(", ")));
+                            c.report(
+                                item.at,
+                                node,
+                                format!("kind `{}` has no output `{s}`, expected one of: {}", k.kind, known.join(", ")),
+                            );
                         }
                         (SvKind::String(_), None) => {}
                         _ => c.report(item.at, node, format!("outputs must be strings, found a {}", item.type_name())),
@@ -269,7 +288,9 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
     if let Some(e) = table.get("required") {
         match e.value.kind {
             SvKind::Boolean(b) => required = b,
-            _ => c.report(e.value.at, node, format!("`required` must be true or false, found a {}", e.value.type_name())),
+            _ => {
+                c.report(e.value.at, node, format!("`required` must be true or false, found a {}", e.value.type_name()))
+            }
         }
     }
     let shutdown_grace_ms = table.get("shutdown_grace_ms").and_then(|e| c.count(e, node, 0)).unwrap_or(3000);
@@ -290,7 +311,11 @@ fn parse_policy(c: &mut Checker<'_>, text: &str, at: At, node: Option<&str>) -> 
 }
 
 /// Resolves inputs to topics, checks types, orders the nodes.
-fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>, external_topics: &[(String, TopicType)]) -> (Vec<NodeDecl>, Vec<Topic>) {
+fn wire(
+    c: &mut Checker<'_>,
+    raw: Vec<RawNode<'_>>,
+    external_topics: &[(String, TopicType)],
+) -> (Vec<NodeDecl>, Vec<Topic>) {
     // Topic name -> (type, publisher); external topics have no publisher in this file.
     let mut produced: BTreeMap<String, (TopicType, String)> = BTreeMap::new();
     for (name, ty) in external_topics {
@@ -318,16 +343,32 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>, external_topics: &[(String, 
             let declared = kind.inputs.iter().find(|p| p.name == entry.key);
             if declared.is_none() && !kind.accepts_any_input {
                 let known: Vec<&str> = kind.inputs.iter().map(|p| p.name).collect();
-                let expected = if known.is_empty() { "it has no inputs".to_string() } else { format!("expected one of: {}", known.join(", ")) };
-                c.report(entry.key_at, Some(id), format!("kind `{}` has no input `{}`, {expected}", kind.kind, entry.key));
+                let expected = if known.is_empty() {
+                    "it has no inputs".to_string()
+                } else {
+                    format!("expected one of: {}", known.join(", "))
+                };
+                c.report(
+                    entry.key_at,
+                    Some(id),
+                    format!("kind `{}` has no input `{}`, {expected}", kind.kind, entry.key),
+                );
                 continue;
             }
             if source == "*" {
                 if !kind.accepts_any_input {
-                    c.report(entry.value.at, Some(id), format!("input `{}`: `*` (every topic) is only accepted by kinds that take any input, like logger", entry.key));
+                    c.report(
+                        entry.value.at,
+                        Some(id),
+                        format!(
+                            "input `{}`: `*` (every topic) is only accepted by kinds that take any input, like logger",
+                            entry.key
+                        ),
+                    );
                     continue;
                 }
-                let topics: Vec<String> = produced.iter().filter(|(_, (_, publisher))| publisher != id).map(|(t, _)| t.clone()).collect();
+                let topics: Vec<String> =
+                    produced.iter().filter(|(_, (_, publisher))| publisher != id).map(|(t, _)| t.clone()).collect();
                 for topic in &topics {
                     if let Some((_, publisher)) = produced.get(topic).filter(|(_, p)| !p.is_empty()) {
                         depends.entry(id.to_string()).or_default().insert(publisher.clone());
@@ -337,43 +378,75 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>, external_topics: &[(String, 
                 continue;
             }
             let Some((src_node, src_output)) = source.split_once('.') else {
-                c.report(entry.value.at, Some(id), format!("input `{}` = \"{source}\": write the source as `node.output`", entry.key));
+                c.report(
+                    entry.value.at,
+                    Some(id),
+                    format!("input `{}` = \"{source}\": write the source as `node.output`", entry.key),
+                );
                 continue;
             };
             if !node_ids.contains(src_node) && !produced.contains_key(source.as_str()) {
-                c.report(entry.value.at, Some(id), format!("input `{}` reads from `{source}`, but there is no node `{src_node}`", entry.key));
+                c.report(
+                    entry.value.at,
+                    Some(id),
+                    format!("input `{}` reads from `{source}`, but there is no node `{src_node}`", entry.key),
+                );
                 continue;
             }
             let Some((ty, _)) = produced.get(source) else {
-                let outputs: Vec<String> = produced.keys().filter(|t| t.starts_with(&format!("{src_node}."))).cloned().collect();
-                c.report(entry.value.at, Some(id), format!(
+                let outputs: Vec<String> =
+                    produced.keys().filter(|t| t.starts_with(&format!("{src_node}."))).cloned().collect();
+                c.report(
+                    entry.value.at,
+                    Some(id),
+                    format!(
                     "input `{}` reads from `{source}`, but node `{src_node}` has no output `{src_output}`; it has: {}",
-                    entry.key, if outputs.is_empty() { "none".to_string() } else { outputs.join(", ") }));
+                    entry.key, if outputs.is_empty() { "none".to_string() } else { outputs.join(", ") }),
+                );
                 continue;
             };
             if src_node == id {
-                c.report(entry.value.at, Some(id), format!("input `{}` reads the node's own output `{source}`", entry.key));
+                c.report(
+                    entry.value.at,
+                    Some(id),
+                    format!("input `{}` reads the node's own output `{source}`", entry.key),
+                );
                 continue;
             }
             if let Some(port) = declared {
                 if port.ty != *ty {
-                    c.report(entry.value.at, Some(id), format!(
-                        "type mismatch: input `{}` takes {} but `{source}` carries {}", entry.key, port.ty, ty));
+                    c.report(
+                        entry.value.at,
+                        Some(id),
+                        format!("type mismatch: input `{}` takes {} but `{source}` carries {}", entry.key, port.ty, ty),
+                    );
                     continue;
                 }
             }
             if let Some(previous) = seen_sources.insert(source.clone(), entry.key.clone()) {
-                c.report(entry.value.at, Some(id), format!("duplicate input: `{source}` is already wired to input `{previous}`"));
+                c.report(
+                    entry.value.at,
+                    Some(id),
+                    format!("duplicate input: `{source}` is already wired to input `{previous}`"),
+                );
                 continue;
             }
             if node_ids.contains(src_node) {
                 depends.entry(id.to_string()).or_default().insert(src_node.to_string());
             }
-            inputs.push(InputDecl { name: entry.key.clone(), source: InputSource::Topic(source.clone()), topics: vec![source.clone()] });
+            inputs.push(InputDecl {
+                name: entry.key.clone(),
+                source: InputSource::Topic(source.clone()),
+                topics: vec![source.clone()],
+            });
         }
         for port in kind.inputs.iter().filter(|p| p.required) {
             if !node.inputs.iter().any(|(e, _)| e.key == port.name) {
-                c.report(node.key_at, Some(id), format!("missing input `{}` ({}) required by kind `{}`", port.name, port.ty, kind.kind));
+                c.report(
+                    node.key_at,
+                    Some(id),
+                    format!("missing input `{}` ({}) required by kind `{}`", port.name, port.ty, kind.kind),
+                );
             }
         }
         decls.push(NodeDecl {
@@ -395,7 +468,10 @@ fn wire(c: &mut Checker<'_>, raw: Vec<RawNode<'_>>, external_topics: &[(String, 
     while !remaining.is_empty() {
         let done: BTreeSet<String> = ordered.iter().map(|n| n.id.clone()).collect();
         let ready = remaining.iter().position(|n| {
-            depends.get(&n.id).map(|deps| deps.iter().all(|d| done.contains(d) || !node_ids.contains(d.as_str()))).unwrap_or(true)
+            depends
+                .get(&n.id)
+                .map(|deps| deps.iter().all(|d| done.contains(d) || !node_ids.contains(d.as_str())))
+                .unwrap_or(true)
         });
         match ready {
             Some(i) => ordered.push(remaining.remove(i)),

@@ -71,11 +71,19 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
                 });
             }
             if !transforms.is_empty() {
-                views.insert(0, View { topic: "/tf".into(), schema: "foxglove.FrameTransforms", message: json!({ "transforms": transforms }) });
+                views.insert(
+                    0,
+                    View {
+                        topic: "/tf".into(),
+                        schema: "foxglove.FrameTransforms",
+                        message: json!({ "transforms": transforms }),
+                    },
+                );
             }
         }
         TopicType::ObjectPoseEstimate | TopicType::HandInObject => {
-            let valid = sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0;
+            let valid =
+                sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0;
             let frame = if ty == TopicType::ObjectPoseEstimate { "world" } else { object_frame };
             if let (true, Some((position, orientation))) = (valid, sample.get("pose").and_then(foxglove_pose)) {
                 views.push(View {
@@ -87,8 +95,11 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
             }
         }
         TopicType::GraspPrediction => {
-            let valid = sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0;
-            if let (true, Some((position, orientation))) = (valid, sample.pointer("/best/wrist_pose").and_then(foxglove_pose)) {
+            let valid =
+                sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0;
+            if let (true, Some((position, orientation))) =
+                (valid, sample.pointer("/best/wrist_pose").and_then(foxglove_pose))
+            {
                 views.push(View {
                     topic: format!("{mcap_topic}/wrist"),
                     schema: "foxglove.PoseInFrame",
@@ -110,8 +121,15 @@ mod tests {
     #[test]
     fn mocap_frame_gives_tf_and_poses_for_valid_bodies_only() {
         let mut frame = MocapFrame { trace: TraceHeader::new(0, 1_500_000_000), ..Default::default() };
-        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: Pose::IDENTITY, ..Default::default() };
-        frame.bodies[1] = RigidBody { id: 2, flags: 0, name: FixedName::new("object"), pose: Pose::IDENTITY, ..Default::default() };
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: flags::VALID,
+            name: FixedName::new("hand"),
+            pose: Pose::IDENTITY,
+            ..Default::default()
+        };
+        frame.bodies[1] =
+            RigidBody { id: 2, flags: 0, name: FixedName::new("object"), pose: Pose::IDENTITY, ..Default::default() };
         frame.n_bodies = 2;
         let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object");
         assert_eq!(views.len(), 2);
@@ -124,7 +142,13 @@ mod tests {
     #[test]
     fn non_finite_pose_gives_no_view() {
         let mut frame = MocapFrame::default();
-        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: Pose::IDENTITY, ..Default::default() };
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: flags::VALID,
+            name: FixedName::new("hand"),
+            pose: Pose::IDENTITY,
+            ..Default::default()
+        };
         frame.bodies[0].pose.translation[0] = f64::NAN;
         frame.n_bodies = 1;
         assert!(views_of(TopicType::MocapFrame, "/m", &frame.to_json(), "object").is_empty());

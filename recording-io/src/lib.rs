@@ -15,7 +15,7 @@ mod reader;
 mod writer;
 
 pub use foxglove::{foxglove_schema, views_of};
-pub use reader::{file_hash, read_recording, stream_messages, MessageRef, ReadError, Recording, RecordedMessage};
+pub use reader::{file_hash, read_recording, stream_messages, MessageRef, ReadError, RecordedMessage, Recording};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

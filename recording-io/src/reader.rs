@@ -12,7 +12,9 @@ pub enum ReadError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not an MCAP file ({source}); record one with `mpf run` and a logger node")]
     NotMcap { path: PathBuf, source: mcap::McapError },
-    #[error("{path} is damaged or truncated after {intact_messages} intact messages ({source}); the intact part is used")]
+    #[error(
+        "{path} is damaged or truncated after {intact_messages} intact messages ({source}); the intact part is used"
+    )]
     Truncated { path: PathBuf, intact_messages: usize, source: mcap::McapError },
     #[error("{path}: message {index} on `{topic}` is not valid JSON: {source}")]
     BadJson { path: PathBuf, index: usize, topic: String, source: serde_json::Error },
@@ -64,7 +66,8 @@ pub struct MessageRef<'a> {
 
 /// Reads every message of `path` whose topic passes `keep`.
 pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
-    let mut recording = Recording { path: path.to_path_buf(), messages: Vec::new(), metadata: BTreeMap::new(), damage: None };
+    let mut recording =
+        Recording { path: path.to_path_buf(), messages: Vec::new(), metadata: BTreeMap::new(), damage: None };
     recording.damage = stream_messages(path, |m| {
         if keep(m.topic) {
             recording.messages.push(RecordedMessage {
@@ -98,7 +101,10 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
 /// Calls `on_message` for every message of `path` in file order without keeping them, so
 /// recordings larger than memory can be processed. Returns the damage, if the file broke off
 /// (everything before it was delivered).
-pub fn stream_messages(path: &Path, mut on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
+pub fn stream_messages(
+    path: &Path,
+    mut on_message: impl FnMut(MessageRef<'_>),
+) -> Result<Option<ReadError>, ReadError> {
     let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
         .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;

@@ -35,7 +35,12 @@ pub struct WriterOptions {
 
 impl Default for WriterOptions {
     fn default() -> Self {
-        Self { compression: Some(mcap::Compression::Zstd), chunk_size: 256 * 1024, foxglove_views: true, object_frame: "object".into() }
+        Self {
+            compression: Some(mcap::Compression::Zstd),
+            chunk_size: 256 * 1024,
+            foxglove_views: true,
+            object_frame: "object".into(),
+        }
     }
 }
 
@@ -61,7 +66,14 @@ impl RecordingWriter {
             .library(concat!("mpf ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|source| WriteError::Mcap { path: path.to_path_buf(), source })?;
-        Ok(Self { writer: Some(writer), path: path.to_path_buf(), options, schemas: HashMap::new(), channels: HashMap::new(), messages_written: 0 })
+        Ok(Self {
+            writer: Some(writer),
+            path: path.to_path_buf(),
+            options,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            messages_written: 0,
+        })
     }
 
     fn mcap_err(&self, source: mcap::McapError) -> WriteError {
@@ -85,7 +97,8 @@ impl RecordingWriter {
                 id
             }
         };
-        let id = self.writer()?.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.mcap_err(e))?;
+        let id =
+            self.writer()?.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.mcap_err(e))?;
         self.channels.insert(topic.to_string(), id);
         Ok(id)
     }
@@ -104,14 +117,25 @@ impl RecordingWriter {
     ) -> Result<(), WriteError> {
         let channel_id = self.channel(topic, schema_name, schema)?;
         let data = serde_json::to_vec(message).expect("a serde_json::Value always serialises");
-        let header = MessageHeader { channel_id, sequence: sequence as u32, log_time: log_time_ns, publish_time: publish_time_ns };
+        let header = MessageHeader {
+            channel_id,
+            sequence: sequence as u32,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
         self.writer()?.write_to_known_channel(&header, &data).map_err(|e| self.mcap_err(e))?;
         self.messages_written += 1;
         Ok(())
     }
 
     /// Writes a bus sample on its own channel, then its Foxglove views.
-    pub fn write_sample(&mut self, bus_topic: &str, ty: TopicType, sample: &serde_json::Value, log_time_ns: u64) -> Result<(), WriteError> {
+    pub fn write_sample(
+        &mut self,
+        bus_topic: &str,
+        ty: TopicType,
+        sample: &serde_json::Value,
+        log_time_ns: u64,
+    ) -> Result<(), WriteError> {
         let topic = mcap_topic(bus_topic);
         let sequence = sample.pointer("/trace/origin_seq").and_then(|v| v.as_u64()).unwrap_or(0);
         let capture_ns = sample.pointer("/trace/capture_ns").and_then(|v| v.as_u64()).unwrap_or(log_time_ns);

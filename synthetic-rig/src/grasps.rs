@@ -66,7 +66,9 @@ fn family(object: &Object, preshape: &str) -> Family {
         ("power", Shape::Flat { .. }) => Family::Top { max_tilt: 25f64.to_radians(), align: true, offset: 0.3 },
         ("spherical", _) => Family::Top { max_tilt: 20f64.to_radians(), align: false, offset: 0.15 },
         ("tripod", Shape::Lying { .. }) | ("pinch", Shape::Lying { .. }) => Family::LyingTop { at_end: true },
-        ("tripod", Shape::Box { .. } | Shape::Flat { .. }) => Family::Top { max_tilt: 40f64.to_radians(), align: true, offset: 0.35 },
+        ("tripod", Shape::Box { .. } | Shape::Flat { .. }) => {
+            Family::Top { max_tilt: 40f64.to_radians(), align: true, offset: 0.35 }
+        }
         ("tripod", _) => Family::Top { max_tilt: 40f64.to_radians(), align: false, offset: 0.3 },
         ("pinch", Shape::Cylinder { .. } | Shape::Bowl { .. }) => Family::Rim,
         ("pinch", _) => Family::Top { max_tilt: 30f64.to_radians(), align: true, offset: 0.35 },
@@ -81,7 +83,13 @@ fn is_precision(preshape: &str) -> bool {
 }
 
 /// A wrist pose from its approach axis, a hint of the fingers' direction and the contact point.
-fn wrist_pose(approach: Vector3<f64>, fingers_hint: Vector3<f64>, contact: Vector3<f64>, standoff: f64, roll: f64) -> Isometry3<f64> {
+fn wrist_pose(
+    approach: Vector3<f64>,
+    fingers_hint: Vector3<f64>,
+    contact: Vector3<f64>,
+    standoff: f64,
+    roll: f64,
+) -> Isometry3<f64> {
     let x = approach.normalize();
     let mut z = fingers_hint - x * fingers_hint.dot(&x);
     if z.norm() < 1e-6 {
@@ -125,7 +133,11 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
     let [hx, hy, _] = shape.half_extents();
     (0..count)
         .map(|i| {
-            let u = [(halton(i as u64, 2) + phase.0) % 1.0, (halton(i as u64, 3) + phase.1) % 1.0, (halton(i as u64, 5) + phase.2) % 1.0];
+            let u = [
+                (halton(i as u64, 2) + phase.0) % 1.0,
+                (halton(i as u64, 3) + phase.1) % 1.0,
+                (halton(i as u64, 5) + phase.2) % 1.0,
+            ];
             let roll = rng.uniform(-ROLL_JITTER, ROLL_JITTER);
             let pose = match family {
                 Family::SideWrap { avoid_handle } => {
@@ -133,10 +145,18 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
                         Shape::Box { x, y, .. } => {
                             // Approach a face whose width across the palm fits the hand.
                             let mut faces: Vec<f64> = Vec::new();
-                            if x <= HAND_SPAN { faces.extend([FRAC_PI_2, -FRAC_PI_2]); }
-                            if y <= HAND_SPAN { faces.extend([0.0, PI]); }
-                            if faces.is_empty() { faces.extend([FRAC_PI_2, -FRAC_PI_2]); }
-                            if avoid_handle { faces.retain(|f| f.cos() < 0.5); }
+                            if x <= HAND_SPAN {
+                                faces.extend([FRAC_PI_2, -FRAC_PI_2]);
+                            }
+                            if y <= HAND_SPAN {
+                                faces.extend([0.0, PI]);
+                            }
+                            if faces.is_empty() {
+                                faces.extend([FRAC_PI_2, -FRAC_PI_2]);
+                            }
+                            if avoid_handle {
+                                faces.retain(|f| f.cos() < 0.5);
+                            }
                             let face = faces[((u[0] * faces.len() as f64) as usize).min(faces.len() - 1)];
                             face + ((u[0] * faces.len() as f64).fract() - 0.5) * 50f64.to_radians()
                         }
@@ -164,7 +184,8 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
                     wrist_pose(approach, horizontal(roll_about_vertical + FRAC_PI_2), contact, standoff, roll)
                 }
                 Family::Rim => {
-                    let azimuth = if object.handle { 45f64.to_radians() + u[0] * 270f64.to_radians() } else { u[0] * TAU };
+                    let azimuth =
+                        if object.handle { 45f64.to_radians() + u[0] * 270f64.to_radians() } else { u[0] * TAU };
                     let elevation = (30.0 + 40.0 * u[1]).to_radians();
                     let out = horizontal(azimuth);
                     let approach = -out * elevation.cos() - Vector3::z() * elevation.sin();
@@ -187,15 +208,24 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
                         _ => u[0] * TAU,
                     };
                     let out = horizontal(azimuth);
-                    let z = match shape { Shape::Bowl { .. } => height * 0.9, _ => height * (0.4 + 0.3 * u[1]) };
+                    let z = match shape {
+                        Shape::Bowl { .. } => height * 0.9,
+                        _ => height * (0.4 + 0.3 * u[1]),
+                    };
                     let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * z;
                     // Thumb on top: fingers point along the edge's tangent.
                     let sign = if u[2] < 0.5 { 1.0 } else { -1.0 };
                     wrist_pose(-out, Vector3::new(-azimuth.sin(), azimuth.cos(), 0.0) * sign, contact, standoff, roll)
                 }
                 Family::LyingTop { at_end } => {
-                    let Shape::Lying { length, diameter } = shape else { unreachable!("lying family on a lying shape") };
-                    let along = if at_end { (if u[0] < 0.5 { -1.0 } else { 1.0 }) * (0.25 + 0.2 * (u[0] * 2.0).fract()) } else { (u[0] - 0.5) * 0.6 };
+                    let Shape::Lying { length, diameter } = shape else {
+                        unreachable!("lying family on a lying shape")
+                    };
+                    let along = if at_end {
+                        (if u[0] < 0.5 { -1.0 } else { 1.0 }) * (0.25 + 0.2 * (u[0] * 2.0).fract())
+                    } else {
+                        (u[0] - 0.5) * 0.6
+                    };
                     let tilt = (if at_end { 35.0 } else { 25.0 } * u[1]).to_radians();
                     let tilt_dir = u[2] * TAU;
                     let approach = (-Vector3::z() * tilt.cos() + horizontal(tilt_dir) * tilt.sin()).normalize();
@@ -226,8 +256,14 @@ mod tests {
                     // The wrist is never inside the object's bounding cylinder.
                     let [hx, hy, _] = object.shape.half_extents();
                     let t = a.pose.translation.vector;
-                    let inside = t.x.abs() < hx * 0.9 && t.y.abs() < hy * 0.9 && t.z > 0.0 && t.z < object.shape.height() * 0.9;
-                    assert!(!inside, "{} {}: grasp {i} inside the object at {t:?}", object.name, catalogue.preshape_name(preshape));
+                    let inside =
+                        t.x.abs() < hx * 0.9 && t.y.abs() < hy * 0.9 && t.z > 0.0 && t.z < object.shape.height() * 0.9;
+                    assert!(
+                        !inside,
+                        "{} {}: grasp {i} inside the object at {t:?}",
+                        object.name,
+                        catalogue.preshape_name(preshape)
+                    );
                     for b in &grasps[i + 1..] {
                         let dt = (a.pose.translation.vector - b.pose.translation.vector).norm();
                         let dr = a.pose.rotation.angle_to(&b.pose.rotation);

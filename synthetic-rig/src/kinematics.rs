@@ -79,7 +79,8 @@ impl TrialMotion {
     /// approach axis being the hand frame's x.
     pub fn new(start: Isometry3<f64>, grasp: Isometry3<f64>, subject: &Subject, rng: &mut Rng) -> Self {
         let reach = ((0.9 + 0.12 * rng.normal()) * subject.speed_factor).clamp(0.55, 1.5);
-        let phases = Phases { rest: rng.uniform(0.3, 0.6), reach, hold: rng.uniform(0.25, 0.45), ret: rng.uniform(0.6, 0.9) };
+        let phases =
+            Phases { rest: rng.uniform(0.3, 0.6), reach, hold: rng.uniform(0.25, 0.45), ret: rng.uniform(0.6, 0.9) };
         let p0 = start.translation.vector;
         let g = grasp.translation.vector;
         let approach = grasp.rotation * Vector3::x();
@@ -187,11 +188,17 @@ impl TrialMotion {
         }
         if t <= p.contact() {
             let tau = (t - p.rest) / p.reach;
-            let position = if tau >= 1.0 { self.grasp.translation.vector } else { self.point_at_length(self.progress(tau) * self.path_length()) };
+            let position = if tau >= 1.0 {
+                self.grasp.translation.vector
+            } else {
+                self.point_at_length(self.progress(tau) * self.path_length())
+            };
             let rotation_progress = min_jerk(tau / self.rotation_end);
             let mut rotation = self.start.rotation.slerp(&self.grasp.rotation, rotation_progress);
             let window = (PI * tau).sin();
-            let wobble = self.wobble_amplitude * window * (2.0 * PI * self.wobble_frequency * (t - p.rest) + self.wobble_phase).sin();
+            let wobble = self.wobble_amplitude
+                * window
+                * (2.0 * PI * self.wobble_frequency * (t - p.rest) + self.wobble_phase).sin();
             rotation = UnitQuaternion::from_axis_angle(&self.wobble_axis, wobble) * rotation;
             return Isometry3::from_parts(Translation3::from(position), rotation);
         }
@@ -224,7 +231,8 @@ mod tests {
         assert!((quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, 0.0) - 0.2).abs() < 1e-12);
         assert!((quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, h) - 0.8).abs() < 1e-12);
         let dt = 1e-6;
-        let v_end = (quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, h) - quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, h - dt)) / dt;
+        let v_end =
+            (quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, h) - quintic(0.2, 1.0, 0.0, 0.8, 0.5, 0.0, h, h - dt)) / dt;
         assert!((v_end - 0.5).abs() < 1e-3, "{v_end}");
     }
 }

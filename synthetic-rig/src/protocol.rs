@@ -69,7 +69,10 @@ pub struct TrialPlan {
 impl TrialPlan {
     /// The object's pose in the world.
     pub fn object_pose(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(Translation3::from(self.placement.position()), UnitQuaternion::from_euler_angles(0.0, 0.0, self.object_yaw))
+        Isometry3::from_parts(
+            Translation3::from(self.placement.position()),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.object_yaw),
+        )
     }
 
     /// The grasp's wrist pose in the world.
@@ -114,7 +117,10 @@ pub fn subjects(seed: u64, count: u32) -> Vec<Subject> {
                 curvature: rng.uniform(0.02, 0.06),
                 lateral_bias: side * rng.uniform(0.6, 1.0),
                 lift: rng.uniform(0.03, 0.08),
-                start: Isometry3::from_parts(Translation3::from(Vector3::new(0.0, 0.0, 0.08) + offset), yaw * palm_down),
+                start: Isometry3::from_parts(
+                    Translation3::from(Vector3::new(0.0, 0.0, 0.08) + offset),
+                    yaw * palm_down,
+                ),
             }
         })
         .collect()
@@ -131,7 +137,8 @@ fn feasible_yaw(grasp: &Grasp, placement: &Placement, subject: &Subject, rng: &m
             return yaw;
         }
         let (s, c) = yaw.sin_cos();
-        let world = nalgebra::Vector2::new(c * approach.x - s * approach.y, s * approach.x + c * approach.y) / horizontal;
+        let world =
+            nalgebra::Vector2::new(c * approach.x - s * approach.y, s * approach.x + c * approach.y) / horizontal;
         if world.dot(&away) >= 80f64.to_radians().cos() {
             return yaw;
         }
@@ -148,7 +155,10 @@ pub fn plan_session(catalogue: &Catalogue, options: &SessionOptions) -> Result<V
     } else {
         for name in &options.objects {
             let object = catalogue.object(name).ok_or_else(|| {
-                format!("unknown object `{name}`; the catalogue has: {}", catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+                format!(
+                    "unknown object `{name}`; the catalogue has: {}",
+                    catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", ")
+                )
             })?;
             objects.push(object);
         }
@@ -203,7 +213,8 @@ mod tests {
             pairs.insert((t.subject, t.placement.index));
         }
         assert_eq!(pairs.len(), 8 * 16, "every subject meets every placement");
-        let distinct: std::collections::BTreeSet<(u32, u32, u32)> = plan.iter().map(|t| (t.grasp.object_id, t.grasp.preshape, t.grasp.id)).collect();
+        let distinct: std::collections::BTreeSet<(u32, u32, u32)> =
+            plan.iter().map(|t| (t.grasp.object_id, t.grasp.preshape, t.grasp.id)).collect();
         assert_eq!(distinct.len(), 4200, "every (pair, grasp) once");
     }
 
@@ -211,7 +222,9 @@ mod tests {
     fn placements_are_the_protocols() {
         let all = Placement::all();
         assert_eq!(all.len(), 16);
-        assert!(all.iter().all(|p| p.ray_deg >= 20.0 && p.ray_deg <= 160.0 && (p.distance_m == 0.3 || p.distance_m == 0.6)));
+        assert!(all
+            .iter()
+            .all(|p| p.ray_deg >= 20.0 && p.ray_deg <= 160.0 && (p.distance_m == 0.3 || p.distance_m == 0.6)));
         assert!((all[1].position().norm() - 0.6).abs() < 1e-12);
     }
 

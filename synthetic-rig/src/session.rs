@@ -76,7 +76,10 @@ impl Session {
     fn measure(pose: &Isometry3<f64>, rng: &mut Rng) -> Pose {
         let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * POSITION_NOISE_M;
         let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * ORIENTATION_NOISE_RAD;
-        let noisy = Isometry3::from_parts(Translation3::from(pose.translation.vector + dp), UnitQuaternion::from_scaled_axis(dr) * pose.rotation);
+        let noisy = Isometry3::from_parts(
+            Translation3::from(pose.translation.vector + dp),
+            UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
+        );
         Pose::from_isometry(&noisy)
     }
 }
@@ -119,7 +122,12 @@ impl Iterator for Session {
         let mut last_hand = Pose::from_isometry(&truth[0]);
         for (i, true_hand) in truth.iter().enumerate() {
             let seq = first_frame + i as u64;
-            let mut frame = MocapFrame { trace: TraceHeader::new(seq, self.capture_ns(seq)), frame_number: seq, n_bodies: 2, ..Default::default() };
+            let mut frame = MocapFrame {
+                trace: TraceHeader::new(seq, self.capture_ns(seq)),
+                frame_number: seq,
+                n_bodies: 2,
+                ..Default::default()
+            };
             let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
             if hand_tracked {
                 last_hand = Self::measure(true_hand, &mut rng);
@@ -187,12 +195,21 @@ mod tests {
             let m = &trial.motion;
             let v = speeds(trial, rate);
             let reach = &v[trial.reach_start_frame..trial.contact_frame];
-            let (peak_index, peak) = reach.iter().enumerate().fold((0, 0.0), |best, (i, &s)| if s > best.1 { (i, s) } else { best });
+            let (peak_index, peak) =
+                reach.iter().enumerate().fold((0, 0.0), |best, (i, &s)| if s > best.1 { (i, s) } else { best });
             let expected = 1.875 * m.path_length() / m.phases.reach;
             peak_ratios.push(peak / expected);
-            assert!((peak / expected - 1.0).abs() <= 0.15, "trial {}: peak {peak:.3} m/s vs 1.875 D/T = {expected:.3}", trial.plan.index);
+            assert!(
+                (peak / expected - 1.0).abs() <= 0.15,
+                "trial {}: peak {peak:.3} m/s vs 1.875 D/T = {expected:.3}",
+                trial.plan.index
+            );
             let peak_time = (peak_index as f64 + 0.5) / rate / m.phases.reach;
-            assert!((0.35..=0.55).contains(&peak_time), "trial {}: peak at {peak_time:.2} of the reach", trial.plan.index);
+            assert!(
+                (0.35..=0.55).contains(&peak_time),
+                "trial {}: peak at {peak_time:.2} of the reach",
+                trial.plan.index
+            );
             // Low-velocity phase: after the via-point the hand moves slowly.
             let late_start = ((m.via_time() * m.phases.reach) * rate) as usize;
             let late_max = reach[late_start.min(reach.len() - 1)..].iter().cloned().fold(0.0, f64::max);
@@ -235,7 +252,10 @@ mod tests {
             assert!(late.rotation.angle_to(&grasp.rotation).to_degrees() < 5.0);
             assert!((late.translation.vector - grasp.translation.vector).norm() > 0.000_5);
         }
-        assert!(rotation_mid > translation_mid, "mid-reach: rotation {rotation_mid:.1} vs translation {translation_mid:.1} (sums over trials)");
+        assert!(
+            rotation_mid > translation_mid,
+            "mid-reach: rotation {rotation_mid:.1} vs translation {translation_mid:.1} (sums over trials)"
+        );
     }
 
     #[test]
@@ -243,7 +263,8 @@ mod tests {
         let trials = session(200, 7);
         let mut with_dropout = 0;
         for trial in &trials {
-            let invalid: Vec<usize> = (0..trial.frames.len()).filter(|&i| !trial.frames[i].bodies[0].is_valid()).collect();
+            let invalid: Vec<usize> =
+                (0..trial.frames.len()).filter(|&i| !trial.frames[i].bodies[0].is_valid()).collect();
             if invalid.is_empty() {
                 continue;
             }
@@ -269,7 +290,9 @@ mod tests {
             assert_eq!(x.annotation, y.annotation);
         }
         let all: Vec<&MocapFrame> = a.iter().flat_map(|t| t.frames.iter()).collect();
-        assert!(all.windows(2).all(|w| w[1].frame_number == w[0].frame_number + 1 && w[1].trace.capture_ns > w[0].trace.capture_ns));
+        assert!(all
+            .windows(2)
+            .all(|w| w[1].frame_number == w[0].frame_number + 1 && w[1].trace.capture_ns > w[0].trace.capture_ns));
         assert_ne!(session(1, 4)[0].frames, a[0].frames);
     }
 }

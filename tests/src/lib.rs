@@ -103,8 +103,11 @@ impl Running {
             if Instant::now() > deadline {
                 let _ = child.kill();
                 let output = child.wait_with_output().unwrap();
-                panic!("process did not exit within {timeout:?}\nstdout:\n{}\nstderr:\n{}",
-                    String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+                panic!(
+                    "process did not exit within {timeout:?}\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&output.stdout),
+                    String::from_utf8_lossy(&output.stderr)
+                );
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -140,11 +143,31 @@ pub fn write_reach_recording(path: &Path, n_frames: u64, rate_hz: f64) {
     let object = Isometry3::new(Vector3::new(0.5, 0.3, 0.0), Vector3::new(0.0, 0.0, 0.7));
     for i in 0..n_frames {
         let s = i as f64 / n_frames.max(1) as f64;
-        let hand = Isometry3::new(Vector3::new(0.1 + 0.35 * s, 0.1 + 0.2 * s, 0.2 - 0.1 * s), Vector3::new(0.1 * s, 0.2, 0.3 * s));
+        let hand = Isometry3::new(
+            Vector3::new(0.1 + 0.35 * s, 0.1 + 0.2 * s, 0.2 - 0.1 * s),
+            Vector3::new(0.1 * s, 0.2, 0.3 * s),
+        );
         let capture = 1_700_000_000_000_000_000 + i * period_ns;
-        let mut frame = MocapFrame { trace: TraceHeader::new(i, capture), frame_number: 1000 + i, n_bodies: 2, ..Default::default() };
-        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: Pose::from_isometry(&hand), ..Default::default() };
-        frame.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: Pose::from_isometry(&object), ..Default::default() };
+        let mut frame = MocapFrame {
+            trace: TraceHeader::new(i, capture),
+            frame_number: 1000 + i,
+            n_bodies: 2,
+            ..Default::default()
+        };
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: flags::VALID,
+            name: FixedName::new("hand"),
+            pose: Pose::from_isometry(&hand),
+            ..Default::default()
+        };
+        frame.bodies[1] = RigidBody {
+            id: 2,
+            flags: flags::VALID,
+            name: FixedName::new("object"),
+            pose: Pose::from_isometry(&object),
+            ..Default::default()
+        };
         writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture).unwrap();
         if i % 240 == 239 {
             writer.flush().unwrap();

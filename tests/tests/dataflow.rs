@@ -123,18 +123,27 @@ fn kill_9_of_the_transformer_restarts_it_and_the_gap_count_is_exact() {
     assert!(transformer_line.split_whitespace().nth(1) == Some("1"), "one restart: {transformer_line}");
 
     let recording = recording_io::read_recording(&output, |_| true).unwrap();
-    let source: Vec<u64> = messages_on(&recording, "/source/mocap").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
-    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let source: Vec<u64> =
+        messages_on(&recording, "/source/mocap").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object")
+        .iter()
+        .map(|m| m["trace"]["origin_seq"].as_u64().unwrap())
+        .collect();
     assert_eq!(source.len(), 960);
     let seen: std::collections::BTreeSet<u64> = hand.iter().copied().collect();
     let lost = source.iter().filter(|s| !seen.contains(s)).count() as u64;
     let meta = &recording.metadata["mpf.logger"];
     assert!(lost > 0, "the kill lost frames");
     assert!(seen.len() > 480, "the flow resumed after the restart ({} frames transformed)", seen.len());
-    assert_eq!(meta["transformer.hand_in_object.gaps"].parse::<u64>().unwrap(), lost, "gap count is exactly what was lost");
+    assert_eq!(
+        meta["transformer.hand_in_object.gaps"].parse::<u64>().unwrap(),
+        lost,
+        "gap count is exactly what was lost"
+    );
     assert_eq!(meta["transformer.hand_in_object.repeats"].parse::<u64>().unwrap(), (hand.len() - seen.len()) as u64);
     assert_eq!(meta["source.mocap.gaps"], "0");
-    let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("transformer.log")).unwrap();
+    let log =
+        std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("transformer.log")).unwrap();
     assert_eq!(log.matches("--- mpf: start #").count(), 2, "started twice");
 }
 
@@ -194,7 +203,12 @@ fn two_pipelines_with_the_same_topics_do_not_see_each_other() {
     let run_a = start_run(&scratch, &pipe_a, &run_id("a"), &[]);
     let run_b = start_run(&scratch, &pipe_b, &run_id("b"), &[]);
     let (oa, ob) = (run_a.wait(Duration::from_secs(60)), run_b.wait(Duration::from_secs(60)));
-    assert!(oa.status.success() && ob.status.success(), "{}\n{}", String::from_utf8_lossy(&oa.stderr), String::from_utf8_lossy(&ob.stderr));
+    assert!(
+        oa.status.success() && ob.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&oa.stderr),
+        String::from_utf8_lossy(&ob.stderr)
+    );
     for (file, n) in [(&out_a, 300usize), (&out_b, 500usize)] {
         let recording = recording_io::read_recording(file, |_| true).unwrap();
         assert_eq!(messages_on(&recording, "/source/mocap").len(), n);
@@ -218,7 +232,11 @@ fn killing_the_launcher_leaves_no_node_running() {
     assert_eq!(processes_with(&run_dir).len(), 3, "three nodes running");
     run.signal(libc::SIGKILL);
     let _ = run.wait(Duration::from_secs(5));
-    assert!(wait_until(Duration::from_secs(10), || processes_with(&run_dir).is_empty()), "orphans: {:?}", processes_with(&run_dir));
+    assert!(
+        wait_until(Duration::from_secs(10), || processes_with(&run_dir).is_empty()),
+        "orphans: {:?}",
+        processes_with(&run_dir)
+    );
     // The nodes were told to stop, not killed: the logger closed its file properly.
     let recording = recording_io::read_recording(&output, |_| true).unwrap();
     assert!(recording.damage.is_none(), "{:?}", recording.damage);
@@ -228,7 +246,11 @@ fn killing_the_launcher_leaves_no_node_running() {
     let doctor = mpf(&scratch.path.join("runs")).args(["doctor", "--fix"]).output().unwrap();
     assert!(stdout_of(&doctor).contains("removed"), "{}", stdout_of(&doctor));
     let prefix = format!("mpf_{id}_");
-    let leftover: Vec<_> = std::fs::read_dir("/dev/shm").unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).collect();
+    let leftover: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
     assert!(leftover.is_empty(), "doctor removed the shm files");
 }
 
@@ -264,9 +286,16 @@ fn an_attached_subscriber_gets_history_at_once_then_live_samples() {
 
     // History: the latest pose arrives at once, long before the next frame is due.
     let started = std::time::Instant::now();
-    let echo = mpf(&scratch.path.join("runs")).args(["echo", &id, "transformer.hand_in_object", "--count", "1"]).output().unwrap();
+    let echo = mpf(&scratch.path.join("runs"))
+        .args(["echo", &id, "transformer.hand_in_object", "--count", "1"])
+        .output()
+        .unwrap();
     assert!(echo.status.success(), "{}", String::from_utf8_lossy(&echo.stderr));
-    assert!(started.elapsed() < Duration::from_millis(450) + Duration::from_millis(400), "history sample took {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_millis(450) + Duration::from_millis(400),
+        "history sample took {:?}",
+        started.elapsed()
+    );
     let first: serde_json::Value = serde_json::from_str(stdout_of(&echo).lines().next().unwrap()).unwrap();
     assert!(first["trace"]["origin_seq"].as_u64().unwrap() >= 1);
 
@@ -275,10 +304,18 @@ fn an_attached_subscriber_gets_history_at_once_then_live_samples() {
     let fragment = write_pipeline(&scratch.path, "attach.toml", &format!(
         "[nodes.late-logger]\nkind = \"logger\"\ninputs = {{ hand = \"transformer.hand_in_object\" }}\n[nodes.late-logger.config]\nfile = \"{}\"\n",
         attached_out.display()));
-    let attach = mpf(&scratch.path.join("runs")).args(["attach", &id]).arg(&fragment).args(["--duration", "2s"]).output().unwrap();
+    let attach = mpf(&scratch.path.join("runs"))
+        .args(["attach", &id])
+        .arg(&fragment)
+        .args(["--duration", "2s"])
+        .output()
+        .unwrap();
     assert!(attach.status.success(), "{}\n{}", stdout_of(&attach), String::from_utf8_lossy(&attach.stderr));
     let late = recording_io::read_recording(&attached_out, |_| true).unwrap();
-    let seqs: Vec<u64> = messages_on(&late, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let seqs: Vec<u64> = messages_on(&late, "/transformer/hand_in_object")
+        .iter()
+        .map(|m| m["trace"]["origin_seq"].as_u64().unwrap())
+        .collect();
     assert!(seqs.len() >= 4, "history + live samples: {seqs:?}");
     assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous: {seqs:?}");
     assert!(seqs[0] >= first["trace"]["origin_seq"].as_u64().unwrap(), "{seqs:?}");
@@ -295,7 +332,9 @@ fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
     let output = scratch.path.join("demo.mcap");
     let id = run_id("demo");
     let mut command = mpf(&scratch.path.join("runs"));
-    command.args(["run", "pipelines/demo.toml", "--duration", "4s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", output.display()));
+    command
+        .args(["run", "pipelines/demo.toml", "--duration", "4s", "--run-id", &id, "--set"])
+        .arg(format!("logger.config.file={}", output.display()));
     let out = Running::spawn(command).wait(Duration::from_secs(60));
     assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
     let recording = recording_io::read_recording(&output, |_| true).unwrap();
@@ -305,14 +344,23 @@ fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
     assert_eq!(predictions.len(), hand.len(), "one prediction per hand sample");
     for (h, p) in hand.iter().zip(&predictions) {
         assert_eq!(h["trace"]["origin_seq"], p["trace"]["origin_seq"]);
-        assert_eq!(h["flags"].as_u64().unwrap() & 1, p["flags"].as_u64().unwrap() & 1, "valid prediction iff valid input");
+        assert_eq!(
+            h["flags"].as_u64().unwrap() & 1,
+            p["flags"].as_u64().unwrap() & 1,
+            "valid prediction iff valid input"
+        );
         assert_eq!(h["object_id"], p["object_id"], "the trial's object, from its annotation");
         assert_eq!(p["trace"]["stamps"].as_array().unwrap().len(), 3, "source, transformer, infer");
     }
     assert!(!messages_on(&recording, "/infer/prediction/wrist").is_empty(), "Foxglove view of the predicted grasp");
     // The online evaluation is printed at exit, scored against the trial annotations.
     let stdout = stdout_of(&out);
-    assert!(stdout.contains("## Online evaluation") && stdout.contains("Pre-shape accuracy over the reach:") && stdout.contains("| reach progress |"), "{stdout}");
+    assert!(
+        stdout.contains("## Online evaluation")
+            && stdout.contains("Pre-shape accuracy over the reach:")
+            && stdout.contains("| reach progress |"),
+        "{stdout}"
+    );
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
 
@@ -323,12 +371,20 @@ fn a_model_that_does_not_fit_stops_mpfnet_infer_at_start_up_with_the_reason() {
     std::fs::write(&bad, b"definitely not safetensors").unwrap();
     let id = run_id("bad");
     let mut command = mpf(&scratch.path.join("runs"));
-    command.args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"]).arg(format!("infer.config.model={}", bad.display()))
-        .args(["--set", "infer.restart.policy=never", "--set"]).arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
+    command
+        .args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"])
+        .arg(format!("infer.config.model={}", bad.display()))
+        .args(["--set", "infer.restart.policy=never", "--set"])
+        .arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
     let out = Running::spawn(command).wait(Duration::from_secs(60));
     assert!(!out.status.success(), "a required node failed: non-zero exit");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("infer") && stderr.contains("not-a-model.safetensors") && stderr.contains("is not a safetensors model"), "{stderr}");
+    assert!(
+        stderr.contains("infer")
+            && stderr.contains("not-a-model.safetensors")
+            && stderr.contains("is not a safetensors model"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -337,7 +393,9 @@ fn kill_9_of_mpfnet_infer_restarts_it_and_predictions_resume() {
     let output = scratch.path.join("out.mcap");
     let id = run_id("ki");
     let mut command = mpf(&scratch.path.join("runs"));
-    command.args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", output.display()));
+    command
+        .args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"])
+        .arg(format!("logger.config.file={}", output.display()));
     let run = Running::spawn(command);
     let spec = scratch.path.join("runs").join(&id).join("specs").join("infer.json");
     let ready = scratch.path.join("runs").join(&id).join("specs").join("source.ready");
@@ -351,15 +409,29 @@ fn kill_9_of_mpfnet_infer_restarts_it_and_predictions_resume() {
     }
     let out = run.wait(Duration::from_secs(60));
     assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
-    assert!(stdout_of(&out).lines().any(|l| l.starts_with("infer") && l.split_whitespace().nth(1) == Some("1")), "{}", stdout_of(&out));
+    assert!(
+        stdout_of(&out).lines().any(|l| l.starts_with("infer") && l.split_whitespace().nth(1) == Some("1")),
+        "{}",
+        stdout_of(&out)
+    );
     let recording = recording_io::read_recording(&output, |_| true).unwrap();
-    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
-    let predicted: std::collections::BTreeSet<u64> = messages_on(&recording, "/infer/prediction").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let hand: Vec<u64> = messages_on(&recording, "/transformer/hand_in_object")
+        .iter()
+        .map(|m| m["trace"]["origin_seq"].as_u64().unwrap())
+        .collect();
+    let predicted: std::collections::BTreeSet<u64> = messages_on(&recording, "/infer/prediction")
+        .iter()
+        .map(|m| m["trace"]["origin_seq"].as_u64().unwrap())
+        .collect();
     let last_hand = *hand.last().unwrap();
     assert!(predicted.iter().any(|&s| s + 240 > last_hand), "predictions resumed until the end");
     let lost = hand.iter().filter(|s| !predicted.contains(s)).count() as u64;
     assert!(lost > 0, "the kill lost some samples");
-    assert_eq!(recording.metadata["mpf.logger"]["infer.prediction.gaps"].parse::<u64>().unwrap(), lost, "the logger counted exactly those");
+    assert_eq!(
+        recording.metadata["mpf.logger"]["infer.prediction.gaps"].parse::<u64>().unwrap(),
+        lost,
+        "the logger counted exactly those"
+    );
 }
 
 #[test]
@@ -367,7 +439,9 @@ fn a_wrist_controller_attached_mid_run_commands_the_wrist_and_its_commands_are_l
     let scratch = Scratch::new("controller");
     let id = run_id("ctl");
     let mut command = mpf(&scratch.path.join("runs"));
-    command.args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", scratch.path.join("main.mcap").display()));
+    command
+        .args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"])
+        .arg(format!("logger.config.file={}", scratch.path.join("main.mcap").display()));
     let run = Running::spawn(command);
     wait_for_run(&scratch, &id);
     std::thread::sleep(Duration::from_millis(1000));
@@ -386,7 +460,9 @@ fn a_wrist_controller_attached_mid_run_commands_the_wrist_and_its_commands_are_l
     let seqs: Vec<u64> = hand.iter().map(|h| h["trace"]["origin_seq"].as_u64().unwrap()).collect();
     assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous");
     assert!(!commands.is_empty(), "the controller commanded the wrist");
-    assert!(commands.iter().all(|c| c["flags"] == 1 && c["pronation_rad"].as_f64().unwrap().abs() <= std::f64::consts::PI));
+    assert!(commands
+        .iter()
+        .all(|c| c["flags"] == 1 && c["pronation_rad"].as_f64().unwrap().abs() <= std::f64::consts::PI));
     let out = run.wait(Duration::from_secs(60));
     assert!(out.status.success(), "the main run was not disturbed: {}", String::from_utf8_lossy(&out.stderr));
 }
@@ -396,18 +472,34 @@ fn a_python_subscriber_reads_predictions_from_a_running_pipeline() {
     let scratch = Scratch::new("python");
     let id = run_id("py");
     let mut command = mpf(&scratch.path.join("runs"));
-    command.args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"]).arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
+    command
+        .args(["run", "pipelines/demo.toml", "--duration", "8s", "--run-id", &id, "--set"])
+        .arg(format!("logger.config.file={}", scratch.path.join("o.mcap").display()));
     let run = Running::spawn(command);
     wait_for_run(&scratch, &id);
-    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scratch.path.join("runs").join(&id).join("run.json")).unwrap()).unwrap();
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(scratch.path.join("runs").join(&id).join("run.json")).unwrap())
+            .unwrap();
     let out = std::process::Command::new("python3")
         .current_dir(workspace_root().join("tests/python"))
-        .args(["subscribe_predictions.py", record["bus_prefix"].as_str().unwrap(), record["bus_root"].as_str().unwrap(), "infer.prediction", "20", "10"])
+        .args([
+            "subscribe_predictions.py",
+            record["bus_prefix"].as_str().unwrap(),
+            record["bus_root"].as_str().unwrap(),
+            "infer.prediction",
+            "20",
+            "10",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "python subscriber failed (its packages: `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert!(
+        out.status.success(),
+        "python subscriber failed (its packages: `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 20);
     assert!(lines.windows(2).all(|w| w[1]["origin_seq"].as_u64() > w[0]["origin_seq"].as_u64()), "in order");
     assert!(lines.iter().all(|l| l["stamps"] == 3), "the trace header reads through the ctypes mirror");

@@ -1,12 +1,17 @@
 //! The Python ctypes mirror of the bus types has exactly the Rust layouts.
 
-use bus_types::{ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, TopicType, TrialAnnotation};
+use bus_types::{
+    ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, TopicType, TrialAnnotation,
+};
 use core::mem::offset_of;
 use mpf_integration_tests::workspace_root;
 
 #[test]
 fn ctypes_mirror_matches_sizes_alignments_and_offsets() {
-    let out = std::process::Command::new("python3").arg(workspace_root().join("tests/python/bus_types.py")).output().expect("python3 runs");
+    let out = std::process::Command::new("python3")
+        .arg(workspace_root().join("tests/python/bus_types.py"))
+        .output()
+        .expect("python3 runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let layouts: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for ty in TopicType::ALL {

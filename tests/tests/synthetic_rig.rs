@@ -32,7 +32,9 @@ fn the_same_seed_gives_byte_identical_files_that_python_reads() {
     assert!(trials.iter().all(|t| t["object_id"] == 13 || t["object_id"] == 9), "only the mug (13) and the banana (9)");
     // Dropout frames are flagged, never dropped: the frame count is continuous.
     let frames = messages_on(&recording, "/rig/mocap");
-    assert!(frames.windows(2).all(|w| w[1]["frame_number"].as_u64().unwrap() == w[0]["frame_number"].as_u64().unwrap() + 1));
+    assert!(frames
+        .windows(2)
+        .all(|w| w[1]["frame_number"].as_u64().unwrap() == w[0]["frame_number"].as_u64().unwrap() + 1));
 }
 
 #[test]
@@ -41,8 +43,11 @@ fn a_live_synthetic_run_records_the_same_session_as_mpf_synth() {
     let offline = scratch.path.join("offline.mcap");
     synth(&offline, &["--objects", "tomato_soup_can", "--trials", "3", "--seed", "5"]);
     let live = scratch.path.join("live.mcap");
-    let pipeline = write_pipeline(&scratch.path, "live.toml", &format!(
-        r#"
+    let pipeline = write_pipeline(
+        &scratch.path,
+        "live.toml",
+        &format!(
+            r#"
 [nodes.source]
 kind = "mocap-source"
 [nodes.source.config]
@@ -58,8 +63,9 @@ inputs = {{ all = "*" }}
 [nodes.logger.config]
 file = "{}"
 "#,
-        live.display()
-    ));
+            live.display()
+        ),
+    );
     let mut command = mpf(&scratch.path.join("runs"));
     command.arg("run").arg(&pipeline).args(["--run-id", &run_id("live")]);
     let out = Running::spawn(command).wait(Duration::from_secs(60));
@@ -77,11 +83,15 @@ file = "{}"
     let (off_trials, live_trials) = (messages_on(&offline, "/rig/trials"), messages_on(&live, "/source/trials"));
     assert_eq!(off_trials.len(), 3);
     for (a, b) in off_trials.iter().zip(&live_trials) {
-        for key in ["trial", "subject", "object_id", "preshape", "grasp_id", "placement", "grasp_in_object", "object_in_world"] {
+        for key in
+            ["trial", "subject", "object_id", "preshape", "grasp_id", "placement", "grasp_in_object", "object_in_world"]
+        {
             assert_eq!(a[key], b[key], "{key}");
         }
         // The phases keep their durations on the live clock (speed 3).
-        let span = |t: &serde_json::Value, k: &str| t[k].as_u64().unwrap() as f64 - t["rest_start_ns"].as_u64().unwrap() as f64;
+        let span = |t: &serde_json::Value, k: &str| {
+            t[k].as_u64().unwrap() as f64 - t["rest_start_ns"].as_u64().unwrap() as f64
+        };
         assert!((span(b, "contact_ns") - span(a, "contact_ns") / 3.0).abs() < 1e6);
     }
     assert_eq!(live.metadata["mpf.logger"]["total.gaps"], "0");

@@ -17,7 +17,8 @@ pub fn execute(args: CheckArgs) -> anyhow::Result<ExitCode> {
     let pipeline = args.pipeline.load()?;
     println!("{}: ok ({} nodes, {} topics)", args.pipeline.file.display(), pipeline.nodes.len(), pipeline.topics.len());
     for node in &pipeline.nodes {
-        let inputs: Vec<String> = node.inputs.iter().map(|i| format!("{} <- {}", i.name, i.topics.join(", "))).collect();
+        let inputs: Vec<String> =
+            node.inputs.iter().map(|i| format!("{} <- {}", i.name, i.topics.join(", "))).collect();
         println!("  {:<18} {:<18} {}", node.id, node.kind, inputs.join("; "));
     }
     Ok(ExitCode::SUCCESS)

@@ -28,8 +28,11 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let run = launcher::find_run(run_root, &args.run)?;
     let wanted = args.topic.trim_start_matches('/').replace('/', ".");
     let topic = run.topics.iter().find(|t| t.name == wanted).cloned().ok_or_else(|| {
-        anyhow::anyhow!("run {} has no topic `{wanted}`; it has: {}", run.run_id,
-            run.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "))
+        anyhow::anyhow!(
+            "run {} has no topic `{wanted}`; it has: {}",
+            run.run_id,
+            run.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")
+        )
     })?;
     let spec = NodeSpec {
         run_id: run.run_id.clone(),
@@ -45,7 +48,8 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     };
     let context = NodeContext::<IpcService>::new(spec)?;
     let inboxes = context.subscribe_all()?;
-    let waitables: Vec<&dyn Waitable<IpcService>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<IpcService>).collect();
+    let waitables: Vec<&dyn Waitable<IpcService>> =
+        inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<IpcService>).collect();
     let started = Instant::now();
     let mut printed = 0u64;
     let stdout = std::io::stdout();

@@ -86,10 +86,13 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
             other => bail!("unknown protocol `{other}`, expected point, trial or subject"),
         }
     }
-    let inputs: Vec<InputKind> = args.inputs.iter().map(|i| parse_input(i).map_err(anyhow::Error::msg)).collect::<Result<_, _>>()?;
-    let runs: usize = protocols.iter().map(Vec::len).sum::<usize>() * inputs.len() * args.ks.len() * args.noises.len() * groups.len();
+    let inputs: Vec<InputKind> =
+        args.inputs.iter().map(|i| parse_input(i).map_err(anyhow::Error::msg)).collect::<Result<_, _>>()?;
+    let runs: usize =
+        protocols.iter().map(Vec::len).sum::<usize>() * inputs.len() * args.ks.len() * args.noises.len() * groups.len();
     let progress = indicatif::ProgressBar::new(runs as u64).with_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} object runs {elapsed} (eta {eta}) {msg}").expect("valid template"),
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} object runs {elapsed} (eta {eta}) {msg}")
+            .expect("valid template"),
     );
     let mut rows = Vec::new();
     for folds in &protocols {
@@ -100,11 +103,22 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                     let (mut mpfnet, mut knn, mut seconds) = (Vec::new(), Vec::new(), 0.0);
                     for &protocol in folds {
                         let config = ExperimentConfig {
-                            k, input, noise, protocol, test_fraction: args.test_fraction, train: args.model.train_config(),
-                            knn_neighbours: args.knn, metric: PoseMetric::default(), seed: args.model.seed,
+                            k,
+                            input,
+                            noise,
+                            protocol,
+                            test_fraction: args.test_fraction,
+                            train: args.model.train_config(),
+                            knn_neighbours: args.knn,
+                            metric: PoseMetric::default(),
+                            seed: args.model.seed,
                         };
                         for (object_id, points) in &groups {
-                            progress.set_message(format!("{} {} K={k} noise={noise_name} object {object_id}", protocol.name(), input.name()));
+                            progress.set_message(format!(
+                                "{} {} K={k} noise={noise_name} object {object_id}",
+                                protocol.name(),
+                                input.name()
+                            ));
                             let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
                             let result = run_object(&owned, *object_id, &config);
                             seconds += result.train_seconds;
@@ -113,8 +127,19 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                             progress.inc(1);
                         }
                     }
-                    let protocol = match folds[0] { Protocol::Subject(_) => "subject".to_string(), p => p.name() };
-                    rows.push(Row { protocol, input, k, noise: noise_name.clone(), mpfnet: combine(&mpfnet), knn: combine(&knn), train_seconds: seconds });
+                    let protocol = match folds[0] {
+                        Protocol::Subject(_) => "subject".to_string(),
+                        p => p.name(),
+                    };
+                    rows.push(Row {
+                        protocol,
+                        input,
+                        k,
+                        noise: noise_name.clone(),
+                        mpfnet: combine(&mpfnet),
+                        knn: combine(&knn),
+                        train_seconds: seconds,
+                    });
                 }
             }
         }
@@ -128,32 +153,100 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let _ = writeln!(md, "Command: `mpf {}`\n", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
     let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    let mut csv = String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
+    let mut csv =
+        String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
     for row in &rows {
         for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
             let stays = e.median_stays_right_from().map(|v| format!("{:.0} %", 100.0 * v)).unwrap_or("-".into());
-            let _ = writeln!(md, "| {} | {} | {} | {} | {method} | {} | {} | {:.2} | {:.1} | {stays} | {} |", row.protocol, row.input.name(), row.k, row.noise,
-                pct(e.overall.accuracy()), pct(e.overall.preshape_accuracy()), e.overall.error_cm(), e.overall.rotation_deg(), e.overall.points);
-            let _ = writeln!(csv, "{},{},{},{},{method},all,{},{:.4},{:.4},{:.3},{:.2}", row.protocol, row.input.name(), row.k, row.noise, e.overall.points, e.overall.accuracy(), e.overall.preshape_accuracy(), e.overall.error_cm(), e.overall.rotation_deg());
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {method} | {} | {} | {:.2} | {:.1} | {stays} | {} |",
+                row.protocol,
+                row.input.name(),
+                row.k,
+                row.noise,
+                pct(e.overall.accuracy()),
+                pct(e.overall.preshape_accuracy()),
+                e.overall.error_cm(),
+                e.overall.rotation_deg(),
+                e.overall.points
+            );
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{method},all,{},{:.4},{:.4},{:.3},{:.2}",
+                row.protocol,
+                row.input.name(),
+                row.k,
+                row.noise,
+                e.overall.points,
+                e.overall.accuracy(),
+                e.overall.preshape_accuracy(),
+                e.overall.error_cm(),
+                e.overall.rotation_deg()
+            );
             for (t, m) in e.by_tenth.iter().enumerate() {
-                let _ = writeln!(csv, "{},{},{},{},{method},{t},{},{:.4},{:.4},{:.3},{:.2}", row.protocol, row.input.name(), row.k, row.noise, m.points, m.accuracy(), m.preshape_accuracy(), m.error_cm(), m.rotation_deg());
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{},{method},{t},{},{:.4},{:.4},{:.3},{:.2}",
+                    row.protocol,
+                    row.input.name(),
+                    row.k,
+                    row.noise,
+                    m.points,
+                    m.accuracy(),
+                    m.preshape_accuracy(),
+                    m.error_cm(),
+                    m.rotation_deg()
+                );
             }
         }
     }
-    let _ = writeln!(md, "\nMPFNet training time, all objects: {}\n", rows.iter().map(|r| format!("{} {} K={} {}: {:.0} s", r.protocol, r.input.name(), r.k, r.noise, r.train_seconds)).collect::<Vec<_>>().join("; "));
+    let _ = writeln!(
+        md,
+        "\nMPFNet training time, all objects: {}\n",
+        rows.iter()
+            .map(|r| format!("{} {} K={} {}: {:.0} s", r.protocol, r.input.name(), r.k, r.noise, r.train_seconds))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
     let _ = writeln!(md, "## Accuracy by tenth of the retained approach window (MPFNet)\n");
-    let _ = writeln!(md, "| protocol | input | K | noise | {} |", (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(
+        md,
+        "| protocol | input | K | noise | {} |",
+        (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | ")
+    );
     let _ = writeln!(md, "|---|---|---|---|{}", "---|".repeat(10));
     for row in &rows {
-        let _ = writeln!(md, "| {} | {} | {} | {} | {} |", row.protocol, row.input.name(), row.k, row.noise, row.mpfnet.by_tenth.iter().map(|m| pct(m.accuracy())).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} |",
+            row.protocol,
+            row.input.name(),
+            row.k,
+            row.noise,
+            row.mpfnet.by_tenth.iter().map(|m| pct(m.accuracy())).collect::<Vec<_>>().join(" | ")
+        );
     }
     let _ = writeln!(md, "\n![accuracy vs progress](accuracy_vs_progress.svg)\n");
 
-    let series: Vec<Series> = rows.iter().map(|r| Series {
-        label: format!("{} {} K={} {}", r.protocol, r.input.name(), r.k, r.noise),
-        points: r.mpfnet.by_tenth.iter().enumerate().map(|(t, m)| (t as f64 * 10.0 + 5.0, m.accuracy())).collect(),
-    }).collect();
-    std::fs::write(args.out_dir.join("accuracy_vs_progress.svg"), line_chart("MPFNet accuracy along the approach", "progress through the retained window (%)", "accuracy", &series, (0.0, 1.0), false))?;
+    let series: Vec<Series> = rows
+        .iter()
+        .map(|r| Series {
+            label: format!("{} {} K={} {}", r.protocol, r.input.name(), r.k, r.noise),
+            points: r.mpfnet.by_tenth.iter().enumerate().map(|(t, m)| (t as f64 * 10.0 + 5.0, m.accuracy())).collect(),
+        })
+        .collect();
+    std::fs::write(
+        args.out_dir.join("accuracy_vs_progress.svg"),
+        line_chart(
+            "MPFNet accuracy along the approach",
+            "progress through the retained window (%)",
+            "accuracy",
+            &series,
+            (0.0, 1.0),
+            false,
+        ),
+    )?;
     if args.ks.len() > 1 {
         let mut by_config: std::collections::BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>)> = Default::default();
         for r in &rows {
@@ -161,11 +254,26 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
             entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
             entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
         }
-        let acc: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
-        let err: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
+        let acc: Vec<Series> =
+            by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
+        let err: Vec<Series> =
+            by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
         let max_err = err.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(1.0, f64::max);
-        std::fs::write(args.out_dir.join("accuracy_vs_k.svg"), line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true))?;
-        std::fs::write(args.out_dir.join("error_vs_k.svg"), line_chart("MPFNet error distance vs K", "K (clusters per pre-shape)", "error (cm)", &err, (0.0, max_err * 1.1), true))?;
+        std::fs::write(
+            args.out_dir.join("accuracy_vs_k.svg"),
+            line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true),
+        )?;
+        std::fs::write(
+            args.out_dir.join("error_vs_k.svg"),
+            line_chart(
+                "MPFNet error distance vs K",
+                "K (clusters per pre-shape)",
+                "error (cm)",
+                &err,
+                (0.0, max_err * 1.1),
+                true,
+            ),
+        )?;
         let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
     }
     std::fs::write(args.out_dir.join("results.md"), &md)?;

@@ -4,14 +4,14 @@ mod attach;
 mod check;
 mod doctor;
 mod echo;
+mod eval;
 mod graph;
 mod kinds;
+mod plot;
 mod ps;
 mod run;
 mod synth;
 mod train;
-mod eval;
-mod plot;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -79,12 +79,24 @@ impl PipelineArgs {
         self.load_with(Vec::new())
     }
 
-    pub fn load_with(&self, external_topics: Vec<(String, bus_types::TopicType)>) -> anyhow::Result<pipeline_spec::Pipeline> {
-        let overrides = self.overrides.iter().map(|o| pipeline_spec::parse_override(o)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
+    pub fn load_with(
+        &self,
+        external_topics: Vec<(String, bus_types::TopicType)>,
+    ) -> anyhow::Result<pipeline_spec::Pipeline> {
+        let overrides = self
+            .overrides
+            .iter()
+            .map(|o| pipeline_spec::parse_override(o))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(anyhow::Error::msg)?;
         let options = pipeline_spec::LoadOptions { overrides, external_topics };
         pipeline_spec::load_pipeline(&self.file, &crate::node_kinds(), &options).map_err(|diagnostics| {
             let n = diagnostics.0.len();
-            anyhow::anyhow!("{diagnostics}\n{} invalid: {n} problem{}", self.file.display(), if n == 1 { "" } else { "s" })
+            anyhow::anyhow!(
+                "{diagnostics}\n{} invalid: {n} problem{}",
+                self.file.display(),
+                if n == 1 { "" } else { "s" }
+            )
         })
     }
 }
@@ -96,7 +108,8 @@ pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
         Some(i) => text.split_at(i),
         None => (text, "s"),
     };
-    let value: f64 = number.trim().parse().map_err(|_| format!("`{text}` is not a duration; write e.g. 10s, 500ms, 2m"))?;
+    let value: f64 =
+        number.trim().parse().map_err(|_| format!("`{text}` is not a duration; write e.g. 10s, 500ms, 2m"))?;
     let seconds = match unit {
         "ms" => value / 1000.0,
         "s" => value,

@@ -51,7 +51,15 @@ pub fn print_outcome(outcome: &launcher::RunOutcome) {
     println!("run {} stopped: {:?}", outcome.run_id, outcome.reason);
     println!("{:<20} {:>8}  {:<10} last exit", "node", "restarts", "status");
     for node in &outcome.nodes {
-        let status = if node.failed { if node.required { "FAILED" } else { "failed" } } else { "ok" };
+        let status = if node.failed {
+            if node.required {
+                "FAILED"
+            } else {
+                "failed"
+            }
+        } else {
+            "ok"
+        };
         println!("{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"));
     }
     println!("logs: {}", outcome.run_dir.join("logs").display());

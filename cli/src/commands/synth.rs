@@ -83,15 +83,22 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
         ("generator".to_string(), concat!("mpf synth ", env!("CARGO_PKG_VERSION")).to_string()),
     ]);
     metadata.insert("preshapes".into(), catalogue.preshapes.join(","));
-    metadata.insert("object_names".into(), catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(","));
+    metadata
+        .insert("object_names".into(), catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(","));
     writer.write_metadata("mpf.synth", metadata)?;
 
     let progress = indicatif::ProgressBar::new(n_trials as u64).with_style(
-        indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} trials  {elapsed} (eta {eta})").expect("valid template"),
+        indicatif::ProgressStyle::with_template("{spinner} {bar:40} {pos}/{len} trials  {elapsed} (eta {eta})")
+            .expect("valid template"),
     );
     let mut frames = 0u64;
     for trial in session {
-        writer.write_sample("rig.trials", TopicType::TrialAnnotation, &trial.annotation.to_json(), trial.annotation.rest_start_ns)?;
+        writer.write_sample(
+            "rig.trials",
+            TopicType::TrialAnnotation,
+            &trial.annotation.to_json(),
+            trial.annotation.rest_start_ns,
+        )?;
         for frame in &trial.frames {
             writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
         }
@@ -101,6 +108,10 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
     progress.finish_and_clear();
     let messages = writer.finish()?;
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
-    println!("{}: {n_trials} trials, {frames} frames, {messages} messages, {:.1} MB", args.out.display(), size as f64 / 1e6);
+    println!(
+        "{}: {n_trials} trials, {frames} frames, {messages} messages, {:.1} MB",
+        args.out.display(),
+        size as f64 / 1e6
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -71,12 +71,22 @@ pub fn parse_noise(text: &str, seed: u64) -> anyhow::Result<Option<NoiseOptions>
 
 impl ModelArgs {
     pub fn train_config(&self) -> TrainConfig {
-        TrainConfig { hidden: self.hidden.clone(), max_epochs: self.epochs, batch_size: self.batch_size, seed: self.seed, ..Default::default() }
+        TrainConfig {
+            hidden: self.hidden.clone(),
+            max_epochs: self.epochs,
+            batch_size: self.batch_size,
+            seed: self.seed,
+            ..Default::default()
+        }
     }
 }
 
 /// Points grouped by object, restricted to `wanted` (names) if any.
-pub fn by_object<'a>(points: &'a [FieldPoint], catalogue: &Catalogue, wanted: &[String]) -> anyhow::Result<BTreeMap<u32, Vec<&'a FieldPoint>>> {
+pub fn by_object<'a>(
+    points: &'a [FieldPoint],
+    catalogue: &Catalogue,
+    wanted: &[String],
+) -> anyhow::Result<BTreeMap<u32, Vec<&'a FieldPoint>>> {
     let mut ids = Vec::new();
     for name in wanted {
         ids.push(catalogue.object(name).with_context(|| format!("unknown object `{name}`"))?.id);
@@ -101,19 +111,35 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(damage) = &dataset.damage {
         tracing::warn!("{damage}");
     }
-    tracing::info!(trials = dataset.trials, points = dataset.points.len(), skipped = dataset.skipped.len(), "field built");
+    tracing::info!(
+        trials = dataset.trials,
+        points = dataset.points.len(),
+        skipped = dataset.skipped.len(),
+        "field built"
+    );
     let noise = parse_noise(&args.noise, args.model.seed)?;
     let config = args.model.train_config();
     let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
     let progress = indicatif::ProgressBar::new(groups.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} objects {elapsed} {msg}").expect("valid template"),
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} objects {elapsed} {msg}")
+            .expect("valid template"),
     );
     let mut objects = Vec::new();
     for (object_id, points) in &groups {
         let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let (model, report, _, _) = fit_object(points, *object_id, &name, args.k, args.input, noise.as_ref(), &config, &PoseMetric::default(), |epoch, train, val| {
-            progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
-        });
+        let (model, report, _, _) = fit_object(
+            points,
+            *object_id,
+            &name,
+            args.k,
+            args.input,
+            noise.as_ref(),
+            &config,
+            &PoseMetric::default(),
+            |epoch, train, val| {
+                progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
+            },
+        );
         tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
         objects.push(model);
         progress.inc(1);
@@ -126,13 +152,24 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
         objects,
         train_config: config,
         dataset_hash: dataset.hash.clone(),
-        notes: BTreeMap::from([("noise".to_string(), args.noise.clone()), ("data".to_string(), args.data.display().to_string())]),
+        notes: BTreeMap::from([
+            ("noise".to_string(), args.noise.clone()),
+            ("data".to_string(), args.data.display().to_string()),
+        ]),
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
     file.save(&args.out)?;
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
-    println!("{}: {} objects, {:.1} MB, trained on {} ({} trials, {} points)", args.out.display(), file.objects.len(), size as f64 / 1e6, dataset.hash, dataset.trials, dataset.points.len());
+    println!(
+        "{}: {} objects, {:.1} MB, trained on {} ({} trials, {} points)",
+        args.out.display(),
+        file.objects.len(),
+        size as f64 / 1e6,
+        dataset.hash,
+        dataset.trials,
+        dataset.points.len()
+    );
     Ok(ExitCode::SUCCESS)
 }

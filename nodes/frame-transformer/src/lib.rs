@@ -6,9 +6,9 @@
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
 use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation};
-use std::collections::VecDeque;
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// `[nodes.<id>.config]` of a frame-transformer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,7 +43,12 @@ fn default_object_body() -> String {
 
 impl Default for Config {
     fn default() -> Self {
-        Self { hand_body: default_hand_body(), object_body: default_object_body(), object_id: 0, max_object_age_ms: default_max_age() }
+        Self {
+            hand_body: default_hand_body(),
+            object_body: default_object_body(),
+            object_id: 0,
+            max_object_age_ms: default_max_age(),
+        }
     }
 }
 
@@ -161,9 +166,17 @@ mod tests {
     use nalgebra::{Isometry3, Vector3};
 
     fn frame_with(hand: Pose, object: Pose) -> MocapFrame {
-        let mut frame = MocapFrame { trace: TraceHeader::new(5, 77), frame_number: 5, n_bodies: 2, ..Default::default() };
-        frame.bodies[0] = RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
-        frame.bodies[1] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: object, ..Default::default() };
+        let mut frame =
+            MocapFrame { trace: TraceHeader::new(5, 77), frame_number: 5, n_bodies: 2, ..Default::default() };
+        frame.bodies[0] =
+            RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
+        frame.bodies[1] = RigidBody {
+            id: 2,
+            flags: flags::VALID,
+            name: FixedName::new("object"),
+            pose: object,
+            ..Default::default()
+        };
         frame
     }
 
@@ -172,7 +185,8 @@ mod tests {
         let world_object = Isometry3::new(Vector3::new(0.5, 0.2, 0.0), Vector3::new(0.0, 0.0, 1.2));
         let world_hand = Isometry3::new(Vector3::new(0.3, 0.1, 0.2), Vector3::new(0.3, -0.2, 0.4));
         let mut transformer = FrameTransformer::new(Config::default());
-        let out = transformer.on_frame(&frame_with(Pose::from_isometry(&world_hand), Pose::from_isometry(&world_object)));
+        let out =
+            transformer.on_frame(&frame_with(Pose::from_isometry(&world_hand), Pose::from_isometry(&world_object)));
         assert_eq!(out.flags, flags::VALID);
         assert_eq!(out.trace.origin_seq, 5);
         let object_hand = out.pose.to_isometry().unwrap();
@@ -181,7 +195,8 @@ mod tests {
         assert!((recomposed.translation.vector - world_hand.translation.vector).norm() < 1e-12);
         assert!(recomposed.rotation.angle_to(&world_hand.rotation) < 1e-12);
         // The object's own position maps to the origin of the object frame.
-        let at_object = FrameTransformer::new(Config::default()).on_frame(&frame_with(Pose::from_isometry(&world_object), Pose::from_isometry(&world_object)));
+        let at_object = FrameTransformer::new(Config::default())
+            .on_frame(&frame_with(Pose::from_isometry(&world_object), Pose::from_isometry(&world_object)));
         assert!(at_object.pose.translation.iter().all(|v| v.abs() < 1e-12));
     }
 
@@ -220,8 +235,12 @@ mod tests {
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.trace.capture_ns = 1_000_000_000;
         assert_eq!(transformer.on_frame(&frame).flags, flags::STALE, "no estimate yet");
-        let estimate = |capture_ns: u64| ObjectPoseEstimate { trace: bus_types::TraceHeader::new(0, capture_ns), object_id: 0, flags: flags::VALID,
-            pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] } };
+        let estimate = |capture_ns: u64| ObjectPoseEstimate {
+            trace: bus_types::TraceHeader::new(0, capture_ns),
+            object_id: 0,
+            flags: flags::VALID,
+            pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        };
         transformer.on_estimate(&estimate(960_000_000));
         transformer.on_estimate(&estimate(1_100_000_000)); // newer than the hand sample: not used
         let out = transformer.on_frame(&frame);

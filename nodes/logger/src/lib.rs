@@ -65,14 +65,22 @@ impl Config {
             "none" => None,
             other => anyhow::bail!("unknown compression `{other}`, expected one of: zstd, lz4, none"),
         };
-        Ok(WriterOptions { compression, foxglove_views: self.foxglove_views, object_frame: self.object_frame.clone(), ..Default::default() })
+        Ok(WriterOptions {
+            compression,
+            foxglove_views: self.foxglove_views,
+            object_frame: self.object_frame.clone(),
+            ..Default::default()
+        })
     }
 }
 
 fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipeline_spec::ConfigIssue> {
     let json = validate_config_as::<Config>(value)?;
-    let config: Config = serde_json::from_value(json.clone()).map_err(|e| pipeline_spec::ConfigIssue { path: vec![], message: e.to_string() })?;
-    config.writer_options().map_err(|e| pipeline_spec::ConfigIssue { path: vec!["compression".into()], message: e.to_string() })?;
+    let config: Config = serde_json::from_value(json.clone())
+        .map_err(|e| pipeline_spec::ConfigIssue { path: vec![], message: e.to_string() })?;
+    config
+        .writer_options()
+        .map_err(|e| pipeline_spec::ConfigIssue { path: vec!["compression".into()], message: e.to_string() })?;
     Ok(json)
 }
 
@@ -125,7 +133,11 @@ pub struct Logger {
 
 impl Logger {
     /// Opens the output file and records the run's identity as metadata.
-    pub fn create(path: &std::path::Path, options: WriterOptions, run_metadata: BTreeMap<String, String>) -> anyhow::Result<Self> {
+    pub fn create(
+        path: &std::path::Path,
+        options: WriterOptions,
+        run_metadata: BTreeMap<String, String>,
+    ) -> anyhow::Result<Self> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
         }
@@ -222,11 +234,18 @@ mod tests {
     fn writes_samples_stats_and_metadata() {
         let dir = std::env::temp_dir().join(format!("mpf-logger-{}", std::process::id()));
         let path = dir.join("out.mcap");
-        let mut logger = Logger::create(&path, WriterOptions::default(), BTreeMap::from([("run_id".into(), "t".into())])).unwrap();
+        let mut logger =
+            Logger::create(&path, WriterOptions::default(), BTreeMap::from([("run_id".into(), "t".into())])).unwrap();
         logger.expect_topic("idle.topic", TopicType::HandInObject);
         for seq in [0u64, 1, 2, 4] {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
-            let sample = node_kit::AnySample { topic: "source.mocap".into(), ty: TopicType::MocapFrame, trace: frame.trace, json: frame.to_json(), recv_ns: 20 + seq };
+            let sample = node_kit::AnySample {
+                topic: "source.mocap".into(),
+                ty: TopicType::MocapFrame,
+                trace: frame.trace,
+                json: frame.to_json(),
+                recv_ns: 20 + seq,
+            };
             logger.record(&sample).unwrap();
         }
         logger.flush(100).unwrap();

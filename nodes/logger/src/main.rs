@@ -1,7 +1,7 @@
 //! `mpf-logger`: started by the launcher; see the library for the logic.
 
 use mpf_logger::{Config, Logger, DESCRIPTOR};
-use node_kit::{now_ns, Next, Wake, Waitable};
+use node_kit::{now_ns, Next, Waitable, Wake};
 use std::collections::BTreeMap;
 use std::time::Duration;
 

@@ -12,7 +12,9 @@ pub use schedule::{Schedule, SourceItem, FAST_BATCH};
 pub use synthetic::{trial_items, SyntheticConfig};
 
 use bus_types::TopicType;
-use pipeline_spec::{validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue};
+use pipeline_spec::{
+    validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue,
+};
 use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a mocap-source: `backend = "..."` and that backend's fields.
@@ -42,13 +44,18 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
 
 fn validate_synthetic(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
     let json = validate_config_as::<SyntheticConfig>(value)?;
-    let config: SyntheticConfig = serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
+    let config: SyntheticConfig =
+        serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
     config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
     Ok(json)
 }
 
 fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
-    validate_tagged_config(value, "backend", &[("replay", validate_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)])
+    validate_tagged_config(
+        value,
+        "backend",
+        &[("replay", validate_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)],
+    )
 }
 
 #[cfg(test)]

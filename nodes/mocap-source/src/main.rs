@@ -20,12 +20,22 @@ fn main() -> std::process::ExitCode {
                     tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
                 }
                 tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                (Schedule::new(c.speed), Feed::Recording { items: loaded.items, pass_ns: loaded.pass_ns, looping: c.loop_playback }, c.max_frames)
+                (
+                    Schedule::new(c.speed),
+                    Feed::Recording { items: loaded.items, pass_ns: loaded.pass_ns, looping: c.loop_playback },
+                    c.max_frames,
+                )
             }
             Config::Synthetic(c) => {
                 let options = c.session_options();
-                let session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone()).map_err(anyhow::Error::msg)?;
-                tracing::info!(trials = session.trial_count(), seed = c.seed, rate_hz = c.rate_hz, "streaming the synthetic rig");
+                let session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
+                    .map_err(anyhow::Error::msg)?;
+                tracing::info!(
+                    trials = session.trial_count(),
+                    seed = c.seed,
+                    rate_hz = c.rate_hz,
+                    "streaming the synthetic rig"
+                );
                 (Schedule::new(c.speed), Feed::Rig { session, options, looping: c.loop_playback }, None)
             }
         };
@@ -56,7 +66,9 @@ fn main() -> std::process::ExitCode {
                             Some(trial) => Some(trial),
                             None if *looping => {
                                 let span = session.capture_ns(session.plan().len() as u64) - session.capture_ns(0);
-                                *session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone()).map_err(anyhow::Error::msg)?;
+                                *session =
+                                    synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
+                                        .map_err(anyhow::Error::msg)?;
                                 schedule.next_pass(span);
                                 session.next()
                             }

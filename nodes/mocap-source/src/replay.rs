@@ -48,7 +48,8 @@ pub struct LoadedRecording {
 
 /// Loads the mocap frames (and trial annotations) of `path`, skipping `start_offset_s`.
 pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<LoadedRecording> {
-    let recording = recording_io::read_recording(path, |_| true).with_context(|| format!("cannot replay {}", path.display()))?;
+    let recording =
+        recording_io::read_recording(path, |_| true).with_context(|| format!("cannot replay {}", path.display()))?;
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
     let chosen_topic = match topic {
@@ -65,16 +66,26 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
         if !is_frames && message.schema_name != trial_schema {
             continue;
         }
-        let json = message.json().with_context(|| format!("{}: message {index} on `{}` is not JSON", path.display(), message.topic))?;
+        let json = message
+            .json()
+            .with_context(|| format!("{}: message {index} on `{}` is not JSON", path.display(), message.topic))?;
         if is_frames {
             if message.schema_name != frame_schema {
-                bail!("{}: channel `{chosen_topic}` has schema `{}`, expected {frame_schema}", path.display(), message.schema_name);
+                bail!(
+                    "{}: channel `{chosen_topic}` has schema `{}`, expected {frame_schema}",
+                    path.display(),
+                    message.schema_name
+                );
             }
-            let frame = MocapFrame::from_json(&json).with_context(|| format!("{}: message {index} on `{chosen_topic}` is not a mocap frame", path.display()))?;
+            let frame = MocapFrame::from_json(&json).with_context(|| {
+                format!("{}: message {index} on `{chosen_topic}` is not a mocap frame", path.display())
+            })?;
             items.push(SourceItem::Frame(frame));
             frames += 1;
         } else {
-            let trial = TrialAnnotation::from_json(&json).with_context(|| format!("{}: message {index} on `{}` is not a trial annotation", path.display(), message.topic))?;
+            let trial = TrialAnnotation::from_json(&json).with_context(|| {
+                format!("{}: message {index} on `{}` is not a trial annotation", path.display(), message.topic)
+            })?;
             items.push(SourceItem::Trial(trial));
             trials += 1;
         }
@@ -86,8 +97,17 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
     let first = items[0].capture_ns();
     let offset_ns = (start_offset_s.max(0.0) * 1e9) as u64;
     items.retain(|i| i.capture_ns() >= first + offset_ns);
-    let captures: Vec<u64> = items.iter().filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.capture_ns) } else { None }).collect();
+    let captures: Vec<u64> = items
+        .iter()
+        .filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.capture_ns) } else { None })
+        .collect();
     let span = captures.last().zip(captures.first()).map(|(l, f)| l - f).unwrap_or(0);
     let period = if captures.len() > 1 { span / (captures.len() as u64 - 1) } else { 0 };
-    Ok(LoadedRecording { frames: captures.len(), trials, items, pass_ns: span + period, damage: recording.damage.map(|d| d.to_string()) })
+    Ok(LoadedRecording {
+        frames: captures.len(),
+        trials,
+        items,
+        pass_ns: span + period,
+        damage: recording.damage.map(|d| d.to_string()),
+    })
 }

@@ -47,7 +47,15 @@ pub struct Schedule {
 
 impl Schedule {
     pub fn new(speed: f64) -> Self {
-        Self { queue: VecDeque::new(), base_ns: None, start_wall_ns: None, loop_offset_ns: 0, speed: speed.max(0.0), frames_released: 0, trials_released: 0 }
+        Self {
+            queue: VecDeque::new(),
+            base_ns: None,
+            start_wall_ns: None,
+            loop_offset_ns: 0,
+            speed: speed.max(0.0),
+            frames_released: 0,
+            trials_released: 0,
+        }
     }
 
     /// Queues items (in capture order) for the current pass.
@@ -96,7 +104,13 @@ impl Schedule {
                     SourceItem::Frame(frame)
                 }
                 SourceItem::Trial(mut trial) => {
-                    let map = |t: u64| if self.speed == 0.0 { due_ns + t.saturating_sub(trial.rest_start_ns) } else { self.wall_of(t) };
+                    let map = |t: u64| {
+                        if self.speed == 0.0 {
+                            due_ns + t.saturating_sub(trial.rest_start_ns)
+                        } else {
+                            self.wall_of(t)
+                        }
+                    };
                     trial.reach_start_ns = map(trial.reach_start_ns);
                     trial.contact_ns = map(trial.contact_ns);
                     trial.end_ns = map(trial.end_ns);
@@ -130,11 +144,22 @@ mod tests {
     use super::*;
 
     fn frames(n: u64, period_ns: u64) -> Vec<SourceItem> {
-        (0..n).map(|i| SourceItem::Frame(MocapFrame { trace: TraceHeader::new(i, 1_000_000 + i * period_ns), frame_number: 100 + i, ..Default::default() })).collect()
+        (0..n)
+            .map(|i| {
+                SourceItem::Frame(MocapFrame {
+                    trace: TraceHeader::new(i, 1_000_000 + i * period_ns),
+                    frame_number: 100 + i,
+                    ..Default::default()
+                })
+            })
+            .collect()
     }
 
     fn seqs(items: &[SourceItem]) -> Vec<u64> {
-        items.iter().filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.origin_seq) } else { None }).collect()
+        items
+            .iter()
+            .filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.origin_seq) } else { None })
+            .collect()
     }
 
     #[test]
@@ -165,14 +190,21 @@ mod tests {
         let second = schedule.due(20_000_000_000);
         let all: Vec<SourceItem> = first.into_iter().chain(second).collect();
         assert_eq!(seqs(&all), (0..10).collect::<Vec<_>>());
-        let captures: Vec<u64> = all.iter().map(|i| if let SourceItem::Frame(f) = i { f.trace.capture_ns } else { 0 }).collect();
+        let captures: Vec<u64> =
+            all.iter().map(|i| if let SourceItem::Frame(f) = i { f.trace.capture_ns } else { 0 }).collect();
         assert!(captures.windows(2).all(|w| w[1] - w[0] == 4_000_000), "{captures:?}");
     }
 
     #[test]
     fn annotations_share_the_clock() {
         let mut schedule = Schedule::new(2.0);
-        let trial = TrialAnnotation { rest_start_ns: 1_000_000, reach_start_ns: 3_000_000, contact_ns: 9_000_000, end_ns: 11_000_000, ..Default::default() };
+        let trial = TrialAnnotation {
+            rest_start_ns: 1_000_000,
+            reach_start_ns: 3_000_000,
+            contact_ns: 9_000_000,
+            end_ns: 11_000_000,
+            ..Default::default()
+        };
         let mut items = vec![SourceItem::Trial(trial)];
         items.extend(frames(3, 4_000_000));
         schedule.push(items);

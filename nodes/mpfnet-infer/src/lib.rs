@@ -65,8 +65,16 @@ impl GraspPredictor {
     /// The prediction for one sample (its trace copied).
     pub fn predict(&mut self, hand: &HandInObject) -> GraspPrediction {
         self.stats.samples += 1;
-        let mut out = GraspPrediction { trace: hand.trace, object_id: hand.object_id, flags: hand.flags & !flags::VALID, ..Default::default() };
-        if hand.flags & flags::VALID == 0 || hand.flags & (flags::STALE | flags::REJECTED_INPUT) != 0 || hand.pose.validate().is_err() {
+        let mut out = GraspPrediction {
+            trace: hand.trace,
+            object_id: hand.object_id,
+            flags: hand.flags & !flags::VALID,
+            ..Default::default()
+        };
+        if hand.flags & flags::VALID == 0
+            || hand.flags & (flags::STALE | flags::REJECTED_INPUT) != 0
+            || hand.pose.validate().is_err()
+        {
             if hand.pose.validate().is_err() {
                 out.flags |= flags::REJECTED_INPUT;
             }
@@ -81,7 +89,15 @@ impl GraspPredictor {
         let sign = if qw < 0.0 { -1.0 } else { 1.0 };
         let [tx, ty, tz] = hand.pose.translation;
         let raw: Vec<f32> = match self.model.input {
-            InputKind::SevenD => vec![(sign * qx) as f32, (sign * qy) as f32, (sign * qz) as f32, (sign * qw) as f32, tx as f32, ty as f32, tz as f32],
+            InputKind::SevenD => vec![
+                (sign * qx) as f32,
+                (sign * qy) as f32,
+                (sign * qz) as f32,
+                (sign * qw) as f32,
+                tx as f32,
+                ty as f32,
+                tz as f32,
+            ],
             InputKind::ThreeD => vec![tx as f32, ty as f32, tz as f32],
         };
         let logits = object.network.forward_one(&object.normalise(&raw), &mut self.scratch);
@@ -128,11 +144,25 @@ mod tests {
             class_translation: vec![[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
             class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 3],
         };
-        ModelFile { input: InputKind::SevenD, k: 2, preshapes: vec!["power".into(), "pinch".into()], objects: vec![object], train_config: TrainConfig::default(), dataset_hash: String::new(), notes: Default::default() }
+        ModelFile {
+            input: InputKind::SevenD,
+            k: 2,
+            preshapes: vec!["power".into(), "pinch".into()],
+            objects: vec![object],
+            train_config: TrainConfig::default(),
+            dataset_hash: String::new(),
+            notes: Default::default(),
+        }
     }
 
     fn hand(flags: u32) -> HandInObject {
-        HandInObject { trace: TraceHeader::new(9, 1), object_id: 4, flags, object_pose_age_ns: 0, pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] } }
+        HandInObject {
+            trace: TraceHeader::new(9, 1),
+            object_id: 4,
+            flags,
+            object_pose_age_ns: 0,
+            pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        }
     }
 
     #[test]

@@ -11,7 +11,9 @@ fn main() -> std::process::ExitCode {
         let config: Config = ctx.config()?;
         // A model that does not load (missing, not ours, dimensions that do not chain) stops
         // the node at start-up with the reason, before any sample is touched.
-        let model = ModelFile::load(&config.model).with_context(|| format!("mpfnet-infer cannot use {}; train one with `mpf train`", config.model.display()))?;
+        let model = ModelFile::load(&config.model).with_context(|| {
+            format!("mpfnet-infer cannot use {}; train one with `mpf train`", config.model.display())
+        })?;
         tracing::info!(model = %config.model.display(), objects = model.objects.len(), input = model.input.name(), k = model.k, "model loaded");
         let mut predictor = GraspPredictor::new(model);
         let hand = ctx.subscribe::<HandInObject>("hand")?;

@@ -64,9 +64,14 @@ impl NoiseAugmenter {
             out.flags = (out.flags & !flags::VALID) | flags::REJECTED_INPUT;
             return out;
         };
-        let dt = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.translation_sigma_m;
-        let dr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.rotation_sigma_deg.to_radians();
-        let noisy = Isometry3::from_parts((pose.translation.vector + dt).into(), UnitQuaternion::from_scaled_axis(dr) * pose.rotation);
+        let dt =
+            Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.translation_sigma_m;
+        let dr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal())
+            * self.config.rotation_sigma_deg.to_radians();
+        let noisy = Isometry3::from_parts(
+            (pose.translation.vector + dt).into(),
+            UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
+        );
         out.pose = Pose::from_isometry(&noisy);
         out.flags |= flags::AUGMENTED;
         out
@@ -79,7 +84,11 @@ mod tests {
 
     #[test]
     fn seeded_noise_of_the_requested_size_on_valid_samples_only() {
-        let sample = HandInObject { flags: flags::VALID, pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] }, ..Default::default() };
+        let sample = HandInObject {
+            flags: flags::VALID,
+            pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            ..Default::default()
+        };
         let config = Config { translation_sigma_m: 0.02, rotation_sigma_deg: 5.0, seed: 4 };
         let mut a = NoiseAugmenter::new(config.clone());
         let mut b = NoiseAugmenter::new(config);

@@ -43,16 +43,36 @@ pub struct Config {
     pub seed: u64,
 }
 
-fn estimated() -> String { "estimated".into() }
-fn object() -> String { "object".into() }
-fn thirty() -> f64 { 30.0 }
-fn latency() -> f64 { 33.0 }
-fn bias_t() -> [f64; 2] { [0.01, 0.05] }
-fn bias_r() -> [f64; 2] { [1.0, 5.0] }
-fn jitter_t() -> f64 { 0.003 }
-fn jitter_r() -> f64 { 0.5 }
-fn dropout() -> f64 { 0.03 }
-fn one() -> u64 { 1 }
+fn estimated() -> String {
+    "estimated".into()
+}
+fn object() -> String {
+    "object".into()
+}
+fn thirty() -> f64 {
+    30.0
+}
+fn latency() -> f64 {
+    33.0
+}
+fn bias_t() -> [f64; 2] {
+    [0.01, 0.05]
+}
+fn bias_r() -> [f64; 2] {
+    [1.0, 5.0]
+}
+fn jitter_t() -> f64 {
+    0.003
+}
+fn jitter_r() -> f64 {
+    0.5
+}
+fn dropout() -> f64 {
+    0.03
+}
+fn one() -> u64 {
+    1
+}
 
 impl Default for Config {
     fn default() -> Self {
@@ -64,7 +84,10 @@ fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipel
     let json = validate_config_as::<Config>(value)?;
     let mode = json["mode"].as_str().unwrap_or_default();
     if mode != "estimated" && mode != "passthrough" {
-        return Err(pipeline_spec::ConfigIssue { path: vec!["mode".into()], message: format!("unknown mode `{mode}`, expected estimated or passthrough") });
+        return Err(pipeline_spec::ConfigIssue {
+            path: vec!["mode".into()],
+            message: format!("unknown mode `{mode}`, expected estimated or passthrough"),
+        });
     }
     Ok(json)
 }
@@ -99,7 +122,15 @@ pub struct PoseEstimatorStub {
 
 impl PoseEstimatorStub {
     pub fn new(config: Config) -> Self {
-        let mut stub = Self { rng: Rng::derive(config.seed, "object-pose-stub", 0), config, bias: Isometry3::identity(), object_id: 0, next_camera_ns: None, camera_frames: 0, pending: VecDeque::new() };
+        let mut stub = Self {
+            rng: Rng::derive(config.seed, "object-pose-stub", 0),
+            config,
+            bias: Isometry3::identity(),
+            object_id: 0,
+            next_camera_ns: None,
+            camera_frames: 0,
+            pending: VecDeque::new(),
+        };
         stub.draw_bias();
         stub
     }
@@ -132,7 +163,12 @@ impl PoseEstimatorStub {
         let camera_due = passthrough || self.next_camera_ns.is_none_or(|t| now >= t);
         if camera_due {
             self.next_camera_ns = Some(self.next_camera_ns.map(|t| t + period_ns).unwrap_or(now + period_ns).max(now));
-            let mut estimate = ObjectPoseEstimate { trace: TraceHeader::new(self.camera_frames, now), object_id: self.object_id, flags: 0, pose: Pose::IDENTITY };
+            let mut estimate = ObjectPoseEstimate {
+                trace: TraceHeader::new(self.camera_frames, now),
+                object_id: self.object_id,
+                flags: 0,
+                pose: Pose::IDENTITY,
+            };
             self.camera_frames += 1;
             let measured = body.filter(|b| b.is_valid()).and_then(|b| b.pose.to_isometry().ok());
             let dropped = !passthrough && self.rng.unit() < self.config.dropout_probability;
@@ -140,8 +176,10 @@ impl PoseEstimatorStub {
                 let estimated = if passthrough {
                     pose
                 } else {
-                    let jt = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.jitter_translation_m;
-                    let jr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * self.config.jitter_rotation_deg.to_radians();
+                    let jt = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal())
+                        * self.config.jitter_translation_m;
+                    let jr = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal())
+                        * self.config.jitter_rotation_deg.to_radians();
                     let jitter = Isometry3::from_parts(jt.into(), UnitQuaternion::from_scaled_axis(jr));
                     pose * self.bias * jitter
                 };
@@ -166,7 +204,13 @@ mod tests {
 
     fn frame(seq: u64, capture_ns: u64) -> MocapFrame {
         let mut f = MocapFrame { trace: TraceHeader::new(seq, capture_ns), n_bodies: 1, ..Default::default() };
-        f.bodies[0] = RigidBody { id: 2, flags: flags::VALID, name: FixedName::new("object"), pose: Pose { translation: [0.5, 0.2, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] }, ..Default::default() };
+        f.bodies[0] = RigidBody {
+            id: 2,
+            flags: flags::VALID,
+            name: FixedName::new("object"),
+            pose: Pose { translation: [0.5, 0.2, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            ..Default::default()
+        };
         f
     }
 
@@ -188,14 +232,17 @@ mod tests {
             assert_eq!(e.flags, flags::VALID);
         }
         // The bias is constant within the trial: the mean error is the bias's 1-5 cm.
-        let mean: Vec<f64> = (0..3).map(|k| released.iter().map(|(_, e)| e.pose.translation[k]).sum::<f64>() / released.len() as f64).collect();
+        let mean: Vec<f64> = (0..3)
+            .map(|k| released.iter().map(|(_, e)| e.pose.translation[k]).sum::<f64>() / released.len() as f64)
+            .collect();
         let error = ((mean[0] - 0.5).powi(2) + (mean[1] - 0.2).powi(2) + mean[2].powi(2)).sqrt();
         assert!((0.009..=0.051).contains(&error), "bias {error}");
     }
 
     #[test]
     fn dropouts_and_untracked_objects_give_invalid_estimates() {
-        let mut stub = PoseEstimatorStub::new(Config { dropout_probability: 1.0, latency_ms: 0.0, ..Config::default() });
+        let mut stub =
+            PoseEstimatorStub::new(Config { dropout_probability: 1.0, latency_ms: 0.0, ..Config::default() });
         let e = stub.on_frame(&frame(0, 0));
         assert_eq!(e.len(), 1);
         assert_eq!(e[0].flags & flags::VALID, 0);

@@ -97,18 +97,37 @@ impl OnlineEvaluation {
         let scored: u64 = self.by_tenth.iter().map(|t| t.predictions).sum();
         let mut md = String::new();
         let _ = writeln!(md, "## Online evaluation (`{node}`)\n");
-        let _ = writeln!(md, "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.", self.trials.len(), self.outside_reach, self.invalid);
+        let _ = writeln!(
+            md,
+            "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.",
+            self.trials.len(),
+            self.outside_reach,
+            self.invalid
+        );
         if let Some(acc) = self.preshape_accuracy() {
             let _ = writeln!(md, "Pre-shape accuracy over the reach: {:.1} %.", 100.0 * acc);
         }
-        let _ = writeln!(md, "End-to-end latency (source receive -> this node): p50 {:.0} us, p99 {:.0} us.\n", Self::percentile(&latencies, 0.5), Self::percentile(&latencies, 0.99));
+        let _ = writeln!(
+            md,
+            "End-to-end latency (source receive -> this node): p50 {:.0} us, p99 {:.0} us.\n",
+            Self::percentile(&latencies, 0.5),
+            Self::percentile(&latencies, 0.99)
+        );
         let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm |");
         let _ = writeln!(md, "|---|---|---|---|");
         for (i, t) in self.by_tenth.iter().enumerate() {
             if t.predictions == 0 {
                 continue;
             }
-            let _ = writeln!(md, "| {}-{} % | {} | {:.1} | {:.2} |", i * 10, i * 10 + 10, t.predictions, 100.0 * t.preshape_right as f64 / t.predictions as f64, 100.0 * t.error_m_sum / t.predictions as f64);
+            let _ = writeln!(
+                md,
+                "| {}-{} % | {} | {:.1} | {:.2} |",
+                i * 10,
+                i * 10 + 10,
+                t.predictions,
+                100.0 * t.preshape_right as f64 / t.predictions as f64,
+                100.0 * t.error_m_sum / t.predictions as f64
+            );
         }
         md
     }
@@ -123,11 +142,28 @@ mod tests {
     fn scores_by_progress_of_the_reach() {
         let mut eval = OnlineEvaluation::default();
         let grasp = Pose { translation: [0.1, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
-        eval.on_trial(&TrialAnnotation { preshape: 2, rest_start_ns: 0, reach_start_ns: 1000, contact_ns: 2000, end_ns: 3000, grasp_in_object: grasp, ..Default::default() });
+        eval.on_trial(&TrialAnnotation {
+            preshape: 2,
+            rest_start_ns: 0,
+            reach_start_ns: 1000,
+            contact_ns: 2000,
+            end_ns: 3000,
+            grasp_in_object: grasp,
+            ..Default::default()
+        });
         let prediction = |t: u64, preshape: u32, x: f64| {
             let mut trace = TraceHeader::new(0, t);
             trace.push_stamp(StageStamp { recv_ns: t, send_ns: t + 10, ..Default::default() });
-            GraspPrediction { trace, flags: flags::VALID, best: GraspCandidate { preshape, wrist_pose: Pose { translation: [x, 0.0, 0.0], ..grasp }, ..Default::default() }, ..Default::default() }
+            GraspPrediction {
+                trace,
+                flags: flags::VALID,
+                best: GraspCandidate {
+                    preshape,
+                    wrist_pose: Pose { translation: [x, 0.0, 0.0], ..grasp },
+                    ..Default::default()
+                },
+                ..Default::default()
+            }
         };
         eval.on_prediction(&prediction(500, 2, 0.1), 600); // at rest: not scored
         eval.on_prediction(&prediction(1050, 1, 0.2), 1100); // 5 % into the reach, wrong, 10 cm off
@@ -137,6 +173,10 @@ mod tests {
         assert_eq!(eval.by_tenth[0].predictions, 1);
         assert!((eval.by_tenth[0].error_m_sum - 0.1).abs() < 1e-12);
         let summary = eval.summary("eval");
-        assert!(summary.contains("Pre-shape accuracy over the reach: 50.0 %") && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 |"), "{summary}");
+        assert!(
+            summary.contains("Pre-shape accuracy over the reach: 50.0 %")
+                && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 |"),
+            "{summary}"
+        );
     }
 }

@@ -101,7 +101,13 @@ mod tests {
         GraspPrediction {
             trace: TraceHeader::new(0, capture_ns),
             flags: flags::VALID,
-            best: GraspCandidate { preshape: 2, cluster: 5, probability, reserved: 0, wrist_pose: Pose::from_isometry(&target) },
+            best: GraspCandidate {
+                preshape: 2,
+                cluster: 5,
+                probability,
+                reserved: 0,
+                wrist_pose: Pose::from_isometry(&target),
+            },
             ..Default::default()
         }
     }
@@ -110,7 +116,11 @@ mod tests {
     fn pronation_and_flexion_from_the_relative_wrist_pose_rate_limited() {
         let mut controller = WristController::new(Config { rate_hz: 10.0, min_probability: 0.3 });
         let hand = Isometry3::new(Vector3::new(0.1, 0.0, 0.2), Vector3::zeros());
-        controller.on_hand(&HandInObject { flags: flags::VALID, pose: Pose::from_isometry(&hand), ..Default::default() });
+        controller.on_hand(&HandInObject {
+            flags: flags::VALID,
+            pose: Pose::from_isometry(&hand),
+            ..Default::default()
+        });
         let target = hand * Isometry3::new(Vector3::zeros(), Vector3::new(0.0, 0.0, 0.4));
         let command = controller.on_prediction(&prediction(1_000_000_000, target, 0.9)).unwrap();
         assert!((command.pronation_rad - 0.4).abs() < 1e-9 && command.flexion_rad.abs() < 1e-9);
