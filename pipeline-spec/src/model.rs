@@ -121,15 +121,3 @@ pub struct Topic {
     /// `(node id, input name)` of every subscriber in the pipeline.
     pub subscribers: Vec<(String, String)>,
 }
-
-impl Topic {
-    /// The iceoryx2 service name of this topic.
-    pub fn service_name(&self) -> String {
-        service_name_of(&self.name)
-    }
-}
-
-/// The iceoryx2 service name for a topic name (`mpf/node.output`).
-pub fn service_name_of(topic: &str) -> String {
-    format!("mpf/{topic}")
-}
