@@ -16,7 +16,7 @@ mod topic_type;
 mod trace;
 
 pub use json::{BusJson, JsonError};
-pub use pose::{Pose, PoseError};
+pub use pose::{Pose, PoseError, UNIT_NORM_TOLERANCE};
 pub use samples::{
     ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, RigidBody,
     TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,

@@ -140,22 +140,51 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                         knn: combine(&knn),
                         train_seconds: seconds,
                     });
+                    // A long table is written after every configuration, so an interrupted run keeps
+                    // what it finished.
+                    write_report(
+                        &args,
+                        &dataset,
+                        groups.len(),
+                        &rows,
+                        progress.position() < progress.length().unwrap_or(0),
+                    )?;
                 }
             }
         }
     }
     progress.finish_and_clear();
-    std::fs::create_dir_all(&args.out_dir)?;
+    let md = write_report(&args, &dataset, groups.len(), &rows, false)?;
+    print!("{md}");
+    println!("written to {}", args.out_dir.display());
+    Ok(ExitCode::SUCCESS)
+}
 
+/// Writes results.md, results.csv and the plots for the rows finished so far; returns the Markdown.
+fn write_report(
+    args: &EvalArgs,
+    dataset: &crate::dataset::Dataset,
+    objects: usize,
+    rows: &[Row],
+    partial: bool,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(&args.out_dir)?;
     let mut md = String::new();
+    if partial {
+        let _ = writeln!(
+            md,
+            "> **Partial**: the run is still going (or was interrupted); {} configurations finished.\n",
+            rows.len()
+        );
+    }
     let _ = writeln!(md, "# mpf eval\n\nData: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.\n",
-        args.data.display(), dataset.hash, dataset.trials, dataset.points.len(), groups.len(), args.model.hidden, args.model.epochs, args.model.seed);
+        args.data.display(), dataset.hash, dataset.trials, dataset.points.len(), objects, args.model.hidden, args.model.epochs, args.model.seed);
     let _ = writeln!(md, "Command: `mpf {}`\n", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
     let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     let mut csv =
         String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
-    for row in &rows {
+    for row in rows {
         for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
             let stays = e.median_stays_right_from().map(|v| format!("{:.0} %", 100.0 * v)).unwrap_or("-".into());
             let _ = writeln!(
@@ -216,7 +245,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
         (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | ")
     );
     let _ = writeln!(md, "|---|---|---|---|{}", "---|".repeat(10));
-    for row in &rows {
+    for row in rows {
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {} |",
@@ -249,7 +278,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     )?;
     if args.ks.len() > 1 {
         let mut by_config: std::collections::BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>)> = Default::default();
-        for r in &rows {
+        for r in rows {
             let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
             entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
             entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
@@ -278,7 +307,5 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     }
     std::fs::write(args.out_dir.join("results.md"), &md)?;
     std::fs::write(args.out_dir.join("results.csv"), &csv)?;
-    print!("{md}");
-    println!("written to {}", args.out_dir.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(md)
 }

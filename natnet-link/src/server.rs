@@ -1,0 +1,278 @@
+//! A simulated Motive server: answers connect and model-definition requests on its command port,
+//! tracks unicast clients by their keep-alives, and streams frames multicast or unicast.
+
+use crate::axes::UpAxis;
+use crate::client::Transport;
+use crate::wire::{message_id, MAX_DATAGRAM};
+use bus_types::MocapFrame;
+use natnet::command::ConnectOptions;
+use natnet::{
+    ConnectionInfo, DataSet, FrameOfData, FrameTiming, ModelDef, RawSection, RigidBodyDef, ServerInfo, Version,
+};
+use std::io;
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::time::{Duration, Instant};
+
+/// How the simulated server presents itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimServerConfig {
+    pub version: Version,
+    /// Address the command socket binds (Motive's local interface) and its port (0 = any).
+    pub interface: Ipv4Addr,
+    pub command_port: u16,
+    pub transport: Transport,
+    pub multicast_group: Ipv4Addr,
+    pub data_port: u16,
+    pub up_axis: UpAxis,
+    /// Camera clock ticks per second.
+    pub ticks_per_s: u64,
+    /// A unicast client silent for this long is dropped (as Motive does).
+    pub client_timeout: Duration,
+}
+
+impl Default for SimServerConfig {
+    fn default() -> Self {
+        Self {
+            version: Version::V4_1,
+            interface: Ipv4Addr::LOCALHOST,
+            command_port: crate::DEFAULT_COMMAND_PORT,
+            transport: Transport::Multicast,
+            multicast_group: crate::DEFAULT_MULTICAST_GROUP,
+            data_port: crate::DEFAULT_DATA_PORT,
+            up_axis: UpAxis::Y,
+            ticks_per_s: 10_000_000,
+            client_timeout: Duration::from_secs(5),
+        }
+    }
+}
+
+/// Model definitions for rigid bodies `(name, streaming id)` with no marker descriptions.
+pub fn rigid_body_model(bodies: &[(String, i32)]) -> ModelDef {
+    ModelDef {
+        datasets: bodies
+            .iter()
+            .map(|(name, id)| {
+                DataSet::RigidBody(RigidBodyDef {
+                    name: name.clone(),
+                    id: *id,
+                    parent_id: -1,
+                    offset: [0.0; 3],
+                    // Marker count 0: the tail every bitstream version accepts.
+                    tail: 0i32.to_le_bytes().to_vec(),
+                })
+            })
+            .collect(),
+    }
+}
+
+/// What the server did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ServerCounts {
+    pub connects: u64,
+    pub model_requests: u64,
+    pub keepalives: u64,
+    pub frames_sent: u64,
+    pub datagrams_sent: u64,
+    pub clients_dropped: u64,
+}
+
+#[derive(Debug)]
+struct Client {
+    addr: SocketAddr,
+    last_seen: Instant,
+}
+
+/// The simulated server.
+#[derive(Debug)]
+pub struct SimServer {
+    config: SimServerConfig,
+    command: UdpSocket,
+    data: UdpSocket,
+    info: Vec<u8>,
+    model: Vec<u8>,
+    clients: Vec<Client>,
+    ever_connected: bool,
+    counts: ServerCounts,
+    buffer: Vec<u8>,
+}
+
+fn encode_error(e: natnet::Error) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, e.to_string())
+}
+
+impl SimServer {
+    /// Binds the command port and prepares the replies for `model`.
+    pub fn bind(config: SimServerConfig, model: &ModelDef) -> io::Result<Self> {
+        let command = UdpSocket::bind(SocketAddrV4::new(config.interface, config.command_port))?;
+        command.set_nonblocking(true)?;
+        let data = {
+            use socket2::{Domain, Protocol, Socket, Type};
+            let socket = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))?;
+            socket.set_send_buffer_size(4 << 20)?;
+            socket.bind(&SocketAddrV4::new(config.interface, 0).into())?;
+            if config.transport == Transport::Multicast {
+                socket.set_multicast_if_v4(&config.interface)?;
+                socket.set_multicast_loop_v4(true)?;
+                socket.set_multicast_ttl_v4(1)?;
+            }
+            UdpSocket::from(socket)
+        };
+        let info = ServerInfo {
+            application_name: "mpf natnet-sim".into(),
+            server_version: Version::new(3, 1, 0, 0),
+            protocol_version: config.version,
+            high_res_clock_frequency: config.ticks_per_s,
+            connection: ConnectionInfo {
+                data_port: config.data_port,
+                multicast: config.transport == Transport::Multicast,
+                multicast_group: config.multicast_group.octets(),
+            },
+        }
+        .to_datagram()
+        .map_err(encode_error)?;
+        let model = model.to_datagram(config.version).map_err(encode_error)?;
+        Ok(Self {
+            config,
+            command,
+            data,
+            info,
+            model,
+            clients: Vec::new(),
+            ever_connected: false,
+            counts: ServerCounts::default(),
+            buffer: vec![0u8; MAX_DATAGRAM + 1],
+        })
+    }
+
+    /// The bound command address (useful with port 0).
+    pub fn command_addr(&self) -> io::Result<SocketAddr> {
+        self.command.local_addr()
+    }
+
+    pub fn counts(&self) -> ServerCounts {
+        self.counts
+    }
+
+    /// Whether anyone is listening: a live unicast client, or (multicast) anyone ever connected.
+    pub fn has_listeners(&self) -> bool {
+        match self.config.transport {
+            Transport::Unicast => !self.clients.is_empty(),
+            Transport::Multicast => self.ever_connected,
+        }
+    }
+
+    /// Answers every queued command; drops unicast clients that went silent.
+    pub fn poll(&mut self) -> io::Result<()> {
+        loop {
+            let (n, from) = match self.command.recv_from(&mut self.buffer) {
+                Ok(r) => r,
+                Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused) => break,
+                Err(e) => return Err(e),
+            };
+            let Some(id) = message_id(&self.buffer[..n]) else { continue };
+            match id {
+                natnet::NAT_CONNECT => {
+                    self.counts.connects += 1;
+                    let requested = ConnectOptions::parse(&self.buffer[4..n]).and_then(|o| o.bitstream_version);
+                    if requested.is_some_and(|v| v != self.config.version) {
+                        tracing::warn!(?requested, serving = %self.config.version, "client asked for another bitstream; serving ours");
+                    }
+                    self.touch(from);
+                    self.ever_connected = true;
+                    let _ = self.command.send_to(&self.info, from);
+                    tracing::info!(%from, "NatNet client connected");
+                }
+                natnet::NAT_REQUEST_MODELDEF => {
+                    self.counts.model_requests += 1;
+                    let _ = self.command.send_to(&self.model, from);
+                }
+                natnet::NAT_KEEPALIVE => {
+                    self.counts.keepalives += 1;
+                    self.touch(from);
+                }
+                natnet::NAT_DISCONNECT => {
+                    self.clients.retain(|c| c.addr != from);
+                    tracing::info!(%from, "NatNet client disconnected");
+                }
+                _ => {
+                    let _ = self.command.send_to(&[natnet::NAT_UNRECOGNIZED_REQUEST as u8, 0, 0, 0], from);
+                }
+            }
+        }
+        let timeout = self.config.client_timeout;
+        let before = self.clients.len();
+        self.clients.retain(|c| c.last_seen.elapsed() < timeout);
+        self.counts.clients_dropped += (before - self.clients.len()) as u64;
+        Ok(())
+    }
+
+    fn touch(&mut self, addr: SocketAddr) {
+        match self.clients.iter_mut().find(|c| c.addr == addr) {
+            Some(c) => c.last_seen = Instant::now(),
+            None => self.clients.push(Client { addr, last_seen: Instant::now() }),
+        }
+    }
+
+    /// The NatNet frame for a mocap frame: bodies by id in the server's up-axis, camera ticks from
+    /// the capture time, transmit ticks from `transmit_ns` (both host realtime ns).
+    pub fn frame_for(&self, mocap: &MocapFrame, frame_number: i32, transmit_ns: u64) -> FrameOfData {
+        let ticks = |ns: u64| (ns as u128 * self.config.ticks_per_s as u128 / 1_000_000_000) as u64;
+        let rigid_bodies = mocap
+            .bodies()
+            .iter()
+            .map(|b| {
+                let (p, q) = self.config.up_axis.from_z_up(b.pose.translation, b.pose.rotation_xyzw);
+                natnet::RigidBody {
+                    id: b.id as i32,
+                    position: p.map(|v| v as f32),
+                    orientation: q.map(|v| v as f32),
+                    mean_marker_error: b.mean_error_m,
+                    params: u16::from(b.is_valid()),
+                }
+            })
+            .collect();
+        let empty = || RawSection { count: 0, payload: Vec::new() };
+        let capture = mocap.trace.capture_ns.min(transmit_ns);
+        FrameOfData {
+            frame_number,
+            marker_sets: Vec::new(),
+            other_markers: Vec::new(),
+            rigid_bodies,
+            skeletons: empty(),
+            assets: empty(),
+            labeled_markers: Vec::new(),
+            force_plates: empty(),
+            devices: empty(),
+            timing: FrameTiming {
+                timecode: 0,
+                timecode_subframe: 0,
+                timestamp: capture as f64 * 1e-9,
+                camera_mid_exposure: ticks(capture),
+                camera_data_received: ticks(capture),
+                transmit: ticks(transmit_ns),
+                precision_timestamp_secs: 0,
+                precision_timestamp_fractional_secs: 0,
+            },
+            params: 0,
+        }
+    }
+
+    /// Sends one frame to the multicast group or to every unicast client.
+    pub fn send(&mut self, frame: &FrameOfData) -> io::Result<()> {
+        let datagram = frame.to_datagram(self.config.version).map_err(encode_error)?;
+        match self.config.transport {
+            Transport::Multicast => {
+                self.data.send_to(&datagram, SocketAddrV4::new(self.config.multicast_group, self.config.data_port))?;
+                self.counts.datagrams_sent += 1;
+            }
+            Transport::Unicast => {
+                for client in &self.clients {
+                    self.data.send_to(&datagram, client.addr)?;
+                    self.counts.datagrams_sent += 1;
+                }
+            }
+        }
+        self.counts.frames_sent += 1;
+        Ok(())
+    }
+}
