@@ -12,6 +12,7 @@ pub fn node_kinds() -> Vec<NodeKindDescriptor> {
         mpf_noise_augmenter::DESCRIPTOR,
         mpf_wrist_controller::DESCRIPTOR,
         mpf_online_eval::DESCRIPTOR,
+        mpf_natnet_sim::DESCRIPTOR,
         mpf_logger::DESCRIPTOR,
     ]
 }

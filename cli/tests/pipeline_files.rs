@@ -63,9 +63,9 @@ fn every_shipped_pipeline_validates() {
 #[test]
 fn includes_merge_and_overrides_apply() {
     let kinds = mpf::node_kinds();
-    let file = pipelines_dir().join("replay.toml");
+    let file = pipelines_dir().join("flow-replay.toml");
     let plain = load_pipeline(&file, &kinds, &LoadOptions::default()).unwrap();
-    assert_eq!(plain.name, "replay");
+    assert_eq!(plain.name, "flow-replay");
     assert_eq!(
         plain.nodes.iter().map(|n| n.id.as_str()).collect::<Vec<_>>(),
         ["source", "transformer", "logger"],

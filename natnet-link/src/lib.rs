@@ -11,6 +11,9 @@
 //!   keep-alives or multicast).
 //! - [`server`]: a simulated Motive server streaming frames the same way, for tests and demos.
 
+/// The wire-format crate, for callers that build frames or model definitions.
+pub use natnet;
+
 pub mod axes;
 pub mod bodies;
 pub mod client;

@@ -166,7 +166,14 @@ impl SimServer {
         loop {
             let (n, from) = match self.command.recv_from(&mut self.buffer) {
                 Ok(r) => r,
-                Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused) => break,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused | io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    break
+                }
                 Err(e) => return Err(e),
             };
             let Some(id) = message_id(&self.buffer[..n]) else { continue };
@@ -198,6 +205,10 @@ impl SimServer {
                     let _ = self.command.send_to(&[natnet::NAT_UNRECOGNIZED_REQUEST as u8, 0, 0, 0], from);
                 }
             }
+        }
+        if self.config.transport == Transport::Multicast {
+            // Multicast needs no keep-alives: the group is served whoever listens.
+            return Ok(());
         }
         let timeout = self.config.client_timeout;
         let before = self.clients.len();

@@ -1,12 +1,17 @@
 //! The mocap-source node: motion-capture frames (and trial annotations) onto the bus.
 //!
 //! Backends are chosen by `config.backend`: `replay` (an MCAP recording) and `synthetic` (the
-//! synthetic rig, live). Both feed one [`Schedule`] keyed on capture time.
+//! synthetic rig, live) feed one [`Schedule`] keyed on capture time; `natnet` (OptiTrack Motive,
+//! or `natnet-sim`) publishes live frames as they arrive.
 
+mod feed;
+mod natnet;
 mod replay;
 mod schedule;
 mod synthetic;
 
+pub use feed::{Feed, FeedConfig, OpenFeed};
+pub use natnet::{NatNetConfig, NatNetSource};
 pub use replay::{load_recording, LoadedRecording, ReplayConfig};
 pub use schedule::{Schedule, SourceItem, FAST_BATCH};
 pub use synthetic::{trial_items, SyntheticConfig};
@@ -25,6 +30,8 @@ pub enum Config {
     Replay(ReplayConfig),
     /// Streams the synthetic rig.
     Synthetic(SyntheticConfig),
+    /// Receives OptiTrack Motive's NatNet stream.
+    Natnet(NatNetConfig),
 }
 
 /// What the pipeline validator knows of this kind.
@@ -32,7 +39,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "mocap-source",
     binary: "mpf-mocap-source",
     role: NodeRole::Source,
-    summary: "motion-capture frames and trial annotations (backend = \"replay\" | \"synthetic\")",
+    summary: "motion-capture frames and trial annotations (backend = \"replay\" | \"synthetic\" | \"natnet\")",
     inputs: &[],
     accepts_any_input: false,
     outputs: &[
@@ -50,11 +57,32 @@ fn validate_synthetic(value: &TomlValue) -> Result<serde_json::Value, ConfigIssu
     Ok(json)
 }
 
-fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
+fn validate_natnet(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
+    let json = validate_config_as::<NatNetConfig>(value)?;
+    let config: NatNetConfig =
+        serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
+    config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
+    Ok(json)
+}
+
+/// Checks a `feed = { backend = ... }` table of a replay or rig feed.
+pub fn validate_feed(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
     validate_tagged_config(
         value,
         "backend",
         &[("replay", validate_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)],
+    )
+}
+
+fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
+    validate_tagged_config(
+        value,
+        "backend",
+        &[
+            ("replay", validate_config_as::<ReplayConfig>),
+            ("synthetic", validate_synthetic),
+            ("natnet", validate_natnet),
+        ],
     )
 }
 
@@ -79,6 +107,21 @@ mod tests {
         assert!(bad_backend.message.contains("unknown variant `tape`"), "{bad_backend:?}");
         let missing = validate("backend = \"replay\"").unwrap_err();
         assert!(missing.message.contains("missing field `file`"), "{missing:?}");
+    }
+
+    #[test]
+    fn natnet_config_defaults_and_errors() {
+        let ok = validate("backend = \"natnet\"\nbodies = { hand = \"RightHand\", object = \"Mug\" }").unwrap();
+        let Config::Natnet(c) = serde_json::from_value::<Config>(ok).unwrap() else { panic!() };
+        assert_eq!((c.command_port, c.transport), (1510, natnet_link::Transport::Multicast));
+        assert_eq!(c.up_axis, natnet_link::UpAxis::Y);
+        let none = validate("backend = \"natnet\"\nbodies = {}").unwrap_err();
+        assert!(none.message.contains("names no rigid body"), "{none:?}");
+        let bad_ip =
+            validate("backend = \"natnet\"\nserver = \"motive.local\"\nbodies = { hand = \"H\" }").unwrap_err();
+        assert_eq!(bad_ip.path.last().map(String::as_str), Some("server"), "{bad_ip:?}");
+        let old = validate("backend = \"natnet\"\nbitstream = \"2.10\"\nbodies = { hand = \"H\" }").unwrap_err();
+        assert!(old.message.contains("not supported"), "{old:?}");
     }
 
     #[test]

@@ -1,86 +1,39 @@
 //! `mpf-mocap-source`: started by the launcher; see the library for the logic.
 
 use bus_types::{MocapFrame, TrialAnnotation};
-use mpf_mocap_source::{load_recording, trial_items, Config, Schedule, SourceItem, DESCRIPTOR};
+use mpf_mocap_source::{Config, NatNetSource, SourceItem, DESCRIPTOR};
 use node_kit::{now_ns, Next};
-
-/// Where the items come from: a loaded recording (replayed, maybe looped) or the live rig.
-enum Feed {
-    Recording { items: Vec<SourceItem>, pass_ns: u64, looping: bool },
-    Rig { session: synthetic_rig::Session, options: synthetic_rig::SessionOptions, looping: bool },
-}
 
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let config: Config = ctx.config()?;
-        let (mut schedule, mut feed, max_frames) = match config {
-            Config::Replay(c) => {
-                let loaded = load_recording(&c.file, c.topic.as_deref(), c.start_offset_s)?;
-                if let Some(damage) = &loaded.damage {
-                    tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
-                }
-                tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                (
-                    Schedule::new(c.speed),
-                    Feed::Recording { items: loaded.items, pass_ns: loaded.pass_ns, looping: c.loop_playback },
-                    c.max_frames,
-                )
-            }
-            Config::Synthetic(c) => {
-                let options = c.session_options();
-                let session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
-                    .map_err(anyhow::Error::msg)?;
-                tracing::info!(
-                    trials = session.trial_count(),
-                    seed = c.seed,
-                    rate_hz = c.rate_hz,
-                    "streaming the synthetic rig"
-                );
-                (Schedule::new(c.speed), Feed::Rig { session, options, looping: c.loop_playback }, None)
-            }
-        };
         let mocap = ctx.publish::<MocapFrame>("mocap")?;
         let trials = match ctx.spec.outputs.iter().any(|o| o.name == "trials") {
             true => Some(ctx.publish::<TrialAnnotation>("trials")?),
             false => None,
         };
-        let mut first_pass = true;
+        let feed_config = match config {
+            Config::Natnet(c) => {
+                // Live frames are published as they arrive; Motive carries no trial annotations.
+                let mut source = NatNetSource::new(c)?;
+                ctx.run(&[], |_wake| {
+                    for frame in source.poll()? {
+                        mocap.send(frame, now_ns())?;
+                    }
+                    Ok(if source.finished() { Next::Stop } else { Next::WaitFor(std::time::Duration::ZERO) })
+                })?;
+                source.report();
+                return Ok(());
+            }
+            Config::Replay(c) => mpf_mocap_source::FeedConfig::Replay(c),
+            Config::Synthetic(c) => mpf_mocap_source::FeedConfig::Synthetic(c),
+        };
+        let mpf_mocap_source::OpenFeed { mut feed, mut schedule, max_frames } = feed_config.open()?;
         let mut frames_sent = 0u64;
         let mut exhausted = false;
         ctx.run(&[], |_wake| {
-            // Keep the schedule fed: a trial ahead for the rig, the next pass of a loop.
-            if schedule.queued() == 0 {
-                match &mut feed {
-                    Feed::Recording { items, pass_ns, looping } => {
-                        if first_pass || *looping {
-                            if !first_pass {
-                                schedule.next_pass(*pass_ns);
-                            }
-                            schedule.push(items.iter().copied());
-                        } else {
-                            exhausted = true;
-                        }
-                    }
-                    Feed::Rig { session, options, looping } => {
-                        let trial = match session.next() {
-                            Some(trial) => Some(trial),
-                            None if *looping => {
-                                let span = session.capture_ns(session.plan().len() as u64) - session.capture_ns(0);
-                                *session =
-                                    synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
-                                        .map_err(anyhow::Error::msg)?;
-                                schedule.next_pass(span);
-                                session.next()
-                            }
-                            None => None,
-                        };
-                        match trial {
-                            Some(trial) => schedule.push(trial_items(&trial)),
-                            None => exhausted = true,
-                        }
-                    }
-                }
-                first_pass = false;
+            if !exhausted && !feed.refill(&mut schedule)? {
+                exhausted = true;
             }
             let now = now_ns();
             for item in schedule.due(now) {

@@ -73,6 +73,11 @@ impl Schedule {
         self.loop_offset_ns += pass_ns;
     }
 
+    /// The first queued frame (what a server announces in its model definitions).
+    pub fn first_frame(&self) -> Option<&MocapFrame> {
+        self.queue.iter().find_map(|i| if let SourceItem::Frame(f) = i { Some(f) } else { None })
+    }
+
     /// Items still queued.
     pub fn queued(&self) -> usize {
         self.queue.len()
