@@ -88,6 +88,18 @@ pub struct NatNetClient {
     buffer: Vec<u8>,
 }
 
+/// A receive that ended without a datagram: timeout, an ICMP refusal of an earlier send (no
+/// server yet), or a signal (the node's shutdown) interrupting the wait.
+pub(crate) fn nothing_arrived(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock
+            | io::ErrorKind::TimedOut
+            | io::ErrorKind::ConnectionRefused
+            | io::ErrorKind::Interrupted
+    )
+}
+
 /// Host time now (the realtime clock the bus stamps use).
 pub fn host_now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
@@ -141,11 +153,7 @@ impl NatNetClient {
                     }
                 }
                 Ok(_) => {}
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::ConnectionRefused
-                    ) => {}
+                Err(e) if nothing_arrived(&e) => {}
                 Err(e) => return Err(e.into()),
             }
         };
@@ -196,17 +204,7 @@ impl NatNetClient {
             command.set_read_timeout(Some(Duration::from_millis(20)))?;
             let received = match command.recv_from(&mut buffer) {
                 Ok((n, _)) => Some((n, host_now_ns())),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock
-                            | io::ErrorKind::TimedOut
-                            | io::ErrorKind::ConnectionRefused
-                            | io::ErrorKind::Interrupted
-                    ) =>
-                {
-                    None
-                }
+                Err(e) if nothing_arrived(&e) => None,
                 Err(e) => return Err(e.into()),
             };
             let Some((n, received)) = received else { continue };
@@ -272,14 +270,7 @@ impl NatNetClient {
         socket.set_read_timeout(Some(timeout.max(Duration::from_micros(100))))?;
         let n = match socket.recv_from(&mut self.buffer) {
             Ok((n, _)) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::ConnectionRefused
-                ) =>
-            {
-                return Ok(None)
-            }
+            Err(e) if nothing_arrived(&e) => return Ok(None),
             Err(e) => return Err(e),
         };
         let received = host_now_ns();

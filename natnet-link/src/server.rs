@@ -2,6 +2,7 @@
 //! tracks unicast clients by their keep-alives, and streams frames multicast or unicast.
 
 use crate::axes::UpAxis;
+use crate::client::nothing_arrived;
 use crate::client::Transport;
 use crate::wire::{message_id, MAX_DATAGRAM};
 use bus_types::MocapFrame;
@@ -153,7 +154,8 @@ impl SimServer {
         self.counts
     }
 
-    /// Whether anyone is listening: a live unicast client, or (multicast) anyone ever connected.
+    /// Whether anyone is listening: a live unicast client, or (multicast) a client that has asked
+    /// for the model definitions, which it does once it has joined the group.
     pub fn has_listeners(&self) -> bool {
         match self.config.transport {
             Transport::Unicast => !self.clients.is_empty(),
@@ -166,14 +168,7 @@ impl SimServer {
         loop {
             let (n, from) = match self.command.recv_from(&mut self.buffer) {
                 Ok(r) => r,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused | io::ErrorKind::Interrupted
-                    ) =>
-                {
-                    break
-                }
+                Err(e) if nothing_arrived(&e) => break,
                 Err(e) => return Err(e),
             };
             let Some(id) = message_id(&self.buffer[..n]) else { continue };
@@ -185,12 +180,14 @@ impl SimServer {
                         tracing::warn!(?requested, serving = %self.config.version, "client asked for another bitstream; serving ours");
                     }
                     self.touch(from);
-                    self.ever_connected = true;
                     let _ = self.command.send_to(&self.info, from);
                     tracing::info!(%from, "NatNet client connected");
                 }
                 natnet::NAT_REQUEST_MODELDEF => {
                     self.counts.model_requests += 1;
+                    // A client asks for the model after joining the multicast group: from now on
+                    // nothing sent is lost to it.
+                    self.ever_connected = true;
                     let _ = self.command.send_to(&self.model, from);
                 }
                 natnet::NAT_KEEPALIVE => {
