@@ -251,3 +251,24 @@ fn model_definitions_and_server_info_round_trip() {
     assert_eq!(info.connection.multicast_group, [239, 255, 42, 99]);
     assert!(natnet_link::wire::decode_server_info(&d.0[..100]).is_err());
 }
+
+/// With `MPF_WRITE_FUZZ_SEEDS=1`, writes the packets above as the fuzzer's seed corpus
+/// (`natnet-link/fuzz/seeds/`, committed).
+#[test]
+fn write_fuzz_seeds() {
+    if std::env::var_os("MPF_WRITE_FUZZ_SEEDS").is_none() {
+        return;
+    }
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds");
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = natnet_link::server::rigid_body_model(&[("hand".into(), 1), ("object".into(), 2)]);
+    let seeds = [
+        ("frame-3.1", frame_packet(false)),
+        ("frame-4.1", frame_packet(true)),
+        ("modeldef-3.1", model.to_datagram(Version::new(3, 1, 0, 0)).unwrap()),
+        ("modeldef-4.1", model.to_datagram(Version::V4_1).unwrap()),
+    ];
+    for (name, bytes) in seeds {
+        std::fs::write(dir.join(name), bytes).unwrap();
+    }
+}
