@@ -140,6 +140,14 @@ fn prepare(
         handles.push(create_topic(&bus_node, &topic.name, topic.ty, qos(pipeline, topic.subscribers.len()))?);
         tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
     }
+    // A lock-stepped run (never an attach: attached nodes are not waited for) has a status topic
+    // every node reports its counts on.
+    let lockstep = (pipeline.bus.lockstep && known_topics.is_empty()).then(|| node_kit::lockstep::LockstepSpec {
+        reporting_nodes: pipeline.nodes.iter().filter(|n| !n.inputs.is_empty()).map(|n| n.id.clone()).collect(),
+    });
+    if lockstep.is_some() {
+        handles.push(node_kit::lockstep::create_lockstep_service(&bus_node, pipeline.nodes.len())?);
+    }
     let refs = topic_refs(pipeline, known_topics);
     let pipeline_summary: serde_json::Map<String, serde_json::Value> = pipeline
         .nodes
@@ -177,6 +185,7 @@ fn prepare(
             config: node.config.clone(),
             ready_file: Some(ready_path.to_string_lossy().into_owned()),
             pipeline: serde_json::Value::Object(pipeline_summary.clone()),
+            lockstep: lockstep.clone(),
         };
         let spec_path = specs_dir.join(format!("{}.json", node.id));
         std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)

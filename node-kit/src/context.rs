@@ -1,6 +1,7 @@
 //! The node runner: opens ports from the spec, waits without spinning, drains on shutdown.
 
 use crate::domain::BusDomain;
+use crate::lockstep::{LockstepGate, LockstepReporter, PortCounters};
 use crate::ports::{AnyInbox, Inbox, OpenAnyInbox, Outbox, Waitable};
 use crate::spec::NodeSpec;
 use crate::IpcService;
@@ -49,6 +50,9 @@ pub const INPUT_WATCHDOG: Duration = Duration::from_millis(20);
 pub struct NodeContext<S: Service = IpcService> {
     pub spec: NodeSpec,
     node: Node<S>,
+    counters: PortCounters,
+    /// Present in lock-step runs: this node's counts after every step.
+    reporter: Option<std::cell::RefCell<LockstepReporter<S>>>,
 }
 
 impl<S: Service + 'static> NodeContext<S>
@@ -66,7 +70,27 @@ where
         // Installs iceoryx2's SIGINT/SIGTERM handler now rather than at the first wait, so a
         // signal during start-up is seen as a request to stop, not a kill.
         let _ = node.wait(Duration::ZERO);
-        Ok(Self { spec, node })
+        let reporter = match &spec.lockstep {
+            Some(_) => Some(std::cell::RefCell::new(LockstepReporter::open(&node, &spec.node_id)?)),
+            None => None,
+        };
+        Ok(Self { spec, node, counters: PortCounters::default(), reporter })
+    }
+
+    /// In a lock-stepped run, what a source waits on before releasing its next item: the
+    /// graph's idle test over every node's counts (`None` in a free-running run).
+    pub fn lockstep_gate(&self) -> anyhow::Result<Option<LockstepGate<S>>> {
+        match &self.spec.lockstep {
+            Some(spec) => Ok(Some(LockstepGate::open(&self.node, spec, self.counters.clone(), &self.spec.node_id)?)),
+            None => Ok(None),
+        }
+    }
+
+    fn report_lockstep(&self) -> anyhow::Result<()> {
+        match &self.reporter {
+            Some(reporter) => reporter.borrow_mut().report(&self.counters),
+            None => Ok(()),
+        }
     }
 
     /// The node's config as its own type.
@@ -100,7 +124,7 @@ where
                 T::TOPIC_TYPE
             );
         }
-        Inbox::open(&self.node, &topic.name, input.buffer_size)
+        Inbox::open(&self.node, &topic.name, input.buffer_size, self.counters.register(&topic.name, 0))
     }
 
     /// Opens input `name` if it is wired (optional inputs).
@@ -122,6 +146,7 @@ where
                     node: &self.node,
                     topic: &topic.name,
                     buffer_size: input.buffer_size,
+                    taken: self.counters.register(&topic.name, 0),
                 })?);
             }
         }
@@ -139,7 +164,7 @@ where
                 T::TOPIC_TYPE
             );
         }
-        Outbox::open(&self.node, &output.topic.name, &self.spec.node_id)
+        Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, self.counters.register(&output.topic.name, 1))
     }
 
     /// Runs the node: calls `step` once at start, then after every wake-up, and a last time
@@ -154,6 +179,7 @@ where
                 .with_context(|| format!("cannot write ready file {ready}"))?;
         }
         let mut next = step(Wake::Started)?;
+        self.report_lockstep()?;
         if inputs.is_empty() {
             self.run_without_inputs(&mut next, &mut step)?;
         } else {
@@ -161,6 +187,7 @@ where
         }
         tracing::debug!("draining before exit");
         step(Wake::Shutdown)?;
+        self.report_lockstep()?;
         Ok(())
     }
 
@@ -184,6 +211,7 @@ where
                 return Ok(());
             }
             *next = if *next == Next::Wait { Next::Wait } else { step(Wake::Timeout)? };
+            self.report_lockstep()?;
         }
     }
 
@@ -207,6 +235,7 @@ where
             Next::Stop => return Ok(()),
             _ => step(Wake::Input)?,
         };
+        self.report_lockstep()?;
         loop {
             let timeout = match *next {
                 Next::Stop => return Ok(()),
@@ -231,6 +260,7 @@ where
                 let _ = input.listener().try_wait(|_| {});
             }
             *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
+            self.report_lockstep()?;
         }
     }
 }

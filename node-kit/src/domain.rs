@@ -128,7 +128,7 @@ pub struct TopicQos {
 
 /// Keeps a topic's pub/sub and event services alive while it is held.
 pub struct TopicHandles {
-    _keep_alive: Box<dyn std::any::Any>,
+    pub(crate) _keep_alive: Box<dyn std::any::Any>,
 }
 
 struct CreateTopic<'a, S: Service> {

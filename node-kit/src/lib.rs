@@ -14,6 +14,7 @@
 mod clock;
 mod context;
 mod domain;
+pub mod lockstep;
 mod logging;
 mod ports;
 mod spec;

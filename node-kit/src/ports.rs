@@ -13,6 +13,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::Service;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// A sample taken from an inbox, with the time it was taken.
 #[derive(Debug, Clone, Copy)]
@@ -28,10 +30,12 @@ pub struct Outbox<S: Service, T: BusSample> {
     notifier: Notifier<S>,
     stage: FixedName,
     topic: String,
+    /// Samples sent (lock-step runs report it).
+    sent: Arc<AtomicU64>,
 }
 
 impl<S: Service, T: BusSample> Outbox<S, T> {
-    pub(crate) fn open(node: &Node<S>, topic: &str, stage: &str) -> anyhow::Result<Self> {
+    pub(crate) fn open(node: &Node<S>, topic: &str, stage: &str, sent: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let name = service_name(topic)?;
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
             anyhow!("cannot open topic `{topic}` ({}) to publish: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
@@ -47,7 +51,7 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
             .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
         let notifier =
             event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
-        Ok(Self { publisher, notifier, stage: FixedName::new(stage), topic: topic.to_string() })
+        Ok(Self { publisher, notifier, stage: FixedName::new(stage), topic: topic.to_string(), sent })
     }
 
     /// Stamps `sample` with this stage (`recv_ns` as given, `send_ns` now), publishes it and
@@ -58,6 +62,7 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
         sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
         let delivered =
             sample_slot.write_payload(sample).send().map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
+        self.sent.fetch_add(1, Ordering::Relaxed);
         self.notifier.notify().map_err(|e| anyhow!("cannot notify readers of `{}`: {e:?}", self.topic))?;
         Ok(delivered)
     }
@@ -79,10 +84,12 @@ pub struct Inbox<S: Service, T: BusSample> {
     subscriber: Subscriber<S, T, ()>,
     listener: Listener<S>,
     topic: String,
+    /// Samples taken (lock-step runs report it).
+    taken: Arc<AtomicU64>,
 }
 
 impl<S: Service, T: BusSample> Inbox<S, T> {
-    pub(crate) fn open(node: &Node<S>, topic: &str, buffer_size: usize) -> anyhow::Result<Self> {
+    pub(crate) fn open(node: &Node<S>, topic: &str, buffer_size: usize, taken: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let name = service_name(topic)?;
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
             anyhow!("cannot open topic `{topic}` ({}) to subscribe: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
@@ -98,13 +105,16 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
             .open()
             .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
         let listener = event.listener_builder().create().map_err(|e| anyhow!("cannot listen on `{topic}`: {e:?}"))?;
-        Ok(Self { subscriber, listener, topic: topic.to_string() })
+        Ok(Self { subscriber, listener, topic: topic.to_string(), taken })
     }
 
     /// Takes the next queued sample, if any.
     pub fn receive(&self) -> anyhow::Result<Option<Received<T>>> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(Received { sample: *sample.payload(), recv_ns: now_ns() })),
+            Ok(Some(sample)) => {
+                self.taken.fetch_add(1, Ordering::Relaxed);
+                Ok(Some(Received { sample: *sample.payload(), recv_ns: now_ns() }))
+            }
             Ok(None) => Ok(None),
             Err(e) => Err(anyhow!("cannot receive from `{}`: {e:?}", self.topic)),
         }
@@ -166,11 +176,12 @@ pub(crate) struct OpenAnyInbox<'a, S: Service> {
     pub node: &'a Node<S>,
     pub topic: &'a str,
     pub buffer_size: usize,
+    pub taken: Arc<AtomicU64>,
 }
 
 impl<S: Service + 'static> bus_types::TopicTypeVisitor for OpenAnyInbox<'_, S> {
     type Output = anyhow::Result<Box<dyn AnyInbox<S>>>;
     fn visit<T: BusSample>(self) -> Self::Output {
-        Ok(Box::new(Inbox::<S, T>::open(self.node, self.topic, self.buffer_size)?))
+        Ok(Box::new(Inbox::<S, T>::open(self.node, self.topic, self.buffer_size, self.taken)?))
     }
 }

@@ -66,6 +66,9 @@ pub struct NodeSpec {
     /// can record the seeds and parameters a run used.
     #[serde(default)]
     pub pipeline: serde_json::Value,
+    /// Set in lock-step runs (`[bus] lockstep = true`).
+    #[serde(default)]
+    pub lockstep: Option<crate::lockstep::LockstepSpec>,
 }
 
 impl NodeSpec {

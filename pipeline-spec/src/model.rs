@@ -41,11 +41,15 @@ pub struct BusSettings {
     pub spare_subscribers: usize,
     /// Node processes attachable beyond the pipeline's own (`spare_nodes`, 8).
     pub spare_nodes: usize,
+    /// Lock-step (`lockstep`, false): a replay source releases its next item only when every
+    /// node has taken and processed everything sent so far, so a recording gives the same
+    /// outputs run after run, as fast as the graph goes.
+    pub lockstep: bool,
 }
 
 impl Default for BusSettings {
     fn default() -> Self {
-        Self { buffer_size: 1024, history: 1, spare_subscribers: 4, spare_nodes: 8 }
+        Self { buffer_size: 1024, history: 1, spare_subscribers: 4, spare_nodes: 8, lockstep: false }
     }
 }
 

@@ -10,7 +10,7 @@ use std::path::Path;
 
 const TOP_KEYS: &[&str] = &["pipeline", "bus", "nodes"];
 const PIPELINE_KEYS: &[&str] = &["name", "description"];
-const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes"];
+const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep"];
 const NODE_KEYS: &[&str] =
     &["kind", "description", "inputs", "outputs", "config", "restart", "required", "shutdown_grace_ms"];
 const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms"];
@@ -126,6 +126,17 @@ pub(crate) fn validate(
         if let Some(table) = c.table(entry, None) {
             c.known_keys(table, BUS_KEYS, "[bus]", None);
             for e in table.entries().unwrap_or_default() {
+                if e.key == "lockstep" {
+                    match e.value.kind {
+                        SvKind::Boolean(v) => bus.lockstep = v,
+                        _ => c.report(
+                            e.value.at,
+                            None,
+                            format!("`lockstep` must be true or false, found a {}", e.value.type_name()),
+                        ),
+                    }
+                    continue;
+                }
                 let target = match e.key.as_str() {
                     "buffer_size" => &mut bus.buffer_size,
                     "history" => &mut bus.history,

@@ -45,6 +45,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         config: serde_json::Value::Null,
         ready_file: None,
         pipeline: serde_json::Value::Null,
+        lockstep: None,
     };
     let context = NodeContext::<IpcService>::new(spec)?;
     let inboxes = context.subscribe_all()?;

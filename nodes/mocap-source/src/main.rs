@@ -2,7 +2,11 @@
 
 use bus_types::{MocapFrame, TrialAnnotation};
 use mpf_mocap_source::{Config, NatNetSource, SourceItem, DESCRIPTOR};
+use node_kit::lockstep::Quiescence;
 use node_kit::{now_ns, Next};
+
+/// A lock-stepped graph that stays busy this long has lost a sample or a node.
+const LOCKSTEP_STALL: std::time::Duration = std::time::Duration::from_secs(10);
 
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
@@ -31,6 +35,43 @@ fn main() -> std::process::ExitCode {
         let mpf_mocap_source::OpenFeed { mut feed, mut schedule, max_frames } = feed_config.open()?;
         let mut frames_sent = 0u64;
         let mut exhausted = false;
+        if let Some(gate) = ctx.lockstep_gate()? {
+            // Lock-step: one item at a time, each released when the graph has processed the last.
+            tracing::info!("lock-step replay: the graph paces the source");
+            let mut waiting_since: Option<std::time::Instant> = None;
+            ctx.run(&[&gate], |_wake| loop {
+                if waiting_since.is_some() {
+                    if let Quiescence::Busy(what) = gate.quiescence()? {
+                        let waited = waiting_since.map(|t| t.elapsed()).unwrap_or_default();
+                        if waited > LOCKSTEP_STALL {
+                            anyhow::bail!("lock-step stalled for {waited:?}: {what} (did a node restart?)");
+                        }
+                        return Ok(Next::Wait);
+                    }
+                }
+                if !exhausted && !feed.refill(&mut schedule)? {
+                    exhausted = true;
+                }
+                if max_frames.is_some_and(|m| frames_sent >= m) {
+                    return Ok(Next::Stop);
+                }
+                let Some(item) = schedule.release_next(now_ns()) else { return Ok(Next::Stop) };
+                match item {
+                    SourceItem::Frame(frame) => {
+                        mocap.send(frame, now_ns())?;
+                        frames_sent += 1;
+                    }
+                    SourceItem::Trial(trial) => {
+                        if let Some(out) = &trials {
+                            out.send(trial, now_ns())?;
+                        }
+                    }
+                }
+                waiting_since = Some(std::time::Instant::now());
+            })?;
+            tracing::info!(frames = frames_sent, "source finished");
+            return Ok(());
+        }
         ctx.run(&[], |_wake| {
             if !exhausted && !feed.refill(&mut schedule)? {
                 exhausted = true;

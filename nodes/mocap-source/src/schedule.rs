@@ -101,32 +101,54 @@ impl Schedule {
             if due_ns > now_ns || (self.speed == 0.0 && out.len() >= FAST_BATCH) {
                 break;
             }
-            let item = self.queue.pop_front().expect("front exists");
-            out.push(match item {
-                SourceItem::Frame(mut frame) => {
-                    frame.trace = TraceHeader::new(self.frames_released, due_ns);
-                    self.frames_released += 1;
-                    SourceItem::Frame(frame)
-                }
-                SourceItem::Trial(mut trial) => {
-                    let map = |t: u64| {
-                        if self.speed == 0.0 {
-                            due_ns + t.saturating_sub(trial.rest_start_ns)
-                        } else {
-                            self.wall_of(t)
-                        }
-                    };
-                    trial.reach_start_ns = map(trial.reach_start_ns);
-                    trial.contact_ns = map(trial.contact_ns);
-                    trial.end_ns = map(trial.end_ns);
-                    trial.rest_start_ns = due_ns;
-                    trial.trace = TraceHeader::new(self.trials_released, due_ns);
-                    self.trials_released += 1;
-                    SourceItem::Trial(trial)
-                }
-            });
+            out.push(self.release_front(due_ns).expect("front exists"));
         }
         out
+    }
+
+    /// Pops the front item, re-stamped as released at `due_ns`.
+    fn release_front(&mut self, due_ns: u64) -> Option<SourceItem> {
+        let item = self.queue.pop_front()?;
+        Some(match item {
+            SourceItem::Frame(mut frame) => {
+                frame.trace = TraceHeader::new(self.frames_released, due_ns);
+                self.frames_released += 1;
+                SourceItem::Frame(frame)
+            }
+            SourceItem::Trial(mut trial) => {
+                let map = |t: u64| {
+                    if self.speed == 0.0 {
+                        due_ns + t.saturating_sub(trial.rest_start_ns)
+                    } else {
+                        self.wall_of(t)
+                    }
+                };
+                trial.reach_start_ns = map(trial.reach_start_ns);
+                trial.contact_ns = map(trial.contact_ns);
+                trial.end_ns = map(trial.end_ns);
+                trial.rest_start_ns = due_ns;
+                trial.trace = TraceHeader::new(self.trials_released, due_ns);
+                self.trials_released += 1;
+                SourceItem::Trial(trial)
+            }
+        })
+    }
+
+    /// The next queued item now, whatever its due time (lock-step runs: the graph, not the
+    /// clock, paces them). Capture times keep the recorded spacing from the first release, so
+    /// everything timed on the capture clock (the estimator's camera) behaves the same in every
+    /// run.
+    pub fn release_next(&mut self, now_ns: u64) -> Option<SourceItem> {
+        if self.start_wall_ns.is_none() {
+            self.start_wall_ns = Some(now_ns);
+        }
+        let capture_ns = self.queue.front()?.capture_ns();
+        let speed = self.speed;
+        self.speed = 1.0;
+        let due_ns = self.wall_of(capture_ns);
+        let released = self.release_front(due_ns);
+        self.speed = speed;
+        released
     }
 
     /// How long until the next queued item is due; `None` when nothing is queued.
@@ -216,6 +238,21 @@ mod tests {
         let out = schedule.due(100);
         let SourceItem::Trial(t) = out[0] else { panic!() };
         assert_eq!((t.rest_start_ns, t.reach_start_ns, t.contact_ns), (100, 100 + 1_000_000, 100 + 4_000_000));
+    }
+
+    #[test]
+    fn lock_step_releases_one_at_a_time_on_the_recorded_spacing() {
+        let mut schedule = Schedule::new(0.0);
+        schedule.push(frames(3, 4_000_000));
+        let start = 7_000_000_000;
+        let captures: Vec<u64> = (0..3)
+            .map(|i| match schedule.release_next(start + i * 123) {
+                Some(SourceItem::Frame(f)) => f.trace.capture_ns,
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(captures, vec![start, start + 4_000_000, start + 8_000_000]);
+        assert!(schedule.release_next(start).is_none());
     }
 
     #[test]

@@ -1,0 +1,42 @@
+//! Lock-step replay: the same recording through the whole prediction graph twice gives the same
+//! predictions, sample for sample.
+
+use mpf_integration_tests::*;
+use std::time::Duration;
+
+fn lockstep_run(scratch: &Scratch, name: &str, frames: u64) -> (Vec<serde_json::Value>, recording_io::Recording) {
+    let output = scratch.path.join(format!("{name}.mcap"));
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/replay.toml", "--run-id", &run_id(name), "--set", "bus.lockstep=true", "--set"]);
+    command.arg(format!("source.config.max_frames={frames}"));
+    command.arg("--set").arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(120));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let predictions = messages_on(&recording, "/infer/prediction")
+        .into_iter()
+        .map(|mut p| {
+            // Stamps are wall-clock times; everything else must be identical.
+            p.as_object_mut().unwrap().remove("trace");
+            p
+        })
+        .collect();
+    (predictions, recording)
+}
+
+#[test]
+fn lock_step_replay_twice_gives_identical_predictions() {
+    let scratch = Scratch::new("lockstep");
+    let frames = 1500;
+    let (first, recording) = lockstep_run(&scratch, "ls1", frames);
+    let (second, _) = lockstep_run(&scratch, "ls2", frames);
+    assert_eq!(first.len() as u64, frames, "one prediction per frame");
+    assert_eq!(second.len(), first.len());
+    let differing = first.iter().zip(&second).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} of {} predictions differ between the two runs", first.len());
+    // Real predictions, not a constant: several classes, most samples valid.
+    let classes: std::collections::BTreeSet<u64> = first.iter().filter_map(|p| p["best"]["cluster"].as_u64()).collect();
+    assert!(classes.len() > 5, "{classes:?}");
+    assert!(first.iter().filter(|p| p["flags"] == 1).count() as u64 > frames / 2);
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+}
