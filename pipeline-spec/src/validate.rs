@@ -495,6 +495,14 @@ fn wire(
         }
     }
 
+    // Recorders (kinds reading any topic) go last, so they stop last and record what every other
+    // node sent, summaries of sinks included.
+    let is_recorder =
+        |id: &str| raw.iter().find(|r| r.id == id).and_then(|r| r.kind).is_some_and(|k| k.accepts_any_input);
+    let (recorders, mut ordered): (Vec<NodeDecl>, Vec<NodeDecl>) =
+        ordered.into_iter().partition(|n| is_recorder(&n.id));
+    ordered.extend(recorders);
+
     let mut topics: Vec<Topic> = produced
         .into_iter()
         .filter(|(_, (_, publisher))| !publisher.is_empty())

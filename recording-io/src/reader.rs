@@ -48,6 +48,8 @@ pub struct Recording {
     pub messages: Vec<RecordedMessage>,
     /// Metadata records by name.
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachments by name: (media type, bytes).
+    pub attachments: BTreeMap<String, (String, Vec<u8>)>,
     /// Set when the file broke off; `messages` then holds the intact part.
     pub damage: Option<ReadError>,
 }
@@ -66,8 +68,13 @@ pub struct MessageRef<'a> {
 
 /// Reads every message of `path` whose topic passes `keep`.
 pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
-    let mut recording =
-        Recording { path: path.to_path_buf(), messages: Vec::new(), metadata: BTreeMap::new(), damage: None };
+    let mut recording = Recording {
+        path: path.to_path_buf(),
+        messages: Vec::new(),
+        metadata: BTreeMap::new(),
+        attachments: BTreeMap::new(),
+        damage: None,
+    };
     recording.damage = stream_messages(path, |m| {
         if keep(m.topic) {
             recording.messages.push(RecordedMessage {
@@ -89,6 +96,9 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
             match record {
                 Ok(mcap::records::Record::Metadata(m)) => {
                     recording.metadata.insert(m.name, m.metadata);
+                }
+                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
+                    recording.attachments.insert(header.name, (header.media_type, data.into_owned()));
                 }
                 Ok(_) => {}
                 Err(_) => break,

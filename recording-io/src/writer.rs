@@ -156,6 +156,18 @@ impl RecordingWriter {
         self.writer()?.write_metadata(&metadata).map_err(|e| self.mcap_err(e))
     }
 
+    /// Writes an attachment (a file carried inside the recording: a run's summary, a plot).
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8], log_time: u64) -> Result<(), WriteError> {
+        let attachment = mcap::Attachment {
+            log_time,
+            create_time: log_time,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        self.writer()?.attach(&attachment).map_err(|e| self.mcap_err(e))
+    }
+
     /// Closes the open chunk and flushes it to disk, so a crash after this loses nothing
     /// written before it.
     pub fn flush(&mut self) -> Result<(), WriteError> {

@@ -40,3 +40,33 @@ fn lock_step_replay_twice_gives_identical_predictions() {
     assert!(first.iter().filter(|p| p["flags"] == 1).count() as u64 > frames / 2);
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
+
+/// The floor the demo graph must reach, stated in the README: pre-shape accuracy over the reach
+/// of the first 15 trials of the demo session (seed 7, which the shipped model never saw), with
+/// the estimator stub's bias and jitter on the object pose. Measured: 75.8 %.
+const DEMO_PRESHAPE_FLOOR_PCT: f64 = 65.0;
+
+#[test]
+fn the_demo_graph_in_lock_step_scores_above_its_floor_and_the_recording_carries_the_scores() {
+    let scratch = Scratch::new("demofloor");
+    let output = scratch.path.join("demo.mcap");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--run-id", &run_id("floor"), "--set", "bus.lockstep=true"]);
+    command.args(["--set", "source.config.trials=15", "--set"]).arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(240));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let (media_type, summary) =
+        recording.attachments.get("summaries/online-eval.md").expect("the online scores are attached");
+    assert_eq!(media_type, "text/markdown");
+    let summary = String::from_utf8(summary.clone()).unwrap();
+    let accuracy: f64 = summary
+        .lines()
+        .find_map(|l| l.strip_prefix("Pre-shape accuracy over the reach: "))
+        .and_then(|rest| rest.trim_end_matches(" %.").parse().ok())
+        .unwrap_or_else(|| panic!("no accuracy in:\n{summary}"));
+    assert!(accuracy >= DEMO_PRESHAPE_FLOOR_PCT, "pre-shape accuracy {accuracy} % is below the floor\n{summary}");
+    assert!(summary.starts_with("## Online evaluation") && summary.contains("15 trials"), "{summary}");
+    assert!(summary.matches("\n| ").count() >= 15 + 10, "tenths and per-trial rows:\n{summary}");
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+}

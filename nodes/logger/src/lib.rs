@@ -152,6 +152,12 @@ impl Logger {
         Ok(())
     }
 
+    /// Carries a file inside the recording (MCAP attachment), such as a node's run summary.
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8], log_time: u64) -> anyhow::Result<()> {
+        self.writer()?.attach(name, media_type, data, log_time)?;
+        Ok(())
+    }
+
     /// Registers a topic so it shows in the counts even if nothing arrives.
     pub fn expect_topic(&mut self, topic: &str, ty: TopicType) {
         self.counts.entry(topic.to_string()).or_default();

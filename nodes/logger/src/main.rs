@@ -45,6 +45,19 @@ fn main() -> std::process::ExitCode {
             }
             Ok(Next::WaitFor(flush_every.saturating_sub(last_flush.elapsed())))
         })?;
+        // Sinks stop before recorders: their summaries (online-eval's scores) are written by now.
+        if let Some(dir) = ctx.summary_dir() {
+            let mut summaries: Vec<_> =
+                std::fs::read_dir(&dir).into_iter().flatten().flatten().map(|e| e.path()).collect();
+            summaries.sort();
+            for file in summaries.iter().filter(|p| p.extension().is_some_and(|e| e == "md")) {
+                let name = format!("summaries/{}", file.file_name().unwrap_or_default().to_string_lossy());
+                match std::fs::read(file) {
+                    Ok(bytes) => logger.attach(&name, "text/markdown", &bytes, now_ns())?,
+                    Err(e) => tracing::warn!("cannot attach {}: {e}", file.display()),
+                }
+            }
+        }
         let totals = logger.totals();
         let path = logger.finish()?;
         tracing::info!(file = %path.display(), received = totals.received, gaps = totals.gaps, repeats = totals.repeats, "recording complete");

@@ -36,10 +36,26 @@ struct Tenth {
     error_m_sum: f64,
 }
 
+/// One trial's score.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+struct TrialScore {
+    predictions: u64,
+    preshape_right: u64,
+    error_m_sum: f64,
+    /// Error of the latest scored prediction (the one nearest contact so far).
+    last_error_m: f64,
+    /// Progress of the latest wrong pre-shape (None: right throughout).
+    last_wrong_at: Option<f64>,
+}
+
+/// Trials listed one by one in the summary (the rest are in the totals).
+const TRIALS_LISTED: usize = 40;
+
 /// The running score.
 #[derive(Debug, Default)]
 pub struct OnlineEvaluation {
     trials: Vec<TrialAnnotation>,
+    per_trial: Vec<TrialScore>,
     by_tenth: [Tenth; 10],
     outside_reach: u64,
     invalid: u64,
@@ -49,6 +65,7 @@ pub struct OnlineEvaluation {
 impl OnlineEvaluation {
     pub fn on_trial(&mut self, trial: &TrialAnnotation) {
         self.trials.push(*trial);
+        self.per_trial.push(TrialScore::default());
     }
 
     /// Scores one prediction; `recv_ns` is when this node took it (for end-to-end latency).
@@ -61,10 +78,11 @@ impl OnlineEvaluation {
             return;
         }
         let t = prediction.trace.capture_ns;
-        let Some(trial) = self.trials.iter().rev().find(|a| a.rest_start_ns <= t && t <= a.end_ns) else {
+        let Some(index) = self.trials.iter().rposition(|a| a.rest_start_ns <= t && t <= a.end_ns) else {
             self.outside_reach += 1;
             return;
         };
+        let trial = self.trials[index];
         if t < trial.reach_start_ns || t > trial.contact_ns || trial.contact_ns <= trial.reach_start_ns {
             self.outside_reach += 1;
             return;
@@ -74,7 +92,17 @@ impl OnlineEvaluation {
         tenth.predictions += 1;
         tenth.preshape_right += (prediction.best.preshape == trial.preshape) as u64;
         let (p, g) = (prediction.best.wrist_pose.translation, trial.grasp_in_object.translation);
-        tenth.error_m_sum += ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2) + (p[2] - g[2]).powi(2)).sqrt();
+        let error_m = ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2) + (p[2] - g[2]).powi(2)).sqrt();
+        tenth.error_m_sum += error_m;
+        let right = prediction.best.preshape == trial.preshape;
+        let score = &mut self.per_trial[index];
+        score.predictions += 1;
+        score.preshape_right += right as u64;
+        score.error_m_sum += error_m;
+        score.last_error_m = error_m;
+        if !right {
+            score.last_wrong_at = Some(progress);
+        }
     }
 
     /// Pre-shape accuracy over the whole reach (None before any scored prediction).
@@ -129,6 +157,39 @@ impl OnlineEvaluation {
                 100.0 * t.error_m_sum / t.predictions as f64
             );
         }
+        let catalogue = object_catalogue::Catalogue::ycb();
+        let scored_trials: Vec<(usize, &TrialScore)> =
+            self.per_trial.iter().enumerate().filter(|(_, s)| s.predictions > 0).collect();
+        if !scored_trials.is_empty() {
+            let _ = writeln!(md, "\n### Per trial\n");
+            let _ = writeln!(
+                md,
+                "| trial | object | pre-shape | predictions | pre-shape right % | mean error cm | last error cm | right from |"
+            );
+            let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+            for (index, score) in scored_trials.iter().take(TRIALS_LISTED) {
+                let trial = &self.trials[*index];
+                let object = catalogue.objects.get(trial.object_id as usize).map(|o| o.name.as_str()).unwrap_or("?");
+                let right_from = match score.last_wrong_at {
+                    None => "start".to_string(),
+                    Some(p) if score.preshape_right > 0 && p < 1.0 => format!("{:.0} %", 100.0 * p),
+                    Some(_) => "never".to_string(),
+                };
+                let _ = writeln!(
+                    md,
+                    "| {} | {object} | {} | {} | {:.1} | {:.2} | {:.2} | {right_from} |",
+                    trial.trial,
+                    catalogue.preshape_name(trial.preshape),
+                    score.predictions,
+                    100.0 * score.preshape_right as f64 / score.predictions as f64,
+                    100.0 * score.error_m_sum / score.predictions as f64,
+                    100.0 * score.last_error_m
+                );
+            }
+            if scored_trials.len() > TRIALS_LISTED {
+                let _ = writeln!(md, "\n({} more trials in the totals above.)", scored_trials.len() - TRIALS_LISTED);
+            }
+        }
         md
     }
 }
@@ -178,5 +239,7 @@ mod tests {
                 && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 |"),
             "{summary}"
         );
+        // Per trial: wrong at 5 %, right from then on; the last prediction is exact.
+        assert!(summary.contains("| 0 | 002_master_chef_can | tripod | 2 | 50.0 | 5.00 | 0.00 | 5 % |"), "{summary}");
     }
 }
