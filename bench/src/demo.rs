@@ -1,0 +1,133 @@
+//! `mpf-bench demo`: the demo prediction graph, paced at 240 Hz and then lock-stepped as fast as
+//! it goes; latency per stage from the prediction's trace headers, losses from the logger.
+
+use anyhow::{bail, Context};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Seconds of the paced (240 Hz) run.
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+    /// Trials of the lock-stepped run.
+    #[arg(long, default_value_t = 20)]
+    pub lockstep_trials: usize,
+    #[arg(long, default_value = "/tmp/mpf-bench/demo")]
+    pub work_dir: PathBuf,
+}
+
+fn percentile(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
+}
+
+struct Stages {
+    name: &'static str,
+    predictions: usize,
+    gaps: String,
+    wall_s: f64,
+    /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end.
+    stages: [Vec<u64>; 5],
+}
+
+fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Path) -> anyhow::Result<Stages> {
+    let dir = args.work_dir.join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let output = dir.join("out.mcap");
+    let started = Instant::now();
+    let status = Command::new(bin_dir.join("mpf"))
+        .env("MPF_RUN_DIR", dir.join("runs"))
+        .args(["run", "pipelines/demo.toml", "--run-id", name, "--set"])
+        .arg(format!("logger.config.file={}", output.display()))
+        .args(["--set", "logger.config.foxglove_views=false"])
+        .args(extra)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .context("cannot start mpf")?;
+    let wall_s = started.elapsed().as_secs_f64();
+    if !status.success() {
+        bail!("the {name} run failed; see {}", dir.join("runs").display());
+    }
+    let recording = recording_io::read_recording(&output, |t| t == "/infer/prediction")?;
+    let mut stages: [Vec<u64>; 5] = Default::default();
+    for message in &recording.messages {
+        let json = message.json()?;
+        let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
+        if stamps.len() != 3 {
+            continue;
+        }
+        let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
+        stages[0].push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
+        stages[1].push(get(2, "recv_ns").saturating_sub(get(1, "send_ns")));
+        stages[2].push(get(2, "send_ns").saturating_sub(get(2, "recv_ns")));
+        stages[3].push(message.log_time.saturating_sub(get(2, "send_ns")));
+        stages[4].push(message.log_time.saturating_sub(get(0, "recv_ns")));
+    }
+    for s in &mut stages {
+        s.sort_unstable();
+    }
+    let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
+    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, stages })
+}
+
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    if !bin_dir.join("mpf").is_file() {
+        bail!(
+            "`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first",
+            bin_dir.display()
+        );
+    }
+    eprintln!("demo paced at 240 Hz for {} s ...", args.seconds);
+    let paced = run_demo("paced", &["--duration".into(), format!("{}s", args.seconds)], &args, &bin_dir)?;
+    eprintln!("demo lock-stepped, {} trials ...", args.lockstep_trials);
+    let lockstep = run_demo(
+        "lockstep",
+        &[
+            "--set".into(),
+            "bus.lockstep=true".into(),
+            "--set".into(),
+            format!("source.config.trials={}", args.lockstep_trials),
+        ],
+        &args,
+        &bin_dir,
+    )?;
+    println!("| run | predictions | gaps | rate | source->transformer p50/p99 | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in [&paced, &lockstep] {
+        let rate = if r.name == "paced" {
+            "240 Hz".to_string()
+        } else {
+            format!("{:.0} frames/s", r.predictions as f64 / r.wall_s)
+        };
+        let s = &r.stages;
+        println!(
+            "| {} | {} | {} | {rate} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} / {:.0} |",
+            r.name,
+            r.predictions,
+            r.gaps,
+            percentile(&s[0], 0.5),
+            percentile(&s[0], 0.99),
+            percentile(&s[1], 0.5),
+            percentile(&s[1], 0.99),
+            percentile(&s[2], 0.5),
+            percentile(&s[2], 0.99),
+            percentile(&s[3], 0.5),
+            percentile(&s[3], 0.99),
+            percentile(&s[4], 0.5),
+            percentile(&s[4], 0.99),
+            percentile(&s[4], 0.999),
+        );
+    }
+    println!(
+        "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
+        percentile(&lockstep.stages[4], 0.5) / percentile(&paced.stages[4], 0.5),
+        lockstep.wall_s
+    );
+    Ok(())
+}
