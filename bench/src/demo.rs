@@ -30,6 +30,8 @@ struct Stages {
     predictions: usize,
     gaps: String,
     wall_s: f64,
+    /// Peak resident memory per node (KiB), from /proc while the run went.
+    peak_rss_kb: Vec<(String, u64)>,
     /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end.
     stages: [Vec<u64>; 5],
 }
@@ -40,15 +42,30 @@ fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Pat
     std::fs::create_dir_all(&dir)?;
     let output = dir.join("out.mcap");
     let started = Instant::now();
-    let status = Command::new(bin_dir.join("mpf"))
+    let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", dir.join("runs"))
         .args(["run", "pipelines/demo.toml", "--run-id", name, "--set"])
         .arg(format!("logger.config.file={}", output.display()))
         .args(["--set", "logger.config.foxglove_views=false"])
         .args(extra)
         .stdout(std::process::Stdio::null())
-        .status()
+        .spawn()
         .context("cannot start mpf")?;
+    let mut peak_rss_kb: Vec<(String, u64)> = Vec::new();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        for (node, pid) in crate::transport::node_pids(&dir.join("runs").join(name)) {
+            if let Some((_, hwm)) = crate::transport::memory_kb(pid) {
+                match peak_rss_kb.iter_mut().find(|(n, _)| *n == node) {
+                    Some(entry) => entry.1 = entry.1.max(hwm),
+                    None => peak_rss_kb.push((node, hwm)),
+                }
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
     let wall_s = started.elapsed().as_secs_f64();
     if !status.success() {
         bail!("the {name} run failed; see {}", dir.join("runs").display());
@@ -72,7 +89,7 @@ fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Pat
         s.sort_unstable();
     }
     let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
-    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, stages })
+    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, peak_rss_kb, stages })
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
@@ -123,6 +140,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.99),
             percentile(&s[4], 0.999),
         );
+    }
+    println!("\n| node (paced run) | peak RSS (MiB) |\n|---|---|");
+    for (node, kb) in &paced.peak_rss_kb {
+        println!("| {node} | {:.1} |", *kb as f64 / 1024.0);
     }
     println!(
         "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",

@@ -63,7 +63,7 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
 }
 
 /// Resident and peak-resident memory (kB) of a process.
-fn memory_kb(pid: u32) -> Option<(u64, u64)> {
+pub(crate) fn memory_kb(pid: u32) -> Option<(u64, u64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let field = |name: &str| {
         status
@@ -75,7 +75,7 @@ fn memory_kb(pid: u32) -> Option<(u64, u64)> {
     Some((field("VmRSS:")?, field("VmHWM:")?))
 }
 
-fn node_pids(run_dir: &Path) -> Vec<(String, u32)> {
+pub(crate) fn node_pids(run_dir: &Path) -> Vec<(String, u32)> {
     let mut found = Vec::new();
     let needle = run_dir.display().to_string();
     for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
