@@ -2,6 +2,7 @@
 //! `cargo build --release --workspace`, then `target/release/mpf-bench transport`.
 
 mod demo;
+mod inference;
 mod transport;
 
 use clap::{Parser, Subcommand};
@@ -22,11 +23,20 @@ enum Command {
     /// The demo prediction graph (synthetic rig -> stub -> transformer -> mpfnet-infer ->
     /// online-eval, logger): per-stage latency paced at 240 Hz and lock-stepped at full speed.
     Demo(demo::DemoArgs),
+    /// MPFNet single-sample latency and batch throughput beside PyTorch (CPU) on the same
+    /// weights and inputs, outputs compared.
+    Inference(inference::InferenceArgs),
+}
+
+/// A file of the workspace (benchmarks run from anywhere).
+pub(crate) fn workspace_file(relative: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(relative)
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Transport(args) => transport::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Inference(args) => inference::run(args),
     }
 }
