@@ -3,6 +3,7 @@
 
 mod demo;
 mod inference;
+mod training;
 mod transport;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +27,9 @@ enum Command {
     /// MPFNet single-sample latency and batch throughput beside PyTorch (CPU) on the same
     /// weights and inputs, outputs compared.
     Inference(inference::InferenceArgs),
+    /// Training MPFNet, mpf beside PyTorch (CPU, one thread each) on the same data, initial
+    /// weights, architecture, batch size and epochs: time and held-out accuracy.
+    Training(training::TrainingArgs),
 }
 
 /// A file of the workspace (benchmarks run from anywhere).
@@ -38,5 +42,6 @@ fn main() -> anyhow::Result<()> {
         Command::Transport(args) => transport::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Inference(args) => inference::run(args),
+        Command::Training(args) => training::run(args),
     }
 }

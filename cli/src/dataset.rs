@@ -98,3 +98,25 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     let hash = recording_io::file_hash(path)?;
     Ok(Dataset { points, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
 }
+
+/// Points grouped by object, restricted to `wanted` (names) if any.
+pub fn by_object<'a>(
+    points: &'a [FieldPoint],
+    catalogue: &object_catalogue::Catalogue,
+    wanted: &[String],
+) -> anyhow::Result<std::collections::BTreeMap<u32, Vec<&'a FieldPoint>>> {
+    let mut ids = Vec::new();
+    for name in wanted {
+        ids.push(catalogue.object(name).with_context(|| format!("unknown object `{name}`"))?.id);
+    }
+    let mut groups: std::collections::BTreeMap<u32, Vec<&FieldPoint>> = std::collections::BTreeMap::new();
+    for p in points {
+        if ids.is_empty() || ids.contains(&p.object_id) {
+            groups.entry(p.object_id).or_default().push(p);
+        }
+    }
+    if groups.is_empty() {
+        bail!("no field points for the requested objects");
+    }
+    Ok(groups)
+}

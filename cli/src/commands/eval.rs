@@ -1,8 +1,8 @@
 //! `mpf eval`: MPFNet beside kNN under the point, trial and subject protocols.
 
 use super::plot::{line_chart, Series};
-use super::train::{by_object, parse_input, parse_noise, ModelArgs};
-use crate::dataset::load_field;
+use super::train::{parse_input, parse_noise, ModelArgs};
+use crate::dataset::{by_object, load_field};
 use crate::experiment::{combine, run_object, ExperimentConfig};
 use anyhow::bail;
 use motion_field::eval::{Evaluation, Protocol};

@@ -1,10 +1,10 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
-use crate::dataset::load_field;
+use crate::dataset::{by_object, load_field};
 use crate::experiment::fit_object;
-use anyhow::{bail, Context};
+use anyhow::bail;
 use motion_field::augment::NoiseOptions;
-use motion_field::{FieldOptions, FieldPoint, PoseMetric};
+use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::{InputKind, ModelFile};
 use mpfnet::TrainConfig;
 use object_catalogue::Catalogue;
@@ -79,28 +79,6 @@ impl ModelArgs {
             ..Default::default()
         }
     }
-}
-
-/// Points grouped by object, restricted to `wanted` (names) if any.
-pub fn by_object<'a>(
-    points: &'a [FieldPoint],
-    catalogue: &Catalogue,
-    wanted: &[String],
-) -> anyhow::Result<BTreeMap<u32, Vec<&'a FieldPoint>>> {
-    let mut ids = Vec::new();
-    for name in wanted {
-        ids.push(catalogue.object(name).with_context(|| format!("unknown object `{name}`"))?.id);
-    }
-    let mut groups: BTreeMap<u32, Vec<&FieldPoint>> = BTreeMap::new();
-    for p in points {
-        if ids.is_empty() || ids.contains(&p.object_id) {
-            groups.entry(p.object_id).or_default().push(p);
-        }
-    }
-    if groups.is_empty() {
-        bail!("no field points for the requested objects");
-    }
-    Ok(groups)
 }
 
 pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
