@@ -186,6 +186,30 @@ fn prepare(
             ready_file: Some(ready_path.to_string_lossy().into_owned()),
             pipeline: serde_json::Value::Object(pipeline_summary.clone()),
             lockstep: lockstep.clone(),
+            transport: if pipeline.bus.unix_sockets {
+                node_kit::Transport::UnixSockets
+            } else {
+                node_kit::Transport::Iceoryx2
+            },
+            socket_peers: if pipeline.bus.unix_sockets {
+                pipeline
+                    .topics
+                    .iter()
+                    .filter(|t| t.publisher == node.id)
+                    .map(|t| {
+                        let readers = t
+                            .subscribers
+                            .iter()
+                            .map(|(reader, _)| {
+                                node_kit::socket_path(&domain.root, &t.name, reader).to_string_lossy().into_owned()
+                            })
+                            .collect();
+                        (t.name.clone(), readers)
+                    })
+                    .collect()
+            } else {
+                Default::default()
+            },
         };
         let spec_path = specs_dir.join(format!("{}.json", node.id));
         std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)

@@ -2,8 +2,8 @@
 
 use crate::domain::BusDomain;
 use crate::lockstep::{LockstepGate, LockstepReporter, PortCounters};
-use crate::ports::{AnyInbox, Inbox, OpenAnyInbox, Outbox, Waitable};
-use crate::spec::NodeSpec;
+use crate::ports::{socket_path, AnyInbox, Inbox, OpenAnyInbox, Outbox, WaitSource, Waitable};
+use crate::spec::{NodeSpec, Transport};
 use crate::IpcService;
 use anyhow::{anyhow, bail, Context};
 use bus_types::BusSample;
@@ -124,7 +124,15 @@ where
                 T::TOPIC_TYPE
             );
         }
-        Inbox::open(&self.node, &topic.name, input.buffer_size, self.counters.register(&topic.name, 0))
+        let taken = self.counters.register(&topic.name, 0);
+        match self.spec.transport {
+            Transport::Iceoryx2 => Inbox::open(&self.node, &topic.name, input.buffer_size, taken),
+            Transport::UnixSockets => Inbox::open_socket(&topic.name, self.reader_socket(&topic.name), taken),
+        }
+    }
+
+    fn reader_socket(&self, topic: &str) -> PathBuf {
+        socket_path(std::path::Path::new(&self.spec.bus_root), topic, &self.spec.node_id)
     }
 
     /// Opens input `name` if it is wired (optional inputs).
@@ -147,6 +155,7 @@ where
                     topic: &topic.name,
                     buffer_size: input.buffer_size,
                     taken: self.counters.register(&topic.name, 0),
+                    socket: (self.spec.transport == Transport::UnixSockets).then(|| self.reader_socket(&topic.name)),
                 })?);
             }
         }
@@ -164,7 +173,19 @@ where
                 T::TOPIC_TYPE
             );
         }
-        Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, self.counters.register(&output.topic.name, 1))
+        let sent = self.counters.register(&output.topic.name, 1);
+        match self.spec.transport {
+            Transport::Iceoryx2 => Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, sent),
+            Transport::UnixSockets => {
+                let peers = self.spec.socket_peers.get(&output.topic.name).cloned().unwrap_or_default();
+                Outbox::open_sockets(
+                    &output.topic.name,
+                    &self.spec.node_id,
+                    peers.into_iter().map(PathBuf::from).collect(),
+                    sent,
+                )
+            }
+        }
     }
 
     /// Runs the node: calls `step` once at start, then after every wake-up, and a last time
@@ -221,12 +242,28 @@ where
         next: &mut Next,
         step: &mut impl FnMut(Wake) -> anyhow::Result<Next>,
     ) -> anyhow::Result<()> {
+        let mut listeners = Vec::new();
+        let mut fds = Vec::new();
+        for input in inputs {
+            match input.wait_source() {
+                WaitSource::Listener(l) => listeners.push(l),
+                WaitSource::Fd(fd) => fds.push(fd),
+            }
+        }
+        if !fds.is_empty() {
+            // The socket baseline polls its sockets; a lock-step gate (a bus listener) is not
+            // supported there.
+            if !listeners.is_empty() {
+                bail!("a node cannot wait on sockets and bus listeners at once");
+            }
+            return self.run_with_sockets(&fds, next, step);
+        }
         let waitset = WaitSetBuilder::new().create::<S>().map_err(|e| anyhow!("cannot create a wait set: {e:?}"))?;
         let mut guards = Vec::with_capacity(inputs.len());
-        for input in inputs {
+        for listener in &listeners {
             guards.push(
                 waitset
-                    .attach_notification(input.listener())
+                    .attach_notification(*listener)
                     .map_err(|e| anyhow!("cannot attach an input to the wait set: {e:?}"))?,
             );
         }
@@ -256,10 +293,47 @@ where
                 return Ok(());
             }
             // Notifications coalesce: consume them all, then drain every inbox in the step.
-            for input in inputs {
-                let _ = input.listener().try_wait(|_| {});
+            for listener in &listeners {
+                let _ = listener.try_wait(|_| {});
             }
             *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
+            self.report_lockstep()?;
+        }
+    }
+}
+
+impl<S: Service + 'static> NodeContext<S>
+where
+    iceoryx2::port::listener::Listener<S>: SynchronousMultiplexing,
+{
+    /// The socket baseline's wait: poll(2) on the input sockets, the same watchdog and steps.
+    fn run_with_sockets(
+        &self,
+        fds: &[std::os::fd::RawFd],
+        next: &mut Next,
+        step: &mut impl FnMut(Wake) -> anyhow::Result<Next>,
+    ) -> anyhow::Result<()> {
+        *next = match *next {
+            Next::Stop => return Ok(()),
+            _ => step(Wake::Input)?,
+        };
+        self.report_lockstep()?;
+        let mut polled: Vec<libc::pollfd> =
+            fds.iter().map(|&fd| libc::pollfd { fd, events: libc::POLLIN, revents: 0 }).collect();
+        loop {
+            let timeout = match *next {
+                Next::Stop => return Ok(()),
+                Next::Wait => INPUT_WATCHDOG,
+                Next::WaitFor(d) => d.min(INPUT_WATCHDOG),
+            };
+            // SAFETY: `polled` is a valid array of pollfd for the duration of the call.
+            let ready =
+                unsafe { libc::poll(polled.as_mut_ptr(), polled.len() as libc::nfds_t, timeout.as_millis() as i32) };
+            // A signal interrupts poll; iceoryx2's handler has recorded it.
+            if self.node.wait(Duration::ZERO).is_err() {
+                return Ok(());
+            }
+            *next = step(if ready > 0 { Wake::Input } else { Wake::Timeout })?;
             self.report_lockstep()?;
         }
     }

@@ -23,8 +23,8 @@ pub use clock::now_ns;
 pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use logging::init_tracing;
-pub use ports::{AnyInbox, AnySample, Inbox, Outbox, Received, Waitable};
-pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef};
+pub use ports::{socket_path, AnyInbox, AnySample, Inbox, Outbox, Received, WaitSource, Waitable};
+pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
 
 /// The iceoryx2 service variant nodes use between processes.
 pub type IpcService = iceoryx2::service::ipc::Service;

@@ -266,8 +266,8 @@ impl<S: Service> LockstepGate<S> {
 }
 
 impl<S: Service> Waitable<S> for LockstepGate<S> {
-    fn listener(&self) -> &Listener<S> {
-        &self.listener
+    fn wait_source(&self) -> crate::ports::WaitSource<'_, S> {
+        crate::ports::WaitSource::Listener(&self.listener)
     }
 }
 

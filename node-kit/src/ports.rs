@@ -13,6 +13,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::Service;
+use std::os::unix::net::UnixDatagram;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
@@ -24,10 +26,15 @@ pub struct Received<T> {
     pub recv_ns: u64,
 }
 
+/// Where an outbox's samples go.
+enum Sender<S: Service, T: BusSample> {
+    Bus { publisher: Publisher<S, T, ()>, notifier: Notifier<S> },
+    Sockets { socket: UnixDatagram, peers: Vec<PathBuf> },
+}
+
 /// The publishing side of one output.
 pub struct Outbox<S: Service, T: BusSample> {
-    publisher: Publisher<S, T, ()>,
-    notifier: Notifier<S>,
+    sender: Sender<S, T>,
     stage: FixedName,
     topic: String,
     /// Samples sent (lock-step runs report it).
@@ -51,26 +58,74 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
             .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
         let notifier =
             event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
-        Ok(Self { publisher, notifier, stage: FixedName::new(stage), topic: topic.to_string(), sent })
+        Ok(Self {
+            sender: Sender::Bus { publisher, notifier },
+            stage: FixedName::new(stage),
+            topic: topic.to_string(),
+            sent,
+        })
+    }
+
+    /// An outbox sending to the readers' Unix datagram sockets (the socket baseline).
+    pub(crate) fn open_sockets(
+        topic: &str,
+        stage: &str,
+        peers: Vec<PathBuf>,
+        sent: Arc<AtomicU64>,
+    ) -> anyhow::Result<Self> {
+        let socket = UnixDatagram::unbound().map_err(|e| anyhow!("cannot open a socket for `{topic}`: {e}"))?;
+        Ok(Self {
+            sender: Sender::Sockets { socket, peers },
+            stage: FixedName::new(stage),
+            topic: topic.to_string(),
+            sent,
+        })
     }
 
     /// Stamps `sample` with this stage (`recv_ns` as given, `send_ns` now), publishes it and
     /// wakes the readers. Returns how many subscribers received it.
     pub fn send(&self, mut sample: T, recv_ns: u64) -> anyhow::Result<usize> {
-        let sample_slot =
-            self.publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
-        sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
-        let delivered =
-            sample_slot.write_payload(sample).send().map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
+        let delivered = match &self.sender {
+            Sender::Bus { publisher, notifier } => {
+                let sample_slot =
+                    publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
+                sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
+                let delivered = sample_slot
+                    .write_payload(sample)
+                    .send()
+                    .map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
+                notifier.notify().map_err(|e| anyhow!("cannot notify readers of `{}`: {e:?}", self.topic))?;
+                delivered
+            }
+            Sender::Sockets { socket, peers } => {
+                sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
+                let bytes = sample_bytes(&sample);
+                let mut delivered = 0;
+                for peer in peers {
+                    match socket.send_to(bytes, peer) {
+                        Ok(_) => delivered += 1,
+                        // A reader that is gone (or not there yet) misses the sample, as on the bus.
+                        Err(e)
+                            if matches!(
+                                e.kind(),
+                                std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused
+                            ) => {}
+                        Err(e) => return Err(anyhow!("cannot send on `{}` to {}: {e}", self.topic, peer.display())),
+                    }
+                }
+                delivered
+            }
+        };
         self.sent.fetch_add(1, Ordering::Relaxed);
-        self.notifier.notify().map_err(|e| anyhow!("cannot notify readers of `{}`: {e:?}", self.topic))?;
         Ok(delivered)
     }
 
     /// Connects late subscribers (delivering history) without sending.
     pub fn update_connections(&self) {
         use iceoryx2::port::update_connections::UpdateConnections;
-        let _ = self.publisher.update_connections();
+        if let Sender::Bus { publisher, .. } = &self.sender {
+            let _ = publisher.update_connections();
+        }
     }
 
     /// The topic this outbox publishes.
@@ -79,10 +134,15 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
     }
 }
 
+/// Where an inbox's samples come from.
+enum Receiver<S: Service, T: BusSample> {
+    Bus { subscriber: Subscriber<S, T, ()>, listener: Listener<S> },
+    Socket { socket: UnixDatagram, path: PathBuf },
+}
+
 /// The receiving side of one topic.
 pub struct Inbox<S: Service, T: BusSample> {
-    subscriber: Subscriber<S, T, ()>,
-    listener: Listener<S>,
+    receiver: Receiver<S, T>,
     topic: String,
     /// Samples taken (lock-step runs report it).
     taken: Arc<AtomicU64>,
@@ -105,19 +165,46 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
             .open()
             .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
         let listener = event.listener_builder().create().map_err(|e| anyhow!("cannot listen on `{topic}`: {e:?}"))?;
-        Ok(Self { subscriber, listener, topic: topic.to_string(), taken })
+        Ok(Self { receiver: Receiver::Bus { subscriber, listener }, topic: topic.to_string(), taken })
+    }
+
+    /// An inbox bound to its own Unix datagram socket at `path` (the socket baseline).
+    pub(crate) fn open_socket(topic: &str, path: PathBuf, taken: Arc<AtomicU64>) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| anyhow!("cannot create {}: {e}", dir.display()))?;
+        }
+        let _ = std::fs::remove_file(&path);
+        let socket =
+            UnixDatagram::bind(&path).map_err(|e| anyhow!("cannot bind {} for `{topic}`: {e}", path.display()))?;
+        socket.set_nonblocking(true)?;
+        Ok(Self { receiver: Receiver::Socket { socket, path }, topic: topic.to_string(), taken })
     }
 
     /// Takes the next queued sample, if any.
     pub fn receive(&self) -> anyhow::Result<Option<Received<T>>> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => {
-                self.taken.fetch_add(1, Ordering::Relaxed);
-                Ok(Some(Received { sample: *sample.payload(), recv_ns: now_ns() }))
+        let sample = match &self.receiver {
+            Receiver::Bus { subscriber, .. } => match subscriber.receive() {
+                Ok(Some(sample)) => *sample.payload(),
+                Ok(None) => return Ok(None),
+                Err(e) => return Err(anyhow!("cannot receive from `{}`: {e:?}", self.topic)),
+            },
+            Receiver::Socket { socket, .. } => {
+                let mut sample = T::default();
+                // SAFETY: see `sample_bytes`; the datagram was written from a `T` of this build
+                // and its length is checked before the value is used.
+                let buffer = unsafe {
+                    std::slice::from_raw_parts_mut(&mut sample as *mut T as *mut u8, std::mem::size_of::<T>())
+                };
+                match socket.recv(buffer) {
+                    Ok(n) if n == std::mem::size_of::<T>() => sample,
+                    Ok(n) => return Err(anyhow!("a {n}-byte datagram on `{}` is not a {}", self.topic, T::TOPIC_TYPE)),
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
+                    Err(e) => return Err(anyhow!("cannot receive from `{}`: {e}", self.topic)),
+                }
             }
-            Ok(None) => Ok(None),
-            Err(e) => Err(anyhow!("cannot receive from `{}`: {e:?}", self.topic)),
-        }
+        };
+        self.taken.fetch_add(1, Ordering::Relaxed);
+        Ok(Some(Received { sample, recv_ns: now_ns() }))
     }
 
     /// The topic this inbox reads.
@@ -136,15 +223,49 @@ pub struct AnySample {
     pub recv_ns: u64,
 }
 
-/// Anything the runner can wait on: it exposes the listener of its topic's event service.
+/// What the runner waits on for an input.
+pub enum WaitSource<'a, S: Service> {
+    /// The listener of the topic's event service (the bus).
+    Listener(&'a Listener<S>),
+    /// A socket's descriptor (the socket baseline).
+    Fd(std::os::fd::RawFd),
+}
+
+/// Anything the runner can wait on.
 pub trait Waitable<S: Service> {
-    fn listener(&self) -> &Listener<S>;
+    fn wait_source(&self) -> WaitSource<'_, S>;
 }
 
 impl<S: Service, T: BusSample> Waitable<S> for Inbox<S, T> {
-    fn listener(&self) -> &Listener<S> {
-        &self.listener
+    fn wait_source(&self) -> WaitSource<'_, S> {
+        use std::os::fd::AsRawFd;
+        match &self.receiver {
+            Receiver::Bus { listener, .. } => WaitSource::Listener(listener),
+            Receiver::Socket { socket, .. } => WaitSource::Fd(socket.as_raw_fd()),
+        }
     }
+}
+
+impl<S: Service, T: BusSample> Drop for Inbox<S, T> {
+    fn drop(&mut self) {
+        if let Receiver::Socket { path, .. } = &self.receiver {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+/// A sample's bytes, as the socket baseline sends them.
+fn sample_bytes<T: BusSample>(sample: &T) -> &[u8] {
+    // SAFETY: bus samples are `#[repr(C)]` plain data (numbers and byte arrays) without implicit
+    // padding (reserved fields fill the gaps; the layout tests in bus-types pin every size and
+    // offset), the same bytes iceoryx2 copies into shared memory.
+    unsafe { std::slice::from_raw_parts(sample as *const T as *const u8, std::mem::size_of::<T>()) }
+}
+
+/// The socket a reader binds for `topic` in the socket baseline (short, hashed: socket paths
+/// are limited to 108 bytes).
+pub fn socket_path(bus_root: &std::path::Path, topic: &str, reader: &str) -> PathBuf {
+    bus_root.join("sockets").join(format!("{:016x}.sock", crate::lockstep::name_hash(&format!("{topic}|{reader}"))))
 }
 
 /// An inbox whose type is chosen at run time.
@@ -177,11 +298,16 @@ pub(crate) struct OpenAnyInbox<'a, S: Service> {
     pub topic: &'a str,
     pub buffer_size: usize,
     pub taken: Arc<AtomicU64>,
+    /// Set for the socket baseline: the socket to bind.
+    pub socket: Option<PathBuf>,
 }
 
 impl<S: Service + 'static> bus_types::TopicTypeVisitor for OpenAnyInbox<'_, S> {
     type Output = anyhow::Result<Box<dyn AnyInbox<S>>>;
     fn visit<T: BusSample>(self) -> Self::Output {
-        Ok(Box::new(Inbox::<S, T>::open(self.node, self.topic, self.buffer_size, self.taken)?))
+        Ok(Box::new(match self.socket {
+            Some(path) => Inbox::<S, T>::open_socket(self.topic, path, self.taken)?,
+            None => Inbox::<S, T>::open(self.node, self.topic, self.buffer_size, self.taken)?,
+        }))
     }
 }

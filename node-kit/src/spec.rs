@@ -42,6 +42,18 @@ pub struct OutputSpec {
     pub topic: TopicRef,
 }
 
+/// How samples travel between this run's nodes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Transport {
+    /// iceoryx2 zero-copy shared memory (the product).
+    #[default]
+    Iceoryx2,
+    /// Unix datagram sockets, one per reader: the baseline the benchmarks compare the bus with.
+    /// No history, no attach.
+    UnixSockets,
+}
+
 /// Everything a node process needs to join its pipeline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NodeSpec {
@@ -69,6 +81,11 @@ pub struct NodeSpec {
     /// Set in lock-step runs (`[bus] lockstep = true`).
     #[serde(default)]
     pub lockstep: Option<crate::lockstep::LockstepSpec>,
+    #[serde(default)]
+    pub transport: Transport,
+    /// With `unix-sockets`: for each output topic, the reader sockets to send to.
+    #[serde(default)]
+    pub socket_peers: std::collections::BTreeMap<String, Vec<String>>,
 }
 
 impl NodeSpec {

@@ -45,11 +45,21 @@ pub struct BusSettings {
     /// node has taken and processed everything sent so far, so a recording gives the same
     /// outputs run after run, as fast as the graph goes.
     pub lockstep: bool,
+    /// `transport` ("iceoryx2"): "unix-sockets" swaps the bus for Unix datagram sockets, the
+    /// baseline the benchmarks compare it with (no history, no attach).
+    pub unix_sockets: bool,
 }
 
 impl Default for BusSettings {
     fn default() -> Self {
-        Self { buffer_size: 1024, history: 1, spare_subscribers: 4, spare_nodes: 8, lockstep: false }
+        Self {
+            buffer_size: 1024,
+            history: 1,
+            spare_subscribers: 4,
+            spare_nodes: 8,
+            lockstep: false,
+            unix_sockets: false,
+        }
     }
 }
 

@@ -10,7 +10,7 @@ use std::path::Path;
 
 const TOP_KEYS: &[&str] = &["pipeline", "bus", "nodes"];
 const PIPELINE_KEYS: &[&str] = &["name", "description"];
-const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep"];
+const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep", "transport"];
 const NODE_KEYS: &[&str] =
     &["kind", "description", "inputs", "outputs", "config", "restart", "required", "shutdown_grace_ms"];
 const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms"];
@@ -126,6 +126,19 @@ pub(crate) fn validate(
         if let Some(table) = c.table(entry, None) {
             c.known_keys(table, BUS_KEYS, "[bus]", None);
             for e in table.entries().unwrap_or_default() {
+                if e.key == "transport" {
+                    match c.string(e, None).as_deref() {
+                        Some("iceoryx2") => bus.unix_sockets = false,
+                        Some("unix-sockets") => bus.unix_sockets = true,
+                        Some(other) => c.report(
+                            e.value.at,
+                            None,
+                            format!("unknown transport `{other}`, expected \"iceoryx2\" or \"unix-sockets\""),
+                        ),
+                        None => {}
+                    }
+                    continue;
+                }
                 if e.key == "lockstep" {
                     match e.value.kind {
                         SvKind::Boolean(v) => bus.lockstep = v,

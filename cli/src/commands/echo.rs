@@ -46,6 +46,8 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         ready_file: None,
         pipeline: serde_json::Value::Null,
         lockstep: None,
+        transport: Default::default(),
+        socket_peers: Default::default(),
     };
     let context = NodeContext::<IpcService>::new(spec)?;
     let inboxes = context.subscribe_all()?;
