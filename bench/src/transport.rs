@@ -1,6 +1,8 @@
-//! Latency through three processes on the bus, read from the trace headers the logger
-//! recorded: source send -> transformer receive (hop 1), transformer send -> logger receive
-//! (hop 2), and source receive -> logger receive (end to end).
+//! Latency through three processes, read from the trace headers the logger recorded: source
+//! send -> transformer receive (hop 1), transformer send -> logger receive (hop 2), and source
+//! receive -> logger receive (end to end); per node CPU time and peak memory. Each rate runs on
+//! the iceoryx2 bus and then, right after, on the Unix-socket baseline (`[bus] transport =
+//! "unix-sockets"`): the same binaries, graph and samples.
 
 use anyhow::{bail, Context};
 use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
@@ -20,6 +22,21 @@ pub struct TransportArgs {
     /// Scratch directory (recordings, run dirs).
     #[arg(long, default_value = "/tmp/mpf-bench")]
     work_dir: PathBuf,
+    /// Transports to compare: iceoryx2, unix-sockets.
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,unix-sockets")]
+    transports: Vec<String>,
+}
+
+/// CPU seconds (user + system) a process has used.
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    Some(ticks / hz)
 }
 
 fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u64> {
@@ -93,6 +110,7 @@ pub(crate) fn node_pids(run_dir: &Path) -> Vec<(String, u32)> {
 
 struct RateResult {
     rate: f64,
+    transport: String,
     frames: u64,
     recorded: usize,
     gaps: String,
@@ -100,10 +118,11 @@ struct RateResult {
     hop2: Vec<u64>,
     end_to_end: Vec<u64>,
     memory: Vec<(String, u64, u64, u64)>, // node, rss early, rss late, peak
+    cpu: Vec<(String, f64)>,              // node, CPU seconds over the run
 }
 
-fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
-    let dir = args.work_dir.join(format!("rate-{rate}"));
+fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
+    let dir = args.work_dir.join(format!("rate-{rate}-{transport}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     let recording = dir.join("in.mcap");
@@ -111,12 +130,12 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
     let output = dir.join("out.mcap");
     let pipeline = dir.join("bench.toml");
     std::fs::write(&pipeline, format!(
-        "[bus]\nbuffer_size = 4096\n[nodes.source]\nkind = \"mocap-source\"\nconfig = {{ backend = \"replay\", file = \"{}\" }}\n\
+        "[bus]\nbuffer_size = 4096\ntransport = \"{transport}\"\n[nodes.source]\nkind = \"mocap-source\"\nconfig = {{ backend = \"replay\", file = \"{}\" }}\n\
          [nodes.transformer]\nkind = \"frame-transformer\"\ninputs = {{ mocap = \"source.mocap\" }}\n\
          [nodes.logger]\nkind = \"logger\"\ninputs = {{ all = \"*\" }}\nconfig = {{ file = \"{}\", foxglove_views = false }}\n",
         recording.display(), output.display()))?;
     let run_root = dir.join("runs");
-    let run_id = format!("bench{}", rate as u64);
+    let run_id = format!("bench{}{}", rate as u64, &transport[..3]);
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", &run_root)
         .args(["run"])
@@ -129,9 +148,18 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
     let started = Instant::now();
     let mut early: Vec<(String, u64)> = Vec::new();
     let mut late: Vec<(String, u64, u64)> = Vec::new();
+    let mut cpu: Vec<(String, f64)> = Vec::new();
     while child.try_wait()?.is_none() {
         std::thread::sleep(Duration::from_millis(250));
         let pids = node_pids(&run_dir);
+        for (node, pid) in &pids {
+            if let Some(seconds) = cpu_seconds(*pid) {
+                match cpu.iter_mut().find(|(n, _)| n == node) {
+                    Some(entry) => entry.1 = entry.1.max(seconds),
+                    None => cpu.push((node.clone(), seconds)),
+                }
+            }
+        }
         let sample: Vec<(String, u64, u64)> =
             pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
         if early.is_empty()
@@ -148,6 +176,8 @@ fn measure(rate: f64, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<Ra
     let meta = recording_io::read_recording(&output, |_| false)?.metadata;
     let mut result = RateResult {
         rate,
+        transport: transport.to_string(),
+        cpu,
         frames,
         recorded: recording.messages.len(),
         gaps: meta.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or_else(|| "?".into()),
@@ -191,16 +221,19 @@ pub fn run(args: TransportArgs) -> anyhow::Result<()> {
     }
     let mut results = Vec::new();
     for rate in &args.rates {
-        eprintln!("measuring {rate} Hz for {} s ...", args.seconds);
-        results.push(measure(*rate, &args, &bin_dir)?);
+        for transport in &args.transports {
+            eprintln!("measuring {rate} Hz on {transport} for {} s ...", args.seconds);
+            results.push(measure(*rate, transport, &args, &bin_dir)?);
+        }
     }
-    let base = &results[0];
-    println!("| rate | frames | recorded | gaps | hop 1 p50 / p99 (us) | hop 2 p50 / p99 (us) | end-to-end p50 / p99 (us) | e2e p50 vs {} Hz |", base.rate);
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| rate | transport | frames | recorded | gaps | hop 1 p50 / p99 (us) | hop 2 p50 / p99 (us) | end-to-end p50 / p99 / p99.9 (us) | e2e p50 vs iceoryx2 | e2e p99 vs iceoryx2 |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &results {
+        let base = results.iter().find(|b| b.rate == r.rate).expect("the rate's first run");
         println!(
-            "| {} Hz | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2}x |",
+            "| {} Hz | {} | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} / {:.1} | {:.2}x | {:.2}x |",
             r.rate,
+            r.transport,
             r.frames,
             r.recorded,
             r.gaps,
@@ -210,17 +243,22 @@ pub fn run(args: TransportArgs) -> anyhow::Result<()> {
             percentile(&r.hop2, 0.99),
             percentile(&r.end_to_end, 0.5),
             percentile(&r.end_to_end, 0.99),
+            percentile(&r.end_to_end, 0.999),
             percentile(&r.end_to_end, 0.5) / percentile(&base.end_to_end, 0.5),
+            percentile(&r.end_to_end, 0.99) / percentile(&base.end_to_end, 0.99),
         );
     }
     println!();
-    println!("| rate | node | RSS at 20 % (MiB) | RSS at end (MiB) | peak RSS (MiB) |");
-    println!("|---|---|---|---|---|");
+    println!("| rate | transport | node | CPU time (s) | CPU % of one core | RSS at 20 % (MiB) | RSS at end (MiB) | peak RSS (MiB) |");
+    println!("|---|---|---|---|---|---|---|---|");
     for r in &results {
         for (node, early, late, peak) in &r.memory {
+            let cpu = r.cpu.iter().find(|(n, _)| n == node).map(|(_, s)| *s).unwrap_or(f64::NAN);
             println!(
-                "| {} Hz | {node} | {:.1} | {:.1} | {:.1} |",
+                "| {} Hz | {} | {node} | {cpu:.2} | {:.1} | {:.1} | {:.1} | {:.1} |",
                 r.rate,
+                r.transport,
+                100.0 * cpu / args.seconds,
                 *early as f64 / 1024.0,
                 *late as f64 / 1024.0,
                 *peak as f64 / 1024.0
