@@ -3,6 +3,7 @@
 
 mod demo;
 mod inference;
+mod recording;
 mod training;
 mod transport;
 
@@ -30,6 +31,9 @@ enum Command {
     /// Training MPFNet, mpf beside PyTorch (CPU, one thread each) on the same data, initial
     /// weights, architecture, batch size and epochs: time and held-out accuracy.
     Training(training::TrainingArgs),
+    /// Logger throughput into MCAP (lock-stepped: nothing lost; free-running: what it keeps up
+    /// with) and replay read throughput.
+    Recording(recording::RecordingArgs),
 }
 
 /// A file of the workspace (benchmarks run from anywhere).
@@ -43,5 +47,6 @@ fn main() -> anyhow::Result<()> {
         Command::Demo(args) => demo::run(args),
         Command::Inference(args) => inference::run(args),
         Command::Training(args) => training::run(args),
+        Command::Recording(args) => recording::run(args),
     }
 }

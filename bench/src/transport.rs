@@ -39,7 +39,7 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
     Some(ticks / hz)
 }
 
-fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u64> {
+pub(crate) fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u64> {
     let n = (rate_hz * seconds) as u64;
     let mut writer = recording_io::RecordingWriter::create(path, recording_io::WriterOptions::default())?;
     let period = 1e9 / rate_hz;
