@@ -122,7 +122,8 @@ struct RateResult {
 }
 
 fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
-    let dir = args.work_dir.join(format!("rate-{rate}-{transport}"));
+    // Short: iceoryx2 event sockets live under the run directory (Unix socket paths <= 107 bytes).
+    let dir = args.work_dir.join(format!("r{rate}{}", &transport[..3]));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     let recording = dir.join("in.mcap");
@@ -135,7 +136,7 @@ fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> 
          [nodes.logger]\nkind = \"logger\"\ninputs = {{ all = \"*\" }}\nconfig = {{ file = \"{}\", foxglove_views = false }}\n",
         recording.display(), output.display()))?;
     let run_root = dir.join("runs");
-    let run_id = format!("bench{}{}", rate as u64, &transport[..3]);
+    let run_id = format!("b{}{}", rate as u64, &transport[..3]);
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", &run_root)
         .args(["run"])

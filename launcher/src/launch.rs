@@ -333,6 +333,7 @@ pub fn run_pipeline(
     }
     std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
     let domain = BusDomain { prefix: format!("mpf_{run_id}_"), root: run_dir.join("bus") };
+    domain.check_paths()?;
 
     let mut prepared = prepare(pipeline, kinds, options, &run_id, &domain, &run_dir, &[])?;
     let record = RunRecord {

@@ -19,7 +19,28 @@ pub struct BusDomain {
     pub root: PathBuf,
 }
 
+/// The longest path a Unix socket can have (`sun_path` is 108 bytes with its NUL).
+const UNIX_SOCKET_PATH_MAX: usize = 107;
+/// iceoryx2 names an event socket `<root>/<prefix><id>.event`; the id is a u128 in decimal,
+/// seen as 30 digits (a small counter times 2^97); 32 leaves room for the counter.
+const EVENT_SOCKET_SUFFIX: usize = 32 + ".event".len();
+
 impl BusDomain {
+    /// Checks that the domain's event sockets fit a Unix socket path. Past the limit iceoryx2
+    /// fails later, at the first listener, with a bare `ResourceCreationFailed`.
+    pub fn check_paths(&self) -> anyhow::Result<()> {
+        let longest = self.root.as_os_str().len() + 1 + self.prefix.len() + EVENT_SOCKET_SUFFIX;
+        if longest > UNIX_SOCKET_PATH_MAX {
+            anyhow::bail!(
+                "the run's bus directory {} is too long: its event sockets would need {longest} bytes, and a Unix \
+                 socket path has at most {UNIX_SOCKET_PATH_MAX}; set MPF_RUN_DIR (or --run-dir) to a shorter \
+                 directory, or use a shorter --run-id",
+                self.root.display()
+            );
+        }
+        Ok(())
+    }
+
     /// The iceoryx2 config for this domain.
     pub fn config(&self) -> anyhow::Result<Config> {
         let mut config = Config::default();
@@ -181,4 +202,21 @@ pub fn create_topic<S: Service + 'static>(
 pub(crate) fn service_name(topic: &str) -> anyhow::Result<ServiceName> {
     let name = format!("mpf/{topic}");
     ServiceName::new(&name).map_err(|e| anyhow!("invalid topic name `{topic}`: {e:?}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bus_directory_too_long_for_unix_sockets_is_refused_with_the_way_out() {
+        let short = BusDomain { prefix: "mpf_run1_".into(), root: PathBuf::from("/tmp/mpf/runs/run1/bus") };
+        assert!(short.check_paths().is_ok());
+        let long = BusDomain {
+            prefix: "mpf_bench1000ice_".into(),
+            root: PathBuf::from("/tmp/mpf-bench/rate-1000-iceoryx2/runs/bench1000ice/bus"),
+        };
+        let err = long.check_paths().unwrap_err().to_string();
+        assert!(err.contains("too long") && err.contains("MPF_RUN_DIR"), "{err}");
+    }
 }
