@@ -11,7 +11,7 @@ pub struct RecordingArgs {
     /// Seconds of 240 Hz frames in the generated recording.
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
-    #[arg(long, default_value = "/tmp/mpf-bench/recording")]
+    #[arg(long, default_value = "/tmp/mpf-bench/rec")]
     pub work_dir: PathBuf,
 }
 
@@ -26,13 +26,15 @@ struct Row {
 /// logging (first to last MCAP log time of the source's frames).
 fn log_run(
     name: &'static str,
+    short: &str,
     input: &Path,
     bus: &str,
     views: bool,
     args: &RecordingArgs,
     bin: &Path,
 ) -> anyhow::Result<Row> {
-    let dir = args.work_dir.join(name);
+    // Short: iceoryx2 event sockets live under the run directory (Unix socket paths <= 107 bytes).
+    let dir = args.work_dir.join(short);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     let output = dir.join("out.mcap");
@@ -74,9 +76,9 @@ pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
     let loaded = mpf_mocap_source::load_recording(&input, None, 0.0)?;
     let load_s = started.elapsed().as_secs_f64();
     let rows = [
-        log_run("lockstep", &input, "lockstep = true", false, &args, &bin)?,
-        log_run("lockstep-views", &input, "lockstep = true", true, &args, &bin)?,
-        log_run("free-running", &input, "", false, &args, &bin)?,
+        log_run("lock-step", "ls", &input, "lockstep = true", false, &args, &bin)?,
+        log_run("lock-step, Foxglove views", "lv", &input, "lockstep = true", true, &args, &bin)?,
+        log_run("free-running (speed 0)", "fr", &input, "", false, &args, &bin)?,
     ];
     println!("A recording of {frames} mocap frames (two bodies) replayed as fast as possible through mocap-source -> logger.\n");
     println!("| run | frames logged | gaps | logging time (s) | samples/s into MCAP |");
