@@ -41,7 +41,10 @@ pub struct Scratch {
 
 impl Scratch {
     pub fn new(name: &str) -> Self {
-        let path = std::env::temp_dir().join(format!("mpf-it-{name}-{}-{}", std::process::id(), unique()));
+        // Short: a run's bus directory lives in here, and iceoryx2's event sockets must fit a
+        // Unix socket path (107 bytes).
+        let short: String = name.chars().take(6).collect();
+        let path = std::env::temp_dir().join(format!("mi-{short}-{}-{}", std::process::id(), unique()));
         std::fs::create_dir_all(&path).unwrap();
         Self { path }
     }
@@ -60,7 +63,8 @@ fn unique() -> u64 {
 
 /// A unique run id for a test (ids also name the bus domain).
 pub fn run_id(name: &str) -> String {
-    format!("t{}{}{}", name, std::process::id() % 100_000, unique())
+    let short: String = name.chars().take(6).collect();
+    format!("t{}{}{}", short, std::process::id() % 100_000, unique())
 }
 
 /// `mpf` with the test's run directory.
