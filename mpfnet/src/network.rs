@@ -39,6 +39,32 @@ pub struct Network {
     pub layers: Vec<Linear>,
 }
 
+/// Below this (logit minus the largest), `exp` is under 1e-26: taken as 0. Keeping such tiny
+/// probabilities made the output deltas (p / batch, as f32) subnormal, and subnormal arithmetic
+/// made a training step several times slower.
+const NEGLIGIBLE_EXPONENT: f64 = -60.0;
+
+/// `exp` of a logit difference (<= 0) for softmax, without libm. Calling glibc's `exp` (or
+/// `expf`) right after faer's AVX-512 kernels cost about 130 ns a call here (70-80 % of a
+/// training step); this inlined form is `2^k * 2^r` with a degree-7 polynomial for `2^r`,
+/// relative error about 1e-6, plenty for probabilities whose sum is taken in f64.
+fn exp_or_zero(d: f64) -> f64 {
+    if d < NEGLIGIBLE_EXPONENT {
+        return 0.0;
+    }
+    let t = d * std::f64::consts::LOG2_E;
+    let k = t.floor();
+    let r = t - k;
+    // ln(2)^n / n!, n = 1..7.
+    let p = 1.0
+        + r * (0.693_147_180_559_945
+            + r * (0.240_226_506_959_101
+                + r * (0.055_504_108_664_822
+                    + r * (0.009_618_129_107_628
+                        + r * (0.001_333_355_814_643 + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
+    f64::from_bits(((k as i64 + 1023) as u64) << 52) * p
+}
+
 fn add_bias_and_activate(z: &mut Mat<f32>, bias: &[f32], relu: bool) {
     for j in 0..z.ncols() {
         for (i, b) in bias.iter().enumerate() {
@@ -91,11 +117,15 @@ impl Network {
         let logits = outputs.last().expect("layers");
         let mut delta = Mat::<f32>::zeros(logits.nrows(), batch);
         let mut loss = 0.0f64;
+        let mut exps = vec![0.0f64; logits.nrows()];
         for j in 0..batch {
             let max = (0..logits.nrows()).map(|i| logits[(i, j)]).fold(f32::MIN, f32::max);
-            let sum: f64 = (0..logits.nrows()).map(|i| ((logits[(i, j)] - max) as f64).exp()).sum();
-            for i in 0..logits.nrows() {
-                let p = ((logits[(i, j)] - max) as f64).exp() / sum;
+            for (i, e) in exps.iter_mut().enumerate() {
+                *e = exp_or_zero((logits[(i, j)] - max) as f64);
+            }
+            let sum: f64 = exps.iter().sum();
+            for (i, e) in exps.iter().enumerate() {
+                let p = e / sum;
                 delta[(i, j)] = ((p - if i == labels[j] { 1.0 } else { 0.0 }) / batch as f64) as f32;
             }
             loss -= ((logits[(labels[j], j)] - max) as f64) - sum.ln();
@@ -169,7 +199,7 @@ impl Network {
 /// Softmax of logits.
 pub fn softmax(logits: &[f32]) -> Vec<f32> {
     let max = logits.iter().copied().fold(f32::MIN, f32::max);
-    let exp: Vec<f32> = logits.iter().map(|v| (v - max).exp()).collect();
+    let exp: Vec<f32> = logits.iter().map(|v| exp_or_zero((v - max) as f64) as f32).collect();
     let sum: f32 = exp.iter().sum();
     exp.into_iter().map(|v| v / sum).collect()
 }
@@ -177,6 +207,18 @@ pub fn softmax(logits: &[f32]) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_inlined_exp_matches_libm_where_softmax_uses_it() {
+        let mut worst = 0.0f64;
+        for i in 0..=60_000 {
+            let d = -(i as f64) * 1e-3;
+            worst = worst.max((exp_or_zero(d) - d.exp()).abs() / d.exp());
+        }
+        assert!(worst < 2e-6, "relative error {worst}");
+        assert_eq!(exp_or_zero(-61.0), 0.0);
+        assert_eq!(exp_or_zero(0.0), 1.0);
+    }
 
     fn batch(rng: &mut SeededRng, inputs: usize, n: usize) -> Mat<f32> {
         Mat::from_fn(inputs, n, |_, _| rng.normal() as f32)
