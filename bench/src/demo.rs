@@ -1,5 +1,6 @@
-//! `mpf-bench demo`: the demo prediction graph, paced at 240 Hz and then lock-stepped as fast as
-//! it goes; latency per stage from the prediction's trace headers, losses from the logger.
+//! `mpf-bench demo`: the demo prediction graph paced at 240 Hz on the bus, the same on the
+//! Unix-socket baseline, then lock-stepped as fast as it goes; latency per stage from the
+//! prediction's trace headers, losses from the logger.
 
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
@@ -102,6 +103,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     eprintln!("demo paced at 240 Hz for {} s ...", args.seconds);
     let paced = run_demo("paced", &["--duration".into(), format!("{}s", args.seconds)], &args, &bin_dir)?;
+    eprintln!("demo paced at 240 Hz for {} s on the Unix-socket baseline ...", args.seconds);
+    let sockets = run_demo(
+        "sockets",
+        &["--duration".into(), format!("{}s", args.seconds), "--set".into(), "bus.transport=unix-sockets".into()],
+        &args,
+        &bin_dir,
+    )?;
     eprintln!("demo lock-stepped, {} trials ...", args.lockstep_trials);
     let lockstep = run_demo(
         "lockstep",
@@ -124,7 +132,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         };
         let s = &r.stages;
         println!(
-            "| {} | {} | {} | {rate} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} / {:.0} |",
+            "| {} | {} | {} | {rate} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {:.2}x |",
             r.name,
             r.predictions,
             r.gaps,
@@ -139,6 +147,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.5),
             percentile(&s[4], 0.99),
             percentile(&s[4], 0.999),
+            percentile(&s[4], 0.5) / percentile(&paced.stages[4], 0.5),
         );
     }
     println!("\n| node (paced run) | peak RSS (MiB) |\n|---|---|");
