@@ -1,19 +1,28 @@
 #!/usr/bin/env bash
 # Runs every benchmark on this machine and rewrites their tables in BENCHMARKS.md.
-#   bench/run-all.sh                      # needs recordings/full.mcap for the training benchmark
-#   MPF_BENCH_PYTHON=/tmp/torchenv/bin/python bench/run-all.sh   # with the PyTorch baselines
-# PyTorch is installed by bench/python/README.md, never by the tests or .ci/run.
+#   bench/run-all.sh            # sets up PyTorch in a venv first (pip, about 3 GB with CUDA libs)
+#   MPF_BENCH_PYTHON=/path/to/python-with-torch bench/run-all.sh
+# The training benchmark needs recordings/full.mcap (mpf synth --out recordings/full.mcap --no-views).
+# PyTorch is installed here, never by the tests or .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ -z "${MPF_BENCH_PYTHON:-}" ]; then
+    venv="${MPF_BENCH_VENV:-/tmp/mpf-bench-venv}"
+    if [ ! -x "$venv/bin/python" ]; then
+        python3 -m venv "$venv"
+        "$venv/bin/pip" install -q -r bench/python/requirements.txt
+    fi
+    export MPF_BENCH_PYTHON="$venv/bin/python"
+fi
 cargo build --release --workspace
 bench=target/release/mpf-bench
 update() { python3 bench/update_benchmarks.py "$@"; }
 
 "$bench" transport --seconds 60 | update transport "target/release/mpf-bench transport --seconds 60"
 "$bench" demo --seconds 30 --lockstep-trials 20 | update demo "target/release/mpf-bench demo --seconds 30 --lockstep-trials 20"
-"$bench" inference | update inference "target/release/mpf-bench inference"
+"$bench" inference | update inference "MPF_BENCH_PYTHON=... target/release/mpf-bench inference"
 if [ -f recordings/full.mcap ]; then
-    "$bench" training --data recordings/full.mcap --epochs 10 | update training "target/release/mpf-bench training --data recordings/full.mcap --epochs 10"
+    "$bench" training --data recordings/full.mcap --epochs 10 | update training "MPF_BENCH_PYTHON=... target/release/mpf-bench training --data recordings/full.mcap --epochs 10"
 else
     echo "recordings/full.mcap missing (target/release/mpf synth --out recordings/full.mcap --no-views): training benchmark skipped" >&2
 fi
