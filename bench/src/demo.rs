@@ -38,6 +38,16 @@ struct Stages {
 }
 
 fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Path) -> anyhow::Result<Stages> {
+    run_graph(name, "pipelines/demo.toml", extra, args, bin_dir)
+}
+
+fn run_graph(
+    name: &'static str,
+    pipeline: &str,
+    extra: &[String],
+    args: &DemoArgs,
+    bin_dir: &Path,
+) -> anyhow::Result<Stages> {
     let dir = args.work_dir.join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
@@ -45,7 +55,7 @@ fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Pat
     let started = Instant::now();
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", dir.join("runs"))
-        .args(["run", "pipelines/demo.toml", "--run-id", name, "--set"])
+        .args(["run", pipeline, "--run-id", name, "--set"])
         .arg(format!("logger.config.file={}", output.display()))
         .args(["--set", "logger.config.foxglove_views=false"])
         .args(extra)
@@ -107,6 +117,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let sockets = run_demo(
         "sockets",
         &["--duration".into(), format!("{}s", args.seconds), "--set".into(), "bus.transport=unix-sockets".into()],
+        &args,
+        &bin_dir,
+    )?;
+    // The rig streams at most 360 Hz; 1 kHz goes through the same graph from a recording
+    // (replay.toml: the graph of demo.toml with a replay source).
+    eprintln!("the same graph fed by a 1 kHz recording for {} s ...", args.seconds);
+    let khz_file = args.work_dir.join("khz.mcap");
+    std::fs::create_dir_all(&args.work_dir)?;
+    crate::transport::write_recording(&khz_file, 1000.0, args.seconds)?;
+    let khz = run_graph(
+        "khz",
+        "pipelines/replay.toml",
+        &["--set".into(), format!("source.config.file={}", khz_file.display())],
         &args,
         &bin_dir,
     )?;
