@@ -145,13 +145,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         &args,
         &bin_dir,
     )?;
-    println!("| run | predictions | gaps | rate | source->transformer p50/p99 | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) |");
-    println!("|---|---|---|---|---|---|---|---|---|");
-    for r in [&paced, &lockstep] {
-        let rate = if r.name == "paced" {
-            "240 Hz".to_string()
-        } else {
-            format!("{:.0} frames/s", r.predictions as f64 / r.wall_s)
+    println!("| run | predictions | gaps | rate | source->transformer p50/p99 | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) | e2e p50 vs paced |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for r in [&paced, &sockets, &khz, &lockstep] {
+        let rate = match r.name {
+            "lockstep" => format!("{:.0} frames/s", r.predictions as f64 / r.wall_s),
+            "khz" => "1000 Hz".to_string(),
+            _ => "240 Hz".to_string(),
         };
         let s = &r.stages;
         println!(
