@@ -33,6 +33,8 @@ struct Stages {
     wall_s: f64,
     /// Peak resident memory per node (KiB), from /proc while the run went.
     peak_rss_kb: Vec<(String, u64)>,
+    /// CPU seconds per node over the run (the last reading before it exited).
+    cpu_s: Vec<(String, f64)>,
     /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end.
     stages: [Vec<u64>; 5],
 }
@@ -63,11 +65,18 @@ fn run_graph(
         .spawn()
         .context("cannot start mpf")?;
     let mut peak_rss_kb: Vec<(String, u64)> = Vec::new();
+    let mut cpu_s: Vec<(String, f64)> = Vec::new();
     let status = loop {
         if let Some(status) = child.try_wait()? {
             break status;
         }
         for (node, pid) in crate::transport::node_pids(&dir.join("runs").join(name)) {
+            if let Some(seconds) = crate::transport::cpu_seconds(pid) {
+                match cpu_s.iter_mut().find(|(n, _)| *n == node) {
+                    Some(entry) => entry.1 = entry.1.max(seconds),
+                    None => cpu_s.push((node.clone(), seconds)),
+                }
+            }
             if let Some((_, hwm)) = crate::transport::memory_kb(pid) {
                 match peak_rss_kb.iter_mut().find(|(n, _)| *n == node) {
                     Some(entry) => entry.1 = entry.1.max(hwm),
@@ -100,7 +109,7 @@ fn run_graph(
         s.sort_unstable();
     }
     let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
-    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, peak_rss_kb, stages })
+    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, peak_rss_kb, cpu_s, stages })
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
@@ -173,9 +182,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.5) / percentile(&paced.stages[4], 0.5),
         );
     }
-    println!("\n| node (paced run) | peak RSS (MiB) |\n|---|---|");
+    println!("\n| node (paced 240 Hz runs) | CPU % of one core, bus | CPU % of one core, sockets | peak RSS (MiB), bus | peak RSS (MiB), sockets |\n|---|---|---|---|---|");
     for (node, kb) in &paced.peak_rss_kb {
-        println!("| {node} | {:.1} |", *kb as f64 / 1024.0);
+        let cpu = |r: &Stages| {
+            r.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| 100.0 * s / args.seconds).unwrap_or(f64::NAN)
+        };
+        let sock_kb =
+            sockets.peak_rss_kb.iter().find(|(n, _)| n == node).map(|(_, k)| *k as f64 / 1024.0).unwrap_or(f64::NAN);
+        println!("| {node} | {:.1} | {:.1} | {:.1} | {sock_kb:.1} |", cpu(&paced), cpu(&sockets), *kb as f64 / 1024.0);
     }
     println!(
         "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
