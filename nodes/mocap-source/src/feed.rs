@@ -20,11 +20,22 @@ pub enum Feed {
     Rig { session: synthetic_rig::Session, options: synthetic_rig::SessionOptions, looping: bool },
 }
 
-/// A feed with its pacing.
+/// A feed with its pacing: what a source node releases, and when.
 pub struct OpenFeed {
-    pub feed: Feed,
-    pub schedule: Schedule,
-    pub max_frames: Option<u64>,
+    feed: Feed,
+    schedule: Schedule,
+    max_frames: Option<u64>,
+    frames_released: u64,
+    exhausted: bool,
+}
+
+/// What a source does after releasing what was due.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// The next item is due in this long.
+    Wait(std::time::Duration),
+    /// Nothing more to release (the feed ended, or `max_frames` was reached).
+    Finished,
 }
 
 impl FeedConfig {
@@ -37,16 +48,16 @@ impl FeedConfig {
                     tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
                 }
                 tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                OpenFeed {
-                    feed: Feed::Recording {
+                OpenFeed::new(
+                    Feed::Recording {
                         items: loaded.items,
                         pass_ns: loaded.pass_ns,
                         looping: c.loop_playback,
                         first_pass: true,
                     },
-                    schedule: Schedule::new(c.speed),
-                    max_frames: c.max_frames,
-                }
+                    Schedule::new(c.speed),
+                    c.max_frames,
+                )
             }
             FeedConfig::Synthetic(c) => {
                 let options = c.session_options();
@@ -58,13 +69,87 @@ impl FeedConfig {
                     rate_hz = c.rate_hz,
                     "streaming the synthetic rig"
                 );
-                OpenFeed {
-                    feed: Feed::Rig { session, options, looping: c.loop_playback },
-                    schedule: Schedule::new(c.speed),
-                    max_frames: None,
-                }
+                OpenFeed::new(Feed::Rig { session, options, looping: c.loop_playback }, Schedule::new(c.speed), None)
             }
         })
+    }
+}
+
+impl OpenFeed {
+    fn new(feed: Feed, schedule: Schedule, max_frames: Option<u64>) -> Self {
+        Self { feed, schedule, max_frames, frames_released: 0, exhausted: false }
+    }
+
+    /// Frames released so far.
+    pub fn frames_released(&self) -> u64 {
+        self.frames_released
+    }
+
+    /// The feed's first frame (what a server announces in its model definitions).
+    pub fn first_frame(&mut self) -> anyhow::Result<Option<bus_types::MocapFrame>> {
+        self.refill()?;
+        Ok(self.schedule.first_frame().copied())
+    }
+
+    fn refill(&mut self) -> anyhow::Result<()> {
+        if !self.exhausted && !self.feed.refill(&mut self.schedule)? {
+            self.exhausted = true;
+        }
+        Ok(())
+    }
+
+    fn at_limit(&self) -> bool {
+        self.max_frames.is_some_and(|m| self.frames_released >= m)
+    }
+
+    fn emit(
+        &mut self,
+        item: crate::SourceItem,
+        emit: &mut impl FnMut(crate::SourceItem) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        if matches!(item, crate::SourceItem::Frame(_)) {
+            self.frames_released += 1;
+        }
+        emit(item)
+    }
+
+    /// Hands `emit` every item due at `now_ns` (on the recorded clock, scaled by the speed).
+    pub fn release_due(
+        &mut self,
+        now_ns: u64,
+        mut emit: impl FnMut(crate::SourceItem) -> anyhow::Result<()>,
+    ) -> anyhow::Result<Pace> {
+        self.refill()?;
+        for item in self.schedule.due(now_ns) {
+            if matches!(item, crate::SourceItem::Frame(_)) && self.at_limit() {
+                return Ok(Pace::Finished);
+            }
+            self.emit(item, &mut emit)?;
+        }
+        if self.at_limit() {
+            return Ok(Pace::Finished);
+        }
+        Ok(match self.schedule.next_due_in(now_ns) {
+            Some(wait) => Pace::Wait(wait),
+            None if self.exhausted => Pace::Finished,
+            None => Pace::Wait(std::time::Duration::ZERO),
+        })
+    }
+
+    /// Lock-step: hands `emit` the next item whatever its due time; false when none is left.
+    pub fn release_next(
+        &mut self,
+        now_ns: u64,
+        mut emit: impl FnMut(crate::SourceItem) -> anyhow::Result<()>,
+    ) -> anyhow::Result<bool> {
+        self.refill()?;
+        if self.at_limit() {
+            return Ok(false);
+        }
+        match self.schedule.release_next(now_ns) {
+            Some(item) => self.emit(item, &mut emit).map(|()| true),
+            None => Ok(false),
+        }
     }
 }
 
@@ -108,5 +193,49 @@ impl Feed {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SourceItem;
+
+    fn rig(speed: f64) -> OpenFeed {
+        let config: FeedConfig = serde_json::from_value(serde_json::json!({
+            "backend": "synthetic", "objects": ["mug"], "trials": 2, "speed": speed
+        }))
+        .unwrap();
+        config.open().unwrap()
+    }
+
+    #[test]
+    fn lock_step_and_paced_release_the_same_items_then_finish() {
+        let (mut stepped, mut paced) = (Vec::new(), Vec::new());
+        let mut feed = rig(1.0);
+        while feed
+            .release_next(0, |item| {
+                stepped.push(item);
+                Ok(())
+            })
+            .unwrap()
+        {}
+        let mut feed = rig(0.0);
+        let mut now = 0;
+        while feed
+            .release_due(now, |item| {
+                paced.push(item);
+                Ok(())
+            })
+            .unwrap()
+            != Pace::Finished
+        {
+            now += 1;
+        }
+        let trials = |items: &[SourceItem]| items.iter().filter(|i| matches!(i, SourceItem::Trial(_))).count();
+        assert_eq!((trials(&stepped), trials(&paced)), (2, 2));
+        assert_eq!(stepped.len(), paced.len());
+        assert!(stepped.len() > 100);
+        assert_eq!(feed.frames_released() as usize, paced.len() - 2);
     }
 }

@@ -10,7 +10,7 @@ mod replay;
 mod schedule;
 mod synthetic;
 
-pub use feed::{Feed, FeedConfig, OpenFeed};
+pub use feed::{Feed, FeedConfig, OpenFeed, Pace};
 pub use natnet::{NatNetConfig, NatNetSource};
 pub use replay::{load_recording, LoadedRecording, ReplayConfig};
 pub use schedule::{Schedule, SourceItem, FAST_BATCH};

@@ -1,7 +1,7 @@
 //! `mpf-mocap-source`: started by the launcher; see the library for the logic.
 
 use bus_types::{MocapFrame, TrialAnnotation};
-use mpf_mocap_source::{Config, NatNetSource, SourceItem, DESCRIPTOR};
+use mpf_mocap_source::{Config, NatNetSource, Pace, SourceItem, DESCRIPTOR};
 use node_kit::lockstep::Quiescence;
 use node_kit::{now_ns, Next};
 
@@ -32,76 +32,44 @@ fn main() -> std::process::ExitCode {
             Config::Replay(c) => mpf_mocap_source::FeedConfig::Replay(c),
             Config::Synthetic(c) => mpf_mocap_source::FeedConfig::Synthetic(c),
         };
-        let mpf_mocap_source::OpenFeed { mut feed, mut schedule, max_frames } = feed_config.open()?;
-        let mut frames_sent = 0u64;
-        let mut exhausted = false;
+        let mut feed = feed_config.open()?;
+        let mut publish = |item: SourceItem| -> anyhow::Result<()> {
+            match item {
+                SourceItem::Frame(frame) => mocap.send(frame, now_ns()).map(|_| ()),
+                SourceItem::Trial(trial) => match &trials {
+                    Some(out) => out.send(trial, now_ns()).map(|_| ()),
+                    None => Ok(()),
+                },
+            }
+        };
         if let Some(gate) = ctx.lockstep_gate()? {
             // Lock-step: one item at a time, each released when the graph has processed the last.
             tracing::info!("lock-step replay: the graph paces the source");
             let mut waiting_since: Option<std::time::Instant> = None;
-            ctx.run(&[&gate], |_wake| loop {
-                if waiting_since.is_some() {
+            ctx.run(&[&gate], |_wake| {
+                if let Some(since) = waiting_since {
                     if let Quiescence::Busy(what) = gate.quiescence()? {
-                        let waited = waiting_since.map(|t| t.elapsed()).unwrap_or_default();
-                        if waited > LOCKSTEP_STALL {
-                            anyhow::bail!("lock-step stalled for {waited:?}: {what} (did a node restart?)");
+                        if since.elapsed() > LOCKSTEP_STALL {
+                            anyhow::bail!("lock-step stalled for {:?}: {what} (did a node restart?)", since.elapsed());
                         }
                         return Ok(Next::Wait);
                     }
                 }
-                if !exhausted && !feed.refill(&mut schedule)? {
-                    exhausted = true;
-                }
-                if max_frames.is_some_and(|m| frames_sent >= m) {
+                if !feed.release_next(now_ns(), &mut publish)? {
                     return Ok(Next::Stop);
                 }
-                let Some(item) = schedule.release_next(now_ns()) else { return Ok(Next::Stop) };
-                match item {
-                    SourceItem::Frame(frame) => {
-                        mocap.send(frame, now_ns())?;
-                        frames_sent += 1;
-                    }
-                    SourceItem::Trial(trial) => {
-                        if let Some(out) = &trials {
-                            out.send(trial, now_ns())?;
-                        }
-                    }
-                }
                 waiting_since = Some(std::time::Instant::now());
+                Ok(Next::Wait)
             })?;
-            tracing::info!(frames = frames_sent, "source finished");
-            return Ok(());
+        } else {
+            ctx.run(&[], |_wake| {
+                Ok(match feed.release_due(now_ns(), &mut publish)? {
+                    Pace::Wait(wait) => Next::WaitFor(wait),
+                    Pace::Finished => Next::Stop,
+                })
+            })?;
         }
-        ctx.run(&[], |_wake| {
-            if !exhausted && !feed.refill(&mut schedule)? {
-                exhausted = true;
-            }
-            let now = now_ns();
-            for item in schedule.due(now) {
-                match item {
-                    SourceItem::Frame(frame) => {
-                        if max_frames.is_some_and(|m| frames_sent >= m) {
-                            return Ok(Next::Stop);
-                        }
-                        mocap.send(frame, now_ns())?;
-                        frames_sent += 1;
-                    }
-                    SourceItem::Trial(trial) => {
-                        if let Some(out) = &trials {
-                            out.send(trial, now_ns())?;
-                        }
-                    }
-                }
-            }
-            if max_frames.is_some_and(|m| frames_sent >= m) {
-                return Ok(Next::Stop);
-            }
-            Ok(match schedule.next_due_in(now_ns()) {
-                Some(wait) => Next::WaitFor(wait),
-                None if exhausted => Next::Stop,
-                None => Next::WaitFor(std::time::Duration::ZERO),
-            })
-        })?;
+        let frames_sent = feed.frames_released();
         tracing::info!(frames = frames_sent, "source finished");
         Ok(())
     })
