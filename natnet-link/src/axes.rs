@@ -16,6 +16,9 @@ pub enum UpAxis {
 }
 
 const HALF_SQRT2: f64 = std::f64::consts::FRAC_1_SQRT_2;
+/// +90 deg about x (Y-up to Z-up) and its inverse, `[x, y, z, w]`.
+const Y_TO_Z: [f64; 4] = [HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
+const Z_TO_Y: [f64; 4] = [-HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
 
 /// `q1 * q2` for `[x, y, z, w]` quaternions.
 fn mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
@@ -36,9 +39,7 @@ impl UpAxis {
             UpAxis::Z => (position, rotation_xyzw),
             UpAxis::Y => {
                 let [x, y, z] = position;
-                let r = [HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
-                let r_inv = [-HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
-                ([x, -z, y], mul(mul(r, rotation_xyzw), r_inv))
+                ([x, -z, y], mul(mul(Y_TO_Z, rotation_xyzw), Z_TO_Y))
             }
         }
     }
@@ -49,9 +50,7 @@ impl UpAxis {
             UpAxis::Z => (position, rotation_xyzw),
             UpAxis::Y => {
                 let [x, y, z] = position;
-                let r = [HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
-                let r_inv = [-HALF_SQRT2, 0.0, 0.0, HALF_SQRT2];
-                ([x, z, -y], mul(mul(r_inv, rotation_xyzw), r))
+                ([x, z, -y], mul(mul(Z_TO_Y, rotation_xyzw), Y_TO_Z))
             }
         }
     }

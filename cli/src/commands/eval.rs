@@ -200,23 +200,11 @@ fn write_report(
                 e.overall.rotation_deg(),
                 e.overall.points
             );
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{method},all,{},{:.4},{:.4},{:.3},{:.2}",
-                row.protocol,
-                row.input.name(),
-                row.k,
-                row.noise,
-                e.overall.points,
-                e.overall.accuracy(),
-                e.overall.preshape_accuracy(),
-                e.overall.error_cm(),
-                e.overall.rotation_deg()
-            );
-            for (t, m) in e.by_tenth.iter().enumerate() {
+            let tenths = e.by_tenth.iter().enumerate().map(|(t, m)| (t.to_string(), m));
+            for (tenth, m) in std::iter::once(("all".to_string(), &e.overall)).chain(tenths) {
                 let _ = writeln!(
                     csv,
-                    "{},{},{},{},{method},{t},{},{:.4},{:.4},{:.3},{:.2}",
+                    "{},{},{},{},{method},{tenth},{},{:.4},{:.4},{:.3},{:.2}",
                     row.protocol,
                     row.input.name(),
                     row.k,
