@@ -2,6 +2,7 @@
 //! Unix-socket baseline, then lock-stepped as fast as it goes; latency per stage from the
 //! prediction's trace headers, losses from the logger.
 
+use crate::transport::percentile;
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,13 +18,6 @@ pub struct DemoArgs {
     pub lockstep_trials: usize,
     #[arg(long, default_value = "/tmp/mpf-bench/demo")]
     pub work_dir: PathBuf,
-}
-
-fn percentile(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
 }
 
 struct Stages {
@@ -113,13 +107,7 @@ fn run_graph(
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
-    let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
-    if !bin_dir.join("mpf").is_file() {
-        bail!(
-            "`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first",
-            bin_dir.display()
-        );
-    }
+    let bin_dir = crate::release_bin_dir()?;
     eprintln!("demo paced at 240 Hz for {} s ...", args.seconds);
     let paced = run_demo("paced", &["--duration".into(), format!("{}s", args.seconds)], &args, &bin_dir)?;
     eprintln!("demo paced at 240 Hz for {} s on the Unix-socket baseline ...", args.seconds);

@@ -36,6 +36,18 @@ enum Command {
     Recording(recording::RecordingArgs),
 }
 
+/// Where the release binaries are: beside `mpf-bench`, with `mpf` among them.
+pub(crate) fn release_bin_dir() -> anyhow::Result<std::path::PathBuf> {
+    let dir = std::env::current_exe()?.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    if !dir.join("mpf").is_file() {
+        anyhow::bail!(
+            "`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first",
+            dir.display()
+        );
+    }
+    Ok(dir)
+}
+
 /// A file of the workspace (benchmarks run from anywhere).
 pub(crate) fn workspace_file(relative: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(relative)

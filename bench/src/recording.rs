@@ -67,7 +67,7 @@ fn log_run(
 }
 
 pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
-    let bin = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let bin = crate::release_bin_dir()?;
     std::fs::create_dir_all(&args.work_dir)?;
     let input = args.work_dir.join("in.mcap");
     let frames = crate::transport::write_recording(&input, 240.0, args.seconds)?;

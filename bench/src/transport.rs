@@ -71,7 +71,8 @@ pub(crate) fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow
     Ok(n)
 }
 
-fn percentile(sorted: &[u64], p: f64) -> f64 {
+/// The `p` quantile of sorted nanoseconds, in microseconds.
+pub(crate) fn percentile(sorted: &[u64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
@@ -213,13 +214,7 @@ fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> 
 }
 
 pub fn run(args: TransportArgs) -> anyhow::Result<()> {
-    let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
-    if !bin_dir.join("mpf").is_file() {
-        bail!(
-            "`mpf` not found beside mpf-bench in {}; run `cargo build --release --workspace` first",
-            bin_dir.display()
-        );
-    }
+    let bin_dir = crate::release_bin_dir()?;
     let mut results = Vec::new();
     for rate in &args.rates {
         for transport in &args.transports {
