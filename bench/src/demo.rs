@@ -86,7 +86,11 @@ fn run_graph(
     }
     let recording = recording_io::read_recording(&output, |t| t == "/infer/prediction")?;
     let mut stages: [Vec<u64>; 5] = Default::default();
+    let on_capture_clock =
+        recording.metadata.get("mpf.logger").and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
     for message in &recording.messages {
+        // A lock-stepped recording logs on the capture clock and keeps the receive time here.
+        let logger_recv = if on_capture_clock { message.publish_time } else { message.log_time };
         let json = message.json()?;
         let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
         if stamps.len() != 3 {
@@ -96,8 +100,8 @@ fn run_graph(
         stages[0].push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
         stages[1].push(get(2, "recv_ns").saturating_sub(get(1, "send_ns")));
         stages[2].push(get(2, "send_ns").saturating_sub(get(2, "recv_ns")));
-        stages[3].push(message.log_time.saturating_sub(get(2, "send_ns")));
-        stages[4].push(message.log_time.saturating_sub(get(0, "recv_ns")));
+        stages[3].push(logger_recv.saturating_sub(get(2, "send_ns")));
+        stages[4].push(logger_recv.saturating_sub(get(0, "recv_ns")));
     }
     for s in &mut stages {
         s.sort_unstable();

@@ -60,7 +60,11 @@ fn log_run(
         bail!("the {name} run failed; see {}", dir.display());
     }
     let recording = recording_io::read_recording(&output, |t| t == "/source/mocap")?;
-    let times: Vec<u64> = recording.messages.iter().map(|m| m.log_time).collect();
+    // A lock-stepped recording logs on the capture clock and keeps the receive time as publish time.
+    let on_capture_clock =
+        recording.metadata.get("mpf.logger").and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
+    let times: Vec<u64> =
+        recording.messages.iter().map(|m| if on_capture_clock { m.publish_time } else { m.log_time }).collect();
     let seconds = (times.iter().max().unwrap_or(&0) - times.iter().min().unwrap_or(&0)) as f64 * 1e-9;
     let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
     Ok(Row { name, samples: times.len() as u64, gaps, seconds })

@@ -238,18 +238,22 @@ impl BusJson for MocapFrame {
 impl BusJson for ObjectPoseEstimate {
     fn to_json(&self) -> Value {
         json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "flags": self.flags,
-                "pose": pose_to_json(&self.pose) })
+                "available_ns": self.available_ns, "pose": pose_to_json(&self.pose) })
     }
     fn from_json(value: &Value) -> Result<Self, JsonError> {
         Ok(ObjectPoseEstimate {
             trace: trace_from_json(value)?,
             object_id: get_u32(value, "", "object_id")?,
             flags: get_u32(value, "", "flags")?,
+            available_ns: get_u64(value, "", "available_ns")?,
             pose: pose_from_json(value, "", "pose")?,
         })
     }
     fn json_schema() -> Value {
-        object_schema("mpf.ObjectPoseEstimate.v1", json!({ "object_id": U32(), "flags": U32(), "pose": pose_schema() }))
+        object_schema(
+            "mpf.ObjectPoseEstimate.v2",
+            json!({ "object_id": U32(), "flags": U32(), "available_ns": {"type": "integer", "minimum": 0}, "pose": pose_schema() }),
+        )
     }
 }
 

@@ -12,6 +12,7 @@
 mod json;
 mod pose;
 mod samples;
+mod timeline;
 mod topic_type;
 mod trace;
 
@@ -21,6 +22,7 @@ pub use samples::{
     ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, RigidBody,
     TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
 };
+pub use timeline::TrialTimeline;
 pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};
 pub use trace::{FixedName, StageStamp, TraceHeader, MAX_STAGES};
 

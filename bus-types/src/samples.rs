@@ -63,14 +63,19 @@ impl MocapFrame {
 
 /// An object's pose as an estimator (camera, mocap) reports it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("mpf.ObjectPoseEstimate.v1")]
+#[type_name("mpf.ObjectPoseEstimate.v2")]
 #[repr(C)]
 pub struct ObjectPoseEstimate {
+    /// `capture_ns` is when the camera took the image the estimate comes from.
     pub trace: TraceHeader,
     /// Index of the object in the catalogue.
     pub object_id: u32,
     /// [`crate::flags::VALID`] when an estimate is available.
     pub flags: u32,
+    /// When the estimate became available, on the capture clock (capture time plus the
+    /// estimator's latency): a consumer joins it only with frames captured after this, so the
+    /// join does not depend on which process ran first.
+    pub available_ns: u64,
     /// The object's pose in the world frame.
     pub pose: Pose,
 }
@@ -188,8 +193,9 @@ mod tests {
         assert_eq!(offset_of!(MocapFrame, n_bodies), 288);
         assert_eq!(offset_of!(MocapFrame, bodies), 296);
 
-        assert_eq!(size_of::<ObjectPoseEstimate>(), 280 + 8 + 56);
-        assert_eq!(offset_of!(ObjectPoseEstimate, pose), 288);
+        assert_eq!(size_of::<ObjectPoseEstimate>(), 280 + 16 + 56);
+        assert_eq!(offset_of!(ObjectPoseEstimate, available_ns), 288);
+        assert_eq!(offset_of!(ObjectPoseEstimate, pose), 296);
 
         assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56);
         assert_eq!(offset_of!(HandInObject, object_pose_age_ns), 288);
@@ -227,7 +233,7 @@ mod tests {
         // SAFETY: type_name only reads a constant string.
         unsafe {
             assert_eq!(<MocapFrame as ZeroCopySend>::type_name(), "mpf.MocapFrame.v1");
-            assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v1");
+            assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v2");
             assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v1");
             assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v1");
             assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");

@@ -141,7 +141,8 @@ mod tests {
         for t in TopicType::ALL {
             assert_eq!(TopicType::from_name(t.name()), Some(t));
             assert_eq!(TopicType::from_name(t.type_name()), Some(t));
-            assert!(t.type_name().starts_with("mpf.") && t.type_name().ends_with(".v1"));
+            let version = t.type_name().strip_prefix(&format!("mpf.{}.v", t.name()));
+            assert!(version.is_some_and(|v| v.parse::<u32>().is_ok()), "{}", t.type_name());
         }
         assert_eq!(TopicType::from_name("Mocapframe"), None);
     }

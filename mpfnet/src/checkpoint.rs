@@ -69,6 +69,42 @@ impl ObjectModel {
     pub fn classes(&self) -> usize {
         self.class_preshape.len()
     }
+
+    /// Every number a prediction is made from is finite, every scale positive and every class
+    /// rotation a unit quaternion: a corrupted file is refused at load, not turned into NaN
+    /// predictions. Names the first bad value.
+    pub fn check_values(&self) -> Result<(), String> {
+        let first_bad = |values: &[f32], what: &str| match values.iter().position(|v| !v.is_finite()) {
+            Some(i) => Err(format!("{what}[{i}] is {}", values[i])),
+            None => Ok(()),
+        };
+        for (l, layer) in self.network.layers.iter().enumerate() {
+            let weight = &layer.weight;
+            for j in 0..weight.ncols() {
+                for i in 0..weight.nrows() {
+                    let v = weight[(i, j)];
+                    if !v.is_finite() {
+                        return Err(format!("layer {l} weight [{i}, {j}] is {v}"));
+                    }
+                }
+            }
+            first_bad(&layer.bias, &format!("layer {l} bias"))?;
+        }
+        first_bad(&self.input_mean, "input_mean")?;
+        if let Some(i) = self.input_std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(format!("input_std[{i}] is {}, expected a positive scale", self.input_std[i]));
+        }
+        for (c, t) in self.class_translation.iter().enumerate() {
+            first_bad(t, &format!("class {c} translation"))?;
+        }
+        for (c, q) in self.class_rotation.iter().enumerate() {
+            let norm = q.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>().sqrt();
+            if !(norm - 1.0).abs().lt(&1e-3) {
+                return Err(format!("class {c} rotation {q:?} is not a unit quaternion (norm {norm})"));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A whole model file.
@@ -235,7 +271,7 @@ impl ModelFile {
             }
             let translation = f32s(&format!("{p}.class_translation"), &[m, 3])?;
             let rotation = f32s(&format!("{p}.class_rotation"), &[m, 4])?;
-            objects.push(ObjectModel {
+            let object = ObjectModel {
                 object_id: id,
                 object_name: name,
                 network: Network { layers },
@@ -245,7 +281,9 @@ impl ModelFile {
                 class_cluster: u32s(&format!("{p}.class_cluster"), m)?,
                 class_translation: translation.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
                 class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
-            });
+            };
+            object.check_values().map_err(|msg| Ok(format!("object {id} ({}): {msg}", object.object_name)))?;
+            objects.push(object);
         }
         Ok(ModelFile {
             input,
@@ -313,5 +351,21 @@ mod tests {
         let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
         assert!(err.contains("the network has 4 outputs"), "{err}");
         assert!(ModelFile::from_bytes(b"not a model").unwrap_err().is_err());
+    }
+
+    #[test]
+    fn corrupted_values_are_refused_at_load_naming_the_value() {
+        let cases: [(fn(&mut ObjectModel), &str); 4] = [
+            (|o| o.network.layers[2].weight[(3, 5)] = f32::NAN, "layer 2 weight [3, 5] is NaN"),
+            (|o| o.network.layers[4].bias[1] = f32::INFINITY, "layer 4 bias[1] is inf"),
+            (|o| o.input_std[6] = 0.0, "input_std[6] is 0"),
+            (|o| o.class_rotation[3] = [0.0, 0.0, 0.0, 2.0], "class 3 rotation"),
+        ];
+        for (corrupt, expected) in cases {
+            let mut m = model();
+            corrupt(&mut m.objects[0]);
+            let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+            assert!(err.contains("object 13 (025_mug)") && err.contains(expected), "{err}");
+        }
     }
 }

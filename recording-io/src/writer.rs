@@ -136,15 +136,36 @@ impl RecordingWriter {
         sample: &serde_json::Value,
         log_time_ns: u64,
     ) -> Result<(), WriteError> {
+        let capture_ns = sample.pointer("/trace/capture_ns").and_then(|v| v.as_u64()).unwrap_or(log_time_ns);
+        self.write_sample_at(bus_topic, ty, sample, log_time_ns, capture_ns)
+    }
+
+    /// [`Self::write_sample`] with the MCAP publish time given too (a recorder on the capture
+    /// clock keeps its receive time there).
+    pub fn write_sample_at(
+        &mut self,
+        bus_topic: &str,
+        ty: TopicType,
+        sample: &serde_json::Value,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
         let topic = mcap_topic(bus_topic);
         let sequence = sample.pointer("/trace/origin_seq").and_then(|v| v.as_u64()).unwrap_or(0);
-        let capture_ns = sample.pointer("/trace/capture_ns").and_then(|v| v.as_u64()).unwrap_or(log_time_ns);
         let schema = serde_json::to_vec(&ty.json_schema()).expect("schemas serialise");
-        self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, capture_ns)?;
+        self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
         if self.options.foxglove_views {
             for view in views_of(ty, &topic, sample, &self.options.object_frame) {
                 let schema = foxglove_schema(view.schema).unwrap_or("{}").as_bytes();
-                self.write_json(&view.topic, view.schema, schema, &view.message, sequence, log_time_ns, capture_ns)?;
+                self.write_json(
+                    &view.topic,
+                    view.schema,
+                    schema,
+                    &view.message,
+                    sequence,
+                    log_time_ns,
+                    publish_time_ns,
+                )?;
             }
         }
         Ok(())

@@ -66,11 +66,17 @@ class MocapFrame(ctypes.Structure):
 
 
 class ObjectPoseEstimate(ctypes.Structure):
-    _fields_ = [("trace", TraceHeader), ("object_id", ctypes.c_uint32), ("flags", ctypes.c_uint32), ("pose", Pose)]
+    _fields_ = [
+        ("trace", TraceHeader),
+        ("object_id", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("available_ns", ctypes.c_uint64),
+        ("pose", Pose),
+    ]
 
     @staticmethod
     def type_name() -> str:
-        return "mpf.ObjectPoseEstimate.v1"
+        return "mpf.ObjectPoseEstimate.v2"
 
 
 class HandInObject(ctypes.Structure):

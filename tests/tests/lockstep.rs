@@ -69,4 +69,44 @@ fn the_demo_graph_in_lock_step_scores_above_its_floor_and_the_recording_carries_
     assert!(summary.starts_with("## Online evaluation") && summary.contains("15 trials"), "{summary}");
     assert!(summary.matches("\n| ").count() >= 15 + 10, "tenths and per-trial rows:\n{summary}");
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+    every_valid_hand_pose_is_in_its_own_trials_object(&recording);
+}
+
+/// No VALID hand-in-object sample comes from another trial's object: each names the object of
+/// the trial its frame was captured in, and recomposed with that trial's true object pose it
+/// lands within the estimator stub's error (bias up to 5 cm and 5 degrees at up to 0.7 m, jitter) of the
+/// measured hand. Joining the previous object's estimate put samples 32-86 cm off.
+fn every_valid_hand_pose_is_in_its_own_trials_object(recording: &recording_io::Recording) {
+    use bus_types::{BusJson, HandInObject, MocapFrame, TrialAnnotation};
+    let typed = |topic: &str| messages_on(recording, topic);
+    let trials: Vec<TrialAnnotation> =
+        typed("/source/trials").iter().map(|j| TrialAnnotation::from_json(j).unwrap()).collect();
+    let frames: std::collections::HashMap<u64, MocapFrame> = typed("/source/mocap")
+        .iter()
+        .map(|j| MocapFrame::from_json(j).unwrap())
+        .map(|f| (f.trace.origin_seq, f))
+        .collect();
+    let hands: Vec<HandInObject> =
+        typed("/transformer/hand_in_object").iter().map(|j| HandInObject::from_json(j).unwrap()).collect();
+    assert!(trials.len() >= 15 && !hands.is_empty());
+    let (mut valid, mut wrong) = (0, Vec::new());
+    for hand in hands.iter().filter(|h| h.flags & bus_types::flags::VALID != 0) {
+        valid += 1;
+        let t = hand.trace.capture_ns;
+        let trial = trials.iter().rev().find(|a| a.rest_start_ns <= t).expect("a trial");
+        let frame = &frames[&hand.trace.origin_seq];
+        let measured = frame.bodies().iter().find(|b| b.name.as_string() == "hand").unwrap().pose;
+        let recomposed = trial.object_in_world.to_isometry().unwrap() * hand.pose.to_isometry().unwrap();
+        let off_m = (recomposed.translation.vector - measured.to_isometry().unwrap().translation.vector).norm();
+        if hand.object_id != trial.object_id || off_m > 0.2 {
+            wrong.push((hand.trace.origin_seq, trial.trial, hand.object_id, trial.object_id, off_m));
+        }
+    }
+    assert!(valid > hands.len() / 2, "{valid} of {} valid", hands.len());
+    assert!(
+        wrong.is_empty(),
+        "{} of {valid} VALID samples are another trial's (seq, trial, object, true object, m off): {:?}",
+        wrong.len(),
+        &wrong[..wrong.len().min(10)]
+    );
 }

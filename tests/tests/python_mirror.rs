@@ -23,7 +23,8 @@ fn ctypes_mirror_matches_sizes_alignments_and_offsets() {
     let offsets = [
         ("mpf.MocapFrame.v1", "frame_number", offset_of!(MocapFrame, frame_number)),
         ("mpf.MocapFrame.v1", "bodies", offset_of!(MocapFrame, bodies)),
-        ("mpf.ObjectPoseEstimate.v1", "pose", offset_of!(ObjectPoseEstimate, pose)),
+        ("mpf.ObjectPoseEstimate.v2", "available_ns", offset_of!(ObjectPoseEstimate, available_ns)),
+        ("mpf.ObjectPoseEstimate.v2", "pose", offset_of!(ObjectPoseEstimate, pose)),
         ("mpf.HandInObject.v1", "object_pose_age_ns", offset_of!(HandInObject, object_pose_age_ns)),
         ("mpf.HandInObject.v1", "pose", offset_of!(HandInObject, pose)),
         ("mpf.GraspPrediction.v1", "best", offset_of!(GraspPrediction, best)),

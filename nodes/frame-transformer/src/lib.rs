@@ -5,7 +5,7 @@
 //! a frame in which either body is untracked, or carries a NaN or non-unit quaternion, gives a
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
-use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation};
+use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation, TrialTimeline};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -74,66 +74,107 @@ pub struct TransformStats {
     pub frames: u64,
     pub untracked: u64,
     pub rejected: u64,
+    /// Frames with no usable estimate of the current object (none yet, or only estimates of
+    /// another object or an earlier trial): flagged STALE.
+    pub no_estimate: u64,
+}
+
+/// How many usable estimates are kept (a 30 Hz camera: about two seconds).
+const HELD_ESTIMATES: usize = 64;
+
+/// The estimator's poses, split by what a frame may use.
+#[derive(Debug, Default)]
+struct EstimateJoin {
+    /// Arrived but released by the frame being processed or a later one: not yet usable.
+    arrived: VecDeque<ObjectPoseEstimate>,
+    /// Released by an earlier frame, in release order.
+    held: VecDeque<ObjectPoseEstimate>,
+}
+
+impl EstimateJoin {
+    /// Makes usable what was released before a frame captured at `capture_ns`. Which estimates a
+    /// frame may use depends only on capture times, never on which process ran first, so a
+    /// lock-stepped replay joins the same estimate with the same frame in every run, and a
+    /// transformer that has fallen behind still uses the newest estimate released in time.
+    fn release_before(&mut self, capture_ns: u64) {
+        while self.arrived.front().is_some_and(|e| e.available_ns < capture_ns) {
+            self.held.push_back(self.arrived.pop_front().expect("front"));
+            if self.held.len() > HELD_ESTIMATES {
+                self.held.pop_front();
+            }
+        }
+    }
+
+    /// The newest valid estimate of `object_id`, captured no earlier than `not_before_ns` (the
+    /// trial's start) and no later than `capture_ns`.
+    fn newest(&self, object_id: u32, not_before_ns: u64, capture_ns: u64) -> Option<&ObjectPoseEstimate> {
+        self.held.iter().rev().find(|e| {
+            e.flags & flags::VALID != 0
+                && e.object_id == object_id
+                && (not_before_ns..=capture_ns).contains(&e.trace.capture_ns)
+        })
+    }
 }
 
 /// The node's logic, free of any bus.
 #[derive(Debug)]
 pub struct FrameTransformer {
     config: Config,
-    /// The object of the current trial, from the latest annotation.
-    current_object: Option<u32>,
-    /// Estimated object poses (when joined with an estimator), oldest first.
-    estimates: Option<VecDeque<ObjectPoseEstimate>>,
+    /// The trials announced; a frame belongs to the one its capture time falls in.
+    timeline: TrialTimeline,
+    /// Estimated object poses (when joined with an estimator).
+    estimates: Option<EstimateJoin>,
     pub stats: TransformStats,
 }
 
 impl FrameTransformer {
     pub fn new(config: Config) -> Self {
-        Self { config, current_object: None, estimates: None, stats: TransformStats::default() }
+        Self { config, timeline: TrialTimeline::default(), estimates: None, stats: TransformStats::default() }
     }
 
     /// Take the object pose from an estimator's stream instead of the mocap frame.
     pub fn use_estimates(&mut self) {
-        self.estimates = Some(VecDeque::new());
+        self.estimates = Some(EstimateJoin::default());
     }
 
-    /// An estimated object pose arrived (capture-time ordered).
+    /// An estimated object pose arrived (in release order). It is used for frames captured
+    /// after its release (`available_ns`), whether it arrives before or after them.
     pub fn on_estimate(&mut self, estimate: &ObjectPoseEstimate) {
-        if let Some(buffer) = &mut self.estimates {
-            buffer.push_back(*estimate);
-            while buffer.len() > 64 {
-                buffer.pop_front();
-            }
+        if let Some(join) = &mut self.estimates {
+            join.arrived.push_back(*estimate);
         }
     }
 
-    /// The latest valid estimate captured no later than `capture_ns`.
-    fn estimate_at(&self, capture_ns: u64) -> Option<&ObjectPoseEstimate> {
-        self.estimates.as_ref()?.iter().rev().find(|e| e.trace.capture_ns <= capture_ns && e.flags & flags::VALID != 0)
-    }
-
-    /// A trial started: its object is the one the following frames are expressed in.
+    /// A trial was announced: from its first frame on, frames are expressed in its object.
     pub fn on_trial(&mut self, trial: &TrialAnnotation) {
-        self.current_object = Some(trial.object_id);
+        self.timeline.announce(*trial);
     }
 
     /// The hand-in-object sample for one frame (its trace copied from the frame).
     pub fn on_frame(&mut self, frame: &MocapFrame) -> HandInObject {
         self.stats.frames += 1;
-        let object_id = self.current_object.unwrap_or(self.config.object_id);
+        let capture_ns = frame.trace.capture_ns;
+        let trial = self.timeline.at(capture_ns).map(|t| (t.object_id, t.rest_start_ns));
+        let (object_id, trial_start_ns) = trial.unwrap_or((self.config.object_id, 0));
         let mut out = HandInObject { trace: frame.trace, object_id, ..Default::default() };
+        if let Some(join) = &mut self.estimates {
+            join.release_before(capture_ns);
+        }
         let by_name = |name: &str| frame.bodies().iter().find(|b| b.name.as_string() == name);
         let Some(hand) = by_name(&self.config.hand_body).filter(|h| h.is_valid()) else {
             self.stats.untracked += 1;
             return out;
         };
-        let object_pose = if self.estimates.is_some() {
-            let Some(estimate) = self.estimate_at(frame.trace.capture_ns) else {
+        let object_pose = if let Some(join) = &self.estimates {
+            // Only an estimate of this trial's object, taken during this trial: the estimate of
+            // the previous object (or placement) is never joined with the new trial's frames.
+            let Some(estimate) = join.newest(object_id, trial_start_ns, capture_ns) else {
+                self.stats.no_estimate += 1;
                 out.flags = flags::STALE;
                 out.object_pose_age_ns = u64::MAX;
                 return out;
             };
-            out.object_pose_age_ns = frame.trace.capture_ns - estimate.trace.capture_ns;
+            out.object_pose_age_ns = capture_ns - estimate.trace.capture_ns;
             estimate.pose
         } else {
             match by_name(&self.config.object_body).filter(|o| o.is_valid()) {
@@ -216,7 +257,7 @@ mod tests {
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.bodies[0].pose.translation[2] = f64::NAN;
         assert_eq!(transformer.on_frame(&frame).flags, flags::REJECTED_INPUT);
-        assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2 });
+        assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2, no_estimate: 0 });
     }
 
     #[test]
@@ -239,6 +280,7 @@ mod tests {
             trace: bus_types::TraceHeader::new(0, capture_ns),
             object_id: 0,
             flags: flags::VALID,
+            available_ns: capture_ns,
             pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
         };
         transformer.on_estimate(&estimate(960_000_000));
@@ -250,6 +292,114 @@ mod tests {
         frame.trace.capture_ns = 1_090_000_000; // 130 ms after the usable estimate
         let out = transformer.on_frame(&frame);
         assert_eq!(out.flags, flags::STALE, "too old: flagged, not silently wrong");
+    }
+
+    fn estimate_of(object_id: u32, capture_ns: u64, available_ns: u64, x: f64) -> ObjectPoseEstimate {
+        ObjectPoseEstimate {
+            trace: bus_types::TraceHeader::new(0, capture_ns),
+            object_id,
+            flags: flags::VALID,
+            available_ns,
+            pose: Pose { translation: [x, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        }
+    }
+
+    fn frame_at(capture_ns: u64) -> MocapFrame {
+        let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
+        frame.trace.capture_ns = capture_ns;
+        frame
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_new_trial_never_joins_the_previous_objects_estimate() {
+        let mut transformer = FrameTransformer::new(Config::default());
+        transformer.use_estimates();
+        transformer.on_trial(&TrialAnnotation { trial: 0, object_id: 3, rest_start_ns: 0, ..Default::default() });
+        transformer.on_estimate(&estimate_of(3, 10 * MS, 40 * MS, 0.5));
+        assert_eq!(transformer.on_frame(&frame_at(50 * MS)).flags, flags::VALID);
+        // Trial 1 (object 5) starts at 100 ms; the stub still releases object 3's last frame.
+        transformer.on_trial(&TrialAnnotation {
+            trial: 1,
+            object_id: 5,
+            rest_start_ns: 100 * MS,
+            ..Default::default()
+        });
+        transformer.on_estimate(&estimate_of(3, 90 * MS, 105 * MS, 0.5));
+        let out = transformer.on_frame(&frame_at(110 * MS));
+        assert_eq!((out.object_id, out.flags), (5, flags::STALE), "object 3's pose is not object 5's");
+        assert_eq!(out.object_pose_age_ns, u64::MAX);
+        // The same object in consecutive trials (another placement): an estimate taken before
+        // the trial began is not used either.
+        transformer.on_trial(&TrialAnnotation {
+            trial: 2,
+            object_id: 5,
+            rest_start_ns: 200 * MS,
+            ..Default::default()
+        });
+        transformer.on_estimate(&estimate_of(5, 150 * MS, 190 * MS, 0.7));
+        assert_eq!(transformer.on_frame(&frame_at(195 * MS)).flags, flags::VALID, "trial 1's own estimate");
+        assert_eq!(transformer.on_frame(&frame_at(205 * MS)).flags, flags::STALE, "trial 1's estimate in trial 2");
+        transformer.on_estimate(&estimate_of(5, 201 * MS, 230 * MS, 0.9));
+        let out = transformer.on_frame(&frame_at(235 * MS));
+        assert_eq!(out.flags, flags::VALID);
+        assert!((out.pose.translation[0] + 0.9).abs() < 1e-12, "in trial 2's estimate");
+        assert_eq!(transformer.stats.no_estimate, 2);
+    }
+
+    #[test]
+    fn queued_frames_keep_their_own_trial() {
+        let mut transformer = FrameTransformer::new(Config::default());
+        transformer.on_trial(&TrialAnnotation { trial: 0, object_id: 3, rest_start_ns: 0, ..Default::default() });
+        // Behind: trial 1's annotation is taken before trial 0's last frames.
+        transformer.on_trial(&TrialAnnotation {
+            trial: 1,
+            object_id: 5,
+            rest_start_ns: 100 * MS,
+            ..Default::default()
+        });
+        assert_eq!(transformer.on_frame(&frame_at(96 * MS)).object_id, 3);
+        assert_eq!(transformer.on_frame(&frame_at(100 * MS)).object_id, 5);
+    }
+
+    #[test]
+    fn the_join_depends_on_capture_times_not_on_arrival_order() {
+        // Frames every 4 ms; estimates released by some of them. Fed once as a lagging node
+        // sees them (every estimate before every frame) and once interleaved as they were
+        // released: the outputs are the same, and each frame uses the newest estimate released
+        // by an earlier frame.
+        let frames: Vec<u64> = (0..60).map(|i| i * 4 * MS).collect();
+        let estimates: Vec<ObjectPoseEstimate> =
+            (0..7).map(|k| estimate_of(0, k * 33 * MS, frames[(k as usize * 8) + 3], k as f64 * 0.1)).collect();
+        let run = |estimates_first: bool| {
+            let mut transformer = FrameTransformer::new(Config { max_object_age_ms: 1000.0, ..Config::default() });
+            transformer.use_estimates();
+            if estimates_first {
+                estimates.iter().for_each(|e| transformer.on_estimate(e));
+            }
+            let mut out = Vec::new();
+            for &t in &frames {
+                out.push(transformer.on_frame(&frame_at(t)));
+                if !estimates_first {
+                    // released by this frame: the stub sends it right after seeing the frame
+                    estimates.iter().filter(|e| e.available_ns == t).for_each(|e| transformer.on_estimate(e));
+                }
+            }
+            out
+        };
+        let lagging = run(true);
+        assert_eq!(lagging, run(false));
+        for (out, &t) in lagging.iter().zip(&frames) {
+            let newest = estimates.iter().filter(|e| e.available_ns < t).last();
+            match newest {
+                Some(e) => {
+                    assert_eq!(out.flags, flags::VALID, "frame at {t}");
+                    assert_eq!(out.object_pose_age_ns, t - e.trace.capture_ns);
+                }
+                None => assert_eq!(out.flags, flags::STALE),
+            }
+        }
     }
 
     #[test]

@@ -22,18 +22,18 @@ fn main() -> std::process::ExitCode {
             inputs.push(e);
         }
         ctx.run(&inputs, |_wake| {
-            // Annotations first: a trial's annotation is sent before its frames. Frames before
-            // estimates: an estimate released by frame N (the stub sees frame N at the same time
-            // as we do) is used from frame N + 1 on, whichever of the two arrives first, so a
-            // lock-stepped replay joins the same estimate with the same frame in every run.
+            // Which trial and which estimate a frame uses is decided by capture times (the
+            // library), so the order in which the three queues are drained does not change the
+            // output: lock-stepped replays stay deterministic, and a transformer that fell
+            // behind still joins each frame with the newest estimate released before it.
             while let Some(trial) = trials.as_ref().map(|t| t.receive()).transpose()?.flatten() {
                 transformer.on_trial(&trial.sample);
             }
-            while let Some(frame) = mocap.receive()? {
-                hand_in_object.send(transformer.on_frame(&frame.sample), frame.recv_ns)?;
-            }
             while let Some(estimate) = estimates.as_ref().map(|e| e.receive()).transpose()?.flatten() {
                 transformer.on_estimate(&estimate.sample);
+            }
+            while let Some(frame) = mocap.receive()? {
+                hand_in_object.send(transformer.on_frame(&frame.sample), frame.recv_ns)?;
             }
             Ok(Next::Wait)
         })?;

@@ -124,11 +124,34 @@ impl TopicCounts {
     }
 }
 
+/// Which clock a recording's MCAP `log_time` follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogClock {
+    /// When the logger received the sample (live runs: the file also holds every hop's latency).
+    Receive,
+    /// The sample's capture time; its receive time goes into the publish time. Lock-stepped runs run on a virtual capture clock far ahead of
+    /// the wall clock; Foxglove plays by log time, so only this keeps playback at real speed
+    /// with transforms in step with the clock.
+    Capture,
+}
+
+impl LogClock {
+    fn name(self) -> &'static str {
+        match self {
+            LogClock::Receive => "receive",
+            LogClock::Capture => "capture",
+        }
+    }
+}
+
 /// The logger's logic: counts and writes; the node binary feeds it samples and flush ticks.
 pub struct Logger {
     writer: Option<RecordingWriter>,
     pub counts: BTreeMap<String, TopicCounts>,
     topic_types: BTreeMap<String, TopicType>,
+    clock: LogClock,
+    /// The latest capture time recorded (the log time of stats under [`LogClock::Capture`]).
+    latest_capture_ns: u64,
 }
 
 impl Logger {
@@ -143,7 +166,26 @@ impl Logger {
         }
         let mut writer = RecordingWriter::create(path, options)?;
         writer.write_metadata("mpf.run", run_metadata)?;
-        Ok(Self { writer: Some(writer), counts: BTreeMap::new(), topic_types: BTreeMap::new() })
+        Ok(Self {
+            writer: Some(writer),
+            counts: BTreeMap::new(),
+            topic_types: BTreeMap::new(),
+            clock: LogClock::Receive,
+            latest_capture_ns: 0,
+        })
+    }
+
+    /// Chooses the clock of `log_time` (before the first sample).
+    pub fn set_log_clock(&mut self, clock: LogClock) {
+        self.clock = clock;
+    }
+
+    /// The log time of something written at wall-clock `now_ns` that is not a sample.
+    pub fn log_time_at(&self, now_ns: u64) -> u64 {
+        match self.clock {
+            LogClock::Receive => now_ns,
+            LogClock::Capture => self.latest_capture_ns,
+        }
     }
 
     /// Writes a metadata record.
@@ -171,7 +213,19 @@ impl Logger {
     /// Records one sample.
     pub fn record(&mut self, sample: &node_kit::AnySample) -> anyhow::Result<()> {
         self.counts.entry(sample.topic.clone()).or_default().observe(sample.trace.origin_seq);
-        self.writer()?.write_sample(&sample.topic, sample.ty, &sample.json, sample.recv_ns)?;
+        self.latest_capture_ns = self.latest_capture_ns.max(sample.trace.capture_ns);
+        let writer = self.writer.as_mut().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))?;
+        match self.clock {
+            LogClock::Receive => writer.write_sample(&sample.topic, sample.ty, &sample.json, sample.recv_ns)?,
+            // The receive time stays in the publish time, for latency.
+            LogClock::Capture => writer.write_sample_at(
+                &sample.topic,
+                sample.ty,
+                &sample.json,
+                sample.trace.capture_ns,
+                sample.recv_ns,
+            )?,
+        }
         Ok(())
     }
 
@@ -183,7 +237,8 @@ impl Logger {
     pub fn flush(&mut self, now_ns: u64) -> anyhow::Result<()> {
         let stats = serde_json::json!({ "topics": self.stats_json() });
         let schema = br#"{"type":"object","properties":{"topics":{"type":"object"}}}"#;
-        self.writer()?.write_json("/mpf/logger_stats", "mpf.LoggerStats.v1", schema, &stats, 0, now_ns, now_ns)?;
+        let at = self.log_time_at(now_ns);
+        self.writer()?.write_json("/mpf/logger_stats", "mpf.LoggerStats.v1", schema, &stats, 0, at, at)?;
         self.writer()?.flush()?;
         Ok(())
     }
@@ -214,6 +269,7 @@ impl Logger {
         metadata.insert("total.received".into(), totals.received.to_string());
         metadata.insert("total.gaps".into(), totals.gaps.to_string());
         metadata.insert("total.repeats".into(), totals.repeats.to_string());
+        metadata.insert("log_time".into(), self.clock.name().into());
         let mut writer = self.writer.take().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))?;
         writer.write_metadata("mpf.logger", metadata)?;
         let path = writer.path().to_path_buf();
@@ -264,6 +320,38 @@ mod tests {
         assert_eq!(meta["source.mocap.gaps"], "1");
         assert_eq!(meta["idle.topic.received"], "0");
         assert_eq!(recording.metadata["mpf.run"]["run_id"], "t");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn lock_stepped_recordings_log_on_the_capture_clock() {
+        let dir = std::env::temp_dir().join(format!("mpf-logger-clock-{}", std::process::id()));
+        let path = dir.join("out.mcap");
+        let mut logger = Logger::create(&path, WriterOptions::default(), BTreeMap::new()).unwrap();
+        logger.set_log_clock(LogClock::Capture);
+        for seq in 0..3u64 {
+            let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq * 4_000_000), ..Default::default() };
+            let sample = node_kit::AnySample {
+                topic: "source.mocap".into(),
+                ty: TopicType::MocapFrame,
+                trace: frame.trace,
+                json: frame.to_json(),
+                recv_ns: 26_000_000_000 + seq, // the wall clock, far behind a virtual clock
+            };
+            logger.record(&sample).unwrap();
+        }
+        logger.flush(99_000_000_000).unwrap();
+        logger.finish().unwrap();
+        let recording = recording_io::read_recording(&path, |_| true).unwrap();
+        for m in &recording.messages {
+            let capture = m.json().unwrap().pointer("/trace/capture_ns").and_then(|v| v.as_u64());
+            match m.topic.as_str() {
+                "/mpf/logger_stats" => assert_eq!(m.log_time, 1_000 + 8_000_000),
+                _ => assert_eq!(Some(m.log_time), capture.or(Some(m.log_time)), "{}", m.topic),
+            }
+        }
+        assert!(recording.messages.iter().filter(|m| m.topic == "/source/mocap").all(|m| m.log_time < 9_000_000));
+        assert_eq!(recording.metadata["mpf.logger"]["log_time"], "capture");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

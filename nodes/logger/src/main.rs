@@ -1,6 +1,6 @@
 //! `mpf-logger`: started by the launcher; see the library for the logic.
 
-use mpf_logger::{Config, Logger, DESCRIPTOR};
+use mpf_logger::{Config, LogClock, Logger, DESCRIPTOR};
 use node_kit::{now_ns, Next, Waitable, Wake};
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -22,6 +22,10 @@ fn main() -> std::process::ExitCode {
         if let Some(nodes) = ctx.spec.pipeline.as_object() {
             let entries = nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect();
             logger.write_metadata("mpf.pipeline", entries)?;
+        }
+        if ctx.spec.lockstep.is_some() {
+            // The capture clock is virtual and runs far ahead of the wall clock.
+            logger.set_log_clock(LogClock::Capture);
         }
         for inbox in &inboxes {
             logger.expect_topic(inbox.topic(), inbox.topic_type());
@@ -53,7 +57,7 @@ fn main() -> std::process::ExitCode {
             for file in summaries.iter().filter(|p| p.extension().is_some_and(|e| e == "md")) {
                 let name = format!("summaries/{}", file.file_name().unwrap_or_default().to_string_lossy());
                 match std::fs::read(file) {
-                    Ok(bytes) => logger.attach(&name, "text/markdown", &bytes, now_ns())?,
+                    Ok(bytes) => logger.attach(&name, "text/markdown", &bytes, logger.log_time_at(now_ns()))?,
                     Err(e) => tracing::warn!("cannot attach {}: {e}", file.display()),
                 }
             }

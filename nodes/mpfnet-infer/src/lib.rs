@@ -43,6 +43,8 @@ pub struct InferStats {
     pub predicted: u64,
     pub invalid_input: u64,
     pub unknown_object: u64,
+    /// Outputs that were not finite (a network that overflows on this input): never VALID.
+    pub bad_output: u64,
 }
 
 /// The node's logic: a loaded model and a scratch buffer.
@@ -118,6 +120,17 @@ impl GraspPredictor {
         out.best = candidate(order[0]);
         for (slot, class) in out.runner_ups.iter_mut().zip(order.iter().skip(1).take(MAX_RUNNER_UPS)) {
             *slot = candidate(*class);
+        }
+        // The last check before a controller may act on it: every number sent is finite.
+        let candidates = std::iter::once(&out.best).chain(&out.runner_ups);
+        if probabilities.iter().any(|p| !p.is_finite())
+            || candidates.clone().any(|c| !c.probability.is_finite() || c.wrist_pose.validate().is_err())
+        {
+            if self.stats.bad_output == 0 {
+                tracing::warn!(object = hand.object_id, "the network gave a non-finite output; sent without VALID");
+            }
+            self.stats.bad_output += 1;
+            return out;
         }
         out.flags |= flags::VALID;
         self.stats.predicted += 1;
@@ -196,6 +209,24 @@ mod tests {
         let mut other = hand(flags::VALID);
         other.object_id = 7;
         assert_eq!(predictor.predict(&other).flags & flags::VALID, 0, "no network for that object");
-        assert_eq!(predictor.stats, InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1 });
+        assert_eq!(
+            predictor.stats,
+            InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1, bad_output: 0 }
+        );
+    }
+
+    #[test]
+    fn a_non_finite_output_is_never_valid() {
+        // A model held in memory can still overflow (load refuses NaN weights, not huge ones).
+        let mut m = model();
+        for layer in &mut m.objects[0].network.layers {
+            layer.weight.fill(1e30);
+        }
+        let mut predictor = GraspPredictor::new(m);
+        let mut huge = hand(flags::VALID);
+        huge.pose.translation = [1e30, 1e30, 1e30];
+        let p = predictor.predict(&huge);
+        assert_eq!(p.flags & flags::VALID, 0, "{p:?}");
+        assert_eq!(predictor.stats.bad_output, 1);
     }
 }

@@ -6,7 +6,7 @@
 //! The logic runs on capture time only (no wall clock): camera frames are taken on the mocap
 //! clock and released once a mocap frame shows the latency has passed.
 
-use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TraceHeader, TrialAnnotation};
+use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TraceHeader, TrialAnnotation, TrialTimeline};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
@@ -41,6 +41,12 @@ pub struct Config {
     pub dropout_probability: f64,
     #[serde(default = "one")]
     pub seed: u64,
+    /// Catalogue index of the object the estimator looks at, until a trial annotation
+    /// (optional `trials` input) names the object of the current trial. A live rig without
+    /// annotations sets it to the transformer's `object_id`: the transformer joins only
+    /// estimates of the object it expresses the hand in.
+    #[serde(default)]
+    pub object_id: u32,
 }
 
 fn estimated() -> String {
@@ -112,7 +118,10 @@ pub struct PoseEstimatorStub {
     config: Config,
     rng: Rng,
     bias: Isometry3<f64>,
-    object_id: u32,
+    /// The trials announced; a camera frame belongs to the one its capture time falls in.
+    timeline: TrialTimeline,
+    /// The trial whose bias is drawn (a new trial draws a new one).
+    bias_trial: Option<u32>,
     next_camera_ns: Option<u64>,
     /// Camera frames taken: the estimate stream is a source of its own (a 30 Hz camera), so its
     /// samples are numbered by camera frame and a consumer can count lost estimates.
@@ -126,7 +135,8 @@ impl PoseEstimatorStub {
             rng: Rng::derive(config.seed, "object-pose-stub", 0),
             config,
             bias: Isometry3::identity(),
-            object_id: 0,
+            timeline: TrialTimeline::default(),
+            bias_trial: None,
             next_camera_ns: None,
             camera_frames: 0,
             pending: VecDeque::new(),
@@ -148,10 +158,24 @@ impl PoseEstimatorStub {
         &self.bias
     }
 
-    /// A new trial: a new constant bias, and its object.
+    /// A trial was announced: from its first frame on, a new constant bias and its object.
     pub fn on_trial(&mut self, trial: &TrialAnnotation) {
-        self.object_id = trial.object_id;
-        self.draw_bias();
+        self.timeline.announce(*trial);
+    }
+
+    /// The object seen at `capture_ns` (drawing a new bias when a new trial has begun).
+    fn object_at(&mut self, capture_ns: u64) -> u32 {
+        let trial = self.timeline.at(capture_ns).map(|t| (t.trial, t.object_id));
+        match trial {
+            Some((index, object_id)) => {
+                if self.bias_trial != Some(index) {
+                    self.bias_trial = Some(index);
+                    self.draw_bias();
+                }
+                object_id
+            }
+            None => self.config.object_id,
+        }
     }
 
     /// Estimates released by this frame's capture time (in order).
@@ -162,11 +186,13 @@ impl PoseEstimatorStub {
         let period_ns = (1e9 / self.config.rate_hz.max(1.0)) as u64;
         let camera_due = passthrough || self.next_camera_ns.is_none_or(|t| now >= t);
         if camera_due {
+            let object_id = self.object_at(now);
             self.next_camera_ns = Some(self.next_camera_ns.map(|t| t + period_ns).unwrap_or(now + period_ns).max(now));
             let mut estimate = ObjectPoseEstimate {
                 trace: TraceHeader::new(self.camera_frames, now),
-                object_id: self.object_id,
+                object_id,
                 flags: 0,
+                available_ns: 0,
                 pose: Pose::IDENTITY,
             };
             self.camera_frames += 1;
@@ -191,7 +217,10 @@ impl PoseEstimatorStub {
         }
         let mut out = Vec::new();
         while self.pending.front().is_some_and(|(due, _)| *due <= now) {
-            out.push(self.pending.pop_front().expect("front").1);
+            let mut estimate = self.pending.pop_front().expect("front").1;
+            // Released by this frame: a consumer may join it with the frames after this one.
+            estimate.available_ns = now;
+            out.push(estimate);
         }
         out
     }
@@ -229,6 +258,7 @@ mod tests {
         for (released_at, e) in &released {
             let age = released_at - e.trace.capture_ns;
             assert!((33_000_000..33_000_000 + period + 1).contains(&age), "latency {age}");
+            assert_eq!(e.available_ns, *released_at, "stamped with the releasing frame's capture time");
             assert_eq!(e.flags, flags::VALID);
         }
         // The bias is constant within the trial: the mean error is the bias's 1-5 cm.
