@@ -1,0 +1,186 @@
+//! The early-commit rule: when a controller may act on a pre-shape, and when it may change it.
+//!
+//! Commit once the fused pre-shape confidence reaches `confidence` and leads the runner-up by
+//! `margin`. After a commit the answer holds; it flips only when another pre-shape reaches
+//! `flip_confidence` and keeps it for `flip_hold_s` (the evidence reversed strongly, not one
+//! frame's noise).
+
+use serde::{Deserialize, Serialize};
+
+/// Thresholds of the rule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CommitConfig {
+    pub confidence: f64,
+    pub margin: f64,
+    pub flip_confidence: f64,
+    pub flip_hold_s: f64,
+}
+
+impl Default for CommitConfig {
+    fn default() -> Self {
+        Self { confidence: 0.9, margin: 0.5, flip_confidence: 0.99, flip_hold_s: 0.1 }
+    }
+}
+
+/// What the rule decided at one observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommitEvent {
+    /// Not committed yet.
+    Undecided,
+    /// Committed now, to this pre-shape.
+    Committed(u32),
+    /// Still committed to this pre-shape.
+    Holding(u32),
+    /// The commitment changed to this pre-shape.
+    Flipped(u32),
+}
+
+impl CommitEvent {
+    /// The pre-shape committed to, if any.
+    pub fn preshape(self) -> Option<u32> {
+        match self {
+            CommitEvent::Undecided => None,
+            CommitEvent::Committed(p) | CommitEvent::Holding(p) | CommitEvent::Flipped(p) => Some(p),
+        }
+    }
+}
+
+/// The rule's state over one reach.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommitRule {
+    config: CommitConfig,
+    committed: Option<u32>,
+    /// A challenger to the commitment and how long (s) it has led above `flip_confidence`.
+    challenger: Option<(u32, f64)>,
+    flips: u32,
+}
+
+impl CommitRule {
+    pub fn new(config: CommitConfig) -> Self {
+        Self { config, committed: None, challenger: None, flips: 0 }
+    }
+
+    /// A new reach: nothing committed.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.config);
+    }
+
+    pub fn committed(&self) -> Option<u32> {
+        self.committed
+    }
+
+    /// Flips since the first commit of this reach.
+    pub fn flips(&self) -> u32 {
+        self.flips
+    }
+
+    /// Takes the fused pre-shape posterior, `dt_s` after the previous one.
+    pub fn update(&mut self, preshape_posterior: &[f64], dt_s: f64) -> CommitEvent {
+        let (best, runner_up) = top_two(preshape_posterior);
+        let Some((best, p_best)) = best else { return self.hold() };
+        let p_second = runner_up.map(|(_, p)| p).unwrap_or(0.0);
+        match self.committed {
+            None => {
+                if p_best >= self.config.confidence && p_best - p_second >= self.config.margin {
+                    self.committed = Some(best);
+                    CommitEvent::Committed(best)
+                } else {
+                    CommitEvent::Undecided
+                }
+            }
+            Some(current) if best != current && p_best >= self.config.flip_confidence => {
+                let held = match self.challenger {
+                    Some((challenger, held)) if challenger == best => held + dt_s,
+                    _ => 0.0,
+                };
+                if held >= self.config.flip_hold_s {
+                    self.committed = Some(best);
+                    self.challenger = None;
+                    self.flips += 1;
+                    CommitEvent::Flipped(best)
+                } else {
+                    self.challenger = Some((best, held));
+                    CommitEvent::Holding(current)
+                }
+            }
+            Some(_) => {
+                self.challenger = None;
+                self.hold()
+            }
+        }
+    }
+
+    fn hold(&self) -> CommitEvent {
+        self.committed.map(CommitEvent::Holding).unwrap_or(CommitEvent::Undecided)
+    }
+}
+
+/// The best and second-best (index, value), as u32 indices.
+fn top_two(values: &[f64]) -> (Option<(u32, f64)>, Option<(u32, f64)>) {
+    let mut best: Option<(u32, f64)> = None;
+    let mut second: Option<(u32, f64)> = None;
+    for (i, &v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            continue;
+        }
+        let entry = (i as u32, v);
+        if best.is_none_or(|b| v > b.1) {
+            second = best;
+            best = Some(entry);
+        } else if second.is_none_or(|s| v > s.1) {
+            second = Some(entry);
+        }
+    }
+    (best, second)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 1.0 / 240.0;
+
+    fn run(rule: &mut CommitRule, sequence: &[[f64; 2]]) -> Vec<CommitEvent> {
+        sequence.iter().map(|p| rule.update(p, DT)).collect()
+    }
+
+    #[test]
+    fn commits_once_confident_with_a_margin_and_then_holds() {
+        let mut rule = CommitRule::new(CommitConfig::default());
+        let events = run(&mut rule, &[[0.6, 0.4], [0.85, 0.15], [0.93, 0.07], [0.8, 0.2], [0.95, 0.05]]);
+        assert_eq!(
+            events,
+            vec![
+                CommitEvent::Undecided,
+                CommitEvent::Undecided,
+                CommitEvent::Committed(0),
+                CommitEvent::Holding(0),
+                CommitEvent::Holding(0)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_short_or_moderate_reversal_does_not_flip_a_strong_one_does() {
+        let mut rule = CommitRule::new(CommitConfig::default());
+        rule.update(&[0.95, 0.05], DT);
+        // A moderate reversal (0.9 for the other) never flips.
+        assert!(run(&mut rule, &[[0.1, 0.9]; 100]).iter().all(|e| *e == CommitEvent::Holding(0)));
+        // A strong one for less than the hold time does not either.
+        assert!(run(&mut rule, &[[0.001, 0.999]; 20]).iter().all(|e| *e == CommitEvent::Holding(0)));
+        rule.update(&[0.5, 0.5], DT); // the challenge lapses
+        let events = run(&mut rule, &[[0.001, 0.999]; 30]);
+        assert_eq!(events.iter().filter(|e| matches!(e, CommitEvent::Flipped(1))).count(), 1, "{events:?}");
+        assert_eq!((rule.committed(), rule.flips()), (Some(1), 1));
+        rule.reset();
+        assert_eq!((rule.committed(), rule.flips()), (None, 0));
+    }
+
+    #[test]
+    fn non_finite_posteriors_commit_nothing() {
+        let mut rule = CommitRule::new(CommitConfig::default());
+        assert_eq!(rule.update(&[f64::NAN, f64::NAN], DT), CommitEvent::Undecided);
+        assert_eq!(rule.update(&[], DT), CommitEvent::Undecided);
+    }
+}

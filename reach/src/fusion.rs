@@ -1,0 +1,193 @@
+//! Recursive Bayes over grasp classes with a sticky transition.
+//!
+//! State: the class the reach will end in. Between two observations `dt` apart the class stays
+//! with probability `exp(-dt / switch_s)` and otherwise moves to any class uniformly (a subject
+//! may change their mind; the network may have been wrong). Each frame's softmax output is taken
+//! as a likelihood tempered by `dt / evidence_s`: consecutive frames of one reach are far from
+//! independent, so 240 looks a second must not count as 240 independent votes.
+
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the filter, in seconds so they mean the same at any frame rate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionConfig {
+    /// Mean time (s) between class switches of the transition model: the stickiness.
+    pub switch_s: f64,
+    /// Time (s) over which frames count as one independent observation.
+    pub evidence_s: f64,
+    /// Floor on a per-frame probability, so one confident wrong frame cannot zero a class.
+    pub probability_floor: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self { switch_s: 2.0, evidence_s: 0.05, probability_floor: 1e-4 }
+    }
+}
+
+/// The fused posterior over classes of one reach.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PosteriorFilter {
+    config: FusionConfig,
+    log_posterior: Vec<f64>,
+    observations: usize,
+}
+
+impl PosteriorFilter {
+    /// A filter over `classes` classes, starting uniform.
+    pub fn new(classes: usize, config: FusionConfig) -> Self {
+        let uniform = -(classes.max(1) as f64).ln();
+        Self { config, log_posterior: vec![uniform; classes], observations: 0 }
+    }
+
+    /// Back to the uniform prior (a new reach).
+    pub fn reset(&mut self) {
+        let uniform = -(self.log_posterior.len().max(1) as f64).ln();
+        self.log_posterior.iter_mut().for_each(|v| *v = uniform);
+        self.observations = 0;
+    }
+
+    /// Observations fused since the last reset.
+    pub fn observations(&self) -> usize {
+        self.observations
+    }
+
+    /// Fuses one frame's class probabilities, observed `dt_s` after the previous one (the first
+    /// observation after a reset counts in full). Non-finite or mis-sized input is refused and
+    /// leaves the state as it was.
+    pub fn update(&mut self, probabilities: &[f32], dt_s: f64) -> Result<(), FusionError> {
+        let n = self.log_posterior.len();
+        if probabilities.len() != n {
+            return Err(FusionError::Classes { expected: n, got: probabilities.len() });
+        }
+        if !dt_s.is_finite() || dt_s < 0.0 {
+            return Err(FusionError::Interval(dt_s));
+        }
+        if let Some(i) = probabilities.iter().position(|p| !p.is_finite() || *p < 0.0) {
+            return Err(FusionError::Probability { class: i, value: probabilities[i] });
+        }
+        let (weight, stay) = if self.observations == 0 {
+            (1.0, 1.0)
+        } else {
+            ((dt_s / self.config.evidence_s).min(1.0), (-dt_s / self.config.switch_s).exp())
+        };
+        let switch = (1.0 - stay) / n as f64;
+        let floor = self.config.probability_floor;
+        for (log_p, observed) in self.log_posterior.iter_mut().zip(probabilities) {
+            let predicted = (stay * log_p.exp() + switch).max(f64::MIN_POSITIVE).ln();
+            *log_p = predicted + weight * (f64::from(*observed)).max(floor).ln();
+        }
+        let max = self.log_posterior.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let log_sum = max + self.log_posterior.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
+        self.log_posterior.iter_mut().for_each(|v| *v -= log_sum);
+        self.observations += 1;
+        Ok(())
+    }
+
+    /// The fused class probabilities.
+    pub fn posterior(&self) -> Vec<f64> {
+        self.log_posterior.iter().map(|v| v.exp()).collect()
+    }
+
+    /// The most probable class and its probability.
+    pub fn best(&self) -> (usize, f64) {
+        argmax(&self.posterior())
+    }
+
+    /// The fused posterior summed per pre-shape (`class_preshape[c]` names class c's).
+    pub fn preshape_posterior(&self, class_preshape: &[u32], preshapes: usize) -> Vec<f64> {
+        marginal(&self.posterior(), class_preshape, preshapes)
+    }
+}
+
+/// Class probabilities summed per pre-shape.
+pub fn marginal(class_probabilities: &[f64], class_preshape: &[u32], preshapes: usize) -> Vec<f64> {
+    let mut out = vec![0.0; preshapes];
+    for (p, &s) in class_probabilities.iter().zip(class_preshape) {
+        if let Some(slot) = out.get_mut(s as usize) {
+            *slot += p;
+        }
+    }
+    out
+}
+
+/// Index and value of the largest entry (the first on ties; (0, 0) when empty).
+pub fn argmax(values: &[f64]) -> (usize, f64) {
+    let best =
+        values.iter().copied().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, v)| if v > b.1 { (i, v) } else { b });
+    if values.is_empty() {
+        (0, 0.0)
+    } else {
+        best
+    }
+}
+
+/// Input the filter refuses.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FusionError {
+    #[error("{got} class probabilities for a filter over {expected} classes (a model of other dimensions)")]
+    Classes { expected: usize, got: usize },
+    #[error("time since the last observation is {0} s")]
+    Interval(f64),
+    #[error("class {class} has probability {value}")]
+    Probability { class: usize, value: f32 },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn consistent_evidence_accumulates_and_a_reset_forgets_it() {
+        let mut filter = PosteriorFilter::new(3, FusionConfig::default());
+        let frame = [0.5f32, 0.3, 0.2];
+        filter.update(&frame, 0.0).unwrap();
+        let after_one = filter.best();
+        for _ in 0..48 {
+            filter.update(&frame, 1.0 / 240.0).unwrap();
+        }
+        let (class, p) = filter.best();
+        assert_eq!((after_one.0, class), (0, 0));
+        assert!(p > after_one.1 && p > 0.85, "0.2 s of the same evidence is confident: {p}");
+        filter.reset();
+        assert!((filter.best().1 - 1.0 / 3.0).abs() < 1e-12 && filter.observations() == 0);
+    }
+
+    #[test]
+    fn a_single_wrong_frame_does_not_flip_the_fused_answer() {
+        let mut filter = PosteriorFilter::new(2, FusionConfig::default());
+        for i in 0..60 {
+            let frame = if i == 40 { [0.0f32, 1.0] } else { [0.7, 0.3] };
+            filter.update(&frame, 1.0 / 240.0).unwrap();
+            assert_eq!(filter.best().0, 0, "frame {i}");
+        }
+    }
+
+    #[test]
+    fn evidence_counts_per_second_not_per_frame() {
+        // The same 0.5 s of evidence at 240 Hz and at 60 Hz gives about the same posterior.
+        let run = |rate: f64| {
+            let mut filter = PosteriorFilter::new(2, FusionConfig::default());
+            for _ in 0..(rate * 0.5) as usize {
+                filter.update(&[0.6, 0.4], 1.0 / rate).unwrap();
+            }
+            filter.best().1
+        };
+        let (fast, slow) = (run(240.0), run(60.0));
+        assert!((fast - slow).abs() < 0.02, "{fast} vs {slow}");
+    }
+
+    #[test]
+    fn bad_input_is_refused_and_changes_nothing() {
+        let mut filter = PosteriorFilter::new(2, FusionConfig::default());
+        filter.update(&[0.9, 0.1], 0.0).unwrap();
+        let before = filter.clone();
+        assert!(matches!(filter.update(&[f32::NAN, 0.1], 0.01), Err(FusionError::Probability { class: 0, .. })));
+        assert_eq!(filter.update(&[0.5, 0.3, 0.2], 0.01), Err(FusionError::Classes { expected: 2, got: 3 }));
+        assert!(filter.update(&[0.5, 0.5], f64::NAN).is_err());
+        assert_eq!(filter, before);
+        let m = marginal(&[0.1, 0.2, 0.7], &[1, 0, 1], 2);
+        assert!((m[0] - 0.2).abs() < 1e-12 && (m[1] - 0.8).abs() < 1e-12, "{m:?}");
+    }
+}

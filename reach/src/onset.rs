@@ -1,0 +1,276 @@
+//! The reach start, found causally from kinematics.
+//!
+//! The offline segmenter (`motion_field::segment`) sees the whole recording; a live rig has only
+//! the past. The same rules, run on the past: the hand is at rest while its speed stays under
+//! `rest_speed`; a movement that stays above `move_speed` for `min_movement_s` and brings the
+//! hand `min_approach` closer to the object is a reach, which started at the last rest sample;
+//! it reaches contact when its speed falls under `contact_fraction` of its peak (or under
+//! `rest_speed`). A reach that has not reached contact after `max_reach_s` has timed out: what
+//! it predicts is no longer a reach's prediction. Speeds are finite differences over a trailing
+//! window of `window` samples. Defaults are the segmenter's thresholds (motion-field
+//! `SegmenterOptions`), except the approach, which the causal rule must see within
+//! `min_movement_s`.
+
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Thresholds of the detector.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnsetConfig {
+    pub rest_speed: f64,
+    pub move_speed: f64,
+    pub min_movement_s: f64,
+    pub min_approach: f64,
+    pub contact_fraction: f64,
+    pub max_reach_s: f64,
+    pub window: usize,
+    /// A tracking gap longer than this (s) restarts the speed estimate.
+    pub max_gap_s: f64,
+}
+
+impl Default for OnsetConfig {
+    fn default() -> Self {
+        Self {
+            rest_speed: 0.03,
+            move_speed: 0.15,
+            min_movement_s: 0.15,
+            min_approach: 0.02,
+            contact_fraction: 0.05,
+            max_reach_s: 3.0,
+            window: 9,
+            max_gap_s: 0.2,
+        }
+    }
+}
+
+/// Where the hand is in the rest - reach - contact cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    /// At rest, or moving but not (yet) a reach.
+    Idle,
+    /// In a reach that started at `start_ns`.
+    Reaching { start_ns: u64 },
+    /// The reach that started at `start_ns` reached contact at `contact_ns`.
+    Contact { start_ns: u64, contact_ns: u64 },
+    /// The reach that started at `start_ns` never reached contact within `max_reach_s`.
+    TimedOut { start_ns: u64 },
+}
+
+/// What one sample changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnsetEvent {
+    None,
+    /// A reach was recognised; it started at `start_ns` (the last rest sample, in the past).
+    ReachStarted {
+        start_ns: u64,
+    },
+    Contact {
+        contact_ns: u64,
+    },
+    TimedOut,
+}
+
+/// The detector's state: a bounded window of recent samples, whatever the length of the run.
+#[derive(Debug, Clone)]
+pub struct OnsetDetector {
+    config: OnsetConfig,
+    recent: VecDeque<(u64, [f64; 3])>,
+    phase: Phase,
+    last_rest: Option<(u64, f64)>,
+    moving_since: Option<u64>,
+    peak_speed: f64,
+}
+
+fn distance(p: &[f64; 3]) -> f64 {
+    (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+}
+
+impl OnsetDetector {
+    pub fn new(config: OnsetConfig) -> Self {
+        Self {
+            config,
+            recent: VecDeque::new(),
+            phase: Phase::Idle,
+            last_rest: None,
+            moving_since: None,
+            peak_speed: 0.0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// One hand position in the object frame (so its norm is the distance to the object),
+    /// captured at `t_ns`; `None` for an untracked or rejected sample.
+    pub fn update(&mut self, t_ns: u64, position: Option<[f64; 3]>) -> OnsetEvent {
+        let Some(position) = position.filter(|p| p.iter().all(|v| v.is_finite())) else {
+            return OnsetEvent::None;
+        };
+        if self.recent.back().is_some_and(|(t, _)| t_ns <= *t) {
+            return OnsetEvent::None; // out of order or repeated: the past does not change
+        }
+        if self.recent.back().is_some_and(|(t, _)| (t_ns - t) as f64 * 1e-9 > self.config.max_gap_s) {
+            self.recent.clear();
+        }
+        self.recent.push_back((t_ns, position));
+        while self.recent.len() > self.config.window.max(2) {
+            self.recent.pop_front();
+        }
+        let Some(speed) = self.speed() else { return OnsetEvent::None };
+        let seconds = |from: u64| t_ns.saturating_sub(from) as f64 * 1e-9;
+        match self.phase {
+            Phase::Idle => {
+                if speed < self.config.rest_speed {
+                    self.last_rest = Some((t_ns, distance(&position)));
+                    self.moving_since = None;
+                } else if speed > self.config.move_speed {
+                    let since = *self.moving_since.get_or_insert(t_ns);
+                    let approached =
+                        self.last_rest.is_some_and(|(_, d)| d - distance(&position) >= self.config.min_approach);
+                    if seconds(since) >= self.config.min_movement_s && approached {
+                        let start_ns = self.last_rest.map(|(t, _)| t).unwrap_or(since);
+                        self.phase = Phase::Reaching { start_ns };
+                        self.peak_speed = speed;
+                        return OnsetEvent::ReachStarted { start_ns };
+                    }
+                } else {
+                    self.moving_since = None;
+                }
+                OnsetEvent::None
+            }
+            Phase::Reaching { start_ns } => {
+                self.peak_speed = self.peak_speed.max(speed);
+                if speed < (self.config.contact_fraction * self.peak_speed).max(self.config.rest_speed) {
+                    self.phase = Phase::Contact { start_ns, contact_ns: t_ns };
+                    OnsetEvent::Contact { contact_ns: t_ns }
+                } else if seconds(start_ns) > self.config.max_reach_s {
+                    self.phase = Phase::TimedOut { start_ns };
+                    OnsetEvent::TimedOut
+                } else {
+                    OnsetEvent::None
+                }
+            }
+            Phase::Contact { .. } | Phase::TimedOut { .. } => {
+                // Hold, then the return: a new reach needs rest first.
+                if speed < self.config.rest_speed && self.moving_since.is_some() {
+                    self.phase = Phase::Idle;
+                    self.last_rest = Some((t_ns, distance(&position)));
+                    self.moving_since = None;
+                } else if speed > self.config.move_speed {
+                    self.moving_since.get_or_insert(t_ns);
+                }
+                OnsetEvent::None
+            }
+        }
+    }
+
+    /// Speed (m/s) over the trailing window, once it holds at least two samples.
+    fn speed(&self) -> Option<f64> {
+        let (t0, p0) = self.recent.front()?;
+        let (t1, p1) = self.recent.back()?;
+        if t1 <= t0 {
+            return None;
+        }
+        let d = [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]];
+        Some(distance(&d) / ((t1 - t0) as f64 * 1e-9))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HZ: f64 = 240.0;
+
+    /// Rest 0.5 s at 0.5 m from the object, a min-jerk reach of `duration` s to 0.05 m, hold
+    /// 0.5 s, a return, rest: positions in the object frame.
+    fn trial(duration: f64) -> (Vec<(u64, [f64; 3])>, u64, u64) {
+        let mut out = Vec::new();
+        let mut t = 0.0;
+        let step = 1.0 / HZ;
+        let ns = |t: f64| (t * 1e9) as u64;
+        let min_jerk = |s: f64| 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+        let at = |x: f64| [x, 0.1, 0.0];
+        while t < 0.5 {
+            out.push((ns(t), at(0.5)));
+            t += step;
+        }
+        let reach_start = ns(t);
+        let t0 = t;
+        while t < t0 + duration {
+            out.push((ns(t), at(0.5 - 0.45 * min_jerk((t - t0) / duration))));
+            t += step;
+        }
+        let contact = ns(t);
+        let t1 = t;
+        while t < t1 + 0.5 {
+            out.push((ns(t), at(0.05)));
+            t += step;
+        }
+        let t2 = t;
+        while t < t2 + duration {
+            out.push((ns(t), at(0.05 + 0.45 * min_jerk((t - t2) / duration))));
+            t += step;
+        }
+        let t3 = t;
+        while t < t3 + 0.5 {
+            out.push((ns(t), at(0.5)));
+            t += step;
+        }
+        (out, reach_start, contact)
+    }
+
+    #[test]
+    fn finds_each_reach_once_near_its_true_start_and_ignores_the_return() {
+        let mut detector = OnsetDetector::new(OnsetConfig::default());
+        let mut starts = Vec::new();
+        let mut contacts = Vec::new();
+        let mut truth = Vec::new();
+        let mut offset = 0;
+        for duration in [0.8, 1.0, 1.2] {
+            let (samples, start, contact) = trial(duration);
+            truth.push((start + offset, contact + offset));
+            for (t, p) in &samples {
+                match detector.update(t + offset, Some(*p)) {
+                    OnsetEvent::ReachStarted { start_ns } => starts.push(start_ns),
+                    OnsetEvent::Contact { contact_ns } => contacts.push(contact_ns),
+                    _ => {}
+                }
+            }
+            offset += samples.last().unwrap().0 + 10_000_000;
+        }
+        assert_eq!(starts.len(), 3, "one reach per trial, none for the returns: {starts:?}");
+        assert_eq!(contacts.len(), 3);
+        for ((start, contact), (true_start, true_contact)) in starts.iter().zip(&contacts).zip(&truth) {
+            assert!(start.abs_diff(*true_start) < 80_000_000, "start {start} vs {true_start}");
+            assert!(contact.abs_diff(*true_contact) < 150_000_000, "contact {contact} vs {true_contact}");
+        }
+    }
+
+    #[test]
+    fn a_reach_that_never_ends_times_out_and_bad_samples_are_ignored() {
+        let mut detector = OnsetDetector::new(OnsetConfig::default());
+        let mut t = 0u64;
+        let step = (1e9 / HZ) as u64;
+        for _ in 0..120 {
+            detector.update(t, Some([0.9, 0.0, 0.0]));
+            t += step;
+        }
+        assert_eq!(detector.update(t, Some([f64::NAN, 0.0, 0.0])), OnsetEvent::None);
+        assert_eq!(detector.update(t, None), OnsetEvent::None);
+        // Drifting towards the object at a steady 0.2 m/s, forever.
+        let mut x = 0.9f64;
+        let mut events = Vec::new();
+        for _ in 0..(HZ as usize * 5) {
+            x -= 0.2 / HZ;
+            t += step;
+            events.push(detector.update(t, Some([x.max(-5.0), 0.0, 0.0])));
+        }
+        assert!(events.iter().any(|e| matches!(e, OnsetEvent::ReachStarted { .. })));
+        assert!(events.contains(&OnsetEvent::TimedOut));
+        assert!(matches!(detector.phase(), Phase::TimedOut { .. }));
+        assert!(detector.recent.len() <= OnsetConfig::default().window);
+    }
+}
