@@ -45,10 +45,12 @@ pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
         let c = (rng.next_u64() % object.classes() as u64) as usize;
         let t = object.class_translation[c];
         let q = object.class_rotation[c];
-        let mut raw: Vec<f32> = t.iter().map(|v| v + 0.02 * rng.normal() as f32).collect();
-        if dims == 7 {
-            raw.extend(q.iter().map(|v| v + 0.05 * rng.normal() as f32));
-        }
+        // Through the model contract's encoding (quaternion first, canonical sign), as online.
+        let translation = t.map(|v| f64::from(v) + 0.02 * rng.normal());
+        let noisy = q.map(|v| f64::from(v) + 0.05 * rng.normal());
+        let norm = noisy.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let raw = grasp_model::encode(translation, noisy.map(|v| v / norm), model.input)?;
+        debug_assert_eq!(raw.len(), dims);
         inputs.push(object.normalise(&raw));
     }
     // Single sample: the online path (`forward_one`), each call timed.

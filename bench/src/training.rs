@@ -51,7 +51,9 @@ fn prepare(points: &[&FieldPoint], object_id: u32, name: &str, k: usize, seed: u
     let (train_idx, test_idx) = split(&owned, Protocol::Point, 0.2, seed ^ object_id as u64);
     let train_points: Vec<&FieldPoint> = train_idx.iter().map(|&i| &owned[i]).collect();
     let (table, class_of_trial) = ClassTable::from_training(&train_points, k, &PoseMetric::default(), seed);
-    let raw = |idx: &[usize]| -> Vec<Vec<f32>> { idx.iter().map(|&i| owned[i].pose.features(true)).collect() };
+    let raw = |idx: &[usize]| -> Vec<Vec<f32>> {
+        idx.iter().map(|&i| grasp_model::encode_field(&owned[i].pose, grasp_model::InputKind::SevenD)).collect()
+    };
     let (train_raw, test_raw) = (raw(&train_idx), raw(&test_idx));
     let dims = train_raw[0].len();
     let n = train_raw.len() as f64;

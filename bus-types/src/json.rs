@@ -5,7 +5,7 @@
 
 use crate::{
     ControllerCommand, FixedName, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, Pose,
-    RigidBody, StageStamp, TraceHeader, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS, MAX_STAGES,
+    ReachState, RigidBody, StageStamp, TraceHeader, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS, MAX_STAGES,
 };
 use serde_json::{json, Map, Value};
 
@@ -303,11 +303,48 @@ fn candidate_schema() -> Value {
                             "wrist_pose": pose_schema() } })
 }
 
+fn reach_to_json(r: &ReachState) -> Value {
+    json!({ "flags": r.flags, "preshape": r.preshape, "preshape_confidence": r.preshape_confidence,
+            "committed_preshape": r.committed_preshape, "cluster": r.cluster,
+            "cluster_probability": r.cluster_probability, "flips": r.flips,
+            "reach_start_ns": r.reach_start_ns, "wrist_pose": pose_to_json(&r.wrist_pose) })
+}
+
+fn reach_from_json(value: &Value, path: &str) -> Result<ReachState, JsonError> {
+    let f32_at = |key: &str| -> Result<f32, JsonError> {
+        field(value, path, key)?.as_f64().map(|v| v as f32).ok_or_else(|| err(&sub(path, key), "expected a number"))
+    };
+    Ok(ReachState {
+        flags: get_u32(value, path, "flags")?,
+        preshape: get_u32(value, path, "preshape")?,
+        preshape_confidence: f32_at("preshape_confidence")?,
+        committed_preshape: get_u32(value, path, "committed_preshape")?,
+        cluster: get_u32(value, path, "cluster")?,
+        cluster_probability: f32_at("cluster_probability")?,
+        flips: get_u32(value, path, "flips")?,
+        reserved: 0,
+        reach_start_ns: get_u64(value, path, "reach_start_ns")?,
+        wrist_pose: pose_from_json(value, path, "wrist_pose")?,
+    })
+}
+
+fn reach_schema() -> Value {
+    json!({"type": "object",
+    "required": ["flags", "preshape", "preshape_confidence", "committed_preshape", "cluster",
+                 "cluster_probability", "flips", "reach_start_ns", "wrist_pose"],
+    "properties": {
+        "flags": U32(), "preshape": U32(), "preshape_confidence": {"type": "number"},
+        "committed_preshape": U32(), "cluster": U32(), "cluster_probability": {"type": "number"},
+        "flips": U32(), "reach_start_ns": {"type": "integer", "minimum": 0}, "wrist_pose": pose_schema()
+    }})
+}
+
 impl BusJson for GraspPrediction {
     fn to_json(&self) -> Value {
         let runner_ups: Vec<Value> = self.runner_ups.iter().map(candidate_to_json).collect();
         json!({ "trace": trace_to_json(&self.trace), "object_id": self.object_id, "flags": self.flags,
-                "best": candidate_to_json(&self.best), "runner_ups": runner_ups })
+                "best": candidate_to_json(&self.best), "runner_ups": runner_ups,
+                "reach": reach_to_json(&self.reach) })
     }
     fn from_json(value: &Value) -> Result<Self, JsonError> {
         let runner_ups_json = get_array(value, "", "runner_ups")?;
@@ -327,14 +364,16 @@ impl BusJson for GraspPrediction {
             flags: get_u32(value, "", "flags")?,
             best: candidate_from_json(field(value, "", "best")?, "best")?,
             runner_ups,
+            reach: reach_from_json(field(value, "", "reach")?, "reach")?,
         })
     }
     fn json_schema() -> Value {
         object_schema(
-            "mpf.GraspPrediction.v1",
+            "mpf.GraspPrediction.v2",
             json!({
                 "object_id": U32(), "flags": U32(), "best": candidate_schema(),
-                "runner_ups": {"type": "array", "items": candidate_schema(), "minItems": MAX_RUNNER_UPS, "maxItems": MAX_RUNNER_UPS}
+                "runner_ups": {"type": "array", "items": candidate_schema(), "minItems": MAX_RUNNER_UPS, "maxItems": MAX_RUNNER_UPS},
+                "reach": reach_schema()
             }),
         )
     }

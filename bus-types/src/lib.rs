@@ -19,8 +19,8 @@ mod trace;
 pub use json::{BusJson, JsonError};
 pub use pose::{Pose, PoseError, UNIT_NORM_TOLERANCE};
 pub use samples::{
-    ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, RigidBody,
-    TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
+    reach_flags, ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,
+    ReachState, RigidBody, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
 };
 pub use timeline::TrialTimeline;
 pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};

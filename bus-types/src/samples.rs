@@ -111,17 +111,58 @@ pub struct GraspCandidate {
     pub wrist_pose: Pose,
 }
 
+/// Bits of [`ReachState::flags`].
+pub mod reach_flags {
+    /// A reach has been recognised (causally, from kinematics) and the fields below describe it.
+    pub const IN_REACH: u32 = 1 << 0;
+    /// The reach has reached contact: the fused answer no longer changes.
+    pub const AT_CONTACT: u32 = 1 << 1;
+    /// The commit rule has committed to `committed_preshape`: a controller may act on it.
+    pub const COMMITTED: u32 = 1 << 2;
+    /// The commitment changed at this sample (the evidence reversed strongly).
+    pub const FLIPPED: u32 = 1 << 3;
+}
+
+/// The answer from the reach so far: per-frame posteriors fused since the reach started, and
+/// the commit rule's decision. All zero (no IN_REACH) at rest and between reaches.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ReachState {
+    /// [`reach_flags`] bits.
+    pub flags: u32,
+    /// The fused pre-shape (index into the model's pre-shapes) and its fused probability.
+    pub preshape: u32,
+    pub preshape_confidence: f32,
+    /// The pre-shape committed to (meaningful with COMMITTED).
+    pub committed_preshape: u32,
+    /// The fused class and its probability.
+    pub cluster: u32,
+    pub cluster_probability: f32,
+    /// Flips of the commitment in this reach so far.
+    pub flips: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Capture time of the reach start (recognised causally, dated back to the last rest).
+    pub reach_start_ns: u64,
+    /// The fused class's wrist pose in the object frame.
+    pub wrist_pose: Pose,
+}
+
 /// MPFNet's answer for one hand sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("mpf.GraspPrediction.v1")]
+#[type_name("mpf.GraspPrediction.v2")]
 #[repr(C)]
 pub struct GraspPrediction {
     pub trace: TraceHeader,
     pub object_id: u32,
-    /// VALID when the prediction may be acted on; STALE or REJECTED_INPUT otherwise.
+    /// VALID when the prediction may be acted on; STALE or REJECTED_INPUT otherwise. Without
+    /// VALID, `reach` carries nothing either.
     pub flags: u32,
+    /// This frame's answer alone.
     pub best: GraspCandidate,
     pub runner_ups: [GraspCandidate; MAX_RUNNER_UPS],
+    /// The answer from the reach so far.
+    pub reach: ReachState,
 }
 
 /// What a controller asks of the prosthesis: a wrist target and a pre-shape.
@@ -203,9 +244,13 @@ mod tests {
 
         assert_eq!(size_of::<GraspCandidate>(), 72);
         assert_eq!(offset_of!(GraspCandidate, wrist_pose), 16);
-        assert_eq!(size_of::<GraspPrediction>(), 280 + 8 + 72 * 3);
+        assert_eq!(size_of::<GraspPrediction>(), 280 + 8 + 72 * 3 + 96);
         assert_eq!(offset_of!(GraspPrediction, best), 288);
         assert_eq!(offset_of!(GraspPrediction, runner_ups), 360);
+        assert_eq!(size_of::<ReachState>(), 96);
+        assert_eq!(offset_of!(ReachState, reach_start_ns), 32);
+        assert_eq!(offset_of!(ReachState, wrist_pose), 40);
+        assert_eq!(offset_of!(GraspPrediction, reach), 504);
 
         assert_eq!(size_of::<ControllerCommand>(), 280 + 16 + 16 + 56);
         assert_eq!(offset_of!(ControllerCommand, pronation_rad), 296);
@@ -235,7 +280,7 @@ mod tests {
             assert_eq!(<MocapFrame as ZeroCopySend>::type_name(), "mpf.MocapFrame.v1");
             assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v2");
             assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v1");
-            assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v1");
+            assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v2");
             assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");
             assert_eq!(<TrialAnnotation as ZeroCopySend>::type_name(), "mpf.TrialAnnotation.v1");
         }

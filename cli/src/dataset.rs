@@ -3,44 +3,70 @@
 
 use anyhow::{bail, Context};
 use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
-use motion_field::field::{trial_points, FieldSkip};
-use motion_field::{FieldOptions, FieldPoint, TrialData};
+use motion_field::field::{hand_in_object, trial_points, FieldSkip};
+use motion_field::{FieldOptions, FieldPoint, ReachTrack, TrialData};
 use std::path::Path;
 
 /// The field of a recording and what went into it.
 pub struct Dataset {
     pub points: Vec<FieldPoint>,
+    /// Every trial with field points: its hand track from `TRACK_LEAD_NS` before the reach to
+    /// contact, for scoring predictions along the reach as a live graph makes them.
+    pub tracks: Vec<ReachTrack>,
     pub trials: usize,
     pub skipped: Vec<FieldSkip>,
     pub hash: String,
     pub damage: Option<String>,
 }
 
+/// How long before the annotated reach start a track begins: the causal onset detector needs
+/// rest before the movement.
+pub const TRACK_LEAD_NS: u64 = 600_000_000;
+
+/// A trial being read: its annotation, its reach frames and its track.
+struct Pending {
+    annotation: TrialAnnotation,
+    frames: Vec<MocapFrame>,
+    track: Vec<(u64, Option<motion_field::FieldPose>)>,
+}
+
 /// Reads `path`, segments its trials by their annotations and builds the field.
 pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::ProgressBar) -> anyhow::Result<Dataset> {
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
-    let mut pending: Vec<(TrialAnnotation, Vec<MocapFrame>)> = Vec::new();
+    let mut pending: Vec<Pending> = Vec::new();
     let mut points = Vec::new();
+    let mut tracks = Vec::new();
     let mut skipped = Vec::new();
     let mut trials = 0usize;
     let mut failure: Option<anyhow::Error> = None;
-    let finish = |annotation: &TrialAnnotation,
-                  frames: Vec<MocapFrame>,
-                  points: &mut Vec<FieldPoint>,
-                  skipped: &mut Vec<FieldSkip>| {
-        let data = TrialData {
-            trial: annotation.trial,
-            subject: annotation.subject,
-            object_id: annotation.object_id,
-            preshape: annotation.preshape,
-            frames,
+    let finish =
+        |trial: Pending, points: &mut Vec<FieldPoint>, tracks: &mut Vec<ReachTrack>, skipped: &mut Vec<FieldSkip>| {
+            let annotation = trial.annotation;
+            let data = TrialData {
+                trial: annotation.trial,
+                subject: annotation.subject,
+                object_id: annotation.object_id,
+                preshape: annotation.preshape,
+                frames: trial.frames,
+            };
+            match trial_points(&data, options) {
+                Ok(p) => {
+                    tracks.push(ReachTrack {
+                        trial: annotation.trial,
+                        subject: annotation.subject,
+                        object_id: annotation.object_id,
+                        preshape: annotation.preshape,
+                        reach_start_ns: annotation.reach_start_ns,
+                        contact_ns: annotation.contact_ns,
+                        grasp: p[0].grasp,
+                        samples: trial.track,
+                    });
+                    points.extend(p);
+                }
+                Err(skip) => skipped.push(skip),
+            }
         };
-        match trial_points(&data, options) {
-            Ok(p) => points.extend(p),
-            Err(skip) => skipped.push(skip),
-        }
-    };
     let damage = recording_io::stream_messages(path, |message| {
         let (schema, payload) = (message.schema_name, message.data);
         if failure.is_some() {
@@ -52,7 +78,7 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
                 .and_then(|j| Ok(TrialAnnotation::from_json(&j)?))
             {
                 Ok(a) => {
-                    pending.push((a, Vec::new()));
+                    pending.push(Pending { annotation: a, frames: Vec::new(), track: Vec::new() });
                     trials += 1;
                     progress.inc(1);
                 }
@@ -72,13 +98,20 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             let t = frame.trace.capture_ns;
             let mut i = 0;
             while i < pending.len() {
-                let (annotation, frames) = &mut pending[i];
+                let trial = &mut pending[i];
+                let annotation = &trial.annotation;
                 if t >= annotation.reach_start_ns && t <= annotation.contact_ns {
-                    frames.push(frame);
+                    trial.frames.push(frame);
+                }
+                if t + TRACK_LEAD_NS >= annotation.reach_start_ns
+                    && t >= annotation.rest_start_ns
+                    && t <= annotation.contact_ns
+                {
+                    trial.track.push((t, hand_in_object(&frame, options)));
                 }
                 if t > annotation.contact_ns {
-                    let (annotation, frames) = pending.remove(i);
-                    finish(&annotation, frames, &mut points, &mut skipped);
+                    let trial = pending.remove(i);
+                    finish(trial, &mut points, &mut tracks, &mut skipped);
                 } else {
                     i += 1;
                 }
@@ -89,14 +122,14 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     if let Some(e) = failure {
         return Err(e);
     }
-    for (annotation, frames) in pending.drain(..) {
-        finish(&annotation, frames, &mut points, &mut skipped);
+    for trial in pending.drain(..) {
+        finish(trial, &mut points, &mut tracks, &mut skipped);
     }
     if trials == 0 {
         bail!("{} has no trial annotations (schema {trial_schema}); the field needs to know which grasp each reach ended in — record with `mpf synth`, or annotate the trials of a real session", path.display());
     }
     let hash = recording_io::file_hash(path)?;
-    Ok(Dataset { points, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
+    Ok(Dataset { points, tracks, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
 }
 
 /// Points grouped by object, restricted to `wanted` (names) if any.

@@ -54,7 +54,7 @@ fn a_model_trained_on_a_tiny_field_classifies_its_own_training_points() {
     // Rebuild the same field and classify every training point.
     let dataset = mpf::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
     let points: Vec<&motion_field::FieldPoint> = dataset.points.iter().collect();
-    let predicted = mpf::experiment::predict(mug, &points, model.input);
+    let predicted = grasp_model::predict_classes(mug, &points, model.input);
     let correct_preshape = points.iter().zip(&predicted).filter(|(p, c)| mug.class_preshape[**c] == p.preshape).count();
     assert!(
         correct_preshape as f64 / points.len() as f64 > 0.95,
@@ -75,7 +75,40 @@ fn a_model_trained_on_a_tiny_field_classifies_its_own_training_points() {
         })
         .count();
     assert!(near as f64 / points.len() as f64 > 0.9, "{near} of {} within 1 cm of their grasp", points.len());
+    the_online_path_answers_exactly_as_the_offline_one(&model, &points, &predicted);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Parity of the two paths through the model contract: the inference node's logic, fed the
+/// field's poses as hand-in-object samples, gives the offline classes and the same probabilities
+/// bit for bit.
+fn the_online_path_answers_exactly_as_the_offline_one(
+    model: &ModelFile,
+    points: &[&motion_field::FieldPoint],
+    offline_classes: &[usize],
+) {
+    let mug = model.object(13).unwrap();
+    let mut online = mpf_mpfnet_infer::GraspPredictor::new(model.clone(), grasp_model::ReachConfig::default());
+    let mut offline = grasp_model::FramePredictor::default();
+    for (i, (point, &class)) in points.iter().zip(offline_classes).enumerate() {
+        // Half of them with the other quaternion sign: the same rotation, the same answer.
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        let hand = bus_types::HandInObject {
+            trace: bus_types::TraceHeader::new(i as u64, i as u64 * 4_166_667),
+            object_id: 13,
+            flags: bus_types::flags::VALID,
+            object_pose_age_ns: 0,
+            pose: bus_types::Pose {
+                translation: point.pose.translation,
+                rotation_xyzw: point.pose.rotation_xyzw.map(|v| sign * v),
+            },
+        };
+        let prediction = online.predict(&hand);
+        assert_eq!(prediction.flags & bus_types::flags::VALID, bus_types::flags::VALID);
+        let probabilities = offline.predict(mug, &grasp_model::encode_field(&point.pose, model.input)).probabilities;
+        assert_eq!(prediction.best.cluster as usize, class, "point {i}: online and offline classes differ");
+        assert_eq!(prediction.best.probability, probabilities[class], "point {i}: probabilities differ");
+    }
 }
 
 #[test]

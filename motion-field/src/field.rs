@@ -49,6 +49,37 @@ pub struct FieldPoint {
     pub grasp: FieldPose,
 }
 
+/// One trial's hand track around its reach, for evaluating predictions along the reach as a
+/// live graph makes them (every frame, in time order, from before the hand leaves rest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReachTrack {
+    pub trial: u32,
+    pub subject: u32,
+    pub object_id: u32,
+    pub preshape: u32,
+    /// The truth: capture times of the hand leaving rest and of contact.
+    pub reach_start_ns: u64,
+    pub contact_ns: u64,
+    /// The trial's final wrist pose in the object frame (the field points' `grasp`).
+    pub grasp: FieldPose,
+    /// Capture time and the hand in the object frame (None where either body was untracked).
+    pub samples: Vec<(u64, Option<FieldPose>)>,
+}
+
+impl ReachTrack {
+    /// Progress through the reach at capture time `t_ns` (0 at the start, 1 at contact).
+    pub fn progress(&self, t_ns: u64) -> f64 {
+        let span = self.contact_ns.saturating_sub(self.reach_start_ns).max(1) as f64;
+        (t_ns as f64 - self.reach_start_ns as f64) / span
+    }
+}
+
+/// The hand in the object frame in one frame, if both are tracked and sane.
+pub fn hand_in_object(frame: &MocapFrame, options: &FieldOptions) -> Option<FieldPose> {
+    let pose = body_pose(frame, &options.object_body)?.inverse() * body_pose(frame, &options.hand_body)?;
+    Some(FieldPose::from_isometry(&pose))
+}
+
 /// Why a trial gave no points.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FieldSkip {

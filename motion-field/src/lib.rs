@@ -21,5 +21,5 @@ pub mod pose;
 pub mod segment;
 
 pub use cluster::{cluster_grasps, Clustering, PoseMetric};
-pub use field::{build_field, FieldOptions, FieldPoint, TrialData};
+pub use field::{build_field, FieldOptions, FieldPoint, ReachTrack, TrialData};
 pub use pose::FieldPose;

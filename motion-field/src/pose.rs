@@ -25,17 +25,6 @@ impl FieldPose {
         )
     }
 
-    /// The network input: 3-D (translation) or 7-D (quaternion then translation).
-    pub fn features(&self, seven_d: bool) -> Vec<f32> {
-        let t = self.translation.map(|v| v as f32);
-        if seven_d {
-            let q = self.rotation_xyzw.map(|v| v as f32);
-            vec![q[0], q[1], q[2], q[3], t[0], t[1], t[2]]
-        } else {
-            t.to_vec()
-        }
-    }
-
     /// Translation distance (m) and rotation angle (rad) to another pose.
     pub fn distance_to(&self, other: &FieldPose) -> (f64, f64) {
         let dt = (Vector3::from(self.translation) - Vector3::from(other.translation)).norm();

@@ -13,6 +13,8 @@
 //!   rules, run on the past only), so a live rig without annotations resets the filter per
 //!   reach.
 //! - [`calibration`]: expected calibration error and reliability bins.
+//! - [`score`]: figures along reaches (by tenth, commit time and accuracy, flips), shared by
+//!   `mpf eval` and the online-eval node.
 //!
 //! Pure code: no I/O, no clock, no bus. The inference node and `mpf eval` both call it, so the
 //! online and the offline figures come from the same lines.
@@ -21,3 +23,4 @@ pub mod calibration;
 pub mod commit;
 pub mod fusion;
 pub mod onset;
+pub mod score;

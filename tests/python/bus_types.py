@@ -103,6 +103,21 @@ class GraspCandidate(ctypes.Structure):
     ]
 
 
+class ReachState(ctypes.Structure):
+    _fields_ = [
+        ("flags", ctypes.c_uint32),
+        ("preshape", ctypes.c_uint32),
+        ("preshape_confidence", ctypes.c_float),
+        ("committed_preshape", ctypes.c_uint32),
+        ("cluster", ctypes.c_uint32),
+        ("cluster_probability", ctypes.c_float),
+        ("flips", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+        ("reach_start_ns", ctypes.c_uint64),
+        ("wrist_pose", Pose),
+    ]
+
+
 class GraspPrediction(ctypes.Structure):
     _fields_ = [
         ("trace", TraceHeader),
@@ -110,11 +125,12 @@ class GraspPrediction(ctypes.Structure):
         ("flags", ctypes.c_uint32),
         ("best", GraspCandidate),
         ("runner_ups", GraspCandidate * MAX_RUNNER_UPS),
+        ("reach", ReachState),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "mpf.GraspPrediction.v1"
+        return "mpf.GraspPrediction.v2"
 
 
 class ControllerCommand(ctypes.Structure):

@@ -1,8 +1,8 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
 use crate::dataset::{by_object, load_field};
-use crate::experiment::fit_object;
 use anyhow::bail;
+use grasp_model::fit_object;
 use motion_field::augment::NoiseOptions;
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::{InputKind, ModelFile};
@@ -105,7 +105,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let mut objects = Vec::new();
     for (object_id, points) in &groups {
         let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let (model, report, _, _) = fit_object(
+        let grasp_model::FittedObject { model, report, .. } = fit_object(
             points,
             *object_id,
             &name,

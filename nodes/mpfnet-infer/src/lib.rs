@@ -1,13 +1,21 @@
-//! The mpfnet-infer node: every hand-in-object sample through its object's network.
+//! The mpfnet-infer node: every hand-in-object sample through its object's network, and the
+//! answer from the reach so far.
 //!
-//! It publishes the best class (pre-shape, cluster, wrist pose in the object frame,
-//! probability) and the two runner-ups. A sample that is not VALID (untracked, stale, rejected)
-//! or whose pose is NaN or non-unit, or whose object has no network in the model, gives a
-//! prediction without the VALID flag: never a prediction made from bad input.
+//! It publishes this frame's best class (pre-shape, cluster, wrist pose in the object frame,
+//! probability) and the two runner-ups, and, while a reach is under way (recognised causally
+//! from kinematics), the posteriors fused since the reach began and the commit rule's decision
+//! (`reach`). A sample that is not VALID (untracked, stale, rejected) or whose pose is NaN or
+//! non-unit, or whose object has no network in the model, or whose output is not finite, gives
+//! a prediction without the VALID flag: never a prediction made from bad input. The encoding,
+//! the network pass, the fusion and the commit are the model library's (`grasp-model`), the
+//! same lines `mpf eval` scores.
 
-use bus_types::{flags, GraspCandidate, GraspPrediction, HandInObject, Pose, TopicType, MAX_RUNNER_UPS};
-use mpfnet::checkpoint::{InputKind, ModelFile};
+use bus_types::{
+    flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, TopicType, MAX_RUNNER_UPS,
+};
+use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use reach::commit::CommitEvent;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -18,6 +26,10 @@ pub struct Config {
     /// The model file (`mpf train` writes one; relative to where `mpf run` was started).
     #[serde(default = "default_model")]
     pub model: PathBuf,
+    /// Temporal fusion, the commit rule and the reach-onset detector (`[nodes.<id>.config.reach]`;
+    /// defaults in ARCHITECTURE.md, "The reach so far").
+    #[serde(default)]
+    pub reach: ReachConfig,
 }
 
 fn default_model() -> PathBuf {
@@ -45,18 +57,27 @@ pub struct InferStats {
     pub unknown_object: u64,
     /// Outputs that were not finite (a network that overflows on this input): never VALID.
     pub bad_output: u64,
+    /// Predictions that carried a fused reach state.
+    pub in_reach: u64,
 }
 
-/// The node's logic: a loaded model and a scratch buffer.
+/// The node's logic: a loaded model, its single-frame path and the reach state.
 pub struct GraspPredictor {
     model: ModelFile,
-    scratch: (Vec<f32>, Vec<f32>),
+    frame: FramePredictor,
+    reach: ReachPredictor,
     pub stats: InferStats,
 }
 
 impl GraspPredictor {
-    pub fn new(model: ModelFile) -> Self {
-        Self { model, scratch: (Vec::new(), Vec::new()), stats: InferStats::default() }
+    pub fn new(model: ModelFile, reach: ReachConfig) -> Self {
+        let preshapes = model.preshapes.len();
+        Self {
+            model,
+            frame: FramePredictor::default(),
+            reach: ReachPredictor::new(reach, preshapes),
+            stats: InferStats::default(),
+        }
     }
 
     /// The model in use.
@@ -73,57 +94,31 @@ impl GraspPredictor {
             flags: hand.flags & !flags::VALID,
             ..Default::default()
         };
-        if hand.flags & flags::VALID == 0
-            || hand.flags & (flags::STALE | flags::REJECTED_INPUT) != 0
-            || hand.pose.validate().is_err()
-        {
-            if hand.pose.validate().is_err() {
-                out.flags |= flags::REJECTED_INPUT;
+        let usable = hand.flags & flags::VALID != 0 && hand.flags & (flags::STALE | flags::REJECTED_INPUT) == 0;
+        let encoded = encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input);
+        let encoded = match (usable, encoded) {
+            (true, Ok(encoded)) => encoded,
+            (_, encoded) => {
+                if encoded.is_err() {
+                    out.flags |= flags::REJECTED_INPUT;
+                }
+                self.stats.invalid_input += 1;
+                return out;
             }
-            self.stats.invalid_input += 1;
-            return out;
-        }
-        let Some(object) = self.model.object(hand.object_id) else {
+        };
+        let Some(object) = self.model.objects.iter().find(|o| o.object_id == hand.object_id) else {
             self.stats.unknown_object += 1;
             return out;
         };
-        let [qx, qy, qz, qw] = hand.pose.rotation_xyzw;
-        let sign = if qw < 0.0 { -1.0 } else { 1.0 };
-        let [tx, ty, tz] = hand.pose.translation;
-        let raw: Vec<f32> = match self.model.input {
-            InputKind::SevenD => vec![
-                (sign * qx) as f32,
-                (sign * qy) as f32,
-                (sign * qz) as f32,
-                (sign * qw) as f32,
-                tx as f32,
-                ty as f32,
-                tz as f32,
-            ],
-            InputKind::ThreeD => vec![tx as f32, ty as f32, tz as f32],
-        };
-        let logits = object.network.forward_one(&object.normalise(&raw), &mut self.scratch);
-        let probabilities = mpfnet::softmax(&logits);
-        let mut order: Vec<usize> = (0..probabilities.len()).collect();
-        order.sort_by(|a, b| probabilities[*b].total_cmp(&probabilities[*a]));
-        let candidate = |class: usize| {
-            let t = object.class_translation[class];
-            let r = object.class_rotation[class];
-            GraspCandidate {
-                preshape: object.class_preshape[class],
-                cluster: class as u32,
-                probability: probabilities[class],
-                reserved: 0,
-                wrist_pose: Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
-            }
-        };
-        out.best = candidate(order[0]);
+        let frame = self.frame.predict(object, &encoded);
+        let order = frame.ranked();
+        out.best = candidate(object, &frame.probabilities, order[0]);
         for (slot, class) in out.runner_ups.iter_mut().zip(order.iter().skip(1).take(MAX_RUNNER_UPS)) {
-            *slot = candidate(*class);
+            *slot = candidate(object, &frame.probabilities, *class);
         }
         // The last check before a controller may act on it: every number sent is finite.
         let candidates = std::iter::once(&out.best).chain(&out.runner_ups);
-        if probabilities.iter().any(|p| !p.is_finite())
+        if !frame.is_finite()
             || candidates.clone().any(|c| !c.probability.is_finite() || c.wrist_pose.validate().is_err())
         {
             if self.stats.bad_output == 0 {
@@ -132,9 +127,52 @@ impl GraspPredictor {
             self.stats.bad_output += 1;
             return out;
         }
+        let fused = self.reach.observe(object, hand.trace.capture_ns, Some(hand.pose.translation), Some(&frame));
+        if let Some(fused) = fused {
+            out.reach = reach_state(object, &fused);
+            self.stats.in_reach += 1;
+        }
         out.flags |= flags::VALID;
         self.stats.predicted += 1;
         out
+    }
+}
+
+fn candidate(object: &ObjectModel, probabilities: &[f32], class: usize) -> GraspCandidate {
+    let t = object.class_translation[class];
+    let r = object.class_rotation[class];
+    GraspCandidate {
+        preshape: object.class_preshape[class],
+        cluster: class as u32,
+        probability: probabilities[class],
+        reserved: 0,
+        wrist_pose: Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
+    }
+}
+
+fn reach_state(object: &ObjectModel, fused: &ReachOutput) -> ReachState {
+    let mut state_flags = reach_flags::IN_REACH;
+    if fused.at_contact {
+        state_flags |= reach_flags::AT_CONTACT;
+    }
+    if fused.committed.is_some() {
+        state_flags |= reach_flags::COMMITTED;
+    }
+    if matches!(fused.event, CommitEvent::Flipped(_)) {
+        state_flags |= reach_flags::FLIPPED;
+    }
+    let (t, r) = (object.class_translation[fused.class], object.class_rotation[fused.class]);
+    ReachState {
+        flags: state_flags,
+        preshape: fused.preshape,
+        preshape_confidence: fused.preshape_confidence as f32,
+        committed_preshape: fused.committed.unwrap_or(0),
+        cluster: fused.class as u32,
+        cluster_probability: fused.class_probability as f32,
+        flips: fused.flips,
+        reserved: 0,
+        reach_start_ns: fused.reach_start_ns,
+        wrist_pose: Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
     }
 }
 
@@ -142,7 +180,7 @@ impl GraspPredictor {
 mod tests {
     use super::*;
     use bus_types::TraceHeader;
-    use mpfnet::checkpoint::ObjectModel;
+    use grasp_model::InputKind;
     use mpfnet::{Network, TrainConfig};
 
     fn model() -> ModelFile {
@@ -180,7 +218,7 @@ mod tests {
 
     #[test]
     fn predicts_best_and_runner_ups_in_probability_order() {
-        let mut predictor = GraspPredictor::new(model());
+        let mut predictor = GraspPredictor::new(model(), ReachConfig::default());
         let p = predictor.predict(&hand(flags::VALID));
         assert_eq!(p.flags & flags::VALID, flags::VALID);
         assert_eq!(p.trace.origin_seq, 9);
@@ -195,7 +233,7 @@ mod tests {
 
     #[test]
     fn bad_input_never_becomes_a_valid_prediction() {
-        let mut predictor = GraspPredictor::new(model());
+        let mut predictor = GraspPredictor::new(model(), ReachConfig::default());
         assert_eq!(predictor.predict(&hand(0)).flags & flags::VALID, 0, "untracked");
         assert_eq!(predictor.predict(&hand(flags::VALID | flags::STALE)).flags & flags::VALID, 0, "stale");
         let mut nan = hand(flags::VALID);
@@ -211,7 +249,7 @@ mod tests {
         assert_eq!(predictor.predict(&other).flags & flags::VALID, 0, "no network for that object");
         assert_eq!(
             predictor.stats,
-            InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1, bad_output: 0 }
+            InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1, bad_output: 0, in_reach: 0 }
         );
     }
 
@@ -222,7 +260,7 @@ mod tests {
         for layer in &mut m.objects[0].network.layers {
             layer.weight.fill(1e30);
         }
-        let mut predictor = GraspPredictor::new(m);
+        let mut predictor = GraspPredictor::new(m, ReachConfig::default());
         let mut huge = hand(flags::VALID);
         huge.pose.translation = [1e30, 1e30, 1e30];
         let p = predictor.predict(&huge);

@@ -1,0 +1,192 @@
+//! The reach so far: per-frame posteriors fused over the current reach, and the commit.
+//!
+//! One `ReachPredictor` per stream of hand samples. It finds the reach start causally
+//! ([`reach::onset`]), fuses the per-frame class posteriors of that reach ([`reach::fusion`]) and
+//! applies the commit rule ([`reach::commit`]). Posteriors of the last `replay_s` are kept, so
+//! the samples between the true start and the moment the onset is recognised (the detector needs
+//! `min_movement_s` of movement) still count. A new object resets everything; so does a new
+//! reach. Memory is bounded whatever the stream.
+
+use crate::frame::FrameOutput;
+use mpfnet::checkpoint::ObjectModel;
+use reach::commit::{CommitConfig, CommitEvent, CommitRule};
+use reach::fusion::{argmax, FusionConfig, PosteriorFilter};
+use reach::onset::{OnsetConfig, OnsetDetector, OnsetEvent, Phase};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Everything the reach predictor can be told.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReachConfig {
+    pub fusion: FusionConfig,
+    pub commit: CommitConfig,
+    pub onset: OnsetConfig,
+    /// Posteriors kept (s) for replay into a reach recognised late.
+    pub replay_s: f64,
+}
+
+impl Default for ReachConfig {
+    fn default() -> Self {
+        Self {
+            fusion: FusionConfig::default(),
+            commit: CommitConfig::default(),
+            onset: OnsetConfig::default(),
+            replay_s: 0.6,
+        }
+    }
+}
+
+/// What the predictor says after one sample, while a reach is under way or has reached contact.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReachOutput {
+    /// Capture time of the reach start (recognised causally).
+    pub reach_start_ns: u64,
+    /// Whether the reach has reached contact (the fused answer no longer changes).
+    pub at_contact: bool,
+    /// The fused class and its probability.
+    pub class: usize,
+    pub class_probability: f64,
+    /// The fused pre-shape (index into the model's pre-shapes) and its probability.
+    pub preshape: u32,
+    pub preshape_confidence: f64,
+    /// The committed pre-shape, if the rule has committed.
+    pub committed: Option<u32>,
+    pub event: CommitEvent,
+    pub flips: u32,
+}
+
+/// The per-stream state.
+#[derive(Debug, Clone)]
+pub struct ReachPredictor {
+    config: ReachConfig,
+    preshapes: usize,
+    object_id: Option<u32>,
+    onset: OnsetDetector,
+    filter: Option<PosteriorFilter>,
+    commit: CommitRule,
+    /// Recent (capture time, posterior) pairs, for replay at a late-recognised onset.
+    recent: VecDeque<(u64, Vec<f32>)>,
+    last_fused_ns: Option<u64>,
+    last: Option<ReachOutput>,
+}
+
+impl ReachPredictor {
+    pub fn new(config: ReachConfig, preshapes: usize) -> Self {
+        Self {
+            config,
+            preshapes,
+            object_id: None,
+            onset: OnsetDetector::new(config.onset),
+            filter: None,
+            commit: CommitRule::new(config.commit),
+            recent: VecDeque::new(),
+            last_fused_ns: None,
+            last: None,
+        }
+    }
+
+    /// Forgets everything (a new object, a new trial).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.config, self.preshapes);
+    }
+
+    /// The reach phase the detector is in.
+    pub fn phase(&self) -> Phase {
+        self.onset.phase()
+    }
+
+    /// One hand sample of `model`'s object, captured at `t_ns`: its position in the object
+    /// frame (None if not usable) and the network's answer for it (None if the sample was not
+    /// usable or the output not finite). Returns the fused state while a reach is under way or
+    /// at contact; None at rest, between reaches, or after a reach that timed out.
+    pub fn observe(
+        &mut self,
+        model: &ObjectModel,
+        t_ns: u64,
+        position: Option<[f64; 3]>,
+        frame: Option<&FrameOutput>,
+    ) -> Option<ReachOutput> {
+        if self.object_id != Some(model.object_id) {
+            self.reset();
+            self.object_id = Some(model.object_id);
+        }
+        let frame = frame.filter(|f| f.is_finite() && f.probabilities.len() == model.classes());
+        if let Some(f) = frame {
+            self.recent.push_back((t_ns, f.probabilities.clone()));
+        }
+        let horizon = (self.config.replay_s * 1e9) as u64;
+        while self.recent.front().is_some_and(|(t, _)| t_ns.saturating_sub(*t) > horizon) {
+            self.recent.pop_front();
+        }
+        match self.onset.update(t_ns, position) {
+            OnsetEvent::ReachStarted { start_ns } => {
+                let mut filter = PosteriorFilter::new(model.classes(), self.config.fusion);
+                self.commit.reset();
+                self.last_fused_ns = None;
+                // Replay what was seen since the start, then carry on live.
+                let replay: Vec<(u64, Vec<f32>)> =
+                    self.recent.iter().filter(|(t, _)| *t >= start_ns).cloned().collect();
+                self.filter = None;
+                self.last = None;
+                for (t, p) in &replay {
+                    self.fuse(&mut filter, model, *t, p, start_ns);
+                }
+                self.filter = Some(filter);
+                return self.last.clone();
+            }
+            OnsetEvent::TimedOut => {
+                self.filter = None;
+                self.last = None;
+                return None;
+            }
+            OnsetEvent::Contact { .. } | OnsetEvent::None => {}
+        }
+        match self.onset.phase() {
+            Phase::Reaching { start_ns } => {
+                if let (Some(mut filter), Some(f)) = (self.filter.take(), frame) {
+                    self.fuse(&mut filter, model, t_ns, &f.probabilities, start_ns);
+                    self.filter = Some(filter);
+                }
+                self.last.clone()
+            }
+            Phase::Contact { .. } => self.last.as_mut().map(|l| {
+                l.at_contact = true;
+                l.event = l.committed.map(CommitEvent::Holding).unwrap_or(CommitEvent::Undecided);
+                l.clone()
+            }),
+            Phase::Idle | Phase::TimedOut { .. } => None,
+        }
+    }
+
+    fn fuse(
+        &mut self,
+        filter: &mut PosteriorFilter,
+        model: &ObjectModel,
+        t_ns: u64,
+        probabilities: &[f32],
+        start_ns: u64,
+    ) {
+        let dt = self.last_fused_ns.map(|last| t_ns.saturating_sub(last) as f64 * 1e-9).unwrap_or(0.0);
+        if filter.update(probabilities, dt).is_err() {
+            return;
+        }
+        self.last_fused_ns = Some(t_ns);
+        let posterior = filter.posterior();
+        let (class, class_probability) = argmax(&posterior);
+        let preshapes = reach::fusion::marginal(&posterior, &model.class_preshape, self.preshapes);
+        let (preshape, preshape_confidence) = argmax(&preshapes);
+        let event = self.commit.update(&preshapes, dt);
+        self.last = Some(ReachOutput {
+            reach_start_ns: start_ns,
+            at_contact: false,
+            class,
+            class_probability,
+            preshape: preshape as u32,
+            preshape_confidence,
+            committed: self.commit.committed(),
+            event,
+            flips: self.commit.flips(),
+        });
+    }
+}
