@@ -2,13 +2,16 @@
 //! baseline on the training part, score both on the test part. The fit and the predictions
 //! are the model library's (`grasp-model`).
 
-use grasp_model::{fit_object, predict_classes, FittedObject};
+use grasp_model::{
+    evaluate_reaches, fit_object, predict_classes, FittedObject, ReachConfig, ReachEvalSetup, ReachEvaluation,
+};
 use motion_field::augment::NoiseOptions;
 use motion_field::eval::{split, Evaluation, Metrics, Protocol};
 use motion_field::knn::{knn_classify, KnnPoint};
-use motion_field::{FieldPoint, PoseMetric};
+use motion_field::{FieldPoint, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::InputKind;
 use mpfnet::{TrainConfig, TrainReport};
+use reach::commit::CommitConfig;
 
 /// What one experiment varies.
 #[derive(Debug, Clone)]
@@ -22,6 +25,19 @@ pub struct ExperimentConfig {
     pub knn_neighbours: usize,
     pub metric: PoseMetric,
     pub seed: u64,
+    /// Fusion, commit and onset settings of the reach evaluation.
+    pub reach: ReachConfig,
+}
+
+/// The commit thresholds swept for the commit curve (the configured rule is scored besides).
+pub fn commit_sweep() -> Vec<CommitConfig> {
+    let mut sweep = Vec::new();
+    for hold_s in [0.0, 0.1, 0.2] {
+        for confidence in [0.8, 0.9, 0.99] {
+            sweep.push(CommitConfig { confidence, hold_s, ..CommitConfig::default() });
+        }
+    }
+    sweep
 }
 
 /// Both methods' scores on one object.
@@ -35,10 +51,18 @@ pub struct ObjectResult {
     pub test_points: usize,
     pub report: Option<TrainReport>,
     pub train_seconds: f64,
+    /// Every method along the held-out reaches (frame by frame, causally).
+    pub reach: ReachEvaluation,
 }
 
-/// Runs one object's experiment.
-pub fn run_object(points: &[FieldPoint], object_id: u32, config: &ExperimentConfig) -> ObjectResult {
+/// Runs one object's experiment: the field-point scores, and every method along the reaches of
+/// `tracks` whose trials have test points.
+pub fn run_object(
+    points: &[FieldPoint],
+    tracks: &[&ReachTrack],
+    object_id: u32,
+    config: &ExperimentConfig,
+) -> ObjectResult {
     let (train_idx, test_idx) = split(points, config.protocol, config.test_fraction, config.seed ^ object_id as u64);
     let train_points: Vec<&FieldPoint> = train_idx.iter().map(|&i| &points[i]).collect();
     let test_points: Vec<&FieldPoint> = test_idx.iter().map(|&i| &points[i]).collect();
@@ -75,8 +99,25 @@ pub fn run_object(points: &[FieldPoint], object_id: u32, config: &ExperimentConf
                 .unwrap_or(0)
         })
         .collect();
+    let test_trials: std::collections::BTreeSet<u32> = test_points.iter().map(|p| p.trial).collect();
+    let test_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| test_trials.contains(&t.trial)).collect();
+    let sweep = commit_sweep();
+    let setup = ReachEvalSetup {
+        model: &model,
+        input: config.input,
+        table: &table,
+        knn_train: &knn_train,
+        knn_neighbours: config.knn_neighbours,
+        metric: config.metric,
+        config: config.reach,
+        preshapes: table.classes.iter().map(|c| c.preshape as usize + 1).max().unwrap_or(0),
+        sweep: &sweep,
+        score_every: 4,
+    };
+    let reach = evaluate_reaches(&setup, &test_tracks);
     ObjectResult {
         object_id,
+        reach,
         mpfnet: Evaluation::score(&table, &test_points, &labels, &mpfnet_predictions),
         knn: Evaluation::score(&table, &test_points, &labels, &knn_predictions),
         classes: table.classes.len(),

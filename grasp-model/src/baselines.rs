@@ -78,9 +78,13 @@ pub fn minimum_jerk_endpoint(history: &[(f64, FieldPose)]) -> Option<FieldPose> 
             }
         })
         .collect();
+    // Durations from just past the present to four times the elapsed time (a reach seen for a
+    // few tens of ms says little about its length; very long fits extrapolate from a profile
+    // that has barely begun and run off).
+    let longest = (4.0 * elapsed).clamp(0.5, 3.0);
     let mut best: Option<(f64, [f64; 3], f64)> = None;
     let mut duration = elapsed + 0.02;
-    while duration <= 3.0 {
+    while duration <= longest {
         let profile: Vec<f64> = samples.iter().map(|(t, _)| min_jerk((t - t0) / duration)).collect();
         let (end, residual) = fit_endpoint(&positions, &profile);
         if best.is_none_or(|b| residual < b.2) {
@@ -105,6 +109,12 @@ pub fn minimum_jerk_endpoint(history: &[(f64, FieldPose)]) -> Option<FieldPose> 
     }
     let duration = 0.5 * (lo + hi);
     let (translation, _) = residual_at(duration);
+    // An end point over a metre from the hand is a fit that ran off, not a reach: hold the pose.
+    let now = history.last()?.1;
+    let jump = (Vector3::from(translation) - Vector3::from(now.translation)).norm();
+    if !jump.is_finite() || jump > 1.0 {
+        return Some(now);
+    }
     let profile: Vec<f64> = samples.iter().map(|(t, _)| min_jerk((t - t0) / duration)).collect();
     let (q, _) = fit_endpoint(&rotations, &profile);
     let unit = UnitQuaternion::try_new(Quaternion::new(q[3], q[0], q[1], q[2]), 1e-9)?;

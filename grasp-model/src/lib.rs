@@ -14,10 +14,12 @@ pub mod baselines;
 mod encoding;
 mod fit;
 mod frame;
+mod reach_eval;
 mod reach_predictor;
 
 pub use encoding::{encode, encode_field, EncodeError};
 pub use fit::{fit_normalisation, fit_object, predict_classes, FittedObject};
 pub use frame::{FrameOutput, FramePredictor};
 pub use mpfnet::checkpoint::{InputKind, ModelFile, ObjectModel};
+pub use reach_eval::{evaluate_reaches, ReachEvalSetup, ReachEvaluation, METHODS};
 pub use reach_predictor::{ReachConfig, ReachOutput, ReachPredictor};

@@ -50,6 +50,8 @@ pub struct ReachOutput {
     /// The fused pre-shape (index into the model's pre-shapes) and its probability.
     pub preshape: u32,
     pub preshape_confidence: f64,
+    /// The fused posterior per pre-shape.
+    pub preshape_posterior: Vec<f64>,
     /// The committed pre-shape, if the rule has committed.
     pub committed: Option<u32>,
     pub event: CommitEvent,
@@ -67,8 +69,12 @@ pub struct ReachPredictor {
     commit: CommitRule,
     /// Recent (capture time, posterior) pairs, for replay at a late-recognised onset.
     recent: VecDeque<(u64, Vec<f32>)>,
-    last_fused_ns: Option<u64>,
     last: Option<ReachOutput>,
+    /// Fusion steps taken since the reach started (each a new `last`).
+    fused_updates: u64,
+    /// When on, every fusion step's (capture time, dt, pre-shape posterior), for an evaluation
+    /// that replays other commit thresholds over the same posteriors; drained by `take_steps`.
+    recorded_steps: Option<Vec<(u64, f64, Vec<f64>)>>,
 }
 
 impl ReachPredictor {
@@ -81,14 +87,35 @@ impl ReachPredictor {
             filter: None,
             commit: CommitRule::new(config.commit),
             recent: VecDeque::new(),
-            last_fused_ns: None,
             last: None,
+            fused_updates: 0,
+            recorded_steps: None,
         }
+    }
+
+    /// Records every fusion step until `take_steps` (off by default: a node never drains them).
+    pub fn record_steps(&mut self) {
+        self.recorded_steps.get_or_insert_with(Vec::new);
+    }
+
+    /// The fusion steps recorded since the last call (a new reach starts with its own).
+    pub fn take_steps(&mut self) -> Vec<(u64, f64, Vec<f64>)> {
+        self.recorded_steps.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Fusion steps since the current reach started (a caller replaying the commit rule
+    /// offline takes each new step's posterior).
+    pub fn fused_updates(&self) -> u64 {
+        self.fused_updates
     }
 
     /// Forgets everything (a new object, a new trial).
     pub fn reset(&mut self) {
+        let recording = self.recorded_steps.is_some();
         *self = Self::new(self.config, self.preshapes);
+        if recording {
+            self.record_steps();
+        }
     }
 
     /// The reach phase the detector is in.
@@ -112,6 +139,8 @@ impl ReachPredictor {
             self.object_id = Some(model.object_id);
         }
         let frame = frame.filter(|f| f.is_finite() && f.probabilities.len() == model.classes());
+        // The interval since the previous usable frame: what this frame's evidence is worth.
+        let frame_dt_s = self.recent.back().map(|(t, _)| t_ns.saturating_sub(*t) as f64 * 1e-9);
         if let Some(f) = frame {
             self.recent.push_back((t_ns, f.probabilities.clone()));
         }
@@ -123,14 +152,20 @@ impl ReachPredictor {
             OnsetEvent::ReachStarted { start_ns } => {
                 let mut filter = PosteriorFilter::new(model.classes(), self.config.fusion);
                 self.commit.reset();
-                self.last_fused_ns = None;
+                self.fused_updates = 0;
                 // Replay what was seen since the start, then carry on live.
-                let replay: Vec<(u64, Vec<f32>)> =
-                    self.recent.iter().filter(|(t, _)| *t >= start_ns).cloned().collect();
+                // Each frame's evidence is worth the interval since the frame before it.
+                let replay: Vec<(u64, u64, Vec<f32>)> = self
+                    .recent
+                    .iter()
+                    .zip(self.recent.iter().skip(1))
+                    .filter(|(_, (t, _))| *t >= start_ns)
+                    .map(|((before, _), (t, p))| (*t, t - before, p.clone()))
+                    .collect();
                 self.filter = None;
                 self.last = None;
-                for (t, p) in &replay {
-                    self.fuse(&mut filter, model, *t, p, start_ns);
+                for (t, dt_ns, p) in &replay {
+                    self.fuse(&mut filter, model, *t, *dt_ns as f64 * 1e-9, p, start_ns);
                 }
                 self.filter = Some(filter);
                 return self.last.clone();
@@ -144,8 +179,8 @@ impl ReachPredictor {
         }
         match self.onset.phase() {
             Phase::Reaching { start_ns } => {
-                if let (Some(mut filter), Some(f)) = (self.filter.take(), frame) {
-                    self.fuse(&mut filter, model, t_ns, &f.probabilities, start_ns);
+                if let (Some(mut filter), Some(f), Some(dt)) = (self.filter.take(), frame, frame_dt_s) {
+                    self.fuse(&mut filter, model, t_ns, dt, &f.probabilities, start_ns);
                     self.filter = Some(filter);
                 }
                 self.last.clone()
@@ -164,19 +199,22 @@ impl ReachPredictor {
         filter: &mut PosteriorFilter,
         model: &ObjectModel,
         t_ns: u64,
+        dt: f64,
         probabilities: &[f32],
         start_ns: u64,
     ) {
-        let dt = self.last_fused_ns.map(|last| t_ns.saturating_sub(last) as f64 * 1e-9).unwrap_or(0.0);
         if filter.update(probabilities, dt).is_err() {
             return;
         }
-        self.last_fused_ns = Some(t_ns);
         let posterior = filter.posterior();
         let (class, class_probability) = argmax(&posterior);
         let preshapes = reach::fusion::marginal(&posterior, &model.class_preshape, self.preshapes);
         let (preshape, preshape_confidence) = argmax(&preshapes);
         let event = self.commit.update(&preshapes, dt);
+        self.fused_updates += 1;
+        if let Some(steps) = &mut self.recorded_steps {
+            steps.push((t_ns, dt, preshapes.clone()));
+        }
         self.last = Some(ReachOutput {
             reach_start_ns: start_ns,
             at_contact: false,
@@ -184,6 +222,7 @@ impl ReachPredictor {
             class_probability,
             preshape: preshape as u32,
             preshape_confidence,
+            preshape_posterior: preshapes,
             committed: self.commit.committed(),
             event,
             flips: self.commit.flips(),

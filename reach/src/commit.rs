@@ -1,7 +1,8 @@
 //! The early-commit rule: when a controller may act on a pre-shape, and when it may change it.
 //!
 //! Commit once the fused pre-shape confidence reaches `confidence` and leads the runner-up by
-//! `margin`. After a commit the answer holds; it flips only when another pre-shape reaches
+//! `margin`, and the same pre-shape has kept that for `hold_s` (early in a reach the network can
+//! be confidently wrong for a moment). After a commit the answer holds; it flips only when another pre-shape reaches
 //! `flip_confidence` and keeps it for `flip_hold_s` (the evidence reversed strongly, not one
 //! frame's noise).
 
@@ -13,13 +14,14 @@ use serde::{Deserialize, Serialize};
 pub struct CommitConfig {
     pub confidence: f64,
     pub margin: f64,
+    pub hold_s: f64,
     pub flip_confidence: f64,
     pub flip_hold_s: f64,
 }
 
 impl Default for CommitConfig {
     fn default() -> Self {
-        Self { confidence: 0.9, margin: 0.5, flip_confidence: 0.99, flip_hold_s: 0.1 }
+        Self { confidence: 0.99, margin: 0.5, hold_s: 0.1, flip_confidence: 0.99, flip_hold_s: 0.1 }
     }
 }
 
@@ -53,12 +55,14 @@ pub struct CommitRule {
     committed: Option<u32>,
     /// A challenger to the commitment and how long (s) it has led above `flip_confidence`.
     challenger: Option<(u32, f64)>,
+    /// Before the commit: the pre-shape passing the test and for how long (s).
+    candidate: Option<(u32, f64)>,
     flips: u32,
 }
 
 impl CommitRule {
     pub fn new(config: CommitConfig) -> Self {
-        Self { config, committed: None, challenger: None, flips: 0 }
+        Self { config, committed: None, challenger: None, candidate: None, flips: 0 }
     }
 
     /// A new reach: nothing committed.
@@ -83,18 +87,27 @@ impl CommitRule {
         match self.committed {
             None => {
                 if p_best >= self.config.confidence && p_best - p_second >= self.config.margin {
-                    self.committed = Some(best);
-                    CommitEvent::Committed(best)
+                    let held = match self.candidate {
+                        Some((candidate, held)) if candidate == best => held + dt_s,
+                        _ => 0.0,
+                    };
+                    if held + 1e-9 >= self.config.hold_s {
+                        self.committed = Some(best);
+                        self.candidate = None;
+                        return CommitEvent::Committed(best);
+                    }
+                    self.candidate = Some((best, held));
                 } else {
-                    CommitEvent::Undecided
+                    self.candidate = None;
                 }
+                CommitEvent::Undecided
             }
             Some(current) if best != current && p_best >= self.config.flip_confidence => {
                 let held = match self.challenger {
                     Some((challenger, held)) if challenger == best => held + dt_s,
                     _ => 0.0,
                 };
-                if held >= self.config.flip_hold_s {
+                if held + 1e-9 >= self.config.flip_hold_s {
                     self.committed = Some(best);
                     self.challenger = None;
                     self.flips += 1;
@@ -141,13 +154,18 @@ mod tests {
 
     const DT: f64 = 1.0 / 240.0;
 
+    /// The thresholds these cases are written for (not the shipped defaults, which are tuned).
+    fn config() -> CommitConfig {
+        CommitConfig { confidence: 0.9, margin: 0.5, hold_s: 0.0, flip_confidence: 0.99, flip_hold_s: 0.1 }
+    }
+
     fn run(rule: &mut CommitRule, sequence: &[[f64; 2]]) -> Vec<CommitEvent> {
         sequence.iter().map(|p| rule.update(p, DT)).collect()
     }
 
     #[test]
     fn commits_once_confident_with_a_margin_and_then_holds() {
-        let mut rule = CommitRule::new(CommitConfig::default());
+        let mut rule = CommitRule::new(config());
         let events = run(&mut rule, &[[0.6, 0.4], [0.85, 0.15], [0.93, 0.07], [0.8, 0.2], [0.95, 0.05]]);
         assert_eq!(
             events,
@@ -163,7 +181,7 @@ mod tests {
 
     #[test]
     fn a_short_or_moderate_reversal_does_not_flip_a_strong_one_does() {
-        let mut rule = CommitRule::new(CommitConfig::default());
+        let mut rule = CommitRule::new(config());
         rule.update(&[0.95, 0.05], DT);
         // A moderate reversal (0.9 for the other) never flips.
         assert!(run(&mut rule, &[[0.1, 0.9]; 100]).iter().all(|e| *e == CommitEvent::Holding(0)));
@@ -178,8 +196,22 @@ mod tests {
     }
 
     #[test]
+    fn a_hold_time_waits_for_the_same_answer_to_last() {
+        let mut rule = CommitRule::new(CommitConfig { hold_s: 0.05, ..config() });
+        // A confident blip of the wrong pre-shape, then the right one for long enough.
+        let mut events = run(&mut rule, &[[0.02, 0.98]; 6]);
+        events.extend(run(&mut rule, &[[0.97, 0.03]; 14]));
+        assert!(events[..6].iter().all(|e| *e == CommitEvent::Undecided), "{events:?}");
+        let committed: Vec<usize> =
+            events.iter().enumerate().filter(|(_, e)| matches!(e, CommitEvent::Committed(_))).map(|(i, _)| i).collect();
+        // 0.05 s at 240 Hz is 12 steps after the first passing one.
+        assert_eq!(committed, vec![6 + 12]);
+        assert_eq!(rule.committed(), Some(0));
+    }
+
+    #[test]
     fn non_finite_posteriors_commit_nothing() {
-        let mut rule = CommitRule::new(CommitConfig::default());
+        let mut rule = CommitRule::new(config());
         assert_eq!(rule.update(&[f64::NAN, f64::NAN], DT), CommitEvent::Undecided);
         assert_eq!(rule.update(&[], DT), CommitEvent::Undecided);
     }

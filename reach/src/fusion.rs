@@ -22,7 +22,7 @@ pub struct FusionConfig {
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { switch_s: 2.0, evidence_s: 0.05, probability_floor: 1e-4 }
+        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4 }
     }
 }
 
@@ -53,9 +53,10 @@ impl PosteriorFilter {
         self.observations
     }
 
-    /// Fuses one frame's class probabilities, observed `dt_s` after the previous one (the first
-    /// observation after a reset counts in full). Non-finite or mis-sized input is refused and
-    /// leaves the state as it was.
+    /// Fuses one frame's class probabilities, observed `dt_s` after the previous frame of the
+    /// stream (for the first observation after a reset too: one frame of a 240 Hz stream is
+    /// worth `1/240 / evidence_s` of an independent look, whenever it comes). Non-finite or
+    /// mis-sized input is refused and leaves the state as it was.
     pub fn update(&mut self, probabilities: &[f32], dt_s: f64) -> Result<(), FusionError> {
         let n = self.log_posterior.len();
         if probabilities.len() != n {
@@ -67,11 +68,8 @@ impl PosteriorFilter {
         if let Some(i) = probabilities.iter().position(|p| !p.is_finite() || *p < 0.0) {
             return Err(FusionError::Probability { class: i, value: probabilities[i] });
         }
-        let (weight, stay) = if self.observations == 0 {
-            (1.0, 1.0)
-        } else {
-            ((dt_s / self.config.evidence_s).min(1.0), (-dt_s / self.config.switch_s).exp())
-        };
+        let weight = (dt_s / self.config.evidence_s).min(1.0);
+        let stay = if self.observations == 0 { 1.0 } else { (-dt_s / self.config.switch_s).exp() };
         let switch = (1.0 - stay) / n as f64;
         let floor = self.config.probability_floor;
         for (log_p, observed) in self.log_posterior.iter_mut().zip(probabilities) {
@@ -140,9 +138,9 @@ mod tests {
 
     #[test]
     fn consistent_evidence_accumulates_and_a_reset_forgets_it() {
-        let mut filter = PosteriorFilter::new(3, FusionConfig::default());
+        let mut filter = PosteriorFilter::new(3, FusionConfig { switch_s: 2.0, ..FusionConfig::default() });
         let frame = [0.5f32, 0.3, 0.2];
-        filter.update(&frame, 0.0).unwrap();
+        filter.update(&frame, 1.0 / 240.0).unwrap();
         let after_one = filter.best();
         for _ in 0..48 {
             filter.update(&frame, 1.0 / 240.0).unwrap();
@@ -181,7 +179,7 @@ mod tests {
     #[test]
     fn bad_input_is_refused_and_changes_nothing() {
         let mut filter = PosteriorFilter::new(2, FusionConfig::default());
-        filter.update(&[0.9, 0.1], 0.0).unwrap();
+        filter.update(&[0.9, 0.1], 0.01).unwrap();
         let before = filter.clone();
         assert!(matches!(filter.update(&[f32::NAN, 0.1], 0.01), Err(FusionError::Probability { class: 0, .. })));
         assert_eq!(filter.update(&[0.5, 0.3, 0.2], 0.01), Err(FusionError::Classes { expected: 2, got: 3 }));

@@ -54,6 +54,49 @@ pub struct EvalArgs {
     pub out_dir: PathBuf,
     #[command(flatten)]
     pub model: ModelArgs,
+    #[command(flatten)]
+    pub reach: ReachArgs,
+}
+
+/// Settings of the reach so far (fusion, commit rule), for scoring along held-out reaches. The
+/// defaults are the inference node's (`[nodes.infer.config.reach]`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReachArgs {
+    /// Fusion: mean time (s) between class switches of the sticky transition.
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().fusion.switch_s)]
+    pub switch_s: f64,
+    /// Fusion: time (s) over which frames count as one independent observation.
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().fusion.evidence_s)]
+    pub evidence_s: f64,
+    /// Commit once the fused pre-shape confidence reaches this...
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().commit.confidence)]
+    pub commit_confidence: f64,
+    /// ...and leads the runner-up by this much.
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().commit.margin)]
+    pub commit_margin: f64,
+    /// ...for this long (s) without a change of pre-shape.
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().commit.hold_s)]
+    pub commit_hold_s: f64,
+    /// After a commit, flip only when another pre-shape reaches this confidence...
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().commit.flip_confidence)]
+    pub flip_confidence: f64,
+    /// ...and keeps it this long (s).
+    #[arg(long, default_value_t = grasp_model::ReachConfig::default().commit.flip_hold_s)]
+    pub flip_hold_s: f64,
+}
+
+impl ReachArgs {
+    pub fn config(&self) -> grasp_model::ReachConfig {
+        let mut config = grasp_model::ReachConfig::default();
+        config.fusion.switch_s = self.switch_s;
+        config.fusion.evidence_s = self.evidence_s;
+        config.commit.confidence = self.commit_confidence;
+        config.commit.margin = self.commit_margin;
+        config.commit.hold_s = self.commit_hold_s;
+        config.commit.flip_confidence = self.flip_confidence;
+        config.commit.flip_hold_s = self.flip_hold_s;
+        config
+    }
 }
 
 struct Row {
@@ -63,6 +106,7 @@ struct Row {
     noise: String,
     mpfnet: Evaluation,
     knn: Evaluation,
+    reach: grasp_model::ReachEvaluation,
     train_seconds: f64,
 }
 
@@ -101,6 +145,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                 for noise_name in &args.noises {
                     let noise = parse_noise(noise_name, args.model.seed)?;
                     let (mut mpfnet, mut knn, mut seconds) = (Vec::new(), Vec::new(), 0.0);
+                    let mut reach = grasp_model::ReachEvaluation::default();
                     for &protocol in folds {
                         let config = ExperimentConfig {
                             k,
@@ -112,6 +157,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                             knn_neighbours: args.knn,
                             metric: PoseMetric::default(),
                             seed: args.model.seed,
+                            reach: args.reach.config(),
                         };
                         for (object_id, points) in &groups {
                             progress.set_message(format!(
@@ -120,8 +166,11 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                                 input.name()
                             ));
                             let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
-                            let result = run_object(&owned, *object_id, &config);
+                            let tracks: Vec<&motion_field::ReachTrack> =
+                                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
+                            let result = run_object(&owned, &tracks, *object_id, &config);
                             seconds += result.train_seconds;
+                            reach.merge(&result.reach);
                             mpfnet.push(result.mpfnet);
                             knn.push(result.knn);
                             progress.inc(1);
@@ -138,6 +187,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                         noise: noise_name.clone(),
                         mpfnet: combine(&mpfnet),
                         knn: combine(&knn),
+                        reach,
                         train_seconds: seconds,
                     });
                     // A long table is written after every configuration, so an interrupted run keeps
@@ -293,6 +343,16 @@ fn write_report(
         )?;
         let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
     }
+    let reach_rows: Vec<super::reach_report::ReachRow> = rows
+        .iter()
+        .map(|r| super::reach_report::ReachRow {
+            label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
+            stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
+            eval: &r.reach,
+        })
+        .collect();
+    super::reach_report::write(&args.out_dir, &reach_rows)?;
+    let _ = writeln!(md, "Along the reach, every method frame by frame (fused MPFNet, the commit rule, baselines): [reach.md](reach.md)\n");
     std::fs::write(args.out_dir.join("results.md"), &md)?;
     std::fs::write(args.out_dir.join("results.csv"), &csv)?;
     Ok(md)

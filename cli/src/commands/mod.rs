@@ -9,6 +9,7 @@ mod graph;
 mod kinds;
 mod plot;
 mod ps;
+mod reach_report;
 mod run;
 mod synth;
 mod train;

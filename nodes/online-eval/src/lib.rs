@@ -4,8 +4,9 @@
 //! the reach (hand leaving rest to contact), plus end-to-end latency from the trace headers.
 //! At exit it writes a Markdown summary into the run directory, which `mpf run` prints.
 
-use bus_types::{flags, GraspPrediction, TopicType, TrialAnnotation};
+use bus_types::{flags, reach_flags, GraspPrediction, Pose, TopicType, TrialAnnotation};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use reach::score::{CommitScore, MethodScore, TrialCommit};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write;
 
@@ -46,6 +47,8 @@ struct TrialScore {
     last_error_m: f64,
     /// Progress of the latest wrong pre-shape (None: right throughout).
     last_wrong_at: Option<f64>,
+    /// What the commit rule did in this trial's reach.
+    commit: TrialCommit,
 }
 
 /// Trials listed one by one in the summary (the rest are in the totals).
@@ -60,6 +63,18 @@ pub struct OnlineEvaluation {
     outside_reach: u64,
     invalid: u64,
     latencies_ns: Vec<u64>,
+    /// The single-frame and the fused answers, scored by the same code as `mpf eval`'s reach
+    /// evaluation (`reach::score`).
+    frame_score: MethodScore,
+    fused_score: MethodScore,
+}
+
+/// Translation (m) and rotation (rad) between a predicted and a true wrist pose.
+fn pose_error(predicted: &Pose, truth: &Pose) -> (f64, f64) {
+    let (p, g) = (predicted.translation, truth.translation);
+    let m = ((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2) + (p[2] - g[2]).powi(2)).sqrt();
+    let dot: f64 = predicted.rotation_xyzw.iter().zip(&truth.rotation_xyzw).map(|(a, b)| a * b).sum();
+    (m, 2.0 * dot.abs().min(1.0).acos())
 }
 
 impl OnlineEvaluation {
@@ -88,6 +103,7 @@ impl OnlineEvaluation {
             return;
         }
         let progress = (t - trial.reach_start_ns) as f64 / (trial.contact_ns - trial.reach_start_ns) as f64;
+        self.score_reach(index, progress, prediction);
         let tenth = &mut self.by_tenth[((progress * 10.0) as usize).min(9)];
         tenth.predictions += 1;
         tenth.preshape_right += (prediction.best.preshape == trial.preshape) as u64;
@@ -103,6 +119,54 @@ impl OnlineEvaluation {
         if !right {
             score.last_wrong_at = Some(progress);
         }
+    }
+
+    /// The fused answer and the commit, scored as `mpf eval` scores them.
+    fn score_reach(&mut self, index: usize, progress: f64, prediction: &GraspPrediction) {
+        let trial = self.trials[index];
+        let best = &prediction.best;
+        let (m, rad) = pose_error(&best.wrist_pose, &trial.grasp_in_object);
+        let right = best.preshape == trial.preshape;
+        self.frame_score.add(progress, right, m, rad, None);
+        let reach = &prediction.reach;
+        // A reach state of this trial's reach (not one recognised before the trial began).
+        if reach.flags & reach_flags::IN_REACH != 0 && reach.reach_start_ns >= trial.rest_start_ns {
+            let (m, rad) = pose_error(&reach.wrist_pose, &trial.grasp_in_object);
+            self.fused_score.add(
+                progress,
+                reach.preshape == trial.preshape,
+                m,
+                rad,
+                Some(f64::from(reach.preshape_confidence)),
+            );
+            let commit = &mut self.per_trial[index].commit;
+            if reach.flags & reach_flags::COMMITTED != 0 {
+                if commit.first_commit_at.is_none() {
+                    commit.first_commit_at = Some(progress.clamp(0.0, 1.0));
+                    commit.first_preshape = Some(reach.committed_preshape);
+                }
+                commit.final_preshape = Some(reach.committed_preshape);
+                commit.flips = reach.flips;
+            }
+        } else {
+            // Before the reach is recognised the node's answer is the single frame's.
+            self.fused_score.add(progress, right, m, rad, None);
+        }
+    }
+
+    /// The commit figures over every trial with scored predictions.
+    pub fn commit_score(&self) -> CommitScore {
+        let mut score = CommitScore::default();
+        for (trial, s) in self.trials.iter().zip(&self.per_trial).filter(|(_, s)| s.predictions > 0) {
+            score.add(trial.preshape, &s.commit);
+        }
+        score
+    }
+
+    /// Fused pre-shape accuracy over the whole reach (None before any scored prediction).
+    pub fn fused_preshape_accuracy(&self) -> Option<f64> {
+        let all = self.fused_score.overall();
+        (all.samples > 0).then(|| all.preshape_accuracy())
     }
 
     /// Pre-shape accuracy over the whole reach (None before any scored prediction).
@@ -135,26 +199,44 @@ impl OnlineEvaluation {
         if let Some(acc) = self.preshape_accuracy() {
             let _ = writeln!(md, "Pre-shape accuracy over the reach: {:.1} %.", 100.0 * acc);
         }
+        if let Some(acc) = self.fused_preshape_accuracy() {
+            let _ = writeln!(md, "Fused pre-shape accuracy over the reach: {:.1} %.", 100.0 * acc);
+        }
+        let commit = self.commit_score();
+        if commit.trials > 0 {
+            let _ = writeln!(
+                md,
+                "Commit: {:.1} % of reaches committed, committed pre-shape right in {:.1} %, median first commit at {:.0} % of the reach, {:.2} flips per reach.",
+                100.0 * commit.committed_share(),
+                100.0 * commit.committed_accuracy(),
+                100.0 * commit.median_commit_at(),
+                commit.flips_per_trial()
+            );
+        }
         let _ = writeln!(
             md,
             "End-to-end latency (source receive -> this node): p50 {:.0} us, p99 {:.0} us.\n",
             Self::percentile(&latencies, 0.5),
             Self::percentile(&latencies, 0.99)
         );
-        let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm |");
-        let _ = writeln!(md, "|---|---|---|---|");
+        let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm | fused pre-shape right % | fused error cm | fused error deg |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
         for (i, t) in self.by_tenth.iter().enumerate() {
             if t.predictions == 0 {
                 continue;
             }
+            let fused = &self.fused_score.by_tenth[i];
             let _ = writeln!(
                 md,
-                "| {}-{} % | {} | {:.1} | {:.2} |",
+                "| {}-{} % | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} |",
                 i * 10,
                 i * 10 + 10,
                 t.predictions,
                 100.0 * t.preshape_right as f64 / t.predictions as f64,
-                100.0 * t.error_m_sum / t.predictions as f64
+                100.0 * t.error_m_sum / t.predictions as f64,
+                100.0 * fused.preshape_accuracy(),
+                fused.error_cm(),
+                fused.rotation_deg()
             );
         }
         let catalogue = object_catalogue::Catalogue::ycb();
@@ -236,7 +318,7 @@ mod tests {
         let summary = eval.summary("eval");
         assert!(
             summary.contains("Pre-shape accuracy over the reach: 50.0 %")
-                && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 |"),
+                && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 | 100.0 | 0.00 | 0.0 |"),
             "{summary}"
         );
         // Per trial: wrong at 5 %, right from then on; the last prediction is exact.

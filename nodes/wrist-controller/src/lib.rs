@@ -3,8 +3,13 @@
 //! a wrist target relative to the current hand pose — pronation/supination about the fingers'
 //! axis (hand z), flexion/extension about the thumb axis (hand y) — and a pre-shape command,
 //! at most `rate_hz` commands per second of capture time.
+//!
+//! By default it acts on commits only (`act_on = "commit"`): the pre-shape the commit rule
+//! committed to over the reach so far, with the fused wrist pose, never a single frame's
+//! flicker. `act_on = "frame"` acts on each confident frame, as before. A prediction is joined
+//! only with a hand sample of the same object captured within `max_hand_age_ms` of it.
 
-use bus_types::{flags, ControllerCommand, GraspPrediction, HandInObject, Pose, TopicType};
+use bus_types::{flags, reach_flags, ControllerCommand, GraspPrediction, HandInObject, Pose, TopicType};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 
@@ -15,9 +20,28 @@ pub struct Config {
     /// Most commands per second (capture time).
     #[serde(default = "fifty")]
     pub rate_hz: f64,
-    /// Predictions less probable than this are not acted on.
+    /// Predictions less probable than this are not acted on (`act_on = "frame"`).
     #[serde(default = "min_probability")]
     pub min_probability: f32,
+    /// `commit` (act on the committed pre-shape and the fused wrist pose) or `frame`.
+    #[serde(default)]
+    pub act_on: ActOn,
+    /// The oldest hand sample (ms, capture time) a prediction may be joined with.
+    #[serde(default = "max_hand_age_ms")]
+    pub max_hand_age_ms: f64,
+}
+
+/// What the controller acts on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActOn {
+    #[default]
+    Commit,
+    Frame,
+}
+
+fn max_hand_age_ms() -> f64 {
+    50.0
 }
 
 fn fifty() -> f64 {
@@ -61,19 +85,33 @@ impl WristController {
         }
     }
 
-    /// A command for this prediction, if it is valid, confident, and the rate allows one.
+    /// A command for this prediction, if it is valid, committed (or confident, acting on
+    /// frames), joined with a hand sample of its object, and the rate allows one.
     pub fn on_prediction(&mut self, prediction: &GraspPrediction) -> Option<ControllerCommand> {
-        if prediction.flags & flags::VALID == 0 || prediction.best.probability < self.config.min_probability {
+        if prediction.flags & flags::VALID == 0 {
             return None;
         }
-        let hand = self.hand?;
+        let reach = &prediction.reach;
+        let (preshape, wrist_pose) = match self.config.act_on {
+            ActOn::Commit if reach.flags & reach_flags::COMMITTED != 0 => (reach.committed_preshape, reach.wrist_pose),
+            ActOn::Commit => return None,
+            ActOn::Frame if prediction.best.probability >= self.config.min_probability => {
+                (prediction.best.preshape, prediction.best.wrist_pose)
+            }
+            ActOn::Frame => return None,
+        };
         let now = prediction.trace.capture_ns;
+        // Never the hand of another object, nor a pose far from the prediction's moment.
+        let hand = self.hand.filter(|h| {
+            h.object_id == prediction.object_id
+                && (now.abs_diff(h.trace.capture_ns) as f64) <= self.config.max_hand_age_ms * 1e6
+        })?;
         let period = (1e9 / self.config.rate_hz.max(1e-3)) as u64;
         if self.last_command_ns.is_some_and(|last| now < last + period) {
             return None;
         }
         let current = hand.pose.to_isometry().ok()?;
-        let target = prediction.best.wrist_pose.to_isometry().ok()?;
+        let target = wrist_pose.to_isometry().ok()?;
         let relative = current.inverse() * target;
         // Rotation about hand z (fingers' axis) = pronation; about hand y = flexion.
         let (_roll_x, pitch_y, yaw_z) = relative.rotation.euler_angles();
@@ -81,7 +119,7 @@ impl WristController {
         Some(ControllerCommand {
             trace: prediction.trace,
             object_id: prediction.object_id,
-            preshape: prediction.best.preshape,
+            preshape,
             flags: flags::VALID,
             reserved: 0,
             pronation_rad: yaw_z,
@@ -114,7 +152,12 @@ mod tests {
 
     #[test]
     fn pronation_and_flexion_from_the_relative_wrist_pose_rate_limited() {
-        let mut controller = WristController::new(Config { rate_hz: 10.0, min_probability: 0.3 });
+        let mut controller = WristController::new(Config {
+            rate_hz: 10.0,
+            min_probability: 0.3,
+            act_on: ActOn::Frame,
+            max_hand_age_ms: 1e12,
+        });
         let hand = Isometry3::new(Vector3::new(0.1, 0.0, 0.2), Vector3::zeros());
         controller.on_hand(&HandInObject {
             flags: flags::VALID,
@@ -131,5 +174,44 @@ mod tests {
         let flex = hand * Isometry3::new(Vector3::zeros(), Vector3::new(0.0, 0.3, 0.0));
         let command = controller.on_prediction(&prediction(3_000_000_000, flex, 0.9)).unwrap();
         assert!((command.flexion_rad - 0.3).abs() < 1e-9 && command.pronation_rad.abs() < 1e-9);
+    }
+
+    #[test]
+    fn by_default_only_commits_move_the_wrist_and_never_with_another_objects_hand() {
+        let mut controller = WristController::new(Config {
+            rate_hz: 1000.0,
+            min_probability: 0.3,
+            act_on: ActOn::default(),
+            max_hand_age_ms: 50.0,
+        });
+        let hand = Isometry3::new(Vector3::new(0.1, 0.0, 0.2), Vector3::zeros());
+        let t = 1_000_000_000;
+        controller.on_hand(&HandInObject {
+            trace: TraceHeader::new(0, t),
+            object_id: 4,
+            flags: flags::VALID,
+            pose: Pose::from_isometry(&hand),
+            ..Default::default()
+        });
+        let target = hand * Isometry3::new(Vector3::zeros(), Vector3::new(0.0, 0.0, 0.4));
+        let mut p = prediction(t, target, 0.99);
+        p.object_id = 4;
+        assert!(controller.on_prediction(&p).is_none(), "a confident frame is not a commit");
+        p.reach = bus_types::ReachState {
+            flags: reach_flags::IN_REACH | reach_flags::COMMITTED,
+            committed_preshape: 3,
+            wrist_pose: Pose::from_isometry(&target),
+            ..Default::default()
+        };
+        let command = controller.on_prediction(&p).expect("committed");
+        assert_eq!(command.preshape, 3);
+        assert!((command.pronation_rad - 0.4).abs() < 1e-9);
+        let mut other = p;
+        other.object_id = 5;
+        other.trace.capture_ns = t + 10_000_000;
+        assert!(controller.on_prediction(&other).is_none(), "the hand sample is of another object");
+        let mut late = p;
+        late.trace.capture_ns = t + 80_000_000;
+        assert!(controller.on_prediction(&late).is_none(), "the hand sample is 80 ms old");
     }
 }

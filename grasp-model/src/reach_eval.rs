@@ -1,0 +1,200 @@
+//! Scoring every method along held-out reaches, frame by frame and causally, as the live graph
+//! would make its predictions: MPFNet on each frame, MPFNet fused over the reach (with the
+//! commit rule, and a sweep of its thresholds), kNN, and the kinematic baselines.
+
+use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
+use crate::encoding::encode_field;
+use crate::frame::FramePredictor;
+use crate::reach_predictor::{ReachConfig, ReachPredictor};
+use motion_field::eval::ClassTable;
+use motion_field::knn::{knn_classify, KnnPoint};
+use motion_field::{FieldPose, PoseMetric, ReachTrack};
+use mpfnet::checkpoint::{InputKind, ObjectModel};
+use reach::commit::{CommitConfig, CommitEvent, CommitRule};
+use reach::onset::Phase;
+use reach::score::{CommitScore, MethodScore, TrialCommit};
+
+/// The methods scored, in report order.
+pub const METHODS: [&str; 6] = ["mpfnet-frame", "mpfnet-fused", "knn", "current-pose", "constant-velocity", "min-jerk"];
+
+/// Every method's figures over a set of reaches.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReachEvaluation {
+    /// One per entry of [`METHODS`].
+    pub methods: Vec<MethodScore>,
+    /// The commit rule as configured.
+    pub commit: CommitScore,
+    /// The commit rule at each threshold of the sweep (same fused posteriors).
+    pub sweep: Vec<(CommitConfig, CommitScore)>,
+    pub trials: usize,
+    /// Trials whose reach the onset detector never recognised before contact.
+    pub onset_missed: usize,
+}
+
+impl ReachEvaluation {
+    pub fn method(&self, name: &str) -> Option<&MethodScore> {
+        METHODS.iter().position(|m| *m == name).and_then(|i| self.methods.get(i))
+    }
+
+    pub fn merge(&mut self, other: &ReachEvaluation) {
+        if self.methods.is_empty() {
+            *self = other.clone();
+            return;
+        }
+        for (a, b) in self.methods.iter_mut().zip(&other.methods) {
+            a.merge(b);
+        }
+        self.commit.merge(&other.commit);
+        for ((_, a), (_, b)) in self.sweep.iter_mut().zip(&other.sweep) {
+            a.merge(b);
+        }
+        self.trials += other.trials;
+        self.onset_missed += other.onset_missed;
+    }
+}
+
+/// What the evaluation needs of one object.
+pub struct ReachEvalSetup<'a> {
+    pub model: &'a ObjectModel,
+    pub input: InputKind,
+    pub table: &'a ClassTable,
+    pub knn_train: &'a [KnnPoint],
+    pub knn_neighbours: usize,
+    pub metric: PoseMetric,
+    pub config: ReachConfig,
+    pub preshapes: usize,
+    pub sweep: &'a [CommitConfig],
+    /// Score every n-th frame (all frames feed the predictor).
+    pub score_every: usize,
+}
+
+/// Scores every method along `tracks`.
+pub fn evaluate_reaches(setup: &ReachEvalSetup, tracks: &[&ReachTrack]) -> ReachEvaluation {
+    let mut eval = ReachEvaluation {
+        methods: vec![MethodScore::default(); METHODS.len()],
+        sweep: setup.sweep.iter().map(|c| (*c, CommitScore::default())).collect(),
+        ..Default::default()
+    };
+    for track in tracks {
+        evaluate_track(setup, track, &mut eval);
+    }
+    eval
+}
+
+fn nearest_preshape(table: &ClassTable, pose: &FieldPose, metric: &PoseMetric) -> Option<u32> {
+    table
+        .classes
+        .iter()
+        .min_by(|a, b| metric.distance(&a.pose, pose).total_cmp(&metric.distance(&b.pose, pose)))
+        .map(|c| c.preshape)
+}
+
+fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEvaluation) {
+    let model = setup.model;
+    let classes = &setup.table.classes;
+    let mut predictor = ReachPredictor::new(setup.config, setup.preshapes);
+    predictor.record_steps();
+    let mut frames = FramePredictor::default();
+    let mut history: Vec<(u64, FieldPose)> = Vec::new();
+    // (progress, dt, fused pre-shape posterior) of every fusion step, for the sweep.
+    let mut steps: Vec<(f64, f64, Vec<f64>)> = Vec::new();
+    let mut commit = TrialCommit::default();
+    let mut recognised = false;
+    let mut current_reach: Option<u64> = None;
+    for (i, (t_ns, pose)) in track.samples.iter().enumerate() {
+        let progress = track.progress(*t_ns);
+        let frame = pose.map(|p| frames.predict(model, &encode_field(&p, setup.input)));
+        let fused = predictor.observe(model, *t_ns, pose.map(|p| p.translation), frame.as_ref());
+        // The reach so far, from the recognised start on (the baselines' history).
+        match predictor.phase() {
+            Phase::Reaching { start_ns } | Phase::Contact { start_ns, .. } => {
+                recognised = true;
+                history.retain(|(t, _)| *t >= start_ns);
+            }
+            Phase::Idle | Phase::TimedOut { .. } => {
+                history.retain(|(t, _)| t_ns.saturating_sub(*t) < 300_000_000);
+            }
+        }
+        if let Some(p) = pose {
+            history.push((*t_ns, *p));
+        }
+        let new_steps = predictor.take_steps();
+        if let Some(out) = &fused {
+            if current_reach != Some(out.reach_start_ns) {
+                // A new reach (an earlier one was spurious): its own steps and commit only.
+                current_reach = Some(out.reach_start_ns);
+                steps.clear();
+                commit = TrialCommit::default();
+            }
+            if !out.at_contact {
+                // A step replayed at the onset is acted on only now: it counts at this sample.
+                steps.extend(new_steps.into_iter().map(|(_, dt, posterior)| (progress, dt, posterior)));
+            }
+            // The first commit may have happened inside a replay at the onset: take the first
+            // sample that shows one.
+            if let (None, Some(p)) = (commit.first_commit_at, out.committed) {
+                commit.first_commit_at = Some(progress.clamp(0.0, 1.0));
+                commit.first_preshape = Some(p);
+            }
+            commit.final_preshape = out.committed;
+            commit.flips = out.flips;
+        }
+        let (Some(pose), Some(frame)) = (pose, &frame) else { continue };
+        if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {
+            continue;
+        }
+        let score = |class: usize| {
+            let c = &classes[class.min(classes.len() - 1)];
+            let (m, rad) = c.pose.distance_to(&track.grasp);
+            (c.preshape == track.preshape, m, rad)
+        };
+        let frame_preshapes = reach::fusion::marginal(
+            &frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
+            &model.class_preshape,
+            setup.preshapes,
+        );
+        let best = frame.ranked()[0];
+        let (right, m, rad) = score(best);
+        eval.methods[0].add(progress, right, m, rad, Some(frame_preshapes[classes[best].preshape as usize]));
+        match &fused {
+            Some(out) => {
+                let (_, m, rad) = score(out.class);
+                eval.methods[1].add(progress, out.preshape == track.preshape, m, rad, Some(out.preshape_confidence));
+            }
+            // Before the reach is recognised the node publishes the single-frame answer alone.
+            None => {
+                eval.methods[1].add(progress, right, m, rad, Some(frame_preshapes[classes[best].preshape as usize]))
+            }
+        }
+        let seven_d = setup.input == InputKind::SevenD;
+        if let Some(class) = knn_classify(setup.knn_train, pose, setup.knn_neighbours, seven_d, &setup.metric) {
+            let (right, m, rad) = score(class);
+            eval.methods[2].add(progress, right, m, rad, None);
+        }
+        let causal: Vec<(f64, FieldPose)> = history.iter().map(|(t, p)| (*t as f64 * 1e-9, *p)).collect();
+        let baselines = [current_pose(&causal), constant_velocity(&causal, 0.05), minimum_jerk_endpoint(&causal)];
+        for (slot, predicted) in eval.methods[3..].iter_mut().zip(baselines) {
+            if let Some(predicted) = predicted {
+                let (m, rad) = predicted.distance_to(&track.grasp);
+                let right = nearest_preshape(setup.table, &predicted, &setup.metric) == Some(track.preshape);
+                slot.add(progress, right, m, rad, None);
+            }
+        }
+    }
+    eval.trials += 1;
+    eval.onset_missed += usize::from(!recognised);
+    eval.commit.add(track.preshape, &commit);
+    for (config, score) in &mut eval.sweep {
+        let mut rule = CommitRule::new(*config);
+        let mut trial = TrialCommit::default();
+        for (progress, dt, posterior) in &steps {
+            if let CommitEvent::Committed(p) = rule.update(posterior, *dt) {
+                trial.first_commit_at = Some(progress.clamp(0.0, 1.0));
+                trial.first_preshape = Some(p);
+            }
+        }
+        trial.final_preshape = rule.committed();
+        trial.flips = rule.flips();
+        score.add(track.preshape, &trial);
+    }
+}
