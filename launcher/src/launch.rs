@@ -329,7 +329,12 @@ pub fn run_pipeline(
                 bail!("run `{run_id}` is already running under {}", run_dir.display());
             }
         }
-        let _ = std::fs::remove_dir_all(&run_dir);
+        // A finished run's logs, specs and summaries are never deleted by a new run.
+        bail!(
+            "run `{run_id}` already exists under {} (a finished run: its logs, specs and summaries); \
+             choose another --run-id, or delete that directory to reuse the id",
+            run_dir.display()
+        );
     }
     std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
     let domain = BusDomain { prefix: format!("mpf_{run_id}_"), root: run_dir.join("bus") };

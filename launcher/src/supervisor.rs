@@ -145,6 +145,8 @@ impl ManagedNode {
         let parent = std::process::id() as libc::pid_t;
         let mut command = Command::new(&self.binary);
         command.arg("--spec").arg(&self.spec_path).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        // Which start of the node this is: a restarted recorder keeps what its earlier start wrote.
+        command.env(node_kit::START_ENV, self.starts.to_string());
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             command.pre_exec(move || {

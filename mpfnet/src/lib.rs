@@ -15,8 +15,8 @@ mod network;
 mod train;
 
 pub use network::softmax;
-pub use network::{Gradients, Linear, Network};
-pub use train::{train, Adam, TrainConfig, TrainReport};
+pub use network::{BatchTargets, Gradients, Linear, Network};
+pub use train::{train, train_with, Adam, Regression, TrainConfig, TrainReport};
 
 /// A small seeded generator (SplitMix64) for initialisation and shuffling, so a training run
 /// is reproducible from its config.

@@ -74,6 +74,15 @@ fn add_bias_and_activate(z: &mut Mat<f32>, bias: &[f32], relu: bool) {
     }
 }
 
+/// What a batch is trained against (see [`Network::loss_and_gradients_with`]).
+#[derive(Debug, Clone, Copy)]
+pub struct BatchTargets<'a> {
+    /// The class of each sample, among the outputs before the regressed ones.
+    pub labels: &'a [usize],
+    /// Regression targets (R, batch) for the last R outputs, and the weight of their loss.
+    pub regression: Option<(MatRef<'a, f32>, f32)>,
+}
+
 impl Network {
     /// A network with the given widths (`[in, hidden..., out]`).
     pub fn new(widths: &[usize], seed: u64) -> Self {
@@ -112,14 +121,24 @@ impl Network {
 
     /// Mean softmax cross-entropy of a batch against `labels`, and its gradients.
     pub fn loss_and_gradients(&self, x: MatRef<'_, f32>, labels: &[usize]) -> (f32, Gradients) {
+        self.loss_and_gradients_with(x, &BatchTargets { labels, regression: None })
+    }
+
+    /// The loss of a batch and its gradients: softmax cross-entropy of the first outputs against
+    /// `labels`, plus, with `regression` targets (R, batch) for the last R outputs, their mean
+    /// squared error times its weight.
+    pub fn loss_and_gradients_with(&self, x: MatRef<'_, f32>, targets: &BatchTargets<'_>) -> (f32, Gradients) {
+        let labels = targets.labels;
         let outputs = self.forward_all(x);
         let batch = x.ncols();
         let logits = outputs.last().expect("layers");
+        let regressed = targets.regression.map(|(t, _)| t.nrows()).unwrap_or(0);
+        let classes = logits.nrows() - regressed;
         let mut delta = Mat::<f32>::zeros(logits.nrows(), batch);
         let mut loss = 0.0f64;
-        let mut exps = vec![0.0f64; logits.nrows()];
+        let mut exps = vec![0.0f64; classes];
         for j in 0..batch {
-            let max = (0..logits.nrows()).map(|i| logits[(i, j)]).fold(f32::MIN, f32::max);
+            let max = (0..classes).map(|i| logits[(i, j)]).fold(f32::MIN, f32::max);
             for (i, e) in exps.iter_mut().enumerate() {
                 *e = exp_or_zero((logits[(i, j)] - max) as f64);
             }
@@ -129,6 +148,16 @@ impl Network {
                 delta[(i, j)] = ((p - if i == labels[j] { 1.0 } else { 0.0 }) / batch as f64) as f32;
             }
             loss -= ((logits[(labels[j], j)] - max) as f64) - sum.ln();
+        }
+        if let Some((target, weight)) = targets.regression {
+            let scale = f64::from(weight) / regressed.max(1) as f64;
+            for j in 0..batch {
+                for r in 0..regressed {
+                    let error = f64::from(logits[(classes + r, j)]) - f64::from(target[(r, j)]);
+                    loss += scale * error * error;
+                    delta[(classes + r, j)] = (scale * 2.0 * error / batch as f64) as f32;
+                }
+            }
         }
         let mut weight = vec![Mat::<f32>::zeros(0, 0); self.layers.len()];
         let mut bias = vec![Vec::new(); self.layers.len()];
@@ -267,6 +296,47 @@ mod tests {
             );
         }
         assert!(checked >= 12);
+    }
+
+    #[test]
+    fn the_joint_classification_and_regression_backward_matches_finite_differences() {
+        // 3 classes and 2 regressed outputs.
+        let net = Network::new(&[5, 6, 6, 5], 3);
+        let mut rng = SeededRng::new(9);
+        let x = batch(&mut rng, 5, 4);
+        let labels = [0, 2, 1, 2];
+        let target = batch(&mut rng, 2, 4);
+        let targets = BatchTargets { labels: &labels, regression: Some((target.as_ref(), 0.7)) };
+        let (_, grads) = net.loss_and_gradients_with(x.as_ref(), &targets);
+        let eps = 2e-3f32;
+        let loss = |n: &Network| n.loss_and_gradients_with(x.as_ref(), &targets).0;
+        let mut checked = 0;
+        for l in 0..net.layers.len() {
+            for i in 0..net.layers[l].outputs() {
+                for j in [0, 1] {
+                    let mut plus = net.clone();
+                    plus.layers[l].weight[(i, j)] += eps;
+                    let mut minus = net.clone();
+                    minus.layers[l].weight[(i, j)] -= eps;
+                    let numeric = (loss(&plus) - loss(&minus)) / (2.0 * eps);
+                    let analytic = grads.weight[l][(i, j)];
+                    assert!(
+                        (numeric - analytic).abs() < 2e-3 + 0.05 * analytic.abs(),
+                        "layer {l} w[{i},{j}]: {numeric} vs {analytic}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        // The regressed rows of the last layer are checked too (rows 3 and 4).
+        assert!(checked >= 2 * (6 + 6 + 5));
+        // Without regression targets the loss is the plain cross-entropy, bit for bit.
+        let plain = BatchTargets { labels: &labels, regression: None };
+        let small = Network::new(&[5, 6, 3], 3);
+        assert_eq!(
+            small.loss_and_gradients_with(x.as_ref(), &plain).0,
+            small.loss_and_gradients(x.as_ref(), &labels).0
+        );
     }
 
     #[test]

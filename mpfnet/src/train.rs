@@ -1,6 +1,6 @@
 //! The training loop: softmax cross-entropy, Adam, mini-batches, early stopping.
 
-use crate::network::{Gradients, Network};
+use crate::network::{BatchTargets, Gradients, Network};
 use crate::SeededRng;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -101,15 +101,50 @@ fn columns(features: &[Vec<f32>], indices: &[usize]) -> Mat<f32> {
     Mat::from_fn(inputs, indices.len(), |i, j| features[indices[j]][i])
 }
 
-fn mean_loss(net: &Network, features: &[Vec<f32>], labels: &[usize], indices: &[usize], batch: usize) -> f32 {
+/// Regression targets of a joint network: one vector per sample for the outputs after the
+/// classes, and the weight of their mean squared error beside the cross-entropy.
+#[derive(Debug, Clone, Copy)]
+pub struct Regression<'a> {
+    pub targets: &'a [Vec<f32>],
+    pub weight: f32,
+}
+
+/// The loss and gradients of the samples `chunk`.
+fn chunk_loss(
+    net: &Network,
+    features: &[Vec<f32>],
+    labels: &[usize],
+    regression: Option<Regression<'_>>,
+    chunk: &[usize],
+) -> (f32, Gradients) {
+    let x = columns(features, chunk);
+    let y: Vec<usize> = chunk.iter().map(|&i| labels[i]).collect();
+    match regression {
+        None => net.loss_and_gradients(x.as_ref(), &y),
+        Some(r) => {
+            let t = columns(r.targets, chunk);
+            net.loss_and_gradients_with(
+                x.as_ref(),
+                &BatchTargets { labels: &y, regression: Some((t.as_ref(), r.weight)) },
+            )
+        }
+    }
+}
+
+fn mean_loss(
+    net: &Network,
+    features: &[Vec<f32>],
+    labels: &[usize],
+    regression: Option<Regression<'_>>,
+    indices: &[usize],
+    batch: usize,
+) -> f32 {
     if indices.is_empty() {
         return f32::NAN;
     }
     let mut total = 0.0f64;
     for chunk in indices.chunks(batch.max(1)) {
-        let x = columns(features, chunk);
-        let y: Vec<usize> = chunk.iter().map(|&i| labels[i]).collect();
-        total += net.loss_and_gradients(x.as_ref(), &y).0 as f64 * chunk.len() as f64;
+        total += chunk_loss(net, features, labels, regression, chunk).0 as f64 * chunk.len() as f64;
     }
     (total / indices.len() as f64) as f32
 }
@@ -121,12 +156,25 @@ pub fn train(
     labels: &[usize],
     classes: usize,
     config: &TrainConfig,
+    progress: impl FnMut(usize, f32, f32),
+) -> (Network, TrainReport) {
+    train_with(features, labels, classes, None, config, progress)
+}
+
+/// [`train`] with, optionally, regression targets for outputs after the classes (a joint
+/// network: `classes + targets[0].len()` outputs).
+pub fn train_with(
+    features: &[Vec<f32>],
+    labels: &[usize],
+    classes: usize,
+    regression: Option<Regression<'_>>,
+    config: &TrainConfig,
     mut progress: impl FnMut(usize, f32, f32),
 ) -> (Network, TrainReport) {
     let inputs = features.first().map(Vec::len).unwrap_or(0);
     let mut widths = vec![inputs];
     widths.extend(&config.hidden);
-    widths.push(classes);
+    widths.push(classes + regression.and_then(|r| r.targets.first()).map(Vec::len).unwrap_or(0));
     let mut net = Network::new(&widths, config.seed);
     let mut rng = SeededRng::new(config.seed ^ 0x5EED);
     let mut order: Vec<usize> = (0..features.len()).collect();
@@ -149,16 +197,17 @@ pub fn train(
         rng.shuffle(&mut training);
         let mut epoch_loss = 0.0f64;
         for chunk in training.chunks(config.batch_size.max(1)) {
-            let x = columns(features, chunk);
-            let y: Vec<usize> = chunk.iter().map(|&i| labels[i]).collect();
-            let (loss, grads) = net.loss_and_gradients(x.as_ref(), &y);
+            let (loss, grads) = chunk_loss(&net, features, labels, regression, chunk);
             epoch_loss += loss as f64 * chunk.len() as f64;
             adam.update(&mut net, &grads);
         }
         let training_loss = (epoch_loss / training.len().max(1) as f64) as f32;
         // Without a validation split the training loss decides.
-        let validation_loss =
-            if validation.is_empty() { training_loss } else { mean_loss(&net, features, labels, &validation, 1024) };
+        let validation_loss = if validation.is_empty() {
+            training_loss
+        } else {
+            mean_loss(&net, features, labels, regression, &validation, 1024)
+        };
         progress(epoch, training_loss, validation_loss);
         report.epochs_run = epoch + 1;
         report.final_training_loss = training_loss;

@@ -26,6 +26,15 @@ pub use logging::init_tracing;
 pub use ports::{socket_path, AnyInbox, AnySample, Inbox, Outbox, Received, WaitSource, Waitable};
 pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
 
+/// The environment variable in which the launcher tells a node which start of it this is (1 for
+/// the first, 2 after the first restart, ...).
+pub const START_ENV: &str = "MPF_NODE_START";
+
+/// Which start of this node the process is (1 when not started by a launcher).
+pub fn start_number() -> u32 {
+    std::env::var(START_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(1)
+}
+
 /// The iceoryx2 service variant nodes use between processes.
 pub type IpcService = iceoryx2::service::ipc::Service;
 /// The in-process service variant, for tests.

@@ -16,6 +16,11 @@ fn lockstep_run(scratch: &Scratch, name: &str, frames: u64) -> (Vec<serde_json::
     let predictions = messages_on(&recording, "/infer/prediction")
         .into_iter()
         .map(|mut p| {
+            // Capture times start from the wall clock at the first release, so absolute times
+            // differ between runs: the reach start is compared as the time elapsed since it.
+            let capture = p["trace"]["capture_ns"].as_u64().unwrap();
+            let start = p["reach"]["reach_start_ns"].as_u64().unwrap();
+            p["reach"]["reach_start_ns"] = serde_json::json!(if start == 0 { 0 } else { capture - start });
             // Stamps are wall-clock times; everything else must be identical.
             p.as_object_mut().unwrap().remove("trace");
             p
@@ -33,11 +38,17 @@ fn lock_step_replay_twice_gives_identical_predictions() {
     assert_eq!(first.len() as u64, frames, "one prediction per frame");
     assert_eq!(second.len(), first.len());
     let differing = first.iter().zip(&second).filter(|(a, b)| a != b).count();
+    if let Some((a, b)) = first.iter().zip(&second).find(|(a, b)| a != b) {
+        eprintln!("the first differing prediction:\n{a}\n{b}");
+    }
     assert_eq!(differing, 0, "{differing} of {} predictions differ between the two runs", first.len());
     // Real predictions, not a constant: several classes, most samples valid.
     let classes: std::collections::BTreeSet<u64> = first.iter().filter_map(|p| p["best"]["cluster"].as_u64()).collect();
     assert!(classes.len() > 5, "{classes:?}");
     assert!(first.iter().filter(|p| p["flags"] == 1).count() as u64 > frames / 2);
+    // The fused reach state is there too, and some reaches commit.
+    let committed = first.iter().filter(|p| p["reach"]["flags"].as_u64().unwrap_or(0) & 4 != 0).count();
+    assert!(committed > 0, "no committed prediction in {} frames", first.len());
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
 

@@ -12,7 +12,7 @@ use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
 use recording_io::{RecordingWriter, WriterOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// `[nodes.<id>.config]` of a logger.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,6 +124,44 @@ impl TopicCounts {
     }
 }
 
+/// Where a logger writes: the configured file, or, when that exists (an earlier start of this
+/// logger, or another run's recording), the first free `<stem>-<n>.<ext>` beside it. A
+/// recorder never overwrites a file. Returns the path and the existing segments, oldest first.
+pub fn next_segment(configured: &Path) -> (PathBuf, Vec<PathBuf>) {
+    let mut existing = Vec::new();
+    if !configured.exists() {
+        return (configured.to_path_buf(), existing);
+    }
+    existing.push(configured.to_path_buf());
+    let stem = configured.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = configured.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    for n in 1.. {
+        let candidate = configured.with_file_name(format!("{stem}-{n}{ext}"));
+        if !candidate.exists() {
+            return (candidate, existing);
+        }
+        existing.push(candidate);
+    }
+    unreachable!("some segment number is free")
+}
+
+/// The last sequence number per bus topic in a recording this logger wrote earlier (its intact
+/// part, for a file a killed logger left), so a restarted logger counts what it missed.
+pub fn last_sequences(segment: &Path, topics: &[&str]) -> BTreeMap<String, u64> {
+    let by_mcap: BTreeMap<String, String> =
+        topics.iter().map(|t| (recording_io::mcap_topic(t), t.to_string())).collect();
+    let mut last = BTreeMap::new();
+    let _ = recording_io::stream_messages(segment, |m| {
+        if let Some(topic) = by_mcap.get(m.topic) {
+            if m.schema_name.starts_with("mpf.") {
+                let seq = last.entry(topic.clone()).or_insert(0u64);
+                *seq = (*seq).max(u64::from(m.sequence));
+            }
+        }
+    });
+    last
+}
+
 /// Which clock a recording's MCAP `log_time` follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LogClock {
@@ -198,6 +236,16 @@ impl Logger {
     pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8], log_time: u64) -> anyhow::Result<()> {
         self.writer()?.attach(name, media_type, data, log_time)?;
         Ok(())
+    }
+
+    /// Continues the counts of an earlier segment: samples after `last` count gaps from it, and
+    /// the history re-delivered to a restarted logger counts as repeats, not as new samples.
+    pub fn continue_from(&mut self, last: &BTreeMap<String, u64>) {
+        for (topic, seq) in last {
+            let counts = self.counts.entry(topic.clone()).or_default();
+            counts.last_seq = Some(*seq);
+            counts.first_seq.get_or_insert(*seq);
+        }
     }
 
     /// Registers a topic so it shows in the counts even if nothing arrives.
@@ -320,6 +368,49 @@ mod tests {
         assert_eq!(meta["source.mocap.gaps"], "1");
         assert_eq!(meta["idle.topic.received"], "0");
         assert_eq!(recording.metadata["mpf.run"]["run_id"], "t");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_recorder_never_overwrites_and_a_restart_continues_the_counts() {
+        let dir = std::env::temp_dir().join(format!("mpf-logger-seg-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let configured = dir.join("run.mcap");
+        assert_eq!(next_segment(&configured), (configured.clone(), vec![]));
+        // First start writes 0..=9, then is killed before finishing its file.
+        let mut first = Logger::create(&configured, WriterOptions::default(), BTreeMap::new()).unwrap();
+        let sample = |seq: u64| {
+            let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
+            node_kit::AnySample {
+                topic: "source.mocap".into(),
+                ty: TopicType::MocapFrame,
+                trace: frame.trace,
+                json: frame.to_json(),
+                recv_ns: 20 + seq,
+            }
+        };
+        for seq in 0..10 {
+            first.record(&sample(seq)).unwrap();
+        }
+        first.flush(100).unwrap();
+        std::mem::forget(first); // a kill: no summary, no footer
+        let (second_path, earlier) = next_segment(&configured);
+        assert_eq!(second_path, dir.join("run-1.mcap"));
+        assert_eq!(earlier, vec![configured.clone()]);
+        let last = last_sequences(&configured, &["source.mocap"]);
+        assert_eq!(last.get("source.mocap"), Some(&9));
+        let mut second = Logger::create(&second_path, WriterOptions::default(), BTreeMap::new()).unwrap();
+        second.continue_from(&last);
+        // The history re-delivers 9; 10..=12 were lost while no logger ran; 13 arrives.
+        second.record(&sample(9)).unwrap();
+        second.record(&sample(13)).unwrap();
+        let counts = second.counts["source.mocap"];
+        assert_eq!((counts.gaps, counts.repeats, counts.received), (3, 1, 2));
+        second.finish().unwrap();
+        // The first segment is still there, with its samples.
+        let kept = recording_io::read_recording(&configured, |_| true).unwrap();
+        assert_eq!(kept.messages.iter().filter(|m| m.topic == "/source/mocap").count(), 10);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,6 +1,6 @@
 //! `mpf-logger`: started by the launcher; see the library for the logic.
 
-use mpf_logger::{Config, LogClock, Logger, DESCRIPTOR};
+use mpf_logger::{last_sequences, next_segment, Config, LogClock, Logger, DESCRIPTOR};
 use node_kit::{now_ns, Next, Waitable, Wake};
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -8,15 +8,31 @@ use std::time::Duration;
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let config: Config = ctx.config()?;
-        let path = config.path_for(&ctx.spec.run_id, &ctx.spec.node_id);
+        let configured = config.path_for(&ctx.spec.run_id, &ctx.spec.node_id);
         let inboxes = ctx.subscribe_all()?;
         let topics: Vec<&str> = inboxes.iter().map(|i| i.topic()).collect();
-        let run_metadata = BTreeMap::from([
+        // Never overwrite: a restarted logger (or a reused file name) writes the next segment.
+        let (path, earlier) = next_segment(&configured);
+        let start = node_kit::start_number();
+        let mut run_metadata = BTreeMap::from([
             ("run_id".to_string(), ctx.spec.run_id.clone()),
             ("logger_node".to_string(), ctx.spec.node_id.clone()),
             ("topics".to_string(), topics.join(",")),
+            ("start".to_string(), start.to_string()),
         ]);
+        let previous = earlier.last().filter(|_| start > 1).cloned();
+        if let Some(previous) = &previous {
+            tracing::warn!(previous = %previous.display(), file = %path.display(), start, "the logger restarted; its earlier segment is kept, recording the next one");
+            run_metadata.insert("previous_segment".into(), previous.display().to_string());
+        } else if !earlier.is_empty() {
+            tracing::warn!(existing = %configured.display(), file = %path.display(), "the output file exists (another recording): it is kept, recording to a new file");
+            run_metadata.insert("kept_existing".into(), configured.display().to_string());
+        }
         let mut logger = Logger::create(&path, config.writer_options()?, run_metadata)?;
+        if let Some(previous) = &previous {
+            // Samples lost while no logger ran count as gaps from the earlier segment's last.
+            logger.continue_from(&last_sequences(previous, &topics));
+        }
         // Every node's kind and config (seeds, sigmas, files), so the recording says how it
         // was made.
         if let Some(nodes) = ctx.spec.pipeline.as_object() {
