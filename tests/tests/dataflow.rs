@@ -148,6 +148,71 @@ fn kill_9_of_the_transformer_restarts_it_and_the_gap_count_is_exact() {
 }
 
 #[test]
+fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
+    let scratch = Scratch::new("klog");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 960, 240.0); // 4 s
+    let output = scratch.path.join("out.mcap");
+    let restart = "[nodes.logger.restart]\npolicy = \"on-failure\"\nmax_restarts = 2\nbackoff_ms = 100\n";
+    let text = flow_pipeline(&recording, &output, 1.0, "")
+        .replace("flush_interval_ms = 200\n", &format!("flush_interval_ms = 200\n{restart}"));
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &text);
+    let id = run_id("klog");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1500));
+    let spec = scratch.path.join("runs").join(&id).join("specs").join("logger.json");
+    let pids = processes_with(&spec.display().to_string());
+    assert_eq!(pids.len(), 1, "one logger process");
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pids[0] as i32, libc::SIGKILL);
+    }
+    let out = run.wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
+    // The first segment is kept (its intact part: flushed every 200 ms), the restart wrote the next.
+    let second = scratch.path.join("out-1.mcap");
+    let first = recording_io::read_recording(&output, |_| true).unwrap();
+    let later = recording_io::read_recording(&second, |_| true).expect("the restarted logger's segment");
+    let seqs = |r: &recording_io::Recording| -> Vec<u64> {
+        messages_on(r, "/source/mocap").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect()
+    };
+    let (a, b) = (seqs(&first), seqs(&later));
+    assert!(a.len() > 240, "the first segment holds what came before the kill: {} frames", a.len());
+    assert!(!b.is_empty(), "the second segment holds what came after");
+    let kept: std::collections::BTreeSet<u64> = a.iter().chain(&b).copied().collect();
+    let lost = 960 - kept.len() as u64;
+    let meta = &later.metadata["mpf.logger"];
+    assert_eq!(later.metadata["mpf.run"]["previous_segment"], output.display().to_string());
+    assert_eq!(
+        meta["source.mocap.gaps"].parse::<u64>().unwrap(),
+        lost,
+        "the restarted logger counts exactly the frames no segment holds"
+    );
+}
+
+#[test]
+fn a_finished_runs_id_is_not_reused() {
+    let scratch = Scratch::new("reuse");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 48, 240.0);
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("reuse");
+    let out = start_run(&scratch, &pipeline, &id, &[]).wait(Duration::from_secs(60));
+    assert!(out.status.success());
+    let out = start_run(&scratch, &pipeline, &id, &[]).wait(Duration::from_secs(60));
+    assert!(!out.status.success(), "the second run with the same id is refused");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("already exists") && stderr.contains("--run-id"), "{stderr}");
+    assert!(
+        scratch.path.join("runs").join(&id).join("logs").join("logger.log").exists(),
+        "the first run's logs are kept"
+    );
+    assert!(recording_io::read_recording(&output, |_| true).unwrap().damage.is_none());
+}
+
+#[test]
 fn sigint_drains_in_order_and_leaves_a_complete_mcap() {
     let scratch = Scratch::new("sigint");
     let recording = scratch.path.join("in.mcap");
