@@ -53,6 +53,8 @@ pub struct ObjectResult {
     pub train_seconds: f64,
     /// Every method along the held-out reaches (frame by frame, causally).
     pub reach: ReachEvaluation,
+    /// Training time of the sequence model.
+    pub sequence_seconds: f64,
 }
 
 /// Runs one object's experiment: the field-point scores, and every method along the reaches of
@@ -101,6 +103,13 @@ pub fn run_object(
         .collect();
     let test_trials: std::collections::BTreeSet<u32> = test_points.iter().map(|p| p.trial).collect();
     let test_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| test_trials.contains(&t.trial)).collect();
+    // The sequence model on the training reaches, with the single-frame model's classes.
+    let train_trials: std::collections::BTreeSet<u32> = train_points.iter().map(|p| p.trial).collect();
+    let train_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| train_trials.contains(&t.trial)).collect();
+    let started = std::time::Instant::now();
+    let sequence =
+        grasp_model::sequence::fit_sequence(&model, &train_tracks, &table, &class_of_trial, &config.train, 4);
+    let sequence_seconds = started.elapsed().as_secs_f64();
     let sweep = commit_sweep();
     let setup = ReachEvalSetup {
         model: &model,
@@ -113,11 +122,13 @@ pub fn run_object(
         preshapes: table.classes.iter().map(|c| c.preshape as usize + 1).max().unwrap_or(0),
         sweep: &sweep,
         score_every: 4,
+        sequence: sequence.as_ref().map(|(m, _)| m),
     };
     let reach = evaluate_reaches(&setup, &test_tracks);
     ObjectResult {
         object_id,
         reach,
+        sequence_seconds,
         mpfnet: Evaluation::score(&table, &test_points, &labels, &mpfnet_predictions),
         knn: Evaluation::score(&table, &test_points, &labels, &knn_predictions),
         classes: table.classes.len(),

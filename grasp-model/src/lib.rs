@@ -16,6 +16,7 @@ mod fit;
 mod frame;
 mod reach_eval;
 mod reach_predictor;
+pub mod sequence;
 
 pub use encoding::{encode, encode_field, EncodeError};
 pub use fit::{fit_normalisation, fit_object, predict_classes, FittedObject};

@@ -6,6 +6,7 @@ use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
 use crate::encoding::encode_field;
 use crate::frame::FramePredictor;
 use crate::reach_predictor::{ReachConfig, ReachPredictor};
+use crate::sequence::{window_features, SequenceModel};
 use motion_field::eval::ClassTable;
 use motion_field::knn::{knn_classify, KnnPoint};
 use motion_field::{FieldPose, PoseMetric, ReachTrack};
@@ -15,7 +16,16 @@ use reach::onset::Phase;
 use reach::score::{CommitScore, MethodScore, TrialCommit};
 
 /// The methods scored, in report order.
-pub const METHODS: [&str; 6] = ["mpfnet-frame", "mpfnet-fused", "knn", "current-pose", "constant-velocity", "min-jerk"];
+pub const METHODS: [&str; 8] = [
+    "mpfnet-frame",
+    "mpfnet-fused",
+    "knn",
+    "current-pose",
+    "constant-velocity",
+    "min-jerk",
+    "sequence",
+    "sequence-fused",
+];
 
 /// Every method's figures over a set of reaches.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -24,6 +34,8 @@ pub struct ReachEvaluation {
     pub methods: Vec<MethodScore>,
     /// The commit rule as configured.
     pub commit: CommitScore,
+    /// The commit rule as configured, on the sequence model's fused posteriors.
+    pub commit_sequence: CommitScore,
     /// The commit rule at each threshold of the sweep (same fused posteriors).
     pub sweep: Vec<(CommitConfig, CommitScore)>,
     pub trials: usize,
@@ -45,6 +57,7 @@ impl ReachEvaluation {
             a.merge(b);
         }
         self.commit.merge(&other.commit);
+        self.commit_sequence.merge(&other.commit_sequence);
         for ((_, a), (_, b)) in self.sweep.iter_mut().zip(&other.sweep) {
             a.merge(b);
         }
@@ -66,6 +79,36 @@ pub struct ReachEvalSetup<'a> {
     pub sweep: &'a [CommitConfig],
     /// Score every n-th frame (all frames feed the predictor).
     pub score_every: usize,
+    /// The sequence model, when one was fitted.
+    pub sequence: Option<&'a SequenceModel>,
+}
+
+/// Follows what the commit rule did over one reach, from the fused outputs.
+#[derive(Default)]
+struct CommitTracker {
+    reach: Option<u64>,
+    commit: TrialCommit,
+}
+
+impl CommitTracker {
+    /// Takes one fused output at `progress`; true when it belongs to a new reach.
+    fn observe(&mut self, out: &crate::ReachOutput, progress: f64) -> bool {
+        let new_reach = self.reach != Some(out.reach_start_ns);
+        if new_reach {
+            // A new reach (an earlier one was spurious): its own commit only.
+            self.reach = Some(out.reach_start_ns);
+            self.commit = TrialCommit::default();
+        }
+        // The first commit may have happened inside a replay at the onset: take the first
+        // sample that shows one.
+        if let (None, Some(p)) = (self.commit.first_commit_at, out.committed) {
+            self.commit.first_commit_at = Some(progress.clamp(0.0, 1.0));
+            self.commit.first_preshape = Some(p);
+        }
+        self.commit.final_preshape = out.committed;
+        self.commit.flips = out.flips;
+        new_reach
+    }
 }
 
 /// Scores every method along `tracks`.
@@ -98,9 +141,13 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     let mut history: Vec<(u64, FieldPose)> = Vec::new();
     // (progress, dt, fused pre-shape posterior) of every fusion step, for the sweep.
     let mut steps: Vec<(f64, f64, Vec<f64>)> = Vec::new();
-    let mut commit = TrialCommit::default();
+    let mut commit = CommitTracker::default();
     let mut recognised = false;
-    let mut current_reach: Option<u64> = None;
+    // The sequence model: its own window and its own fused state.
+    let mut sequence_predictor = ReachPredictor::new(setup.config, setup.preshapes);
+    let mut sequence_commit = CommitTracker::default();
+    let mut window: Vec<(f64, FieldPose)> = Vec::new();
+    let mut scratch = (Vec::new(), Vec::new());
     for (i, (t_ns, pose)) in track.samples.iter().enumerate() {
         let progress = track.progress(*t_ns);
         let frame = pose.map(|p| frames.predict(model, &encode_field(&p, setup.input)));
@@ -117,27 +164,31 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         }
         if let Some(p) = pose {
             history.push((*t_ns, *p));
+            window.push((*t_ns as f64 * 1e-9, *p));
+            let old = window.partition_point(|(t, _)| *t < *t_ns as f64 * 1e-9 - 0.25);
+            window.drain(..old);
+        }
+        let sequence = setup.sequence.and_then(|m| {
+            let now = (*pose)?;
+            let features = window_features(&window)?;
+            Some((m, m.predict(&features, &now, &mut scratch)))
+        });
+        let sequence_fused = setup.sequence.and_then(|m| {
+            let output = sequence.as_ref().map(|(_, o)| &o.frame);
+            sequence_predictor.observe(&m.classifier, *t_ns, pose.map(|p| p.translation), output)
+        });
+        if let Some(out) = &sequence_fused {
+            sequence_commit.observe(out, progress);
         }
         let new_steps = predictor.take_steps();
         if let Some(out) = &fused {
-            if current_reach != Some(out.reach_start_ns) {
-                // A new reach (an earlier one was spurious): its own steps and commit only.
-                current_reach = Some(out.reach_start_ns);
+            if commit.observe(out, progress) {
                 steps.clear();
-                commit = TrialCommit::default();
             }
             if !out.at_contact {
                 // A step replayed at the onset is acted on only now: it counts at this sample.
                 steps.extend(new_steps.into_iter().map(|(_, dt, posterior)| (progress, dt, posterior)));
             }
-            // The first commit may have happened inside a replay at the onset: take the first
-            // sample that shows one.
-            if let (None, Some(p)) = (commit.first_commit_at, out.committed) {
-                commit.first_commit_at = Some(progress.clamp(0.0, 1.0));
-                commit.first_preshape = Some(p);
-            }
-            commit.final_preshape = out.committed;
-            commit.flips = out.flips;
         }
         let (Some(pose), Some(frame)) = (pose, &frame) else { continue };
         if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {
@@ -173,7 +224,26 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         }
         let causal: Vec<(f64, FieldPose)> = history.iter().map(|(t, p)| (*t as f64 * 1e-9, *p)).collect();
         let baselines = [current_pose(&causal), constant_velocity(&causal, 0.05), minimum_jerk_endpoint(&causal)];
-        for (slot, predicted) in eval.methods[3..].iter_mut().zip(baselines) {
+        if let Some((m, out)) = &sequence {
+            let best = out.frame.ranked()[0];
+            let wrist = out.wrist.unwrap_or(classes[best].pose);
+            let (wm, wrad) = wrist.distance_to(&track.grasp);
+            let preshapes = reach::fusion::marginal(
+                &out.frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
+                &m.classifier.class_preshape,
+                setup.preshapes,
+            );
+            let best_preshape = classes[best].preshape;
+            let right = best_preshape == track.preshape;
+            eval.methods[6].add(progress, right, wm, wrad, Some(preshapes[best_preshape as usize]));
+            match &sequence_fused {
+                Some(f) => {
+                    eval.methods[7].add(progress, f.preshape == track.preshape, wm, wrad, Some(f.preshape_confidence))
+                }
+                None => eval.methods[7].add(progress, right, wm, wrad, Some(preshapes[best_preshape as usize])),
+            }
+        }
+        for (slot, predicted) in eval.methods[3..6].iter_mut().zip(baselines) {
             if let Some(predicted) = predicted {
                 let (m, rad) = predicted.distance_to(&track.grasp);
                 let right = nearest_preshape(setup.table, &predicted, &setup.metric) == Some(track.preshape);
@@ -183,7 +253,10 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     }
     eval.trials += 1;
     eval.onset_missed += usize::from(!recognised);
-    eval.commit.add(track.preshape, &commit);
+    eval.commit.add(track.preshape, &commit.commit);
+    if setup.sequence.is_some() {
+        eval.commit_sequence.add(track.preshape, &sequence_commit.commit);
+    }
     for (config, score) in &mut eval.sweep {
         let mut rule = CommitRule::new(*config);
         let mut trial = TrialCommit::default();

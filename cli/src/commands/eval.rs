@@ -108,6 +108,7 @@ struct Row {
     knn: Evaluation,
     reach: grasp_model::ReachEvaluation,
     train_seconds: f64,
+    sequence_seconds: f64,
 }
 
 fn pct(v: f64) -> String {
@@ -144,7 +145,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
             for &k in &args.ks {
                 for noise_name in &args.noises {
                     let noise = parse_noise(noise_name, args.model.seed)?;
-                    let (mut mpfnet, mut knn, mut seconds) = (Vec::new(), Vec::new(), 0.0);
+                    let (mut mpfnet, mut knn, mut seconds, mut sequence_seconds) = (Vec::new(), Vec::new(), 0.0, 0.0);
                     let mut reach = grasp_model::ReachEvaluation::default();
                     for &protocol in folds {
                         let config = ExperimentConfig {
@@ -170,6 +171,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                                 dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
                             let result = run_object(&owned, &tracks, *object_id, &config);
                             seconds += result.train_seconds;
+                            sequence_seconds += result.sequence_seconds;
                             reach.merge(&result.reach);
                             mpfnet.push(result.mpfnet);
                             knn.push(result.knn);
@@ -189,6 +191,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                         knn: combine(&knn),
                         reach,
                         train_seconds: seconds,
+                        sequence_seconds,
                     });
                     // A long table is written after every configuration, so an interrupted run keeps
                     // what it finished.
@@ -348,6 +351,7 @@ fn write_report(
         .map(|r| super::reach_report::ReachRow {
             label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
             stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
+            sequence_seconds: r.sequence_seconds,
             eval: &r.reach,
         })
         .collect();

@@ -13,6 +13,8 @@ pub struct ReachRow<'a> {
     /// File-name stem of its plots.
     pub stem: String,
     pub eval: &'a ReachEvaluation,
+    /// Training time of the sequence models, all objects.
+    pub sequence_seconds: f64,
 }
 
 fn pct(v: f64) -> String {
@@ -41,7 +43,10 @@ pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
          Scored every 4th frame (60 Hz); progress is the share of the reach's duration (truth: leaving rest to \
          contact). Until the onset is recognised, `mpfnet-fused` is the single-frame answer (what the node \
          publishes). Baselines predict a wrist pose; their pre-shape is that of the nearest class. kNN \
-         searches the training field points (no noise).\n\n",
+         searches the training field points (no noise). `sequence` is the window model (present pose and its \
+         displacement over 40, 80, 160 ms; classes and a regressed wrist pose), trained on the training \
+         reaches; `sequence-fused` fuses its class posteriors over the reach; both answer the wrist pose with \
+         the regression.\n\n",
     );
     let mut csv = String::from("config,method,tenth,samples,preshape_accuracy,error_cm,rotation_deg\n");
     for row in rows {
@@ -49,8 +54,8 @@ pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
         let _ = writeln!(md, "## {}\n", row.label);
         let _ = writeln!(
             md,
-            "{} reaches; the onset detector missed {} of them (their frames are scored with the single-frame answer).\n",
-            e.trials, e.onset_missed
+            "{} reaches; the onset detector missed {} of them (their frames are scored with the single-frame answer). Sequence model training: {:.0} s.\n",
+            e.trials, e.onset_missed, row.sequence_seconds
         );
         let _ = writeln!(md, "| method | pre-shape % | pre-shape % from 50 % | error cm (all) | error cm at 50 % | error cm last tenth | deg at 50 % | deg last tenth | ECE |");
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
@@ -89,6 +94,9 @@ pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
             writeln!(md, "| rule | reaches | committed % | committed right % | median commit at | flips per reach |");
         let _ = writeln!(md, "|---|---|---|---|---|---|");
         commit_line(&mut md, "configured", &e.commit);
+        if e.commit_sequence.trials > 0 {
+            commit_line(&mut md, "configured, on the sequence model", &e.commit_sequence);
+        }
         for (config, score) in &e.sweep {
             commit_line(&mut md, &format!("confidence >= {}, held {} s", config.confidence, config.hold_s), score);
         }
@@ -183,7 +191,7 @@ fn write_plots(out_dir: &Path, row: &ReachRow) -> anyhow::Result<()> {
             false,
         ),
     )?;
-    let reliability: Vec<Series> = [("mpfnet-frame", 0usize), ("mpfnet-fused", 1)]
+    let reliability: Vec<Series> = [("mpfnet-frame", 0usize), ("mpfnet-fused", 1), ("sequence-fused", 7)]
         .iter()
         .map(|(name, i)| Series {
             label: name.to_string(),
