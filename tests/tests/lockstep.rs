@@ -81,6 +81,38 @@ fn the_demo_graph_in_lock_step_scores_above_its_floor_and_the_recording_carries_
     assert!(summary.matches("\n| ").count() >= 15 + 10, "tenths and per-trial rows:\n{summary}");
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
     every_valid_hand_pose_is_in_its_own_trials_object(&recording);
+    the_recorded_predictions_are_what_the_offline_path_gives(&recording);
+}
+
+/// The online/offline agreement, sample for sample: the recorded hand-in-object stream run
+/// through the inference node's library (the model contract in `grasp-model`) in-process gives
+/// exactly the predictions the node published: the frame's classes and the fused reach state.
+fn the_recorded_predictions_are_what_the_offline_path_gives(recording: &recording_io::Recording) {
+    use bus_types::{BusJson, GraspPrediction, HandInObject};
+    let model = grasp_model::ModelFile::load(&workspace_root().join("models/mpfnet-7d-k100.safetensors")).unwrap();
+    let mut offline = mpf_mpfnet_infer::GraspPredictor::new(model, grasp_model::ReachConfig::default());
+    let online: std::collections::HashMap<u64, GraspPrediction> = messages_on(recording, "/infer/prediction")
+        .iter()
+        .map(|j| GraspPrediction::from_json(j).unwrap())
+        .map(|p| (p.trace.origin_seq, p))
+        .collect();
+    let hands: Vec<HandInObject> = messages_on(recording, "/transformer/hand_in_object")
+        .iter()
+        .map(|j| HandInObject::from_json(j).unwrap())
+        .collect();
+    let (mut compared, mut in_reach) = (0, 0);
+    for hand in &hands {
+        let got = online[&hand.trace.origin_seq];
+        // Through the same JSON text as the recording (JSON parsing may round the last digit).
+        let text = serde_json::to_string(&offline.predict(hand).to_json()).unwrap();
+        let mut expected = GraspPrediction::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
+        expected.trace = got.trace;
+        assert_eq!(expected, got, "sample {}: the node and the offline path disagree", hand.trace.origin_seq);
+        compared += 1;
+        in_reach += usize::from(got.reach.flags & bus_types::reach_flags::IN_REACH != 0);
+    }
+    assert_eq!(compared, online.len());
+    assert!(in_reach > compared / 4, "{in_reach} of {compared} predictions carry a reach state");
 }
 
 /// No VALID hand-in-object sample comes from another trial's object: each names the object of
