@@ -27,6 +27,8 @@ pub struct ExperimentConfig {
     pub seed: u64,
     /// Fusion, commit and onset settings of the reach evaluation.
     pub reach: ReachConfig,
+    /// Hidden widths of the sequence model.
+    pub sequence_hidden: Vec<usize>,
 }
 
 /// The commit thresholds swept for the commit curve (the configured rule is scored besides).
@@ -107,8 +109,13 @@ pub fn run_object(
     let train_trials: std::collections::BTreeSet<u32> = train_points.iter().map(|p| p.trial).collect();
     let train_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| train_trials.contains(&t.trial)).collect();
     let started = std::time::Instant::now();
-    let sequence =
-        grasp_model::sequence::fit_sequence(&model, &train_tracks, &table, &class_of_trial, &config.train, 4);
+    let sequence = grasp_model::sequence::fit_sequence(
+        &train_tracks,
+        &table,
+        &class_of_trial,
+        &TrainConfig { hidden: config.sequence_hidden.clone(), ..config.train.clone() },
+        4,
+    );
     let sequence_seconds = started.elapsed().as_secs_f64();
     let sweep = commit_sweep();
     let setup = ReachEvalSetup {

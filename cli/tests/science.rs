@@ -168,3 +168,47 @@ fn a_recording_without_trials_is_a_clear_error() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"), "names the file");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
+    let dir = scratch("sequence");
+    let data = tiny_session(&dir);
+    let model_path = dir.join("model.safetensors");
+    run(mpf()
+        .args(["train", "--hidden", "32,32,32,32", "--epochs", "150", "--k", "100", "--sequence"])
+        .args(["--sequence-hidden", "64,64,64,64", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&model_path));
+    let model = ModelFile::load(&model_path).unwrap();
+    let mug = model.object(13).unwrap();
+    let head = mug.sequence.as_ref().expect("the file holds the sequence head");
+    let dataset = mpf::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
+    let (mut right, mut scored, mut late_error_m, mut late) = (0, 0, 0.0, 0);
+    let mut scratch = (Vec::new(), Vec::new());
+    for track in &dataset.tracks {
+        let mut window = Vec::new();
+        for (t, pose) in &track.samples {
+            let Some(pose) = pose else { continue };
+            window.push((*t as f64 * 1e-9, *pose));
+            let progress = track.progress(*t);
+            if !(0.3..=1.0).contains(&progress) {
+                continue;
+            }
+            let Some(features) = grasp_model::sequence::window_features(&window) else { continue };
+            let out = grasp_model::sequence::predict_sequence(mug, head, &features, pose, &mut scratch);
+            let best = out.frame.ranked()[0];
+            scored += 1;
+            right += usize::from(mug.class_preshape[best] == track.preshape);
+            if progress > 0.9 {
+                late += 1;
+                late_error_m += out.wrist.expect("a wrist pose").distance_to(&track.grasp).0;
+            }
+        }
+    }
+    assert!(scored > 500, "{scored} samples scored");
+    assert!(right as f64 / scored as f64 > 0.9, "{right} of {scored} pre-shapes right from 30 % of the reach on");
+    let late_cm = 100.0 * late_error_m / late.max(1) as f64;
+    assert!(late_cm < 3.0, "regressed wrist position {late_cm:.2} cm off in the last tenth of its own reaches");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

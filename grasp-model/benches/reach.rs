@@ -19,6 +19,7 @@ fn model() -> ObjectModel {
         class_cluster: (0..classes as u32).map(|c| c % 100).collect(),
         class_translation: vec![[0.0; 3]; classes],
         class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; classes],
+        sequence: None,
     }
 }
 

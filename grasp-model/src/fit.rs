@@ -65,6 +65,7 @@ pub fn fit_object(
         class_cluster: table.classes.iter().map(|c| c.cluster as u32).collect(),
         class_translation: table.classes.iter().map(|c| c.pose.translation.map(|v| v as f32)).collect(),
         class_rotation: table.classes.iter().map(|c| c.pose.rotation_xyzw.map(|v| v as f32)).collect(),
+        sequence: None,
     };
     FittedObject { model, report, table, class_of_trial }
 }

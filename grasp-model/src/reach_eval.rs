@@ -6,11 +6,12 @@ use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
 use crate::encoding::encode_field;
 use crate::frame::FramePredictor;
 use crate::reach_predictor::{ReachConfig, ReachPredictor};
-use crate::sequence::{window_features, SequenceModel};
+use crate::sequence::{predict_sequence, window_features};
 use motion_field::eval::ClassTable;
 use motion_field::knn::{knn_classify, KnnPoint};
 use motion_field::{FieldPose, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
+use mpfnet::SequenceHead;
 use reach::commit::{CommitConfig, CommitEvent, CommitRule};
 use reach::onset::Phase;
 use reach::score::{CommitScore, MethodScore, TrialCommit};
@@ -80,7 +81,7 @@ pub struct ReachEvalSetup<'a> {
     /// Score every n-th frame (all frames feed the predictor).
     pub score_every: usize,
     /// The sequence model, when one was fitted.
-    pub sequence: Option<&'a SequenceModel>,
+    pub sequence: Option<&'a SequenceHead>,
 }
 
 /// Follows what the commit rule did over one reach, from the fused outputs.
@@ -168,14 +169,14 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
             let old = window.partition_point(|(t, _)| *t < *t_ns as f64 * 1e-9 - 0.25);
             window.drain(..old);
         }
-        let sequence = setup.sequence.and_then(|m| {
+        let sequence = setup.sequence.and_then(|head| {
             let now = (*pose)?;
             let features = window_features(&window)?;
-            Some((m, m.predict(&features, &now, &mut scratch)))
+            Some((model, predict_sequence(model, head, &features, &now, &mut scratch)))
         });
-        let sequence_fused = setup.sequence.and_then(|m| {
+        let sequence_fused = setup.sequence.and_then(|_| {
             let output = sequence.as_ref().map(|(_, o)| &o.frame);
-            sequence_predictor.observe(&m.classifier, *t_ns, pose.map(|p| p.translation), output)
+            sequence_predictor.observe(model, *t_ns, pose.map(|p| p.translation), output)
         });
         if let Some(out) = &sequence_fused {
             sequence_commit.observe(out, progress);
@@ -230,7 +231,7 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
             let (wm, wrad) = wrist.distance_to(&track.grasp);
             let preshapes = reach::fusion::marginal(
                 &out.frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
-                &m.classifier.class_preshape,
+                &m.class_preshape,
                 setup.preshapes,
             );
             let best_preshape = classes[best].preshape;

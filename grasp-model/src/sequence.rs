@@ -16,7 +16,7 @@ use crate::frame::FrameOutput;
 use motion_field::eval::ClassTable;
 use motion_field::{FieldPose, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
-use mpfnet::{train_with, Network, Regression, TrainConfig, TrainReport};
+use mpfnet::{train_with, Network, Regression, SequenceHead, TrainConfig, TrainReport};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -83,33 +83,30 @@ pub fn decode_target(values: &[f32], now: &FieldPose) -> Option<FieldPose> {
     pose.translation.iter().chain(&pose.rotation_xyzw).all(|c| c.is_finite()).then_some(pose)
 }
 
-/// An object's sequence model.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SequenceModel {
-    /// The joint network (classes then the regressed outputs), its input normalisation and the
-    /// classes, in the same shape as a single-frame model so the fusion takes it as it is.
-    pub classifier: ObjectModel,
-    pub target_mean: Vec<f32>,
-    pub target_std: Vec<f32>,
-}
-
-/// One frame's answer of the sequence model.
+/// One frame's answer of the sequence head.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequenceOutput {
     pub frame: FrameOutput,
     pub wrist: Option<FieldPose>,
 }
 
-impl SequenceModel {
-    /// The answer for a window input (not normalised) taken at the present pose `now`.
-    pub fn predict(&self, features: &[f32], now: &FieldPose, scratch: &mut (Vec<f32>, Vec<f32>)) -> SequenceOutput {
-        let out = self.classifier.network.forward_one(&self.classifier.normalise(features), scratch);
-        let classes = self.classifier.classes();
-        let probabilities = mpfnet::softmax(&out[..classes]);
-        let regressed: Vec<f32> =
-            out[classes..].iter().zip(&self.target_mean).zip(&self.target_std).map(|((v, m), s)| v * s + m).collect();
-        SequenceOutput { frame: FrameOutput { probabilities }, wrist: decode_target(&regressed, now) }
-    }
+/// The answer of `object`'s sequence head for a window input (not normalised) taken at the
+/// present pose `now`: class probabilities (the object's classes) and the regressed final wrist
+/// pose.
+pub fn predict_sequence(
+    object: &ObjectModel,
+    head: &SequenceHead,
+    features: &[f32],
+    now: &FieldPose,
+    scratch: &mut (Vec<f32>, Vec<f32>),
+) -> SequenceOutput {
+    let out = head.network.forward_one(&head.normalise(features), scratch);
+    let classes = object.classes().min(out.len());
+    let probabilities = mpfnet::softmax(&out[..classes]);
+    let regressed: Vec<f32> =
+        out[classes..].iter().zip(&head.target_mean).zip(&head.target_std).map(|((v, m), s)| v * s + m).collect();
+    let wrist = if regressed.len() == REGRESSED { decode_target(&regressed, now) } else { None };
+    SequenceOutput { frame: FrameOutput { probabilities }, wrist }
 }
 
 /// Training samples of a track: every `every`-th frame from 0.1 s before the reach start to
@@ -136,13 +133,12 @@ fn track_samples(track: &ReachTrack, every: usize) -> Vec<(Vec<f32>, FieldPose)>
 /// Fits an object's sequence model on training reaches: classes from `table`/`class_of_trial`
 /// (the single-frame model's), targets the trials' final wrist poses.
 pub fn fit_sequence(
-    object: &ObjectModel,
     tracks: &[&ReachTrack],
     table: &ClassTable,
     class_of_trial: &BTreeMap<u32, usize>,
     config: &TrainConfig,
     every: usize,
-) -> Option<(SequenceModel, TrainReport)> {
+) -> Option<(SequenceHead, TrainReport)> {
     let (mut features, mut labels, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     for track in tracks {
         let Some(&class) = class_of_trial.get(&track.trial) else { continue };
@@ -164,8 +160,7 @@ pub fn fit_sequence(
     let t = normalise(&targets, &target_mean, &target_std);
     let regression = Regression { targets: &t, weight: REGRESSION_WEIGHT };
     let (network, report) = train_with(&x, &labels, table.classes.len(), Some(regression), config, |_, _, _| {});
-    let classifier = ObjectModel { network, input_mean: mean, input_std: std, ..object.clone() };
-    Some((SequenceModel { classifier, target_mean, target_std }, report))
+    Some((SequenceHead { network, input_mean: mean, input_std: std, target_mean, target_std }, report))
 }
 
 /// Network widths of a sequence model (for checks).

@@ -72,6 +72,7 @@ fn model() -> ObjectModel {
         class_cluster: vec![0, 0, 1],
         class_translation: vec![[0.0; 3]; 3],
         class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 3],
+        sequence: None,
     }
 }
 

@@ -58,6 +58,52 @@ pub struct ObjectModel {
     pub class_cluster: Vec<u32>,
     pub class_translation: Vec<[f32; 3]>,
     pub class_rotation: Vec<[f32; 4]>,
+    /// The sequence head, if the model has one: a joint network over a window of the reach
+    /// (its own inputs), with the same classes first and regressed outputs after them.
+    pub sequence: Option<SequenceHead>,
+}
+
+/// A joint network over a window input: `classes` logits, then regressed values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceHead {
+    pub network: Network,
+    pub input_mean: Vec<f32>,
+    pub input_std: Vec<f32>,
+    /// Normalisation of the regressed outputs (the network predicts `(y - mean) / std`).
+    pub target_mean: Vec<f32>,
+    pub target_std: Vec<f32>,
+}
+
+impl SequenceHead {
+    pub fn normalise(&self, raw: &[f32]) -> Vec<f32> {
+        raw.iter().zip(&self.input_mean).zip(&self.input_std).map(|((x, m), s)| (x - m) / s).collect()
+    }
+
+    fn check_values(&self) -> Result<(), String> {
+        for (l, layer) in self.network.layers.iter().enumerate() {
+            for j in 0..layer.weight.ncols() {
+                for i in 0..layer.weight.nrows() {
+                    if !layer.weight[(i, j)].is_finite() {
+                        return Err(format!("sequence layer {l} weight [{i}, {j}] is {}", layer.weight[(i, j)]));
+                    }
+                }
+            }
+            if let Some(b) = layer.bias.iter().find(|b| !b.is_finite()) {
+                return Err(format!("sequence layer {l} bias holds {b}"));
+            }
+        }
+        for (name, values) in [("input_mean", &self.input_mean), ("target_mean", &self.target_mean)] {
+            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+                return Err(format!("sequence {name} holds {v}"));
+            }
+        }
+        for (name, values) in [("input_std", &self.input_std), ("target_std", &self.target_std)] {
+            if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                return Err(format!("sequence {name} holds {v}, expected positive scales"));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl ObjectModel {
@@ -103,7 +149,10 @@ impl ObjectModel {
                 return Err(format!("class {c} rotation {q:?} is not a unit quaternion (norm {norm})"));
             }
         }
-        Ok(())
+        match &self.sequence {
+            Some(head) => head.check_values(),
+            None => Ok(()),
+        }
     }
 }
 
@@ -138,20 +187,27 @@ fn u32_bytes(values: &[u32]) -> Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
+type Buffers = Vec<(String, Dtype, Vec<usize>, Vec<u8>)>;
+
+/// A network's layers as `{prefix}.layer{l}.weight` (row-major) and `.bias` tensors.
+fn push_network(buffers: &mut Buffers, prefix: &str, network: &Network) {
+    for (l, layer) in network.layers.iter().enumerate() {
+        let (rows, cols) = (layer.outputs(), layer.inputs());
+        let row_major: Vec<f32> =
+            (0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| layer.weight[(i, j)]).collect();
+        buffers.push((format!("{prefix}.layer{l}.weight"), Dtype::F32, vec![rows, cols], f32_bytes(&row_major)));
+        buffers.push((format!("{prefix}.layer{l}.bias"), Dtype::F32, vec![rows], f32_bytes(&layer.bias)));
+    }
+}
+
 impl ModelFile {
     /// Serialises to safetensors bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
-        let mut buffers: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
+        let mut buffers: Buffers = Vec::new();
         let mut objects_meta = Vec::new();
         for o in &self.objects {
             let p = format!("obj{}", o.object_id);
-            for (l, layer) in o.network.layers.iter().enumerate() {
-                let (rows, cols) = (layer.outputs(), layer.inputs());
-                let row_major: Vec<f32> =
-                    (0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| layer.weight[(i, j)]).collect();
-                buffers.push((format!("{p}.layer{l}.weight"), Dtype::F32, vec![rows, cols], f32_bytes(&row_major)));
-                buffers.push((format!("{p}.layer{l}.bias"), Dtype::F32, vec![rows], f32_bytes(&layer.bias)));
-            }
+            push_network(&mut buffers, &p, &o.network);
             let m = o.classes();
             buffers.push((format!("{p}.input_mean"), Dtype::F32, vec![o.input_mean.len()], f32_bytes(&o.input_mean)));
             buffers.push((format!("{p}.input_std"), Dtype::F32, vec![o.input_std.len()], f32_bytes(&o.input_std)));
@@ -169,7 +225,20 @@ impl ModelFile {
                 vec![m, 4],
                 f32_bytes(&o.class_rotation.concat()),
             ));
-            objects_meta.push(serde_json::json!({ "id": o.object_id, "name": o.object_name, "layers": o.network.layers.len(), "classes": m }));
+            let mut meta = serde_json::json!({ "id": o.object_id, "name": o.object_name, "layers": o.network.layers.len(), "classes": m });
+            if let Some(head) = &o.sequence {
+                push_network(&mut buffers, &format!("{p}.seq"), &head.network);
+                for (name, values) in [
+                    ("input_mean", &head.input_mean),
+                    ("input_std", &head.input_std),
+                    ("target_mean", &head.target_mean),
+                    ("target_std", &head.target_std),
+                ] {
+                    buffers.push((format!("{p}.seq.{name}"), Dtype::F32, vec![values.len()], f32_bytes(values)));
+                }
+                meta["sequence_layers"] = head.network.layers.len().into();
+            }
+            objects_meta.push(meta);
         }
         let mut views = Vec::new();
         for (name, dtype, shape, bytes) in &buffers {
@@ -271,6 +340,45 @@ impl ModelFile {
             }
             let translation = f32s(&format!("{p}.class_translation"), &[m, 3])?;
             let rotation = f32s(&format!("{p}.class_rotation"), &[m, 4])?;
+            let sequence_layers = om["sequence_layers"].as_u64().unwrap_or(0) as usize;
+            let sequence = if sequence_layers == 0 {
+                None
+            } else {
+                let sp = format!("{p}.seq");
+                let mut seq_layers = Vec::new();
+                let inputs = tensors
+                    .tensor(&format!("{sp}.input_mean"))
+                    .map(|t| t.shape().first().copied().unwrap_or(0))
+                    .map_err(|_| Ok(format!("object {id} ({name}): tensor `{sp}.input_mean` is missing")))?;
+                let mut expected = inputs;
+                for l in 0..sequence_layers {
+                    let wname = format!("{sp}.layer{l}.weight");
+                    let shape = tensors
+                        .tensor(&wname)
+                        .map_err(|_| Ok(format!("tensor `{wname}` is missing")))?
+                        .shape()
+                        .to_vec();
+                    if shape.len() != 2 || shape[1] != expected {
+                        return Err(Ok(format!("object {id} ({name}): sequence layer {l} weight is {shape:?}, but its input has {expected} values")));
+                    }
+                    let w = f32s(&wname, &[shape[0], shape[1]])?;
+                    let bias = f32s(&format!("{sp}.layer{l}.bias"), &[shape[0]])?;
+                    let cols = shape[1];
+                    seq_layers.push(Linear { weight: Mat::from_fn(shape[0], cols, |i, j| w[i * cols + j]), bias });
+                    expected = shape[0];
+                }
+                if expected <= m {
+                    return Err(Ok(format!("object {id} ({name}): the sequence head has {expected} outputs, not the {m} classes and its regressed values")));
+                }
+                let regressed = expected - m;
+                Some(SequenceHead {
+                    network: Network { layers: seq_layers },
+                    input_mean: f32s(&format!("{sp}.input_mean"), &[inputs])?,
+                    input_std: f32s(&format!("{sp}.input_std"), &[inputs])?,
+                    target_mean: f32s(&format!("{sp}.target_mean"), &[regressed])?,
+                    target_std: f32s(&format!("{sp}.target_std"), &[regressed])?,
+                })
+            };
             let object = ObjectModel {
                 object_id: id,
                 object_name: name,
@@ -281,6 +389,7 @@ impl ModelFile {
                 class_cluster: u32s(&format!("{p}.class_cluster"), m)?,
                 class_translation: translation.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
                 class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
+                sequence,
             };
             object.check_values().map_err(|msg| Ok(format!("object {id} ({}): {msg}", object.object_name)))?;
             objects.push(object);
@@ -318,6 +427,7 @@ mod tests {
             class_cluster: vec![0, 1, 0, 1],
             class_translation: vec![[0.1, 0.0, 0.05]; 4],
             class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 4],
+            sequence: None,
         };
         ModelFile {
             input: InputKind::SevenD,
@@ -335,6 +445,23 @@ mod tests {
         let m = model();
         let back = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap();
         assert_eq!(back, m);
+        // With a sequence head (16 inputs, 4 classes + 9 regressed outputs).
+        let mut m = model();
+        m.objects[0].sequence = Some(SequenceHead {
+            network: Network::new(&[16, 8, 8, 13], 2),
+            input_mean: vec![0.5; 16],
+            input_std: vec![2.0; 16],
+            target_mean: vec![0.1; 9],
+            target_std: vec![0.3; 9],
+        });
+        let back = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap();
+        assert_eq!(back, m);
+        // A head whose outputs do not hold the classes is refused.
+        m.objects[0].sequence.as_mut().unwrap().network = Network::new(&[16, 8, 3], 2);
+        m.objects[0].sequence.as_mut().unwrap().target_mean = vec![];
+        m.objects[0].sequence.as_mut().unwrap().target_std = vec![];
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        assert!(err.contains("the sequence head has 3 outputs"), "{err}");
     }
 
     #[test]

@@ -14,6 +14,7 @@ pub mod checkpoint;
 mod network;
 mod train;
 
+pub use checkpoint::SequenceHead;
 pub use network::softmax;
 pub use network::{BatchTargets, Gradients, Linear, Network};
 pub use train::{train, train_with, Adam, Regression, TrainConfig, TrainReport};

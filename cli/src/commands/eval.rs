@@ -56,6 +56,9 @@ pub struct EvalArgs {
     pub model: ModelArgs,
     #[command(flatten)]
     pub reach: ReachArgs,
+    /// Hidden widths of the sequence model (the default is `mpf train --sequence`'s).
+    #[arg(long, value_delimiter = ',', default_value = "64,64,64,64")]
+    pub sequence_hidden: Vec<usize>,
 }
 
 /// Settings of the reach so far (fusion, commit rule), for scoring along held-out reaches. The
@@ -159,6 +162,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                             metric: PoseMetric::default(),
                             seed: args.model.seed,
                             reach: args.reach.config(),
+                            sequence_hidden: args.sequence_hidden.clone(),
                         };
                         for (object_id, points) in &groups {
                             progress.set_message(format!(

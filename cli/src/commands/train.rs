@@ -17,7 +17,7 @@ use std::process::ExitCode;
 ///
 /// Example (the default model):
 ///   mpf synth --out recordings/full.mcap --no-views
-///   mpf train --data recordings/full.mcap --out models/mpfnet-7d-k100.safetensors
+///   mpf train --data recordings/full.mcap --out models/mpfnet-7d-k100.safetensors --hidden 128,128,128,128 --epochs 30 --sequence
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
     /// A recording with mocap frames and trial annotations (`mpf synth` writes one).
@@ -40,6 +40,13 @@ pub struct TrainArgs {
     /// Only these objects (names or short names); default all in the recording.
     #[arg(long, value_delimiter = ',')]
     pub objects: Vec<String>,
+    /// Also train each object's sequence head (a window of the reach so far: classes and a
+    /// regressed final wrist pose), which mpfnet-infer then uses for the fused answer.
+    #[arg(long)]
+    pub sequence: bool,
+    /// Hidden widths of the sequence head.
+    #[arg(long, value_delimiter = ',', default_value = "64,64,64,64")]
+    pub sequence_hidden: Vec<usize>,
 }
 
 /// The network and its training; shared by `mpf train` and `mpf eval`.
@@ -105,7 +112,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let mut objects = Vec::new();
     for (object_id, points) in &groups {
         let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let grasp_model::FittedObject { model, report, .. } = fit_object(
+        let grasp_model::FittedObject { mut model, report, table, class_of_trial } = fit_object(
             points,
             *object_id,
             &name,
@@ -119,6 +126,19 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
             },
         );
         tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
+        if args.sequence {
+            progress.set_message(format!("{name}: sequence head"));
+            let tracks: Vec<&motion_field::ReachTrack> =
+                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
+            let sequence_config = TrainConfig { hidden: args.sequence_hidden.clone(), ..config.clone() };
+            match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
+                Some((head, report)) => {
+                    tracing::info!(object = %name, epochs = report.epochs_run, val_loss = report.best_validation_loss, "sequence head trained");
+                    model.sequence = Some(head);
+                }
+                None => tracing::warn!(object = %name, "no reach tracks: no sequence head"),
+            }
+        }
         objects.push(model);
         progress.inc(1);
     }

@@ -13,6 +13,7 @@
 use bus_types::{
     flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, TopicType, MAX_RUNNER_UPS,
 };
+use grasp_model::sequence::{predict_sequence, window_features};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
 use reach::commit::CommitEvent;
@@ -66,8 +67,16 @@ pub struct GraspPredictor {
     model: ModelFile,
     frame: FramePredictor,
     reach: ReachPredictor,
+    /// The recent hand poses of the current object (capture time s, pose), for the sequence
+    /// head's window; bounded to the last `WINDOW_KEPT_S`.
+    window: Vec<(f64, motion_field::FieldPose)>,
+    window_object: Option<u32>,
+    scratch: (Vec<f32>, Vec<f32>),
     pub stats: InferStats,
 }
+
+/// How much hand history the sequence window keeps (s): a little over its longest lag.
+const WINDOW_KEPT_S: f64 = 0.25;
 
 impl GraspPredictor {
     pub fn new(model: ModelFile, reach: ReachConfig) -> Self {
@@ -76,6 +85,9 @@ impl GraspPredictor {
             model,
             frame: FramePredictor::default(),
             reach: ReachPredictor::new(reach, preshapes),
+            window: Vec::new(),
+            window_object: None,
+            scratch: (Vec::new(), Vec::new()),
             stats: InferStats::default(),
         }
     }
@@ -127,9 +139,37 @@ impl GraspPredictor {
             self.stats.bad_output += 1;
             return out;
         }
-        let fused = self.reach.observe(object, hand.trace.capture_ns, Some(hand.pose.translation), Some(&frame));
+        // The reach so far: the sequence head's window answer where the model has one (its
+        // regressed wrist pose is the continuous answer), else the single frame's.
+        let t_ns = hand.trace.capture_ns;
+        let (fused, wrist) = match &object.sequence {
+            Some(head) => {
+                let now = motion_field::FieldPose {
+                    translation: hand.pose.translation,
+                    rotation_xyzw: hand.pose.rotation_xyzw,
+                };
+                if self.window_object != Some(object.object_id) {
+                    self.window.clear();
+                    self.window_object = Some(object.object_id);
+                }
+                let t_s = t_ns as f64 * 1e-9;
+                if self.window.last().is_some_and(|(t, _)| *t >= t_s) {
+                    self.window.clear(); // time went back: a new stream
+                }
+                self.window.push((t_s, now));
+                let old = self.window.partition_point(|(t, _)| *t < t_s - WINDOW_KEPT_S);
+                self.window.drain(..old);
+                let sequence = window_features(&self.window)
+                    .map(|features| predict_sequence(object, head, &features, &now, &mut self.scratch))
+                    .filter(|s| s.frame.is_finite());
+                let fused =
+                    self.reach.observe(object, t_ns, Some(hand.pose.translation), sequence.as_ref().map(|s| &s.frame));
+                (fused, sequence.and_then(|s| s.wrist))
+            }
+            None => (self.reach.observe(object, t_ns, Some(hand.pose.translation), Some(&frame)), None),
+        };
         if let Some(fused) = fused {
-            out.reach = reach_state(object, &fused);
+            out.reach = reach_state(object, &fused, wrist);
             self.stats.in_reach += 1;
         }
         out.flags |= flags::VALID;
@@ -150,7 +190,7 @@ fn candidate(object: &ObjectModel, probabilities: &[f32], class: usize) -> Grasp
     }
 }
 
-fn reach_state(object: &ObjectModel, fused: &ReachOutput) -> ReachState {
+fn reach_state(object: &ObjectModel, fused: &ReachOutput, wrist: Option<motion_field::FieldPose>) -> ReachState {
     let mut state_flags = reach_flags::IN_REACH;
     if fused.at_contact {
         state_flags |= reach_flags::AT_CONTACT;
@@ -162,6 +202,10 @@ fn reach_state(object: &ObjectModel, fused: &ReachOutput) -> ReachState {
         state_flags |= reach_flags::FLIPPED;
     }
     let (t, r) = (object.class_translation[fused.class], object.class_rotation[fused.class]);
+    let wrist_pose = match wrist {
+        Some(w) => Pose { translation: w.translation, rotation_xyzw: w.rotation_xyzw },
+        None => Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
+    };
     ReachState {
         flags: state_flags,
         preshape: fused.preshape,
@@ -172,7 +216,7 @@ fn reach_state(object: &ObjectModel, fused: &ReachOutput) -> ReachState {
         flips: fused.flips,
         reserved: 0,
         reach_start_ns: fused.reach_start_ns,
-        wrist_pose: Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
+        wrist_pose,
     }
 }
 
@@ -194,6 +238,7 @@ mod tests {
             class_cluster: vec![0, 0, 1],
             class_translation: vec![[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
             class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 3],
+            sequence: None,
         };
         ModelFile {
             input: InputKind::SevenD,
