@@ -214,8 +214,9 @@ fn prepare(
         let spec_path = specs_dir.join(format!("{}.json", node.id));
         std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)
             .with_context(|| format!("cannot write {}", spec_path.display()))?;
-        let is_source = kinds.iter().find(|k| k.kind == node.kind).is_some_and(|k| k.role == NodeRole::Source);
-        managed.push(ManagedNode::new(
+        let descriptor = kinds.iter().find(|k| k.kind == node.kind);
+        let is_source = descriptor.is_some_and(|k| k.role == NodeRole::Source);
+        let mut managed_node = ManagedNode::new(
             node.id.clone(),
             options.bin_dir.join(&node.binary),
             spec_path,
@@ -225,7 +226,9 @@ fn prepare(
             node.required,
             is_source,
             Duration::from_millis(node.shutdown_grace_ms),
-        ));
+        );
+        managed_node.is_recorder = descriptor.is_some_and(|k| k.accepts_any_input);
+        managed.push(managed_node);
     }
     Ok(Prepared { supervisor: Supervisor { nodes: managed }, _topics: handles, _bus_node: bus_node })
 }

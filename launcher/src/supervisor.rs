@@ -54,6 +54,9 @@ pub enum Decision {
 /// Longest wait between restarts.
 pub const MAX_BACKOFF: Duration = Duration::from_secs(10);
 
+/// How long a recorder may take to close its file after a repeated stop request.
+pub const RECORDER_BOUND: Duration = Duration::from_secs(5);
+
 /// The restart policy as a pure function: `restarts` is how many restarts already happened.
 pub fn decide(policy: &RestartPolicy, exit: ExitKind, restarts: u32) -> Decision {
     let can_restart = restarts < policy.max_restarts;
@@ -86,6 +89,9 @@ pub struct ManagedNode {
     pub restart: RestartPolicy,
     pub required: bool,
     pub is_source: bool,
+    /// Records every topic (a logger): stopped last, and spared a repeated stop request until it
+    /// has closed its file, within [`RECORDER_BOUND`].
+    pub is_recorder: bool,
     pub grace: Duration,
     pub status: NodeStatus,
     pub restarts: u32,
@@ -117,6 +123,7 @@ impl ManagedNode {
             restart,
             required,
             is_source,
+            is_recorder: false,
             grace,
             status: NodeStatus::NotStarted,
             restarts: 0,
@@ -308,7 +315,7 @@ impl Supervisor {
         let escalate_at = crate::signals::stop_requests() + 1;
         for index in 0..self.nodes.len() {
             if crate::signals::stop_requests() >= escalate_at.max(2) {
-                self.kill_all();
+                self.escalate(escalate_at.max(2) + 1);
                 return;
             }
             let node = &mut self.nodes[index];
@@ -341,6 +348,43 @@ impl Supervisor {
                 }
                 std::thread::sleep(Duration::from_millis(2));
             }
+        }
+        self.kill_all();
+    }
+
+    /// A further stop request during the ordered stop: every node but the recorders is killed at
+    /// once; the recorders get SIGTERM and up to `RECORDER_BOUND` to close their files (a file
+    /// without its summary defeats the standard readers), unless stop request `kill_at` comes.
+    fn escalate(&mut self, kill_at: usize) {
+        for node in self.nodes.iter_mut().filter(|n| !n.is_recorder) {
+            if node.child.is_some() {
+                node.signal(libc::SIGKILL);
+                if let Some(child) = node.child.as_mut() {
+                    let _ = child.wait();
+                }
+                node.child = None;
+                node.status = NodeStatus::Failed;
+                node.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
+            }
+        }
+        let deadline = Instant::now() + RECORDER_BOUND;
+        for node in self.nodes.iter_mut().filter(|n| n.is_recorder && n.child.is_some()) {
+            tracing::warn!(node = %node.id, "stopping at once; the recorder may close its file (up to {:?}, stop again to kill it)", RECORDER_BOUND);
+            node.signal(libc::SIGTERM);
+        }
+        while self.nodes.iter().any(|n| n.child.is_some())
+            && Instant::now() < deadline
+            && crate::signals::stop_requests() < kill_at
+        {
+            for node in self.nodes.iter_mut().filter(|n| n.child.is_some()) {
+                if let Some(exit) = node.try_reap() {
+                    tracing::info!(node = %node.id, "stopped ({exit})");
+                    if node.status == NodeStatus::Running {
+                        node.status = if exit == ExitKind::Success { NodeStatus::Finished } else { NodeStatus::Failed };
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
         }
         self.kill_all();
     }

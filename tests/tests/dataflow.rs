@@ -192,6 +192,30 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
 }
 
 #[test]
+fn two_ctrl_c_a_few_ms_apart_still_leave_a_complete_recording() {
+    let scratch = Scratch::new("int2");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 2400, 240.0); // 10 s, stopped early
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("int2");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1000));
+    run.signal(libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(5));
+    run.signal(libc::SIGINT);
+    let stopping = std::time::Instant::now();
+    let out = run.wait(Duration::from_secs(30));
+    eprintln!("stopped in {:?}: {}", stopping.elapsed(), String::from_utf8_lossy(&out.stderr));
+    assert!(stopping.elapsed() < Duration::from_secs(8), "the stop is bounded: {:?}", stopping.elapsed());
+    let recorded = recording_io::read_recording(&output, |_| true).unwrap();
+    assert!(recorded.damage.is_none(), "the logger closed its file: {:?}", recorded.damage);
+    assert!(recorded.metadata.contains_key("mpf.logger"), "with its summary");
+    assert!(!messages_on(&recorded, "/source/mocap").is_empty());
+}
+
+#[test]
 fn a_finished_runs_id_is_not_reused() {
     let scratch = Scratch::new("reuse");
     let recording = scratch.path.join("in.mcap");
