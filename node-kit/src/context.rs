@@ -105,6 +105,15 @@ where
         Some(ready.parent()?.parent()?.join("summaries"))
     }
 
+    /// This node's progress counter (`<run dir>/state/<node>.progress`) and what an earlier start
+    /// of it recorded (0 on a first start), when started by the launcher.
+    pub fn progress(&self) -> anyhow::Result<Option<(crate::Progress, u64)>> {
+        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return Ok(None) };
+        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return Ok(None) };
+        let path = run_dir.join("state").join(format!("{}.progress", self.spec.node_id));
+        crate::Progress::open(&path, crate::start_number() <= 1).map(Some)
+    }
+
     /// Opens the single-topic input `name` with its declared type `T`.
     pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
         let input = self.spec.input(name)?;

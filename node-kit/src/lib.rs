@@ -17,6 +17,7 @@ mod domain;
 pub mod lockstep;
 mod logging;
 mod ports;
+mod progress;
 mod spec;
 
 pub use clock::now_ns;
@@ -24,6 +25,7 @@ pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use logging::init_tracing;
 pub use ports::{socket_path, AnyInbox, AnySample, Inbox, Outbox, Received, WaitSource, Waitable};
+pub use progress::Progress;
 pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
 
 /// The environment variable in which the launcher tells a node which start of it this is (1 for

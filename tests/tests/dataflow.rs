@@ -192,6 +192,43 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
 }
 
 #[test]
+fn a_restarted_source_resumes_after_what_it_sent() {
+    let scratch = Scratch::new("ksrc");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 960, 240.0); // 4 s
+    let output = scratch.path.join("out.mcap");
+    let text = flow_pipeline(&recording, &output, 1.0, "").replace(
+        "speed = 1\n",
+        "speed = 1\n[nodes.source.restart]\npolicy = \"on-failure\"\nmax_restarts = 2\nbackoff_ms = 100\n",
+    );
+    assert!(text.contains("[nodes.source.restart]"), "{text}");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &text);
+    let id = run_id("ksrc");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    std::thread::sleep(Duration::from_millis(1500));
+    let spec = scratch.path.join("runs").join(&id).join("specs").join("source.json");
+    let pids = processes_with(&spec.display().to_string());
+    assert_eq!(pids.len(), 1, "one source process");
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pids[0] as i32, libc::SIGKILL);
+    }
+    let out = run.wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
+    let recorded = recording_io::read_recording(&output, |_| true).unwrap();
+    let seqs: Vec<u64> =
+        messages_on(&recorded, "/source/mocap").iter().map(|m| m["trace"]["origin_seq"].as_u64().unwrap()).collect();
+    let distinct: std::collections::BTreeSet<u64> = seqs.iter().copied().collect();
+    // Every frame once (the one in flight at the kill at most twice), numbering continued.
+    assert!(seqs.len() - distinct.len() <= 1, "{} duplicate frames", seqs.len() - distinct.len());
+    assert_eq!(distinct.len(), 960, "the whole recording, once");
+    assert_eq!(*distinct.iter().next_back().unwrap(), 959);
+    let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("source.log")).unwrap();
+    assert!(log.contains("resuming after"), "{log}");
+}
+
+#[test]
 fn two_ctrl_c_a_few_ms_apart_still_leave_a_complete_recording() {
     let scratch = Scratch::new("int2");
     let recording = scratch.path.join("in.mcap");

@@ -85,6 +85,27 @@ impl OpenFeed {
         self.frames_released
     }
 
+    /// Skips the first `items` items (frames and trial annotations) as released, so a restarted
+    /// source resumes after the last item its earlier start sent; the next one is due at
+    /// `now_ns`. Returns how many were skipped (fewer when the feed ends first).
+    pub fn skip(&mut self, items: u64, now_ns: u64) -> anyhow::Result<u64> {
+        let mut skipped = 0;
+        while skipped < items {
+            self.refill()?;
+            let is_frame = matches!(self.schedule.peek(), Some(crate::SourceItem::Frame(_)));
+            if !self.schedule.skip_front() {
+                break;
+            }
+            if is_frame {
+                self.frames_released += 1;
+            }
+            skipped += 1;
+        }
+        self.refill()?;
+        self.schedule.anchor_front_at(now_ns);
+        Ok(skipped)
+    }
+
     /// The feed's first frame (what a server announces in its model definitions).
     pub fn first_frame(&mut self) -> anyhow::Result<Option<bus_types::MocapFrame>> {
         self.refill()?;

@@ -33,14 +33,34 @@ fn main() -> std::process::ExitCode {
             Config::Synthetic(c) => mpf_mocap_source::FeedConfig::Synthetic(c),
         };
         let mut feed = feed_config.open()?;
+        // A restarted source resumes after the last item its earlier start sent (frame numbers
+        // continue), instead of sending the recording again from frame 0.
+        let (mut progress, resume_after) = match ctx.progress()? {
+            Some((progress, previous)) => (Some(progress), previous),
+            None => (None, 0),
+        };
+        if resume_after > 0 {
+            let skipped = feed.skip(resume_after, now_ns())?;
+            tracing::warn!(
+                items = skipped,
+                frames = feed.frames_released(),
+                "restarted: resuming after what the earlier start sent"
+            );
+        }
+        let mut released = resume_after;
         let mut publish = |item: SourceItem| -> anyhow::Result<()> {
             match item {
-                SourceItem::Frame(frame) => mocap.send(frame, now_ns()).map(|_| ()),
+                SourceItem::Frame(frame) => mocap.send(frame, now_ns()).map(|_| ())?,
                 SourceItem::Trial(trial) => match &trials {
-                    Some(out) => out.send(trial, now_ns()).map(|_| ()),
-                    None => Ok(()),
+                    Some(out) => out.send(trial, now_ns()).map(|_| ())?,
+                    None => (),
                 },
             }
+            released += 1;
+            if let Some(p) = &mut progress {
+                p.record(released)?;
+            }
+            Ok(())
         };
         if let Some(gate) = ctx.lockstep_gate()? {
             // Lock-step: one item at a time, each released when the graph has processed the last.

@@ -78,6 +78,11 @@ impl Schedule {
         self.queue.iter().find_map(|i| if let SourceItem::Frame(f) = i { Some(f) } else { None })
     }
 
+    /// The next item, if any.
+    pub fn peek(&self) -> Option<&SourceItem> {
+        self.queue.front()
+    }
+
     /// Items still queued.
     pub fn queued(&self) -> usize {
         self.queue.len()
@@ -88,6 +93,32 @@ impl Schedule {
         let start = self.start_wall_ns.unwrap_or(0);
         let dt = (capture_ns + self.loop_offset_ns).saturating_sub(base);
         start + (dt as f64 / self.speed) as u64
+    }
+
+    /// Drops the front item as if it had been released (a restarted source skipping what its
+    /// earlier start sent: frame numbering continues); true if there was one.
+    pub fn skip_front(&mut self) -> bool {
+        match self.queue.pop_front() {
+            Some(SourceItem::Frame(_)) => {
+                self.frames_released += 1;
+                true
+            }
+            Some(SourceItem::Trial(_)) => {
+                self.trials_released += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Re-anchors the clock so the front item is due at `now_ns` (after a skip, the rest keeps
+    /// the recorded spacing from now on instead of coming out in a burst).
+    pub fn anchor_front_at(&mut self, now_ns: u64) {
+        let Some(front) = self.queue.front().map(|i| i.capture_ns()) else { return };
+        let base = self.base_ns.unwrap_or(front);
+        let dt = (front + self.loop_offset_ns).saturating_sub(base);
+        let ahead = if self.speed == 0.0 { 0 } else { (dt as f64 / self.speed) as u64 };
+        self.start_wall_ns = Some(now_ns.saturating_sub(ahead));
     }
 
     /// Every item due at `now_ns`, re-stamped.
