@@ -107,6 +107,17 @@ fn the_recorded_predictions_are_what_the_offline_path_gives(recording: &recordin
         let text = serde_json::to_string(&offline.predict(hand).to_json()).unwrap();
         let mut expected = GraspPrediction::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
         expected.trace = got.trace;
+        // The regressed wrist pose is computed in f64 from hand poses that went through JSON
+        // text: equal to 1e-9, the rest bit for bit.
+        let (a, b) = (expected.reach.wrist_pose, got.reach.wrist_pose);
+        let close = a
+            .translation
+            .iter()
+            .chain(&a.rotation_xyzw)
+            .zip(b.translation.iter().chain(&b.rotation_xyzw))
+            .all(|(x, y)| (x - y).abs() < 1e-9);
+        assert!(close, "sample {}: wrist {a:?} vs {b:?}", hand.trace.origin_seq);
+        expected.reach.wrist_pose = got.reach.wrist_pose;
         assert_eq!(expected, got, "sample {}: the node and the offline path disagree", hand.trace.origin_seq);
         compared += 1;
         in_reach += usize::from(got.reach.flags & bus_types::reach_flags::IN_REACH != 0);
