@@ -134,6 +134,19 @@ impl ManagedNode {
         }
     }
 
+    /// SIGKILL and reap it, if it runs; it counts as failed.
+    fn kill(&mut self) {
+        if self.child.is_some() {
+            self.signal(libc::SIGKILL);
+            if let Some(child) = self.child.as_mut() {
+                let _ = child.wait();
+            }
+            self.child = None;
+            self.status = NodeStatus::Failed;
+            self.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
+        }
+    }
+
     /// The process id while running.
     pub fn pid(&self) -> Option<u32> {
         self.child.as_ref().map(|c| c.id())
@@ -356,17 +369,7 @@ impl Supervisor {
     /// once; the recorders get SIGTERM and up to `RECORDER_BOUND` to close their files (a file
     /// without its summary defeats the standard readers), unless stop request `kill_at` comes.
     fn escalate(&mut self, kill_at: usize) {
-        for node in self.nodes.iter_mut().filter(|n| !n.is_recorder) {
-            if node.child.is_some() {
-                node.signal(libc::SIGKILL);
-                if let Some(child) = node.child.as_mut() {
-                    let _ = child.wait();
-                }
-                node.child = None;
-                node.status = NodeStatus::Failed;
-                node.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
-            }
-        }
+        self.nodes.iter_mut().filter(|n| !n.is_recorder).for_each(ManagedNode::kill);
         let deadline = Instant::now() + RECORDER_BOUND;
         for node in self.nodes.iter_mut().filter(|n| n.is_recorder && n.child.is_some()) {
             tracing::warn!(node = %node.id, "stopping at once; the recorder may close its file (up to {:?}, stop again to kill it)", RECORDER_BOUND);
@@ -391,17 +394,7 @@ impl Supervisor {
 
     /// SIGKILL and reap whatever is still running.
     pub fn kill_all(&mut self) {
-        for node in &mut self.nodes {
-            if node.child.is_some() {
-                node.signal(libc::SIGKILL);
-                if let Some(child) = node.child.as_mut() {
-                    let _ = child.wait();
-                }
-                node.child = None;
-                node.status = NodeStatus::Failed;
-                node.last_exit = Some(ExitKind::Signal(libc::SIGKILL));
-            }
-        }
+        self.nodes.iter_mut().for_each(ManagedNode::kill);
     }
 }
 
