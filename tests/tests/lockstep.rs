@@ -52,6 +52,35 @@ fn lock_step_replay_twice_gives_identical_predictions() {
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
 
+#[test]
+fn the_flow_pipeline_expresses_each_trials_hand_in_its_own_object() {
+    let scratch = Scratch::new("flowobj");
+    let output = scratch.path.join("flow.mcap");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/flow-replay.toml", "--run-id", &run_id("flowobj"), "--set", "bus.lockstep=true"]);
+    command
+        .args(["--set", "source.config.max_frames=3000", "--set"])
+        .arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(120));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let trials = messages_on(&recording, "/source/trials");
+    let objects: std::collections::BTreeSet<u64> = trials.iter().map(|t| t["object_id"].as_u64().unwrap()).collect();
+    assert!(objects.len() > 1, "the recording has trials of several objects: {objects:?}");
+    let mut checked = 0;
+    for hand in messages_on(&recording, "/transformer/hand_in_object") {
+        let t = hand["trace"]["capture_ns"].as_u64().unwrap();
+        let Some(trial) = trials.iter().rev().find(|a| a["rest_start_ns"].as_u64().unwrap() <= t) else { continue };
+        assert_eq!(
+            hand["object_id"], trial["object_id"],
+            "a hand sample of trial {} carries another object",
+            trial["trial"]
+        );
+        checked += 1;
+    }
+    assert!(checked > 2000, "{checked} samples checked");
+}
+
 /// The floor the demo graph must reach, stated in the README: pre-shape accuracy over the reach
 /// of the first 15 trials of the demo session (seed 7, which the shipped model never saw), with
 /// the estimator stub's bias and jitter on the object pose. Measured: 75.8 %.
