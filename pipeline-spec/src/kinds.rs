@@ -78,6 +78,36 @@ pub fn validate_config_as<T: DeserializeOwned + Serialize>(
     serde_json::to_value(&parsed).map_err(|e| ConfigIssue { path: Vec::new(), message: e.to_string() })
 }
 
+/// Numbers a config holds, checked against the ranges that make sense: a value that parses but
+/// would silently ruin a run (a negative age, a probability of 7, NaN) is an error at `mpf check`.
+pub trait CheckRanges {
+    fn check_ranges(&self) -> Result<(), ConfigIssue>;
+}
+
+/// [`validate_config_as`], then the type's [`CheckRanges`].
+pub fn validate_checked_config_as<T: DeserializeOwned + Serialize + CheckRanges>(
+    value: &toml::Value,
+) -> Result<serde_json::Value, ConfigIssue> {
+    let json = validate_config_as::<T>(value)?;
+    // The typed value straight from TOML: JSON has no NaN, which is what must be caught here.
+    let parsed: T =
+        value.clone().try_into().map_err(|e: toml::de::Error| ConfigIssue { path: vec![], message: e.to_string() })?;
+    parsed.check_ranges()?;
+    Ok(json)
+}
+
+/// `value` at `path` (dot-separated keys) must lie in `[min, max]`; NaN lies in no range.
+pub fn check_range(path: &str, value: f64, min: f64, max: f64) -> Result<(), ConfigIssue> {
+    if value >= min && value <= max {
+        return Ok(());
+    }
+    let bound = |v: f64| if v.is_infinite() { "any".to_string() } else { v.to_string() };
+    Err(ConfigIssue {
+        path: path.split('.').map(String::from).collect(),
+        message: format!("{value} is out of range: expected {} to {}", bound(min), bound(max)),
+    })
+}
+
 /// A config validator for one variant of a tagged config.
 pub type VariantValidator = fn(&toml::Value) -> Result<serde_json::Value, ConfigIssue>;
 

@@ -21,8 +21,8 @@ mod validate;
 
 pub use diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
 pub use kinds::{
-    validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor,
-    VariantValidator,
+    check_range, validate_checked_config_as, validate_config_as, validate_tagged_config, CheckRanges, ConfigIssue,
+    NodeKindDescriptor, NodeRole, PortDescriptor, VariantValidator,
 };
 pub use load::{load_pipeline, parse_override, LoadOptions, Override};
 pub use model::{BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};

@@ -6,7 +6,9 @@
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
 use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation, TrialTimeline};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{
+    check_range, validate_checked_config_as, CheckRanges, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -52,6 +54,12 @@ impl Default for Config {
     }
 }
 
+impl CheckRanges for Config {
+    fn check_ranges(&self) -> Result<(), ConfigIssue> {
+        check_range("max_object_age_ms", self.max_object_age_ms, 0.0, 60_000.0)
+    }
+}
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "frame-transformer",
@@ -65,7 +73,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     ],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "hand_in_object", ty: TopicType::HandInObject, required: false }],
-    validate_config: validate_config_as::<Config>,
+    validate_config: validate_checked_config_as::<Config>,
 };
 
 /// Counts of what the transformer could not use, for its exit log.
@@ -399,6 +407,16 @@ mod tests {
                 }
                 None => assert_eq!(out.flags, flags::STALE),
             }
+        }
+    }
+
+    #[test]
+    fn config_rejects_ages_that_would_ruin_a_run() {
+        for bad in ["max_object_age_ms = -5.0", "max_object_age_ms = nan"] {
+            let value: toml::Value = toml::from_str(bad).unwrap();
+            let issue = (DESCRIPTOR.validate_config)(&value).unwrap_err();
+            assert_eq!(issue.path, vec!["max_object_age_ms".to_string()], "{bad}: {}", issue.message);
+            assert!(issue.message.contains("out of range"), "{}", issue.message);
         }
     }
 

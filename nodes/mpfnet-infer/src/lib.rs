@@ -15,7 +15,7 @@ use bus_types::{
 };
 use grasp_model::sequence::{predict_sequence, window_features};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
 use reach::commit::CommitEvent;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -37,6 +37,30 @@ fn default_model() -> PathBuf {
     PathBuf::from("models/mpfnet-7d-k100.safetensors")
 }
 
+impl pipeline_spec::CheckRanges for Config {
+    fn check_ranges(&self) -> Result<(), pipeline_spec::ConfigIssue> {
+        use pipeline_spec::check_range;
+        let (f, c, o) = (&self.reach.fusion, &self.reach.commit, &self.reach.onset);
+        check_range("reach.fusion.switch_s", f.switch_s, 1e-3, 3600.0)?;
+        check_range("reach.fusion.evidence_s", f.evidence_s, 1e-4, 60.0)?;
+        check_range("reach.fusion.probability_floor", f.probability_floor, 1e-12, 0.5)?;
+        check_range("reach.commit.confidence", c.confidence, 0.0, 1.0)?;
+        check_range("reach.commit.margin", c.margin, 0.0, 1.0)?;
+        check_range("reach.commit.hold_s", c.hold_s, 0.0, 60.0)?;
+        check_range("reach.commit.flip_confidence", c.flip_confidence, 0.0, 1.0)?;
+        check_range("reach.commit.flip_hold_s", c.flip_hold_s, 0.0, 60.0)?;
+        check_range("reach.onset.rest_speed", o.rest_speed, 0.0, 10.0)?;
+        check_range("reach.onset.move_speed", o.move_speed, o.rest_speed, 10.0)?;
+        check_range("reach.onset.min_movement_s", o.min_movement_s, 0.0, 10.0)?;
+        check_range("reach.onset.min_approach", o.min_approach, 0.0, 10.0)?;
+        check_range("reach.onset.contact_fraction", o.contact_fraction, 0.0, 1.0)?;
+        check_range("reach.onset.max_reach_s", o.max_reach_s, 0.01, 600.0)?;
+        check_range("reach.onset.window", o.window as f64, 2.0, 1000.0)?;
+        check_range("reach.onset.max_gap_s", o.max_gap_s, 0.0, 60.0)?;
+        check_range("reach.replay_s", self.reach.replay_s, 0.0, 10.0)
+    }
+}
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "mpfnet-infer",
@@ -46,7 +70,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     inputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true }],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: false }],
-    validate_config: validate_config_as::<Config>,
+    validate_config: pipeline_spec::validate_checked_config_as::<Config>,
 };
 
 /// Counts of samples that got no prediction, and why.
@@ -296,6 +320,17 @@ mod tests {
             predictor.stats,
             InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1, bad_output: 0, in_reach: 0 }
         );
+    }
+
+    #[test]
+    fn reach_settings_are_range_checked_with_their_path() {
+        let value: toml::Value = toml::from_str("[reach.commit]\nconfidence = 1.5").unwrap();
+        let issue = (DESCRIPTOR.validate_config)(&value).unwrap_err();
+        assert_eq!(issue.path, vec!["reach", "commit", "confidence"]);
+        let value: toml::Value = toml::from_str("[reach.fusion]\nswitch_s = nan").unwrap();
+        assert!((DESCRIPTOR.validate_config)(&value).is_err());
+        let value: toml::Value = toml::from_str("[reach.commit]\nconfidence = 0.95").unwrap();
+        assert!((DESCRIPTOR.validate_config)(&value).is_ok(), "a partial table keeps the other defaults");
     }
 
     #[test]

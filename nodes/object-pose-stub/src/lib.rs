@@ -8,7 +8,7 @@
 
 use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TraceHeader, TrialAnnotation, TrialTimeline};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use synthetic_rig::random::Rng;
@@ -86,8 +86,27 @@ impl Default for Config {
     }
 }
 
+impl pipeline_spec::CheckRanges for Config {
+    fn check_ranges(&self) -> Result<(), pipeline_spec::ConfigIssue> {
+        use pipeline_spec::check_range;
+        check_range("rate_hz", self.rate_hz, 0.1, 10_000.0)?;
+        check_range("latency_ms", self.latency_ms, 0.0, 10_000.0)?;
+        for (i, v) in self.bias_translation_m.iter().enumerate() {
+            check_range(&format!("bias_translation_m.{i}"), *v, 0.0, 1.0)?;
+        }
+        for (i, v) in self.bias_rotation_deg.iter().enumerate() {
+            check_range(&format!("bias_rotation_deg.{i}"), *v, 0.0, 180.0)?;
+        }
+        check_range("bias_translation_m.1", self.bias_translation_m[1], self.bias_translation_m[0], 1.0)?;
+        check_range("bias_rotation_deg.1", self.bias_rotation_deg[1], self.bias_rotation_deg[0], 180.0)?;
+        check_range("jitter_translation_m", self.jitter_translation_m, 0.0, 1.0)?;
+        check_range("jitter_rotation_deg", self.jitter_rotation_deg, 0.0, 180.0)?;
+        check_range("dropout_probability", self.dropout_probability, 0.0, 1.0)
+    }
+}
+
 fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipeline_spec::ConfigIssue> {
-    let json = validate_config_as::<Config>(value)?;
+    let json = pipeline_spec::validate_checked_config_as::<Config>(value)?;
     let mode = json["mode"].as_str().unwrap_or_default();
     if mode != "estimated" && mode != "passthrough" {
         return Err(pipeline_spec::ConfigIssue {
@@ -288,5 +307,15 @@ mod tests {
     fn config_is_checked() {
         let bad: toml::Value = toml::from_str("mode = \"guess\"").unwrap();
         assert_eq!((DESCRIPTOR.validate_config)(&bad).unwrap_err().path, vec!["mode".to_string()]);
+        for (text, path) in [
+            ("dropout_probability = 7.0", "dropout_probability"),
+            ("rate_hz = -30.0", "rate_hz"),
+            ("latency_ms = nan", "latency_ms"),
+            ("bias_translation_m = [0.05, 0.01]", "bias_translation_m.1"),
+        ] {
+            let bad: toml::Value = toml::from_str(text).unwrap();
+            let issue = (DESCRIPTOR.validate_config)(&bad).unwrap_err();
+            assert_eq!(issue.path.join("."), path, "{text}: {}", issue.message);
+        }
     }
 }

@@ -10,7 +10,7 @@
 //! only with a hand sample of the same object captured within `max_hand_age_ms` of it.
 
 use bus_types::{flags, reach_flags, ControllerCommand, GraspPrediction, HandInObject, Pose, TopicType};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
 use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a wrist-controller.
@@ -51,6 +51,15 @@ fn min_probability() -> f32 {
     0.3
 }
 
+impl pipeline_spec::CheckRanges for Config {
+    fn check_ranges(&self) -> Result<(), pipeline_spec::ConfigIssue> {
+        use pipeline_spec::check_range;
+        check_range("rate_hz", self.rate_hz, 1e-3, 10_000.0)?;
+        check_range("min_probability", f64::from(self.min_probability), 0.0, 1.0)?;
+        check_range("max_hand_age_ms", self.max_hand_age_ms, 0.0, 10_000.0)
+    }
+}
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "wrist-controller",
@@ -63,7 +72,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     ],
     accepts_any_input: false,
     outputs: &[PortDescriptor { name: "command", ty: TopicType::ControllerCommand, required: false }],
-    validate_config: validate_config_as::<Config>,
+    validate_config: pipeline_spec::validate_checked_config_as::<Config>,
 };
 
 /// The controller's logic.
