@@ -51,7 +51,7 @@ fn run_graph(
     let started = Instant::now();
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", dir.join("runs"))
-        .args(["run", pipeline, "--run-id", name, "--set"])
+        .args(["run", pipeline, "--allow-loss", "--run-id", name, "--set"])
         .arg(format!("logger.config.file={}", output.display()))
         .args(["--set", "logger.config.foxglove_views=false"])
         .args(extra)

@@ -50,7 +50,7 @@ fn log_run(
     )?;
     let status = Command::new(bin.join("mpf"))
         .env("MPF_RUN_DIR", dir.join("runs"))
-        .arg("run")
+        .args(["run", "--allow-loss"])
         .arg(&pipeline)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())

@@ -140,7 +140,7 @@ fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> 
     let run_id = format!("b{}{}", rate as u64, &transport[..3]);
     let mut child = Command::new(bin_dir.join("mpf"))
         .env("MPF_RUN_DIR", &run_root)
-        .args(["run"])
+        .args(["run", "--allow-loss"])
         .arg(&pipeline)
         .args(["--run-id", &run_id])
         .stdout(std::process::Stdio::null())

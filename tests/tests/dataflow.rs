@@ -118,7 +118,10 @@ fn kill_9_of_the_transformer_restarts_it_and_the_gap_count_is_exact() {
     }
     let out = run.wait(Duration::from_secs(60));
     let stdout = stdout_of(&out);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    // The loss is not silent: a table at exit, and the run fails with code 3 (no --allow-loss).
+    assert_eq!(out.status.code(), Some(3), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("LOST: recorder `logger`") && stdout.contains("transformer.hand_in_object"), "{stdout}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-loss"));
     let transformer_line = stdout.lines().find(|l| l.starts_with("transformer")).unwrap();
     assert!(transformer_line.split_whitespace().nth(1) == Some("1"), "one restart: {transformer_line}");
 
@@ -158,7 +161,7 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
         .replace("flush_interval_ms = 200\n", &format!("flush_interval_ms = 200\n{restart}"));
     let pipeline = write_pipeline(&scratch.path, "flow.toml", &text);
     let id = run_id("klog");
-    let run = start_run(&scratch, &pipeline, &id, &[]);
+    let run = start_run(&scratch, &pipeline, &id, &["--allow-loss"]);
     wait_for_run(&scratch, &id);
     std::thread::sleep(Duration::from_millis(1500));
     let spec = scratch.path.join("runs").join(&id).join("specs").join("logger.json");
@@ -520,7 +523,7 @@ fn kill_9_of_mpfnet_infer_restarts_it_and_predictions_resume() {
     let id = run_id("ki");
     let mut command = mpf(&scratch.path.join("runs"));
     command
-        .args(["run", "pipelines/demo.toml", "--duration", "5s", "--run-id", &id, "--set"])
+        .args(["run", "pipelines/demo.toml", "--allow-loss", "--duration", "5s", "--run-id", &id, "--set"])
         .arg(format!("logger.config.file={}", output.display()));
     let run = Running::spawn(command);
     let spec = scratch.path.join("runs").join(&id).join("specs").join("infer.json");

@@ -30,7 +30,14 @@ pub struct RunArgs {
     /// How long each node may take to open its ports at start-up.
     #[arg(long, value_parser = parse_duration, default_value = "10s")]
     pub ready_timeout: Duration,
+    /// Exit 0 even when a recorder lost samples (deliberate overload or fault runs); the loss
+    /// table is printed either way.
+    #[arg(long)]
+    pub allow_loss: bool,
 }
+
+/// Exit code of a run whose recorders lost samples (without `--allow-loss`).
+pub const EXIT_LOST: u8 = 3;
 
 pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let pipeline = args.pipeline.load()?;
@@ -43,7 +50,43 @@ pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     };
     let outcome = launcher::run_pipeline(&pipeline, &crate::node_kinds(), &options)?;
     print_outcome(&outcome);
-    Ok(if outcome.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    let lost = print_losses(&outcome.run_dir);
+    Ok(if !outcome.success() {
+        ExitCode::FAILURE
+    } else if lost > 0 && !args.allow_loss {
+        eprintln!("error: recorders lost {lost} samples (table above); rerun with --allow-loss if that was deliberate");
+        ExitCode::from(EXIT_LOST)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The loss table the recorders left (`<run dir>/losses/<node>.json`); returns the total lost.
+fn print_losses(run_dir: &Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(run_dir.join("losses")) else { return 0 };
+    let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+    files.sort();
+    let mut total = 0;
+    for file in files {
+        let Some(report) =
+            std::fs::read_to_string(&file).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        else {
+            continue;
+        };
+        let gaps = report["gaps"].as_u64().unwrap_or(0);
+        if gaps == 0 {
+            continue;
+        }
+        total += gaps;
+        let node = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        println!("\nLOST: recorder `{node}` ({}) is missing {gaps} samples:", report["file"].as_str().unwrap_or("?"));
+        if let Some(topics) = report["by_topic"].as_object() {
+            for (topic, n) in topics {
+                println!("  {topic:<40} {n}");
+            }
+        }
+    }
+    total
 }
 
 /// The end-of-run table: each node, its restarts and how it ended.

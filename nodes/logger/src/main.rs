@@ -79,6 +79,18 @@ fn main() -> std::process::ExitCode {
             }
         }
         let totals = logger.totals();
+        // What was lost, where `mpf run` looks at exit (a recorder that lost samples fails the run).
+        if let Some(dir) = ctx.summary_dir().and_then(|d| d.parent().map(|p| p.join("losses"))) {
+            let by_topic: BTreeMap<&str, u64> =
+                logger.counts.iter().filter(|(_, c)| c.gaps > 0).map(|(t, c)| (t.as_str(), c.gaps)).collect();
+            let report =
+                serde_json::json!({ "file": path.display().to_string(), "gaps": totals.gaps, "by_topic": by_topic });
+            let written = std::fs::create_dir_all(&dir)
+                .and_then(|()| std::fs::write(dir.join(format!("{}.json", ctx.spec.node_id)), report.to_string()));
+            if let Err(e) = written {
+                tracing::warn!("cannot write the loss report into {}: {e}", dir.display());
+            }
+        }
         let path = logger.finish()?;
         tracing::info!(file = %path.display(), received = totals.received, gaps = totals.gaps, repeats = totals.repeats, "recording complete");
         Ok(())
