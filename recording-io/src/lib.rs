@@ -12,10 +12,12 @@
 
 mod foxglove;
 mod reader;
+mod recover;
 mod writer;
 
 pub use foxglove::{foxglove_schema, views_of};
 pub use reader::{file_hash, read_recording, stream_messages, MessageRef, ReadError, RecordedMessage, Recording};
+pub use recover::{recover, RecoverError, Recovered};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

@@ -192,6 +192,14 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
         lost,
         "the restarted logger counts exactly the frames no segment holds"
     );
+    // The killed segment, recovered into a complete file the standard readers open.
+    let recovered = scratch.path.join("out.recovered.mcap");
+    let out = mpf(&scratch.path.join("runs")).args(["recover"]).arg(&output).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let complete = recording_io::read_recording(&recovered, |_| true).unwrap();
+    assert!(complete.damage.is_none());
+    assert_eq!(seqs(&complete), a, "every intact frame, in order");
+    python_check(&recovered, &[]);
 }
 
 #[test]

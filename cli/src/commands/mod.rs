@@ -10,6 +10,7 @@ mod kinds;
 mod plot;
 mod ps;
 mod reach_report;
+mod recover;
 mod run;
 mod synth;
 mod train;
@@ -45,6 +46,7 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Train(train::TrainArgs),
     Eval(eval::EvalArgs),
+    Recover(recover::RecoverArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -61,6 +63,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => synth::execute(args),
         Command::Train(args) => train::execute(args),
         Command::Eval(args) => eval::execute(args),
+        Command::Recover(args) => recover::execute(args),
     }
 }
 
