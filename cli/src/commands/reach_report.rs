@@ -176,10 +176,10 @@ fn write_plots(out_dir: &Path, row: &ReachRow) -> anyhow::Result<()> {
         ),
     )?;
     // The commit curve: committed accuracy against the median commit time, one point per threshold.
-    let curve = Series {
-        label: "fused MPFNet".into(),
-        points: e.sweep.iter().map(|(_, c)| (100.0 * c.median_commit_at(), c.committed_accuracy())).collect(),
-    };
+    let mut points: Vec<(f64, f64)> =
+        e.sweep.iter().map(|(_, c)| (100.0 * c.median_commit_at(), c.committed_accuracy())).collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let curve = Series { label: "fused MPFNet".into(), points };
     std::fs::write(
         out_dir.join(format!("{s}_commit.svg")),
         line_chart(
