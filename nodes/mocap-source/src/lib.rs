@@ -49,8 +49,23 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     validate_config: validate,
 };
 
+impl pipeline_spec::CheckRanges for ReplayConfig {
+    fn check_ranges(&self) -> Result<(), ConfigIssue> {
+        // Negative or huge speeds released frames in bursts that overwrote most of them.
+        pipeline_spec::check_range("speed", self.speed, 0.0, 1000.0)?;
+        pipeline_spec::check_range("start_offset_s", self.start_offset_s, 0.0, 1e9)
+    }
+}
+
+impl pipeline_spec::CheckRanges for SyntheticConfig {
+    fn check_ranges(&self) -> Result<(), ConfigIssue> {
+        pipeline_spec::check_range("speed", self.speed, 0.0, 1000.0)?;
+        pipeline_spec::check_range("rate_hz", self.rate_hz, 1.0, 2000.0)
+    }
+}
+
 fn validate_synthetic(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
-    let json = validate_config_as::<SyntheticConfig>(value)?;
+    let json = pipeline_spec::validate_checked_config_as::<SyntheticConfig>(value)?;
     let config: SyntheticConfig =
         serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
     config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
@@ -70,7 +85,7 @@ pub fn validate_feed(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue
     validate_tagged_config(
         value,
         "backend",
-        &[("replay", validate_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)],
+        &[("replay", pipeline_spec::validate_checked_config_as::<ReplayConfig>), ("synthetic", validate_synthetic)],
     )
 }
 
@@ -79,7 +94,7 @@ fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
         value,
         "backend",
         &[
-            ("replay", validate_config_as::<ReplayConfig>),
+            ("replay", pipeline_spec::validate_checked_config_as::<ReplayConfig>),
             ("synthetic", validate_synthetic),
             ("natnet", validate_natnet),
         ],
@@ -107,6 +122,17 @@ mod tests {
         assert!(bad_backend.message.contains("unknown variant `tape`"), "{bad_backend:?}");
         let missing = validate("backend = \"replay\"").unwrap_err();
         assert!(missing.message.contains("missing field `file`"), "{missing:?}");
+        for (text, key) in [
+            ("speed = -1.0", "speed"),
+            ("speed = nan", "speed"),
+            ("speed = 5000.0", "speed"),
+            ("start_offset_s = -3.0", "start_offset_s"),
+        ] {
+            let issue = validate(&format!("backend = \"replay\"\nfile = \"a.mcap\"\n{text}")).unwrap_err();
+            assert_eq!(issue.path.last().map(String::as_str), Some(key), "{text}: {issue:?}");
+        }
+        let issue = validate("backend = \"synthetic\"\nspeed = -2.0").unwrap_err();
+        assert_eq!(issue.path.last().map(String::as_str), Some("speed"), "{issue:?}");
     }
 
     #[test]
