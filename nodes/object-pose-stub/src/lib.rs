@@ -172,6 +172,17 @@ impl PoseEstimatorStub {
         self.bias = Isometry3::from_parts(translation.into(), rotation);
     }
 
+    /// Continues the camera-frame numbering of an earlier start of this node (a restart), so a
+    /// consumer counts what the restart lost instead of seeing numbers repeat.
+    pub fn continue_numbering(&mut self, camera_frames: u64) {
+        self.camera_frames = camera_frames;
+    }
+
+    /// Camera frames taken so far (the next estimate's `origin_seq`).
+    pub fn camera_frames(&self) -> u64 {
+        self.camera_frames
+    }
+
     /// The current bias (for checks).
     pub fn bias(&self) -> &Isometry3<f64> {
         &self.bias
@@ -301,6 +312,15 @@ mod tests {
         assert_eq!(stub.on_frame(&untracked)[0].flags & flags::VALID, 0);
         let exact = stub.on_frame(&frame(2, 20));
         assert_eq!(exact[0].pose.translation, [0.5, 0.2, 0.0], "passthrough is exact");
+    }
+
+    #[test]
+    fn a_restart_continues_the_numbering() {
+        let mut stub = PoseEstimatorStub::new(Config { latency_ms: 0.0, ..Config::default() });
+        stub.continue_numbering(100);
+        let released = stub.on_frame(&frame(0, 0));
+        assert_eq!(released[0].trace.origin_seq, 100);
+        assert_eq!(stub.camera_frames(), 101);
     }
 
     #[test]

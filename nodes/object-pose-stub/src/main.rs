@@ -7,6 +7,17 @@ use node_kit::Next;
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let mut stub = PoseEstimatorStub::new(ctx.config()?);
+        // A restart continues the estimates' numbering (its camera frames) where it stopped.
+        let mut progress = match ctx.progress()? {
+            Some((progress, previous)) => {
+                if previous > 0 {
+                    tracing::warn!(camera_frames = previous, "restarted: estimate numbering continues");
+                    stub.continue_numbering(previous);
+                }
+                Some((progress, previous))
+            }
+            None => None,
+        };
         let mocap = ctx.subscribe::<MocapFrame>("mocap")?;
         let trials = ctx.subscribe_optional::<TrialAnnotation>("trials")?;
         let object = ctx.publish::<ObjectPoseEstimate>("object")?;
@@ -19,8 +30,16 @@ fn main() -> std::process::ExitCode {
                 stub.on_trial(&trial.sample);
             }
             while let Some(frame) = mocap.receive()? {
-                for estimate in stub.on_frame(&frame.sample) {
-                    object.send(estimate, frame.recv_ns)?;
+                let estimates = stub.on_frame(&frame.sample);
+                for estimate in &estimates {
+                    object.send(*estimate, frame.recv_ns)?;
+                }
+                // Recorded when a camera frame is taken, so no number is ever handed out twice.
+                if let Some((p, recorded)) = &mut progress {
+                    if *recorded != stub.camera_frames() {
+                        *recorded = stub.camera_frames();
+                        p.record(*recorded)?;
+                    }
                 }
             }
             Ok(Next::Wait)
