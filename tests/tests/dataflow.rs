@@ -264,6 +264,38 @@ fn two_ctrl_c_a_few_ms_apart_still_leave_a_complete_recording() {
 }
 
 #[test]
+fn mpf_echo_stops_with_its_run() {
+    let scratch = Scratch::new("echo");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 480, 240.0); // 2 s
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    let id = run_id("echo");
+    let run = start_run(&scratch, &pipeline, &id, &[]);
+    wait_for_run(&scratch, &id);
+    // Its output into a file: a pipe nobody reads would block it after 64 KiB.
+    let printed = scratch.path.join("echo.jsonl");
+    let mut echo = mpf(&scratch.path.join("runs"))
+        .args(["echo", &id, "transformer.hand_in_object"])
+        .stdout(std::fs::File::create(&printed).unwrap())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = run.wait(Duration::from_secs(30));
+    assert!(out.status.success());
+    let stopped = std::time::Instant::now();
+    let exited = wait_until(Duration::from_secs(10), || echo.try_wait().unwrap().is_some());
+    if !exited {
+        let _ = echo.kill();
+    }
+    let echo = echo.wait_with_output().unwrap();
+    assert!(exited && stopped.elapsed() < Duration::from_secs(3), "echo outlived its run by {:?}", stopped.elapsed());
+    assert!(String::from_utf8_lossy(&echo.stderr).contains("has stopped"));
+    let lines = std::fs::read_to_string(&printed).unwrap().lines().count();
+    assert!(lines > 100, "it printed the live samples ({lines})");
+}
+
+#[test]
 fn a_finished_runs_id_is_not_reused() {
     let scratch = Scratch::new("reuse");
     let recording = scratch.path.join("in.mcap");
@@ -435,6 +467,7 @@ fn an_attached_subscriber_gets_history_at_once_then_live_samples() {
     );
     let first: serde_json::Value = serde_json::from_str(stdout_of(&echo).lines().next().unwrap()).unwrap();
     assert!(first["trace"]["origin_seq"].as_u64().unwrap() >= 1);
+    assert_eq!(stdout_of(&echo).lines().count(), 1, "--count 1 prints one sample");
 
     // An attached logger records history plus live samples without restarting the run.
     let attached_out = scratch.path.join("attached.mcap");

@@ -58,16 +58,26 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let stdout = std::io::stdout();
     context.run(&waitables, |_| {
         let mut out = stdout.lock();
+        // The runner calls once more after a stop (to drain): never print past --count.
+        if args.count.is_some_and(|c| printed >= c) {
+            return Ok(Next::Stop);
+        }
         for inbox in &inboxes {
             while let Some(sample) = inbox.receive_any()? {
                 writeln!(out, "{}", sample.json)?;
                 printed += 1;
                 if args.count.is_some_and(|c| printed >= c) {
+                    out.flush()?;
                     return Ok(Next::Stop);
                 }
             }
         }
         out.flush()?;
+        // Never outlive the run (its bus files go with it).
+        if !run.is_alive() {
+            eprintln!("run {} has stopped", run.run_id);
+            return Ok(Next::Stop);
+        }
         Ok(match args.duration {
             Some(d) if started.elapsed() >= d => Next::Stop,
             Some(d) => Next::WaitFor(d - started.elapsed()),
