@@ -57,7 +57,8 @@ pub const MAX_BACKOFF: Duration = Duration::from_secs(10);
 /// How long a recorder may take to close its file after a repeated stop request.
 pub const RECORDER_BOUND: Duration = Duration::from_secs(5);
 
-/// The restart policy as a pure function: `restarts` is how many restarts already happened.
+/// The restart policy as a pure function: `restarts` is how many restarts happened within the
+/// policy's window (see [`ManagedNode::restarts_in_window`]).
 pub fn decide(policy: &RestartPolicy, exit: ExitKind, restarts: u32) -> Decision {
     let can_restart = restarts < policy.max_restarts;
     let backoff = Duration::from_millis(policy.backoff_ms.saturating_mul(1u64 << restarts.min(20))).min(MAX_BACKOFF);
@@ -99,6 +100,8 @@ pub struct ManagedNode {
     child: Option<Child>,
     restart_at: Option<Instant>,
     starts: u32,
+    /// When each restart happened (pruned to the policy's window).
+    restart_times: std::collections::VecDeque<Instant>,
 }
 
 impl ManagedNode {
@@ -131,7 +134,15 @@ impl ManagedNode {
             child: None,
             restart_at: None,
             starts: 0,
+            restart_times: std::collections::VecDeque::new(),
         }
+    }
+
+    /// Restarts within the policy's window before `now` (older ones no longer count).
+    pub fn restarts_in_window(&mut self, now: Instant) -> u32 {
+        let window = Duration::from_secs(self.restart.window_s);
+        self.restart_times.retain(|t| now.duration_since(*t) < window);
+        self.restart_times.len() as u32
     }
 
     /// SIGKILL and reap it, if it runs; it counts as failed.
@@ -285,7 +296,8 @@ impl Supervisor {
         for node in &mut self.nodes {
             if node.status == NodeStatus::Running {
                 if let Some(exit) = node.try_reap() {
-                    let decision = decide(&node.restart, exit, node.restarts);
+                    let recent = node.restarts_in_window(Instant::now());
+                    let decision = decide(&node.restart, exit, recent);
                     let log_tail = if exit == ExitKind::Success { Vec::new() } else { node.log_tail(10) };
                     match decision {
                         Decision::Restart { after } => {
@@ -300,6 +312,7 @@ impl Supervisor {
             }
             if node.status == NodeStatus::RestartPending && node.restart_at.is_some_and(|t| Instant::now() >= t) {
                 node.restarts += 1;
+                node.restart_times.push_back(Instant::now());
                 match node.spawn() {
                     Ok(()) => events.push(SupervisorEvent::Restarted {
                         node: node.id.clone(),
@@ -409,7 +422,33 @@ mod tests {
     use super::*;
 
     fn policy(when: RestartWhen, max_restarts: u32) -> RestartPolicy {
-        RestartPolicy { when, max_restarts, backoff_ms: 100 }
+        RestartPolicy { when, max_restarts, backoff_ms: 100, window_s: 600 }
+    }
+
+    #[test]
+    fn the_restart_budget_counts_only_the_window() {
+        let mut node = ManagedNode::new(
+            "n".into(),
+            "bin".into(),
+            "spec".into(),
+            "log".into(),
+            "ready".into(),
+            RestartPolicy { window_s: 60, ..policy(RestartWhen::OnFailure, 2) },
+            true,
+            false,
+            Duration::from_secs(1),
+        );
+        let start = Instant::now();
+        // Two crashes an hour ago and one a minute and a half ago: none counts any more.
+        for ago in [3600, 3000, 90] {
+            node.restart_times.push_back(start.checked_sub(Duration::from_secs(ago)).unwrap_or(start));
+        }
+        assert_eq!(node.restarts_in_window(start), 0);
+        assert!(matches!(decide(&node.restart, ExitKind::Signal(9), 0), Decision::Restart { .. }));
+        node.restart_times.push_back(start);
+        node.restart_times.push_back(start);
+        assert_eq!(node.restarts_in_window(start + Duration::from_secs(10)), 2);
+        assert_eq!(decide(&node.restart, ExitKind::Signal(9), 2), Decision::Failed, "two in a minute exhaust it");
     }
 
     #[test]

@@ -71,19 +71,22 @@ pub enum RestartWhen {
     Always,
 }
 
-/// `restart = { policy = "on-failure", max_restarts = 5, backoff_ms = 100 }`.
+/// `restart = { policy = "on-failure", max_restarts = 5, backoff_ms = 100, window_s = 600 }`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RestartPolicy {
     pub when: RestartWhen,
-    /// Restarts allowed before the node counts as failed for good.
+    /// Restarts allowed within any `window_s` before the node counts as failed for good.
     pub max_restarts: u32,
-    /// Wait before the first restart; doubled after each one (capped at 10 s).
+    /// Wait before the first restart; doubled after each one in the window (capped at 10 s).
     pub backoff_ms: u64,
+    /// The window (s) the budget counts restarts in: five crashes hours apart do not end a
+    /// session, five in a minute do.
+    pub window_s: u64,
 }
 
 impl Default for RestartPolicy {
     fn default() -> Self {
-        Self { when: RestartWhen::OnFailure, max_restarts: 5, backoff_ms: 100 }
+        Self { when: RestartWhen::OnFailure, max_restarts: 5, backoff_ms: 100, window_s: 600 }
     }
 }
 

@@ -13,7 +13,7 @@ const PIPELINE_KEYS: &[&str] = &["name", "description"];
 const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep", "transport"];
 const NODE_KEYS: &[&str] =
     &["kind", "description", "inputs", "outputs", "config", "restart", "required", "shutdown_grace_ms"];
-const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms"];
+const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms", "window_s"];
 const POLICIES: &[&str] = &["never", "on-failure", "always"];
 
 struct Checker<'a> {
@@ -298,6 +298,11 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
                         "backoff_ms" => {
                             if let Some(v) = c.count(e, node, 0) {
                                 restart.backoff_ms = v;
+                            }
+                        }
+                        "window_s" => {
+                            if let Some(v) = c.count(e, node, 1) {
+                                restart.window_s = v;
                             }
                         }
                         _ => {}
