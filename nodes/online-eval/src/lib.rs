@@ -67,6 +67,10 @@ pub struct OnlineEvaluation {
     /// evaluation (`reach::score`).
     frame_score: MethodScore,
     fused_score: MethodScore,
+    /// Which start of the node this is (a restart sees only what came after it).
+    start: u32,
+    /// The first prediction's `origin_seq`: everything before it was never scored.
+    first_seq: Option<u64>,
 }
 
 /// Translation (m) and rotation (rad) between a predicted and a true wrist pose.
@@ -83,8 +87,14 @@ impl OnlineEvaluation {
         self.per_trial.push(TrialScore::default());
     }
 
+    /// A restarted evaluation (start 2, 3, ...) says so in its summary, with what it missed.
+    pub fn set_start(&mut self, start: u32) {
+        self.start = start;
+    }
+
     /// Scores one prediction; `recv_ns` is when this node took it (for end-to-end latency).
     pub fn on_prediction(&mut self, prediction: &GraspPrediction, recv_ns: u64) {
+        self.first_seq.get_or_insert(prediction.trace.origin_seq);
         if let Some(first) = prediction.trace.stamps().first() {
             self.latencies_ns.push(recv_ns.saturating_sub(first.recv_ns));
         }
@@ -189,6 +199,15 @@ impl OnlineEvaluation {
         let scored: u64 = self.by_tenth.iter().map(|t| t.predictions).sum();
         let mut md = String::new();
         let _ = writeln!(md, "## Online evaluation (`{node}`)\n");
+        if self.start > 1 {
+            let _ = writeln!(
+                md,
+                "> **Restarted** (start {}): only predictions from frame {} on are scored here; the {} before it were missed by this evaluation.\n",
+                self.start,
+                self.first_seq.unwrap_or(0),
+                self.first_seq.unwrap_or(0)
+            );
+        }
         let _ = writeln!(
             md,
             "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.",
@@ -321,6 +340,9 @@ mod tests {
                 && summary.contains("| 90-100 % | 1 | 100.0 | 0.00 | 100.0 | 0.00 | 0.0 |"),
             "{summary}"
         );
+        assert!(!summary.contains("Restarted"));
+        eval.set_start(2);
+        assert!(eval.summary("eval").contains("> **Restarted** (start 2): only predictions from frame 0 on"));
         // Per trial: wrong at 5 %, right from then on; the last prediction is exact.
         assert!(summary.contains("| 0 | 002_master_chef_can | tripod | 2 | 50.0 | 5.00 | 0.00 | 5 % |"), "{summary}");
     }

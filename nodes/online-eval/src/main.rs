@@ -8,6 +8,7 @@ fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let _config: Config = ctx.config()?;
         let mut eval = OnlineEvaluation::default();
+        eval.set_start(node_kit::start_number());
         let trials = ctx.subscribe::<TrialAnnotation>("trials")?;
         let predictions = ctx.subscribe::<GraspPrediction>("prediction")?;
         ctx.run(&[&trials, &predictions], |_wake| {
