@@ -55,6 +55,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<IpcService>).collect();
     let started = Instant::now();
     let mut printed = 0u64;
+    let mut run_stopped = false;
     let stdout = std::io::stdout();
     context.run(&waitables, |_| {
         let mut out = stdout.lock();
@@ -76,6 +77,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         // Never outlive the run (its bus files go with it).
         if !run.is_alive() {
             eprintln!("run {} has stopped", run.run_id);
+            run_stopped = true;
             return Ok(Next::Stop);
         }
         Ok(match args.duration {
@@ -84,5 +86,14 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
             None => Next::WaitFor(Duration::from_millis(500)),
         })
     })?;
+    drop(inboxes);
+    drop(context);
+    if run_stopped {
+        // The run's launcher removed its bus files while we were attached; what is left under
+        // its prefix is ours (this process's node), and nobody else's any more.
+        for file in run.domain().shm_files() {
+            let _ = std::fs::remove_file(file);
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }
