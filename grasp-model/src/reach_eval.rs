@@ -45,10 +45,6 @@ pub struct ReachEvaluation {
 }
 
 impl ReachEvaluation {
-    pub fn method(&self, name: &str) -> Option<&MethodScore> {
-        METHODS.iter().position(|m| *m == name).and_then(|i| self.methods.get(i))
-    }
-
     pub fn merge(&mut self, other: &ReachEvaluation) {
         if self.methods.is_empty() {
             *self = other.clone();

@@ -70,8 +70,6 @@ pub struct ReachPredictor {
     /// Recent (capture time, posterior) pairs, for replay at a late-recognised onset.
     recent: VecDeque<(u64, Vec<f32>)>,
     last: Option<ReachOutput>,
-    /// Fusion steps taken since the reach started (each a new `last`).
-    fused_updates: u64,
     /// When on, every fusion step's (capture time, dt, pre-shape posterior), for an evaluation
     /// that replays other commit thresholds over the same posteriors; drained by `take_steps`.
     recorded_steps: Option<Vec<(u64, f64, Vec<f64>)>>,
@@ -88,7 +86,6 @@ impl ReachPredictor {
             commit: CommitRule::new(config.commit),
             recent: VecDeque::new(),
             last: None,
-            fused_updates: 0,
             recorded_steps: None,
         }
     }
@@ -101,12 +98,6 @@ impl ReachPredictor {
     /// The fusion steps recorded since the last call (a new reach starts with its own).
     pub fn take_steps(&mut self) -> Vec<(u64, f64, Vec<f64>)> {
         self.recorded_steps.as_mut().map(std::mem::take).unwrap_or_default()
-    }
-
-    /// Fusion steps since the current reach started (a caller replaying the commit rule
-    /// offline takes each new step's posterior).
-    pub fn fused_updates(&self) -> u64 {
-        self.fused_updates
     }
 
     /// Forgets everything (a new object, a new trial).
@@ -152,7 +143,6 @@ impl ReachPredictor {
             OnsetEvent::ReachStarted { start_ns } => {
                 let mut filter = PosteriorFilter::new(model.classes(), self.config.fusion);
                 self.commit.reset();
-                self.fused_updates = 0;
                 // Replay what was seen since the start, then carry on live.
                 // Each frame's evidence is worth the interval since the frame before it.
                 let replay: Vec<(u64, u64, Vec<f32>)> = self
@@ -211,7 +201,6 @@ impl ReachPredictor {
         let preshapes = reach::fusion::marginal(&posterior, &model.class_preshape, self.preshapes);
         let (preshape, preshape_confidence) = argmax(&preshapes);
         let event = self.commit.update(&preshapes, dt);
-        self.fused_updates += 1;
         if let Some(steps) = &mut self.recorded_steps {
             steps.push((t_ns, dt, preshapes.clone()));
         }

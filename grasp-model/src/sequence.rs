@@ -16,7 +16,7 @@ use crate::frame::FrameOutput;
 use motion_field::eval::ClassTable;
 use motion_field::{FieldPose, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
-use mpfnet::{train_with, Network, Regression, SequenceHead, TrainConfig, TrainReport};
+use mpfnet::{train_with, Regression, SequenceHead, TrainConfig, TrainReport};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -161,12 +161,6 @@ pub fn fit_sequence(
     let regression = Regression { targets: &t, weight: REGRESSION_WEIGHT };
     let (network, report) = train_with(&x, &labels, table.classes.len(), Some(regression), config, |_, _, _| {});
     Some((SequenceHead { network, input_mean: mean, input_std: std, target_mean, target_std }, report))
-}
-
-/// Network widths of a sequence model (for checks).
-pub fn sequence_widths(network: &Network) -> (usize, usize) {
-    let w = network.widths();
-    (w[0], *w.last().unwrap_or(&0))
 }
 
 #[cfg(test)]
