@@ -307,7 +307,7 @@ fn reach_to_json(r: &ReachState) -> Value {
     json!({ "flags": r.flags, "preshape": r.preshape, "preshape_confidence": r.preshape_confidence,
             "committed_preshape": r.committed_preshape, "cluster": r.cluster,
             "cluster_probability": r.cluster_probability, "flips": r.flips,
-            "reach_start_ns": r.reach_start_ns, "wrist_pose": pose_to_json(&r.wrist_pose) })
+            "time_to_contact_s": r.time_to_contact_s, "reach_start_ns": r.reach_start_ns, "wrist_pose": pose_to_json(&r.wrist_pose) })
 }
 
 fn reach_from_json(value: &Value, path: &str) -> Result<ReachState, JsonError> {
@@ -322,7 +322,11 @@ fn reach_from_json(value: &Value, path: &str) -> Result<ReachState, JsonError> {
         cluster: get_u32(value, path, "cluster")?,
         cluster_probability: f32_at("cluster_probability")?,
         flips: get_u32(value, path, "flips")?,
-        reserved: 0,
+        // Absent in recordings made before the estimate existed.
+        time_to_contact_s: match value.get("time_to_contact_s") {
+            None => 0.0,
+            Some(_) => f32_at("time_to_contact_s")?,
+        },
         reach_start_ns: get_u64(value, path, "reach_start_ns")?,
         wrist_pose: pose_from_json(value, path, "wrist_pose")?,
     })
@@ -335,7 +339,8 @@ fn reach_schema() -> Value {
     "properties": {
         "flags": U32(), "preshape": U32(), "preshape_confidence": {"type": "number"},
         "committed_preshape": U32(), "cluster": U32(), "cluster_probability": {"type": "number"},
-        "flips": U32(), "reach_start_ns": {"type": "integer", "minimum": 0}, "wrist_pose": pose_schema()
+        "flips": U32(), "time_to_contact_s": {"type": "number", "minimum": 0},
+        "reach_start_ns": {"type": "integer", "minimum": 0}, "wrist_pose": pose_schema()
     }})
 }
 

@@ -121,6 +121,8 @@ pub mod reach_flags {
     pub const COMMITTED: u32 = 1 << 2;
     /// The commitment changed at this sample (the evidence reversed strongly).
     pub const FLIPPED: u32 = 1 << 3;
+    /// `time_to_contact_s` holds an estimate (a model with a sequence head).
+    pub const HAS_TIME_TO_CONTACT: u32 = 1 << 4;
 }
 
 /// The answer from the reach so far: per-frame posteriors fused since the reach started, and
@@ -140,8 +142,9 @@ pub struct ReachState {
     pub cluster_probability: f32,
     /// Flips of the commitment in this reach so far.
     pub flips: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Estimated time (s) from this sample's capture to contact, never negative; meaningful
+    /// with HAS_TIME_TO_CONTACT, zero otherwise.
+    pub time_to_contact_s: f32,
     /// Capture time of the reach start (recognised causally, dated back to the last rest).
     pub reach_start_ns: u64,
     /// The fused class's wrist pose in the object frame.

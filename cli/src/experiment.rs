@@ -29,12 +29,14 @@ pub struct ExperimentConfig {
     pub reach: ReachConfig,
     /// Hidden widths of the sequence model.
     pub sequence_hidden: Vec<usize>,
+    /// Every how many frames along a reach are scored.
+    pub score_every: usize,
 }
 
 /// The commit thresholds swept for the commit curve (the configured rule is scored besides).
 pub fn commit_sweep() -> Vec<CommitConfig> {
     let mut sweep = Vec::new();
-    for hold_s in [0.0, 0.1, 0.2] {
+    for hold_s in [0.0, 0.05, 0.1, 0.2] {
         for confidence in [0.8, 0.9, 0.99] {
             sweep.push(CommitConfig { confidence, hold_s, ..CommitConfig::default() });
         }
@@ -113,7 +115,7 @@ pub fn run_object(
         &train_tracks,
         &table,
         &class_of_trial,
-        &TrainConfig { hidden: config.sequence_hidden.clone(), ..config.train.clone() },
+        &grasp_model::sequence::training_config(&config.train, &config.sequence_hidden),
         4,
     );
     let sequence_seconds = started.elapsed().as_secs_f64();
@@ -128,7 +130,7 @@ pub fn run_object(
         config: config.reach,
         preshapes: table.classes.iter().map(|c| c.preshape as usize + 1).max().unwrap_or(0),
         sweep: &sweep,
-        score_every: 4,
+        score_every: config.score_every,
         sequence: sequence.as_ref().map(|(m, _)| m),
     };
     let reach = evaluate_reaches(&setup, &test_tracks);
@@ -144,6 +146,54 @@ pub fn run_object(
         report: Some(report),
         train_seconds,
     }
+}
+
+/// A trained model file's answers along every reach of `tracks` of the objects `objects`, as
+/// the inference node gives them (kNN, which needs training points, is not scored). Objects the
+/// model has no network for are an error that names them.
+pub fn score_model(
+    file: &mpfnet::checkpoint::ModelFile,
+    objects: impl IntoIterator<Item = u32>,
+    tracks: &[ReachTrack],
+    reach: &ReachConfig,
+    score_every: usize,
+) -> Result<ReachEvaluation, String> {
+    let sweep = commit_sweep();
+    let mut total = ReachEvaluation::default();
+    for object_id in objects {
+        let model = file.object(object_id).ok_or_else(|| {
+            format!("the model has no network for object {object_id}; train it on a recording with that object")
+        })?;
+        if let Some(head) = &model.sequence {
+            grasp_model::sequence::check_head(head, model.classes())
+                .map_err(|e| format!("object {object_id} ({}): {e}", model.object_name))?;
+        }
+        let table = motion_field::eval::ClassTable {
+            classes: (0..model.classes())
+                .map(|c| motion_field::eval::GraspClass {
+                    preshape: model.class_preshape[c],
+                    cluster: model.class_cluster[c] as usize,
+                    pose: grasp_model::end_pose::centroid(model, c),
+                })
+                .collect(),
+        };
+        let setup = ReachEvalSetup {
+            model,
+            input: file.input,
+            table: &table,
+            knn_train: &[],
+            knn_neighbours: 1,
+            metric: PoseMetric::default(),
+            config: *reach,
+            preshapes: file.preshapes.len(),
+            sweep: &sweep,
+            score_every,
+            sequence: model.sequence.as_ref(),
+        };
+        let object_tracks: Vec<&ReachTrack> = tracks.iter().filter(|t| t.object_id == object_id).collect();
+        total.merge(&evaluate_reaches(&setup, &object_tracks));
+    }
+    Ok(total)
 }
 
 /// Sums evaluations (per object) into one.

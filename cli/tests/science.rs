@@ -88,7 +88,7 @@ fn the_online_path_answers_exactly_as_the_offline_one(
     offline_classes: &[usize],
 ) {
     let mug = model.object(13).unwrap();
-    let mut online = mpf_mpfnet_infer::GraspPredictor::new(model.clone(), grasp_model::ReachConfig::default());
+    let mut online = mpf_mpfnet_infer::GraspPredictor::new(model.clone(), grasp_model::ReachConfig::default()).unwrap();
     let mut offline = grasp_model::FramePredictor::default();
     for (i, (point, &class)) in points.iter().zip(offline_classes).enumerate() {
         // Half of them with the other quaternion sign: the same rotation, the same answer.
@@ -185,6 +185,7 @@ fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
     let head = mug.sequence.as_ref().expect("the file holds the sequence head");
     let dataset = mpf::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
     let (mut right, mut scored, mut late_error_m, mut late) = (0, 0, 0.0, 0);
+    let mut ttc_error_s = 0.0;
     let mut scratch = (Vec::new(), Vec::new());
     for track in &dataset.tracks {
         let mut window = Vec::new();
@@ -196,19 +197,24 @@ fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
                 continue;
             }
             let Some(features) = grasp_model::sequence::window_features(&window) else { continue };
-            let out = grasp_model::sequence::predict_sequence(mug, head, &features, pose, &mut scratch);
+            let end_pose = grasp_model::end_pose::EndPoseConfig::default();
+            let out = grasp_model::sequence::predict_sequence(mug, head, &features, pose, &end_pose, &mut scratch);
             let best = out.frame.ranked()[0];
             scored += 1;
             right += usize::from(mug.class_preshape[best] == track.preshape);
             if progress > 0.9 {
                 late += 1;
                 late_error_m += out.wrist.expect("a wrist pose").distance_to(&track.grasp).0;
+                let truth = track.contact_ns.saturating_sub(*t) as f64 * 1e-9;
+                ttc_error_s += (out.time_to_contact_s.expect("a time to contact") - truth).abs();
             }
         }
     }
     assert!(scored > 500, "{scored} samples scored");
     assert!(right as f64 / scored as f64 > 0.9, "{right} of {scored} pre-shapes right from 30 % of the reach on");
     let late_cm = 100.0 * late_error_m / late.max(1) as f64;
-    assert!(late_cm < 3.0, "regressed wrist position {late_cm:.2} cm off in the last tenth of its own reaches");
+    assert!(late_cm < 1.0, "regressed wrist position {late_cm:.2} cm off in the last tenth of its own reaches");
+    let ttc_ms = 1e3 * ttc_error_s / late.max(1) as f64;
+    assert!(ttc_ms < 100.0, "time to contact {ttc_ms:.0} ms off in the last tenth");
     std::fs::remove_dir_all(&dir).unwrap();
 }

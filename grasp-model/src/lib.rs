@@ -12,6 +12,7 @@
 
 pub mod baselines;
 mod encoding;
+pub mod end_pose;
 mod fit;
 mod frame;
 mod reach_eval;

@@ -5,7 +5,7 @@
 use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
 use crate::encoding::encode_field;
 use crate::frame::FramePredictor;
-use crate::reach_predictor::{ReachConfig, ReachPredictor};
+use crate::reach_predictor::{ReachConfig, ReachPredictor, ReachOutput};
 use crate::sequence::{predict_sequence, window_features};
 use motion_field::eval::ClassTable;
 use motion_field::knn::{knn_classify, KnnPoint};
@@ -39,6 +39,8 @@ pub struct ReachEvaluation {
     pub commit_sequence: CommitScore,
     /// The commit rule at each threshold of the sweep (same fused posteriors).
     pub sweep: Vec<(CommitConfig, CommitScore)>,
+    /// The same sweep on the sequence model's fused posteriors (empty without one).
+    pub sweep_sequence: Vec<(CommitConfig, CommitScore)>,
     pub trials: usize,
     /// Trials whose reach the onset detector never recognised before contact.
     pub onset_missed: usize,
@@ -55,7 +57,9 @@ impl ReachEvaluation {
         }
         self.commit.merge(&other.commit);
         self.commit_sequence.merge(&other.commit_sequence);
-        for ((_, a), (_, b)) in self.sweep.iter_mut().zip(&other.sweep) {
+        for ((_, a), (_, b)) in
+            self.sweep.iter_mut().zip(&other.sweep).chain(self.sweep_sequence.iter_mut().zip(&other.sweep_sequence))
+        {
             a.merge(b);
         }
         self.trials += other.trials;
@@ -113,6 +117,10 @@ pub fn evaluate_reaches(setup: &ReachEvalSetup, tracks: &[&ReachTrack]) -> Reach
     let mut eval = ReachEvaluation {
         methods: vec![MethodScore::default(); METHODS.len()],
         sweep: setup.sweep.iter().map(|c| (*c, CommitScore::default())).collect(),
+        sweep_sequence: match setup.sequence {
+            Some(_) => setup.sweep.iter().map(|c| (*c, CommitScore::default())).collect(),
+            None => Vec::new(),
+        },
         ..Default::default()
     };
     for track in tracks {
@@ -142,6 +150,8 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     let mut recognised = false;
     // The sequence model: its own window and its own fused state.
     let mut sequence_predictor = ReachPredictor::new(setup.config, setup.preshapes);
+    sequence_predictor.record_steps();
+    let mut sequence_steps: Vec<(f64, f64, Vec<f64>)> = Vec::new();
     let mut sequence_commit = CommitTracker::default();
     let mut window: Vec<(f64, FieldPose)> = Vec::new();
     let mut scratch = (Vec::new(), Vec::new());
@@ -168,25 +178,14 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         let sequence = setup.sequence.and_then(|head| {
             let now = (*pose)?;
             let features = window_features(&window)?;
-            Some((model, predict_sequence(model, head, &features, &now, &mut scratch)))
+            Some((model, predict_sequence(model, head, &features, &now, &setup.config.end_pose, &mut scratch)))
         });
         let sequence_fused = setup.sequence.and_then(|_| {
             let output = sequence.as_ref().map(|(_, o)| &o.frame);
             sequence_predictor.observe(model, *t_ns, pose.map(|p| p.translation), output)
         });
-        if let Some(out) = &sequence_fused {
-            sequence_commit.observe(out, progress);
-        }
-        let new_steps = predictor.take_steps();
-        if let Some(out) = &fused {
-            if commit.observe(out, progress) {
-                steps.clear();
-            }
-            if !out.at_contact {
-                // A step replayed at the onset is acted on only now: it counts at this sample.
-                steps.extend(new_steps.into_iter().map(|(_, dt, posterior)| (progress, dt, posterior)));
-            }
-        }
+        collect_steps(&mut sequence_predictor, sequence_fused.as_ref(), progress, &mut sequence_commit, &mut sequence_steps);
+        collect_steps(&mut predictor, fused.as_ref(), progress, &mut commit, &mut steps);
         let (Some(pose), Some(frame)) = (pose, &frame) else { continue };
         if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {
             continue;
@@ -203,7 +202,9 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         );
         let best = frame.ranked()[0];
         let (right, m, rad) = score(best);
-        eval.methods[0].add(progress, right, m, rad, Some(frame_preshapes[classes[best].preshape as usize]));
+        let frame_confidence = frame_preshapes[classes[best].preshape as usize];
+        let (frame_right, frame_m, frame_rad) = (right, m, rad);
+        eval.methods[0].add(progress, right, m, rad, Some(frame_confidence));
         match &fused {
             Some(out) => {
                 let (_, m, rad) = score(out.class);
@@ -223,7 +224,9 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         let baselines = [current_pose(&causal), constant_velocity(&causal, 0.05), minimum_jerk_endpoint(&causal)];
         if let Some((m, out)) = &sequence {
             let best = out.frame.ranked()[0];
-            let wrist = out.wrist.unwrap_or(classes[best].pose);
+            // The wrist answered: the chosen class's centroid blended with the regressed end pose.
+            let end_pose = &setup.config.end_pose;
+            let wrist = end_pose.blend(Some(&classes[best].pose), out).unwrap_or(classes[best].pose);
             let (wm, wrad) = wrist.distance_to(&track.grasp);
             let preshapes = reach::fusion::marginal(
                 &out.frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
@@ -233,11 +236,29 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
             let best_preshape = classes[best].preshape;
             let right = best_preshape == track.preshape;
             eval.methods[6].add(progress, right, wm, wrad, Some(preshapes[best_preshape as usize]));
+            if let Some(ttc) = out.time_to_contact_s {
+                let truth = track.contact_ns.saturating_sub(*t_ns) as f64 * 1e-9;
+                eval.methods[6].add_time_to_contact(progress, ttc - truth);
+                eval.methods[7].add_time_to_contact(progress, ttc - truth);
+            }
+        }
+        // What the node publishes with a sequence head: the fused state (the wrist its class's
+        // centroid blended with the regression), and before the reach is recognised the single
+        // MPFNet frame's answer.
+        if setup.sequence.is_some() {
             match &sequence_fused {
                 Some(f) => {
+                    // The head's own wrist estimate where it answered (as the node sends it).
+                    let centroid = &classes[f.class.min(classes.len() - 1)].pose;
+                    let regressed = sequence.as_ref().map(|(_, o)| o);
+                    let wrist = regressed.and_then(|o| {
+                        let best = o.frame.ranked().first().map(|&c| classes[c].pose);
+                        setup.config.end_pose.blend(best.as_ref(), o)
+                    });
+                    let (wm, wrad) = wrist.unwrap_or(*centroid).distance_to(&track.grasp);
                     eval.methods[7].add(progress, f.preshape == track.preshape, wm, wrad, Some(f.preshape_confidence))
                 }
-                None => eval.methods[7].add(progress, right, wm, wrad, Some(preshapes[best_preshape as usize])),
+                None => eval.methods[7].add(progress, frame_right, frame_m, frame_rad, Some(frame_confidence)),
             }
         }
         for (slot, predicted) in eval.methods[3..6].iter_mut().zip(baselines) {
@@ -254,10 +275,37 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     if setup.sequence.is_some() {
         eval.commit_sequence.add(track.preshape, &sequence_commit.commit);
     }
-    for (config, score) in &mut eval.sweep {
+    replay_sweep(&mut eval.sweep, &steps, track.preshape);
+    replay_sweep(&mut eval.sweep_sequence, &sequence_steps, track.preshape);
+}
+
+/// After one sample: the commit tracker follows the fused output, and the fusion steps taken
+/// (for the sweep) are kept with the sample's progress; a new reach starts a new list.
+fn collect_steps(
+    predictor: &mut ReachPredictor,
+    fused: Option<&ReachOutput>,
+    progress: f64,
+    commit: &mut CommitTracker,
+    steps: &mut Vec<(f64, f64, Vec<f64>)>,
+) {
+    let new_steps = predictor.take_steps();
+    if let Some(out) = fused {
+        if commit.observe(out, progress) {
+            steps.clear();
+        }
+        if !out.at_contact {
+            // A step replayed at the onset is acted on only now: it counts at this sample.
+            steps.extend(new_steps.into_iter().map(|(_, dt, posterior)| (progress, dt, posterior)));
+        }
+    }
+}
+
+/// The commit rule at every threshold of `sweep`, over one reach's fusion steps.
+fn replay_sweep(sweep: &mut [(CommitConfig, CommitScore)], steps: &[(f64, f64, Vec<f64>)], true_preshape: u32) {
+    for (config, score) in sweep {
         let mut rule = CommitRule::new(*config);
         let mut trial = TrialCommit::default();
-        for (progress, dt, posterior) in &steps {
+        for (progress, dt, posterior) in steps {
             if let CommitEvent::Committed(p) = rule.update(posterior, *dt) {
                 trial.first_commit_at = Some(progress.clamp(0.0, 1.0));
                 trial.first_preshape = Some(p);
@@ -265,6 +313,6 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
         }
         trial.final_preshape = rule.committed();
         trial.flips = rule.flips();
-        score.add(track.preshape, &trial);
+        score.add(true_preshape, &trial);
     }
 }

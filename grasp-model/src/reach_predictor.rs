@@ -7,6 +7,7 @@
 //! `min_movement_s` of movement) still count. A new object resets everything; so does a new
 //! reach. Memory is bounded whatever the stream.
 
+use crate::end_pose::EndPoseConfig;
 use crate::frame::FrameOutput;
 use mpfnet::checkpoint::ObjectModel;
 use reach::commit::{CommitConfig, CommitEvent, CommitRule};
@@ -24,6 +25,8 @@ pub struct ReachConfig {
     pub onset: OnsetConfig,
     /// Posteriors kept (s) for replay into a reach recognised late.
     pub replay_s: f64,
+    /// How far the sequence head's regressed end pose is trusted.
+    pub end_pose: EndPoseConfig,
 }
 
 impl Default for ReachConfig {
@@ -33,6 +36,7 @@ impl Default for ReachConfig {
             commit: CommitConfig::default(),
             onset: OnsetConfig::default(),
             replay_s: 0.6,
+            end_pose: EndPoseConfig::default(),
         }
     }
 }

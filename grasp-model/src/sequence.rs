@@ -1,33 +1,62 @@
 //! The sequence model: a network whose input is the reach so far — the present hand pose and
 //! its displacement over the last 40, 80 and 160 ms — predicting the grasp class (softmax) and,
-//! jointly, a continuous final wrist pose (regression): translation and a 6-D rotation.
+//! jointly, a continuous final wrist pose (regression of what is still to go, in log-polar form)
+//! and the time left to contact.
 //!
 //! Why a window and not a recurrent state: the filter in `reach::fusion` already carries the
 //! long memory (and resets exactly per reach); what a single frame lacks is where the hand is
 //! going, which a short window of displacements gives, with a plain MLP trained by the same
 //! tooling (faer, a backward checked against finite differences) and a bounded, allocation-free
-//! online state. Why 6-D for the rotation: the first two columns of the rotation matrix are a
-//! continuous representation (Zhou et al., CVPR 2019), unlike quaternions (double cover, a sign
-//! jump) or Euler angles (gimbal lock); Gram-Schmidt turns any 6 numbers back into a rotation.
+//! online state.
+//!
+//! Why log-polar targets (the logarithm of the distance and of the angle still to go, and their
+//! unit direction and axis): the error of a regression is roughly a constant share of the
+//! target's spread, so an absolute target (we tried translation and a 6-D rotation, Zhou et al.
+//! 2019) stayed 3 cm and 6 deg off in the last tenth of the reach, where the hand was 0.25 cm
+//! from its grasp. In logarithms the error is relative, and shrinks as the hand closes in (0.3
+//! cm, 0.9 deg there). The rotation still to turn is a rotation vector (axis, angle): continuous
+//! except at half a turn, which a remaining turn approaches only at the start of a reach.
 
 use crate::encoding::encode_field;
 use crate::fit::fit_normalisation;
 use crate::frame::FrameOutput;
 use motion_field::eval::ClassTable;
-use motion_field::{FieldPose, ReachTrack};
+use crate::end_pose::EndPoseConfig;
+use motion_field::{FieldPose, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
 use mpfnet::{train_with, Regression, SequenceHead, TrainConfig, TrainReport};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
 /// Lags (s) of the window.
 pub const LAGS_S: [f64; 3] = [0.04, 0.08, 0.16];
-/// Inputs: the 7-D pose and a displacement (3) per lag.
+/// Inputs: the 7-D pose, and per lag the translation since then (3). (A rotation since then, 3
+/// more per lag, made the held-out translation worse: 8.7 against 5.8 cm at mid-reach.)
 pub const WINDOW_INPUTS: usize = 7 + 3 * LAGS_S.len();
+/// The window and targets' name, saved with a head: a head trained on others is refused.
+pub const WINDOW: &str = "pose7+dt3@40/80/160ms -> log-polar pose8+ttc";
 /// Weight of the regression loss (normalised targets) beside the cross-entropy.
 pub const REGRESSION_WEIGHT: f32 = 10.0;
-/// Regressed outputs: translation (3) and the 6-D rotation.
-pub const REGRESSED: usize = 9;
+/// Regressed outputs: the final wrist pose ([`POSE_VALUES`]) and the time to contact (s).
+pub const REGRESSED: usize = POSE_VALUES + 1;
+
+/// Whether this build can use `head` (its window and outputs); the error says what to do.
+pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), String> {
+    if head.window != WINDOW {
+        return Err(format!(
+            "its sequence head was trained on the window `{}`, this build computes `{WINDOW}`: retrain it (mpf train --sequence)",
+            if head.window.is_empty() { "pose7+dt3@40/80/160ms -> pose9 (unnamed, older)" } else { &head.window }
+        ));
+    }
+    let (inputs, outputs) = (head.network.inputs(), head.network.outputs());
+    if inputs != WINDOW_INPUTS || outputs != classes + REGRESSED {
+        return Err(format!(
+            "its sequence head takes {inputs} inputs and gives {outputs} outputs; this build needs {WINDOW_INPUTS} and {} ({classes} classes, {REGRESSED} regressed)",
+            classes + REGRESSED
+        ));
+    }
+    Ok(())
+}
 /// A lagged sample must be this close (s) to its lag.
 const LAG_TOLERANCE_S: f64 = 0.015;
 
@@ -54,31 +83,48 @@ pub fn window_features(history: &[(f64, FieldPose)]) -> Option<Vec<f32>> {
     Some(features)
 }
 
+/// Added to the distance (m) and the angle (rad) still to go before their logarithm.
+const DISTANCE_FLOOR_M: f64 = 0.002;
+const ANGLE_FLOOR_RAD: f64 = 0.01;
+/// Values of a regressed final wrist pose (see [`grasp_target`]).
+pub const POSE_VALUES: usize = 8;
+
 /// The regression target of a final wrist pose seen from the present pose: the translation
-/// still to go (object frame) and the rotation still to turn (`R_now^T R_grasp`, 6-D). Near
-/// contact both tend to nothing, which a network learns far more easily than absolute poses.
+/// still to go (object frame) and the rotation still to turn (`R_now^T R_grasp`), each as the
+/// logarithm of its size and a unit direction (axis). In logarithms the network's error is
+/// relative: the last centimetre is predicted as finely as the first thirty, so the answer
+/// closes in on the hand as it nears the object (an absolute target left 3 cm there).
 pub fn grasp_target(grasp: &FieldPose, now: &FieldPose) -> Vec<f32> {
     let (g, n) = (grasp.to_isometry(), now.to_isometry());
-    let rest = (n.rotation.inverse() * g.rotation).to_rotation_matrix();
-    let m = rest.matrix();
-    let mut out: Vec<f32> = (0..3).map(|k| (grasp.translation[k] - now.translation[k]) as f32).collect();
-    out.extend([m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]].map(|v| v as f32));
+    let go = g.translation.vector - n.translation.vector;
+    let turn = (n.rotation.inverse() * g.rotation).scaled_axis();
+    let mut out = Vec::with_capacity(POSE_VALUES);
+    for (v, floor) in [(go, DISTANCE_FLOOR_M), (turn, ANGLE_FLOOR_RAD)] {
+        let size = v.norm();
+        let direction = if size > 1e-12 { v / size } else { Vector3::zeros() };
+        out.push((size + floor).ln() as f32);
+        out.extend(direction.iter().map(|c| *c as f32));
+    }
     out
 }
 
 /// The final wrist pose from regressed outputs (see [`grasp_target`]) and the present pose.
 pub fn decode_target(values: &[f32], now: &FieldPose) -> Option<FieldPose> {
     let v = |i: usize| f64::from(values[i]);
-    let a = Vector3::new(v(3), v(4), v(5));
-    let b = Vector3::new(v(6), v(7), v(8));
-    let x = a.try_normalize(1e-9)?;
-    let y = (b - x * x.dot(&b)).try_normalize(1e-9)?;
-    let z = x.cross(&y);
-    let rest =
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])));
-    let t = now.translation;
-    let translation = nalgebra::Translation3::new(t[0] + v(0), t[1] + v(1), t[2] + v(2));
-    let iso = nalgebra::Isometry3::from_parts(translation, now.to_isometry().rotation * rest);
+    let part = |at: usize, floor: f64, most: f64| -> Vector3<f64> {
+        let size = (v(at).exp() - floor).clamp(0.0, most);
+        Vector3::new(v(at + 1), v(at + 2), v(at + 3)).try_normalize(1e-9).map(|d| d * size).unwrap_or_else(Vector3::zeros)
+    };
+    let go = part(0, DISTANCE_FLOOR_M, 10.0);
+    // Short of a half turn: at exactly half a turn the end pose's quaternion is orthogonal to the
+    // present one's, and which sign a blend of the two takes would hang on the last bit of the
+    // input (the node and an offline replay through JSON text disagreed there).
+    let turn = part(4, ANGLE_FLOOR_RAD, 0.999 * std::f64::consts::PI);
+    let n = now.to_isometry();
+    let iso = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(n.translation.vector + go),
+        n.rotation * UnitQuaternion::from_scaled_axis(turn),
+    );
     let pose = FieldPose::from_isometry(&iso);
     pose.translation.iter().chain(&pose.rotation_xyzw).all(|c| c.is_finite()).then_some(pose)
 }
@@ -86,18 +132,25 @@ pub fn decode_target(values: &[f32], now: &FieldPose) -> Option<FieldPose> {
 /// One frame's answer of the sequence head.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequenceOutput {
+    /// The present pose the answer was made at.
+    pub now: FieldPose,
     pub frame: FrameOutput,
     pub wrist: Option<FieldPose>,
+    /// Estimated time to contact (s, never negative), when finite.
+    pub time_to_contact_s: Option<f64>,
+    /// What the regressed end pose leaves to go (m, pose metric: 0.1 m per radian).
+    pub to_go_m: Option<f64>,
 }
 
 /// The answer of `object`'s sequence head for a window input (not normalised) taken at the
-/// present pose `now`: class probabilities (the object's classes) and the regressed final wrist
-/// pose.
+/// present pose `now`: class probabilities (the object's classes, reweighed by the regressed end
+/// pose: see [`crate::end_pose`]), the regressed final wrist pose and the time to contact.
 pub fn predict_sequence(
     object: &ObjectModel,
     head: &SequenceHead,
     features: &[f32],
     now: &FieldPose,
+    end_pose: &EndPoseConfig,
     scratch: &mut (Vec<f32>, Vec<f32>),
 ) -> SequenceOutput {
     let out = head.network.forward_one(&head.normalise(features), scratch);
@@ -105,13 +158,24 @@ pub fn predict_sequence(
     let probabilities = mpfnet::softmax(&out[..classes]);
     let regressed: Vec<f32> =
         out[classes..].iter().zip(&head.target_mean).zip(&head.target_std).map(|((v, m), s)| v * s + m).collect();
-    let wrist = if regressed.len() == REGRESSED { decode_target(&regressed, now) } else { None };
-    SequenceOutput { frame: FrameOutput { probabilities }, wrist }
+    let mut output =
+        SequenceOutput { now: *now, frame: FrameOutput { probabilities }, wrist: None, time_to_contact_s: None, to_go_m: None };
+    if regressed.len() == REGRESSED {
+        let ttc = f64::from(regressed[POSE_VALUES]);
+        output.time_to_contact_s = ttc.is_finite().then_some(ttc.max(0.0));
+        output.wrist = decode_target(&regressed, now);
+        let size = |at: usize, floor: f64| (f64::from(regressed[at]).exp() - floor).max(0.0);
+        let metric = PoseMetric::default();
+        let to_go = size(0, DISTANCE_FLOOR_M).hypot(metric.rotation_weight * size(4, ANGLE_FLOOR_RAD));
+        output.to_go_m = output.wrist.and(to_go.is_finite().then_some(to_go));
+        end_pose.weigh_classes(object, &mut output);
+    }
+    output
 }
 
-/// Training samples of a track: every `every`-th frame from 0.1 s before the reach start to
-/// contact whose window is complete, with its present pose.
-fn track_samples(track: &ReachTrack, every: usize) -> Vec<(Vec<f32>, FieldPose)> {
+/// Training samples of a track: every `every`-th frame from 0.1 of the reach before its start
+/// to contact whose window is complete, with its present pose and capture time.
+fn track_samples(track: &ReachTrack, every: usize) -> Vec<(Vec<f32>, FieldPose, u64)> {
     let mut history: Vec<(f64, FieldPose)> = Vec::new();
     let mut out = Vec::new();
     for (i, (t, pose)) in track.samples.iter().enumerate() {
@@ -124,10 +188,15 @@ fn track_samples(track: &ReachTrack, every: usize) -> Vec<(Vec<f32>, FieldPose)>
         let keep_from = history.partition_point(|(ht, _)| *ht < *t as f64 * 1e-9 - 0.25);
         history.drain(..keep_from);
         if let Some(f) = window_features(&history) {
-            out.push((f, *pose));
+            out.push((f, *pose, *t));
         }
     }
     out
+}
+
+/// The training settings of a sequence head: `base` (epochs, batch, seed) with its own widths.
+pub fn training_config(base: &TrainConfig, hidden: &[usize]) -> TrainConfig {
+    TrainConfig { hidden: hidden.to_vec(), ..base.clone() }
 }
 
 /// Fits an object's sequence model on training reaches: classes from `table`/`class_of_trial`
@@ -142,10 +211,12 @@ pub fn fit_sequence(
     let (mut features, mut labels, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     for track in tracks {
         let Some(&class) = class_of_trial.get(&track.trial) else { continue };
-        for (f, now) in track_samples(track, every) {
+        for (f, now, t) in track_samples(track, every) {
             features.push(f);
             labels.push(class);
-            targets.push(grasp_target(&track.grasp, &now));
+            let mut target = grasp_target(&track.grasp, &now);
+            target.push(track.contact_ns.saturating_sub(t) as f32 * 1e-9);
+            targets.push(target);
         }
     }
     if features.is_empty() {
@@ -160,7 +231,8 @@ pub fn fit_sequence(
     let t = normalise(&targets, &target_mean, &target_std);
     let regression = Regression { targets: &t, weight: REGRESSION_WEIGHT };
     let (network, report) = train_with(&x, &labels, table.classes.len(), Some(regression), config, |_, _, _| {});
-    Some((SequenceHead { network, input_mean: mean, input_std: std, target_mean, target_std }, report))
+    let head = SequenceHead { network, window: WINDOW.to_string(), input_mean: mean, input_std: std, target_mean, target_std };
+    Some((head, report))
 }
 
 #[cfg(test)]

@@ -67,6 +67,9 @@ pub struct ObjectModel {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequenceHead {
     pub network: Network,
+    /// The name of the window input it was trained on (the code that computes it checks it;
+    /// empty in files written before windows were named).
+    pub window: String,
     pub input_mean: Vec<f32>,
     pub input_std: Vec<f32>,
     /// Normalisation of the regressed outputs (the network predicts `(y - mean) / std`).
@@ -237,6 +240,7 @@ impl ModelFile {
                     buffers.push((format!("{p}.seq.{name}"), Dtype::F32, vec![values.len()], f32_bytes(values)));
                 }
                 meta["sequence_layers"] = head.network.layers.len().into();
+                meta["sequence_window"] = head.window.clone().into();
             }
             objects_meta.push(meta);
         }
@@ -373,6 +377,7 @@ impl ModelFile {
                 let regressed = expected - m;
                 Some(SequenceHead {
                     network: Network { layers: seq_layers },
+                    window: om["sequence_window"].as_str().unwrap_or_default().to_string(),
                     input_mean: f32s(&format!("{sp}.input_mean"), &[inputs])?,
                     input_std: f32s(&format!("{sp}.input_std"), &[inputs])?,
                     target_mean: f32s(&format!("{sp}.target_mean"), &[regressed])?,
@@ -449,6 +454,7 @@ mod tests {
         let mut m = model();
         m.objects[0].sequence = Some(SequenceHead {
             network: Network::new(&[16, 8, 8, 13], 2),
+            window: "test-window".into(),
             input_mean: vec![0.5; 16],
             input_std: vec![2.0; 16],
             target_mean: vec![0.1; 9],

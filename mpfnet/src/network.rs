@@ -84,6 +84,14 @@ pub struct BatchTargets<'a> {
 }
 
 impl Network {
+    /// Inputs of the first layer (0 without layers).
+    pub fn inputs(&self) -> usize {
+        self.layers.first().map(Linear::inputs).unwrap_or(0)
+    }
+    /// Outputs of the last layer (0 without layers).
+    pub fn outputs(&self) -> usize {
+        self.layers.last().map(Linear::outputs).unwrap_or(0)
+    }
     /// A network with the given widths (`[in, hidden..., out]`).
     pub fn new(widths: &[usize], seed: u64) -> Self {
         let mut rng = SeededRng::new(seed);

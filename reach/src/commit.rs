@@ -21,7 +21,7 @@ pub struct CommitConfig {
 
 impl Default for CommitConfig {
     fn default() -> Self {
-        Self { confidence: 0.99, margin: 0.5, hold_s: 0.1, flip_confidence: 0.99, flip_hold_s: 0.1 }
+        Self { confidence: 0.99, margin: 0.5, hold_s: 0.05, flip_confidence: 0.99, flip_hold_s: 0.1 }
     }
 }
 

@@ -144,9 +144,14 @@ impl OnsetDetector {
                 self.peak_speed = self.peak_speed.max(speed);
                 if speed < (self.config.contact_fraction * self.peak_speed).max(self.config.rest_speed) {
                     self.phase = Phase::Contact { start_ns, contact_ns: t_ns };
+                    // Back to rest needs a return movement first (not the reach's own, whose
+                    // start is still in `moving_since`): else the hand slowing at the object
+                    // ended the reach within a few frames of contact.
+                    self.moving_since = None;
                     OnsetEvent::Contact { contact_ns: t_ns }
                 } else if seconds(start_ns) > self.config.max_reach_s {
                     self.phase = Phase::TimedOut { start_ns };
+                    self.moving_since = None;
                     OnsetEvent::TimedOut
                 } else {
                     OnsetEvent::None
@@ -272,5 +277,21 @@ mod tests {
         assert!(events.contains(&OnsetEvent::TimedOut));
         assert!(matches!(detector.phase(), Phase::TimedOut { .. }));
         assert!(detector.recent.len() <= OnsetConfig::default().window);
+    }
+
+    #[test]
+    fn contact_lasts_through_the_hold_until_the_return_comes_to_rest() {
+        let (samples, _, contact) = trial(0.8);
+        let mut detector = OnsetDetector::new(OnsetConfig::default());
+        let mut phases = Vec::new();
+        for (t, p) in &samples {
+            detector.update(*t, Some(*p));
+            phases.push((*t, detector.phase()));
+        }
+        // Through the whole hold (0.5 s after contact) the detector says contact...
+        let hold: Vec<_> = phases.iter().filter(|(t, _)| *t > contact + 100_000_000 && *t < contact + 450_000_000).collect();
+        assert!(!hold.is_empty() && hold.iter().all(|(_, p)| matches!(p, Phase::Contact { .. })), "{hold:?}");
+        // ...and rest comes back only after the return.
+        assert!(matches!(phases.last().unwrap().1, Phase::Idle));
     }
 }

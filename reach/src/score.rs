@@ -13,6 +13,9 @@ pub struct Tenth {
     pub preshape_right: u64,
     pub error_m_sum: f64,
     pub rotation_rad_sum: f64,
+    /// Samples with a time-to-contact estimate, and the sum of its absolute errors (s).
+    pub time_to_contact_samples: u64,
+    pub time_to_contact_error_s_sum: f64,
 }
 
 impl Tenth {
@@ -25,7 +28,14 @@ impl Tenth {
     pub fn rotation_deg(&self) -> f64 {
         self.rotation_rad_sum.to_degrees() / self.samples.max(1) as f64
     }
+    /// Mean absolute error of the time-to-contact estimate (ms); None without estimates.
+    pub fn time_to_contact_error_ms(&self) -> Option<f64> {
+        (self.time_to_contact_samples > 0)
+            .then(|| 1e3 * self.time_to_contact_error_s_sum / self.time_to_contact_samples as f64)
+    }
     fn merge(&mut self, other: &Tenth) {
+        self.time_to_contact_samples += other.time_to_contact_samples;
+        self.time_to_contact_error_s_sum += other.time_to_contact_error_s_sum;
         self.samples += other.samples;
         self.preshape_right += other.preshape_right;
         self.error_m_sum += other.error_m_sum;
@@ -69,6 +79,13 @@ impl MethodScore {
         if let Some(c) = confidence {
             self.reliability.add(c, preshape_right);
         }
+    }
+
+    /// A time-to-contact estimate at `progress`, `error_s` off the truth.
+    pub fn add_time_to_contact(&mut self, progress: f64, error_s: f64) {
+        let tenth = &mut self.by_tenth[tenth_of(progress)];
+        tenth.time_to_contact_samples += 1;
+        tenth.time_to_contact_error_s_sum += error_s.abs();
     }
 
     pub fn merge(&mut self, other: &MethodScore) {
@@ -178,6 +195,10 @@ mod tests {
         assert!((m.from_tenth(5).preshape_accuracy() - 1.0).abs() < 1e-12);
         assert!((m.overall().error_cm() - 4.0).abs() < 1e-9);
         assert_eq!(m.reliability.count(), 2);
+        assert_eq!(m.overall().time_to_contact_error_ms(), None);
+        m.add_time_to_contact(0.55, -0.05);
+        m.add_time_to_contact(0.56, 0.03);
+        assert!((m.by_tenth[5].time_to_contact_error_ms().unwrap() - 40.0).abs() < 1e-9);
         let mut c = CommitScore::default();
         c.add(
             2,

@@ -112,7 +112,7 @@ class ReachState(ctypes.Structure):
         ("cluster", ctypes.c_uint32),
         ("cluster_probability", ctypes.c_float),
         ("flips", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("time_to_contact_s", ctypes.c_float),
         ("reach_start_ns", ctypes.c_uint64),
         ("wrist_pose", Pose),
     ]

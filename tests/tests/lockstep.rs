@@ -119,7 +119,7 @@ fn the_demo_graph_in_lock_step_scores_above_its_floor_and_the_recording_carries_
 fn the_recorded_predictions_are_what_the_offline_path_gives(recording: &recording_io::Recording) {
     use bus_types::{BusJson, GraspPrediction, HandInObject};
     let model = grasp_model::ModelFile::load(&workspace_root().join("models/mpfnet-7d-k100.safetensors")).unwrap();
-    let mut offline = mpf_mpfnet_infer::GraspPredictor::new(model, grasp_model::ReachConfig::default());
+    let mut offline = mpf_mpfnet_infer::GraspPredictor::new(model, grasp_model::ReachConfig::default()).unwrap();
     let online: std::collections::HashMap<u64, GraspPrediction> = messages_on(recording, "/infer/prediction")
         .iter()
         .map(|j| GraspPrediction::from_json(j).unwrap())
@@ -136,16 +136,15 @@ fn the_recorded_predictions_are_what_the_offline_path_gives(recording: &recordin
         let text = serde_json::to_string(&offline.predict(hand).to_json()).unwrap();
         let mut expected = GraspPrediction::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
         expected.trace = got.trace;
-        // The regressed wrist pose is computed in f64 from hand poses that went through JSON
-        // text: equal to 1e-9, the rest bit for bit.
+        // The wrist pose estimate is computed in f64 from hand poses that went through JSON
+        // text: its position equal to 1e-9 m, its rotation to 1e-4 rad (a blend of rotations
+        // nearly half a turn apart, early in a reach, is ill-conditioned: differences of a few
+        // 1e-6 were seen there), the rest bit for bit.
         let (a, b) = (expected.reach.wrist_pose, got.reach.wrist_pose);
-        let close = a
-            .translation
-            .iter()
-            .chain(&a.rotation_xyzw)
-            .zip(b.translation.iter().chain(&b.rotation_xyzw))
-            .all(|(x, y)| (x - y).abs() < 1e-9);
-        assert!(close, "sample {}: wrist {a:?} vs {b:?}", hand.trace.origin_seq);
+        let close = a.translation.iter().zip(&b.translation).all(|(x, y)| (x - y).abs() < 1e-9);
+        let dot: f64 = a.rotation_xyzw.iter().zip(&b.rotation_xyzw).map(|(x, y)| x * y).sum();
+        let angle = 2.0 * dot.abs().min(1.0).acos();
+        assert!(close && angle < 1e-4, "sample {}: wrist {a:?} vs {b:?}", hand.trace.origin_seq);
         expected.reach.wrist_pose = got.reach.wrist_pose;
         assert_eq!(expected, got, "sample {}: the node and the offline path disagree", hand.trace.origin_seq);
         compared += 1;
@@ -192,4 +191,64 @@ fn every_valid_hand_pose_is_in_its_own_trials_object(recording: &recording_io::R
         wrong.len(),
         &wrong[..wrong.len().min(10)]
     );
+}
+
+/// A number that follows `prefix` in `text` (up to the next space or `%`).
+fn number_after(text: &str, prefix: &str) -> f64 {
+    let at = text.find(prefix).unwrap_or_else(|| panic!("no `{prefix}` in:\n{text}")) + prefix.len();
+    let rest = &text[at..];
+    let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(rest.len());
+    rest[..end].parse().unwrap_or_else(|_| panic!("no number after `{prefix}` in:\n{text}"))
+}
+
+/// The cells of the Markdown table row that starts with `| {first} |`.
+fn row_cells(text: &str, first: &str) -> Vec<f64> {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(&format!("| {first} |")))
+        .unwrap_or_else(|| panic!("no row `{first}` in:\n{text}"));
+    line.split('|').skip(2).filter_map(|c| c.trim().trim_end_matches(" %").parse().ok()).collect()
+}
+
+/// The online evaluation of a lock-stepped replay (mocap-grade object poses) and `mpf eval
+/// --model` on the same recording and model agree within 2 points on the headline figures:
+/// the same model contract, the same scoring lines, two paths through them (processes on a bus
+/// and one loop over the file).
+#[test]
+fn the_online_summary_and_mpf_eval_agree_on_the_same_recording_and_model() {
+    let scratch = Scratch::new("agree");
+    let output = scratch.path.join("online.mcap");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/replay.toml", "--run-id", &run_id("agree"), "--set", "bus.lockstep=true"]);
+    command.args(["--set", "stub.config.mode=passthrough", "--set"]).arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(command).wait(Duration::from_secs(240));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    let (_, summary) = recording.attachments.get("summaries/online-eval.md").expect("the online scores are attached");
+    let online = String::from_utf8(summary.clone()).unwrap();
+
+    let out_dir = scratch.path.join("offline");
+    let out = std::process::Command::new(bin_dir().join("mpf"))
+        .current_dir(workspace_root())
+        .args(["eval", "--data", "recordings/small.mcap", "--model", "models/mpfnet-7d-k100.safetensors"])
+        .args(["--score-every", "1", "--out-dir"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let offline = std::fs::read_to_string(out_dir.join("reach.md")).unwrap();
+
+    // The shipped model has a sequence head: the node publishes `sequence-fused`.
+    let fused = row_cells(&offline, "sequence-fused");
+    let commit = row_cells(&offline, "configured, on the sequence model");
+    let pairs = [
+        ("fused pre-shape %", number_after(&online, "Fused pre-shape accuracy over the reach: "), fused[0]),
+        ("committed %", number_after(&online, "Commit: "), commit[1]),
+        ("committed right %", number_after(&online, "committed pre-shape right in "), commit[2]),
+        ("median commit at %", number_after(&online, "median first commit at "), commit[3]),
+    ];
+    for (figure, on, off) in pairs {
+        assert!((on - off).abs() <= 2.0, "{figure}: online {on} vs mpf eval {off}\n{online}\n{offline}");
+    }
+    assert_eq!(commit[0], 12.0, "the 12 reaches of the recording");
 }

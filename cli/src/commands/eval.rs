@@ -4,7 +4,7 @@ use super::plot::{line_chart, Series};
 use super::train::{parse_input, parse_noise, ModelArgs};
 use crate::dataset::{by_object, load_field};
 use crate::experiment::{combine, run_object, ExperimentConfig};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use motion_field::eval::{Evaluation, Protocol};
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::InputKind;
@@ -24,10 +24,19 @@ use std::process::ExitCode;
 ///   mpf eval --data recordings/full.mcap --protocol point,trial --input 7d,3d --out-dir results/main
 ///   mpf eval --data recordings/full.mcap --k 1,5,10,20,50,100 --input 3d,7d --noise none,default \
 ///            --protocol point,trial --out-dir results/paper-table
+///   mpf eval --data my-session.mcap --model models/mpfnet-7d-k100.safetensors --out-dir results/mine
+///            (a trained model on every reach of a recording: no training, no protocol)
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
     #[arg(long)]
     pub data: PathBuf,
+    /// Score this trained model file on every reach of --data, as the inference node would
+    /// answer them (no training: the protocols, K and noise do not apply; kNN is not scored).
+    #[arg(long = "model")]
+    pub model_file: Option<PathBuf>,
+    /// Score every N-th frame along the reaches (1: every frame, as the online evaluation does).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub score_every: u32,
     /// Protocols: point, trial, subject.
     #[arg(long, value_delimiter = ',', default_value = "point,trial")]
     pub protocol: Vec<String>,
@@ -124,6 +133,9 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let dataset = load_field(&args.data, &FieldOptions::default(), &bar)?;
     bar.finish_and_clear();
     let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
+    if let Some(model_file) = &args.model_file {
+        return score_model_file(&args, &dataset, &groups, model_file);
+    }
     let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
     let mut protocols = Vec::new();
     for p in &args.protocol {
@@ -163,6 +175,7 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
                             seed: args.model.seed,
                             reach: args.reach.config(),
                             sequence_hidden: args.sequence_hidden.clone(),
+                            score_every: args.score_every as usize,
                         };
                         for (object_id, points) in &groups {
                             progress.set_message(format!(
@@ -212,6 +225,45 @@ pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     }
     progress.finish_and_clear();
     let md = write_report(&args, &dataset, groups.len(), &rows, false)?;
+    print!("{md}");
+    println!("written to {}", args.out_dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `mpf eval --model`: the model file's answers along every reach of the recording.
+fn score_model_file(
+    args: &EvalArgs,
+    dataset: &crate::dataset::Dataset,
+    groups: &std::collections::BTreeMap<u32, Vec<&motion_field::FieldPoint>>,
+    model_file: &std::path::Path,
+) -> anyhow::Result<ExitCode> {
+    let model = mpfnet::checkpoint::ModelFile::load(model_file)
+        .with_context(|| format!("mpf eval cannot use {}; train one with `mpf train`", model_file.display()))?;
+    let reach = crate::experiment::score_model(
+        &model,
+        groups.keys().copied(),
+        &dataset.tracks,
+        &args.reach.config(),
+        args.score_every as usize,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", model_file.display()))?;
+    std::fs::create_dir_all(&args.out_dir)?;
+    let row = super::reach_report::ReachRow {
+        label: format!("model {} on {}", model_file.display(), args.data.display()),
+        stem: "reach_model".into(),
+        eval: &reach,
+        sequence_seconds: 0.0,
+    };
+    let mut md = format!(
+        "# mpf eval --model\n\nCommand: `mpf {}`\n\nData: `{}` ({}; {} trials). Every reach of the recording, scored every {} frame(s); the model was not trained here (its training data may include these reaches).\n\n",
+        std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        args.data.display(),
+        dataset.hash,
+        dataset.trials,
+        args.score_every
+    );
+    md.push_str(&super::reach_report::write(&args.out_dir, &[row], args.score_every as usize)?);
+    std::fs::write(args.out_dir.join("reach.md"), &md)?;
     print!("{md}");
     println!("written to {}", args.out_dir.display());
     Ok(ExitCode::SUCCESS)
@@ -359,7 +411,7 @@ fn write_report(
             eval: &r.reach,
         })
         .collect();
-    super::reach_report::write(&args.out_dir, &reach_rows)?;
+    super::reach_report::write(&args.out_dir, &reach_rows, args.score_every as usize)?;
     let _ = writeln!(md, "Along the reach, every method frame by frame (fused MPFNet, the commit rule, baselines): [reach.md](reach.md)\n");
     std::fs::write(args.out_dir.join("results.md"), &md)?;
     std::fs::write(args.out_dir.join("results.csv"), &csv)?;

@@ -34,19 +34,24 @@ fn commit_line(md: &mut String, rule: &str, c: &CommitScore) {
 }
 
 /// The Markdown of the reach section; writes reach.csv and the plots into `out_dir`.
-pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
+pub fn write(out_dir: &Path, rows: &[ReachRow], score_every: usize) -> anyhow::Result<String> {
     let mut md = String::from("# Along the reach\n\n");
     md.push_str(
         "Every held-out reach replayed frame by frame, causally, from 0.6 s before the hand leaves rest to \
          contact, through the same code as the inference node (`grasp-model`): the onset detector finds the \
          reach from kinematics, MPFNet answers each frame, the fusion and the commit rule run over the reach. \
-         Scored every 4th frame (60 Hz); progress is the share of the reach's duration (truth: leaving rest to \
-         contact). Until the onset is recognised, `mpfnet-fused` is the single-frame answer (what the node \
-         publishes). Baselines predict a wrist pose; their pre-shape is that of the nearest class. kNN \
-         searches the training field points (no noise). `sequence` is the window model (present pose and its \
-         displacement over 40, 80, 160 ms; classes and a regressed wrist pose), trained on the training \
-         reaches; `sequence-fused` fuses its class posteriors over the reach; both answer the wrist pose with \
-         the regression.\n\n",
+         Scored every {SCORE_EVERY} frame(s); progress is the share of the reach's duration (truth: leaving \
+         rest to contact). Until the onset is recognised, `mpfnet-fused` and `sequence-fused` are the single \
+         MPFNet frame's answer (what the node publishes). Baselines predict a wrist pose; their pre-shape is \
+         that of the nearest class. kNN searches the training field points (no noise). `sequence` is the \
+         window model (present pose and its displacement over 40, 80, 160 ms) trained on the training \
+         reaches: classes, a regressed end pose (log-polar, what is still to go) and the time to contact; its \
+         classes are reweighed by how near their centroids are to the regressed end pose, and its wrist pose \
+         is the class centroid, the regressed end pose and the present pose weighted by their expected \
+         errors (`grasp_model::end_pose`). `sequence-fused` fuses its class posteriors over the reach: what \
+         the node publishes for a model with a sequence head.\n\n"
+            .replace("{SCORE_EVERY}", &score_every.to_string())
+            .as_str(),
     );
     let mut csv = String::from("config,method,tenth,samples,preshape_accuracy,error_cm,rotation_deg\n");
     for row in rows {
@@ -100,6 +105,10 @@ pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
         for (config, score) in &e.sweep {
             commit_line(&mut md, &format!("confidence >= {}, held {} s", config.confidence, config.hold_s), score);
         }
+        for (config, score) in &e.sweep_sequence {
+            let rule = format!("on the sequence model, confidence >= {}, held {} s", config.confidence, config.hold_s);
+            commit_line(&mut md, &rule, score);
+        }
         let _ = writeln!(
             md,
             "\n| method | {} |",
@@ -119,6 +128,24 @@ pub fn write(out_dir: &Path, rows: &[ReachRow]) -> anyhow::Result<String> {
                 "| {name} error cm | {} |",
                 m.by_tenth.iter().map(|t| format!("{:.2}", t.error_cm())).collect::<Vec<_>>().join(" | ")
             );
+        }
+        for (name, m) in METHODS.iter().zip(&e.methods) {
+            let _ = writeln!(
+                md,
+                "| {name} error deg | {} |",
+                m.by_tenth.iter().map(|t| format!("{:.1}", t.rotation_deg())).collect::<Vec<_>>().join(" | ")
+            );
+        }
+        // Only the sequence head estimates the time to contact (the fused variant shares it).
+        for (name, m) in METHODS.iter().zip(&e.methods).filter(|(n, _)| **n == "sequence") {
+            if m.overall().time_to_contact_error_ms().is_some() {
+                let cells: Vec<String> = m
+                    .by_tenth
+                    .iter()
+                    .map(|t| t.time_to_contact_error_ms().map(|v| format!("{v:.0}")).unwrap_or("-".into()))
+                    .collect();
+                let _ = writeln!(md, "| {name} time-to-contact error ms | {} |", cells.join(" | "));
+            }
         }
         write_plots(out_dir, row)?;
         let s = &row.stem;

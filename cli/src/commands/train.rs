@@ -130,7 +130,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
             progress.set_message(format!("{name}: sequence head"));
             let tracks: Vec<&motion_field::ReachTrack> =
                 dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
-            let sequence_config = TrainConfig { hidden: args.sequence_hidden.clone(), ..config.clone() };
+            let sequence_config = grasp_model::sequence::training_config(&config, &args.sequence_hidden);
             match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
                 Some((head, report)) => {
                     tracing::info!(object = %name, epochs = report.epochs_run, val_loss = report.best_validation_loss, "sequence head trained");

@@ -24,6 +24,7 @@ fn valid_model() -> &'static [u8] {
             class_rotation: vec![[0.0, 0.0, 0.0, 1.0]; 4],
             sequence: Some(SequenceHead {
                 network: Network::new(&[16, 5, 13], 2),
+                window: "fuzz".into(),
                 input_mean: vec![0.0; 16],
                 input_std: vec![1.0; 16],
                 target_mean: vec![0.0; 9],

@@ -13,7 +13,8 @@
 use bus_types::{
     flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, TopicType, MAX_RUNNER_UPS,
 };
-use grasp_model::sequence::{predict_sequence, window_features};
+use grasp_model::end_pose::{self, EndPoseConfig};
+use grasp_model::sequence::{check_head, predict_sequence, window_features, SequenceOutput};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
 use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
 use reach::commit::CommitEvent;
@@ -57,7 +58,11 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.onset.max_reach_s", o.max_reach_s, 0.01, 600.0)?;
         check_range("reach.onset.window", o.window as f64, 2.0, 1000.0)?;
         check_range("reach.onset.max_gap_s", o.max_gap_s, 0.0, 60.0)?;
-        check_range("reach.replay_s", self.reach.replay_s, 0.0, 10.0)
+        check_range("reach.replay_s", self.reach.replay_s, 0.0, 10.0)?;
+        let e = &self.reach.end_pose;
+        check_range("reach.end_pose.relative_error", e.relative_error, 0.01, 10.0)?;
+        check_range("reach.end_pose.error_floor_m", e.error_floor_m, 1e-4, 1.0)?;
+        check_range("reach.end_pose.centroid_error_m", e.centroid_error_m, 1e-3, 1.0)
     }
 }
 
@@ -91,6 +96,7 @@ pub struct GraspPredictor {
     model: ModelFile,
     frame: FramePredictor,
     reach: ReachPredictor,
+    end_pose: EndPoseConfig,
     /// The recent hand poses of the current object (capture time s, pose), for the sequence
     /// head's window; bounded to the last `WINDOW_KEPT_S`.
     window: Vec<(f64, motion_field::FieldPose)>,
@@ -103,17 +109,26 @@ pub struct GraspPredictor {
 const WINDOW_KEPT_S: f64 = 0.25;
 
 impl GraspPredictor {
-    pub fn new(model: ModelFile, reach: ReachConfig) -> Self {
+    /// The predictor for `model`; refused (with the object named) when a sequence head was
+    /// trained on a window this build does not compute.
+    pub fn new(model: ModelFile, reach: ReachConfig) -> Result<Self, String> {
+        for object in &model.objects {
+            if let Some(head) = &object.sequence {
+                check_head(head, object.classes())
+                    .map_err(|e| format!("object {} ({}): {e}", object.object_id, object.object_name))?;
+            }
+        }
         let preshapes = model.preshapes.len();
-        Self {
+        Ok(Self {
             model,
             frame: FramePredictor::default(),
             reach: ReachPredictor::new(reach, preshapes),
+            end_pose: reach.end_pose,
             window: Vec::new(),
             window_object: None,
             scratch: (Vec::new(), Vec::new()),
             stats: InferStats::default(),
-        }
+        })
     }
 
     /// The model in use.
@@ -166,7 +181,7 @@ impl GraspPredictor {
         // The reach so far: the sequence head's window answer where the model has one (its
         // regressed wrist pose is the continuous answer), else the single frame's.
         let t_ns = hand.trace.capture_ns;
-        let (fused, wrist) = match &object.sequence {
+        let (fused, sequence) = match &object.sequence {
             Some(head) => {
                 let now = motion_field::FieldPose {
                     translation: hand.pose.translation,
@@ -184,16 +199,18 @@ impl GraspPredictor {
                 let old = self.window.partition_point(|(t, _)| *t < t_s - WINDOW_KEPT_S);
                 self.window.drain(..old);
                 let sequence = window_features(&self.window)
-                    .map(|features| predict_sequence(object, head, &features, &now, &mut self.scratch))
+                    .map(|features| {
+                        predict_sequence(object, head, &features, &now, &self.end_pose, &mut self.scratch)
+                    })
                     .filter(|s| s.frame.is_finite());
                 let fused =
                     self.reach.observe(object, t_ns, Some(hand.pose.translation), sequence.as_ref().map(|s| &s.frame));
-                (fused, sequence.and_then(|s| s.wrist))
+                (fused, sequence)
             }
             None => (self.reach.observe(object, t_ns, Some(hand.pose.translation), Some(&frame)), None),
         };
         if let Some(fused) = fused {
-            out.reach = reach_state(object, &fused, wrist);
+            out.reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
             self.stats.in_reach += 1;
         }
         out.flags |= flags::VALID;
@@ -214,7 +231,14 @@ fn candidate(object: &ObjectModel, probabilities: &[f32], class: usize) -> Grasp
     }
 }
 
-fn reach_state(object: &ObjectModel, fused: &ReachOutput, wrist: Option<motion_field::FieldPose>) -> ReachState {
+/// The reach state sent: the fused answer, with (for a model with a sequence head) the head's
+/// wrist pose estimate and time to contact; else the fused class's centroid.
+fn reach_state(
+    object: &ObjectModel,
+    fused: &ReachOutput,
+    sequence: Option<&SequenceOutput>,
+    end_pose: &EndPoseConfig,
+) -> ReachState {
     let mut state_flags = reach_flags::IN_REACH;
     if fused.at_contact {
         state_flags |= reach_flags::AT_CONTACT;
@@ -225,11 +249,22 @@ fn reach_state(object: &ObjectModel, fused: &ReachOutput, wrist: Option<motion_f
     if matches!(fused.event, CommitEvent::Flipped(_)) {
         state_flags |= reach_flags::FLIPPED;
     }
-    let (t, r) = (object.class_translation[fused.class], object.class_rotation[fused.class]);
-    let wrist_pose = match wrist {
-        Some(w) => Pose { translation: w.translation, rotation_xyzw: w.rotation_xyzw },
-        None => Pose { translation: t.map(f64::from), rotation_xyzw: r.map(f64::from) },
-    };
+    let centroid = end_pose::centroid(object, fused.class);
+    let time_to_contact_s = sequence.and_then(|s| s.time_to_contact_s).filter(|t| t.is_finite());
+    if time_to_contact_s.is_some() {
+        state_flags |= reach_flags::HAS_TIME_TO_CONTACT;
+    }
+    // With a sequence head the wrist pose is its own estimate: the centroid of the class its
+    // frame answer prefers (reweighed by the regressed end pose) blended with that end pose and
+    // the present pose. The fused class lags on purpose (it is sticky), and its centroid, when a
+    // sibling class, pulled the answer a few millimetres off near contact.
+    let wrist = sequence
+        .and_then(|s| {
+            let best = s.frame.ranked().first().map(|&c| end_pose::centroid(object, c));
+            end_pose.blend(best.as_ref(), s)
+        })
+        .unwrap_or(centroid);
+    let wrist_pose = Pose { translation: wrist.translation, rotation_xyzw: wrist.rotation_xyzw };
     ReachState {
         flags: state_flags,
         preshape: fused.preshape,
@@ -238,7 +273,7 @@ fn reach_state(object: &ObjectModel, fused: &ReachOutput, wrist: Option<motion_f
         cluster: fused.class as u32,
         cluster_probability: fused.class_probability as f32,
         flips: fused.flips,
-        reserved: 0,
+        time_to_contact_s: time_to_contact_s.unwrap_or(0.0) as f32,
         reach_start_ns: fused.reach_start_ns,
         wrist_pose,
     }
@@ -287,7 +322,7 @@ mod tests {
 
     #[test]
     fn predicts_best_and_runner_ups_in_probability_order() {
-        let mut predictor = GraspPredictor::new(model(), ReachConfig::default());
+        let mut predictor = GraspPredictor::new(model(), ReachConfig::default()).unwrap();
         let p = predictor.predict(&hand(flags::VALID));
         assert_eq!(p.flags & flags::VALID, flags::VALID);
         assert_eq!(p.trace.origin_seq, 9);
@@ -302,7 +337,7 @@ mod tests {
 
     #[test]
     fn bad_input_never_becomes_a_valid_prediction() {
-        let mut predictor = GraspPredictor::new(model(), ReachConfig::default());
+        let mut predictor = GraspPredictor::new(model(), ReachConfig::default()).unwrap();
         assert_eq!(predictor.predict(&hand(0)).flags & flags::VALID, 0, "untracked");
         assert_eq!(predictor.predict(&hand(flags::VALID | flags::STALE)).flags & flags::VALID, 0, "stale");
         let mut nan = hand(flags::VALID);
@@ -340,11 +375,33 @@ mod tests {
         for layer in &mut m.objects[0].network.layers {
             layer.weight.fill(1e30);
         }
-        let mut predictor = GraspPredictor::new(m, ReachConfig::default());
+        let mut predictor = GraspPredictor::new(m, ReachConfig::default()).unwrap();
         let mut huge = hand(flags::VALID);
         huge.pose.translation = [1e30, 1e30, 1e30];
         let p = predictor.predict(&huge);
         assert_eq!(p.flags & flags::VALID, 0, "{p:?}");
         assert_eq!(predictor.stats.bad_output, 1);
+    }
+
+    #[test]
+    fn a_sequence_head_of_another_window_is_refused_naming_the_object() {
+        use grasp_model::sequence::{REGRESSED, WINDOW, WINDOW_INPUTS};
+        let head = |window: &str, inputs: usize| mpfnet::SequenceHead {
+            network: Network::new(&[inputs, 8, 3 + REGRESSED], 3),
+            window: window.into(),
+            input_mean: vec![0.0; inputs],
+            input_std: vec![1.0; inputs],
+            target_mean: vec![0.0; REGRESSED],
+            target_std: vec![1.0; REGRESSED],
+        };
+        let mut m = model();
+        m.objects[0].sequence = Some(head("", WINDOW_INPUTS));
+        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap();
+        assert!(err.contains("object 4 (x)") && err.contains("retrain"), "{err}");
+        m.objects[0].sequence = Some(head(WINDOW, WINDOW_INPUTS + 1));
+        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap();
+        assert!(err.contains(&format!("takes {} inputs", WINDOW_INPUTS + 1)), "{err}");
+        m.objects[0].sequence = Some(head(WINDOW, WINDOW_INPUTS));
+        assert!(GraspPredictor::new(m, ReachConfig::default()).is_ok());
     }
 }

@@ -149,6 +149,10 @@ impl OnlineEvaluation {
                 rad,
                 Some(f64::from(reach.preshape_confidence)),
             );
+            if reach.flags & reach_flags::HAS_TIME_TO_CONTACT != 0 {
+                let truth = trial.contact_ns.saturating_sub(prediction.trace.capture_ns) as f64 * 1e-9;
+                self.fused_score.add_time_to_contact(progress, f64::from(reach.time_to_contact_s) - truth);
+            }
             let commit = &mut self.per_trial[index].commit;
             if reach.flags & reach_flags::COMMITTED != 0 {
                 if commit.first_commit_at.is_none() {
@@ -238,8 +242,8 @@ impl OnlineEvaluation {
             Self::percentile(&latencies, 0.5),
             Self::percentile(&latencies, 0.99)
         );
-        let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm | fused pre-shape right % | fused error cm | fused error deg |");
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm | fused pre-shape right % | fused error cm | fused error deg | time-to-contact error ms |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
         for (i, t) in self.by_tenth.iter().enumerate() {
             if t.predictions == 0 {
                 continue;
@@ -247,7 +251,7 @@ impl OnlineEvaluation {
             let fused = &self.fused_score.by_tenth[i];
             let _ = writeln!(
                 md,
-                "| {}-{} % | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} |",
+                "| {}-{} % | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} | {} |",
                 i * 10,
                 i * 10 + 10,
                 t.predictions,
@@ -255,7 +259,8 @@ impl OnlineEvaluation {
                 100.0 * t.error_m_sum / t.predictions as f64,
                 100.0 * fused.preshape_accuracy(),
                 fused.error_cm(),
-                fused.rotation_deg()
+                fused.rotation_deg(),
+                fused.time_to_contact_error_ms().map(|v| format!("{v:.0}")).unwrap_or_else(|| "-".into())
             );
         }
         let catalogue = object_catalogue::Catalogue::ycb();
