@@ -275,8 +275,9 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     if setup.sequence.is_some() {
         eval.commit_sequence.add(track.preshape, &sequence_commit.commit);
     }
-    replay_sweep(&mut eval.sweep, &steps, track.preshape);
-    replay_sweep(&mut eval.sweep_sequence, &sequence_steps, track.preshape);
+    let at_contact = |p: &ReachPredictor| matches!(p.phase(), Phase::Contact { .. });
+    replay_sweep(&mut eval.sweep, &steps, at_contact(&predictor), track.preshape);
+    replay_sweep(&mut eval.sweep_sequence, &sequence_steps, at_contact(&sequence_predictor), track.preshape);
 }
 
 /// After one sample: the commit tracker follows the fused output, and the fusion steps taken
@@ -301,15 +302,27 @@ fn collect_steps(
 }
 
 /// The commit rule at every threshold of `sweep`, over one reach's fusion steps.
-fn replay_sweep(sweep: &mut [(CommitConfig, CommitScore)], steps: &[(f64, f64, Vec<f64>)], true_preshape: u32) {
+fn replay_sweep(
+    sweep: &mut [(CommitConfig, CommitScore)],
+    steps: &[(f64, f64, Vec<f64>)],
+    reached_contact: bool,
+    true_preshape: u32,
+) {
     for (config, score) in sweep {
         let mut rule = CommitRule::new(*config);
         let mut trial = TrialCommit::default();
-        for (progress, dt, posterior) in steps {
-            if let CommitEvent::Committed(p) = rule.update(posterior, *dt) {
+        let mut commit_at = |event: CommitEvent, progress: f64| {
+            if let (CommitEvent::Committed(p), None) = (event, trial.first_commit_at) {
                 trial.first_commit_at = Some(progress.clamp(0.0, 1.0));
                 trial.first_preshape = Some(p);
             }
+        };
+        for (progress, dt, posterior) in steps {
+            commit_at(rule.update(posterior, *dt), *progress);
+        }
+        // Contact (the steps end there): the rule's decision at contact.
+        if let (Some((progress, _, posterior)), true) = (steps.last(), reached_contact) {
+            commit_at(rule.decide_at_contact(posterior), *progress);
         }
         trial.final_preshape = rule.committed();
         trial.flips = rule.flips();

@@ -169,7 +169,17 @@ impl ReachPredictor {
                 self.last = None;
                 return None;
             }
-            OnsetEvent::Contact { .. } | OnsetEvent::None => {}
+            OnsetEvent::Contact { .. } => {
+                // The hand closes now: the rule takes the fused pre-shape (if so configured).
+                let last = self.last.as_mut()?;
+                let event = self.commit.decide_at_contact(&last.preshape_posterior);
+                last.at_contact = true;
+                last.event = event;
+                last.committed = self.commit.committed();
+                last.flips = self.commit.flips();
+                return Some(last.clone());
+            }
+            OnsetEvent::None => {}
         }
         match self.onset.phase() {
             Phase::Reaching { start_ns } => {

@@ -4,7 +4,9 @@
 //! `margin`, and the same pre-shape has kept that for `hold_s` (early in a reach the network can
 //! be confidently wrong for a moment). After a commit the answer holds; it flips only when another pre-shape reaches
 //! `flip_confidence` and keeps it for `flip_hold_s` (the evidence reversed strongly, not one
-//! frame's noise).
+//! frame's noise). At contact the hand closes whatever the confidence: with `decide_at_contact`
+//! the rule then takes the fused pre-shape (a commit if there was none, a flip if it differs),
+//! which is when the evidence is strongest (the hand at its grasp).
 
 use serde::{Deserialize, Serialize};
 
@@ -17,11 +19,20 @@ pub struct CommitConfig {
     pub hold_s: f64,
     pub flip_confidence: f64,
     pub flip_hold_s: f64,
+    /// At contact, take the fused pre-shape whatever its confidence.
+    pub decide_at_contact: bool,
 }
 
 impl Default for CommitConfig {
     fn default() -> Self {
-        Self { confidence: 0.99, margin: 0.5, hold_s: 0.05, flip_confidence: 0.99, flip_hold_s: 0.1 }
+        Self {
+            confidence: 0.99,
+            margin: 0.5,
+            hold_s: 0.05,
+            flip_confidence: 0.99,
+            flip_hold_s: 0.1,
+            decide_at_contact: true,
+        }
     }
 }
 
@@ -124,6 +135,25 @@ impl CommitRule {
         }
     }
 
+    /// Contact: with `decide_at_contact`, the fused pre-shape becomes the commitment (a commit
+    /// if there was none, a flip if it differs); else nothing changes.
+    pub fn decide_at_contact(&mut self, preshape_posterior: &[f64]) -> CommitEvent {
+        let (best, _) = top_two(preshape_posterior);
+        let (true, Some((best, _))) = (self.config.decide_at_contact, best) else { return self.hold() };
+        match self.committed {
+            None => {
+                self.committed = Some(best);
+                CommitEvent::Committed(best)
+            }
+            Some(current) if current != best => {
+                self.committed = Some(best);
+                self.flips += 1;
+                CommitEvent::Flipped(best)
+            }
+            Some(current) => CommitEvent::Holding(current),
+        }
+    }
+
     fn hold(&self) -> CommitEvent {
         self.committed.map(CommitEvent::Holding).unwrap_or(CommitEvent::Undecided)
     }
@@ -156,7 +186,7 @@ mod tests {
 
     /// The thresholds these cases are written for (not the shipped defaults, which are tuned).
     fn config() -> CommitConfig {
-        CommitConfig { confidence: 0.9, margin: 0.5, hold_s: 0.0, flip_confidence: 0.99, flip_hold_s: 0.1 }
+        CommitConfig { confidence: 0.9, margin: 0.5, hold_s: 0.0, flip_confidence: 0.99, flip_hold_s: 0.1, decide_at_contact: false }
     }
 
     fn run(rule: &mut CommitRule, sequence: &[[f64; 2]]) -> Vec<CommitEvent> {
@@ -214,5 +244,22 @@ mod tests {
         let mut rule = CommitRule::new(config());
         assert_eq!(rule.update(&[f64::NAN, f64::NAN], DT), CommitEvent::Undecided);
         assert_eq!(rule.update(&[], DT), CommitEvent::Undecided);
+    }
+
+    #[test]
+    fn contact_decides_what_the_rule_left_open_or_wrong() {
+        let mut rule = CommitRule::new(CommitConfig::default());
+        // Never confident enough to commit during the reach...
+        assert_eq!(rule.update(&[0.6, 0.4], 0.1), CommitEvent::Undecided);
+        // ...contact commits to the fused answer.
+        assert_eq!(rule.decide_at_contact(&[0.6, 0.4]), CommitEvent::Committed(0));
+        // A commitment the contact posterior contradicts flips (and counts).
+        let mut rule = CommitRule::new(CommitConfig { hold_s: 0.0, ..CommitConfig::default() });
+        assert_eq!(rule.update(&[0.995, 0.005], 0.1), CommitEvent::Committed(0));
+        assert_eq!(rule.decide_at_contact(&[0.3, 0.7]), CommitEvent::Flipped(1));
+        assert_eq!(rule.flips(), 1);
+        // Switched off, contact changes nothing.
+        let mut rule = CommitRule::new(CommitConfig { decide_at_contact: false, ..CommitConfig::default() });
+        assert_eq!(rule.decide_at_contact(&[0.6, 0.4]), CommitEvent::Undecided);
     }
 }
