@@ -55,11 +55,18 @@ impl EndPoseConfig {
     pub fn weigh_classes(&self, object: &ObjectModel, output: &mut SequenceOutput) {
         let (Some(end), Some(to_go)) = (output.wrist, output.to_go_m) else { return };
         let sigma = self.expected_error_m(to_go);
-        let metric = PoseMetric::default();
+        let weight = PoseMetric::default().rotation_weight;
+        // `PoseMetric::distance` written out (class rotations are unit, checked at load): this
+        // runs over every class for every sample.
+        let Some(q) = Vector4::from(end.rotation_xyzw).try_normalize(1e-12) else { return };
+        let t = Vector3::from(end.translation);
         let logs: Vec<f64> = (0..output.frame.probabilities.len())
             .map(|c| {
-                let d = metric.distance(&centroid(object, c), &end);
-                f64::from(output.frame.probabilities[c]).max(1e-30).ln() - d * d / (2.0 * sigma * sigma)
+                let dt2 = (Vector3::from(object.class_translation[c].map(f64::from)) - t).norm_squared();
+                let dot = Vector4::from(object.class_rotation[c].map(f64::from)).dot(&q).abs().min(1.0);
+                let angle = 2.0 * dot.acos();
+                let d2 = dt2 + (weight * angle).powi(2);
+                f64::from(output.frame.probabilities[c]).max(1e-30).ln() - d2 / (2.0 * sigma * sigma)
             })
             .collect();
         let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -16,6 +16,18 @@ impl FrameOutput {
         order
     }
 
+    /// The most probable class (the first of equal ones, as in [`ranked`](Self::ranked)), without
+    /// sorting them all.
+    pub fn best(&self) -> Option<usize> {
+        let mut best: Option<usize> = None;
+        for (c, p) in self.probabilities.iter().enumerate() {
+            if best.is_none_or(|b| *p > self.probabilities[b]) {
+                best = Some(c);
+            }
+        }
+        best
+    }
+
     /// Whether every probability is finite.
     pub fn is_finite(&self) -> bool {
         self.probabilities.iter().all(|p| p.is_finite())

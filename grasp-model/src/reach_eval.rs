@@ -252,7 +252,7 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
                     let centroid = &classes[f.class.min(classes.len() - 1)].pose;
                     let regressed = sequence.as_ref().map(|(_, o)| o);
                     let wrist = regressed.and_then(|o| {
-                        let best = o.frame.ranked().first().map(|&c| classes[c].pose);
+                        let best = o.frame.best().map(|c| classes[c].pose);
                         setup.config.end_pose.blend(best.as_ref(), o)
                     });
                     let (wm, wrad) = wrist.unwrap_or(*centroid).distance_to(&track.grasp);

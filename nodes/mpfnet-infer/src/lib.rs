@@ -260,7 +260,7 @@ fn reach_state(
     // sibling class, pulled the answer a few millimetres off near contact.
     let wrist = sequence
         .and_then(|s| {
-            let best = s.frame.ranked().first().map(|&c| end_pose::centroid(object, c));
+            let best = s.frame.best().map(|c| end_pose::centroid(object, c));
             end_pose.blend(best.as_ref(), s)
         })
         .unwrap_or(centroid);
