@@ -218,3 +218,21 @@ fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
     assert!(ttc_ms < 100.0, "time to contact {ttc_ms:.0} ms off in the last tenth");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn training_on_a_damaged_recording_says_so_at_exit_and_in_the_model_file() {
+    let dir = scratch("damaged");
+    let data = tiny_session(&dir);
+    let bytes = std::fs::read(&data).unwrap();
+    std::fs::write(&data, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let model_path = dir.join("model.safetensors");
+    let stdout = run(mpf()
+        .args(["train", "--hidden", "8,8", "--epochs", "1", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&model_path));
+    assert!(stdout.contains("warning: trained on the intact part of a damaged recording"), "{stdout}");
+    let model = ModelFile::load(&model_path).unwrap();
+    assert!(model.notes.get("data_damaged").is_some_and(|d| d.contains("intact")), "{:?}", model.notes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

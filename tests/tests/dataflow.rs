@@ -437,6 +437,9 @@ fn a_truncated_recording_is_reported_and_its_intact_part_replayed() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("source.log")).unwrap();
     assert!(log.contains("is damaged or truncated after") && log.contains("replaying the"), "{log}");
+    // ...and said at exit, in the run's summaries, not only in the node log.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("**Damaged recording**") && stdout.contains("intact mocap frames"), "{stdout}");
     let replayed = messages_on(&recording_io::read_recording(&output, |_| true).unwrap(), "/source/mocap").len();
     assert!(replayed > 200 && replayed < 960, "replayed the intact part: {replayed}");
 }

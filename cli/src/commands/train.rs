@@ -155,6 +155,11 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
             ("data".to_string(), args.data.display().to_string()),
         ]),
     };
+    let mut file = file;
+    if let Some(damage) = &dataset.damage {
+        // The model says it was trained on part of a file.
+        file.notes.insert("data_damaged".to_string(), damage.to_string());
+    }
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
@@ -169,5 +174,8 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
         dataset.trials,
         dataset.points.len()
     );
+    if let Some(damage) = &dataset.damage {
+        println!("warning: trained on the intact part of a damaged recording: {damage} (noted in the model file as `data_damaged`; `mpf recover` rewrites the intact part as a complete file)");
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -22,6 +22,8 @@ pub enum Feed {
 
 /// A feed with its pacing: what a source node releases, and when.
 pub struct OpenFeed {
+    /// Set when the recording was damaged (only its intact part is replayed).
+    pub damage: Option<String>,
     feed: Feed,
     schedule: Schedule,
     max_frames: Option<u64>,
@@ -48,7 +50,10 @@ impl FeedConfig {
                     tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
                 }
                 tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                OpenFeed::new(
+                let damage = loaded
+                    .damage
+                    .map(|d| format!("{d}: only its {} intact mocap frames are replayed", loaded.frames));
+                let mut feed = OpenFeed::new(
                     Feed::Recording {
                         items: loaded.items,
                         pass_ns: loaded.pass_ns,
@@ -57,7 +62,9 @@ impl FeedConfig {
                     },
                     Schedule::new(c.speed),
                     c.max_frames,
-                )
+                );
+                feed.damage = damage;
+                feed
             }
             FeedConfig::Synthetic(c) => {
                 let options = c.session_options();
@@ -77,7 +84,7 @@ impl FeedConfig {
 
 impl OpenFeed {
     fn new(feed: Feed, schedule: Schedule, max_frames: Option<u64>) -> Self {
-        Self { feed, schedule, max_frames, frames_released: 0, exhausted: false }
+        Self { damage: None, feed, schedule, max_frames, frames_released: 0, exhausted: false }
     }
 
     /// Frames released so far.
