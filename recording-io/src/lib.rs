@@ -10,6 +10,7 @@
 //! `publish_time` = capture time, `sequence` = the source frame's sequence number, message
 //! `timestamp` = capture time on every view of one frame.
 
+mod bounded;
 mod foxglove;
 mod reader;
 mod recover;

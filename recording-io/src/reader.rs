@@ -116,32 +116,25 @@ pub fn stream_messages(
     mut on_message: impl FnMut(MessageRef<'_>),
 ) -> Result<Option<ReadError>, ReadError> {
     let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
-    let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
-        .map_err(|source| ReadError::NotMcap { path: path.to_path_buf(), source })?;
-    let mut intact = 0usize;
-    for message in stream {
-        match message {
-            Ok(message) => {
-                intact += 1;
-                on_message(MessageRef {
-                    topic: &message.channel.topic,
-                    schema_name: message.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
-                    message_encoding: &message.channel.message_encoding,
-                    sequence: message.sequence,
-                    log_time: message.log_time,
-                    publish_time: message.publish_time,
-                    data: &message.data,
-                });
-            }
-            Err(source) => {
-                if intact == 0 && matches!(source, mcap::McapError::BadMagic) {
-                    return Err(ReadError::NotMcap { path: path.to_path_buf(), source });
-                }
-                return Ok(Some(ReadError::Truncated { path: path.to_path_buf(), intact_messages: intact, source }));
-            }
+    // Bounded: a corrupt length is damage, not an allocation of what it says (`bounded`).
+    let delivered = crate::bounded::for_each_message(&bytes, |m| {
+        on_message(MessageRef {
+            topic: &m.channel.channel.topic,
+            schema_name: m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
+            message_encoding: &m.channel.channel.message_encoding,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            data: m.data,
+        })
+    });
+    match delivered {
+        Ok(_) => Ok(None),
+        Err((0, source @ mcap::McapError::BadMagic)) => Err(ReadError::NotMcap { path: path.to_path_buf(), source }),
+        Err((intact_messages, source)) => {
+            Ok(Some(ReadError::Truncated { path: path.to_path_buf(), intact_messages, source }))
         }
     }
-    Ok(None)
 }
 
 /// A 64-bit FNV-1a hash of a file's bytes, to name the dataset a model was trained on.
@@ -188,6 +181,33 @@ mod tests {
         assert_eq!(frame.frame_number, 7);
         assert_eq!(recording.metadata["mpf.logger"]["gaps"], "0");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_chunk_claiming_an_absurd_size_is_damage_not_an_abort() {
+        let small = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/small.mcap");
+        let mut bytes = std::fs::read(small).unwrap();
+        // The second chunk (the first holds the first messages): walk the record framing.
+        let mut at = 8;
+        let mut chunks = 0;
+        loop {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            if bytes[at] == 0x06 {
+                chunks += 1;
+                if chunks == 2 {
+                    break;
+                }
+            }
+            at += 9 + len;
+        }
+        bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&u64::MAX.to_le_bytes());
+        let bad = std::env::temp_dir().join(format!("mpf-badchunk-{}.mcap", std::process::id()));
+        std::fs::write(&bad, &bytes).unwrap();
+        let recording = read_recording(&bad, |_| true).unwrap();
+        let damage = recording.damage.expect("reported").to_string();
+        assert!(damage.contains("damaged or truncated after"), "{damage}");
+        assert!(!recording.messages.is_empty(), "the first chunk's messages are kept");
+        std::fs::remove_file(&bad).unwrap();
     }
 
     #[test]

@@ -50,49 +50,62 @@ pub fn recover(damaged: &Path, out: &Path) -> Result<Recovered, RecoverError> {
     let mut report = Recovered { messages: 0, metadata: 0, attachments: 0, damage: None };
     let mut schemas: HashMap<(String, String, Vec<u8>), u16> = HashMap::new();
     let mut channels: HashMap<u16, u16> = HashMap::new();
-    let stream = mcap::MessageStream::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic))
-        .map_err(|source| ReadError::NotMcap { path: damaged.to_path_buf(), source })?;
-    for message in stream {
-        let message = match message {
-            Ok(m) => m,
-            Err(e) => {
-                report.damage = Some(format!("broke off after {} intact messages: {e}", report.messages));
-                break;
-            }
-        };
-        let channel_id = match channels.get(&message.channel.id) {
-            Some(id) => *id,
-            None => {
-                let schema_id = match &message.channel.schema {
-                    Some(s) => {
-                        let key = (s.name.clone(), s.encoding.clone(), s.data.to_vec());
-                        match schemas.get(&key) {
-                            Some(id) => *id,
-                            None => {
-                                let id = writer.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| write_err(&e))?;
-                                schemas.insert(key, id);
-                                id
+    let mut failure: Option<RecoverError> = None;
+    // Bounded reading: a corrupt length is damage (`bounded`), never an allocation of it.
+    let streamed = crate::bounded::for_each_message(&bytes, |message| {
+        if failure.is_some() {
+            return;
+        }
+        let mut copy = || -> Result<(), RecoverError> {
+            let c = &message.channel.channel;
+            let channel_id = match channels.get(&c.id) {
+                Some(id) => *id,
+                None => {
+                    let schema_id = match &message.channel.schema {
+                        Some(s) => {
+                            let key = (s.name.clone(), s.encoding.clone(), s.data.clone());
+                            match schemas.get(&key) {
+                                Some(id) => *id,
+                                None => {
+                                    let id =
+                                        writer.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| write_err(&e))?;
+                                    schemas.insert(key, id);
+                                    id
+                                }
                             }
                         }
-                    }
-                    None => 0,
-                };
-                let c = &message.channel;
-                let id = writer
-                    .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)
-                    .map_err(|e| write_err(&e))?;
-                channels.insert(c.id, id);
-                id
-            }
+                        None => 0,
+                    };
+                    let id = writer
+                        .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                        .map_err(|e| write_err(&e))?;
+                    channels.insert(c.id, id);
+                    id
+                }
+            };
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: message.sequence,
+                log_time: message.log_time,
+                publish_time: message.publish_time,
+            };
+            writer.write_to_known_channel(&header, message.data).map_err(|e| write_err(&e))?;
+            report.messages += 1;
+            Ok(())
         };
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence: message.sequence,
-            log_time: message.log_time,
-            publish_time: message.publish_time,
-        };
-        writer.write_to_known_channel(&header, &message.data).map_err(|e| write_err(&e))?;
-        report.messages += 1;
+        if let Err(e) = copy() {
+            failure = Some(e);
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    match streamed {
+        Ok(_) => {}
+        Err((0, source @ mcap::McapError::BadMagic)) => {
+            return Err(ReadError::NotMcap { path: damaged.to_path_buf(), source }.into())
+        }
+        Err((intact, e)) => report.damage = Some(format!("broke off after {intact} intact messages: {e}")),
     }
     // Metadata and attachments sit outside chunks: a linear pass up to the damage.
     if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic)) {
