@@ -1,6 +1,8 @@
 """PyTorch side of `mpf-bench training`: the same MLP from mpf's initial weights, the same data,
-Adam (lr 1e-3, betas 0.9/0.999, eps 1e-8), softmax cross-entropy, mini-batches reshuffled every
-epoch, every epoch run; one thread. Prints {"seconds", "accuracy"} as JSON."""
+Adam (lr 1e-3, betas 0.9/0.999, eps 1e-8), softmax cross-entropy (plus, for a sequence head,
+`weight` x the mean squared error of the last `regressed` outputs, as mpf's joint loss),
+mini-batches reshuffled every epoch, every epoch run; one thread. Prints {"seconds",
+"accuracy", "mse"} as JSON."""
 
 import argparse
 import json
@@ -19,6 +21,8 @@ def main():
     p.add_argument("--epochs", type=int, required=True)
     p.add_argument("--batch-size", type=int, required=True)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--regressed", type=int, default=0)
+    p.add_argument("--weight", type=float, default=0.0)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(1)
@@ -43,6 +47,12 @@ def main():
     train_y = torch.from_numpy(raw[at : at + a.train].astype(np.int64))
     at += a.train
     test_y = torch.from_numpy(raw[at : at + a.test].astype(np.int64))
+    at += a.test
+    r = a.regressed
+    train_t = torch.from_numpy(raw[at : at + a.train * r].reshape(a.train, r).copy())
+    at += a.train * r
+    test_t = torch.from_numpy(raw[at : at + a.test * r].reshape(a.test, r).copy())
+    classes = widths[-1] - r
     optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, betas=(0.9, 0.999), eps=1e-8)
     loss_fn = torch.nn.CrossEntropyLoss()
     started = time.perf_counter()
@@ -51,13 +61,18 @@ def main():
         for s in range(0, a.train, a.batch_size):
             idx = order[s : s + a.batch_size]
             optimiser.zero_grad(set_to_none=True)
-            loss = loss_fn(net(train_x[idx]), train_y[idx])
+            out = net(train_x[idx])
+            loss = loss_fn(out[:, :classes], train_y[idx])
+            if r:
+                loss = loss + a.weight * torch.mean((out[:, classes:] - train_t[idx]) ** 2)
             loss.backward()
             optimiser.step()
     seconds = time.perf_counter() - started
     with torch.no_grad():
-        accuracy = float((net(test_x).argmax(dim=1) == test_y).float().mean())
-    print(json.dumps({"seconds": seconds, "accuracy": accuracy, "torch": torch.__version__}))
+        out = net(test_x)
+        accuracy = float((out[:, :classes].argmax(dim=1) == test_y).float().mean())
+        mse = float(torch.mean((out[:, classes:] - test_t) ** 2)) if r else None
+    print(json.dumps({"seconds": seconds, "accuracy": accuracy, "mse": mse, "torch": torch.__version__}))
 
 
 if __name__ == "__main__":

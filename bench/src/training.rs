@@ -5,7 +5,7 @@
 use anyhow::{bail, Context};
 use motion_field::eval::{split, ClassTable, Protocol};
 use motion_field::{FieldOptions, FieldPoint, PoseMetric};
-use mpfnet::{train, Network, TrainConfig};
+use mpfnet::{train_with, Network, TrainConfig};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
@@ -29,6 +29,10 @@ pub struct TrainingArgs {
     pub python: Option<PathBuf>,
     #[arg(long, default_value = "/tmp/mpf-bench/training")]
     pub work_dir: PathBuf,
+    /// Bench the sequence head instead (window inputs, classes and regressed end pose, the
+    /// joint loss; `--hidden` then gives its widths, e.g. 64,64,64,64).
+    #[arg(long)]
+    pub sequence: bool,
 }
 
 fn f32s(out: &mut Vec<u8>, values: impl IntoIterator<Item = f32>) {
@@ -44,6 +48,9 @@ struct Prepared {
     test_x: Vec<Vec<f32>>,
     test_y: Vec<usize>,
     classes: usize,
+    /// Sequence head only: normalised regression targets (train, test).
+    train_t: Vec<Vec<f32>>,
+    test_t: Vec<Vec<f32>>,
 }
 
 fn prepare(points: &[&FieldPoint], object_id: u32, name: &str, k: usize, seed: u64) -> Prepared {
@@ -74,17 +81,62 @@ fn prepare(points: &[&FieldPoint], object_id: u32, name: &str, k: usize, seed: u
         train_x: norm(train_raw),
         test_x: norm(test_raw),
         classes: table.classes.len(),
+        train_t: Vec::new(),
+        test_t: Vec::new(),
     }
 }
 
-fn accuracy(net: &Network, x: &[Vec<f32>], y: &[usize]) -> f64 {
+/// The sequence head's data for one object: the window samples of every reach (every 4th
+/// frame, as `mpf train --sequence`), 80 % of them to train on, 20 % held out.
+fn prepare_sequence(
+    points: &[&FieldPoint],
+    tracks: &[motion_field::ReachTrack],
+    object_id: u32,
+    name: &str,
+    k: usize,
+) -> Option<Prepared> {
+    let (table, class_of_trial) = ClassTable::from_training(points, k, &PoseMetric::default(), 1);
+    let object_tracks: Vec<&motion_field::ReachTrack> = tracks.iter().filter(|t| t.object_id == object_id).collect();
+    let set = grasp_model::sequence::training_set(&object_tracks, &class_of_trial, 4)?;
+    let n = set.labels.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    mpfnet::SeededRng::new(object_id as u64).shuffle(&mut order);
+    let (test, train) = order.split_at(n / 5);
+    let pick = |rows: &[Vec<f32>], idx: &[usize]| -> Vec<Vec<f32>> { idx.iter().map(|&i| rows[i].clone()).collect() };
+    Some(Prepared {
+        name: name.to_string(),
+        train_x: pick(&set.features, train),
+        test_x: pick(&set.features, test),
+        train_y: train.iter().map(|&i| set.labels[i]).collect(),
+        test_y: test.iter().map(|&i| set.labels[i]).collect(),
+        train_t: pick(&set.targets, train),
+        test_t: pick(&set.targets, test),
+        classes: table.classes.len(),
+    })
+}
+
+/// Mean squared error of the regressed outputs (normalised targets).
+fn regression_mse(net: &Network, classes: usize, x: &[Vec<f32>], t: &[Vec<f32>]) -> f64 {
+    let mut scratch = (Vec::new(), Vec::new());
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for (f, target) in x.iter().zip(t) {
+        let out = net.forward_one(f, &mut scratch);
+        for (o, y) in out[classes..].iter().zip(target) {
+            sum += f64::from(o - y).powi(2);
+            count += 1;
+        }
+    }
+    sum / count.max(1) as f64
+}
+
+fn accuracy(net: &Network, classes: usize, x: &[Vec<f32>], y: &[usize]) -> f64 {
     let mut scratch = (Vec::new(), Vec::new());
     let right = x
         .iter()
         .zip(y)
         .filter(|(f, &label)| {
             let logits = net.forward_one(f, &mut scratch);
-            logits.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i) == Some(label)
+            logits[..classes].iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i) == Some(label)
         })
         .count();
     right as f64 / y.len().max(1) as f64
@@ -107,33 +159,47 @@ pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
         seed: 1,
     };
     std::fs::create_dir_all(&args.work_dir)?;
+    let what = if args.sequence {
+        "sequence head (window inputs, classes + 9 regressed outputs, cross-entropy + 10 x MSE)"
+    } else {
+        "MPFNet (7-D input)"
+    };
     println!(
-        "{} objects, K = {}, 7-D input, widths {:?}, batch {}, {} epochs, Adam (lr 1e-3), point protocol (80/20), one thread each.\n",
+        "{} objects, K = {}, {what}, widths {:?}, batch {}, {} epochs, Adam (lr 1e-3), 80/20 split, one thread each.\n",
         groups.len(),
         args.k,
         args.hidden,
         args.batch_size,
         args.epochs
     );
-    println!("| object | classes | train / test points | mpf time (s) | mpf accuracy % | PyTorch time (s) | PyTorch accuracy % | mpf speed-up |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| object | classes | train / test samples | mpf time (s) | mpf accuracy % | PyTorch time (s) | PyTorch accuracy % | mpf speed-up |{}", if args.sequence { " mpf MSE | PyTorch MSE |" } else { "" });
+    println!("|---|---|---|---|---|---|---|---|{}", if args.sequence { "---|---|" } else { "" });
     let (mut mpf_total, mut torch_total) = (0.0, 0.0);
     for (object_id, points) in &groups {
         let name = catalogue.objects[*object_id as usize].name.clone();
-        let data = prepare(points, *object_id, &name, args.k, 1);
+        let data = if args.sequence {
+            prepare_sequence(points, &dataset.tracks, *object_id, &name, args.k)
+                .with_context(|| format!("{name}: no reach tracks for a sequence head"))?
+        } else {
+            prepare(points, *object_id, &name, args.k, 1)
+        };
+        let regressed = data.train_t.first().map(Vec::len).unwrap_or(0);
         let dims = data.train_x[0].len();
         let mut widths = vec![dims];
         widths.extend(&args.hidden);
-        widths.push(data.classes);
+        widths.push(data.classes + regressed);
         // PyTorch starts from mpf's initial weights (mpf seeds its own the same way in `train`).
         let initial = Network::new(&widths, config.seed);
+        let weight = grasp_model::sequence::REGRESSION_WEIGHT;
         let started = Instant::now();
-        let (net, _) = train(&data.train_x, &data.train_y, data.classes, &config, |_, _, _| {});
+        let regression = (regressed > 0).then_some(mpfnet::Regression { targets: &data.train_t, weight });
+        let (net, _) = train_with(&data.train_x, &data.train_y, data.classes, regression, &config, |_, _, _| {});
         let mpf_seconds = started.elapsed().as_secs_f64();
-        let mpf_acc = accuracy(&net, &data.test_x, &data.test_y);
+        let mpf_acc = accuracy(&net, data.classes, &data.test_x, &data.test_y);
+        let mpf_mse = regression_mse(&net, data.classes, &data.test_x, &data.test_t);
         mpf_total += mpf_seconds;
 
-        let (torch_seconds, torch_acc) = match &args.python {
+        let (torch_seconds, torch_acc, torch_mse) = match &args.python {
             Some(python) => {
                 let file = args.work_dir.join(format!("obj{object_id}.bin"));
                 let mut bytes = Vec::new();
@@ -148,6 +214,9 @@ pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
                 for labels in [&data.train_y, &data.test_y] {
                     f32s(&mut bytes, labels.iter().map(|&l| l as f32));
                 }
+                for rows in [&data.train_t, &data.test_t] {
+                    f32s(&mut bytes, rows.iter().flatten().copied());
+                }
                 std::fs::write(&file, bytes)?;
                 let widths_arg = widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join(",");
                 let out = Command::new(python)
@@ -157,19 +226,22 @@ pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
                     .args(["--widths", &widths_arg])
                     .args(["--train", &data.train_y.len().to_string(), "--test", &data.test_y.len().to_string()])
                     .args(["--epochs", &args.epochs.to_string(), "--batch-size", &args.batch_size.to_string()])
+                    .args(["--regressed", &regressed.to_string(), "--weight", &weight.to_string()])
                     .output()
                     .with_context(|| format!("cannot run {}", python.display()))?;
                 if !out.status.success() {
                     bail!("PyTorch training failed:\n{}", String::from_utf8_lossy(&out.stderr));
                 }
                 let r: serde_json::Value = serde_json::from_slice(&out.stdout)?;
-                (r["seconds"].as_f64().unwrap_or(f64::NAN), r["accuracy"].as_f64().unwrap_or(f64::NAN))
+                let number = |key: &str| r[key].as_f64().unwrap_or(f64::NAN);
+                (number("seconds"), number("accuracy"), number("mse"))
             }
-            None => (f64::NAN, f64::NAN),
+            None => (f64::NAN, f64::NAN, f64::NAN),
         };
         torch_total += torch_seconds;
+        let mse = if args.sequence { format!(" {mpf_mse:.4} | {torch_mse:.4} |") } else { String::new() };
         println!(
-            "| {} | {} | {} / {} | {mpf_seconds:.2} | {:.1} | {torch_seconds:.2} | {:.1} | {:.2}x |",
+            "| {} | {} | {} / {} | {mpf_seconds:.2} | {:.1} | {torch_seconds:.2} | {:.1} | {:.2}x |{mse}",
             data.name,
             data.classes,
             data.train_y.len(),

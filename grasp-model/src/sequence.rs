@@ -199,15 +199,27 @@ pub fn training_config(base: &TrainConfig, hidden: &[usize]) -> TrainConfig {
     TrainConfig { hidden: hidden.to_vec(), ..base.clone() }
 }
 
-/// Fits an object's sequence model on training reaches: classes from `table`/`class_of_trial`
-/// (the single-frame model's), targets the trials' final wrist poses.
-pub fn fit_sequence(
+/// A sequence head's training data: normalised window inputs, class labels, normalised
+/// regression targets, and the normalisations (what a head keeps).
+#[derive(Debug, Clone)]
+pub struct SequenceTrainingSet {
+    pub features: Vec<Vec<f32>>,
+    pub labels: Vec<usize>,
+    pub targets: Vec<Vec<f32>>,
+    pub input_mean: Vec<f32>,
+    pub input_std: Vec<f32>,
+    pub target_mean: Vec<f32>,
+    pub target_std: Vec<f32>,
+}
+
+/// The training set of an object's sequence head from its training reaches (every `every`-th
+/// frame): classes from `class_of_trial` (the single-frame model's), targets the trials' final
+/// wrist poses and times to contact. None without a usable sample.
+pub fn training_set(
     tracks: &[&ReachTrack],
-    table: &ClassTable,
     class_of_trial: &BTreeMap<u32, usize>,
-    config: &TrainConfig,
     every: usize,
-) -> Option<(SequenceHead, TrainReport)> {
+) -> Option<SequenceTrainingSet> {
     let (mut features, mut labels, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     for track in tracks {
         let Some(&class) = class_of_trial.get(&track.trial) else { continue };
@@ -222,16 +234,43 @@ pub fn fit_sequence(
     if features.is_empty() {
         return None;
     }
-    let (mean, std) = fit_normalisation(&features);
+    let (input_mean, input_std) = fit_normalisation(&features);
     let (target_mean, target_std) = fit_normalisation(&targets);
     let normalise = |rows: &[Vec<f32>], m: &[f32], s: &[f32]| -> Vec<Vec<f32>> {
         rows.iter().map(|r| r.iter().zip(m).zip(s).map(|((x, m), s)| (x - m) / s).collect()).collect()
     };
-    let x = normalise(&features, &mean, &std);
-    let t = normalise(&targets, &target_mean, &target_std);
-    let regression = Regression { targets: &t, weight: REGRESSION_WEIGHT };
-    let (network, report) = train_with(&x, &labels, table.classes.len(), Some(regression), config, |_, _, _| {});
-    let head = SequenceHead { network, window: WINDOW.to_string(), input_mean: mean, input_std: std, target_mean, target_std };
+    Some(SequenceTrainingSet {
+        features: normalise(&features, &input_mean, &input_std),
+        targets: normalise(&targets, &target_mean, &target_std),
+        labels,
+        input_mean,
+        input_std,
+        target_mean,
+        target_std,
+    })
+}
+
+/// Fits an object's sequence model on training reaches: classes from `table`/`class_of_trial`
+/// (the single-frame model's), targets the trials' final wrist poses.
+pub fn fit_sequence(
+    tracks: &[&ReachTrack],
+    table: &ClassTable,
+    class_of_trial: &BTreeMap<u32, usize>,
+    config: &TrainConfig,
+    every: usize,
+) -> Option<(SequenceHead, TrainReport)> {
+    let set = training_set(tracks, class_of_trial, every)?;
+    let regression = Regression { targets: &set.targets, weight: REGRESSION_WEIGHT };
+    let (network, report) =
+        train_with(&set.features, &set.labels, table.classes.len(), Some(regression), config, |_, _, _| {});
+    let head = SequenceHead {
+        network,
+        window: WINDOW.to_string(),
+        input_mean: set.input_mean,
+        input_std: set.input_std,
+        target_mean: set.target_mean,
+        target_std: set.target_std,
+    };
     Some((head, report))
 }
 
