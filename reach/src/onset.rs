@@ -3,7 +3,9 @@
 //! The offline segmenter (`motion_field::segment`) sees the whole recording; a live rig has only
 //! the past. The same rules, run on the past: the hand is at rest while its speed stays under
 //! `rest_speed`; a movement that stays above `move_speed` for `min_movement_s` and brings the
-//! hand `min_approach` closer to the object is a reach, which started at the last rest sample;
+//! hand `min_approach` closer to the object (or `min_travel` from where it rested) is a reach,
+//! which started at the last rest sample (or, for a hand whose markers jitter above the rest
+//! speed, the last calm one);
 //! it reaches contact when its speed falls under `contact_fraction` of its peak (or under
 //! `rest_speed`). A reach that has not reached contact after `max_reach_s` has timed out: what
 //! it predicts is no longer a reach's prediction. Speeds are finite differences over a trailing
@@ -22,6 +24,9 @@ pub struct OnsetConfig {
     pub move_speed: f64,
     pub min_movement_s: f64,
     pub min_approach: f64,
+    /// ...or this far (m) from where it rested, whatever its distance to the object (a hand
+    /// resting beside a large object can reach it without getting closer to its centre).
+    pub min_travel: f64,
     pub contact_fraction: f64,
     pub max_reach_s: f64,
     pub window: usize,
@@ -36,6 +41,7 @@ impl Default for OnsetConfig {
             move_speed: 0.15,
             min_movement_s: 0.15,
             min_approach: 0.02,
+            min_travel: 0.05,
             contact_fraction: 0.05,
             max_reach_s: 3.0,
             window: 9,
@@ -77,7 +83,8 @@ pub struct OnsetDetector {
     config: OnsetConfig,
     recent: VecDeque<(u64, [f64; 3])>,
     phase: Phase,
-    last_rest: Option<(u64, f64)>,
+    /// The last rest: capture time, distance to the object, position.
+    last_rest: Option<(u64, f64, [f64; 3])>,
     moving_since: Option<u64>,
     peak_speed: f64,
 }
@@ -122,15 +129,22 @@ impl OnsetDetector {
         let seconds = |from: u64| t_ns.saturating_sub(from) as f64 * 1e-9;
         match self.phase {
             Phase::Idle => {
-                if speed < self.config.rest_speed {
-                    self.last_rest = Some((t_ns, distance(&position)));
+                // A calm hand whose markers jitter above the rest speed still sets the reference
+                // when no true rest was seen for a while (1 s): else such a reach was never
+                // recognised (23 of 817 reaches of the full synthetic session).
+                let rest_is_stale = self.last_rest.is_none_or(|(t, _, _)| seconds(t) > 1.0);
+                if speed < self.config.rest_speed || (speed <= self.config.move_speed && rest_is_stale) {
+                    self.last_rest = Some((t_ns, distance(&position), position));
                     self.moving_since = None;
                 } else if speed > self.config.move_speed {
                     let since = *self.moving_since.get_or_insert(t_ns);
                     let approached =
-                        self.last_rest.is_some_and(|(_, d)| d - distance(&position) >= self.config.min_approach);
+                        self.last_rest.is_some_and(|(_, d, rest)| {
+                            let travel = (0..3).map(|k| (position[k] - rest[k]).powi(2)).sum::<f64>().sqrt();
+                            d - distance(&position) >= self.config.min_approach || travel >= self.config.min_travel
+                        });
                     if seconds(since) >= self.config.min_movement_s && approached {
-                        let start_ns = self.last_rest.map(|(t, _)| t).unwrap_or(since);
+                        let start_ns = self.last_rest.map(|(t, _, _)| t).unwrap_or(since);
                         self.phase = Phase::Reaching { start_ns };
                         self.peak_speed = speed;
                         return OnsetEvent::ReachStarted { start_ns };
@@ -161,7 +175,7 @@ impl OnsetDetector {
                 // Hold, then the return: a new reach needs rest first.
                 if speed < self.config.rest_speed && self.moving_since.is_some() {
                     self.phase = Phase::Idle;
-                    self.last_rest = Some((t_ns, distance(&position)));
+                    self.last_rest = Some((t_ns, distance(&position), position));
                     self.moving_since = None;
                 } else if speed > self.config.move_speed {
                     self.moving_since.get_or_insert(t_ns);

@@ -54,6 +54,7 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.onset.move_speed", o.move_speed, o.rest_speed, 10.0)?;
         check_range("reach.onset.min_movement_s", o.min_movement_s, 0.0, 10.0)?;
         check_range("reach.onset.min_approach", o.min_approach, 0.0, 10.0)?;
+        check_range("reach.onset.min_travel", o.min_travel, 0.0, 10.0)?;
         check_range("reach.onset.contact_fraction", o.contact_fraction, 0.0, 1.0)?;
         check_range("reach.onset.max_reach_s", o.max_reach_s, 0.01, 600.0)?;
         check_range("reach.onset.window", o.window as f64, 2.0, 1000.0)?;
