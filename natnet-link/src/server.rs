@@ -91,10 +91,53 @@ pub struct SimServer {
     data: UdpSocket,
     info: Vec<u8>,
     model: Vec<u8>,
+    /// Kept to re-encode the model for another bitstream a client asks for.
+    model_def: ModelDef,
     clients: Vec<Client>,
     ever_connected: bool,
     counts: ServerCounts,
     buffer: Vec<u8>,
+}
+
+/// The server-info and model-definition replies for the configured bitstream.
+fn encode_replies(config: &SimServerConfig, model: &ModelDef) -> io::Result<(Vec<u8>, Vec<u8>)> {
+    let info = ServerInfo {
+        application_name: "mpf natnet-sim".into(),
+        server_version: Version::new(3, 1, 0, 0),
+        protocol_version: config.version,
+        high_res_clock_frequency: config.ticks_per_s,
+        connection: ConnectionInfo {
+            data_port: config.data_port,
+            multicast: config.transport == Transport::Multicast,
+            multicast_group: config.multicast_group.octets(),
+        },
+    }
+    .to_datagram()
+    .map_err(encode_error)?;
+    Ok((info, model.to_datagram(config.version).map_err(encode_error)?))
+}
+
+/// The version a `Bitstream,M.m` command asks for (the NatNet SDK's `SetNatNetVersion`).
+fn bitstream_request(payload: &[u8]) -> Option<Result<Version, String>> {
+    let text = std::str::from_utf8(payload).ok()?.trim_end_matches('\0').trim();
+    let asked = text.strip_prefix("Bitstream,")?;
+    let mut parts = asked.split('.').map(|p| p.trim().parse::<u8>());
+    let version = match (parts.next(), parts.next()) {
+        (Some(Ok(major)), Some(Ok(minor))) => Version::new(major, minor, 0, 0),
+        _ => return Some(Err(format!("`{text}` is not a bitstream version (Bitstream,M.m)"))),
+    };
+    Some(version.validate().map(|_| version).map_err(|_| {
+        format!("bitstream {}.{} is not supported; supported: 3.0, 3.1, 4.0, 4.1", version.major, version.minor)
+    }))
+}
+
+/// A NAT_RESPONSE datagram: message id, payload length, payload.
+fn response(payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(4 + payload.len());
+    out.extend_from_slice(&natnet::NAT_RESPONSE.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u16).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
 }
 
 fn encode_error(e: natnet::Error) -> io::Error {
@@ -118,26 +161,14 @@ impl SimServer {
             }
             UdpSocket::from(socket)
         };
-        let info = ServerInfo {
-            application_name: "mpf natnet-sim".into(),
-            server_version: Version::new(3, 1, 0, 0),
-            protocol_version: config.version,
-            high_res_clock_frequency: config.ticks_per_s,
-            connection: ConnectionInfo {
-                data_port: config.data_port,
-                multicast: config.transport == Transport::Multicast,
-                multicast_group: config.multicast_group.octets(),
-            },
-        }
-        .to_datagram()
-        .map_err(encode_error)?;
-        let model = model.to_datagram(config.version).map_err(encode_error)?;
+        let (info, model_bytes) = encode_replies(&config, model)?;
         Ok(Self {
             config,
             command,
             data,
             info,
-            model,
+            model: model_bytes,
+            model_def: model.clone(),
             clients: Vec::new(),
             ever_connected: false,
             counts: ServerCounts::default(),
@@ -154,8 +185,8 @@ impl SimServer {
         self.counts
     }
 
-    /// Whether anyone is listening: a live unicast client, or (multicast) a client that has asked
-    /// for the model definitions, which it does once it has joined the group.
+    /// Whether anyone is listening: a live unicast client, or (multicast) a client that has
+    /// connected or asked for the model definitions.
     pub fn has_listeners(&self) -> bool {
         match self.config.transport {
             Transport::Unicast => !self.clients.is_empty(),
@@ -180,9 +211,37 @@ impl SimServer {
                         tracing::warn!(?requested, serving = %self.config.version, "client asked for another bitstream; serving ours");
                     }
                     self.touch(from);
+                    // Motive streams to the group whoever asked what: a connect is enough.
+                    self.ever_connected = true;
                     let _ = self.command.send_to(&self.info, from);
                     tracing::info!(%from, "NatNet client connected");
                 }
+                natnet::NAT_REQUEST => match bitstream_request(&self.buffer[4..n]) {
+                    Some(Ok(version)) => {
+                        // The SDK's client switches its decoder when it sends this: the server
+                        // encodes everything in that version from now on (one bitstream for
+                        // all clients, as Motive's).
+                        let mut config = self.config.clone();
+                        config.version = version;
+                        match encode_replies(&config, &self.model_def) {
+                            Ok((info, model)) => {
+                                tracing::info!(%from, from_version = %self.config.version, to = %version, "bitstream switched");
+                                (self.config, self.info, self.model) = (config, info, model);
+                                let _ = self.command.send_to(&response(&0i32.to_le_bytes()), from);
+                            }
+                            Err(e) => {
+                                let _ = self.command.send_to(&response(format!("{e}\0").as_bytes()), from);
+                            }
+                        }
+                    }
+                    Some(Err(reason)) => {
+                        tracing::warn!(%from, %reason, "bitstream request refused");
+                        let _ = self.command.send_to(&response(format!("{reason}\0").as_bytes()), from);
+                    }
+                    None => {
+                        let _ = self.command.send_to(&[natnet::NAT_UNRECOGNIZED_REQUEST as u8, 0, 0, 0], from);
+                    }
+                },
                 natnet::NAT_REQUEST_MODELDEF => {
                     self.counts.model_requests += 1;
                     // A client asks for the model after joining the multicast group: from now on
@@ -282,5 +341,54 @@ impl SimServer {
         }
         self.counts.frames_sent += 1;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(server: &mut SimServer, client: &UdpSocket, id: u16, payload: &[u8]) -> Vec<u8> {
+        let mut datagram = id.to_le_bytes().to_vec();
+        datagram.extend_from_slice(&(payload.len() as u16).to_le_bytes());
+        datagram.extend_from_slice(payload);
+        client.send_to(&datagram, server.command_addr().unwrap()).unwrap();
+        let mut reply = vec![0u8; MAX_DATAGRAM];
+        for _ in 0..200 {
+            server.poll().unwrap();
+            if let Ok(n) = client.recv(&mut reply) {
+                reply.truncate(n);
+                return reply;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        panic!("no reply to message {id}");
+    }
+
+    #[test]
+    fn a_connect_starts_the_stream_and_a_bitstream_request_switches_the_encoding() {
+        let config = SimServerConfig { command_port: 0, data_port: 0, ..SimServerConfig::default() };
+        let model = rigid_body_model(&[("hand".into(), 1), ("object".into(), 2)]);
+        let mut server = SimServer::bind(config, &model).unwrap();
+        let client = UdpSocket::bind("127.0.0.1:0").unwrap();
+        client.set_nonblocking(true).unwrap();
+        assert!(!server.has_listeners());
+        // Multicast: a connect alone is a listener (the SDK asks for models only when told to).
+        let info = request(&mut server, &client, natnet::NAT_CONNECT, &[]);
+        assert_eq!(message_id(&info), Some(natnet::NAT_SERVERINFO));
+        assert!(server.has_listeners());
+        // `Bitstream,3.1`: answered 0, and the model definitions now come in 3.1.
+        let ok = request(&mut server, &client, natnet::NAT_REQUEST, b"Bitstream,3.1\0");
+        assert_eq!(ok, response(&0i32.to_le_bytes()));
+        let defs = request(&mut server, &client, natnet::NAT_REQUEST_MODELDEF, &[]);
+        assert_eq!(defs, model.to_datagram(Version::new(3, 1, 0, 0)).unwrap());
+        // A version the encoder has not: refused with the list, the encoding unchanged.
+        let refused = request(&mut server, &client, natnet::NAT_REQUEST, b"Bitstream,9.9\0");
+        assert_eq!(message_id(&refused), Some(natnet::NAT_RESPONSE));
+        assert!(String::from_utf8_lossy(&refused).contains("supported: 3.0, 3.1, 4.0, 4.1"));
+        assert_eq!(server.config.version, Version::new(3, 1, 0, 0));
+        // Any other command is unrecognised, as before.
+        let other = request(&mut server, &client, natnet::NAT_REQUEST, b"TimelinePlay\0");
+        assert_eq!(other, [natnet::NAT_UNRECOGNIZED_REQUEST as u8, 0, 0, 0]);
     }
 }
