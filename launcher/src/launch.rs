@@ -186,6 +186,7 @@ fn prepare(
             ready_file: Some(ready_path.to_string_lossy().into_owned()),
             pipeline: serde_json::Value::Object(pipeline_summary.clone()),
             lockstep: lockstep.clone(),
+            attached: !known_topics.is_empty(),
             transport: if pipeline.bus.unix_sockets {
                 node_kit::Transport::UnixSockets
             } else {

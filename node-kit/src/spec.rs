@@ -81,6 +81,10 @@ pub struct NodeSpec {
     /// Set in lock-step runs (`[bus] lockstep = true`).
     #[serde(default)]
     pub lockstep: Option<crate::lockstep::LockstepSpec>,
+    /// Started by `mpf attach` into a running pipeline: it joined mid-stream, so what came
+    /// before it is not its loss.
+    #[serde(default)]
+    pub attached: bool,
     #[serde(default)]
     pub transport: Transport,
     /// With `unix-sockets`: for each output topic, the reader sockets to send to.

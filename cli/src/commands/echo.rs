@@ -46,6 +46,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         ready_file: None,
         pipeline: serde_json::Value::Null,
         lockstep: None,
+        attached: true,
         transport: Default::default(),
         socket_peers: Default::default(),
     };

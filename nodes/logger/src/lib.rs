@@ -106,22 +106,63 @@ pub struct TopicCounts {
     pub repeats: u64,
     pub first_seq: Option<u64>,
     pub last_seq: Option<u64>,
+    /// Where the topic's numbering starts (0: `origin_seq` starts at 0 per run), when known:
+    /// samples before the first one received are lost too.
+    #[serde(skip)]
+    pub numbered_from: Option<u64>,
+    /// Rate-limited by design (a controller's commands): sequence gaps are not losses.
+    #[serde(skip)]
+    pub sparse: bool,
 }
 
 impl TopicCounts {
-    /// Accounts for one sample with sequence `seq`.
-    pub fn observe(&mut self, seq: u64) {
+    /// Accounts for one sample with sequence `seq`; returns the sequences it shows lost
+    /// (`from..seq`), if any.
+    pub fn observe(&mut self, seq: u64) -> Option<(u64, u64)> {
         self.received += 1;
-        match self.last_seq {
-            None => self.first_seq = Some(seq),
-            Some(last) if seq > last => self.gaps += seq - last - 1,
+        let from = match self.last_seq {
+            None => {
+                self.first_seq = Some(seq);
+                self.numbered_from
+            }
+            Some(last) if seq > last => Some(last + 1),
             Some(_) => {
                 self.repeats += 1;
-                return;
+                return None;
             }
-        }
+        };
         self.last_seq = Some(seq);
+        let from = from.filter(|f| seq > *f && !self.sparse)?;
+        self.gaps += seq - from;
+        Some((from, seq))
     }
+}
+
+/// Topics whose `origin_seq` counts the same frames: a frame lost upstream shows as a gap on
+/// each of them, and is one loss. Mocap frames and what is derived from them share the source's
+/// numbering; object estimates and trial annotations have their own.
+fn numbering_domain(ty: Option<TopicType>) -> u8 {
+    match ty {
+        Some(TopicType::MocapFrame | TopicType::HandInObject | TopicType::GraspPrediction) => 0,
+        Some(TopicType::ControllerCommand) => 1,
+        Some(TopicType::ObjectPoseEstimate) => 2,
+        Some(TopicType::TrialAnnotation) => 3,
+        None => 4,
+    }
+}
+
+/// The sequences in `ranges` (half-open), each counted once.
+fn distinct(mut ranges: Vec<(u64, u64)>) -> u64 {
+    ranges.sort_unstable();
+    let (mut total, mut covered_to) = (0u64, 0u64);
+    for (from, to) in ranges {
+        let from = from.max(covered_to);
+        if to > from {
+            total += to - from;
+            covered_to = to;
+        }
+    }
+    total
 }
 
 /// Where a logger writes: the configured file, or, when that exists (an earlier start of this
@@ -186,6 +227,8 @@ impl LogClock {
 pub struct Logger {
     writer: Option<RecordingWriter>,
     pub counts: BTreeMap<String, TopicCounts>,
+    /// The sequences each topic showed lost, for totals that count a frame once.
+    missing: BTreeMap<String, Vec<(u64, u64)>>,
     topic_types: BTreeMap<String, TopicType>,
     clock: LogClock,
     /// The latest capture time recorded (the log time of stats under [`LogClock::Capture`]).
@@ -207,6 +250,7 @@ impl Logger {
         Ok(Self {
             writer: Some(writer),
             counts: BTreeMap::new(),
+            missing: BTreeMap::new(),
             topic_types: BTreeMap::new(),
             clock: LogClock::Receive,
             latest_capture_ns: 0,
@@ -248,9 +292,13 @@ impl Logger {
         }
     }
 
-    /// Registers a topic so it shows in the counts even if nothing arrives.
-    pub fn expect_topic(&mut self, topic: &str, ty: TopicType) {
-        self.counts.entry(topic.to_string()).or_default();
+    /// Registers a topic so it shows in the counts even if nothing arrives. For a logger there
+    /// from the start (`from_start`) its numbering starts at 0, so samples before the first one
+    /// received count as lost; a controller's commands are rate-limited by design.
+    pub fn expect_topic(&mut self, topic: &str, ty: TopicType, from_start: bool) {
+        let counts = self.counts.entry(topic.to_string()).or_default();
+        counts.numbered_from = from_start.then_some(0);
+        counts.sparse = ty == TopicType::ControllerCommand;
         self.topic_types.insert(topic.to_string(), ty);
     }
 
@@ -260,7 +308,9 @@ impl Logger {
 
     /// Records one sample.
     pub fn record(&mut self, sample: &node_kit::AnySample) -> anyhow::Result<()> {
-        self.counts.entry(sample.topic.clone()).or_default().observe(sample.trace.origin_seq);
+        if let Some(lost) = self.counts.entry(sample.topic.clone()).or_default().observe(sample.trace.origin_seq) {
+            self.missing.entry(sample.topic.clone()).or_default().push(lost);
+        }
         self.latest_capture_ns = self.latest_capture_ns.max(sample.trace.capture_ns);
         let writer = self.writer.as_mut().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))?;
         match self.clock {
@@ -291,14 +341,21 @@ impl Logger {
         Ok(())
     }
 
-    /// Totals over every topic.
+    /// Totals over every topic; `gaps` counts each lost frame once, however many topics derived
+    /// from it show the gap.
     pub fn totals(&self) -> TopicCounts {
-        self.counts.values().fold(TopicCounts::default(), |mut acc, c| {
+        let mut totals = self.counts.values().fold(TopicCounts::default(), |mut acc, c| {
             acc.received += c.received;
-            acc.gaps += c.gaps;
             acc.repeats += c.repeats;
             acc
-        })
+        });
+        let mut by_domain: BTreeMap<u8, Vec<(u64, u64)>> = BTreeMap::new();
+        for (topic, ranges) in &self.missing {
+            let domain = numbering_domain(self.topic_types.get(topic).copied());
+            by_domain.entry(domain).or_default().extend(ranges.iter().copied());
+        }
+        totals.gaps = by_domain.into_values().map(distinct).sum();
+        totals
     }
 
     /// Writes the counts as `mpf.logger` metadata and the summary; checks the result.
@@ -337,7 +394,49 @@ mod tests {
         for seq in [3, 4, 5, 9, 10, 8, 10, 11] {
             c.observe(seq);
         }
-        assert_eq!(c, TopicCounts { received: 8, gaps: 3, repeats: 2, first_seq: Some(3), last_seq: Some(11) });
+        let expected = TopicCounts { received: 8, gaps: 3, repeats: 2, first_seq: Some(3), last_seq: Some(11), ..Default::default() };
+        assert_eq!(c, expected);
+        // A topic numbered from 0 whose first sample is 5945 lost 5945.
+        let mut late = TopicCounts { numbered_from: Some(0), ..Default::default() };
+        assert_eq!(late.observe(5945), Some((0, 5945)));
+        assert_eq!(late.gaps, 5945);
+        // A rate-limited topic's gaps are by design.
+        let mut sparse = TopicCounts { numbered_from: Some(0), sparse: true, ..Default::default() };
+        for seq in [4, 8, 12] {
+            assert_eq!(sparse.observe(seq), None);
+        }
+        assert_eq!(sparse.gaps, 0);
+    }
+
+    #[test]
+    fn a_frame_lost_upstream_is_one_loss_however_many_topics_show_it() {
+        let dir = std::env::temp_dir().join(format!("mpf-logger-dedupe-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut logger = Logger::create(&dir.join("x.mcap"), Default::default(), BTreeMap::new()).unwrap();
+        for (topic, ty) in [("source.mocap", TopicType::MocapFrame), ("transformer.hand_in_object", TopicType::HandInObject), ("controller.command", TopicType::ControllerCommand)] {
+            logger.expect_topic(topic, ty, true);
+        }
+        // Frame 2 never made it: mocap, hand and prediction all miss it; the hand also lost 4.
+        let mut sample = |topic: &str, ty: TopicType, seq: u64| {
+            let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq), ..Default::default() };
+            let json = frame.to_json();
+            logger.record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, json, recv_ns: 0 }).unwrap();
+        };
+        for seq in [0, 1, 3, 4, 5] {
+            sample("source.mocap", TopicType::MocapFrame, seq);
+        }
+        for seq in [0, 1, 3, 5] {
+            sample("transformer.hand_in_object", TopicType::HandInObject, seq);
+        }
+        // Commands every other frame, by design.
+        for seq in [1, 3, 5] {
+            sample("controller.command", TopicType::ControllerCommand, seq);
+        }
+        assert_eq!(logger.counts["source.mocap"].gaps, 1);
+        assert_eq!(logger.counts["transformer.hand_in_object"].gaps, 2);
+        assert_eq!(logger.counts["controller.command"].gaps, 0);
+        assert_eq!(logger.totals().gaps, 2, "frames 2 and 4, each once");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -346,7 +445,7 @@ mod tests {
         let path = dir.join("out.mcap");
         let mut logger =
             Logger::create(&path, WriterOptions::default(), BTreeMap::from([("run_id".into(), "t".into())])).unwrap();
-        logger.expect_topic("idle.topic", TopicType::HandInObject);
+        logger.expect_topic("idle.topic", TopicType::HandInObject, true);
         for seq in [0u64, 1, 2, 4] {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
             let sample = node_kit::AnySample {

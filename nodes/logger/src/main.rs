@@ -44,7 +44,7 @@ fn main() -> std::process::ExitCode {
             logger.set_log_clock(LogClock::Capture);
         }
         for inbox in &inboxes {
-            logger.expect_topic(inbox.topic(), inbox.topic_type());
+            logger.expect_topic(inbox.topic(), inbox.topic_type(), !ctx.spec.attached);
         }
         tracing::info!(file = %path.display(), topics = ?topics, "recording");
         let flush_every = Duration::from_millis(config.flush_interval_ms.max(10));
