@@ -1,7 +1,5 @@
 //! Reading recordings, keeping the intact part of a damaged file.
 
-use enumset::enum_set;
-use mcap::read::Options;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -91,20 +89,15 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
     let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     // Metadata sits outside chunks; a linear pass finds it (stopping quietly where the
     // message pass already reported damage).
-    if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic)) {
-        for record in reader {
-            match record {
-                Ok(mcap::records::Record::Metadata(m)) => {
-                    recording.metadata.insert(m.name, m.metadata);
-                }
-                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
-                    recording.attachments.insert(header.name, (header.media_type, data.into_owned()));
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
+    crate::bounded::for_each_side_record(&bytes, |record| match record {
+        mcap::records::Record::Metadata(m) => {
+            recording.metadata.insert(m.name, m.metadata);
         }
-    }
+        mcap::records::Record::Attachment { header, data, .. } => {
+            recording.attachments.insert(header.name, (header.media_type, data.into_owned()));
+        }
+        _ => {}
+    });
     Ok(recording)
 }
 

@@ -2,8 +2,6 @@
 //! chunk, no summary, no footer) rewritten as a complete MCAP that every reader opens.
 
 use crate::reader::ReadError;
-use enumset::enum_set;
-use mcap::read::Options;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
@@ -108,29 +106,28 @@ pub fn recover(damaged: &Path, out: &Path) -> Result<Recovered, RecoverError> {
         Err((intact, e)) => report.damage = Some(format!("broke off after {intact} intact messages: {e}")),
     }
     // Metadata and attachments sit outside chunks: a linear pass up to the damage.
-    if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, enum_set!(Options::IgnoreEndMagic)) {
-        for record in reader {
-            match record {
-                Ok(mcap::records::Record::Metadata(m)) => {
-                    writer.write_metadata(&m).map_err(|e| write_err(&e))?;
-                    report.metadata += 1;
-                }
-                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
-                    let attachment = mcap::Attachment {
-                        log_time: header.log_time,
-                        create_time: header.create_time,
-                        name: header.name,
-                        media_type: header.media_type,
-                        data: std::borrow::Cow::Owned(data.into_owned()),
-                    };
-                    writer.attach(&attachment).map_err(|e| write_err(&e))?;
-                    report.attachments += 1;
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
+    let mut side: Result<(), RecoverError> = Ok(());
+    crate::bounded::for_each_side_record(&bytes, |record| {
+        if side.is_err() {
+            return;
         }
-    }
+        side = match record {
+            mcap::records::Record::Metadata(m) => writer.write_metadata(&m).map(|_| report.metadata += 1),
+            mcap::records::Record::Attachment { header, data, .. } => {
+                let attachment = mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data: std::borrow::Cow::Owned(data.into_owned()),
+                };
+                writer.attach(&attachment).map(|_| report.attachments += 1)
+            }
+            _ => Ok(()),
+        }
+        .map_err(|e| write_err(&e));
+    });
+    side?;
     let note = BTreeMap::from([
         ("from".to_string(), damaged.display().to_string()),
         ("messages".to_string(), report.messages.to_string()),
