@@ -94,6 +94,17 @@ fn includes_merge_and_overrides_apply() {
     assert_eq!(d.location.as_ref().unwrap().file, Path::new("<--set>"));
     assert!(d.to_string().contains("unknown field `speeed`"), "{err}");
     assert!(parse_override("nodots=1").is_err());
+
+    // A typo in the node id names the nodes there are (it used to say "missing field `kind`").
+    let typo = vec![parse_override("sorce.config.speed=2").unwrap()];
+    let err = load_pipeline(&file, &kinds, &LoadOptions { overrides: typo, external_topics: vec![] }).unwrap_err();
+    assert_eq!(err.0.len(), 1, "one error, no follow-ons: {err}");
+    let message = err.0[0].to_string();
+    assert!(message.contains("no node `sorce`") && message.contains("did you mean `source`?"), "{message}");
+    // An explicit `nodes.` prefix addresses the same node.
+    let prefixed = vec![parse_override("nodes.source.config.speed=2.5").unwrap()];
+    let over = load_pipeline(&file, &kinds, &LoadOptions { overrides: prefixed, external_topics: vec![] }).unwrap();
+    assert_eq!(over.node("source").unwrap().config["speed"], 2.5);
 }
 
 #[test]

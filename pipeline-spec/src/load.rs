@@ -44,10 +44,59 @@ pub fn load_pipeline(
     let mut sources = SourceMap::default();
     let mut stack = Vec::new();
     let mut tree = load_with_includes(path, &mut sources, &mut stack).map_err(|d| Diagnostics(vec![d]))?;
+    let unknown: Vec<Diagnostic> = options.overrides.iter().filter_map(|o| unknown_node(&tree, o)).collect();
+    if !unknown.is_empty() {
+        return Err(Diagnostics(unknown));
+    }
     for over in &options.overrides {
         apply_override(&mut tree, over, &mut sources);
     }
     crate::validate::validate(&tree, &sources, kinds, path, &options.external_topics)
+}
+
+/// A `--set` for a node the pipeline does not have (a typo: `sorce.config.speed`) is an error
+/// that names the nodes it has, not a new node without a kind. Setting a new node's `kind`
+/// (`--set extra.kind=logger`) adds one.
+fn unknown_node(tree: &Sv, over: &Override) -> Option<Diagnostic> {
+    let path: &[String] = match over.path.first().map(String::as_str) {
+        Some("bus" | "pipeline") | None => return None,
+        Some("nodes") => &over.path[1..],
+        Some(_) => &over.path,
+    };
+    let (node, rest) = path.split_first()?;
+    let nodes: Vec<&str> =
+        tree.get("nodes").and_then(|n| n.value.entries()).map(|e| e.iter().map(|e| e.key.as_str()).collect())?;
+    if nodes.contains(&node.as_str()) || rest.first().is_some_and(|k| k == "kind") {
+        return None;
+    }
+    let nearest = nodes.iter().min_by_key(|n| edit_distance(n, node)).filter(|n| edit_distance(n, node) <= 2);
+    let hint = nearest.map(|n| format!("did you mean `{n}`? ")).unwrap_or_default();
+    Some(Diagnostic {
+        location: None,
+        node: None,
+        message: format!(
+            "--set {}={}: the pipeline has no node `{node}`; {hint}its nodes: {} (to add a node, set its kind first: --set {node}.kind=...)",
+            over.path.join("."),
+            over.value,
+            nodes.join(", ")
+        ),
+    })
+}
+
+/// Levenshtein distance, for "did you mean".
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut previous = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let substitution = previous + usize::from(ca != *cb);
+            previous = row[j + 1];
+            row[j + 1] = substitution.min(row[j] + 1).min(row[j + 1] + 1);
+        }
+    }
+    row[b.len()]
 }
 
 fn apply_override(tree: &mut Sv, over: &Override, sources: &mut SourceMap) {
@@ -64,7 +113,7 @@ fn apply_override(tree: &mut Sv, over: &Override, sources: &mut SourceMap) {
         .unwrap_or_else(|| SvKind::String(over.value.clone()));
     let value = Sv { at, kind };
     let mut path = over.path.clone();
-    if path[0] != "bus" && path[0] != "pipeline" {
+    if path[0] != "bus" && path[0] != "pipeline" && path[0] != "nodes" {
         path.insert(0, "nodes".to_string());
     }
     tree.set_path(&path, value);
