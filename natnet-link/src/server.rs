@@ -14,6 +14,10 @@ use std::io;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::time::{Duration, Instant};
 
+/// After a multicast client connects without asking for model definitions, how long the
+/// server waits before streaming (time for the client to join the group).
+const JOIN_GRACE: Duration = Duration::from_millis(250);
+
 /// How the simulated server presents itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimServerConfig {
@@ -95,6 +99,9 @@ pub struct SimServer {
     model_def: ModelDef,
     clients: Vec<Client>,
     ever_connected: bool,
+    /// When a client first connected (multicast: streaming starts a moment later even if it
+    /// never asks for the model definitions).
+    first_connect: Option<Instant>,
     counts: ServerCounts,
     buffer: Vec<u8>,
 }
@@ -171,6 +178,7 @@ impl SimServer {
             model_def: model.clone(),
             clients: Vec::new(),
             ever_connected: false,
+            first_connect: None,
             counts: ServerCounts::default(),
             buffer: vec![0u8; MAX_DATAGRAM + 1],
         })
@@ -190,7 +198,9 @@ impl SimServer {
     pub fn has_listeners(&self) -> bool {
         match self.config.transport {
             Transport::Unicast => !self.clients.is_empty(),
-            Transport::Multicast => self.ever_connected,
+            Transport::Multicast => {
+                self.ever_connected || self.first_connect.is_some_and(|t| t.elapsed() >= JOIN_GRACE)
+            }
         }
     }
 
@@ -211,8 +221,10 @@ impl SimServer {
                         tracing::warn!(?requested, serving = %self.config.version, "client asked for another bitstream; serving ours");
                     }
                     self.touch(from);
-                    // Motive streams to the group whoever asked what: a connect is enough.
-                    self.ever_connected = true;
+                    // Motive streams to the group whoever asked what: a connect is enough, after
+                    // the moment a client needs to join the group (it asks for the model
+                    // definitions once joined, which starts the stream at once).
+                    self.first_connect.get_or_insert_with(Instant::now);
                     let _ = self.command.send_to(&self.info, from);
                     tracing::info!(%from, "NatNet client connected");
                 }
@@ -373,9 +385,11 @@ mod tests {
         let client = UdpSocket::bind("127.0.0.1:0").unwrap();
         client.set_nonblocking(true).unwrap();
         assert!(!server.has_listeners());
-        // Multicast: a connect alone is a listener (the SDK asks for models only when told to).
+        // Multicast: a connect alone makes a listener, a moment later (the SDK asks for models
+        // only when told to; our client asks once it has joined, which starts the stream then).
         let info = request(&mut server, &client, natnet::NAT_CONNECT, &[]);
         assert_eq!(message_id(&info), Some(natnet::NAT_SERVERINFO));
+        std::thread::sleep(JOIN_GRACE);
         assert!(server.has_listeners());
         // `Bitstream,3.1`: answered 0, and the model definitions now come in 3.1.
         let ok = request(&mut server, &client, natnet::NAT_REQUEST, b"Bitstream,3.1\0");
