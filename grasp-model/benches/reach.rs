@@ -91,9 +91,8 @@ fn bench(c: &mut Criterion) {
             window.push((t_s, now));
             let old = window.partition_point(|(w, _)| *w < t_s - 0.25);
             window.drain(..old);
-            let sequence = grasp_model::sequence::window_features(&window).map(|f| {
-                grasp_model::sequence::predict_sequence(&seq_model, &head, &f, &now, &end_pose, &mut scratch)
-            });
+            let sequence = grasp_model::sequence::window_features(&window)
+                .map(|f| grasp_model::sequence::predict_sequence(&seq_model, &head, &f, &now, &end_pose, &mut scratch));
             let fused = seq_reach.observe(&seq_model, i * 4_166_667, Some(t), sequence.as_ref().map(|s| &s.frame));
             let wrist = sequence.as_ref().and_then(|s| {
                 let best = s.frame.best().map(|c| grasp_model::end_pose::centroid(&seq_model, c));

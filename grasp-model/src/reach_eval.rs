@@ -5,7 +5,7 @@
 use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
 use crate::encoding::encode_field;
 use crate::frame::FramePredictor;
-use crate::reach_predictor::{ReachConfig, ReachPredictor, ReachOutput};
+use crate::reach_predictor::{ReachConfig, ReachOutput, ReachPredictor};
 use crate::sequence::{predict_sequence, window_features};
 use motion_field::eval::ClassTable;
 use motion_field::knn::{knn_classify, KnnPoint};
@@ -184,7 +184,13 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
             let output = sequence.as_ref().map(|(_, o)| &o.frame);
             sequence_predictor.observe(model, *t_ns, pose.map(|p| p.translation), output)
         });
-        collect_steps(&mut sequence_predictor, sequence_fused.as_ref(), progress, &mut sequence_commit, &mut sequence_steps);
+        collect_steps(
+            &mut sequence_predictor,
+            sequence_fused.as_ref(),
+            progress,
+            &mut sequence_commit,
+            &mut sequence_steps,
+        );
         collect_steps(&mut predictor, fused.as_ref(), progress, &mut commit, &mut steps);
         let (Some(pose), Some(frame)) = (pose, &frame) else { continue };
         if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {

@@ -18,10 +18,10 @@
 //! except at half a turn, which a remaining turn approaches only at the start of a reach.
 
 use crate::encoding::encode_field;
+use crate::end_pose::EndPoseConfig;
 use crate::fit::fit_normalisation;
 use crate::frame::FrameOutput;
 use motion_field::eval::ClassTable;
-use crate::end_pose::EndPoseConfig;
 use motion_field::{FieldPose, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
 use mpfnet::{train_with, Regression, SequenceHead, TrainConfig, TrainReport};
@@ -113,7 +113,10 @@ pub fn decode_target(values: &[f32], now: &FieldPose) -> Option<FieldPose> {
     let v = |i: usize| f64::from(values[i]);
     let part = |at: usize, floor: f64, most: f64| -> Vector3<f64> {
         let size = (v(at).exp() - floor).clamp(0.0, most);
-        Vector3::new(v(at + 1), v(at + 2), v(at + 3)).try_normalize(1e-9).map(|d| d * size).unwrap_or_else(Vector3::zeros)
+        Vector3::new(v(at + 1), v(at + 2), v(at + 3))
+            .try_normalize(1e-9)
+            .map(|d| d * size)
+            .unwrap_or_else(Vector3::zeros)
     };
     let go = part(0, DISTANCE_FLOOR_M, 10.0);
     // Short of a half turn: at exactly half a turn the end pose's quaternion is orthogonal to the
@@ -158,8 +161,13 @@ pub fn predict_sequence(
     let probabilities = mpfnet::softmax(&out[..classes]);
     let regressed: Vec<f32> =
         out[classes..].iter().zip(&head.target_mean).zip(&head.target_std).map(|((v, m), s)| v * s + m).collect();
-    let mut output =
-        SequenceOutput { now: *now, frame: FrameOutput { probabilities }, wrist: None, time_to_contact_s: None, to_go_m: None };
+    let mut output = SequenceOutput {
+        now: *now,
+        frame: FrameOutput { probabilities },
+        wrist: None,
+        time_to_contact_s: None,
+        to_go_m: None,
+    };
     if regressed.len() == REGRESSED {
         let ttc = f64::from(regressed[POSE_VALUES]);
         output.time_to_contact_s = ttc.is_finite().then_some(ttc.max(0.0));

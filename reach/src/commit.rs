@@ -186,7 +186,14 @@ mod tests {
 
     /// The thresholds these cases are written for (not the shipped defaults, which are tuned).
     fn config() -> CommitConfig {
-        CommitConfig { confidence: 0.9, margin: 0.5, hold_s: 0.0, flip_confidence: 0.99, flip_hold_s: 0.1, decide_at_contact: false }
+        CommitConfig {
+            confidence: 0.9,
+            margin: 0.5,
+            hold_s: 0.0,
+            flip_confidence: 0.99,
+            flip_hold_s: 0.1,
+            decide_at_contact: false,
+        }
     }
 
     fn run(rule: &mut CommitRule, sequence: &[[f64; 2]]) -> Vec<CommitEvent> {

@@ -138,11 +138,10 @@ impl OnsetDetector {
                     self.moving_since = None;
                 } else if speed > self.config.move_speed {
                     let since = *self.moving_since.get_or_insert(t_ns);
-                    let approached =
-                        self.last_rest.is_some_and(|(_, d, rest)| {
-                            let travel = (0..3).map(|k| (position[k] - rest[k]).powi(2)).sum::<f64>().sqrt();
-                            d - distance(&position) >= self.config.min_approach || travel >= self.config.min_travel
-                        });
+                    let approached = self.last_rest.is_some_and(|(_, d, rest)| {
+                        let travel = (0..3).map(|k| (position[k] - rest[k]).powi(2)).sum::<f64>().sqrt();
+                        d - distance(&position) >= self.config.min_approach || travel >= self.config.min_travel
+                    });
                     if seconds(since) >= self.config.min_movement_s && approached {
                         let start_ns = self.last_rest.map(|(t, _, _)| t).unwrap_or(since);
                         self.phase = Phase::Reaching { start_ns };
@@ -303,7 +302,8 @@ mod tests {
             phases.push((*t, detector.phase()));
         }
         // Through the whole hold (0.5 s after contact) the detector says contact...
-        let hold: Vec<_> = phases.iter().filter(|(t, _)| *t > contact + 100_000_000 && *t < contact + 450_000_000).collect();
+        let hold: Vec<_> =
+            phases.iter().filter(|(t, _)| *t > contact + 100_000_000 && *t < contact + 450_000_000).collect();
         assert!(!hold.is_empty() && hold.iter().all(|(_, p)| matches!(p, Phase::Contact { .. })), "{hold:?}");
         // ...and rest comes back only after the return.
         assert!(matches!(phases.last().unwrap().1, Phase::Idle));

@@ -153,7 +153,10 @@ pub fn for_each_side_record(bytes: &[u8], mut on_record: impl FnMut(Record<'_>))
 /// Calls `on_message` for every message of `bytes` (an MCAP file; its end magic may be
 /// missing) until the end or the first error, which is returned after the intact messages were
 /// delivered. Returns the number of messages delivered.
-pub fn for_each_message(bytes: &[u8], mut on_message: impl FnMut(StreamedMessage<'_>)) -> Result<usize, (usize, McapError)> {
+pub fn for_each_message(
+    bytes: &[u8],
+    mut on_message: impl FnMut(StreamedMessage<'_>),
+) -> Result<usize, (usize, McapError)> {
     let options = LinearReaderOptions::default().with_skip_end_magic(true).with_record_length_limit(RECORD_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     let mut rest = bytes;
@@ -184,7 +187,12 @@ pub fn for_each_message(bytes: &[u8], mut on_message: impl FnMut(StreamedMessage
                 // Schema id 0 means none; an unknown one is damage.
                 let schema = match channel.schema_id {
                     0 => None,
-                    id => Some(schemas.get(&id).cloned().ok_or((delivered, McapError::UnknownSchema(channel.topic.clone(), id)))?),
+                    id => Some(
+                        schemas
+                            .get(&id)
+                            .cloned()
+                            .ok_or((delivered, McapError::UnknownSchema(channel.topic.clone(), id)))?,
+                    ),
                 };
                 channels.insert(channel.id, StreamedChannel { channel, schema });
             }

@@ -220,7 +220,9 @@ fn the_online_summary_and_mpf_eval_agree_on_the_same_recording_and_model() {
     let output = scratch.path.join("online.mcap");
     let mut command = mpf(&scratch.path.join("runs"));
     command.args(["run", "pipelines/replay.toml", "--run-id", &run_id("agree"), "--set", "bus.lockstep=true"]);
-    command.args(["--set", "stub.config.mode=passthrough", "--set"]).arg(format!("logger.config.file={}", output.display()));
+    command
+        .args(["--set", "stub.config.mode=passthrough", "--set"])
+        .arg(format!("logger.config.file={}", output.display()));
     let out = Running::spawn(command).wait(Duration::from_secs(240));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let recording = recording_io::read_recording(&output, |_| true).unwrap();

@@ -394,7 +394,14 @@ mod tests {
         for seq in [3, 4, 5, 9, 10, 8, 10, 11] {
             c.observe(seq);
         }
-        let expected = TopicCounts { received: 8, gaps: 3, repeats: 2, first_seq: Some(3), last_seq: Some(11), ..Default::default() };
+        let expected = TopicCounts {
+            received: 8,
+            gaps: 3,
+            repeats: 2,
+            first_seq: Some(3),
+            last_seq: Some(11),
+            ..Default::default()
+        };
         assert_eq!(c, expected);
         // A topic numbered from 0 whose first sample is 5945 lost 5945.
         let mut late = TopicCounts { numbered_from: Some(0), ..Default::default() };
@@ -413,14 +420,20 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mpf-logger-dedupe-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mut logger = Logger::create(&dir.join("x.mcap"), Default::default(), BTreeMap::new()).unwrap();
-        for (topic, ty) in [("source.mocap", TopicType::MocapFrame), ("transformer.hand_in_object", TopicType::HandInObject), ("controller.command", TopicType::ControllerCommand)] {
+        for (topic, ty) in [
+            ("source.mocap", TopicType::MocapFrame),
+            ("transformer.hand_in_object", TopicType::HandInObject),
+            ("controller.command", TopicType::ControllerCommand),
+        ] {
             logger.expect_topic(topic, ty, true);
         }
         // Frame 2 never made it: mocap, hand and prediction all miss it; the hand also lost 4.
         let mut sample = |topic: &str, ty: TopicType, seq: u64| {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq), ..Default::default() };
             let json = frame.to_json();
-            logger.record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, json, recv_ns: 0 }).unwrap();
+            logger
+                .record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, json, recv_ns: 0 })
+                .unwrap();
         };
         for seq in [0, 1, 3, 4, 5] {
             sample("source.mocap", TopicType::MocapFrame, seq);

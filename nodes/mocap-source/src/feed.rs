@@ -50,9 +50,8 @@ impl FeedConfig {
                     tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
                 }
                 tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                let damage = loaded
-                    .damage
-                    .map(|d| format!("{d}: only its {} intact mocap frames are replayed", loaded.frames));
+                let damage =
+                    loaded.damage.map(|d| format!("{d}: only its {} intact mocap frames are replayed", loaded.frames));
                 let mut feed = OpenFeed::new(
                     Feed::Recording {
                         items: loaded.items,

@@ -200,9 +200,7 @@ impl GraspPredictor {
                 let old = self.window.partition_point(|(t, _)| *t < t_s - WINDOW_KEPT_S);
                 self.window.drain(..old);
                 let sequence = window_features(&self.window)
-                    .map(|features| {
-                        predict_sequence(object, head, &features, &now, &self.end_pose, &mut self.scratch)
-                    })
+                    .map(|features| predict_sequence(object, head, &features, &now, &self.end_pose, &mut self.scratch))
                     .filter(|s| s.frame.is_finite());
                 let fused =
                     self.reach.observe(object, t_ns, Some(hand.pose.translation), sequence.as_ref().map(|s| &s.frame));

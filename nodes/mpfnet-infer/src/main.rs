@@ -15,9 +15,8 @@ fn main() -> std::process::ExitCode {
             format!("mpfnet-infer cannot use {}; train one with `mpf train`", config.model.display())
         })?;
         tracing::info!(model = %config.model.display(), objects = model.objects.len(), input = model.input.name(), k = model.k, "model loaded");
-        let mut predictor = GraspPredictor::new(model, config.reach).map_err(|e| {
-            anyhow::anyhow!("mpfnet-infer cannot use {}: {e}", config.model.display())
-        })?;
+        let mut predictor = GraspPredictor::new(model, config.reach)
+            .map_err(|e| anyhow::anyhow!("mpfnet-infer cannot use {}: {e}", config.model.display()))?;
         let hand = ctx.subscribe::<HandInObject>("hand")?;
         let prediction = ctx.publish::<GraspPrediction>("prediction")?;
         ctx.run(&[&hand], |_wake| {
