@@ -67,7 +67,8 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
                 Err(skip) => skipped.push(skip),
             }
         };
-    let damage = recording_io::stream_messages(path, |message| {
+    // Every segment of the recording, when a logger rolled over or restarted while recording it.
+    let (segments, damage) = recording_io::stream_session(path, |message| {
         let (schema, payload) = (message.schema_name, message.data);
         if failure.is_some() {
             return;
@@ -128,7 +129,11 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     if trials == 0 {
         bail!("{} has no trial annotations (schema {trial_schema}); the field needs to know which grasp each reach ended in — record with `mpf synth`, or annotate the trials of a real session", path.display());
     }
-    let hash = recording_io::file_hash(path)?;
+    // The dataset is every segment: a model names all of them.
+    let hash = segments.iter().map(|s| recording_io::file_hash(s)).collect::<Result<Vec<_>, _>>()?.join("+");
+    if segments.len() > 1 {
+        tracing::info!(segments = segments.len(), first = %path.display(), "read a recording in segments");
+    }
     Ok(Dataset { points, tracks, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
 }
 

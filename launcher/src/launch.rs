@@ -2,7 +2,7 @@
 
 use crate::runs::{self, RunRecord};
 use crate::signals;
-use crate::supervisor::{Decision, ManagedNode, NodeStatus, Supervisor, SupervisorEvent};
+use crate::supervisor::{Decision, ExitKind, ManagedNode, NodeStatus, Supervisor, SupervisorEvent};
 use anyhow::{bail, Context};
 use node_kit::{
     create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef,
@@ -40,6 +40,33 @@ pub enum StopReason {
     RequiredNodeFailed(String),
     /// `mpf attach`: the pipeline it joined stopped.
     TargetRunEnded,
+    /// A node of a lock-stepped run exited: its counters restart from zero and the gate could
+    /// never balance again, so the run stops at once, naming it (not the source that would stall).
+    LockstepNodeExited {
+        node: String,
+        exit: String,
+    },
+    /// Start-up failed (a node exited or never opened its ports).
+    StartupFailed(String),
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopReason::SourcesFinished => write!(f, "every source finished"),
+            StopReason::AllNodesFinished => write!(f, "every node finished"),
+            StopReason::DurationElapsed => write!(f, "the --duration elapsed"),
+            StopReason::Signal => write!(f, "interrupted (Ctrl-C or a signal)"),
+            StopReason::RequiredNodeFailed(node) => write!(f, "required node `{node}` failed"),
+            StopReason::TargetRunEnded => write!(f, "the run it was attached to stopped"),
+            StopReason::LockstepNodeExited { node, exit } => write!(
+                f,
+                "node `{node}` {exit} in a lock-stepped run, which cannot survive a restart (the gate \
+                 counts every sample since the start); rerun, or run without bus.lockstep to let it restart"
+            ),
+            StopReason::StartupFailed(node) => write!(f, "node `{node}` failed during start-up"),
+        }
+    }
 }
 
 /// The result of a launch.
@@ -66,7 +93,13 @@ pub struct NodeReport {
 impl RunOutcome {
     /// True unless a required node failed.
     pub fn success(&self) -> bool {
-        !self.nodes.iter().any(|n| n.required && n.failed) && !matches!(self.reason, StopReason::RequiredNodeFailed(_))
+        !self.nodes.iter().any(|n| n.required && n.failed)
+            && !matches!(
+                self.reason,
+                StopReason::RequiredNodeFailed(_)
+                    | StopReason::LockstepNodeExited { .. }
+                    | StopReason::StartupFailed(_)
+            )
     }
 }
 
@@ -231,7 +264,11 @@ fn prepare(
         managed_node.is_recorder = descriptor.is_some_and(|k| k.accepts_any_input);
         managed.push(managed_node);
     }
-    Ok(Prepared { supervisor: Supervisor { nodes: managed }, _topics: handles, _bus_node: bus_node })
+    Ok(Prepared {
+        supervisor: Supervisor { nodes: managed, lockstep: lockstep.is_some() },
+        _topics: handles,
+        _bus_node: bus_node,
+    })
 }
 
 fn report_event(event: &SupervisorEvent) {
@@ -254,6 +291,24 @@ fn report_event(event: &SupervisorEvent) {
     }
 }
 
+/// Why start-up stopped: a Ctrl-C is an interruption, not a failed node; otherwise the node
+/// that exited or never became ready is named.
+fn startup_failed(supervisor: &mut Supervisor, error: &anyhow::Error) -> StopReason {
+    let interrupted = signals::stop_requests() > 0;
+    if interrupted {
+        tracing::info!("interrupted during start-up");
+    } else {
+        tracing::error!("{error:#}");
+    }
+    let failed = supervisor.nodes.iter().find(|n| n.status == NodeStatus::Failed).map(|n| n.id.clone());
+    supervisor.shutdown();
+    match (interrupted, failed) {
+        (true, _) => StopReason::Signal,
+        (false, Some(node)) => StopReason::StartupFailed(node),
+        (false, None) => StopReason::StartupFailed(String::from("?")),
+    }
+}
+
 /// Supervises until a stop condition, then shuts down in order.
 fn supervise(supervisor: &mut Supervisor, options: &LaunchOptions, target: Option<&RunRecord>) -> StopReason {
     let started = Instant::now();
@@ -266,8 +321,19 @@ fn supervise(supervisor: &mut Supervisor, options: &LaunchOptions, target: Optio
         if options.duration.is_some_and(|d| started.elapsed() >= d) {
             break StopReason::DurationElapsed;
         }
+        let mut lockstep_broken = None;
         for event in supervisor.poll() {
             report_event(&event);
+            if let SupervisorEvent::Exited { node, exit, decision, .. } = &event {
+                if supervisor.lockstep && (*exit != ExitKind::Success || *decision != Decision::Finished) {
+                    lockstep_broken =
+                        Some(StopReason::LockstepNodeExited { node: node.clone(), exit: exit.to_string() });
+                }
+            }
+        }
+        if let Some(reason) = lockstep_broken {
+            tracing::error!("{reason}");
+            break reason;
         }
         if let Some(failed) = supervisor.nodes.iter().find(|n| n.required && n.status == NodeStatus::Failed) {
             break StopReason::RequiredNodeFailed(failed.id.clone());
@@ -366,18 +432,7 @@ pub fn run_pipeline(
 
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
         Ok(()) => supervise(&mut prepared.supervisor, options, None),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            prepared.supervisor.shutdown();
-            let failed = prepared
-                .supervisor
-                .nodes
-                .iter()
-                .find(|n| n.status == NodeStatus::Failed)
-                .map(|n| n.id.clone())
-                .unwrap_or_default();
-            StopReason::RequiredNodeFailed(failed)
-        }
+        Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };
     let result = outcome(&run_id, &run_dir, reason, &prepared.supervisor);
     drop(prepared);
@@ -422,11 +477,7 @@ pub fn attach_to_run(
     tracing::info!(run = %target.run_id, nodes = ?fragment.nodes.iter().map(|n| &n.id).collect::<Vec<_>>(), "attaching");
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
         Ok(()) => supervise(&mut prepared.supervisor, options, Some(target)),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            prepared.supervisor.shutdown();
-            StopReason::RequiredNodeFailed(String::new())
-        }
+        Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };
     Ok(outcome(&attach_id, &launch_dir, reason, &prepared.supervisor))
 }

@@ -250,6 +250,8 @@ pub enum SupervisorEvent {
 /// Every node of one launch, in graph order (sources first).
 pub struct Supervisor {
     pub nodes: Vec<ManagedNode>,
+    /// A lock-stepped run: a node that exits breaks the gate (see `StopReason::LockstepNodeExited`).
+    pub lockstep: bool,
 }
 
 impl Supervisor {
@@ -274,6 +276,7 @@ impl Supervisor {
                     );
                 }
                 if Instant::now() > deadline {
+                    node.status = NodeStatus::Failed;
                     bail!(
                         "node `{}` did not open its ports within {:?}; see {}",
                         node.id,

@@ -5,6 +5,8 @@
 //!   Chunks are closed by [`RecordingWriter::flush`] so a killed writer loses only the tail.
 //! - [`read_recording`]: every message of a file in order; a truncated file yields its intact
 //!   part together with a [`ReadError`] saying where it broke.
+//! - [`read_session`] / [`stream_session`]: the same over every segment of a recording a
+//!   logger rolled over or restarted (`segments`).
 //!
 //! Conventions (see `mcap-foxglove.md` in the reference notes): `log_time` = when recorded,
 //! `publish_time` = capture time, `sequence` = the source frame's sequence number, message
@@ -14,11 +16,16 @@ mod bounded;
 mod foxglove;
 mod reader;
 mod recover;
+mod segments;
 mod writer;
 
 pub use foxglove::{foxglove_schema, views_of};
-pub use reader::{file_hash, read_recording, stream_messages, MessageRef, ReadError, RecordedMessage, Recording};
+pub use reader::{
+    file_hash, read_recording, read_recording_bytes, stream_message_bytes, stream_messages, MessageRef, ReadError,
+    RecordedMessage, Recording,
+};
 pub use recover::{recover, RecoverError, Recovered};
+pub use segments::{read_session, run_metadata, segment_chain, stream_session};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

@@ -50,6 +50,8 @@ pub struct Recording {
     pub attachments: BTreeMap<String, (String, Vec<u8>)>,
     /// Set when the file broke off; `messages` then holds the intact part.
     pub damage: Option<ReadError>,
+    /// The files read: `path` alone, or every segment of it ([`crate::read_session`]).
+    pub segments: Vec<PathBuf>,
 }
 
 /// One message as it streams past.
@@ -64,16 +66,23 @@ pub struct MessageRef<'a> {
     pub data: &'a [u8],
 }
 
-/// Reads every message of `path` whose topic passes `keep`.
+/// Reads every message of `path` whose topic passes `keep`. The file is read once.
 pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    read_recording_bytes(path, &bytes, keep)
+}
+
+/// [`read_recording`] of a file already in memory; `path` names it in errors.
+pub fn read_recording_bytes(path: &Path, bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
     let mut recording = Recording {
         path: path.to_path_buf(),
         messages: Vec::new(),
         metadata: BTreeMap::new(),
         attachments: BTreeMap::new(),
         damage: None,
+        segments: vec![path.to_path_buf()],
     };
-    recording.damage = stream_messages(path, |m| {
+    recording.damage = stream_message_bytes(path, bytes, |m| {
         if keep(m.topic) {
             recording.messages.push(RecordedMessage {
                 topic: m.topic.to_string(),
@@ -86,10 +95,9 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
             });
         }
     })?;
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     // Metadata sits outside chunks; a linear pass finds it (stopping quietly where the
     // message pass already reported damage).
-    crate::bounded::for_each_side_record(&bytes, |record| match record {
+    crate::bounded::for_each_side_record(bytes, |record| match record {
         mcap::records::Record::Metadata(m) => {
             recording.metadata.insert(m.name, m.metadata);
         }
@@ -104,13 +112,19 @@ pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Record
 /// Calls `on_message` for every message of `path` in file order without keeping them, so
 /// recordings larger than memory can be processed. Returns the damage, if the file broke off
 /// (everything before it was delivered).
-pub fn stream_messages(
+pub fn stream_messages(path: &Path, on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    stream_message_bytes(path, &bytes, on_message)
+}
+
+/// [`stream_messages`] of a file already in memory; `path` names it in errors.
+pub fn stream_message_bytes(
     path: &Path,
+    bytes: &[u8],
     mut on_message: impl FnMut(MessageRef<'_>),
 ) -> Result<Option<ReadError>, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     // Bounded: a corrupt length is damage, not an allocation of what it says (`bounded`).
-    let delivered = crate::bounded::for_each_message(&bytes, |m| {
+    let delivered = crate::bounded::for_each_message(bytes, |m| {
         on_message(MessageRef {
             topic: &m.channel.channel.topic,
             schema_name: m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),

@@ -254,3 +254,39 @@ fn the_online_summary_and_mpf_eval_agree_on_the_same_recording_and_model() {
     }
     assert_eq!(commit[0], 12.0, "the 12 reaches of the recording");
 }
+
+#[test]
+fn a_node_killed_in_a_lock_stepped_run_stops_the_run_at_once_naming_it() {
+    let scratch = Scratch::new("lockkill");
+    let id = run_id("lockkill");
+    let output = scratch.path.join("out.mcap");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/replay.toml", "--run-id", &id, "--set", "bus.lockstep=true", "--set"]);
+    command.arg(format!("logger.config.file={}", output.display()));
+    let run = Running::spawn(command);
+    let spec = scratch.path.join("runs").join(&id).join("specs").join("transformer.json");
+    let ready = scratch.path.join("runs").join(&id).join("specs").join("source.ready");
+    assert!(wait_until(Duration::from_secs(30), || ready.exists()), "the source never became ready");
+    std::thread::sleep(Duration::from_millis(500));
+    let pids = processes_with(&spec.display().to_string());
+    assert_eq!(pids.len(), 1, "one transformer process");
+    let killed = std::time::Instant::now();
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pids[0] as i32, libc::SIGKILL);
+    }
+    let out = run.wait(Duration::from_secs(60));
+    let stopped_after = killed.elapsed();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!out.status.success(), "a broken lock-step run fails: {stdout}");
+    // At once (the stall detector took 41.8 s and blamed the source), naming the node.
+    assert!(stopped_after < Duration::from_secs(10), "stopped after {stopped_after:?}");
+    assert!(
+        stdout.contains("node `transformer` was killed (SIGKILL) in a lock-stepped run"),
+        "the stop reason names the node: {stdout}"
+    );
+    // What was recorded before the kill is kept, in a complete file.
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    assert!(recording.damage.is_none(), "the logger closed its file");
+    assert!(!messages_on(&recording, "/source/mocap").is_empty());
+}

@@ -91,7 +91,7 @@ fn print_losses(run_dir: &Path) -> u64 {
 
 /// The end-of-run table: each node, its restarts and how it ended.
 pub fn print_outcome(outcome: &launcher::RunOutcome) {
-    println!("run {} stopped: {:?}", outcome.run_id, outcome.reason);
+    println!("run {} stopped: {}", outcome.run_id, outcome.reason);
     println!("{:<20} {:>8}  {:<10} last exit", "node", "restarts", "status");
     for node in &outcome.nodes {
         let status = if node.failed {

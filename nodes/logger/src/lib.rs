@@ -6,6 +6,11 @@
 //! file's `mpf.logger` metadata at a clean stop and onto a `/mpf/logger_stats` channel at
 //! every flush, so even a killed logger's file says what it saw. Chunks are closed every
 //! `flush_interval_ms`, bounding what a kill can lose.
+//!
+//! A recording may be several files (`recording_io::segment_chain`): the logger rolls over to
+//! the next segment after `segment_s` or `segment_mb`, and a restarted logger writes the next
+//! one instead of overwriting. Counts are cumulative: a restart resumes them from the last
+//! stats the earlier segment holds, so the last segment's `mpf.logger` covers the recording.
 
 use bus_types::TopicType;
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
@@ -33,6 +38,17 @@ pub struct Config {
     /// Frame name of object-frame poses in the views (default `object`).
     #[serde(default = "default_object_frame")]
     pub object_frame: String,
+    /// Start the next segment after this many seconds (0: never; default 0). Readers given the
+    /// first file read every segment.
+    #[serde(default)]
+    pub segment_s: f64,
+    /// Start the next segment once the file reaches this many MiB (0: never; default 1024).
+    #[serde(default = "default_segment_mb")]
+    pub segment_mb: u64,
+}
+
+fn default_segment_mb() -> u64 {
+    1024
 }
 
 fn default_file() -> String {
@@ -52,6 +68,12 @@ fn default_object_frame() -> String {
 }
 
 impl Config {
+    /// Whether a segment open for `open_s` seconds and `bytes` long is due to roll over.
+    pub fn segment_due(&self, open_s: f64, bytes: u64) -> bool {
+        (self.segment_s > 0.0 && open_s >= self.segment_s)
+            || (self.segment_mb > 0 && bytes >= self.segment_mb.saturating_mul(1024 * 1024))
+    }
+
     /// The output path for a run and node id.
     pub fn path_for(&self, run_id: &str, node: &str) -> PathBuf {
         PathBuf::from(self.file.replace("{run_id}", run_id).replace("{node}", node))
@@ -81,6 +103,12 @@ fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipel
     config
         .writer_options()
         .map_err(|e| pipeline_spec::ConfigIssue { path: vec!["compression".into()], message: e.to_string() })?;
+    if !(config.segment_s.is_finite() && (config.segment_s == 0.0 || config.segment_s >= 1.0)) {
+        return Err(pipeline_spec::ConfigIssue {
+            path: vec!["segment_s".into()],
+            message: format!("segment_s = {} must be 0 (never) or at least 1 s", config.segment_s),
+        });
+    }
     Ok(json)
 }
 
@@ -97,7 +125,8 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
 };
 
 /// Sequence accounting for one topic.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TopicCounts {
     pub received: u64,
     /// Source frames missing between consecutive samples.
@@ -186,22 +215,49 @@ pub fn next_segment(configured: &Path) -> (PathBuf, Vec<PathBuf>) {
     unreachable!("some segment number is free")
 }
 
-/// The last sequence number per bus topic in a recording this logger wrote earlier (its intact
-/// part, for a file a killed logger left), so a restarted logger counts what it missed.
-pub fn last_sequences(segment: &Path, topics: &[&str]) -> BTreeMap<String, u64> {
-    let by_mcap: BTreeMap<String, String> =
-        topics.iter().map(|t| (recording_io::mcap_topic(t), t.to_string())).collect();
-    let mut last = BTreeMap::new();
-    let _ = recording_io::stream_messages(segment, |m| {
-        if let Some(topic) = by_mcap.get(m.topic) {
-            if m.schema_name.starts_with("mpf.") {
-                let seq = last.entry(topic.clone()).or_insert(0u64);
-                *seq = (*seq).max(u64::from(m.sequence));
-            }
-        }
-    });
-    last
+/// What an earlier segment of this logger left: its counts at its last flush, and the samples
+/// after that flush that survived (a killed logger's intact tail), to be counted on top.
+#[derive(Debug, Default)]
+pub struct EarlierSegment {
+    pub counts: BTreeMap<String, TopicCounts>,
+    pub total_gaps: u64,
+    /// (bus topic, sequence) of samples after the last stats, in file order.
+    pub tail: Vec<(String, u64)>,
+    /// Whether the segment broke off (a killed logger's file).
+    pub damaged: bool,
 }
+
+impl EarlierSegment {
+    /// Reads the segment a restarted logger continues (its intact part).
+    pub fn read(segment: &Path, topics: &[&str]) -> Self {
+        let by_mcap: BTreeMap<String, String> =
+            topics.iter().map(|t| (recording_io::mcap_topic(t), t.to_string())).collect();
+        let mut earlier = EarlierSegment::default();
+        let damage = recording_io::stream_messages(segment, |m| {
+            if m.topic == STATS_TOPIC {
+                let Ok(stats) = serde_json::from_slice::<Stats>(m.data) else { return };
+                earlier.counts = stats.topics;
+                earlier.total_gaps = stats.total_gaps;
+                earlier.tail.clear();
+            } else if let Some(topic) = by_mcap.get(m.topic).filter(|_| m.schema_name.starts_with("mpf.")) {
+                earlier.tail.push((topic.clone(), u64::from(m.sequence)));
+            }
+        });
+        earlier.damaged = !matches!(damage, Ok(None));
+        earlier
+    }
+}
+
+/// The stats message a logger writes at every flush (`/mpf/logger_stats`).
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+struct Stats {
+    topics: BTreeMap<String, TopicCounts>,
+    /// `total.gaps` so far (each lost frame once).
+    total_gaps: u64,
+}
+
+const STATS_TOPIC: &str = "/mpf/logger_stats";
 
 /// Which clock a recording's MCAP `log_time` follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -233,6 +289,8 @@ pub struct Logger {
     clock: LogClock,
     /// The latest capture time recorded (the log time of stats under [`LogClock::Capture`]).
     latest_capture_ns: u64,
+    /// `total.gaps` of earlier segments (their ranges are not kept).
+    carried_gaps: u64,
 }
 
 impl Logger {
@@ -254,7 +312,28 @@ impl Logger {
             topic_types: BTreeMap::new(),
             clock: LogClock::Receive,
             latest_capture_ns: 0,
+            carried_gaps: 0,
         })
+    }
+
+    /// Finishes this segment (its `mpf.logger` counts so far) and continues in `next`, whose
+    /// `mpf.run` metadata is `run_metadata`; counts carry on. Returns the finished segment.
+    pub fn roll(
+        &mut self,
+        next: &std::path::Path,
+        options: WriterOptions,
+        run_metadata: BTreeMap<String, String>,
+    ) -> anyhow::Result<std::path::PathBuf> {
+        let finished = self.finish()?;
+        let mut writer = RecordingWriter::create(next, options)?;
+        writer.write_metadata("mpf.run", run_metadata)?;
+        self.writer = Some(writer);
+        Ok(finished)
+    }
+
+    /// Bytes written to the open segment so far (up to its last flush).
+    pub fn segment_bytes(&self) -> u64 {
+        self.writer.as_ref().and_then(|w| std::fs::metadata(w.path()).ok()).map(|m| m.len()).unwrap_or(0)
     }
 
     /// Chooses the clock of `log_time` (before the first sample).
@@ -282,13 +361,19 @@ impl Logger {
         Ok(())
     }
 
-    /// Continues the counts of an earlier segment: samples after `last` count gaps from it, and
-    /// the history re-delivered to a restarted logger counts as repeats, not as new samples.
-    pub fn continue_from(&mut self, last: &BTreeMap<String, u64>) {
-        for (topic, seq) in last {
-            let counts = self.counts.entry(topic.clone()).or_default();
-            counts.last_seq = Some(*seq);
-            counts.first_seq.get_or_insert(*seq);
+    /// Continues the counts of an earlier segment (a restart): from its last stats, then its
+    /// intact samples after them; samples after those count gaps from the last one, and the
+    /// history re-delivered to a restarted logger counts as repeats, not as new samples.
+    pub fn continue_from(&mut self, earlier: &EarlierSegment) {
+        for (topic, counts) in &earlier.counts {
+            let mine = self.counts.entry(topic.clone()).or_default();
+            *mine = TopicCounts { numbered_from: mine.numbered_from, sparse: mine.sparse, ..*counts };
+        }
+        self.carried_gaps = earlier.total_gaps;
+        for (topic, seq) in &earlier.tail {
+            if let Some(lost) = self.counts.entry(topic.clone()).or_default().observe(*seq) {
+                self.missing.entry(topic.clone()).or_default().push(lost);
+            }
         }
     }
 
@@ -333,10 +418,10 @@ impl Logger {
 
     /// Closes the open chunk, preceded by a stats message, so a kill loses nothing before it.
     pub fn flush(&mut self, now_ns: u64) -> anyhow::Result<()> {
-        let stats = serde_json::json!({ "topics": self.stats_json() });
-        let schema = br#"{"type":"object","properties":{"topics":{"type":"object"}}}"#;
+        let stats = serde_json::json!({ "topics": self.stats_json(), "total_gaps": self.totals().gaps });
+        let schema = br#"{"type":"object","properties":{"topics":{"type":"object"},"total_gaps":{"type":"integer"}}}"#;
         let at = self.log_time_at(now_ns);
-        self.writer()?.write_json("/mpf/logger_stats", "mpf.LoggerStats.v1", schema, &stats, 0, at, at)?;
+        self.writer()?.write_json(STATS_TOPIC, "mpf.LoggerStats.v1", schema, &stats, 0, at, at)?;
         self.writer()?.flush()?;
         Ok(())
     }
@@ -354,7 +439,7 @@ impl Logger {
             let domain = numbering_domain(self.topic_types.get(topic).copied());
             by_domain.entry(domain).or_default().extend(ranges.iter().copied());
         }
-        totals.gaps = by_domain.into_values().map(distinct).sum();
+        totals.gaps = self.carried_gaps + by_domain.into_values().map(distinct).sum::<u64>();
         totals
     }
 
@@ -510,19 +595,66 @@ mod tests {
         let (second_path, earlier) = next_segment(&configured);
         assert_eq!(second_path, dir.join("run-1.mcap"));
         assert_eq!(earlier, vec![configured.clone()]);
-        let last = last_sequences(&configured, &["source.mocap"]);
-        assert_eq!(last.get("source.mocap"), Some(&9));
+        let earlier = EarlierSegment::read(&configured, &["source.mocap"]);
+        assert_eq!(earlier.counts["source.mocap"].last_seq, Some(9));
         let mut second = Logger::create(&second_path, WriterOptions::default(), BTreeMap::new()).unwrap();
-        second.continue_from(&last);
+        second.expect_topic("source.mocap", TopicType::MocapFrame, true);
+        second.continue_from(&earlier);
         // The history re-delivers 9; 10..=12 were lost while no logger ran; 13 arrives.
         second.record(&sample(9)).unwrap();
         second.record(&sample(13)).unwrap();
+        // Cumulative: the first segment's 10 samples are counted on.
         let counts = second.counts["source.mocap"];
-        assert_eq!((counts.gaps, counts.repeats, counts.received), (3, 1, 2));
+        assert_eq!((counts.gaps, counts.repeats, counts.received), (3, 1, 12));
         second.finish().unwrap();
         // The first segment is still there, with its samples.
         let kept = recording_io::read_recording(&configured, |_| true).unwrap();
         assert_eq!(kept.messages.iter().filter(|m| m.topic == "/source/mocap").count(), 10);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_rollover_continues_the_counts_and_readers_get_every_segment() {
+        let dir = std::env::temp_dir().join(format!("mpf-logger-roll-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first_path = dir.join("run.mcap");
+        let run = BTreeMap::from([("run_id".to_string(), "r".to_string())]);
+        let mut logger = Logger::create(&first_path, WriterOptions::default(), run.clone()).unwrap();
+        logger.expect_topic("source.mocap", TopicType::MocapFrame, true);
+        let sample = |seq: u64| {
+            let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
+            node_kit::AnySample {
+                topic: "source.mocap".into(),
+                ty: TopicType::MocapFrame,
+                trace: frame.trace,
+                json: frame.to_json(),
+                recv_ns: 20 + seq,
+            }
+        };
+        for seq in [0, 1, 3] {
+            logger.record(&sample(seq)).unwrap();
+        }
+        logger.flush(100).unwrap();
+        let config: Config = serde_json::from_value(serde_json::json!({ "segment_s": 1.0 })).unwrap();
+        assert!(!config.segment_due(0.5, 10) && config.segment_due(1.0, 10));
+        let (next, _) = next_segment(&first_path);
+        let mut meta = run.clone();
+        meta.insert("previous_segment".into(), first_path.display().to_string());
+        assert_eq!(logger.roll(&next, WriterOptions::default(), meta).unwrap(), first_path);
+        for seq in [4, 6] {
+            logger.record(&sample(seq)).unwrap();
+        }
+        logger.finish().unwrap();
+        let first = recording_io::read_recording(&first_path, |_| true).unwrap();
+        assert_eq!(first.metadata["mpf.logger"]["source.mocap.gaps"], "1", "a complete first segment");
+        let session = recording_io::read_session(&first_path, |_| true).unwrap();
+        assert_eq!(session.segments, [first_path.clone(), dir.join("run-1.mcap")]);
+        let seqs: Vec<u32> =
+            session.messages.iter().filter(|m| m.topic == "/source/mocap").map(|m| m.sequence).collect();
+        assert_eq!(seqs, [0, 1, 3, 4, 6]);
+        // The last segment's counts cover the recording.
+        assert_eq!(session.metadata["mpf.logger"]["source.mocap.gaps"], "2");
+        assert_eq!(session.metadata["mpf.logger"]["total.gaps"], "2");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,6 +1,6 @@
 //! `mpf-logger`: started by the launcher; see the library for the logic.
 
-use mpf_logger::{last_sequences, next_segment, Config, LogClock, Logger, DESCRIPTOR};
+use mpf_logger::{next_segment, Config, EarlierSegment, LogClock, Logger, DESCRIPTOR};
 use node_kit::{now_ns, Next, Waitable, Wake};
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -24,21 +24,20 @@ fn main() -> std::process::ExitCode {
         if let Some(previous) = &previous {
             tracing::warn!(previous = %previous.display(), file = %path.display(), start, "the logger restarted; its earlier segment is kept, recording the next one");
             run_metadata.insert("previous_segment".into(), previous.display().to_string());
+            run_metadata.insert("segment_reason".into(), "restart".into());
         } else if !earlier.is_empty() {
             tracing::warn!(existing = %configured.display(), file = %path.display(), "the output file exists (another recording): it is kept, recording to a new file");
             run_metadata.insert("kept_existing".into(), configured.display().to_string());
         }
-        let mut logger = Logger::create(&path, config.writer_options()?, run_metadata)?;
-        if let Some(previous) = &previous {
-            // Samples lost while no logger ran count as gaps from the earlier segment's last.
-            logger.continue_from(&last_sequences(previous, &topics));
-        }
-        // Every node's kind and config (seeds, sigmas, files), so the recording says how it
-        // was made.
-        if let Some(nodes) = ctx.spec.pipeline.as_object() {
-            let entries = nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect();
-            logger.write_metadata("mpf.pipeline", entries)?;
-        }
+        let mut logger = Logger::create(&path, config.writer_options()?, run_metadata.clone())?;
+        // Every node's kind and config (seeds, sigmas, files), so each segment says how it was made.
+        let pipeline_metadata: BTreeMap<String, String> = ctx
+            .spec
+            .pipeline
+            .as_object()
+            .map(|nodes| nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect())
+            .unwrap_or_default();
+        logger.write_metadata("mpf.pipeline", pipeline_metadata.clone())?;
         if ctx.spec.lockstep.is_some() {
             // The capture clock is virtual and runs far ahead of the wall clock.
             logger.set_log_clock(LogClock::Capture);
@@ -46,9 +45,18 @@ fn main() -> std::process::ExitCode {
         for inbox in &inboxes {
             logger.expect_topic(inbox.topic(), inbox.topic_type(), !ctx.spec.attached);
         }
+        if let Some(previous) = &previous {
+            // The counts go on from the earlier segment's; samples lost while no logger ran
+            // count as gaps from its last intact one.
+            let earlier = EarlierSegment::read(previous, &topics);
+            tracing::info!(previous = %previous.display(), damaged = earlier.damaged, carried_gaps = earlier.total_gaps, "counts continued from the earlier segment");
+            logger.continue_from(&earlier);
+        }
         tracing::info!(file = %path.display(), topics = ?topics, "recording");
         let flush_every = Duration::from_millis(config.flush_interval_ms.max(10));
         let mut last_flush = std::time::Instant::now();
+        let mut segment_opened = std::time::Instant::now();
+        let mut path = path;
         let waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
         ctx.run(&waitables, |wake| {
             for inbox in &inboxes {
@@ -62,6 +70,18 @@ fn main() -> std::process::ExitCode {
             if last_flush.elapsed() >= flush_every {
                 logger.flush(now_ns())?;
                 last_flush = std::time::Instant::now();
+                if config.segment_due(segment_opened.elapsed().as_secs_f64(), logger.segment_bytes()) {
+                    let (next, _) = next_segment(&configured);
+                    let mut metadata = run_metadata.clone();
+                    metadata.insert("previous_segment".into(), path.display().to_string());
+                    metadata.insert("segment_reason".into(), "rollover".into());
+                    metadata.remove("kept_existing");
+                    let finished = logger.roll(&next, config.writer_options()?, metadata)?;
+                    logger.write_metadata("mpf.pipeline", pipeline_metadata.clone())?;
+                    tracing::info!(finished = %finished.display(), next = %next.display(), "segment complete; recording the next");
+                    path = next;
+                    segment_opened = std::time::Instant::now();
+                }
             }
             Ok(Next::WaitFor(flush_every.saturating_sub(last_flush.elapsed())))
         })?;

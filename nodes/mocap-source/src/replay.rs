@@ -46,10 +46,15 @@ pub struct LoadedRecording {
     pub damage: Option<String>,
 }
 
-/// Loads the mocap frames (and trial annotations) of `path`, skipping `start_offset_s`.
+/// Loads the mocap frames (and trial annotations) of `path` (and of the segments after it),
+/// skipping `start_offset_s`.
 pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<LoadedRecording> {
+    // Every segment of it, when a logger rolled over or restarted while recording it.
     let recording =
-        recording_io::read_recording(path, |_| true).with_context(|| format!("cannot replay {}", path.display()))?;
+        recording_io::read_session(path, |_| true).with_context(|| format!("cannot replay {}", path.display()))?;
+    if recording.segments.len() > 1 {
+        tracing::info!(segments = recording.segments.len(), first = %path.display(), "replaying a recording in segments");
+    }
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
     let chosen_topic = match topic {

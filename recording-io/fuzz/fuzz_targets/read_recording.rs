@@ -7,7 +7,7 @@
 
 use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
 use libfuzzer_sys::fuzz_target;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 fn valid_recording() -> &'static [u8] {
@@ -18,11 +18,6 @@ fn valid_recording() -> &'static [u8] {
         // The first 64 KiB: a header, schemas, channels and a few chunks of frames and trials.
         bytes[..bytes.len().min(64 * 1024)].to_vec()
     })
-}
-
-fn path() -> &'static PathBuf {
-    static PATH: OnceLock<PathBuf> = OnceLock::new();
-    PATH.get_or_init(|| std::env::temp_dir().join(format!("mpf-fuzz-recording-{}.mcap", std::process::id())))
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -38,8 +33,8 @@ fuzz_target!(|data: &[u8]| {
         }
         _ => data.to_vec(),
     };
-    std::fs::write(path(), &bytes).unwrap();
-    let Ok(recording) = recording_io::read_recording(path(), |_| true) else { return };
+    // In memory: what `read_recording` does after its one read of the file.
+    let Ok(recording) = recording_io::read_recording_bytes(Path::new("fuzz.mcap"), &bytes, |_| true) else { return };
     for message in &recording.messages {
         let Ok(json) = serde_json::from_slice::<serde_json::Value>(&message.data) else { continue };
         let schema = message.schema_name.as_str();
