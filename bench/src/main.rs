@@ -4,6 +4,7 @@
 mod demo;
 mod inference;
 mod recording;
+mod soak;
 mod training;
 mod transport;
 
@@ -34,6 +35,8 @@ enum Command {
     /// Logger throughput into MCAP (lock-stepped: nothing lost; free-running: what it keeps up
     /// with) and replay read throughput.
     Recording(recording::RecordingArgs),
+    /// The demo graph for a long run (30 min): each node's memory over time, growth per hour.
+    Soak(soak::SoakArgs),
 }
 
 /// Where the release binaries are: beside `mpf-bench`, with `mpf` among them.
@@ -60,5 +63,6 @@ fn main() -> anyhow::Result<()> {
         Command::Inference(args) => inference::run(args),
         Command::Training(args) => training::run(args),
         Command::Recording(args) => recording::run(args),
+        Command::Soak(args) => soak::run(args),
     }
 }

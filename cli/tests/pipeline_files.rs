@@ -42,6 +42,10 @@ fn every_invalid_pipeline_reports_its_line_column_and_message() {
                 && rendered.contains(message)
         });
         assert!(found, "{}: expected `{line}:{column} {message}`, got:\n{diagnostics}", file.display());
+        // `# only:` on the second line: that diagnostic and no follow-on errors.
+        if text.lines().nth(1).is_some_and(|l| l.starts_with("# only:")) {
+            assert_eq!(diagnostics.0.len(), 1, "{}: one problem expected, got:\n{diagnostics}", file.display());
+        }
     }
 }
 

@@ -406,9 +406,10 @@ pub fn run_pipeline(
             run_dir.display()
         );
     }
-    std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
-    let domain = BusDomain { prefix: format!("mpf_{run_id}_"), root: run_dir.join("bus") };
+    // Checked before anything is created: a refused run leaves no directory behind.
+    let domain = BusDomain::for_run(&run_id, &run_dir);
     domain.check_paths()?;
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
 
     let mut prepared = prepare(pipeline, kinds, options, &run_id, &domain, &run_dir, &[])?;
     let record = RunRecord {

@@ -26,6 +26,23 @@ const UNIX_SOCKET_PATH_MAX: usize = 107;
 const EVENT_SOCKET_SUFFIX: usize = 32 + ".event".len();
 
 impl BusDomain {
+    /// The domain of run `run_id` whose directory is `run_dir`: `mpf_<run>_` files with their
+    /// root in `<run_dir>/bus`. Where that would not fit a Unix socket path (a long id or a deep
+    /// run directory), the prefix is a hash of the id and the root a short directory in the
+    /// system temp dir; the run's record says where, so every tool finds it.
+    pub fn for_run(run_id: &str, run_dir: &std::path::Path) -> Self {
+        let plain = BusDomain { prefix: format!("mpf_{run_id}_"), root: run_dir.join("bus") };
+        if plain.check_paths().is_ok() {
+            return plain;
+        }
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in run_dir.as_os_str().as_encoded_bytes() {
+            hash = (hash ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01B3);
+        }
+        let short = format!("{:012x}", hash >> 16);
+        BusDomain { prefix: format!("mpf_{short}_"), root: std::env::temp_dir().join(format!("mpf-bus-{short}")) }
+    }
+
     /// Checks that the domain's event sockets fit a Unix socket path. Past the limit iceoryx2
     /// fails later, at the first listener, with a bare `ResourceCreationFailed`.
     pub fn check_paths(&self) -> anyhow::Result<()> {
@@ -218,5 +235,18 @@ mod tests {
         };
         let err = long.check_paths().unwrap_err().to_string();
         assert!(err.contains("too long") && err.contains("MPF_RUN_DIR"), "{err}");
+    }
+
+    #[test]
+    fn a_long_run_id_gets_a_short_domain_of_its_own() {
+        let dir = PathBuf::from("/tmp/mpf/runs/run1");
+        assert_eq!(BusDomain::for_run("run1", &dir).prefix, "mpf_run1_", "short ids keep a readable prefix");
+        let id = "a-run-id-of-sixty-characters-for-a-whole-afternoon-session-01";
+        let deep = PathBuf::from("/work/some/lab/deep/directory/of/runs").join(id);
+        let domain = BusDomain::for_run(id, &deep);
+        assert!(domain.check_paths().is_ok(), "{domain:?}");
+        let other =
+            BusDomain::for_run(id, &deep.with_file_name("another-run-id-of-sixty-characters-for-a-whole-afternoon-0"));
+        assert_ne!(domain.prefix, other.prefix, "two runs, two domains");
     }
 }

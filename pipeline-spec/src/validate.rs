@@ -206,10 +206,15 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
             let found = kinds.iter().find(|d| d.kind == k);
             if found.is_none() {
                 let known: Vec<&str> = kinds.iter().map(|d| d.kind).collect();
+                let nearest = known
+                    .iter()
+                    .min_by_key(|n| crate::load::edit_distance(n, &k))
+                    .filter(|n| crate::load::edit_distance(n, &k) <= 3);
+                let hint = nearest.map(|n| format!("did you mean `{n}`? ")).unwrap_or_default();
                 c.report(
                     kind_entry.value.at,
                     node,
-                    format!("unknown node kind `{k}`, expected one of: {}", known.join(", ")),
+                    format!("unknown node kind `{k}`; {hint}expected one of: {}", known.join(", ")),
                 );
             }
             found
@@ -359,6 +364,7 @@ fn wire(
         }
     }
     let node_ids: BTreeSet<&str> = raw.iter().map(|n| n.id.as_str()).collect();
+    let kindless: BTreeSet<&str> = raw.iter().filter(|n| n.kind.is_none()).map(|n| n.id.as_str()).collect();
 
     let mut decls = Vec::new();
     let mut depends: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
@@ -423,6 +429,10 @@ fn wire(
                 continue;
             }
             let Some((ty, _)) = produced.get(source) else {
+                if kindless.contains(src_node) {
+                    // Its kind is unknown or missing (reported there): its outputs are unknown too.
+                    continue;
+                }
                 let outputs: Vec<String> =
                     produced.keys().filter(|t| t.starts_with(&format!("{src_node}."))).cloned().collect();
                 c.report(
@@ -505,7 +515,22 @@ fn wire(
         match ready {
             Some(i) => ordered.push(remaining.remove(i)),
             None => {
-                let ids: Vec<&str> = remaining.iter().map(|n| n.id.as_str()).collect();
+                // Name only the nodes on a cycle: drop, again and again, those nothing left
+                // depends on (the logger downstream of it, a sink).
+                let mut ids: Vec<&str> = remaining.iter().map(|n| n.id.as_str()).collect();
+                loop {
+                    let before = ids.len();
+                    let all = ids.clone();
+                    ids.retain(|id| {
+                        all.iter().any(|other| depends.get(*other).is_some_and(|deps| deps.iter().any(|d| d == id)))
+                    });
+                    if ids.len() == before || ids.is_empty() {
+                        break;
+                    }
+                }
+                if ids.is_empty() {
+                    ids = remaining.iter().map(|n| n.id.as_str()).collect();
+                }
                 let at = raw.iter().find(|r| r.id == ids[0]).map(|r| r.key_at).unwrap_or(At { file: 0, offset: 0 });
                 c.report(at, Some(ids[0]), format!("the inputs form a cycle among nodes: {}", ids.join(", ")));
                 break;

@@ -317,6 +317,24 @@ fn a_finished_runs_id_is_not_reused() {
 }
 
 #[test]
+fn a_long_run_id_runs_and_a_bad_one_is_refused_before_anything_is_made() {
+    let scratch = Scratch::new("longid");
+    let recording = scratch.path.join("in.mcap");
+    write_reach_recording(&recording, 48, 240.0);
+    let output = scratch.path.join("out.mcap");
+    let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
+    // 60 characters: past what `<run dir>/bus` + `mpf_<id>_` leaves a Unix socket path (was 22).
+    let id = format!("{}-{}", run_id("longid"), "x".repeat(60)).chars().take(60).collect::<String>();
+    let out = start_run(&scratch, &pipeline, &id, &[]).wait(Duration::from_secs(60));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(recording_io::read_recording(&output, |_| true).unwrap().messages.len() > 48);
+    let out = start_run(&scratch, &pipeline, "no/slashes", &[]).wait(Duration::from_secs(60));
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is not a run id"));
+    assert!(!scratch.path.join("runs").join("no").exists(), "nothing made for a refused id");
+}
+
+#[test]
 fn sigint_drains_in_order_and_leaves_a_complete_mcap() {
     let scratch = Scratch::new("sigint");
     let recording = scratch.path.join("in.mcap");

@@ -21,8 +21,9 @@ pub struct RunArgs {
     /// Stop after this long (e.g. 30s, 2m); default: until the sources finish or Ctrl-C.
     #[arg(long, value_parser = parse_duration)]
     pub duration: Option<Duration>,
-    /// Name the run instead of a generated id (used by `mpf ps/attach/echo`).
-    #[arg(long)]
+    /// Name the run instead of a generated id (used by `mpf ps/attach/echo`): letters, digits,
+    /// `-` and `_`, at most 64 characters.
+    #[arg(long, value_parser = parse_run_id)]
     pub run_id: Option<String>,
     /// Directory of the node binaries (default: beside this `mpf`).
     #[arg(long, env = "MPF_BIN_DIR")]
@@ -34,6 +35,15 @@ pub struct RunArgs {
     /// table is printed either way.
     #[arg(long)]
     pub allow_loss: bool,
+}
+
+/// A run id names a directory and the bus's shared-memory files: a plain name.
+fn parse_run_id(text: &str) -> Result<String, String> {
+    let plain = text.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if text.is_empty() || text.len() > 64 || !plain {
+        return Err(format!("`{text}` is not a run id: use 1 to 64 letters, digits, `-` or `_`"));
+    }
+    Ok(text.to_string())
 }
 
 /// Exit code of a run whose recorders lost samples (without `--allow-loss`).
