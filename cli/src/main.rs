@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match mpf::execute(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", node_kit::error_chain(&e));
             ExitCode::from(2)
         }
     }

@@ -298,7 +298,7 @@ fn startup_failed(supervisor: &mut Supervisor, error: &anyhow::Error) -> StopRea
     if interrupted {
         tracing::info!("interrupted during start-up");
     } else {
-        tracing::error!("{error:#}");
+        tracing::error!("{}", node_kit::error_chain(error));
     }
     let failed = supervisor.nodes.iter().find(|n| n.status == NodeStatus::Failed).map(|n| n.id.clone());
     supervisor.shutdown();
@@ -447,7 +447,7 @@ fn cleanup_domain(domain: &BusDomain) {
     match domain.alive_nodes::<IpcService>() {
         Ok(alive) if alive.is_empty() => domain.remove_files(),
         Ok(alive) => tracing::warn!(?alive, "bus nodes still alive in the domain; leaving its files"),
-        Err(e) => tracing::warn!("cannot list the domain's nodes: {e:#}"),
+        Err(e) => tracing::warn!("cannot list the domain's nodes: {}", node_kit::error_chain(&e)),
     }
 }
 

@@ -323,7 +323,7 @@ impl Supervisor {
                         restarts: node.restarts,
                     }),
                     Err(e) => {
-                        tracing::error!("{e:#}");
+                        tracing::error!("{}", node_kit::error_chain(&e));
                         node.status = NodeStatus::Failed;
                     }
                 }

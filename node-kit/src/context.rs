@@ -370,7 +370,7 @@ pub fn run_node(kind: &str, body: impl FnOnce(NodeContext<IpcService>) -> anyhow
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            tracing::error!("{e:#}");
+            tracing::error!("{}", crate::error_chain(&e));
             ExitCode::FAILURE
         }
     }

@@ -697,3 +697,40 @@ fn a_python_subscriber_reads_predictions_from_a_running_pipeline() {
     let out = run.wait(Duration::from_secs(60));
     assert!(out.status.success());
 }
+
+#[test]
+fn replaying_faster_gives_the_same_estimates_and_predictions() {
+    let scratch = Scratch::new("speed");
+    let run = |speed: f64| {
+        let output = scratch.path.join(format!("speed-{speed}.mcap"));
+        let mut command = mpf(&scratch.path.join("runs"));
+        command.args(["run", "pipelines/replay.toml", "--run-id", &run_id("speed"), "--set"]);
+        command.arg(format!("source.config.speed={speed}")).args(["--set", "source.config.max_frames=720"]);
+        command.arg("--set").arg(format!("logger.config.file={}", output.display()));
+        let out = Running::spawn(command).wait(Duration::from_secs(60));
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let recording = recording_io::read_recording(&output, |_| true).unwrap();
+        // What each node computed, without the times of this run (capture times start at the
+        // first release; trace stamps are wall-clock).
+        let strip = |topic: &str| -> Vec<serde_json::Value> {
+            messages_on(&recording, topic)
+                .into_iter()
+                .map(|mut m| {
+                    let seq = m["trace"]["origin_seq"].clone();
+                    let object = m.as_object_mut().unwrap();
+                    object.retain(|k, _| !k.ends_with("_ns") && k != "trace" && k != "reach");
+                    object.insert("origin_seq".into(), seq);
+                    m
+                })
+                .collect()
+        };
+        (strip("/stub/object"), strip("/infer/prediction"))
+    };
+    let (estimates, predictions) = run(1.0);
+    let (fast_estimates, fast_predictions) = run(3.0);
+    assert!(estimates.len() > 60, "{} estimates", estimates.len());
+    // The estimator's camera runs on the capture clock, which keeps the recorded spacing.
+    assert_eq!(estimates, fast_estimates, "the stub's estimates do not depend on the replay speed");
+    assert_eq!(predictions.len(), 720);
+    assert_eq!(predictions, fast_predictions, "nor do the predictions");
+}

@@ -38,8 +38,13 @@ fn main() -> std::process::ExitCode {
             .map(|nodes| nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect())
             .unwrap_or_default();
         logger.write_metadata("mpf.pipeline", pipeline_metadata.clone())?;
-        if ctx.spec.lockstep.is_some() {
-            // The capture clock is virtual and runs far ahead of the wall clock.
+        // A source replaying at another speed than recorded stamps the recorded spacing, so
+        // capture times run ahead of (or behind) the wall clock, as in lock-step, where the
+        // capture clock is virtual: Foxglove plays by log time, so log on the capture clock.
+        let off_pace = ctx.spec.pipeline.as_object().is_some_and(|nodes| {
+            nodes.values().any(|n| n["config"]["speed"].as_f64().is_some_and(|speed| speed != 1.0))
+        });
+        if ctx.spec.lockstep.is_some() || off_pace {
             logger.set_log_clock(LogClock::Capture);
         }
         for inbox in &inboxes {

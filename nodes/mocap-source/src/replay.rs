@@ -57,6 +57,13 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
     }
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
+    if recording.messages.is_empty() {
+        bail!(
+            "{} holds no messages (an empty recording{}); replay a recording with mocap frames",
+            path.display(),
+            if recording.damage.is_some() { ", damaged before its first message" } else { "" }
+        );
+    }
     let chosen_topic = match topic {
         Some(t) => t.to_string(),
         None => match recording.messages.iter().find(|m| m.schema_name == frame_schema) {
@@ -115,4 +122,16 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
         pass_ns: span + period,
         damage: recording.damage.map(|d| d.to_string()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_empty_recording_says_it_is_empty() {
+        let path = std::env::temp_dir().join(format!("mpf-empty-{}.mcap", std::process::id()));
+        recording_io::RecordingWriter::create(&path, Default::default()).unwrap().finish().unwrap();
+        let error = super::load_recording(&path, None, 0.0).unwrap_err().to_string();
+        assert!(error.contains("holds no messages (an empty recording)"), "{error}");
+        std::fs::remove_file(&path).unwrap();
+    }
 }

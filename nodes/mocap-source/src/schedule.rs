@@ -2,9 +2,11 @@
 //!
 //! An item with capture time `c` is due at `start + (c + loop_offset - base) / speed`, so the
 //! proportions between frames and annotations survive any speed. Released items are re-stamped:
-//! frames get `origin_seq` = frames released so far (across loops) and `capture_ns` = the host
-//! time they were due (the live time they stand for); annotations have their times mapped the
-//! same way. The recorded frame number is kept.
+//! frames get `origin_seq` = frames released so far (across loops) and `capture_ns` =
+//! `start + (c + loop_offset - base)`, the recorded spacing from the first release whatever the
+//! speed, so every node timed on the capture clock (the estimator's 30 Hz camera and latency,
+//! the transformer's object age) gives the same output at any speed; annotations have their
+//! times mapped the same way. The recorded frame number is kept.
 
 use bus_types::{MocapFrame, TraceHeader, TrialAnnotation};
 use std::collections::VecDeque;
@@ -88,11 +90,20 @@ impl Schedule {
         self.queue.len()
     }
 
-    fn wall_of(&self, capture_ns: u64) -> u64 {
+    /// Recorded time since the first item (across loop passes).
+    fn elapsed_of(&self, capture_ns: u64) -> u64 {
         let base = self.base_ns.unwrap_or(capture_ns);
-        let start = self.start_wall_ns.unwrap_or(0);
-        let dt = (capture_ns + self.loop_offset_ns).saturating_sub(base);
-        start + (dt as f64 / self.speed) as u64
+        (capture_ns + self.loop_offset_ns).saturating_sub(base)
+    }
+
+    /// When an item is due on the host clock (scaled by the speed).
+    fn wall_of(&self, capture_ns: u64) -> u64 {
+        self.start_wall_ns.unwrap_or(0) + (self.elapsed_of(capture_ns) as f64 / self.speed) as u64
+    }
+
+    /// The capture time an item is stamped with: the recorded spacing from the first release.
+    fn stamp_of(&self, capture_ns: u64) -> u64 {
+        self.start_wall_ns.unwrap_or(0) + self.elapsed_of(capture_ns)
     }
 
     /// Drops the front item as if it had been released (a restarted source skipping what its
@@ -132,33 +143,28 @@ impl Schedule {
             if due_ns > now_ns || (self.speed == 0.0 && out.len() >= FAST_BATCH) {
                 break;
             }
-            out.push(self.release_front(due_ns).expect("front exists"));
+            out.push(self.release_front().expect("front exists"));
         }
         out
     }
 
-    /// Pops the front item, re-stamped as released at `due_ns`.
-    fn release_front(&mut self, due_ns: u64) -> Option<SourceItem> {
+    /// Pops the front item, re-stamped (see the module doc).
+    fn release_front(&mut self) -> Option<SourceItem> {
         let item = self.queue.pop_front()?;
         Some(match item {
             SourceItem::Frame(mut frame) => {
-                frame.trace = TraceHeader::new(self.frames_released, due_ns);
+                frame.trace = TraceHeader::new(self.frames_released, self.stamp_of(frame.trace.capture_ns));
                 self.frames_released += 1;
                 SourceItem::Frame(frame)
             }
             SourceItem::Trial(mut trial) => {
-                let map = |t: u64| {
-                    if self.speed == 0.0 {
-                        due_ns + t.saturating_sub(trial.rest_start_ns)
-                    } else {
-                        self.wall_of(t)
-                    }
-                };
+                let map = |t: u64| self.stamp_of(t);
+                let rest_start_ns = map(trial.rest_start_ns);
                 trial.reach_start_ns = map(trial.reach_start_ns);
                 trial.contact_ns = map(trial.contact_ns);
                 trial.end_ns = map(trial.end_ns);
-                trial.rest_start_ns = due_ns;
-                trial.trace = TraceHeader::new(self.trials_released, due_ns);
+                trial.rest_start_ns = rest_start_ns;
+                trial.trace = TraceHeader::new(self.trials_released, rest_start_ns);
                 self.trials_released += 1;
                 SourceItem::Trial(trial)
             }
@@ -173,13 +179,7 @@ impl Schedule {
         if self.start_wall_ns.is_none() {
             self.start_wall_ns = Some(now_ns);
         }
-        let capture_ns = self.queue.front()?.capture_ns();
-        let speed = self.speed;
-        self.speed = 1.0;
-        let due_ns = self.wall_of(capture_ns);
-        let released = self.release_front(due_ns);
-        self.speed = speed;
-        released
+        self.release_front()
     }
 
     /// How long until the next queued item is due; `None` when nothing is queued.
@@ -230,7 +230,8 @@ mod tests {
         let batch = schedule.due(start + 7_000_000);
         assert_eq!(seqs(&batch), vec![1, 2, 3]);
         let SourceItem::Frame(third) = batch[2] else { panic!() };
-        assert_eq!(third.trace.capture_ns, start + 6_000_000);
+        // Stamped on the recorded spacing (12 ms in), released on the scaled one (6 ms in).
+        assert_eq!(third.trace.capture_ns, start + 12_000_000);
         assert_eq!(third.frame_number, 103);
         assert_eq!(schedule.due(start + 1_000_000_000).len(), 6);
         assert_eq!(schedule.next_due_in(start), None);
@@ -268,7 +269,7 @@ mod tests {
         schedule.push(items);
         let out = schedule.due(100);
         let SourceItem::Trial(t) = out[0] else { panic!() };
-        assert_eq!((t.rest_start_ns, t.reach_start_ns, t.contact_ns), (100, 100 + 1_000_000, 100 + 4_000_000));
+        assert_eq!((t.rest_start_ns, t.reach_start_ns, t.contact_ns), (100, 100 + 2_000_000, 100 + 8_000_000));
     }
 
     #[test]
@@ -290,7 +291,12 @@ mod tests {
     fn as_fast_as_possible_batches() {
         let mut schedule = Schedule::new(0.0);
         schedule.push(frames(100, 4_000_000));
-        assert_eq!(schedule.due(0).len(), FAST_BATCH);
+        let batch = schedule.due(0);
+        assert_eq!(batch.len(), FAST_BATCH);
+        // Never 64 frames on one capture time: the recorded spacing, however fast the release.
+        let captures: Vec<u64> =
+            batch.iter().map(|i| if let SourceItem::Frame(f) = i { f.trace.capture_ns } else { 0 }).collect();
+        assert!(captures.windows(2).all(|w| w[1] - w[0] == 4_000_000), "{captures:?}");
         assert_eq!(schedule.next_due_in(0), Some(Duration::ZERO));
         assert_eq!(schedule.due(0).len(), 100 - FAST_BATCH);
         assert_eq!(schedule.next_due_in(0), None);
