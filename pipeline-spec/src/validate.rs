@@ -70,11 +70,16 @@ impl Checker<'_> {
         }
     }
 
-    fn count(&mut self, entry: &Entry, node: Option<&str>, min: i64) -> Option<u64> {
+    /// An integer in `min..=max`.
+    fn count(&mut self, entry: &Entry, node: Option<&str>, (min, max): (i64, i64)) -> Option<u64> {
         match entry.value.kind {
-            SvKind::Integer(v) if v >= min => Some(v as u64),
-            SvKind::Integer(v) => {
+            SvKind::Integer(v) if (min..=max).contains(&v) => Some(v as u64),
+            SvKind::Integer(v) if v < min => {
                 self.report(entry.value.at, node, format!("`{}` must be at least {min}, found {v}", entry.key));
+                None
+            }
+            SvKind::Integer(v) => {
+                self.report(entry.value.at, node, format!("`{}` must be at most {max}, found {v}", entry.key));
                 None
             }
             _ => {
@@ -157,8 +162,14 @@ pub(crate) fn validate(
                     "spare_nodes" => &mut bus.spare_nodes,
                     _ => continue,
                 };
-                let min = if e.key == "buffer_size" { 1 } else { 0 };
-                if let Some(v) = c.count(e, None, min) {
+                // Every slot is a sample in shared memory for each subscriber: past these the
+                // segments outgrow /dev/shm and nodes die of SIGBUS.
+                let range = match e.key.as_str() {
+                    "buffer_size" => (1, 65_536),
+                    "history" => (0, 1024),
+                    _ => (0, 64),
+                };
+                if let Some(v) = c.count(e, None, range) {
                     *target = v as usize;
                 }
             }
@@ -296,17 +307,17 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
                             }
                         }
                         "max_restarts" => {
-                            if let Some(v) = c.count(e, node, 0) {
+                            if let Some(v) = c.count(e, node, (0, 1_000_000)) {
                                 restart.max_restarts = v.min(u32::MAX as u64) as u32;
                             }
                         }
                         "backoff_ms" => {
-                            if let Some(v) = c.count(e, node, 0) {
+                            if let Some(v) = c.count(e, node, (0, 3_600_000)) {
                                 restart.backoff_ms = v;
                             }
                         }
                         "window_s" => {
-                            if let Some(v) = c.count(e, node, 1) {
+                            if let Some(v) = c.count(e, node, (1, 31_536_000)) {
                                 restart.window_s = v;
                             }
                         }
@@ -327,7 +338,7 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
             }
         }
     }
-    let shutdown_grace_ms = table.get("shutdown_grace_ms").and_then(|e| c.count(e, node, 0)).unwrap_or(3000);
+    let shutdown_grace_ms = table.get("shutdown_grace_ms").and_then(|e| c.count(e, node, (0, 600_000))).unwrap_or(3000);
 
     Some(RawNode { id, key_at: entry.key_at, kind, inputs, outputs, config, restart, required, shutdown_grace_ms })
 }

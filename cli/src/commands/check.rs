@@ -14,7 +14,7 @@ pub struct CheckArgs {
 }
 
 pub fn execute(args: CheckArgs) -> anyhow::Result<ExitCode> {
-    let pipeline = args.pipeline.load()?;
+    let pipeline = args.pipeline.load_for_run()?;
     println!("{}: ok ({} nodes, {} topics)", args.pipeline.file.display(), pipeline.nodes.len(), pipeline.topics.len());
     for node in &pipeline.nodes {
         let inputs: Vec<String> =

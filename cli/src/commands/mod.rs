@@ -8,6 +8,7 @@ mod eval;
 mod graph;
 mod kinds;
 mod plot;
+mod preflight;
 mod ps;
 mod reach_report;
 mod recover;
@@ -78,6 +79,25 @@ pub struct PipelineArgs {
 }
 
 impl PipelineArgs {
+    /// Loads and validates the pipeline, then checks what it needs from this machine (the
+    /// files its nodes read, shared memory): what `mpf run` and `mpf check` start with.
+    pub fn load_for_run(&self) -> anyhow::Result<pipeline_spec::Pipeline> {
+        let pipeline = self.load()?;
+        let kinds = crate::node_kinds();
+        let recorders: Vec<&str> = kinds.iter().filter(|k| k.accepts_any_input).map(|k| k.kind).collect();
+        let problems = preflight::problems(&pipeline, &recorders);
+        if !problems.is_empty() {
+            anyhow::bail!(
+                "{}\n{}: cannot run here: {} problem{}",
+                problems.join("\n"),
+                self.file.display(),
+                problems.len(),
+                if problems.len() == 1 { "" } else { "s" }
+            );
+        }
+        Ok(pipeline)
+    }
+
     /// Loads and validates the pipeline, printing every problem found.
     pub fn load(&self) -> anyhow::Result<pipeline_spec::Pipeline> {
         self.load_with(Vec::new())

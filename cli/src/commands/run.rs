@@ -50,7 +50,7 @@ fn parse_run_id(text: &str) -> Result<String, String> {
 pub const EXIT_LOST: u8 = 3;
 
 pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
-    let pipeline = args.pipeline.load()?;
+    let pipeline = args.pipeline.load_for_run()?;
     let options = launcher::LaunchOptions {
         run_root: run_root.to_path_buf(),
         bin_dir: args.bin_dir.unwrap_or_else(default_bin_dir),

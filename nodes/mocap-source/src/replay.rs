@@ -108,7 +108,14 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
     items.sort_by_key(SourceItem::capture_ns);
     let first = items[0].capture_ns();
     let offset_ns = (start_offset_s.max(0.0) * 1e9) as u64;
+    let recorded_s = items.last().map(|l| (l.capture_ns() - first) as f64 / 1e9).unwrap_or(0.0);
     items.retain(|i| i.capture_ns() >= first + offset_ns);
+    if !items.iter().any(|i| matches!(i, SourceItem::Frame(_))) {
+        bail!(
+            "{}: start_offset_s = {start_offset_s} is past the end of the recording ({recorded_s:.1} s long)",
+            path.display()
+        );
+    }
     let captures: Vec<u64> = items
         .iter()
         .filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.capture_ns) } else { None })
@@ -133,5 +140,12 @@ mod tests {
         let error = super::load_recording(&path, None, 0.0).unwrap_err().to_string();
         assert!(error.contains("holds no messages (an empty recording)"), "{error}");
         std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn an_offset_past_the_end_is_an_error_that_says_how_long_the_recording_is() {
+        let small = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings/small.mcap");
+        let error = super::load_recording(&small, None, 1e6).unwrap_err().to_string();
+        assert!(error.contains("past the end of the recording") && error.contains(" s long"), "{error}");
     }
 }
