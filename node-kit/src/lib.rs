@@ -14,6 +14,7 @@
 mod clock;
 mod context;
 mod domain;
+mod histogram;
 pub mod lockstep;
 mod logging;
 mod ports;
@@ -23,6 +24,7 @@ mod spec;
 pub use clock::now_ns;
 pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
+pub use histogram::LatencyHistogram;
 pub use logging::{error_chain, init_tracing};
 pub use ports::{socket_path, AnyInbox, AnySample, Inbox, Outbox, Received, WaitSource, Waitable};
 pub use progress::Progress;

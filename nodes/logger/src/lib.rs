@@ -38,15 +38,20 @@ pub struct Config {
     /// Frame name of object-frame poses in the views (default `object`).
     #[serde(default = "default_object_frame")]
     pub object_frame: String,
-    /// Start the next segment after this many seconds (0: never; default 0). Readers given the
-    /// first file read every segment.
-    #[serde(default)]
+    /// Start the next segment after this many seconds (0: never; default 900). Readers given
+    /// the first file read every segment. Besides bounding what a damaged file costs, this
+    /// bounds the writer's memory: the MCAP summary's chunk index grows with every chunk
+    /// (about 6 MiB an hour at the default flush interval).
+    #[serde(default = "default_segment_s")]
     pub segment_s: f64,
     /// Start the next segment once the file reaches this many MiB (0: never; default 1024).
     #[serde(default = "default_segment_mb")]
     pub segment_mb: u64,
 }
 
+fn default_segment_s() -> f64 {
+    900.0
+}
 fn default_segment_mb() -> u64 {
     1024
 }

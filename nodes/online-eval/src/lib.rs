@@ -62,7 +62,12 @@ pub struct OnlineEvaluation {
     by_tenth: [Tenth; 10],
     outside_reach: u64,
     invalid: u64,
-    latencies_ns: Vec<u64>,
+    /// End-to-end latencies, in constant memory.
+    latencies_ns: node_kit::LatencyHistogram,
+    /// Trials announced so far (old ones past the listed first few are folded into
+    /// `folded_commits`, so memory stays flat over a long session).
+    trials_seen: u64,
+    folded_commits: CommitScore,
     /// The single-frame and the fused answers, scored by the same code as `mpf eval`'s reach
     /// evaluation (`reach::score`).
     frame_score: MethodScore,
@@ -83,8 +88,26 @@ fn pose_error(predicted: &Pose, truth: &Pose) -> (f64, f64) {
 
 impl OnlineEvaluation {
     pub fn on_trial(&mut self, trial: &TrialAnnotation) {
+        self.fold_finished(trial.rest_start_ns);
         self.trials.push(*trial);
         self.per_trial.push(TrialScore::default());
+        self.trials_seen += 1;
+    }
+
+    /// Folds trials that ended before `now_ns`, past the first [`TRIALS_LISTED`] (which the
+    /// summary lists), into the totals: no prediction can score them any more.
+    fn fold_finished(&mut self, now_ns: u64) {
+        let mut index = TRIALS_LISTED;
+        while index < self.trials.len() {
+            if self.trials[index].end_ns < now_ns {
+                let (trial, score) = (self.trials.remove(index), self.per_trial.remove(index));
+                if score.predictions > 0 {
+                    self.folded_commits.add(trial.preshape, &score.commit);
+                }
+            } else {
+                index += 1;
+            }
+        }
     }
 
     /// A restarted evaluation (start 2, 3, ...) says so in its summary, with what it missed.
@@ -96,7 +119,7 @@ impl OnlineEvaluation {
     pub fn on_prediction(&mut self, prediction: &GraspPrediction, recv_ns: u64) {
         self.first_seq.get_or_insert(prediction.trace.origin_seq);
         if let Some(first) = prediction.trace.stamps().first() {
-            self.latencies_ns.push(recv_ns.saturating_sub(first.recv_ns));
+            self.latencies_ns.record(recv_ns.saturating_sub(first.recv_ns));
         }
         if prediction.flags & flags::VALID == 0 {
             self.invalid += 1;
@@ -170,7 +193,7 @@ impl OnlineEvaluation {
 
     /// The commit figures over every trial with scored predictions.
     pub fn commit_score(&self) -> CommitScore {
-        let mut score = CommitScore::default();
+        let mut score = self.folded_commits.clone();
         for (trial, s) in self.trials.iter().zip(&self.per_trial).filter(|(_, s)| s.predictions > 0) {
             score.add(trial.preshape, &s.commit);
         }
@@ -189,17 +212,13 @@ impl OnlineEvaluation {
         (n > 0).then(|| right as f64 / n as f64)
     }
 
-    fn percentile(sorted: &[u64], p: f64) -> f64 {
-        if sorted.is_empty() {
-            return f64::NAN;
-        }
-        sorted[((sorted.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
+    /// A latency percentile in microseconds (NaN before any).
+    fn percentile_us(&self, p: f64) -> f64 {
+        self.latencies_ns.percentile(p).map(|ns| ns as f64 / 1000.0).unwrap_or(f64::NAN)
     }
 
     /// The Markdown summary.
     pub fn summary(&self, node: &str) -> String {
-        let mut latencies = self.latencies_ns.clone();
-        latencies.sort_unstable();
         let scored: u64 = self.by_tenth.iter().map(|t| t.predictions).sum();
         let mut md = String::new();
         let _ = writeln!(md, "## Online evaluation (`{node}`)\n");
@@ -215,7 +234,7 @@ impl OnlineEvaluation {
         let _ = writeln!(
             md,
             "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.",
-            self.trials.len(),
+            self.trials_seen,
             self.outside_reach,
             self.invalid
         );
@@ -239,8 +258,8 @@ impl OnlineEvaluation {
         let _ = writeln!(
             md,
             "End-to-end latency (source receive -> this node): p50 {:.0} us, p99 {:.0} us.\n",
-            Self::percentile(&latencies, 0.5),
-            Self::percentile(&latencies, 0.99)
+            self.percentile_us(0.5),
+            self.percentile_us(0.99)
         );
         let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm | fused pre-shape right % | fused error cm | fused error deg | time-to-contact error ms |");
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
@@ -350,5 +369,42 @@ mod tests {
         assert!(eval.summary("eval").contains("> **Restarted** (start 2): only predictions from frame 0 on"));
         // Per trial: wrong at 5 %, right from then on; the last prediction is exact.
         assert!(summary.contains("| 0 | 002_master_chef_can | tripod | 2 | 50.0 | 5.00 | 0.00 | 5 % |"), "{summary}");
+    }
+
+    #[test]
+    fn a_long_session_keeps_memory_flat_and_its_totals_whole() {
+        let mut eval = OnlineEvaluation::default();
+        let trials = 500u64;
+        for k in 0..trials {
+            let base = k * 10_000;
+            eval.on_trial(&TrialAnnotation {
+                trial: k as u32,
+                preshape: 1,
+                rest_start_ns: base,
+                reach_start_ns: base + 1000,
+                contact_ns: base + 2000,
+                end_ns: base + 3000,
+                ..Default::default()
+            });
+            for t in [1100, 1500, 1900] {
+                let mut trace = TraceHeader::new(k, base + t);
+                trace.push_stamp(StageStamp { recv_ns: base + t, send_ns: base + t + 5, ..Default::default() });
+                let prediction = GraspPrediction {
+                    trace,
+                    flags: flags::VALID,
+                    best: GraspCandidate { preshape: 1, ..Default::default() },
+                    ..Default::default()
+                };
+                eval.on_prediction(&prediction, base + t + 250_000);
+            }
+        }
+        assert!(eval.trials.len() <= TRIALS_LISTED + 1, "{} trials held", eval.trials.len());
+        assert_eq!(eval.commit_score().trials, trials, "folded trials still count");
+        assert_eq!(eval.preshape_accuracy(), Some(1.0));
+        let summary = eval.summary("eval");
+        assert!(summary.contains("500 trials, 1500 predictions during reaches"), "{summary}");
+        // 250 us end to end, within the histogram's 3 %.
+        let p50 = eval.percentile_us(0.5);
+        assert!((p50 - 250.0).abs() < 8.0, "{p50}");
     }
 }
