@@ -103,6 +103,8 @@ struct FileObject {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
+    /// A lab catalogue may leave them out: it uses the shipped pre-shapes.
+    #[serde(default)]
     preshapes: Vec<String>,
     object: Vec<FileObject>,
 }
@@ -116,8 +118,40 @@ impl Catalogue {
     /// Parses a catalogue text.
     pub fn parse(text: &str) -> Result<Catalogue, CatalogueError> {
         let file: File = toml::from_str(text)?;
-        let mut objects = Vec::new();
+        Self::from_file(file, Vec::new())
+    }
+
+    /// This catalogue with a lab's own objects added (a file of `[[object]]` tables in the
+    /// shipped catalogue's format, pre-shapes named from this one's): their ids follow the
+    /// shipped ones, so models and recordings of the shipped objects stay valid.
+    pub fn with_lab_objects(&self, text: &str) -> Result<Catalogue, CatalogueError> {
+        let mut file: File = toml::from_str(text)?;
+        if file.preshapes.is_empty() {
+            file.preshapes = self.preshapes.clone();
+        } else if file.preshapes != self.preshapes {
+            return Err(CatalogueError::Object {
+                object: String::new(),
+                message: format!(
+                    "a lab catalogue's `preshapes` must be the shipped ones ({}), or left out",
+                    self.preshapes.join(", ")
+                ),
+            });
+        }
+        for o in &file.object {
+            if self.object(&o.name).is_some() {
+                return Err(CatalogueError::Object {
+                    object: o.name.clone(),
+                    message: "is already in the shipped catalogue; give the lab's object another name".into(),
+                });
+            }
+        }
+        Self::from_file(file, self.objects.clone())
+    }
+
+    fn from_file(file: File, mut objects: Vec<Object>) -> Result<Catalogue, CatalogueError> {
+        let first_id = objects.len();
         for (index, o) in file.object.into_iter().enumerate() {
+            let index = first_id + index;
             let err = |message: String| CatalogueError::Object { object: o.name.clone(), message };
             let mm = |i: usize| o.size_mm.get(i).copied().map(|v| v / 1000.0);
             let need = |n: usize| {

@@ -234,9 +234,7 @@ impl OnlineEvaluation {
         let _ = writeln!(
             md,
             "{} trials, {scored} predictions during reaches, {} outside them (rest, hold, return), {} not valid.",
-            self.trials_seen,
-            self.outside_reach,
-            self.invalid
+            self.trials_seen, self.outside_reach, self.invalid
         );
         if let Some(acc) = self.preshape_accuracy() {
             let _ = writeln!(md, "Pre-shape accuracy over the reach: {:.1} %.", 100.0 * acc);

@@ -1,0 +1,325 @@
+//! The protocol file.
+//!
+//! ```toml
+//! [protocol]
+//! name = "pilot"
+//! subjects = [1, 2]
+//! objects = ["mug", "tomato_soup_can"]
+//! preshapes = ["power", "hook"]   # optional: each object's own pre-shapes otherwise
+//! repetitions = 2
+//! order = "blocked"               # or "random" (seeded, shuffled within each subject)
+//! seed = 1
+//! rest_s = 1.0                    # rest before each reach
+//! hold_s = 0.5                    # hold at contact
+//! catalogue = "lab-objects.toml"  # optional: a lab's own objects
+//!
+//! [[trial]]                       # optional: an explicit list instead, in order
+//! subject = 1
+//! object = "mug"
+//! preshape = "hook"
+//! ```
+
+use object_catalogue::Catalogue;
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+
+/// A protocol that could not be used; `location` is `file:line:column`.
+#[derive(Debug, thiserror::Error)]
+pub enum ProtocolError {
+    #[error("{location}: {message}")]
+    At { location: String, message: String },
+    #[error("{file}: {message}")]
+    File { file: String, message: String },
+}
+
+/// The order trials are run in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Order {
+    /// Subject by subject, object by object, pre-shape by pre-shape, repetitions together.
+    #[default]
+    Blocked,
+    /// Shuffled within each subject (seeded).
+    Random,
+}
+
+/// One trial as the protocol plans it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlannedTrial {
+    /// Position in the session (0-based).
+    pub index: u32,
+    pub subject: u32,
+    pub object_id: u32,
+    pub preshape: u32,
+}
+
+/// A parsed, checked and expanded protocol.
+#[derive(Debug, Clone)]
+pub struct Protocol {
+    pub name: String,
+    pub rest_s: f64,
+    pub hold_s: f64,
+    /// The catalogue the object ids index (shipped, plus the lab's objects).
+    pub catalogue: Catalogue,
+    pub trials: Vec<PlannedTrial>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    protocol: Header,
+    #[serde(default)]
+    trial: Vec<FileTrial>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    name: String,
+    #[serde(default)]
+    subjects: Vec<u32>,
+    #[serde(default)]
+    objects: Vec<toml::Spanned<String>>,
+    #[serde(default)]
+    preshapes: Vec<toml::Spanned<String>>,
+    #[serde(default = "one")]
+    repetitions: u32,
+    #[serde(default)]
+    order: Order,
+    #[serde(default = "one_u64")]
+    seed: u64,
+    #[serde(default = "default_rest_s")]
+    rest_s: f64,
+    #[serde(default = "default_hold_s")]
+    hold_s: f64,
+    #[serde(default)]
+    catalogue: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileTrial {
+    subject: u32,
+    object: toml::Spanned<String>,
+    preshape: toml::Spanned<String>,
+}
+
+fn one() -> u32 {
+    1
+}
+fn one_u64() -> u64 {
+    1
+}
+fn default_rest_s() -> f64 {
+    1.0
+}
+fn default_hold_s() -> f64 {
+    0.5
+}
+
+/// `file:line:column` of a byte offset.
+fn location(file: &str, text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map(|l| l.chars().count()).unwrap_or(0) + 1;
+    format!("{file}:{line}:{column}")
+}
+
+impl Protocol {
+    /// Parses `text` (named `file` in errors); `lab_catalogue` is the text of the file the
+    /// protocol's `catalogue` names, when it names one (see [`Protocol::catalogue_file`]).
+    pub fn parse(file: &str, text: &str, lab_catalogue: Option<&str>) -> Result<Protocol, ProtocolError> {
+        let at = |span: Range<usize>, message: String| ProtocolError::At {
+            location: location(file, text, span.start),
+            message,
+        };
+        let parsed: File = toml::from_str(text).map_err(|e| match e.span() {
+            Some(span) => at(span, e.message().to_string()),
+            None => ProtocolError::File { file: file.to_string(), message: e.to_string() },
+        })?;
+        let header = parsed.protocol;
+        let shipped = Catalogue::ycb();
+        let catalogue = match (&header.catalogue, lab_catalogue) {
+            (None, _) => shipped,
+            (Some(name), Some(lab)) => shipped.with_lab_objects(lab).map_err(|e| ProtocolError::File {
+                file: name.clone(),
+                message: format!("{e} (the lab catalogue the protocol {file} names)"),
+            })?,
+            (Some(name), None) => {
+                return Err(ProtocolError::File {
+                    file: file.to_string(),
+                    message: format!("names the lab catalogue `{name}`, which was not read"),
+                })
+            }
+        };
+        for (value, name, lo, hi) in [(header.rest_s, "rest_s", 0.0, 60.0), (header.hold_s, "hold_s", 0.0, 60.0)] {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(ProtocolError::File {
+                    file: file.to_string(),
+                    message: format!("`{name}` = {value} is out of range: expected {lo} to {hi} s"),
+                });
+            }
+        }
+        let object_id = |name: &toml::Spanned<String>| {
+            catalogue.object(name.get_ref()).map(|o| o.id).ok_or_else(|| {
+                let known: Vec<&str> = catalogue.objects.iter().map(|o| o.name.as_str()).collect();
+                at(
+                    name.span(),
+                    format!(
+                        "unknown object `{}`; add it to a lab catalogue (`catalogue = \"lab-objects.toml\"`) or use one of: {}",
+                        name.get_ref(),
+                        known.join(", ")
+                    ),
+                )
+            })
+        };
+        let preshape_id = |name: &toml::Spanned<String>, object: Option<u32>| {
+            let id = catalogue.preshapes.iter().position(|p| p == name.get_ref()).ok_or_else(|| {
+                at(
+                    name.span(),
+                    format!(
+                        "unknown pre-shape `{}`, expected one of: {}",
+                        name.get_ref(),
+                        catalogue.preshapes.join(", ")
+                    ),
+                )
+            })? as u32;
+            if let Some(object) = object.map(|o| &catalogue.objects[o as usize]) {
+                if !object.preshapes.contains(&id) {
+                    let allowed: Vec<&str> = object.preshapes.iter().map(|p| catalogue.preshape_name(*p)).collect();
+                    return Err(at(
+                        name.span(),
+                        format!(
+                            "`{}` is not grasped with `{}`; its pre-shapes: {}",
+                            object.name,
+                            name.get_ref(),
+                            allowed.join(", ")
+                        ),
+                    ));
+                }
+            }
+            Ok(id)
+        };
+        let mut trials = Vec::new();
+        if !parsed.trial.is_empty() {
+            for t in &parsed.trial {
+                let object = object_id(&t.object)?;
+                let preshape = preshape_id(&t.preshape, Some(object))?;
+                trials.push(PlannedTrial {
+                    index: trials.len() as u32,
+                    subject: t.subject,
+                    object_id: object,
+                    preshape,
+                });
+            }
+        } else {
+            if header.subjects.is_empty() || header.objects.is_empty() {
+                return Err(ProtocolError::File {
+                    file: file.to_string(),
+                    message: "a protocol needs `subjects` and `objects` in [protocol], or a list of [[trial]] tables"
+                        .into(),
+                });
+            }
+            let objects = header.objects.iter().map(object_id).collect::<Result<Vec<_>, _>>()?;
+            let wanted = header.preshapes.iter().map(|p| preshape_id(p, None)).collect::<Result<Vec<_>, _>>()?;
+            let mut rng = synthetic_rig::random::Rng::derive(header.seed, "capture-protocol", 0);
+            for &subject in &header.subjects {
+                let mut block = Vec::new();
+                for &object in &objects {
+                    for &preshape in &catalogue.objects[object as usize].preshapes {
+                        if wanted.is_empty() || wanted.contains(&preshape) {
+                            for _ in 0..header.repetitions {
+                                block.push((object, preshape));
+                            }
+                        }
+                    }
+                }
+                if header.order == Order::Random {
+                    rng.shuffle(&mut block);
+                }
+                for (object_id, preshape) in block {
+                    trials.push(PlannedTrial { index: trials.len() as u32, subject, object_id, preshape });
+                }
+            }
+            if trials.is_empty() {
+                return Err(ProtocolError::File {
+                    file: file.to_string(),
+                    message: "no object is grasped with any of the protocol's `preshapes`: no trials".into(),
+                });
+            }
+        }
+        Ok(Protocol { name: header.name, rest_s: header.rest_s, hold_s: header.hold_s, catalogue, trials })
+    }
+
+    /// The lab catalogue file a protocol's text names, if any (read it and pass it to
+    /// [`Protocol::parse`]); `None` also when the text does not parse (parse reports that).
+    pub fn catalogue_file(text: &str) -> Option<String> {
+        let value: toml::Value = toml::from_str(text).ok()?;
+        value.get("protocol")?.get("catalogue")?.as_str().map(String::from)
+    }
+
+    /// The protocol as a file of explicit trials, in order (what `mpf synth --protocol-out`
+    /// writes for the session it generated).
+    pub fn to_toml(&self) -> String {
+        let mut text = format!(
+            "# The capture protocol: every trial in the order it was run.\n[protocol]\nname = \"{}\"\nrest_s = {}\nhold_s = {}\n",
+            self.name, self.rest_s, self.hold_s
+        );
+        for t in &self.trials {
+            let object = &self.catalogue.objects[t.object_id as usize].name;
+            text.push_str(&format!(
+                "\n[[trial]]\nsubject = {}\nobject = \"{object}\"\npreshape = \"{}\"\n",
+                t.subject,
+                self.catalogue.preshape_name(t.preshape)
+            ));
+        }
+        text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_blocked_protocol_expands_in_order_and_a_random_one_is_seeded() {
+        let text =
+            "[protocol]\nname = \"p\"\nsubjects = [1, 2]\nobjects = [\"mug\", \"tomato_soup_can\"]\nrepetitions = 2\n";
+        let blocked = Protocol::parse("p.toml", text, None).unwrap();
+        let catalogue = Catalogue::ycb();
+        let mug = catalogue.object("mug").unwrap();
+        let can = catalogue.object("tomato_soup_can").unwrap();
+        let per_subject = 2 * (mug.preshapes.len() + can.preshapes.len());
+        assert_eq!(blocked.trials.len(), 2 * per_subject);
+        assert_eq!((blocked.trials[0].subject, blocked.trials[0].object_id), (1, mug.id));
+        assert_eq!(blocked.trials[0].preshape, blocked.trials[1].preshape, "repetitions together");
+        assert_eq!(blocked.trials[per_subject].subject, 2);
+        let random =
+            Protocol::parse("p.toml", &text.replace("repetitions", "order = \"random\"\nrepetitions"), None).unwrap();
+        assert_ne!(random.trials, blocked.trials);
+        assert_eq!(random.trials.len(), blocked.trials.len());
+        assert!(random.trials[..per_subject].iter().all(|t| t.subject == 1), "shuffled within a subject");
+        // Round trip through the explicit form.
+        let again = Protocol::parse("q.toml", &random.to_toml(), None).unwrap();
+        assert_eq!(again.trials, random.trials);
+    }
+
+    #[test]
+    fn errors_name_the_file_line_and_column_and_what_to_do() {
+        let text = "[protocol]\nname = \"p\"\nsubjects = [1]\nobjects = [\"mug\", \"teapot\"]\n";
+        let error = Protocol::parse("p.toml", text, None).unwrap_err().to_string();
+        assert!(error.starts_with("p.toml:4:19: unknown object `teapot`; add it to a lab catalogue"), "{error}");
+        let text = "[protocol]\nname = \"p\"\n\n[[trial]]\nsubject = 1\nobject = \"mug\"\npreshape = \"spherical\"\n";
+        let error = Protocol::parse("p.toml", text, None).unwrap_err().to_string();
+        assert!(error.starts_with("p.toml:7:12: `025_mug` is not grasped with `spherical`"), "{error}");
+        let error =
+            Protocol::parse("p.toml", "[protocol]\nname = \"p\"\nsubject = [1]\n", None).unwrap_err().to_string();
+        assert!(error.starts_with("p.toml:3:1: unknown field `subject`"), "{error}");
+        let lab = "[[object]]\nname = \"lab_teapot\"\nshape = \"cylinder\"\nsize_mm = [120, 150]\npreshapes = [\"power\", \"hook\"]\n";
+        let text = "[protocol]\nname = \"p\"\nsubjects = [1]\nobjects = [\"lab_teapot\"]\ncatalogue = \"lab.toml\"\n";
+        assert_eq!(Protocol::catalogue_file(text).as_deref(), Some("lab.toml"));
+        let with_lab = Protocol::parse("p.toml", text, Some(lab)).unwrap();
+        assert_eq!(with_lab.trials.len(), 2);
+        assert_eq!(with_lab.trials[0].object_id, 19, "after the 19 shipped objects");
+    }
+}
