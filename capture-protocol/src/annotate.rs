@@ -32,8 +32,9 @@ pub struct AnnotateOptions {
     /// A reach shorter or longer than this (s) is flagged.
     pub min_reach_s: f64,
     pub max_reach_s: f64,
-    /// A wrist this much (m) beyond the labelled object's bounding sphere at contact is flagged
-    /// (the wrist sits some 5-12 cm off the surface it grasps).
+    /// A wrist this much (m) beyond the labelled object's extent (from its base-centre origin)
+    /// at contact is flagged. On the synthetic rig the wrist ends at most 9.4 cm beyond it
+    /// (400 trials, seed 9), so 11 cm flags no right label there.
     pub wrist_reach_m: f64,
     /// Tracking lost within this long (s) of contact is flagged.
     pub dropout_window_s: f64,
@@ -46,12 +47,14 @@ pub struct AnnotateOptions {
 impl Default for AnnotateOptions {
     fn default() -> Self {
         Self {
-            // Wider than the field builder's 0.45 m, so a reach that ends far off is found and
-            // flagged rather than missed.
-            segmenter: SegmenterOptions { near_object: 0.8, ..SegmenterOptions::default() },
+            // Wider than the field builder's (0.45 m, 5 cm closer), so a reach that ends far off
+            // is found and flagged rather than missed, and one that starts beside a large object
+            // (and so gets little closer to its origin) is found at all; a return still moves
+            // away from the object.
+            segmenter: SegmenterOptions { near_object: 0.8, min_approach: 0.01, ..SegmenterOptions::default() },
             min_reach_s: 0.25,
             max_reach_s: 4.0,
-            wrist_reach_m: 0.15,
+            wrist_reach_m: 0.11,
             dropout_window_s: 0.05,
             skip_factor: 1.6,
             extra_factor: 0.6,
@@ -195,7 +198,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
         .collect();
 
     let planned = &protocol.trials;
-    let slots = align(&reaches, planned.len(), options);
+    let slots = align(&reaches, &track.capture_ns, planned.len(), options);
     let mut trials = Vec::new();
     for slot in slots {
         let (planned_trial, frames) = match slot {
@@ -252,9 +255,10 @@ enum Slot {
 /// between reach starts (beyond `skip_factor` x the median) each hide a skipped trial; with
 /// more, the reaches after the shortest pauses (under `extra_factor` x the median) are extra.
 /// What the pauses cannot explain is left at the end (skipped or extra there).
-fn align(reaches: &[Frames], planned: usize, options: &AnnotateOptions) -> Vec<Slot> {
-    let pauses: Vec<f64> =
-        (1..reaches.len()).map(|i| (reaches[i].reach_start - reaches[i - 1].reach_start) as f64).collect();
+fn align(reaches: &[Frames], capture_ns: &[u64], planned: usize, options: &AnnotateOptions) -> Vec<Slot> {
+    // On the capture clock: a recording with frames missing still shows the pause.
+    let start = |i: usize| capture_ns[reaches[i].reach_start] as f64;
+    let pauses: Vec<f64> = (1..reaches.len()).map(|i| start(i) - start(i - 1)).collect();
     let typical = median(&mut pauses.clone());
     // Reach index i is preceded by pause i - 1.
     let mut skipped_before = vec![0usize; reaches.len() + 1];
@@ -323,9 +327,10 @@ mod tests {
     #[test]
     fn a_long_pause_hides_a_skipped_trial_and_a_short_one_an_extra_reach() {
         let options = AnnotateOptions::default();
+        let clock: Vec<u64> = (0..1000).map(|i| i * 1000).collect();
         // Reaches every 100 frames; the one at 400 follows a pause of two trials.
         let skipped: Vec<Frames> = [0, 100, 200, 400, 500].map(reach).to_vec();
-        let slots = align(&skipped, 6, &options);
+        let slots = align(&skipped, &clock, 6, &options);
         assert_eq!(
             slots,
             [
@@ -339,9 +344,120 @@ mod tests {
         );
         // A redo 30 frames after a reach is the extra one.
         let extra: Vec<Frames> = [0, 100, 130, 230, 330].map(reach).to_vec();
-        let slots = align(&extra, 4, &options);
+        let slots = align(&extra, &clock, 4, &options);
         assert_eq!(slots, [Slot::Both(0, 0), Slot::Both(1, 1), Slot::Extra(2), Slot::Both(2, 3), Slot::Both(3, 4)]);
         // Counts that match pair in order.
-        assert_eq!(align(&skipped, 5, &options).len(), 5);
+        assert_eq!(align(&skipped, &clock, 5, &options).len(), 5);
+    }
+}
+
+#[cfg(test)]
+mod rig_tests {
+    use super::*;
+    use crate::protocol::PlannedTrial;
+    use object_catalogue::Catalogue;
+    use synthetic_rig::{Session, SessionOptions, TrialRecording};
+
+    /// A synthetic session as the annotator reads it, and its protocol.
+    fn session(trials: &[TrialRecording]) -> (SessionTrack, Protocol) {
+        let mut track = SessionTrack::default();
+        for trial in trials {
+            for frame in &trial.frames {
+                track.capture_ns.push(frame.trace.capture_ns);
+                track.hand.push(frame.bodies[0].pose.translation);
+                track.hand_valid.push(frame.bodies[0].is_valid());
+                track.object.push(frame.bodies[1].pose.translation);
+                track.object_valid.push(frame.bodies[1].is_valid());
+            }
+        }
+        let planned = trials
+            .iter()
+            .enumerate()
+            .map(|(i, t)| PlannedTrial {
+                index: i as u32,
+                subject: t.annotation.subject,
+                object_id: t.annotation.object_id,
+                preshape: t.annotation.preshape,
+            })
+            .collect();
+        let protocol =
+            Protocol { name: "rig".into(), rest_s: 1.0, hold_s: 0.5, catalogue: Catalogue::ycb(), trials: planned };
+        (track, protocol)
+    }
+
+    fn flags_of(annotated: &Annotated, planned: u32) -> Vec<Flag> {
+        annotated
+            .trials
+            .iter()
+            .find(|t| t.planned.is_some_and(|p| p.index == planned))
+            .map(|t| t.flags.clone())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn every_injected_fault_is_flagged_and_the_rest_keep_their_labels() {
+        let options = SessionOptions { seed: 5, max_trials: Some(30), ..Default::default() };
+        let trials: Vec<TrialRecording> = Session::new(&Catalogue::ycb(), options).unwrap().collect();
+        let (track, protocol) = session(&trials);
+        let clean = annotate(&track, &protocol, &AnnotateOptions::default());
+        assert_eq!(clean.labelled().count(), 30, "{:?}", clean.flags);
+        assert!(clean.flags.is_empty());
+
+        // A skipped trial: trial 10 never happened (its frames are gone, the clock went on).
+        let mut kept: Vec<TrialRecording> = trials.clone();
+        kept.remove(10);
+        let (track_skipped, _) = session(&kept);
+        let skipped = annotate(&track_skipped, &protocol, &AnnotateOptions::default());
+        assert!(skipped.flags.contains(&Flag::CountMismatch { found: 29, planned: 30 }), "{:?}", skipped.flags);
+        assert_eq!(flags_of(&skipped, 10), [Flag::Skipped], "the skip is placed where it happened");
+        let labels_after: Vec<u32> = skipped.labelled().map(|(p, _, _)| p.index).filter(|i| *i > 10).collect();
+        assert_eq!(labels_after, (11..30).collect::<Vec<_>>(), "the trials after it keep their labels");
+
+        // An extra reach: trial 20 done twice (a redo right after it, later trials shifted).
+        let mut redo = trials.clone();
+        let mut again = trials[20].clone();
+        let span = |t: &TrialRecording| t.frames.last().unwrap().trace.capture_ns - t.frames[0].trace.capture_ns;
+        let shift = span(&trials[20]) + 4_166_667;
+        for frame in &mut again.frames {
+            frame.trace.capture_ns += shift;
+        }
+        for later in &mut redo[21..] {
+            for frame in &mut later.frames {
+                frame.trace.capture_ns += shift;
+            }
+        }
+        redo.insert(21, again);
+        let (track_redo, _) = session(&redo);
+        let extra = annotate(&track_redo, &protocol, &AnnotateOptions::default());
+        assert!(extra.flags.contains(&Flag::CountMismatch { found: 31, planned: 30 }), "{:?}", extra.flags);
+        assert_eq!(extra.trials.iter().filter(|t| t.flags.contains(&Flag::Extra)).count(), 1);
+
+        // A dropout at contact: the hand untracked for 60 ms around trial 5's contact.
+        let mut dropped = track.clone();
+        let contact = clean.labelled().find(|(p, _, _)| p.index == 5).unwrap().1.contact;
+        for valid in &mut dropped.hand_valid[contact - 7..contact + 7] {
+            *valid = false;
+        }
+        let dropout = annotate(&dropped, &protocol, &AnnotateOptions::default());
+        assert!(flags_of(&dropout, 5).contains(&Flag::DropoutAtContact), "{:?}", flags_of(&dropout, 5));
+
+        // A wrong object: the trial whose wrist ended farthest from its object, labelled with a
+        // small one. (What is caught is a wrist farther off than the labelled object allows; a
+        // large object mistaken for a small one, not the other way round.)
+        let catalogue = Catalogue::ycb();
+        let reach_of = |t: &TrialRecording| {
+            let f = &t.frames[t.contact_frame];
+            distance(f.bodies[0].pose.translation, f.bodies[1].pose.translation)
+        };
+        let tall = (0..trials.len()).max_by(|a, b| reach_of(&trials[*a]).total_cmp(&reach_of(&trials[*b]))).unwrap();
+        assert!(reach_of(&trials[tall]) > 0.2, "a wrist 20 cm off its object's origin");
+        let mut wrong = protocol.clone();
+        wrong.trials[tall].object_id = catalogue.object("large_marker").unwrap().id;
+        let relabelled = annotate(&track, &wrong, &AnnotateOptions::default());
+        assert!(
+            flags_of(&relabelled, tall as u32).iter().any(|f| matches!(f, Flag::FarFromObject { .. })),
+            "{:?}",
+            flags_of(&relabelled, tall as u32)
+        );
     }
 }

@@ -1,5 +1,6 @@
 //! Subcommands.
 
+mod annotate;
 mod attach;
 mod check;
 mod doctor;
@@ -48,6 +49,7 @@ pub enum Command {
     Train(train::TrainArgs),
     Eval(eval::EvalArgs),
     Recover(recover::RecoverArgs),
+    Annotate(annotate::AnnotateArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -65,6 +67,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(args) => train::execute(args),
         Command::Eval(args) => eval::execute(args),
         Command::Recover(args) => recover::execute(args),
+        Command::Annotate(args) => annotate::execute(args),
     }
 }
 

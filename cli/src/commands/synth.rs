@@ -19,6 +19,7 @@ use synthetic_rig::{Session, SessionOptions};
 /// Examples:
 ///   mpf synth --out recordings/full.mcap                       # the full 4200-trial session
 ///   mpf synth --out small.mcap --objects mug,tomato_soup_can --trials 12
+///   mpf synth --out raw.mcap --trials 40 --no-annotations --protocol-out raw.protocol.toml
 #[derive(Debug, clap::Args)]
 pub struct SynthArgs {
     /// Output MCAP file.
@@ -45,6 +46,14 @@ pub struct SynthArgs {
     /// Leave out the Foxglove views (smaller files for training data).
     #[arg(long)]
     pub no_views: bool,
+    /// Leave out the trial annotations: the session as a capture without a console gives it,
+    /// for `mpf annotate` to find the trials (the frames are the same as with them).
+    #[arg(long)]
+    pub no_annotations: bool,
+    /// Also write the capture protocol the session followed (every trial in order: subject,
+    /// object, pre-shape), for `mpf annotate --protocol`.
+    #[arg(long, value_name = "P.toml")]
+    pub protocol_out: Option<PathBuf>,
 }
 
 impl SynthArgs {
@@ -83,6 +92,10 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
         ("generator".to_string(), concat!("mpf synth ", env!("CARGO_PKG_VERSION")).to_string()),
     ]);
     metadata.insert("preshapes".into(), catalogue.preshapes.join(","));
+    if args.no_annotations {
+        // Only then, so an annotated session stays byte-identical to earlier ones.
+        metadata.insert("annotations".into(), "none".into());
+    }
     metadata
         .insert("object_names".into(), catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(","));
     writer.write_metadata("mpf.synth", metadata)?;
@@ -92,13 +105,18 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
             .expect("valid template"),
     );
     let mut frames = 0u64;
+    let mut planned = Vec::new();
     for trial in session {
-        writer.write_sample(
-            "rig.trials",
-            TopicType::TrialAnnotation,
-            &trial.annotation.to_json(),
-            trial.annotation.rest_start_ns,
-        )?;
+        let a = &trial.annotation;
+        planned.push(capture_protocol::PlannedTrial {
+            index: a.trial,
+            subject: a.subject,
+            object_id: a.object_id,
+            preshape: a.preshape,
+        });
+        if !args.no_annotations {
+            writer.write_sample("rig.trials", TopicType::TrialAnnotation, &a.to_json(), a.rest_start_ns)?;
+        }
         for frame in &trial.frames {
             writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
         }
@@ -107,6 +125,17 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
     }
     progress.finish_and_clear();
     let messages = writer.finish()?;
+    if let Some(path) = &args.protocol_out {
+        let protocol = capture_protocol::Protocol {
+            name: format!("mpf synth --seed {}", args.seed),
+            rest_s: 1.0,
+            hold_s: 0.5,
+            catalogue: catalogue.clone(),
+            trials: planned,
+        };
+        std::fs::write(path, protocol.to_toml()).with_context(|| format!("cannot write {}", path.display()))?;
+        println!("{}: the protocol of its {} trials", path.display(), protocol.trials.len());
+    }
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
     println!(
         "{}: {n_trials} trials, {frames} frames, {messages} messages, {:.1} MB",

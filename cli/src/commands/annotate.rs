@@ -1,0 +1,415 @@
+//! `mpf annotate`: a recording's trials found from kinematics and labelled from its protocol.
+
+use super::plot::{line_chart, Series};
+use anyhow::{bail, Context};
+use bus_types::{BusJson, MocapFrame, Pose, TopicType, TrialAnnotation};
+use capture_protocol::{annotate, AnnotateOptions, Annotated, Frames, Protocol, SessionTrack};
+use recording_io::{RecordingWriter, WriterOptions};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Find and label the trials of a recording made without the capture console (a Motive take,
+/// a logger's file, `mpf synth --no-annotations`), writing a copy with a trial annotation for
+/// every labelled reach, which `mpf train` and `mpf eval` read.
+///
+/// Reaches are found from the hand's speed (the kinematic segmenter's rules: rest under
+/// 0.03 m/s, a movement over 0.15 m/s for 0.15 s, contact at the first speed minimum under 5 %
+/// of the peak, ending near the object and closer to it than it started) and labelled with the
+/// protocol's trials in order. A count mismatch, a reach too short or too long, a wrist that
+/// ends farther from the object than its size allows, and tracking lost at contact are flagged
+/// in a review report (Markdown, plus an SVG of the speed profile of each flagged trial); a
+/// skipped trial or an extra reach is placed where the pauses between reaches say it was.
+/// `--fix` applies a person's corrections. IN is never modified.
+///
+/// Examples:
+///   mpf synth --out raw.mcap --trials 40 --no-annotations --protocol-out raw.protocol.toml
+///   mpf annotate raw.mcap --protocol raw.protocol.toml --out annotated.mcap
+///   mpf annotate raw.mcap --protocol raw.protocol.toml --out annotated.mcap --fix fixes.toml
+#[derive(Debug, clap::Args)]
+pub struct AnnotateArgs {
+    /// The recording (mocap frames of the hand and the object).
+    pub input: PathBuf,
+    /// The capture protocol the session followed.
+    #[arg(long)]
+    pub protocol: PathBuf,
+    /// The annotated copy to write.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Corrections after review: `[[fix]]` tables with `trial` (the number in the report) and
+    /// `drop = true`, `accept = true` (keep it despite its flags) or `label = <planned trial>`.
+    #[arg(long)]
+    pub fix: Option<PathBuf>,
+    /// The rigid body of the hand.
+    #[arg(long, default_value = "hand")]
+    pub hand_body: String,
+    /// The rigid body of the object.
+    #[arg(long, default_value = "object")]
+    pub object_body: String,
+    /// The review report (default: `<out stem>.review.md` beside OUT, SVGs in `<out stem>.review/`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// The frames of a recording, with the poses annotations need.
+struct Loaded {
+    track: SessionTrack,
+    hand: Vec<Pose>,
+    object: Vec<Pose>,
+    /// Annotations the file already carries (compared with the protocol).
+    existing: Vec<TrialAnnotation>,
+    frames_topic: String,
+}
+
+fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loaded> {
+    let frame_schema = TopicType::MocapFrame.type_name();
+    let mut loaded = Loaded {
+        track: SessionTrack::default(),
+        hand: Vec::new(),
+        object: Vec::new(),
+        existing: Vec::new(),
+        frames_topic: String::new(),
+    };
+    let mut failure = None;
+    let (_, damage) = recording_io::stream_session(path, |m| {
+        if failure.is_some() {
+            return;
+        }
+        if m.schema_name == TopicType::TrialAnnotation.type_name() {
+            if let Ok(a) = serde_json::from_slice(m.data)
+                .map_err(anyhow::Error::from)
+                .and_then(|j| Ok(TrialAnnotation::from_json(&j)?))
+            {
+                loaded.existing.push(a);
+            }
+            return;
+        }
+        if m.schema_name != frame_schema || (!loaded.frames_topic.is_empty() && loaded.frames_topic != m.topic) {
+            return;
+        }
+        loaded.frames_topic = m.topic.to_string();
+        let frame = match serde_json::from_slice(m.data)
+            .map_err(anyhow::Error::from)
+            .and_then(|j| Ok(MocapFrame::from_json(&j)?))
+        {
+            Ok(f) => f,
+            Err(e) => {
+                failure = Some(e.context(format!("{}: a mocap frame on `{}` is not valid", path.display(), m.topic)));
+                return;
+            }
+        };
+        let body = |name: &str| frame.bodies().iter().find(|b| b.name.as_string() == name).copied();
+        let (hand, object) = (body(hand_body), body(object_body));
+        let t = &mut loaded.track;
+        t.capture_ns.push(frame.trace.capture_ns);
+        t.hand.push(hand.map(|b| b.pose.translation).unwrap_or_default());
+        t.hand_valid.push(hand.is_some_and(|b| b.is_valid()));
+        t.object.push(object.map(|b| b.pose.translation).unwrap_or_default());
+        t.object_valid.push(object.is_some_and(|b| b.is_valid()));
+        loaded.hand.push(hand.map(|b| b.pose).unwrap_or(Pose::IDENTITY));
+        loaded.object.push(object.map(|b| b.pose).unwrap_or(Pose::IDENTITY));
+    })
+    .with_context(|| format!("cannot read {}", path.display()))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if let Some(damage) = damage {
+        tracing::warn!("{damage}");
+    }
+    let t = &loaded.track;
+    if t.capture_ns.is_empty() {
+        bail!("{} has no mocap frames (schema {frame_schema}); record the hand and the object first", path.display());
+    }
+    for (name, valid) in [(hand_body, &t.hand_valid), (object_body, &t.object_valid)] {
+        if !valid.iter().any(|v| *v) {
+            bail!(
+                "{}: no frame tracks a rigid body named `{name}`; name the bodies with --hand-body / --object-body",
+                path.display()
+            );
+        }
+    }
+    Ok(loaded)
+}
+
+/// A person's corrections.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Fixes {
+    fix: Vec<Fix>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Fix {
+    trial: usize,
+    #[serde(default)]
+    drop: bool,
+    #[serde(default)]
+    accept: bool,
+    label: Option<usize>,
+}
+
+fn apply_fixes(annotated: &mut Annotated, protocol: &Protocol, path: &Path) -> anyhow::Result<usize> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let fixes: Fixes = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    for fix in &fixes.fix {
+        let Some(trial) = annotated.trials.get_mut(fix.trial) else {
+            bail!(
+                "{}: trial {} is not in the report (it lists 0 to {})",
+                path.display(),
+                fix.trial,
+                annotated.trials.len() - 1
+            );
+        };
+        if fix.drop {
+            trial.planned = None;
+            trial.frames = None;
+        }
+        if let Some(label) = fix.label {
+            let planned = protocol.trials.get(label).with_context(|| {
+                format!("{}: trial {}: the protocol has no trial {label}", path.display(), fix.trial)
+            })?;
+            trial.planned = Some(*planned);
+        }
+        if fix.accept || fix.drop || fix.label.is_some() {
+            trial.flags.clear();
+        }
+    }
+    Ok(fixes.fix.len())
+}
+
+/// The annotation of one labelled reach, in the recording's times.
+fn annotation(loaded: &Loaded, planned: &capture_protocol::PlannedTrial, f: &Frames) -> TrialAnnotation {
+    let t = &loaded.track.capture_ns;
+    let (hand, object) = (loaded.hand[f.contact], loaded.object[f.contact]);
+    let grasp_in_object = match (hand.to_isometry(), object.to_isometry()) {
+        (Ok(h), Ok(o)) => Pose::from_isometry(&(o.inverse() * h)),
+        _ => Pose::IDENTITY,
+    };
+    TrialAnnotation {
+        trace: bus_types::TraceHeader::new(u64::from(planned.index), t[f.rest_start]),
+        trial: planned.index,
+        subject: planned.subject,
+        object_id: planned.object_id,
+        preshape: planned.preshape,
+        grasp_id: 0,
+        placement: 0,
+        rest_start_ns: t[f.rest_start],
+        reach_start_ns: t[f.reach_start],
+        contact_ns: t[f.contact],
+        end_ns: t[f.end],
+        object_yaw_rad: 0.0,
+        grasp_in_object,
+        object_in_world: object,
+    }
+}
+
+/// The annotated copy: every mpf-schema message of IN, with each annotation just before the
+/// first frame of its trial (readers take frames for the trials announced before them).
+fn write_copy(args: &AnnotateArgs, annotations: &[TrialAnnotation], protocol_text: &str) -> anyhow::Result<u64> {
+    let views =
+        recording_io::read_session(&args.input, |t| t == "/tf").map(|r| !r.messages.is_empty()).unwrap_or(false);
+    let options = WriterOptions { foxglove_views: views, ..Default::default() };
+    let partial = args.out.with_extension("mcap.partial");
+    let mut writer = RecordingWriter::create(&partial, options)?;
+    let mut next = 0;
+    let mut written = 0u64;
+    let mut failure = None;
+    recording_io::stream_session(&args.input, |m| {
+        if failure.is_some() {
+            return;
+        }
+        let Some(ty) = TopicType::ALL.into_iter().find(|t| t.type_name() == m.schema_name) else { return };
+        if ty == TopicType::TrialAnnotation {
+            return; // replaced by ours
+        }
+        let Ok(json) = serde_json::from_slice::<serde_json::Value>(m.data) else { return };
+        if ty == TopicType::MocapFrame {
+            let capture = json["trace"]["capture_ns"].as_u64().unwrap_or(0);
+            while next < annotations.len() && annotations[next].rest_start_ns <= capture {
+                let a = &annotations[next];
+                if let Err(e) =
+                    writer.write_sample("annotate.trials", TopicType::TrialAnnotation, &a.to_json(), a.rest_start_ns)
+                {
+                    failure = Some(e);
+                }
+                next += 1;
+            }
+        }
+        let topic = m.topic.trim_start_matches('/').replace('/', ".");
+        match writer.write_sample_at(&topic, ty, &json, m.log_time, m.publish_time) {
+            Ok(()) => written += 1,
+            Err(e) => failure = Some(e),
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    writer.attach("protocol.toml", "application/toml", protocol_text.as_bytes(), 0)?;
+    writer.write_metadata(
+        "mpf.annotate",
+        BTreeMap::from([
+            ("input".to_string(), args.input.display().to_string()),
+            ("protocol".to_string(), args.protocol.display().to_string()),
+            ("annotations".to_string(), annotations.len().to_string()),
+            ("generator".to_string(), concat!("mpf annotate ", env!("CARGO_PKG_VERSION")).to_string()),
+        ]),
+    )?;
+    writer.finish()?;
+    // Complete, then in place: an interrupted run leaves no half-written OUT.
+    std::fs::rename(&partial, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    Ok(written)
+}
+
+/// The review report: the summary, every flagged trial, an SVG of each one's speed profile.
+fn write_report(
+    args: &AnnotateArgs,
+    loaded: &Loaded,
+    annotated: &Annotated,
+    protocol: &Protocol,
+) -> anyhow::Result<PathBuf> {
+    let stem = args.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let report = args.report.clone().unwrap_or_else(|| args.out.with_file_name(format!("{stem}.review.md")));
+    let svg_dir = report.with_extension("");
+    let labelled = annotated.labelled().count();
+    let mut md = format!(
+        "# Review of {} (protocol {})\n\n{} reaches labelled of {} planned trials; {} trials flagged.\n",
+        args.input.display(),
+        args.protocol.display(),
+        labelled,
+        protocol.trials.len(),
+        annotated.flagged()
+    );
+    for flag in &annotated.flags {
+        md.push_str(&format!("\n**Session:** {flag}.\n"));
+    }
+    if annotated.flagged() > 0 {
+        md.push_str("\nCorrect with `--fix FILE`: `[[fix]]` tables with `trial = <number below>` and `drop = true`, `accept = true` or `label = <planned trial>`.\n\n| trial | planned | subject | object | pre-shape | reach start s | contact s | flags | plot |\n|---|---|---|---|---|---|---|---|---|\n");
+        std::fs::create_dir_all(&svg_dir).with_context(|| format!("cannot create {}", svg_dir.display()))?;
+    }
+    let t0 = loaded.track.capture_ns[0];
+    let seconds = |frame: usize| (loaded.track.capture_ns[frame] - t0) as f64 / 1e9;
+    let speeds = motion_field::segment::speeds(
+        &motion_field::segment::bridge_dropouts(&loaded.track.hand, &loaded.track.hand_valid),
+        annotated.rate_hz.max(1.0),
+        AnnotateOptions::default().segmenter.smoothing,
+    );
+    for (number, trial) in annotated.trials.iter().enumerate().filter(|(_, t)| !t.flags.is_empty()) {
+        let label = trial.planned.map(|p| {
+            (
+                p.index.to_string(),
+                p.subject.to_string(),
+                protocol.catalogue.objects[p.object_id as usize].name.clone(),
+                protocol.catalogue.preshape_name(p.preshape).to_string(),
+            )
+        });
+        let (planned, subject, object, preshape) =
+            label.unwrap_or_else(|| ("-".into(), "-".into(), "-".into(), "-".into()));
+        let flags: Vec<String> = trial.flags.iter().map(|f| f.to_string()).collect();
+        let (start, contact, plot) = match trial.frames {
+            Some(f) => {
+                let svg = svg_dir.join(format!("trial-{number}.svg"));
+                let lo = f.rest_start.saturating_sub((annotated.rate_hz * 0.5) as usize);
+                let hi = (f.end + (annotated.rate_hz * 0.5) as usize).min(speeds.len() - 1);
+                let peak = speeds[lo..=hi].iter().cloned().fold(0.1, f64::max);
+                let marker = |label: &str, frame: usize| Series {
+                    label: format!("{label} ({:.2} s)", seconds(frame)),
+                    points: vec![(seconds(frame), 0.0), (seconds(frame), peak)],
+                };
+                let series = [
+                    Series { label: "hand speed".into(), points: (lo..=hi).map(|k| (seconds(k), speeds[k])).collect() },
+                    marker("reach start", f.reach_start),
+                    marker("contact", f.contact),
+                ];
+                let chart = line_chart(
+                    &format!("trial {number}: {}", flags.join("; ")),
+                    "session time (s)",
+                    "hand speed (m/s)",
+                    &series,
+                    (0.0, peak * 1.05),
+                    false,
+                );
+                std::fs::write(&svg, chart).with_context(|| format!("cannot write {}", svg.display()))?;
+                let link =
+                    format!("[svg]({}/trial-{number}.svg)", svg_dir.file_name().unwrap_or_default().to_string_lossy());
+                (format!("{:.2}", seconds(f.reach_start)), format!("{:.2}", seconds(f.contact)), link)
+            }
+            None => ("-".into(), "-".into(), "-".into()),
+        };
+        md.push_str(&format!(
+            "| {number} | {planned} | {subject} | {object} | {preshape} | {start} | {contact} | {} | {plot} |\n",
+            flags.join("; ")
+        ));
+    }
+    std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
+    Ok(report)
+}
+
+/// A file that already carries annotations must agree with the protocol, label for label.
+fn check_existing(loaded: &Loaded, protocol: &Protocol, args: &AnnotateArgs) -> anyhow::Result<()> {
+    if loaded.existing.is_empty() {
+        return Ok(());
+    }
+    let mismatch = loaded.existing.len() != protocol.trials.len()
+        || loaded
+            .existing
+            .iter()
+            .zip(&protocol.trials)
+            .any(|(a, p)| (a.subject, a.object_id, a.preshape) != (p.subject, p.object_id, p.preshape));
+    if mismatch {
+        bail!(
+            "{} already carries {} trial annotations that do not match the protocol {} ({} trials): \
+             is it the protocol of this session? (annotate a recording without annotations, or use its own protocol)",
+            args.input.display(),
+            loaded.existing.len(),
+            args.protocol.display(),
+            protocol.trials.len()
+        );
+    }
+    Ok(())
+}
+
+pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
+    if args.out.canonicalize().ok().is_some() && args.out.canonicalize().ok() == args.input.canonicalize().ok() {
+        bail!("--out {} is the input: annotate writes a copy and never modifies its input", args.out.display());
+    }
+    let text =
+        std::fs::read_to_string(&args.protocol).with_context(|| format!("cannot read {}", args.protocol.display()))?;
+    let lab = match Protocol::catalogue_file(&text) {
+        Some(name) => {
+            let path = args.protocol.parent().unwrap_or(Path::new(".")).join(&name);
+            Some(
+                std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read the lab catalogue {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let protocol = Protocol::parse(&args.protocol.display().to_string(), &text, lab.as_deref())?;
+    let loaded = load(&args.input, &args.hand_body, &args.object_body)?;
+    check_existing(&loaded, &protocol, &args)?;
+    let mut annotated = annotate(&loaded.track, &protocol, &AnnotateOptions::default());
+    if let Some(fix) = &args.fix {
+        let n = apply_fixes(&mut annotated, &protocol, fix)?;
+        println!("{}: {n} corrections applied", fix.display());
+    }
+    let annotations: Vec<TrialAnnotation> =
+        annotated.labelled().map(|(planned, frames, _)| annotation(&loaded, planned, frames)).collect();
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let report = write_report(&args, &loaded, &annotated, &protocol)?;
+    let written = write_copy(&args, &annotations, &text)?;
+    println!(
+        "{}: {} of {} planned trials annotated ({} frames at {:.0} Hz, {written} messages); {} flagged{}; review: {}",
+        args.out.display(),
+        annotations.len(),
+        protocol.trials.len(),
+        loaded.track.capture_ns.len(),
+        annotated.rate_hz,
+        annotated.flagged(),
+        annotated.flags.iter().map(|f| format!(", {f}")).collect::<String>(),
+        report.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
