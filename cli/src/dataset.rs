@@ -31,6 +31,44 @@ struct Pending {
 }
 
 /// Reads `path`, segments its trials by their annotations and builds the field.
+/// The field of several recordings (one per subject or day): their trials numbered on, so
+/// every trial keeps its own id across files; subjects keep theirs (the same person on two
+/// days is one subject).
+pub fn load_fields(
+    paths: &[std::path::PathBuf],
+    options: &FieldOptions,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<Dataset> {
+    let mut merged: Option<Dataset> = None;
+    for path in paths {
+        let mut next = load_field(path, options, progress)?;
+        let Some(all) = merged.as_mut() else {
+            merged = Some(next);
+            continue;
+        };
+        let offset =
+            all.points.iter().map(|p| p.trial + 1).chain(all.tracks.iter().map(|t| t.trial + 1)).max().unwrap_or(0);
+        for p in &mut next.points {
+            p.trial += offset;
+        }
+        for t in &mut next.tracks {
+            t.trial += offset;
+        }
+        all.points.extend(next.points);
+        all.tracks.extend(next.tracks);
+        all.trials += next.trials;
+        all.skipped.extend(next.skipped);
+        all.hash = format!("{}+{}", all.hash, next.hash);
+        all.damage = all.damage.take().or(next.damage.map(|d| format!("{}: {d}", path.display())));
+    }
+    merged.ok_or_else(|| anyhow::anyhow!("no recording given; name one or more with --data"))
+}
+
+/// Names of the recordings, for messages and model notes.
+pub fn data_label(paths: &[std::path::PathBuf]) -> String {
+    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(",")
+}
+
 pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::ProgressBar) -> anyhow::Result<Dataset> {
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();

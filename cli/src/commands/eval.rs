@@ -2,7 +2,7 @@
 
 use super::plot::{line_chart, Series};
 use super::train::{parse_input, parse_noise, ModelArgs};
-use crate::dataset::{by_object, load_field};
+use crate::dataset::{by_object, data_label, load_fields};
 use crate::experiment::{combine, run_object, ExperimentConfig};
 use anyhow::{bail, Context};
 use motion_field::eval::{Evaluation, Protocol};
@@ -28,8 +28,10 @@ use std::process::ExitCode;
 ///            (a trained model on every reach of a recording: no training, no protocol)
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    #[arg(long)]
-    pub data: PathBuf,
+    /// Recordings with mocap frames and trial annotations; several at once (one per subject or
+    /// day): `--data a.mcap,b.mcap`.
+    #[arg(long, required = true, num_args = 1.., value_delimiter = ',')]
+    pub data: Vec<PathBuf>,
     /// Score this trained model file on every reach of --data, as the inference node would
     /// answer them (no training: the protocols, K and noise do not apply; kNN is not scored).
     #[arg(long = "model")]
@@ -129,8 +131,8 @@ fn pct(v: f64) -> String {
 
 pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let catalogue = Catalogue::ycb();
-    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
-    let dataset = load_field(&args.data, &FieldOptions::default(), &bar)?;
+    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
+    let dataset = load_fields(&args.data, &FieldOptions::default(), &bar)?;
     bar.finish_and_clear();
     let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
     if let Some(model_file) = &args.model_file {
@@ -249,7 +251,7 @@ fn score_model_file(
     .map_err(|e| anyhow::anyhow!("{}: {e}", model_file.display()))?;
     std::fs::create_dir_all(&args.out_dir)?;
     let row = super::reach_report::ReachRow {
-        label: format!("model {} on {}", model_file.display(), args.data.display()),
+        label: format!("model {} on {}", model_file.display(), data_label(&args.data)),
         stem: "reach_model".into(),
         eval: &reach,
         sequence_seconds: 0.0,
@@ -257,7 +259,7 @@ fn score_model_file(
     let mut md = format!(
         "# mpf eval --model\n\nCommand: `mpf {}`\n\nData: `{}` ({}; {} trials). Every reach of the recording, scored every {} frame(s); the model was not trained here (its training data may include these reaches).\n\n",
         std::env::args().skip(1).collect::<Vec<_>>().join(" "),
-        args.data.display(),
+        data_label(&args.data),
         dataset.hash,
         dataset.trials,
         args.score_every
@@ -287,7 +289,7 @@ fn write_report(
         );
     }
     let _ = writeln!(md, "# mpf eval\n\nData: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.\n",
-        args.data.display(), dataset.hash, dataset.trials, dataset.points.len(), objects, args.model.hidden, args.model.epochs, args.model.seed);
+        data_label(&args.data), dataset.hash, dataset.trials, dataset.points.len(), objects, args.model.hidden, args.model.epochs, args.model.seed);
     let _ = writeln!(md, "Command: `mpf {}`\n", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
     let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");

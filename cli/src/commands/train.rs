@@ -1,6 +1,6 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
-use crate::dataset::{by_object, load_field};
+use crate::dataset::{by_object, data_label, load_fields};
 use anyhow::bail;
 use grasp_model::fit_object;
 use motion_field::augment::NoiseOptions;
@@ -20,9 +20,10 @@ use std::process::ExitCode;
 ///   mpf train --data recordings/full.mcap --out models/mpfnet-7d-k100.safetensors --hidden 128,128,128,128 --epochs 30 --sequence
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// A recording with mocap frames and trial annotations (`mpf synth` writes one).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// Recordings with mocap frames and trial annotations (`mpf synth` or `mpf annotate`
+    /// writes them); several at once (one per subject or day): `--data a.mcap,b.mcap`.
+    #[arg(long, required = true, num_args = 1.., value_delimiter = ',')]
+    pub data: Vec<PathBuf>,
     /// The model file to write.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -90,8 +91,8 @@ impl ModelArgs {
 
 pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let catalogue = Catalogue::ycb();
-    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
-    let dataset = load_field(&args.data, &FieldOptions::default(), &bar)?;
+    let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
+    let dataset = load_fields(&args.data, &FieldOptions::default(), &bar)?;
     bar.finish_and_clear();
     if let Some(damage) = &dataset.damage {
         tracing::warn!("{damage}");
@@ -152,7 +153,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
         dataset_hash: dataset.hash.clone(),
         notes: BTreeMap::from([
             ("noise".to_string(), args.noise.clone()),
-            ("data".to_string(), args.data.display().to_string()),
+            ("data".to_string(), data_label(&args.data)),
         ]),
     };
     let mut file = file;
