@@ -116,3 +116,39 @@ fn bad_input_gets_a_clear_error_and_no_output() {
     assert!(error.contains("no frame tracks a rigid body named `glove`"), "{error}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_motive_csv_take_imports_as_the_same_frames_and_annotates_as_the_truth() {
+    let dir = scratch("csv");
+    let (truth, raw, protocol) = sessions(&dir);
+    // The raw session as Motive would export it: Y-up, millimetres.
+    let recording = recording_io::read_recording(&raw, |_| true).unwrap();
+    let frames: Vec<bus_types::MocapFrame> = recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
+        .collect();
+    let csv = dir.join("take.csv");
+    let mut file = std::io::BufWriter::new(std::fs::File::create(&csv).unwrap());
+    recording_io::motive_csv::write_motive_csv(&mut file, &frames, 240.0, "Millimeters").unwrap();
+    drop(file);
+    let imported = dir.join("take.mcap");
+    let stdout = ok(mpf().args(["import", "motive-csv"]).arg(&csv).arg("--out").arg(&imported).args(["--rate", "240"]));
+    assert!(stdout.contains(&format!("{} frames of hand, object (Millimeters) at 240 Hz", frames.len())), "{stdout}");
+    let back = recording_io::read_recording(&imported, |_| true).unwrap();
+    assert_eq!(back.metadata["mpf.import"]["axes"], "Y-up -> Z-up: (x, y, z) -> (x, -z, y), orientations r q");
+    let out = dir.join("annotated.mcap");
+    ok(mpf().arg("annotate").arg(&imported).arg("--protocol").arg(&protocol).arg("--out").arg(&out));
+    let (expected, found) = (annotations(&truth), annotations(&out));
+    assert_eq!(found.len(), expected.len());
+    for (a, t) in found.iter().zip(&expected) {
+        assert_eq!((&a["object_id"], &a["preshape"]), (&t["object_id"], &t["preshape"]));
+    }
+    // Another rate than the session's is refused, with no output.
+    let refused = dir.join("refused.mcap");
+    let output = run(mpf().args(["import", "motive-csv"]).arg(&csv).arg("--out").arg(&refused).args(["--rate", "120"]));
+    assert!(!output.status.success() && !refused.exists());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("exported at 240 Hz, but the session should be 120 Hz"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

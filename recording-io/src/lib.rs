@@ -14,6 +14,7 @@
 
 mod bounded;
 mod foxglove;
+pub mod motive_csv;
 mod reader;
 mod recover;
 mod segments;

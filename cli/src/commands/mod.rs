@@ -7,6 +7,7 @@ mod doctor;
 mod echo;
 mod eval;
 mod graph;
+mod import;
 mod kinds;
 mod plot;
 mod preflight;
@@ -50,6 +51,7 @@ pub enum Command {
     Eval(eval::EvalArgs),
     Recover(recover::RecoverArgs),
     Annotate(annotate::AnnotateArgs),
+    Import(import::ImportArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -68,6 +70,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval::execute(args),
         Command::Recover(args) => recover::execute(args),
         Command::Annotate(args) => annotate::execute(args),
+        Command::Import(args) => import::execute(args),
     }
 }
 

@@ -1,0 +1,112 @@
+//! `mpf import`: takes a lab already has, as the MCAP a live capture gives.
+
+use anyhow::{bail, Context};
+use bus_types::{BusJson, TopicType};
+use recording_io::motive_csv::{MotiveCsv, UpAxis};
+use recording_io::{RecordingWriter, WriterOptions};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Import a take exported from OptiTrack Motive as CSV (rigid bodies; header on, Rotation
+/// Type = Quaternion) into the MCAP a live capture gives: mocap frames on `/rig/mocap` with
+/// every rigid body of the take (named as in Motive), Foxglove views, and an `mpf.import`
+/// record saying what was converted. Lengths become metres; Motive's Y-up world becomes mpf's
+/// Z-up one, (x, y, z) -> (x, -z, y), each body keeping its own axes. Then annotate it:
+///
+///   mpf import motive-csv take.csv --out take.mcap
+///   mpf annotate take.mcap --protocol pilot.toml --out take.annotated.mcap
+#[derive(Debug, clap::Args)]
+pub struct ImportArgs {
+    /// The format: `motive-csv`.
+    #[arg(value_parser = ["motive-csv"])]
+    pub format: String,
+    /// The take to import.
+    pub input: PathBuf,
+    /// The MCAP recording to write.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// The export's up axis (Motive's default is y; z for a Z-up export).
+    #[arg(long, default_value = "y", value_parser = ["y", "z"])]
+    pub up: String,
+    /// The frame rate the session should have (Hz): a take of another rate is refused.
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Leave out the Foxglove views.
+    #[arg(long)]
+    pub no_views: bool,
+}
+
+pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
+    let name = args.input.display().to_string();
+    let file = std::fs::File::open(&args.input).with_context(|| format!("cannot read {name}"))?;
+    let up = if args.up == "z" { UpAxis::Z } else { UpAxis::Y };
+    // Capture times from a fixed epoch: a take carries times from its own start only.
+    let base_ns = 1_700_000_000_000_000_000;
+    let mut csv = MotiveCsv::new(&name, std::io::BufReader::with_capacity(1 << 20, file), up, base_ns)?;
+    if let Some(rate) = args.rate {
+        if (csv.header.export_rate_hz - rate).abs() > 1e-6 * rate {
+            bail!(
+                "{name}: exported at {} Hz, but the session should be {rate} Hz; export the take at {rate} Hz (Export Frame Rate)",
+                csv.header.export_rate_hz
+            );
+        }
+    }
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let partial = args.out.with_extension("mcap.partial");
+    let mut writer =
+        RecordingWriter::create(&partial, WriterOptions { foxglove_views: !args.no_views, ..Default::default() })?;
+    writer.write_metadata(
+        "mpf.import",
+        BTreeMap::from([
+            ("source".to_string(), name.clone()),
+            ("format".to_string(), "motive-csv".to_string()),
+            ("units".to_string(), format!("{} -> metres", csv.header.units)),
+            (
+                "axes".to_string(),
+                if up == UpAxis::Y {
+                    "Y-up -> Z-up: (x, y, z) -> (x, -z, y), orientations r q"
+                } else {
+                    "Z-up, unchanged"
+                }
+                .to_string(),
+            ),
+            ("rate_hz".to_string(), csv.header.export_rate_hz.to_string()),
+            ("bodies".to_string(), csv.header.bodies.join(",")),
+        ]),
+    )?;
+    let progress = indicatif::ProgressBar::new_spinner().with_message(format!("importing {name}"));
+    let started = std::time::Instant::now();
+    let mut frames = 0u64;
+    let result = (|| -> anyhow::Result<()> {
+        while let Some(frame) = csv.next_frame()? {
+            writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
+            frames += 1;
+            if frames % 10_000 == 0 {
+                progress.set_message(format!("importing {name}: {frames} frames"));
+                progress.tick();
+            }
+        }
+        Ok(())
+    })();
+    progress.finish_and_clear();
+    if let Err(e) = result {
+        drop(writer);
+        let _ = std::fs::remove_file(&partial);
+        return Err(e);
+    }
+    writer.finish()?;
+    std::fs::rename(&partial, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let seconds = started.elapsed().as_secs_f64();
+    println!(
+        "{}: {frames} frames of {} ({}) at {} Hz from {name}, {:.0} frames/s",
+        args.out.display(),
+        csv.header.bodies.join(", "),
+        csv.header.units,
+        csv.header.export_rate_hz,
+        frames as f64 / seconds.max(1e-9)
+    );
+    Ok(ExitCode::SUCCESS)
+}
