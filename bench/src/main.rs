@@ -2,6 +2,7 @@
 //! `cargo build --release --workspace`, then `target/release/mpf-bench transport`.
 
 mod demo;
+mod import;
 mod inference;
 mod recording;
 mod soak;
@@ -35,6 +36,8 @@ enum Command {
     /// Logger throughput into MCAP (lock-stepped: nothing lost; free-running: what it keeps up
     /// with) and replay read throughput.
     Recording(recording::RecordingArgs),
+    /// `mpf import motive-csv` on a synthetic session in Motive's CSV layout: frames/s, memory.
+    Import(import::ImportArgs),
     /// The demo graph for a long run (30 min): each node's memory over time, growth per hour.
     Soak(soak::SoakArgs),
 }
@@ -64,5 +67,6 @@ fn main() -> anyhow::Result<()> {
         Command::Training(args) => training::run(args),
         Command::Recording(args) => recording::run(args),
         Command::Soak(args) => soak::run(args),
+        Command::Import(args) => import::run(args),
     }
 }
