@@ -152,3 +152,86 @@ fn a_motive_csv_take_imports_as_the_same_frames_and_annotates_as_the_truth() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("exported at 240 Hz, but the session should be 120 Hz"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_c3d_marker_take_imports_as_rigid_bodies_solved_from_their_markers() {
+    use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+    let dir = scratch("c3d");
+    let (_, raw, _) = sessions(&dir);
+    let recording = recording_io::read_recording(&raw, |_| true).unwrap();
+    let frames: Vec<bus_types::MocapFrame> = recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .take(2000)
+        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
+        .collect();
+    // Four markers on each body, at these places in its frame (m).
+    let local = [[0.03, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.05], [-0.02, -0.02, 0.01]];
+    let labels: Vec<String> =
+        ["hand", "object"].iter().flat_map(|b| (1..=4).map(move |i| format!("{b}_{i}"))).collect();
+    let markers: Vec<Vec<Option<[f64; 3]>>> = frames
+        .iter()
+        .enumerate()
+        .map(|(f, frame)| {
+            frame.bodies()[..2]
+                .iter()
+                .enumerate()
+                .flat_map(|(b, body)| {
+                    let pose = body.pose.to_isometry().unwrap();
+                    local.iter().enumerate().map(move |(m, l)| {
+                        // Frames 100-109: the hand keeps only two markers; frame 50 loses one.
+                        let hidden = b == 0 && ((100..110).contains(&f) && m >= 2 || f == 50 && m == 3);
+                        (body.is_valid() && !hidden).then(|| (pose * Point3::from(Vector3::from(*l))).coords.into())
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let c3d = dir.join("take.c3d");
+    recording_io::c3d::write_c3d(&c3d, &labels, &markers, 240.0).unwrap();
+    let set = dir.join("markers.toml");
+    std::fs::write(
+        &set,
+        "[body.hand]\nmarkers = [\"hand_1\", \"hand_2\", \"hand_3\", \"hand_4\"]\n[body.object]\nmarkers = [\"object_1\", \"object_2\", \"object_3\", \"object_4\"]\n",
+    )
+    .unwrap();
+    let out = dir.join("take.mcap");
+    let stdout = ok(mpf().args(["import", "c3d"]).arg(&c3d).arg("--markers").arg(&set).arg("--out").arg(&out));
+    assert!(stdout.contains("2000 frames at 240 Hz") && stdout.contains("hand: 10"), "{stdout}");
+    let imported: Vec<bus_types::MocapFrame> = recording_io::read_recording(&out, |_| true)
+        .unwrap()
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
+        .collect();
+    assert_eq!(imported.len(), frames.len());
+    // The solved body frame is the markers' centroid with the world's axes at the first frame:
+    // relative motion matches the truth to what the 0.1 mm resolution of the file allows.
+    let iso = |f: &bus_types::MocapFrame, b: usize| f.bodies()[b].pose.to_isometry().unwrap();
+    let centroid = Vector3::from([0.0025, 0.005, 0.015]);
+    let first_truth = iso(&frames[0], 0);
+    let first_solved = iso(&imported[0], 0);
+    for (f, (truth, solved)) in frames.iter().zip(&imported).enumerate() {
+        let body = &solved.bodies()[0];
+        if (100..110).contains(&f) {
+            assert!(!body.is_valid(), "frame {f}: two markers are not a pose");
+            continue;
+        }
+        assert!(body.is_valid() && body.mean_error_m < 2e-4, "frame {f}: residual {}", body.mean_error_m);
+        let moved_truth: UnitQuaternion<f64> = iso(truth, 0).rotation * first_truth.rotation.inverse();
+        let moved_solved: UnitQuaternion<f64> = iso(solved, 0).rotation * first_solved.rotation.inverse();
+        // 0.1 mm on markers 3-6 cm apart: a few milliradians.
+        assert!(moved_truth.angle_to(&moved_solved) < 6e-3, "frame {f}: {} rad", moved_truth.angle_to(&moved_solved));
+        let truth_centroid: Isometry3<f64> = iso(truth, 0) * nalgebra::Translation3::from(centroid);
+        assert!((truth_centroid.translation.vector - iso(solved, 0).translation.vector).norm() < 3e-4, "frame {f}");
+    }
+    // A marker set naming a marker the file lacks: the error says which, and nothing is written.
+    std::fs::write(&set, "[body.hand]\nmarkers = [\"hand_1\", \"hand_2\", \"glove_3\"]\n").unwrap();
+    let refused = dir.join("refused.mcap");
+    let output = run(mpf().args(["import", "c3d"]).arg(&c3d).arg("--markers").arg(&set).arg("--out").arg(&refused));
+    assert!(!output.status.success() && !refused.exists());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("names marker `glove_3`, which the file does not have"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -13,6 +13,7 @@
 //! `timestamp` = capture time on every view of one frame.
 
 mod bounded;
+pub mod c3d;
 mod foxglove;
 pub mod motive_csv;
 mod reader;

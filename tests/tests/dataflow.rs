@@ -734,3 +734,46 @@ fn replaying_faster_gives_the_same_estimates_and_predictions() {
     assert_eq!(predictions.len(), 720);
     assert_eq!(predictions, fast_predictions, "nor do the predictions");
 }
+
+#[test]
+fn ctrl_c_during_start_up_is_an_interruption_not_a_failed_node() {
+    use std::io::BufRead;
+    let scratch = Scratch::new("startint");
+    let id = run_id("startint");
+    let output = scratch.path.join("out.mcap");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/demo.toml", "--run-id", &id, "--duration", "20s", "--set"]);
+    command.arg(format!("logger.config.file={}", output.display()));
+    command.env("RUST_LOG", "info").stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    let mut child = command.spawn().unwrap();
+    // Read the launcher's log as it comes (and to its end, so it never writes to a closed pipe).
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let (lines, received) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in stderr.lines().map_while(Result::ok) {
+            let _ = lines.send(line);
+        }
+    });
+    let mut log = Vec::new();
+    while let Ok(line) = received.recv_timeout(Duration::from_secs(30)) {
+        // Nodes start sinks first: the logger is up, the source is not yet.
+        let first_started = line.contains("node started");
+        log.push(line);
+        if first_started {
+            // SAFETY: plain syscall on our own child.
+            unsafe {
+                libc::kill(child.id() as i32, libc::SIGINT);
+            }
+            break;
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    reader.join().unwrap();
+    log.extend(received.try_iter());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let started_source = log.iter().any(|l| l.contains("node started") && l.contains("node=source"));
+    assert!(!started_source, "interrupted before the source started: {log:?}");
+    assert!(out.status.success(), "an interruption is not a failure: {stdout}");
+    assert!(stdout.contains("stopped: interrupted (Ctrl-C or a signal)"), "{stdout}");
+    assert!(!stdout.contains("RequiredNodeFailed") && !stdout.contains("FAILED"), "{stdout}");
+}

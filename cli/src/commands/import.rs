@@ -8,18 +8,26 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Import a take exported from OptiTrack Motive as CSV (rigid bodies; header on, Rotation
-/// Type = Quaternion) into the MCAP a live capture gives: mocap frames on `/rig/mocap` with
-/// every rigid body of the take (named as in Motive), Foxglove views, and an `mpf.import`
-/// record saying what was converted. Lengths become metres; Motive's Y-up world becomes mpf's
-/// Z-up one, (x, y, z) -> (x, -z, y), each body keeping its own axes. Then annotate it:
+/// Import a take into the MCAP a live capture gives: mocap frames on `/rig/mocap`, Foxglove
+/// views, and an `mpf.import` record saying what was converted.
+///
+/// `motive-csv`: OptiTrack Motive's CSV export of rigid bodies (header on, Rotation Type =
+/// Quaternion), every body named as in Motive. Lengths become metres; Motive's Y-up world
+/// becomes mpf's Z-up one, (x, y, z) -> (x, -z, y), each body keeping its own axes.
+///
+/// `c3d`: a C3D marker file and a marker set (`--markers`: `[body.<name>] markers = [...]`,
+/// optionally `local_mm` positions) saying which markers form each body; each body's pose is
+/// solved from its markers per frame (Kabsch), its RMS residual kept as its mean error; a body
+/// with fewer than 3 markers seen (or a residual over `max_residual_mm`, default 5) is
+/// untracked in that frame, and the counts are printed. Z-up, POINT:UNITS into metres.
 ///
 ///   mpf import motive-csv take.csv --out take.mcap
+///   mpf import c3d take.c3d --markers markers.toml --out take.mcap
 ///   mpf annotate take.mcap --protocol pilot.toml --out take.annotated.mcap
 #[derive(Debug, clap::Args)]
 pub struct ImportArgs {
-    /// The format: `motive-csv`.
-    #[arg(value_parser = ["motive-csv"])]
+    /// The format: `motive-csv` or `c3d`.
+    #[arg(value_parser = ["motive-csv", "c3d"])]
     pub format: String,
     /// The take to import.
     pub input: PathBuf,
@@ -35,15 +43,75 @@ pub struct ImportArgs {
     /// Leave out the Foxglove views.
     #[arg(long)]
     pub no_views: bool,
+    /// The marker set of a C3D take (TOML): which markers form each rigid body.
+    #[arg(long)]
+    pub markers: Option<PathBuf>,
+}
+
+/// Capture times from a fixed epoch: a take carries times from its own start only.
+const BASE_NS: u64 = 1_700_000_000_000_000_000;
+
+fn import_c3d(args: &ImportArgs) -> anyhow::Result<ExitCode> {
+    let Some(markers) = &args.markers else {
+        bail!("a C3D take needs --markers FILE: which markers form each rigid body (`[body.hand] markers = [...]`)");
+    };
+    let text = std::fs::read_to_string(markers).with_context(|| format!("cannot read {}", markers.display()))?;
+    let set: recording_io::c3d::MarkerSet =
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", markers.display()))?;
+    let started = std::time::Instant::now();
+    let (frames, report) = recording_io::c3d::read_c3d(&args.input, &set, BASE_NS)?;
+    if let Some(rate) = args.rate {
+        if (report.rate_hz - rate).abs() > 1e-3 * rate {
+            bail!("{}: recorded at {} Hz, but the session should be {rate} Hz", args.input.display(), report.rate_hz);
+        }
+    }
+    let partial = args.out.with_extension("mcap.partial");
+    let mut writer =
+        RecordingWriter::create(&partial, WriterOptions { foxglove_views: !args.no_views, ..Default::default() })?;
+    let untracked: Vec<String> = report.untracked.iter().map(|(b, n)| format!("{b}: {n}")).collect();
+    writer.write_metadata(
+        "mpf.import",
+        BTreeMap::from([
+            ("source".to_string(), args.input.display().to_string()),
+            ("format".to_string(), "c3d".to_string()),
+            ("marker_set".to_string(), markers.display().to_string()),
+            ("units".to_string(), format!("{} -> metres", report.units)),
+            ("axes".to_string(), "Z-up, unchanged".to_string()),
+            ("rate_hz".to_string(), report.rate_hz.to_string()),
+            ("untracked_frames".to_string(), untracked.join(", ")),
+        ]),
+    )?;
+    for frame in &frames {
+        writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
+    }
+    writer.finish()?;
+    std::fs::rename(&partial, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let residuals: Vec<String> =
+        report.worst_residual_m.iter().map(|(b, r)| format!("{b} {:.2} mm", r * 1000.0)).collect();
+    println!(
+        "{}: {} frames at {} Hz from {}, {:.0} frames/s; worst residual: {}; untracked frames (too few markers or too large a residual): {}",
+        args.out.display(),
+        frames.len(),
+        report.rate_hz,
+        args.input.display(),
+        frames.len() as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        residuals.join(", "),
+        if untracked.is_empty() { "none".to_string() } else { untracked.join(", ") }
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    if args.format == "c3d" {
+        return import_c3d(&args);
+    }
     let name = args.input.display().to_string();
     let file = std::fs::File::open(&args.input).with_context(|| format!("cannot read {name}"))?;
     let up = if args.up == "z" { UpAxis::Z } else { UpAxis::Y };
-    // Capture times from a fixed epoch: a take carries times from its own start only.
-    let base_ns = 1_700_000_000_000_000_000;
-    let mut csv = MotiveCsv::new(&name, std::io::BufReader::with_capacity(1 << 20, file), up, base_ns)?;
+    let mut csv = MotiveCsv::new(&name, std::io::BufReader::with_capacity(1 << 20, file), up, BASE_NS)?;
     if let Some(rate) = args.rate {
         if (csv.header.export_rate_hz - rate).abs() > 1e-6 * rate {
             bail!(
