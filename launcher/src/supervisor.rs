@@ -357,7 +357,10 @@ impl Supervisor {
                 if let Some(exit) = node.try_reap() {
                     tracing::info!(node = %node.id, "stopped ({exit})");
                     if node.status == NodeStatus::Running {
-                        node.status = if exit == ExitKind::Success { NodeStatus::Finished } else { NodeStatus::Failed };
+                        // Dying of the SIGTERM it was sent (a node still starting, before its
+                        // handler is in place) is the stop it was asked for, not a failure.
+                        let stopped = matches!(exit, ExitKind::Success | ExitKind::Signal(libc::SIGTERM));
+                        node.status = if stopped { NodeStatus::Finished } else { NodeStatus::Failed };
                     }
                     break;
                 }
