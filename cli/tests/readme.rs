@@ -71,3 +71,68 @@ fn the_tour_uses_real_subcommands() {
     }
     assert!(checked >= 8, "the tour lists the commands");
 }
+
+/// The `mpf ...` commands of a text: continuation lines joined, comments and placeholders
+/// (`<run>`) left out, split into words.
+fn commands_in(text: &str, prefixes: &[&str]) -> Vec<Vec<String>> {
+    let mut found = Vec::new();
+    let mut pending: Option<String> = None;
+    for line in text.lines() {
+        let line = line.trim();
+        let joined = match pending.take() {
+            Some(head) => format!("{head} {line}"),
+            None => match prefixes.iter().find_map(|p| line.strip_prefix(p)) {
+                Some(rest) => format!("mpf {rest}"),
+                None => continue,
+            },
+        };
+        if let Some(head) = joined.strip_suffix('\\') {
+            pending = Some(head.trim().to_string());
+            continue;
+        }
+        let command = joined.split(" #").next().unwrap_or_default();
+        if command.contains('<') || command.contains('[') || command.contains("...") {
+            continue; // a pattern with placeholders, not a command
+        }
+        found.push(command.split_whitespace().map(String::from).collect());
+    }
+    found
+}
+
+fn assert_parses(words: &[String], source: &str) {
+    if let Err(e) = <mpf::Cli as clap::Parser>::try_parse_from(words) {
+        panic!("{source}: `{}` does not parse:\n{e}", words.join(" "));
+    }
+}
+
+#[test]
+fn every_readme_command_parses() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let code: String = readme
+        .split("```")
+        .enumerate()
+        .filter(|(i, _)| i % 2 == 1)
+        .map(|(_, block)| block)
+        .collect::<Vec<_>>()
+        .join("\n");
+    let commands = commands_in(&code, &["target/release/mpf ", "mpf "]);
+    assert!(commands.len() >= 15, "{} commands", commands.len());
+    for words in commands {
+        assert_parses(&words, "README.md");
+    }
+}
+
+#[test]
+fn every_help_example_parses() {
+    let mut command = mpf::Cli::command();
+    command.build();
+    let mut checked = 0;
+    for sub in command.get_subcommands_mut() {
+        let help = sub.render_long_help().to_string();
+        for words in commands_in(&help, &["mpf "]) {
+            assert_parses(&words, &format!("mpf {} --help", sub.get_name()));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 15, "{checked} examples");
+}

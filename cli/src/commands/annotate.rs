@@ -27,6 +27,7 @@ use std::process::ExitCode;
 ///   mpf annotate raw.mcap --protocol raw.protocol.toml --out annotated.mcap
 ///   mpf annotate raw.mcap --protocol raw.protocol.toml --out annotated.mcap --fix fixes.toml
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct AnnotateArgs {
     /// The recording (mocap frames of the hand and the object).
     pub input: PathBuf,

@@ -11,6 +11,7 @@ use std::time::Duration;
 ///
 /// Example: mpf attach 1a2b3c4d pipelines/attach-logger.toml
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct AttachArgs {
     /// The run: its id, a unique id prefix, or its pipeline name (see `mpf ps`).
     pub run: String,

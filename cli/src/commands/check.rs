@@ -8,6 +8,7 @@ use std::process::ExitCode;
 ///
 /// Example: mpf check pipelines/flow.toml --set source.config.speed=2
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct CheckArgs {
     #[command(flatten)]
     pub pipeline: PipelineArgs,

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 ///
 /// Example: mpf echo 1a2b3c4d transformer.hand_in_object --count 5
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct EchoArgs {
     /// The run: its id, a unique id prefix, or its pipeline name (see `mpf ps`).
     pub run: String,

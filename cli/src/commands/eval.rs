@@ -21,12 +21,14 @@ use std::process::ExitCode;
 /// out), `subject` (leave one subject out, every subject in turn).
 ///
 /// Examples:
-///   mpf eval --data recordings/full.mcap --protocol point,trial --input 7d,3d --out-dir results/main
-///   mpf eval --data recordings/full.mcap --k 1,5,10,20,50,100 --input 3d,7d --noise none,default \
+///   mpf eval --data recordings/full.mcap --protocol point,trial --inputs 7d,3d --out-dir results/main
+///   mpf eval --data recordings/full.mcap --ks 1,5,10,20,50,100 --inputs 3d,7d --noises none,default \
 ///            --protocol point,trial --out-dir results/paper-table
+///   mpf eval --data day1.annotated.mcap,day2.annotated.mcap --protocol trial,subject --out-dir results/lab
 ///   mpf eval --data my-session.mcap --model models/mpfnet-7d-k100.safetensors --out-dir results/mine
-///            (a trained model on every reach of a recording: no training, no protocol)
+///   (the last: a trained model on every reach of a recording; no training, no protocol)
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct EvalArgs {
     /// Recordings with mocap frames and trial annotations; several at once (one per subject or
     /// day): `--data a.mcap,b.mcap`.

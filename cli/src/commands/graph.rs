@@ -7,6 +7,7 @@ use std::process::ExitCode;
 ///
 /// Example: mpf graph pipelines/flow.toml --format dot | dot -Tpng > flow.png
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct GraphArgs {
     #[command(flatten)]
     pub pipeline: PipelineArgs,

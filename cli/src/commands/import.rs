@@ -25,6 +25,7 @@ use std::process::ExitCode;
 ///   mpf import c3d take.c3d --markers markers.toml --out take.mcap
 ///   mpf annotate take.mcap --protocol pilot.toml --out take.annotated.mcap
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct ImportArgs {
     /// The format: `motive-csv` or `c3d`.
     #[arg(value_parser = ["motive-csv", "c3d"])]

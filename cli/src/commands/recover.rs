@@ -12,6 +12,7 @@ use std::process::ExitCode;
 ///   mpf recover recordings/runs/demo.mcap
 ///   mpf recover killed.mcap --out killed.recovered.mcap
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct RecoverArgs {
     /// The damaged recording.
     pub file: PathBuf,

@@ -15,6 +15,7 @@ use std::time::Duration;
 ///   mpf run pipelines/flow.toml
 ///   mpf run pipelines/flow.toml --duration 10s --set source.config.speed=2.0
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct RunArgs {
     #[command(flatten)]
     pub pipeline: PipelineArgs,

@@ -21,6 +21,7 @@ use synthetic_rig::{Session, SessionOptions};
 ///   mpf synth --out small.mcap --objects mug,tomato_soup_can --trials 12
 ///   mpf synth --out raw.mcap --trials 40 --no-annotations --protocol-out raw.protocol.toml
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct SynthArgs {
     /// Output MCAP file.
     #[arg(long, short)]

@@ -19,6 +19,7 @@ use std::process::ExitCode;
 ///   mpf synth --out recordings/full.mcap --no-views
 ///   mpf train --data recordings/full.mcap --out models/mpfnet-7d-k100.safetensors --hidden 128,128,128,128 --epochs 30 --sequence
 #[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
 pub struct TrainArgs {
     /// Recordings with mocap frames and trial annotations (`mpf synth` or `mpf annotate`
     /// writes them); several at once (one per subject or day): `--data a.mcap,b.mcap`.
