@@ -267,7 +267,8 @@ fn two_ctrl_c_a_few_ms_apart_still_leave_a_complete_recording() {
 fn mpf_echo_stops_with_its_run() {
     let scratch = Scratch::new("echo");
     let recording = scratch.path.join("in.mcap");
-    write_reach_recording(&recording, 480, 240.0); // 2 s
+    // 4 s: on a loaded machine (the whole suite at once) echo can take a second to attach.
+    write_reach_recording(&recording, 960, 240.0);
     let output = scratch.path.join("out.mcap");
     let pipeline = write_pipeline(&scratch.path, "flow.toml", &flow_pipeline(&recording, &output, 1.0, ""));
     let id = run_id("echo");

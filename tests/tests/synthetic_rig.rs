@@ -88,11 +88,12 @@ file = "{}"
         {
             assert_eq!(a[key], b[key], "{key}");
         }
-        // The phases keep their durations on the live clock (speed 3).
+        // The phases keep their recorded durations at any speed (this run: speed 3), as the
+        // capture clock keeps the recorded spacing; only the release is faster.
         let span = |t: &serde_json::Value, k: &str| {
             t[k].as_u64().unwrap() as f64 - t["rest_start_ns"].as_u64().unwrap() as f64
         };
-        assert!((span(b, "contact_ns") - span(a, "contact_ns") / 3.0).abs() < 1e6);
+        assert!((span(b, "contact_ns") - span(a, "contact_ns")).abs() < 1e6);
     }
     assert_eq!(live.metadata["mpf.logger"]["total.gaps"], "0");
 }
