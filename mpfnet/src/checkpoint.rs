@@ -203,8 +203,40 @@ fn push_network(buffers: &mut Buffers, prefix: &str, network: &Network) {
     }
 }
 
+/// The same safetensors file with its JSON header's keys sorted: safetensors writes the
+/// metadata from a `HashMap`, whose order changes from one call to the next, so the same model
+/// gave different bytes. The header stays padded with spaces to a multiple of 8 bytes, as
+/// safetensors pads it; the tensor offsets are relative to its end, so they still hold.
+fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+    fn sorted(value: serde_json::Value) -> serde_json::Value {
+        match value {
+            serde_json::Value::Object(map) => {
+                let ordered: BTreeMap<String, serde_json::Value> =
+                    map.into_iter().map(|(k, v)| (k, sorted(v))).collect();
+                serde_json::Value::Object(ordered.into_iter().collect())
+            }
+            other => other,
+        }
+    }
+    let length = bytes.get(..8).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize);
+    let Some(header) = length.and_then(|n| bytes.get(8..8 + n)) else {
+        return Err("safetensors wrote no header".into());
+    };
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|e| e.to_string())?;
+    let mut text = serde_json::to_vec(&sorted(value)).map_err(|e| e.to_string())?;
+    while text.len() % 8 != 0 {
+        text.push(b' ');
+    }
+    let rest = &bytes[8 + header.len()..];
+    let mut out = Vec::with_capacity(8 + text.len() + rest.len());
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(rest);
+    Ok(out)
+}
+
 impl ModelFile {
-    /// Serialises to safetensors bytes.
+    /// Serialises to safetensors bytes (the same model, the same bytes).
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let mut buffers: Buffers = Vec::new();
         let mut objects_meta = Vec::new();
@@ -257,7 +289,8 @@ impl ModelFile {
         metadata.insert("train_config".into(), serde_json::to_string(&self.train_config).unwrap_or_default());
         metadata.insert("dataset_hash".into(), self.dataset_hash.clone());
         metadata.insert("notes".into(), serde_json::to_string(&self.notes).unwrap_or_default());
-        safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())
+        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())?;
+        canonical_header(bytes)
     }
 
     /// Writes the file.
@@ -450,6 +483,11 @@ mod tests {
         let m = model();
         let back = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap();
         assert_eq!(back, m);
+        // The same model, the same bytes, whatever order safetensors put its metadata in.
+        let first = m.to_bytes().unwrap();
+        for _ in 0..8 {
+            assert_eq!(m.to_bytes().unwrap(), first);
+        }
         // With a sequence head (16 inputs, 4 classes + 9 regressed outputs).
         let mut m = model();
         m.objects[0].sequence = Some(SequenceHead {
