@@ -36,6 +36,17 @@ fn annotations(path: &Path) -> Vec<serde_json::Value> {
     recording.messages.iter().filter(|m| m.schema_name == "mpf.TrialAnnotation.v1").map(|m| m.json().unwrap()).collect()
 }
 
+/// Every mocap frame of a recording.
+fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
+    let recording = recording_io::read_recording(path, |_| true).unwrap();
+    recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
+        .collect()
+}
+
 /// The truth (annotated), the same session without annotations, and its protocol.
 fn sessions(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     let (truth, raw, protocol) = (dir.join("truth.mcap"), dir.join("raw.mcap"), dir.join("raw.protocol.toml"));
@@ -122,13 +133,7 @@ fn a_motive_csv_take_imports_as_the_same_frames_and_annotates_as_the_truth() {
     let dir = scratch("csv");
     let (truth, raw, protocol) = sessions(&dir);
     // The raw session as Motive would export it: Y-up, millimetres.
-    let recording = recording_io::read_recording(&raw, |_| true).unwrap();
-    let frames: Vec<bus_types::MocapFrame> = recording
-        .messages
-        .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect();
+    let frames = mocap_frames(&raw);
     let csv = dir.join("take.csv");
     let mut file = std::io::BufWriter::new(std::fs::File::create(&csv).unwrap());
     recording_io::motive_csv::write_motive_csv(&mut file, &frames, 240.0, "Millimeters").unwrap();
@@ -158,14 +163,8 @@ fn a_c3d_marker_take_imports_as_rigid_bodies_solved_from_their_markers() {
     use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
     let dir = scratch("c3d");
     let (_, raw, _) = sessions(&dir);
-    let recording = recording_io::read_recording(&raw, |_| true).unwrap();
-    let frames: Vec<bus_types::MocapFrame> = recording
-        .messages
-        .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
-        .take(2000)
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect();
+    let mut frames = mocap_frames(&raw);
+    frames.truncate(2000);
     // Four markers on each body, at these places in its frame (m).
     let local = [[0.03, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.05], [-0.02, -0.02, 0.01]];
     let labels: Vec<String> =
@@ -199,13 +198,7 @@ fn a_c3d_marker_take_imports_as_rigid_bodies_solved_from_their_markers() {
     let out = dir.join("take.mcap");
     let stdout = ok(mpf().args(["import", "c3d"]).arg(&c3d).arg("--markers").arg(&set).arg("--out").arg(&out));
     assert!(stdout.contains("2000 frames at 240 Hz") && stdout.contains("hand: 10"), "{stdout}");
-    let imported: Vec<bus_types::MocapFrame> = recording_io::read_recording(&out, |_| true)
-        .unwrap()
-        .messages
-        .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect();
+    let imported = mocap_frames(&out);
     assert_eq!(imported.len(), frames.len());
     // The solved body frame is the markers' centroid with the world's axes at the first frame:
     // relative motion matches the truth to what the 0.1 mm resolution of the file allows.

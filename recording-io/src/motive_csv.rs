@@ -43,6 +43,17 @@ pub struct CsvHeader {
     pub bodies: Vec<String>,
 }
 
+/// A rigid body's pose columns, (quantity, axis), in the order a Motive export writes them.
+const POSE_COLUMNS: [(&str, &str); 7] = [
+    ("Rotation", "X"),
+    ("Rotation", "Y"),
+    ("Rotation", "Z"),
+    ("Rotation", "W"),
+    ("Position", "X"),
+    ("Position", "Y"),
+    ("Position", "Z"),
+];
+
 struct BodyColumns {
     name: String,
     id: u32,
@@ -148,18 +159,7 @@ impl<R: BufRead> MotiveCsv<R> {
                 })
             };
             let mut columns = [0usize; 7];
-            for (k, (quantity, axis)) in [
-                ("Rotation", "X"),
-                ("Rotation", "Y"),
-                ("Rotation", "Z"),
-                ("Rotation", "W"),
-                ("Position", "X"),
-                ("Position", "Y"),
-                ("Position", "Z"),
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            for (k, (quantity, axis)) in POSE_COLUMNS.into_iter().enumerate() {
                 columns[k] = find(quantity, axis).ok_or_else(|| {
                     csv.error(&format!("rigid body `{name}` has no `{quantity} {axis}` column; export its rotation (as a quaternion) and position"))
                 })?;
@@ -303,16 +303,7 @@ pub fn write_motive_csv(
     let mut rows: [String; 5] =
         [",Type".into(), ",Name".into(), ",ID".into(), ",".into(), "Frame,Time (Seconds)".into()];
     for (name, id) in &names {
-        for (quantity, axis) in [
-            ("Rotation", "X"),
-            ("Rotation", "Y"),
-            ("Rotation", "Z"),
-            ("Rotation", "W"),
-            ("Position", "X"),
-            ("Position", "Y"),
-            ("Position", "Z"),
-            ("Mean Marker Error", ""),
-        ] {
+        for (quantity, axis) in POSE_COLUMNS.into_iter().chain([("Mean Marker Error", "")]) {
             for (row, value) in rows.iter_mut().zip(["Rigid Body", name.as_str(), &id.to_string(), quantity, axis]) {
                 row.push(',');
                 row.push_str(value);

@@ -60,6 +60,8 @@ struct Loaded {
     /// Annotations the file already carries (compared with the protocol).
     existing: Vec<TrialAnnotation>,
     frames_topic: String,
+    /// The input carries Foxglove views (`/tf`): the copy gets them too.
+    views: bool,
 }
 
 fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loaded> {
@@ -70,12 +72,14 @@ fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loade
         object: Vec::new(),
         existing: Vec::new(),
         frames_topic: String::new(),
+        views: false,
     };
     let mut failure = None;
     let (_, damage) = recording_io::stream_session(path, |m| {
         if failure.is_some() {
             return;
         }
+        loaded.views |= m.topic == "/tf";
         if m.schema_name == TopicType::TrialAnnotation.type_name() {
             if let Ok(a) = serde_json::from_slice(m.data)
                 .map_err(anyhow::Error::from)
@@ -207,9 +211,12 @@ fn annotation(loaded: &Loaded, planned: &capture_protocol::PlannedTrial, f: &Fra
 
 /// The annotated copy: every mpf-schema message of IN, with each annotation just before the
 /// first frame of its trial (readers take frames for the trials announced before them).
-fn write_copy(args: &AnnotateArgs, annotations: &[TrialAnnotation], protocol_text: &str) -> anyhow::Result<u64> {
-    let views =
-        recording_io::read_session(&args.input, |t| t == "/tf").map(|r| !r.messages.is_empty()).unwrap_or(false);
+fn write_copy(
+    args: &AnnotateArgs,
+    views: bool,
+    annotations: &[TrialAnnotation],
+    protocol_text: &str,
+) -> anyhow::Result<u64> {
     let options = WriterOptions { foxglove_views: views, ..Default::default() };
     let partial = args.out.with_extension("mcap.partial");
     let mut writer = RecordingWriter::create(&partial, options)?;
@@ -400,7 +407,7 @@ pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let report = write_report(&args, &loaded, &annotated, &protocol)?;
-    let written = write_copy(&args, &annotations, &text)?;
+    let written = write_copy(&args, loaded.views, &annotations, &text)?;
     println!(
         "{}: {} of {} planned trials annotated ({} frames at {:.0} Hz, {written} messages); {} flagged{}; review: {}",
         args.out.display(),

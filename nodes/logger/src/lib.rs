@@ -478,6 +478,18 @@ mod tests {
     use super::*;
     use bus_types::{BusJson, MocapFrame, TraceHeader};
 
+    /// A mocap frame on `source.mocap` with sequence `seq`, as the logger receives it.
+    fn mocap_sample(seq: u64) -> node_kit::AnySample {
+        let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
+        node_kit::AnySample {
+            topic: "source.mocap".into(),
+            ty: TopicType::MocapFrame,
+            trace: frame.trace,
+            json: frame.to_json(),
+            recv_ns: 20 + seq,
+        }
+    }
+
     #[test]
     fn counts_gaps_and_repeats_exactly() {
         let mut c = TopicCounts::default();
@@ -582,16 +594,7 @@ mod tests {
         assert_eq!(next_segment(&configured), (configured.clone(), vec![]));
         // First start writes 0..=9, then is killed before finishing its file.
         let mut first = Logger::create(&configured, WriterOptions::default(), BTreeMap::new()).unwrap();
-        let sample = |seq: u64| {
-            let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
-            node_kit::AnySample {
-                topic: "source.mocap".into(),
-                ty: TopicType::MocapFrame,
-                trace: frame.trace,
-                json: frame.to_json(),
-                recv_ns: 20 + seq,
-            }
-        };
+        let sample = mocap_sample;
         for seq in 0..10 {
             first.record(&sample(seq)).unwrap();
         }
@@ -626,16 +629,7 @@ mod tests {
         let run = BTreeMap::from([("run_id".to_string(), "r".to_string())]);
         let mut logger = Logger::create(&first_path, WriterOptions::default(), run.clone()).unwrap();
         logger.expect_topic("source.mocap", TopicType::MocapFrame, true);
-        let sample = |seq: u64| {
-            let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
-            node_kit::AnySample {
-                topic: "source.mocap".into(),
-                ty: TopicType::MocapFrame,
-                trace: frame.trace,
-                json: frame.to_json(),
-                recv_ns: 20 + seq,
-            }
-        };
+        let sample = mocap_sample;
         for seq in [0, 1, 3] {
             logger.record(&sample(seq)).unwrap();
         }
