@@ -10,7 +10,7 @@
 //! silently dropped or shifted.
 
 use crate::protocol::{PlannedTrial, Protocol};
-use motion_field::segment::{bridge_dropouts, kinematic_segments, speeds, SegmenterOptions};
+use motion_field::segment::{bridge_dropouts, kinematic_segments, movement_start, speeds, SegmenterOptions};
 
 /// What the annotator reads of a recording: per frame, its capture time, the hand's and the
 /// object's positions (world) and whether each was tracked.
@@ -88,6 +88,41 @@ pub enum Flag {
     },
     /// The hand was not tracked at some frame within the window around contact.
     DropoutAtContact,
+    /// Live: this reach started `seconds` after the last accepted one, far more than the
+    /// typical `typical_s`: a planned trial may have been left out.
+    LongPause {
+        seconds: f64,
+        typical_s: f64,
+    },
+    /// Live: this reach started only `seconds` after the last accepted one (typically
+    /// `typical_s`): a repeat, or a stray movement.
+    SoonAfter {
+        seconds: f64,
+        typical_s: f64,
+    },
+    /// Live: the protocol asks for another object than the last trial's, but the tracked object
+    /// has not moved (`moved_m`) since: a repeat of the last trial, or the old object left out.
+    ObjectUnchanged {
+        moved_m: f64,
+    },
+}
+
+impl Flag {
+    /// A short stable name (the console's status line, decision records, scripts).
+    pub fn code(&self) -> &'static str {
+        match self {
+            Flag::CountMismatch { .. } => "count-mismatch",
+            Flag::Skipped => "skipped",
+            Flag::Extra => "extra",
+            Flag::TooShort { .. } => "too-short",
+            Flag::TooLong { .. } => "too-long",
+            Flag::FarFromObject { .. } => "far-from-object",
+            Flag::DropoutAtContact => "dropout-at-contact",
+            Flag::LongPause { .. } => "long-pause",
+            Flag::SoonAfter { .. } => "soon-after",
+            Flag::ObjectUnchanged { .. } => "object-unchanged",
+        }
+    }
 }
 
 impl std::fmt::Display for Flag {
@@ -107,6 +142,19 @@ impl std::fmt::Display for Flag {
                 100.0 * limit_m
             ),
             Flag::DropoutAtContact => write!(f, "hand tracking lost at contact"),
+            Flag::LongPause { seconds, typical_s } => write!(
+                f,
+                "{seconds:.1} s since the last reach (typically {typical_s:.1} s): was a trial left out? [s] gives this reach the next trial's label"
+            ),
+            Flag::SoonAfter { seconds, typical_s } => write!(
+                f,
+                "only {seconds:.1} s since the last reach (typically {typical_s:.1} s): a repeat or a stray movement? [r] discards it"
+            ),
+            Flag::ObjectUnchanged { moved_m } => write!(
+                f,
+                "this trial's object is another, but the tracked object moved only {:.1} cm since the last trial: a repeat of it, or the old object still out? [r] discards it",
+                100.0 * moved_m
+            ),
         }
     }
 }
@@ -152,11 +200,11 @@ impl Annotated {
     }
 }
 
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub(crate) fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-fn median(values: &mut [f64]) -> f64 {
+pub(crate) fn median(values: &mut [f64]) -> f64 {
     if values.is_empty() {
         return 0.0;
     }
@@ -191,7 +239,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
         .enumerate()
         .map(|(i, s)| Frames {
             rest_start: rest_starts[i].min(s.start),
-            reach_start: s.start,
+            reach_start: movement_start(&v, s.start),
             contact: s.contact,
             end: rest_starts.get(i + 1).map(|r| r - 1).unwrap_or(n.saturating_sub(1)),
         })
@@ -213,27 +261,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
             _ => {}
         }
         if let Some(f) = frames {
-            let seconds = (track.capture_ns[f.contact] - track.capture_ns[f.reach_start]) as f64 / 1e9;
-            if seconds < options.min_reach_s {
-                flags.push(Flag::TooShort { seconds });
-            } else if seconds > options.max_reach_s {
-                flags.push(Flag::TooLong { seconds });
-            }
-            if let Some(p) = &planned_trial {
-                let half = protocol.catalogue.objects[p.object_id as usize].shape.half_extents();
-                // The origin is at the base: the object's far corner is within its full height.
-                let size = (half[0].powi(2) + half[1].powi(2) + (2.0 * half[2]).powi(2)).sqrt();
-                let limit_m = size + options.wrist_reach_m;
-                let distance_m = to_object[f.contact];
-                if distance_m > limit_m {
-                    flags.push(Flag::FarFromObject { distance_m, limit_m });
-                }
-            }
-            let window = (options.dropout_window_s * rate_hz).ceil() as usize;
-            let (lo, hi) = (f.contact.saturating_sub(window), (f.contact + window).min(n - 1));
-            if track.hand_valid[lo..=hi].iter().any(|valid| !valid) {
-                flags.push(Flag::DropoutAtContact);
-            }
+            flags.extend(reach_flags(track, &to_object, &f, planned_trial.as_ref(), protocol, options, rate_hz));
         }
         trials.push(FoundTrial { planned: planned_trial, frames, flags });
     }
@@ -242,6 +270,44 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
         flags.push(Flag::CountMismatch { found: reaches.len(), planned: planned.len() });
     }
     Annotated { trials, flags, rate_hz }
+}
+
+/// What is doubtful about one reach labelled `planned` (if labelled): its duration, a wrist
+/// farther from the object than the labelled object's size allows, tracking lost at contact.
+/// `to_object[i]` is the hand's distance to the object at frame `i` of `track`.
+pub(crate) fn reach_flags(
+    track: &SessionTrack,
+    to_object: &[f64],
+    f: &Frames,
+    planned: Option<&PlannedTrial>,
+    protocol: &Protocol,
+    options: &AnnotateOptions,
+    rate_hz: f64,
+) -> Vec<Flag> {
+    let mut flags = Vec::new();
+    let n = track.capture_ns.len();
+    let seconds = (track.capture_ns[f.contact] - track.capture_ns[f.reach_start]) as f64 / 1e9;
+    if seconds < options.min_reach_s {
+        flags.push(Flag::TooShort { seconds });
+    } else if seconds > options.max_reach_s {
+        flags.push(Flag::TooLong { seconds });
+    }
+    if let Some(p) = planned {
+        let half = protocol.catalogue.objects[p.object_id as usize].shape.half_extents();
+        // The origin is at the base: the object's far corner is within its full height.
+        let size = (half[0].powi(2) + half[1].powi(2) + (2.0 * half[2]).powi(2)).sqrt();
+        let limit_m = size + options.wrist_reach_m;
+        let distance_m = to_object[f.contact];
+        if distance_m > limit_m {
+            flags.push(Flag::FarFromObject { distance_m, limit_m });
+        }
+    }
+    let window = (options.dropout_window_s * rate_hz).ceil() as usize;
+    let (lo, hi) = (f.contact.saturating_sub(window), (f.contact + window).min(n - 1));
+    if track.hand_valid[lo..=hi].iter().any(|valid| !valid) {
+        flags.push(Flag::DropoutAtContact);
+    }
+    flags
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

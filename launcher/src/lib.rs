@@ -16,3 +16,4 @@ pub mod supervisor;
 
 pub use launch::{attach_to_run, run_pipeline, LaunchOptions, RunOutcome};
 pub use runs::{default_run_root, find_run, list_runs, RunRecord};
+pub use signals::{request_stop, stop_requests};

@@ -22,3 +22,8 @@ pub fn install() {
 pub fn stop_requests() -> usize {
     STOP_REQUESTS.load(Ordering::SeqCst)
 }
+
+/// A stop asked from inside the process (a console's quit key), as a signal would.
+pub fn request_stop() {
+    STOP_REQUESTS.fetch_add(1, Ordering::SeqCst);
+}

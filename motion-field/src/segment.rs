@@ -103,6 +103,17 @@ pub fn speeds(positions: &[[f64; 3]], rate_hz: f64, smoothing: usize) -> Vec<f64
         .collect()
 }
 
+/// Where a movement that the segmenter starts at `start` (its last frame under the rest
+/// speed) really began: back to the speed's local minimum. The speed grows slowly at first, so
+/// the rest threshold is crossed some 25 ms after the hand began to move (synthetic rig).
+pub fn movement_start(speeds: &[f64], start: usize) -> usize {
+    let mut k = start.min(speeds.len().saturating_sub(1));
+    while k > 0 && speeds[k - 1] <= speeds[k] {
+        k -= 1;
+    }
+    k
+}
+
 /// Reach segments found from kinematics alone. `object_distance[i]` is the hand's distance to
 /// the object at frame `i`.
 pub fn kinematic_segments(

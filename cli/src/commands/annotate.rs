@@ -186,27 +186,56 @@ fn apply_fixes(annotated: &mut Annotated, protocol: &Protocol, path: &Path) -> a
 /// The annotation of one labelled reach, in the recording's times.
 fn annotation(loaded: &Loaded, planned: &capture_protocol::PlannedTrial, f: &Frames) -> TrialAnnotation {
     let t = &loaded.track.capture_ns;
-    let (hand, object) = (loaded.hand[f.contact], loaded.object[f.contact]);
+    let times = [t[f.rest_start], t[f.reach_start], t[f.contact], t[f.end]];
+    trial_annotation(planned, times, loaded.hand[f.contact], loaded.object[f.contact])
+}
+
+/// The annotation of a reach labelled `planned`: `times` are the capture times of its first
+/// frame, reach start, contact and last frame; `hand` and `object` their world poses at contact.
+pub(crate) fn trial_annotation(
+    planned: &capture_protocol::PlannedTrial,
+    times: [u64; 4],
+    hand: Pose,
+    object: Pose,
+) -> TrialAnnotation {
     let grasp_in_object = match (hand.to_isometry(), object.to_isometry()) {
         (Ok(h), Ok(o)) => Pose::from_isometry(&(o.inverse() * h)),
         _ => Pose::IDENTITY,
     };
+    let [rest_start_ns, reach_start_ns, contact_ns, end_ns] = times;
     TrialAnnotation {
-        trace: bus_types::TraceHeader::new(u64::from(planned.index), t[f.rest_start]),
+        trace: bus_types::TraceHeader::new(u64::from(planned.index), rest_start_ns),
         trial: planned.index,
         subject: planned.subject,
         object_id: planned.object_id,
         preshape: planned.preshape,
         grasp_id: 0,
         placement: 0,
-        rest_start_ns: t[f.rest_start],
-        reach_start_ns: t[f.reach_start],
-        contact_ns: t[f.contact],
-        end_ns: t[f.end],
+        rest_start_ns,
+        reach_start_ns,
+        contact_ns,
+        end_ns,
         object_yaw_rad: 0.0,
         grasp_in_object,
         object_in_world: object,
     }
+}
+
+/// A protocol file, with the lab catalogue it names (beside it): the text and the parsed plan.
+pub(crate) fn load_protocol(path: &Path) -> anyhow::Result<(String, Protocol)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let lab = match Protocol::catalogue_file(&text) {
+        Some(name) => {
+            let lab_path = path.parent().unwrap_or(Path::new(".")).join(&name);
+            Some(
+                std::fs::read_to_string(&lab_path)
+                    .with_context(|| format!("cannot read the lab catalogue {}", lab_path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let protocol = Protocol::parse(&path.display().to_string(), &text, lab.as_deref())?;
+    Ok((text, protocol))
 }
 
 /// The annotated copy: every mpf-schema message of IN, with each annotation just before the
@@ -381,19 +410,7 @@ pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
     if args.out.canonicalize().ok().is_some() && args.out.canonicalize().ok() == args.input.canonicalize().ok() {
         bail!("--out {} is the input: annotate writes a copy and never modifies its input", args.out.display());
     }
-    let text =
-        std::fs::read_to_string(&args.protocol).with_context(|| format!("cannot read {}", args.protocol.display()))?;
-    let lab = match Protocol::catalogue_file(&text) {
-        Some(name) => {
-            let path = args.protocol.parent().unwrap_or(Path::new(".")).join(&name);
-            Some(
-                std::fs::read_to_string(&path)
-                    .with_context(|| format!("cannot read the lab catalogue {}", path.display()))?,
-            )
-        }
-        None => None,
-    };
-    let protocol = Protocol::parse(&args.protocol.display().to_string(), &text, lab.as_deref())?;
+    let (text, protocol) = load_protocol(&args.protocol)?;
     let loaded = load(&args.input, &args.hand_body, &args.object_body)?;
     check_existing(&loaded, &protocol, &args)?;
     let mut annotated = annotate(&loaded.track, &protocol, &AnnotateOptions::default());

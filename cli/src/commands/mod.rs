@@ -15,6 +15,7 @@ mod ps;
 mod reach_report;
 mod recover;
 mod run;
+mod session;
 mod synth;
 mod train;
 
@@ -52,6 +53,7 @@ pub enum Command {
     Recover(recover::RecoverArgs),
     Annotate(annotate::AnnotateArgs),
     Import(import::ImportArgs),
+    Session(session::SessionArgs),
 }
 
 /// Runs a parsed command line; the exit code says whether a required node failed.
@@ -71,6 +73,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Recover(args) => recover::execute(args),
         Command::Annotate(args) => annotate::execute(args),
         Command::Import(args) => import::execute(args),
+        Command::Session(args) => session::execute(args, &cli.run_dir),
     }
 }
 
