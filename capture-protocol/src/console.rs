@@ -214,6 +214,8 @@ pub struct Console<F> {
     /// The object (planned id, tracked position at contact) of the last accepted reach.
     last_accepted_object: Option<(u32, [f64; 3])>,
     pauses: Vec<f64>,
+    /// No frames will follow: a reach whose return has begun ends at the last frame.
+    stream_ended: bool,
     decisions: u32,
     tally: Tally,
 }
@@ -236,6 +238,7 @@ impl<F> Console<F> {
             last_accepted_start: None,
             last_accepted_object: None,
             pauses: Vec::new(),
+            stream_ended: false,
             decisions: resume.decisions,
             tally: resume.tally,
         };
@@ -335,6 +338,16 @@ impl<F> Console<F> {
         self.held.drain(..count).collect()
     }
 
+    /// The stream ended (a replay's end): a reach whose return has begun is complete at the
+    /// last frame, so it can still be decided.
+    pub fn end_of_stream(&mut self) {
+        self.update();
+        if self.phase == Phase::Returning {
+            self.stream_ended = true;
+            self.update();
+        }
+    }
+
     /// Re-segments the held frames: the phase, and a complete reach once the hand is back at rest.
     fn update(&mut self) {
         if self.pending.is_some() || matches!(self.phase, Phase::Paused | Phase::Finished) {
@@ -367,7 +380,8 @@ impl<F> Console<F> {
         let settle = ((self.options.settle_s * rate).ceil() as usize).max(1);
         let moved = (reach.contact..n).find(|&k| v[k] > seg.move_speed);
         let settled = moved
-            .and_then(|m| (m..n).find(|&k| k + settle <= n && v[k..k + settle].iter().all(|s| *s < seg.rest_speed)));
+            .and_then(|m| (m..n).find(|&k| k + settle <= n && v[k..k + settle].iter().all(|s| *s < seg.rest_speed)))
+            .or_else(|| moved.filter(|_| self.stream_ended).map(|_| n - 1));
         self.phase = match (moved, settled) {
             (None, _) => Phase::Contact,
             (Some(_), None) => Phase::Returning,

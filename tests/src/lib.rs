@@ -2,6 +2,8 @@
 //! directory, make small recordings, read MCAP files back. Every child is killed and reaped
 //! when its handle drops.
 
+pub mod terminal;
+
 use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
 use nalgebra::{Isometry3, Vector3};
 use std::path::{Path, PathBuf};

@@ -303,6 +303,7 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
             if !rig.running() && !stream_ended {
                 // A replay's end, or the rig's source gave up: what waits can still be decided.
                 stream_ended = true;
+                console.end_of_stream();
                 message = "the pipeline stopped (its source finished): decide what waits, then q".into();
                 redraw = true;
             }
