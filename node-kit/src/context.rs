@@ -114,6 +114,12 @@ where
         crate::Progress::open(&path, crate::start_number() <= 1).map(Some)
     }
 
+    /// Whether SIGINT or SIGTERM reached this process: once a bus node exists, iceoryx2's
+    /// handler owns them, so a process with its own loop (the capture console) asks here.
+    pub fn termination_requested(&self) -> bool {
+        self.node.wait(std::time::Duration::ZERO).is_err()
+    }
+
     /// Opens the single-topic input `name` with its declared type `T`.
     pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
         let input = self.spec.input(name)?;

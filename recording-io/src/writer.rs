@@ -81,8 +81,7 @@ impl RecordingWriter {
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, WriteError> {
-        let path = self.path.clone();
-        self.writer.as_mut().ok_or(WriteError::Finished { path })
+        self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })
     }
 
     fn channel(&mut self, topic: &str, schema_name: &str, schema: &[u8]) -> Result<u16, WriteError> {
@@ -152,7 +151,11 @@ impl RecordingWriter {
     ) -> Result<(), WriteError> {
         let topic = mcap_topic(bus_topic);
         let sequence = sample.pointer("/trace/origin_seq").and_then(|v| v.as_u64()).unwrap_or(0);
-        let schema = serde_json::to_vec(&ty.json_schema()).expect("schemas serialise");
+        // The schema is written once, with the channel: not built again for every message.
+        let schema = match self.channels.contains_key(&topic) {
+            true => Vec::new(),
+            false => serde_json::to_vec(&ty.json_schema()).expect("schemas serialise"),
+        };
         self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
         if self.options.foxglove_views {
             for view in views_of(ty, &topic, sample, &self.options.object_frame) {

@@ -22,6 +22,9 @@ impl Terminal {
         // SAFETY: openpty writes two descriptors we then own.
         let rc = unsafe { libc::openpty(&mut master, &mut slave, std::ptr::null_mut(), std::ptr::null(), &size) };
         assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+        // SAFETY: fcntl on the descriptor just opened. The child must not hold the master
+        // open (it would never see the terminal close).
+        unsafe { libc::fcntl(master, libc::F_SETFD, libc::FD_CLOEXEC) };
         // SAFETY: fresh descriptors from openpty, owned from here on.
         let (master, slave) = unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
         command

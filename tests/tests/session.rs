@@ -148,3 +148,117 @@ fn an_operator_captures_a_session_with_keys_survives_a_crash_and_resumes() {
     assert_eq!((session["accepted"].as_str(), session["flagged"].as_str()), ("5", "1"));
     assert_eq!(session["skipped"], "1");
 }
+
+/// The scripted operator's key for what the status line shows (the policy of
+/// `capture_protocol::scripted_decision`, read off the screen).
+fn operator_key(status: &BTreeMap<String, String>) -> &'static str {
+    let flags = &status["flags"];
+    if flags.contains("long-pause") {
+        "s"
+    } else if flags.contains("soon-after") || flags.contains("object-unchanged") {
+        "r"
+    } else if flags != "-" {
+        "f"
+    } else {
+        "a"
+    }
+}
+
+/// The live figure of issue 12: a synthetic session without annotations streamed through
+/// natnet-sim (NatNet over UDP, in real time) into `mpf session`, every reach decided by the
+/// scripted operator from the screen; scored against the session's own annotations. About
+/// 2.5 minutes for 60 trials: run it by name.
+///   MPF_LIVE_TRIALS=60 cargo test --release -p mpf-integration-tests --test session -- --ignored --nocapture
+#[test]
+#[ignore]
+fn live_capture_through_natnet_sim_against_the_truth() {
+    let trials: usize = std::env::var("MPF_LIVE_TRIALS").ok().and_then(|t| t.parse().ok()).unwrap_or(60);
+    let scratch = Scratch::new("live");
+    let run_root = scratch.path.join("runs");
+    let (raw, truth, plan) =
+        (scratch.path.join("raw.mcap"), scratch.path.join("truth.mcap"), scratch.path.join("plan.toml"));
+    let n = trials.to_string();
+    for (out, extra) in [(&raw, vec!["--no-annotations", "--protocol-out", plan.to_str().unwrap()]), (&truth, vec![])] {
+        let mut command = mpf(&run_root);
+        command.args(["synth", "--seed", "6", "--trials", &n, "--out"]).arg(out).args(extra);
+        assert!(command.status().unwrap().success());
+    }
+    let out = scratch.path.join("live.mcap");
+    let mut command = mpf(&run_root);
+    command
+        .arg("session")
+        .arg(&plan)
+        .args(["--pipeline", "pipelines/session-sim.toml", "--out"])
+        .arg(&out)
+        .arg("--set")
+        .arg(format!("motive.config.feed.file={}", raw.display()));
+    let mut term = Terminal::spawn(command, 40, 130);
+    let started = std::time::Instant::now();
+    let mut keys = BTreeMap::<&str, usize>::new();
+    loop {
+        let screen = term.wait_for(Duration::from_secs(30), |s| status_of(s).is_some()).unwrap();
+        let status = status_of(&screen).unwrap();
+        match status["phase"].as_str() {
+            "decide" => {
+                let key = operator_key(&status);
+                *keys.entry(key).or_default() += 1;
+                term.send(key);
+                let before = status.clone();
+                term.wait_for(Duration::from_secs(10), |s| status_of(s).is_some_and(|st| st != before)).unwrap();
+            }
+            "complete" => break,
+            _ if screen.contains("the pipeline stopped") => break,
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+        assert!(started.elapsed() < Duration::from_secs(60 + 5 * trials as u64), "the capture takes too long");
+    }
+    term.send("q");
+    assert!(term.wait_exit(WAIT).is_some_and(|s| s.success()), "{}", term.contents());
+
+    let annotations_of = |path: &Path| -> Vec<serde_json::Value> {
+        recording_io::read_session(path, |_| true)
+            .unwrap()
+            .messages
+            .iter()
+            .filter(|m| m.schema_name == TopicType::TrialAnnotation.type_name())
+            .map(|m| m.json().unwrap())
+            .collect()
+    };
+    let (found, truths) = (annotations_of(&out), annotations_of(&truth));
+    let by_trial: BTreeMap<u64, &serde_json::Value> =
+        truths.iter().map(|t| (t["trial"].as_u64().unwrap(), t)).collect();
+    let labels_right = found
+        .iter()
+        .filter(|a| {
+            let t = by_trial[&a["trial"].as_u64().unwrap()];
+            ["subject", "object_id", "preshape"].iter().all(|k| a[*k] == t[*k])
+        })
+        .count();
+    // The live clock is not the file's: remove the one offset between them (the median).
+    let at = |j: &serde_json::Value, key: &str| j[key].as_i64().unwrap();
+    let mut offsets: Vec<i64> = found
+        .iter()
+        .map(|a| at(a, "reach_start_ns") - at(by_trial[&a["trial"].as_u64().unwrap()], "reach_start_ns"))
+        .collect();
+    offsets.sort();
+    let offset = offsets.get(offsets.len() / 2).copied().unwrap_or(0);
+    let within = found
+        .iter()
+        .filter(|a| {
+            let t = by_trial[&a["trial"].as_u64().unwrap()];
+            let close = |key: &str| (at(a, key) - offset - at(t, key)).abs() <= 50_000_000;
+            close("reach_start_ns") && close("contact_ns")
+        })
+        .count();
+    let pct = |k: usize, of: usize| 100.0 * k as f64 / of.max(1) as f64;
+    println!(
+        "live capture via natnet-sim: {} of {trials} trials annotated ({:.1} %), {within} within 50 ms at reach start and contact ({:.1} %), {labels_right} labels right ({:.1} %); keys {keys:?}",
+        found.len(),
+        pct(found.len(), trials),
+        pct(within, found.len()),
+        pct(labels_right, found.len())
+    );
+    assert!(found.len() * 100 >= trials * 99, "found {} of {trials}", found.len());
+    assert!(within * 100 >= found.len() * 95);
+    assert_eq!(labels_right, found.len());
+}

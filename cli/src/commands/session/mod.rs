@@ -297,7 +297,7 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
                     }
                 }
             }
-            if launcher::stop_requests() > 0 {
+            if launcher::stop_requests() > 0 || context.termination_requested() {
                 return Ok("interrupted");
             }
             if !rig.running() && !stream_ended {
