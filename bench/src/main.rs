@@ -36,7 +36,8 @@ enum Command {
     /// Logger throughput into MCAP (lock-stepped: nothing lost; free-running: what it keeps up
     /// with) and replay read throughput.
     Recording(recording::RecordingArgs),
-    /// `mpf import motive-csv` on a synthetic session in Motive's CSV layout: frames/s, memory.
+    /// `mpf import motive-csv` (or `c3d`) on a synthetic session in Motive's CSV layout (or as a
+    /// C3D marker file): frames/s, memory.
     Import(import::ImportArgs),
     /// The demo graph for a long run (30 min): each node's memory over time, growth per hour.
     Soak(soak::SoakArgs),

@@ -519,3 +519,100 @@ mod tests {
         assert!(back.bodies[0].pose.validate().is_err());
     }
 }
+
+/// The bytes of a frame's JSON view written straight from the frame: the same bytes as
+/// `serde_json::to_vec(&frame.to_json())` (keys in the same sorted order, `mean_error_m` widened
+/// to f64 as the view does, NaN as null), without building the `Value` tree, which is most of
+/// the cost of recording a frame (an import, a capture session).
+pub fn mocap_frame_json_bytes(frame: &MocapFrame, out: &mut Vec<u8>) {
+    #[derive(serde::Serialize)]
+    struct PoseOut<'a> {
+        rotation_xyzw: &'a [f64; 4],
+        translation: &'a [f64; 3],
+    }
+    #[derive(serde::Serialize)]
+    struct BodyOut<'a> {
+        flags: u32,
+        id: u32,
+        mean_error_m: f64,
+        name: String,
+        pose: PoseOut<'a>,
+        valid: bool,
+    }
+    #[derive(serde::Serialize)]
+    struct StampOut {
+        node: String,
+        recv_ns: u64,
+        send_ns: u64,
+    }
+    #[derive(serde::Serialize)]
+    struct TraceOut {
+        capture_ns: u64,
+        origin_seq: u64,
+        stamps: Vec<StampOut>,
+    }
+    #[derive(serde::Serialize)]
+    struct FrameOut<'a> {
+        bodies: Vec<BodyOut<'a>>,
+        frame_number: u64,
+        trace: TraceOut,
+    }
+    let view = FrameOut {
+        bodies: frame
+            .bodies()
+            .iter()
+            .map(|b| BodyOut {
+                flags: b.flags,
+                id: b.id,
+                mean_error_m: f64::from(b.mean_error_m),
+                name: b.name.as_string(),
+                pose: PoseOut { rotation_xyzw: &b.pose.rotation_xyzw, translation: &b.pose.translation },
+                valid: b.is_valid(),
+            })
+            .collect(),
+        frame_number: frame.frame_number,
+        trace: TraceOut {
+            capture_ns: frame.trace.capture_ns,
+            origin_seq: frame.trace.origin_seq,
+            stamps: frame
+                .trace
+                .stamps()
+                .iter()
+                .map(|s| StampOut { node: s.node.as_string(), recv_ns: s.recv_ns, send_ns: s.send_ns })
+                .collect(),
+        },
+    };
+    serde_json::to_writer(out, &view).expect("a frame's view always serialises");
+}
+
+#[cfg(test)]
+mod direct_bytes_tests {
+    use super::*;
+    use crate::{FixedName, RigidBody, StageStamp};
+
+    #[test]
+    fn a_frame_written_directly_is_byte_for_byte_its_json_view() {
+        let mut frame = MocapFrame { frame_number: 77, n_bodies: 2, ..Default::default() };
+        frame.trace = TraceHeader::new(5, 1_767_225_600_123_456_789);
+        frame.trace.push_stamp(StageStamp { node: FixedName::new("source"), recv_ns: 3, send_ns: 4 });
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: crate::flags::VALID,
+            mean_error_m: 0.000_37,
+            reserved: 0,
+            name: FixedName::new("hand"),
+            pose: Pose { translation: [0.1, -2.0, 1e-9], rotation_xyzw: [0.0, 0.0, 0.6, 0.8] },
+        };
+        frame.bodies[1] = RigidBody {
+            id: 2,
+            flags: 0,
+            mean_error_m: f32::NAN,
+            reserved: 0,
+            name: FixedName::new("object"),
+            pose: Pose { translation: [f64::NAN, 1.0, 3.25], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        };
+        let mut direct = Vec::new();
+        mocap_frame_json_bytes(&frame, &mut direct);
+        assert_eq!(String::from_utf8(direct).unwrap(), serde_json::to_string(&frame.to_json()).unwrap());
+    }
+}

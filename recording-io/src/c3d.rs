@@ -88,112 +88,159 @@ pub fn kabsch(from: &[Point3<f64>], to: &[Point3<f64>]) -> Option<(Rotation3<f64
     Some((rotation, translation, rms))
 }
 
-/// Reads `path` and solves every body of `set` per frame; capture times start at `base_ns`.
-pub fn read_c3d(path: &Path, set: &MarkerSet, base_ns: u64) -> Result<(Vec<MocapFrame>, C3dReport), C3dError> {
-    let name = path.display().to_string();
-    let invalid = |message: String| C3dError::Invalid { path: name.clone(), message };
-    let c3d = c3dio::C3d::load_path(path.to_path_buf())
-        .map_err(|e| C3dError::Parse { path: name.clone(), message: format!("{e:?}") })?;
-    let points = &c3d.points;
-    let labels: Vec<String> = points.labels.iter().map(|l| l.trim().to_string()).collect();
-    let units: String = points.units.iter().collect::<String>().trim().to_string();
-    let metres = match units.as_str() {
-        "mm" => 0.001,
-        "cm" => 0.01,
-        "m" => 1.0,
-        other => return Err(invalid(format!("POINT:UNITS is `{other}`; expected mm, cm or m"))),
-    };
-    let rate_hz = f64::from(points.frame_rate);
-    if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(invalid(format!("POINT:RATE is {rate_hz}")));
-    }
-    if set.body.len() > MAX_RIGID_BODIES {
-        return Err(invalid(format!(
-            "the marker set names {} bodies; at most {MAX_RIGID_BODIES} are carried",
-            set.body.len()
-        )));
-    }
-    // Column of every marker of every body.
-    let mut bodies = Vec::new();
-    for (body, spec) in &set.body {
-        let mut columns = Vec::new();
-        for marker in &spec.markers {
-            let column = labels.iter().position(|l| l == marker).ok_or_else(|| {
-                invalid(format!(
-                    "the marker set's body `{body}` names marker `{marker}`, which the file does not have (its markers: {})",
-                    labels.join(", ")
-                ))
-            })?;
-            columns.push(column);
+/// A C3D take opened and checked against a marker set: its frames are solved one at a time
+/// ([`C3dTake::next_frame`]), so no more than the file's own marker data is held in memory.
+pub struct C3dTake {
+    c3d: c3dio::C3d,
+    metres: f64,
+    /// Per body: its name, the file's column of each of its markers, the markers in its frame.
+    bodies: Vec<(String, Vec<usize>, Vec<Point3<f64>>)>,
+    max_residual: f64,
+    base_ns: u64,
+    next: usize,
+    /// Filled in as frames are solved (the rate and units at once).
+    pub report: C3dReport,
+}
+
+impl C3dTake {
+    /// Opens `path` for `set`; capture times start at `base_ns`.
+    pub fn open(path: &Path, set: &MarkerSet, base_ns: u64) -> Result<Self, C3dError> {
+        let name = path.display().to_string();
+        let invalid = |message: String| C3dError::Invalid { path: name.clone(), message };
+        let c3d = c3dio::C3d::load_path(path.to_path_buf())
+            .map_err(|e| C3dError::Parse { path: name.clone(), message: format!("{e:?}") })?;
+        let points = &c3d.points;
+        let labels: Vec<String> = points.labels.iter().map(|l| l.trim().to_string()).collect();
+        let units: String = points.units.iter().collect::<String>().trim().to_string();
+        let metres = match units.as_str() {
+            "mm" => 0.001,
+            "cm" => 0.01,
+            "m" => 1.0,
+            other => return Err(invalid(format!("POINT:UNITS is `{other}`; expected mm, cm or m"))),
+        };
+        let rate_hz = f64::from(points.frame_rate);
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(invalid(format!("POINT:RATE is {rate_hz}")));
         }
-        if columns.len() < 3 {
-            return Err(invalid(format!("body `{body}` has {} markers; a pose needs at least 3", columns.len())));
-        }
-        if !spec.local_mm.is_empty() && spec.local_mm.len() != columns.len() {
+        if set.body.len() > MAX_RIGID_BODIES {
             return Err(invalid(format!(
-                "body `{body}`: {} `local_mm` positions for {} markers",
-                spec.local_mm.len(),
-                columns.len()
+                "the marker set names {} bodies; at most {MAX_RIGID_BODIES} are carried",
+                set.body.len()
             )));
         }
-        bodies.push((
-            body.clone(),
-            columns,
-            spec.local_mm.iter().map(|p| Point3::from(Vector3::from(*p) * 0.001)).collect::<Vec<_>>(),
-        ));
+        // Column of every marker of every body.
+        let mut bodies = Vec::new();
+        for (body, spec) in &set.body {
+            let mut columns = Vec::new();
+            for marker in &spec.markers {
+                let column = labels.iter().position(|l| l == marker).ok_or_else(|| {
+                    invalid(format!(
+                        "the marker set's body `{body}` names marker `{marker}`, which the file does not have (its markers: {})",
+                        labels.join(", ")
+                    ))
+                })?;
+                columns.push(column);
+            }
+            if columns.len() < 3 {
+                return Err(invalid(format!("body `{body}` has {} markers; a pose needs at least 3", columns.len())));
+            }
+            if !spec.local_mm.is_empty() && spec.local_mm.len() != columns.len() {
+                return Err(invalid(format!(
+                    "body `{body}`: {} `local_mm` positions for {} markers",
+                    spec.local_mm.len(),
+                    columns.len()
+                )));
+            }
+            bodies.push((
+                body.clone(),
+                columns,
+                spec.local_mm.iter().map(|p| Point3::from(Vector3::from(*p) * 0.001)).collect::<Vec<_>>(),
+            ));
+        }
+        let mut take = Self {
+            c3d,
+            metres,
+            bodies: Vec::new(),
+            max_residual: set.max_residual_mm * 0.001,
+            base_ns,
+            next: 0,
+            report: C3dReport { rate_hz, units, ..Default::default() },
+        };
+        // Templates from the first complete frame where the marker set gives none.
+        let frames_n = take.frames();
+        for (body, columns, template) in &mut bodies {
+            if template.is_empty() {
+                let full = (0..frames_n).find(|&f| columns.iter().all(|&c| take.seen(f, c).is_some())).ok_or_else(|| {
+                    invalid(format!(
+                        "no frame sees every marker of body `{body}`; give their positions as `local_mm` in the marker set"
+                    ))
+                })?;
+                let markers: Vec<Point3<f64>> = columns.iter().map(|&c| take.seen(full, c).expect("seen")).collect();
+                let centroid = markers.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / markers.len() as f64;
+                *template = markers.iter().map(|p| Point3::from(p.coords - centroid)).collect();
+            }
+        }
+        take.bodies = bodies;
+        Ok(take)
     }
-    let frames_n = points.points.rows();
-    let seen = |frame: usize, column: usize| -> Option<Point3<f64>> {
-        let p = &points.points[frame][column];
-        let v = Vector3::new(f64::from(p.point[0]), f64::from(p.point[1]), f64::from(p.point[2])) * metres;
+
+    /// Frames in the take.
+    pub fn frames(&self) -> usize {
+        self.c3d.points.points.rows()
+    }
+
+    /// Marker `column` at `frame` (metres), if the file has it there.
+    fn seen(&self, frame: usize, column: usize) -> Option<Point3<f64>> {
+        let p = &self.c3d.points.points[frame][column];
+        let v = Vector3::new(f64::from(p.point[0]), f64::from(p.point[1]), f64::from(p.point[2])) * self.metres;
         // A missing marker: a negative residual, or the all-zero point exporters write for it.
         (p.residual >= 0.0 && v.norm() > 0.0 && v.iter().all(|x| x.is_finite())).then(|| Point3::from(v))
-    };
-    // Templates from the first complete frame where the marker set gives none.
-    for (body, columns, template) in &mut bodies {
-        if template.is_empty() {
-            let full = (0..frames_n).find(|&f| columns.iter().all(|&c| seen(f, c).is_some())).ok_or_else(|| {
-                invalid(format!(
-                    "no frame sees every marker of body `{body}`; give their positions as `local_mm` in the marker set"
-                ))
-            })?;
-            let markers: Vec<Point3<f64>> = columns.iter().map(|&c| seen(full, c).expect("seen")).collect();
-            let centroid = markers.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / markers.len() as f64;
-            *template = markers.iter().map(|p| Point3::from(p.coords - centroid)).collect();
-        }
     }
-    let mut report = C3dReport { rate_hz, units, ..Default::default() };
-    let max_residual = set.max_residual_mm * 0.001;
-    let mut frames = Vec::with_capacity(frames_n);
-    for f in 0..frames_n {
-        let capture_ns = base_ns + (f as f64 * 1e9 / rate_hz).round() as u64;
+
+    /// The next frame with every body solved (untracked where too few markers are seen or the
+    /// residual is too large); none after the last.
+    pub fn next_frame(&mut self) -> Option<MocapFrame> {
+        let f = self.next;
+        if f >= self.frames() {
+            return None;
+        }
+        self.next += 1;
+        let capture_ns = self.base_ns + (f as f64 * 1e9 / self.report.rate_hz).round() as u64;
         let mut frame = MocapFrame {
             trace: TraceHeader::new(f as u64, capture_ns),
             frame_number: f as u64,
-            n_bodies: bodies.len() as u32,
+            n_bodies: self.bodies.len() as u32,
             ..Default::default()
         };
-        for (b, (body, columns, template)) in bodies.iter().enumerate() {
+        for (b, (body, columns, template)) in self.bodies.iter().enumerate() {
             let mut rigid = RigidBody { id: b as u32 + 1, name: FixedName::new(body), ..Default::default() };
-            let pairs: Vec<(Point3<f64>, Point3<f64>)> =
-                columns.iter().zip(template).filter_map(|(&c, l)| seen(f, c).map(|p| (*l, p))).collect();
-            let (from, to): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
-            match kabsch(&from, &to).filter(|(_, _, rms)| *rms <= max_residual) {
+            let (from, to): (Vec<_>, Vec<_>) =
+                columns.iter().zip(template).filter_map(|(&c, l)| self.seen(f, c).map(|p| (*l, p))).unzip();
+            match kabsch(&from, &to).filter(|(_, _, rms)| *rms <= self.max_residual) {
                 Some((rotation, translation, rms)) => {
                     let q = UnitQuaternion::from_rotation_matrix(&rotation);
                     rigid.pose = Pose { translation: translation.into(), rotation_xyzw: [q.i, q.j, q.k, q.w] };
                     rigid.flags = flags::VALID;
                     rigid.mean_error_m = rms as f32;
-                    let worst = report.worst_residual_m.entry(body.clone()).or_insert(0.0);
+                    let worst = self.report.worst_residual_m.entry(body.clone()).or_insert(0.0);
                     *worst = worst.max(rms);
                 }
-                None => *report.untracked.entry(body.clone()).or_insert(0) += 1,
+                None => *self.report.untracked.entry(body.clone()).or_insert(0) += 1,
             }
             frame.bodies[b] = rigid;
         }
+        Some(frame)
+    }
+}
+
+/// Reads `path` and solves every body of `set` per frame; capture times start at `base_ns`.
+pub fn read_c3d(path: &Path, set: &MarkerSet, base_ns: u64) -> Result<(Vec<MocapFrame>, C3dReport), C3dError> {
+    let mut take = C3dTake::open(path, set, base_ns)?;
+    let mut frames = Vec::with_capacity(take.frames());
+    while let Some(frame) = take.next_frame() {
         frames.push(frame);
     }
-    Ok((frames, report))
+    Ok((frames, take.report))
 }
 
 /// Writes marker positions (metres; `None` for a missing marker, written as the all-zero point)

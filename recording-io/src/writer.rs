@@ -2,7 +2,7 @@
 
 use crate::foxglove::{foxglove_schema, views_of};
 use crate::mcap_topic;
-use bus_types::TopicType;
+use bus_types::{BusJson, MocapFrame, TopicType};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -52,6 +52,8 @@ pub struct RecordingWriter {
     schemas: HashMap<String, u16>,
     channels: HashMap<String, u16>,
     messages_written: u64,
+    /// A frame's JSON bytes, reused from frame to frame.
+    scratch: Vec<u8>,
 }
 
 impl RecordingWriter {
@@ -73,6 +75,7 @@ impl RecordingWriter {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             messages_written: 0,
+            scratch: Vec::new(),
         })
     }
 
@@ -171,6 +174,34 @@ impl RecordingWriter {
                 )?;
             }
         }
+        Ok(())
+    }
+
+    /// Writes a mocap frame on its channel, then its Foxglove views. Without views the JSON is
+    /// written straight from the frame (no `Value` tree: imports and capture sessions record
+    /// hundreds of thousands of frames).
+    pub fn write_frame(&mut self, bus_topic: &str, frame: &MocapFrame, log_time_ns: u64) -> Result<(), WriteError> {
+        if self.options.foxglove_views {
+            return self.write_sample(bus_topic, TopicType::MocapFrame, &frame.to_json(), log_time_ns);
+        }
+        let topic = mcap_topic(bus_topic);
+        let schema = match self.channels.contains_key(&topic) {
+            true => Vec::new(),
+            false => serde_json::to_vec(&MocapFrame::json_schema()).expect("schemas serialise"),
+        };
+        let channel_id = self.channel(&topic, TopicType::MocapFrame.type_name(), &schema)?;
+        self.scratch.clear();
+        bus_types::mocap_frame_json_bytes(frame, &mut self.scratch);
+        let header = MessageHeader {
+            channel_id,
+            sequence: frame.trace.origin_seq as u32,
+            log_time: log_time_ns,
+            publish_time: frame.trace.capture_ns,
+        };
+        let writer = self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })?;
+        let written = writer.write_to_known_channel(&header, &self.scratch);
+        written.map_err(|e| self.mcap_err(e))?;
+        self.messages_written += 1;
         Ok(())
     }
 

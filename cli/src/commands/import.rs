@@ -1,7 +1,6 @@
 //! `mpf import`: takes a lab already has, as the MCAP a live capture gives.
 
 use anyhow::{bail, Context};
-use bus_types::{BusJson, TopicType};
 use recording_io::motive_csv::{MotiveCsv, UpAxis};
 use recording_io::{RecordingWriter, WriterOptions};
 use std::collections::BTreeMap;
@@ -60,15 +59,23 @@ fn import_c3d(args: &ImportArgs) -> anyhow::Result<ExitCode> {
     let set: recording_io::c3d::MarkerSet =
         toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", markers.display()))?;
     let started = std::time::Instant::now();
-    let (frames, report) = recording_io::c3d::read_c3d(&args.input, &set, BASE_NS)?;
+    // Frames are solved and written one at a time: memory holds the file's markers, not its poses.
+    let mut take = recording_io::c3d::C3dTake::open(&args.input, &set, BASE_NS)?;
+    let rate_hz = take.report.rate_hz;
     if let Some(rate) = args.rate {
-        if (report.rate_hz - rate).abs() > 1e-3 * rate {
-            bail!("{}: recorded at {} Hz, but the session should be {rate} Hz", args.input.display(), report.rate_hz);
+        if (rate_hz - rate).abs() > 1e-3 * rate {
+            bail!("{}: recorded at {rate_hz} Hz, but the session should be {rate} Hz", args.input.display());
         }
     }
     let partial = args.out.with_extension("mcap.partial");
     let mut writer =
         RecordingWriter::create(&partial, WriterOptions { foxglove_views: !args.no_views, ..Default::default() })?;
+    let mut frames = 0usize;
+    while let Some(frame) = take.next_frame() {
+        writer.write_frame("rig.mocap", &frame, frame.trace.capture_ns)?;
+        frames += 1;
+    }
+    let report = take.report;
     let untracked: Vec<String> = report.untracked.iter().map(|(b, n)| format!("{b}: {n}")).collect();
     writer.write_metadata(
         "mpf.import",
@@ -82,9 +89,6 @@ fn import_c3d(args: &ImportArgs) -> anyhow::Result<ExitCode> {
             ("untracked_frames".to_string(), untracked.join(", ")),
         ]),
     )?;
-    for frame in &frames {
-        writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
-    }
     writer.finish()?;
     std::fs::rename(&partial, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
     let residuals: Vec<String> =
@@ -92,10 +96,10 @@ fn import_c3d(args: &ImportArgs) -> anyhow::Result<ExitCode> {
     println!(
         "{}: {} frames at {} Hz from {}, {:.0} frames/s; worst residual: {}; untracked frames (too few markers or too large a residual): {}",
         args.out.display(),
-        frames.len(),
+        frames,
         report.rate_hz,
         args.input.display(),
-        frames.len() as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        frames as f64 / started.elapsed().as_secs_f64().max(1e-9),
         residuals.join(", "),
         if untracked.is_empty() { "none".to_string() } else { untracked.join(", ") }
     );
@@ -151,7 +155,7 @@ pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
     let mut frames = 0u64;
     let result = (|| -> anyhow::Result<()> {
         while let Some(frame) = csv.next_frame()? {
-            writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
+            writer.write_frame("rig.mocap", &frame, frame.trace.capture_ns)?;
             frames += 1;
             if frames % 10_000 == 0 {
                 progress.set_message(format!("importing {name}: {frames} frames"));

@@ -163,7 +163,7 @@ impl SessionRecorder {
     pub fn frames(&mut self, frames: &[MocapFrame]) -> anyhow::Result<()> {
         for frame in frames {
             let topic = self.frames_topic.clone();
-            self.writer().write_sample(&topic, TopicType::MocapFrame, &frame.to_json(), frame.trace.capture_ns)?;
+            self.writer().write_frame(&topic, frame, frame.trace.capture_ns)?;
             self.frames_written += 1;
         }
         if !frames.is_empty() && self.last_flush.elapsed() >= FLUSH_EVERY {
