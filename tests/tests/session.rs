@@ -144,9 +144,19 @@ fn an_operator_captures_a_session_with_keys_survives_a_crash_and_resumes() {
         .map(|m| m.json().unwrap()["decision"].as_str().unwrap().to_string())
         .collect();
     assert_eq!(all, ["accept", "flag", "skip", "accept", "accept", "accept", "accept", "pause", "resume"]);
-    let session = &capture.metadata["mpf.session"];
-    assert_eq!((session["accepted"].as_str(), session["flagged"].as_str()), ("5", "1"));
-    assert_eq!(session["skipped"], "1");
+    let counts = &capture.metadata["mpf.session"];
+    assert_eq!((counts["accepted"].as_str(), counts["flagged"].as_str()), ("5", "1"));
+    assert_eq!(counts["skipped"], "1");
+
+    // Resuming a complete session, or one captured with another protocol, is refused and
+    // writes nothing.
+    for (plan, expected) in [(&protocol, "already decided"), (&plan, "captured with another protocol")] {
+        let mut term = session(&run_root, plan, &raw, &out, 0.0);
+        let status = term.wait_exit(WAIT).expect("a refused resume exits");
+        assert!(!status.success());
+        term.wait_for(WAIT, |s| s.contains(expected)).unwrap_or_else(|screen| panic!("{expected}:\n{screen}"));
+        assert_eq!(mpf_logger::next_segment(&out).1.len(), 2, "no third segment");
+    }
 }
 
 /// The scripted operator's key for what the status line shows (the policy of

@@ -193,17 +193,9 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     if unsafe { libc::isatty(1) } != 1 {
         bail!("mpf session is a terminal console: run it in a terminal (for a recording made without it, use `mpf annotate`)");
     }
-    let (mut recorder, resume) =
-        SessionRecorder::open(&args.out, &protocol_text, &topic, (&args.hand_body, &args.object_body))?;
     let planned = protocol.trials.len();
-    if resume.next_planned as usize >= planned {
-        let path = recorder.finish(resume.tally, planned, resume.next_planned as usize)?;
-        let _ = std::fs::remove_file(&path);
-        bail!(
-            "{}: every one of the {planned} planned trials is already decided; nothing to resume",
-            args.out.display()
-        );
-    }
+    let (mut recorder, resume) =
+        SessionRecorder::open(&args.out, &protocol_text, planned, &topic, (&args.hand_body, &args.object_body))?;
     if resume.decisions > 0 {
         tracing::info!(
             next = resume.next_planned + 1,

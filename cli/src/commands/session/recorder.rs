@@ -117,6 +117,7 @@ impl SessionRecorder {
     pub fn open(
         out: &Path,
         protocol_text: &str,
+        planned: usize,
         frames_topic: &str,
         bodies: (&str, &str),
     ) -> anyhow::Result<(Self, ResumePoint)> {
@@ -128,6 +129,12 @@ impl SessionRecorder {
             (ResumePoint::default(), format!("session-{}", node_kit::now_ns() / 1_000_000), None)
         } else {
             let earlier = read_earlier(out, protocol_text)?;
+            if earlier.resume.next_planned as usize >= planned {
+                bail!(
+                    "{}: every one of the {planned} planned trials is already decided; nothing to resume (capture into a new --out)",
+                    out.display()
+                );
+            }
             (earlier.resume, earlier.run_id, existing.last().cloned())
         };
         let mut writer = RecordingWriter::create(&path, WriterOptions::default())?;
