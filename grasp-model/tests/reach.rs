@@ -5,8 +5,11 @@ use grasp_model::{FrameOutput, ObjectModel, ReachConfig, ReachPredictor};
 use reach::onset::{OnsetConfig, OnsetDetector, OnsetEvent};
 use synthetic_rig::{Session, SessionOptions};
 
+/// (capture time, hand position in the object frame if tracked), frame by frame.
+type HandStream = Vec<(u64, Option<[f64; 3]>)>;
+
 /// Hand positions in the object frame, frame by frame, and the rig's reach-start capture times.
-fn rig_stream(seed: u64, trials: usize) -> (Vec<(u64, Option<[f64; 3]>)>, Vec<(u64, u64)>) {
+fn rig_stream(seed: u64, trials: usize) -> (HandStream, Vec<(u64, u64)>) {
     let options = SessionOptions { seed, max_trials: Some(trials), ..Default::default() };
     let session = Session::new(&object_catalogue::Catalogue::ycb(), options).unwrap();
     let mut stream = Vec::new();

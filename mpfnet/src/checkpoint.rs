@@ -526,7 +526,8 @@ mod tests {
 
     #[test]
     fn corrupted_values_are_refused_at_load_naming_the_value() {
-        let cases: [(fn(&mut ObjectModel), &str); 4] = [
+        type Corrupt = fn(&mut ObjectModel);
+        let cases: [(Corrupt, &str); 4] = [
             (|o| o.network.layers[2].weight[(3, 5)] = f32::NAN, "layer 2 weight [3, 5] is NaN"),
             (|o| o.network.layers[4].bias[1] = f32::INFINITY, "layer 4 bias[1] is inf"),
             (|o| o.input_std[6] = 0.0, "input_std[6] is 0"),

@@ -55,7 +55,8 @@ fn exp_or_zero(d: f64) -> f64 {
     let t = d * std::f64::consts::LOG2_E;
     let k = t.floor();
     let r = t - k;
-    // ln(2)^n / n!, n = 1..7.
+    // ln(2)^n / n!, n = 1..7 (written out: the first is ln 2 itself, to these digits).
+    #[allow(clippy::approx_constant)]
     let p = 1.0
         + r * (0.693_147_180_559_945
             + r * (0.240_226_506_959_101

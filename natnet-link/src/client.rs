@@ -296,7 +296,7 @@ impl NatNetClient {
 /// The first rejected datagrams are worth a warning; after that, every thousandth.
 fn log_rejected(error: &WireError, counts: WireCounts) {
     let rejected = counts.rejected();
-    if rejected <= 5 || rejected % 1000 == 0 {
+    if rejected <= 5 || rejected.is_multiple_of(1000) {
         tracing::warn!(rejected, "skipped a NatNet datagram: {error}");
     }
 }

@@ -384,7 +384,8 @@ pub fn run_node(kind: &str, body: impl FnOnce(NodeContext<IpcService>) -> anyhow
 
 fn spec_path_from_args(kind: &str) -> anyhow::Result<PathBuf> {
     let mut args = std::env::args().skip(1);
-    while let Some(arg) = args.next() {
+    // Only the first argument is looked at: every branch returns or exits.
+    if let Some(arg) = args.next() {
         match arg.as_str() {
             "--spec" => return args.next().map(PathBuf::from).ok_or_else(|| anyhow!("--spec needs a file")),
             "-h" | "--help" => {

@@ -67,9 +67,12 @@ impl LockstepStatus {
 }
 
 /// The counters of a node's ports, shared with its inboxes and outboxes.
+/// One port's count: (topic hash, direction, samples).
+type PortCount3 = (u64, u32, Arc<AtomicU64>);
+
 #[derive(Debug, Default, Clone)]
 pub struct PortCounters {
-    ports: Arc<Mutex<Vec<(u64, u32, Arc<AtomicU64>)>>>,
+    ports: Arc<Mutex<Vec<PortCount3>>>,
 }
 
 impl PortCounters {

@@ -159,8 +159,11 @@ impl CommitRule {
     }
 }
 
+/// A class index and its value.
+type Ranked = Option<(u32, f64)>;
+
 /// The best and second-best (index, value), as u32 indices.
-fn top_two(values: &[f64]) -> (Option<(u32, f64)>, Option<(u32, f64)>) {
+fn top_two(values: &[f64]) -> (Ranked, Ranked) {
     let mut best: Option<(u32, f64)> = None;
     let mut second: Option<(u32, f64)> = None;
     for (i, &v) in values.iter().enumerate() {

@@ -260,7 +260,7 @@ impl<R: BufRead> MotiveCsv<R> {
                 rigid.pose =
                     Pose { translation: self.position([v[4], v[5], v[6]]), rotation_xyzw: q.map(|x| x / norm) };
                 rigid.flags = flags::VALID;
-                if let Some(error) = body.error_column.and_then(|c| number(c)).and_then(|v| v.parse::<f64>().ok()) {
+                if let Some(error) = body.error_column.and_then(number).and_then(|v| v.parse::<f64>().ok()) {
                     rigid.mean_error_m = (error * self.header.metres_per_unit) as _;
                 }
             } else if values.iter().any(|v| v.is_some()) {

@@ -230,7 +230,7 @@ mod tests {
         let recording = read_recording(&path, |t| t == "/source/mocap").unwrap();
         assert!(matches!(recording.damage, Some(ReadError::Truncated { .. })), "{:?}", recording.damage);
         let n = recording.messages.len();
-        assert!(n >= 30 && n < 100, "kept {n} messages");
+        assert!((30..100).contains(&n), "kept {n} messages");
         // Kept messages are a prefix, in order.
         for (i, m) in recording.messages.iter().enumerate() {
             assert_eq!(m.sequence as usize, i);

@@ -133,7 +133,7 @@ mod tests {
         // A file without run metadata is a chain of one.
         let plain = dir.join("plain.mcap");
         RecordingWriter::create(&plain, WriterOptions::default()).unwrap().finish().unwrap();
-        assert_eq!(segment_chain(&plain), [plain.clone()]);
+        assert_eq!(segment_chain(&plain), std::slice::from_ref(&plain));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -21,6 +21,7 @@ pub fn min_jerk(t: f64) -> f64 {
 }
 
 /// Quintic Hermite from (p0, v0, a0) to (p1, v1, a1) over duration `h`, at local time `t`.
+#[allow(clippy::too_many_arguments)] // the formula's own parameters, named as in it
 fn quintic(p0: f64, v0: f64, a0: f64, p1: f64, v1: f64, a1: f64, h: f64, t: f64) -> f64 {
     let s = (t / h).clamp(0.0, 1.0);
     let (s2, s3, s4, s5) = (s * s, s * s * s, s.powi(4), s.powi(5));

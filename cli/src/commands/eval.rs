@@ -378,7 +378,9 @@ fn write_report(
         ),
     )?;
     if args.ks.len() > 1 {
-        let mut by_config: std::collections::BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>)> = Default::default();
+        // Per configuration: (k, accuracy) of MPFNet and of kNN.
+        type Curves = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+        let mut by_config: std::collections::BTreeMap<String, Curves> = Default::default();
         for r in rows {
             let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
             entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));

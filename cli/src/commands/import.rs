@@ -157,7 +157,7 @@ pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
         while let Some(frame) = csv.next_frame()? {
             writer.write_frame("rig.mocap", &frame, frame.trace.capture_ns)?;
             frames += 1;
-            if frames % 10_000 == 0 {
+            if frames.is_multiple_of(10_000) {
                 progress.set_message(format!("importing {name}: {frames} frames"));
                 progress.tick();
             }

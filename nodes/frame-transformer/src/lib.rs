@@ -399,7 +399,7 @@ mod tests {
         let lagging = run(true);
         assert_eq!(lagging, run(false));
         for (out, &t) in lagging.iter().zip(&frames) {
-            let newest = estimates.iter().filter(|e| e.available_ns < t).last();
+            let newest = estimates.iter().rfind(|e| e.available_ns < t);
             match newest {
                 Some(e) => {
                     assert_eq!(out.flags, flags::VALID, "frame at {t}");

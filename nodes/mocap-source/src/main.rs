@@ -57,10 +57,11 @@ fn main() -> std::process::ExitCode {
         let mut publish = |item: SourceItem| -> anyhow::Result<()> {
             match item {
                 SourceItem::Frame(frame) => mocap.send(frame, now_ns()).map(|_| ())?,
-                SourceItem::Trial(trial) => match &trials {
-                    Some(out) => out.send(trial, now_ns()).map(|_| ())?,
-                    None => (),
-                },
+                SourceItem::Trial(trial) => {
+                    if let Some(out) = &trials {
+                        out.send(trial, now_ns())?;
+                    }
+                }
             }
             released += 1;
             if let Some(p) = &mut progress {

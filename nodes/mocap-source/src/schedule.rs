@@ -14,6 +14,7 @@ use std::time::Duration;
 
 /// Something a source publishes.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // both are bus samples sent by value; boxing a frame would allocate per frame
 pub enum SourceItem {
     Frame(MocapFrame),
     Trial(TrialAnnotation),
