@@ -150,6 +150,51 @@ pub fn for_each_side_record(bytes: &[u8], mut on_record: impl FnMut(Record<'_>))
     }
 }
 
+const CHUNK: u8 = 0x06;
+const FOOTER: u8 = 0x02;
+
+fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(bytes.get(at..at.checked_add(8)?)?.try_into().ok()?))
+}
+
+/// Where the first uncompressed chunk whose records overrun it starts (with the inner
+/// record's length), if any. The mcap crate subtracts such a record's length from what is left
+/// of the chunk without checking it fits: an overflow panic, or, without overflow checks, a
+/// wrapped count that reads on past the chunk (found by fuzzing `read_recording`). Compressed
+/// chunks are bounded by their decompressed size and are not walked here.
+fn overrunning_chunk(bytes: &[u8]) -> Option<(usize, u64)> {
+    let mut at = 8; // the magic
+    loop {
+        let opcode = *bytes.get(at)?;
+        let len = usize::try_from(u64_at(bytes, at + 1)?).ok()?;
+        let body = at.checked_add(9)?;
+        let end = body.checked_add(len)?;
+        if opcode == FOOTER || end > bytes.len() {
+            return None; // the reader reports a cut-off record itself
+        }
+        if opcode == CHUNK {
+            // start and end time, uncompressed size, crc, compression, records' length.
+            let compression_len = u32::from_le_bytes(bytes.get(body + 28..body + 32)?.try_into().ok()?) as usize;
+            let compression = bytes.get(body + 32..body.checked_add(32 + compression_len)?)?;
+            let records_at = body + 32 + compression_len;
+            let records_len = usize::try_from(u64_at(bytes, records_at)?).ok()?;
+            let records = records_at + 8;
+            if compression.is_empty() {
+                let records_end = records.checked_add(records_len)?.min(end);
+                let mut inner = records;
+                while inner < records_end {
+                    let inner_len = u64_at(bytes, inner + 1).filter(|_| inner + 9 <= records_end);
+                    match inner_len.and_then(|l| usize::try_from(l).ok()).and_then(|l| (inner + 9).checked_add(l)) {
+                        Some(next) if next <= records_end => inner = next,
+                        _ => return Some((at, inner_len.unwrap_or(0))),
+                    }
+                }
+            }
+        }
+        at = end;
+    }
+}
+
 /// Calls `on_message` for every message of `bytes` (an MCAP file; its end magic may be
 /// missing) until the end or the first error, which is returned after the intact messages were
 /// delivered. Returns the number of messages delivered.
@@ -159,7 +204,9 @@ pub fn for_each_message(
 ) -> Result<usize, (usize, McapError)> {
     let options = LinearReaderOptions::default().with_skip_end_magic(true).with_record_length_limit(RECORD_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
-    let mut rest = bytes;
+    // A chunk the reader cannot be trusted with ends the intact part where it starts.
+    let overrun = overrunning_chunk(bytes);
+    let mut rest = &bytes[..overrun.map_or(bytes.len(), |(at, _)| at)];
     let mut schemas: HashMap<u16, Arc<StreamedSchema>> = HashMap::new();
     let mut channels: HashMap<u16, StreamedChannel> = HashMap::new();
     let mut delivered = 0usize;
@@ -212,12 +259,70 @@ pub fn for_each_message(
             _ => {}
         }
     }
-    Ok(delivered)
+    match overrun {
+        Some((_, len)) => Err((delivered, McapError::RecordTooLarge { opcode: CHUNK, len })),
+        None => Ok(delivered),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The input the fuzzer found: an uncompressed chunk whose one record claims more than the
+    /// chunk holds (the mcap reader's length arithmetic overflowed on it).
+    const OVERRUNNING_CHUNK: [u8; 83] = [
+        0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x06, 0x31, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x18, 0xc6, 0x40, 0xd4, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xa7, 0x6f, 0x72, 0x69, 0x67, 0x69,
+        0x6e, 0xff, 0xff, 0xff, 0xff, 0xff, 0x5b, 0xff, 0xff, 0xff, 0x80,
+    ];
+
+    #[test]
+    fn an_uncompressed_chunk_whose_record_overruns_it_is_damage_not_a_panic() {
+        assert!(overrunning_chunk(&OVERRUNNING_CHUNK).is_some());
+        let result = for_each_message(&OVERRUNNING_CHUNK, |_| panic!("no message in it"));
+        assert!(matches!(result, Err((0, _))), "{result:?}");
+
+        // A real recording with uncompressed chunks reads whole; with one inner length made
+        // too large, the messages before that chunk are delivered and the rest is damage.
+        let path = std::env::temp_dir().join(format!("mpf-overrun-{}.mcap", std::process::id()));
+        let options = crate::WriterOptions { compression: None, foxglove_views: false, ..Default::default() };
+        let mut writer = crate::RecordingWriter::create(&path, options).unwrap();
+        for i in 0..6u64 {
+            let frame = bus_types::MocapFrame { trace: bus_types::TraceHeader::new(i, 10 + i), ..Default::default() };
+            writer.write_frame("rig.mocap", &frame, 10 + i).unwrap();
+            if i == 2 {
+                writer.flush().unwrap();
+            }
+        }
+        writer.finish().unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(overrunning_chunk(&bytes), None);
+        assert_eq!(for_each_message(&bytes, |_| {}).unwrap(), 6);
+        // The last chunk's first record: its length, past the chunk.
+        let mut at = 8;
+        let mut last_chunk_records = None;
+        while let (Some(&opcode), Some(len)) = (bytes.get(at), u64_at(&bytes, at + 1)) {
+            if opcode == FOOTER {
+                break;
+            }
+            if opcode == CHUNK {
+                let compression_len = u32::from_le_bytes(bytes[at + 9 + 28..at + 9 + 32].try_into().unwrap()) as usize;
+                last_chunk_records = Some(at + 9 + 32 + compression_len + 8);
+            }
+            at += 9 + len as usize;
+        }
+        let inner = last_chunk_records.expect("the file has chunks");
+        bytes[inner + 1..inner + 9].copy_from_slice(&u64::from(u32::MAX).to_le_bytes());
+        assert!(overrunning_chunk(&bytes).is_some());
+        let mut delivered = 0;
+        let result = for_each_message(&bytes, |_| delivered += 1);
+        assert!(result.is_err(), "{result:?}");
+        assert!(delivered >= 3, "the first chunk's messages are delivered ({delivered})");
+    }
 
     #[test]
     fn a_declared_length_past_the_record_is_caught_before_parsing() {
