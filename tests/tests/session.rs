@@ -112,8 +112,9 @@ fn an_operator_captures_a_session_with_keys_survives_a_crash_and_resumes() {
     wait_phase(&term, "paused", None);
     term.send("p");
     wait_phase(&term, "complete", None);
-    term.send("q");
-    let status = term.wait_exit(WAIT).expect("q finishes the session");
+    // Ctrl-C (a key in the console's raw mode) finishes the session as q does.
+    term.send("\x03");
+    let status = term.wait_exit(WAIT).expect("Ctrl-C finishes the session");
     assert!(status.success(), "{}", term.contents());
 
     // The recording: both segments, an annotation for each kept trial with the protocol's
