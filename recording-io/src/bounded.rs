@@ -166,32 +166,35 @@ fn overrunning_chunk(bytes: &[u8]) -> Option<(usize, u64)> {
     let mut at = 8; // the magic
     loop {
         let opcode = *bytes.get(at)?;
-        let len = usize::try_from(u64_at(bytes, at + 1)?).ok()?;
+        let len = u64_at(bytes, at + 1)?;
         let body = at.checked_add(9)?;
-        let end = body.checked_add(len)?;
-        if opcode == FOOTER || end > bytes.len() {
-            return None; // the reader reports a cut-off record itself
+        if opcode == FOOTER {
+            return None;
         }
         if opcode == CHUNK {
-            // start and end time, uncompressed size, crc, compression, records' length.
-            let compression_len = u32::from_le_bytes(bytes.get(body + 28..body + 32)?.try_into().ok()?) as usize;
-            let compression = bytes.get(body + 32..body.checked_add(32 + compression_len)?)?;
-            let records_at = body + 32 + compression_len;
-            let records_len = usize::try_from(u64_at(bytes, records_at)?).ok()?;
-            let records = records_at + 8;
-            if compression.is_empty() {
-                let records_end = records.checked_add(records_len)?.min(end);
-                let mut inner = records;
-                while inner < records_end {
-                    let inner_len = u64_at(bytes, inner + 1).filter(|_| inner + 9 <= records_end);
-                    match inner_len.and_then(|l| usize::try_from(l).ok()).and_then(|l| (inner + 9).checked_add(l)) {
-                        Some(next) if next <= records_end => inner = next,
-                        _ => return Some((at, inner_len.unwrap_or(0))),
+            // start and end time, uncompressed size, crc, compression, records' length. The
+            // reader streams a chunk's records as they arrive, so a chunk cut off by the end
+            // of the file is walked as far as it goes.
+            let compression_len = u32::from_le_bytes(bytes.get(body + 28..body + 32)?.try_into().ok()?) as u64;
+            let records_at = (body as u64).checked_add(32 + compression_len)?;
+            let records_len = u64_at(bytes, usize::try_from(records_at).ok()?)?;
+            if compression_len == 0 {
+                // What the reader believes is left of the chunk, record after record.
+                let mut left = records_len;
+                let mut inner = usize::try_from(records_at + 8).ok()?;
+                while left > 0 {
+                    let Some(inner_len) = u64_at(bytes, inner + 1) else { break };
+                    match inner_len.checked_add(9).filter(|need| *need <= left) {
+                        Some(need) => {
+                            left -= need;
+                            inner = inner.checked_add(usize::try_from(need).ok()?)?;
+                        }
+                        None => return Some((at, inner_len)),
                     }
                 }
             }
         }
-        at = end;
+        at = body.checked_add(usize::try_from(len).ok()?)?;
     }
 }
 
@@ -282,6 +285,16 @@ mod tests {
     #[test]
     fn an_uncompressed_chunk_whose_record_overruns_it_is_damage_not_a_panic() {
         assert!(overrunning_chunk(&OVERRUNNING_CHUNK).is_some());
+        // The second input: the chunk itself runs past the end of the file, and its first
+        // record claims more than the chunk's records (the reader streams them as they come).
+        let mut cut = vec![0u8; 0xa0];
+        cut[..8].copy_from_slice(b"\x89MCAP0\r\n");
+        cut[8] = CHUNK;
+        cut[9..17].copy_from_slice(&0x0831u64.to_le_bytes());
+        cut[0x31] = 0x0a; // the records' length (10), after an empty compression name
+        cut[0x39..0x42].copy_from_slice(&[0x05, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        assert!(overrunning_chunk(&cut).is_some());
+        assert!(for_each_message(&cut, |_| {}).is_err());
         let result = for_each_message(&OVERRUNNING_CHUNK, |_| panic!("no message in it"));
         assert!(matches!(result, Err((0, _))), "{result:?}");
 
