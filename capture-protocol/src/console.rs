@@ -360,9 +360,7 @@ impl<F> Console<F> {
             return;
         }
         let seg = self.options.annotate.segmenter;
-        let hand = bridge_dropouts(&self.window.hand, &self.window.hand_valid);
-        let object = bridge_dropouts(&self.window.object, &self.window.object_valid);
-        let to_object: Vec<f64> = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
+        let (hand, to_object) = self.bridged();
         let v = speeds(&hand, rate, seg.smoothing);
         // The window starts at rest after the last trial's return, so its first movement is
         // the reach: no need for the offline rule that a reach ends near the object and closer
@@ -391,6 +389,15 @@ impl<F> Console<F> {
                 Phase::BackAtRest
             }
         };
+    }
+
+    /// The held hand positions with tracking dropouts bridged, and the hand's distance to the
+    /// (bridged) object, frame by frame.
+    fn bridged(&self) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let hand = bridge_dropouts(&self.window.hand, &self.window.hand_valid);
+        let object = bridge_dropouts(&self.window.object, &self.window.object_valid);
+        let to_object = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
+        (hand, to_object)
     }
 
     /// The reach at `frames`, labelled with the current trial, and what is doubtful about it.
@@ -476,11 +483,8 @@ impl<F> Console<F> {
                 match reach {
                     // The waiting reach is the next trial's: labelled and checked again.
                     Some(r) if self.next < self.protocol.trials.len() => {
-                        let rate = self.rate_hz();
-                        let hand = bridge_dropouts(&self.window.hand, &self.window.hand_valid);
-                        let object = bridge_dropouts(&self.window.object, &self.window.object_valid);
-                        let to_object: Vec<f64> = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
-                        self.pending = Some(self.pending_reach(r.frames, &to_object, rate, false));
+                        let (_, to_object) = self.bridged();
+                        self.pending = Some(self.pending_reach(r.frames, &to_object, self.rate_hz(), false));
                     }
                     Some(r) => frames = self.release_front(r.frames.end + 1),
                     None => {}
