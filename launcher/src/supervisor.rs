@@ -182,10 +182,15 @@ impl ManagedNode {
         unsafe {
             command.pre_exec(move || {
                 // Own process group: a terminal's Ctrl-C reaches the launcher only, which then
-                // stops the nodes in graph order.
-                libc::setpgid(0, 0);
+                // stops the nodes in graph order. Either failing is a node that could outlive
+                // or escape its launcher: it does not start (spawn reports the error).
+                if libc::setpgid(0, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
                 // No node outlives the launcher: SIGTERM (drain and exit) when it dies.
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
                 if libc::getppid() != parent {
                     libc::_exit(1);
                 }
