@@ -177,6 +177,16 @@ where
         Ok(inboxes)
     }
 
+    /// Opens output `name` if the pipeline declares it (optional outputs: trials a source may
+    /// forward).
+    pub fn publish_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Outbox<S, T>>> {
+        if self.spec.outputs.iter().any(|o| o.name == name) {
+            self.publish(name).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     /// Opens output `name`, checking it carries `T`.
     pub fn publish<T: BusSample>(&self, name: &str) -> anyhow::Result<Outbox<S, T>> {
         let output = self.spec.output(name)?;

@@ -12,10 +12,7 @@ fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let config: Config = ctx.config()?;
         let mocap = ctx.publish::<MocapFrame>("mocap")?;
-        let trials = match ctx.spec.outputs.iter().any(|o| o.name == "trials") {
-            true => Some(ctx.publish::<TrialAnnotation>("trials")?),
-            false => None,
-        };
+        let trials = ctx.publish_optional::<TrialAnnotation>("trials")?;
         let feed_config = match config {
             Config::Natnet(c) => {
                 // Live frames are published as they arrive; Motive carries no trial annotations.

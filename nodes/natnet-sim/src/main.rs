@@ -28,10 +28,7 @@ fn main() -> std::process::ExitCode {
             bodies = ?model.rigid_bodies().map(|(n, id)| format!("{n}#{id}")).collect::<Vec<_>>(),
             "simulated Motive server up"
         );
-        let trials = match ctx.spec.outputs.iter().any(|o| o.name == "trials") {
-            true => Some(ctx.publish::<TrialAnnotation>("trials")?),
-            false => None,
-        };
+        let trials = ctx.publish_optional::<TrialAnnotation>("trials")?;
         ctx.run(&[], |_wake| {
             server.poll()?;
             if config.wait_for_client && feed.frames_released() == 0 && !server.has_listeners() {
