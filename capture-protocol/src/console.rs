@@ -478,7 +478,8 @@ impl<F> Console<F> {
                 self.next += 1;
                 self.last_accepted_start = None;
                 let reach = self.pending.take();
-                let record = self.record(Decision::Skip, Some(skipped), None);
+                // The record keeps the waiting reach and its doubts: why the trial was skipped.
+                let record = self.record(Decision::Skip, Some(skipped), reach.as_ref());
                 let mut frames = Vec::new();
                 match reach {
                     // The waiting reach is the next trial's: labelled and checked again.
@@ -658,6 +659,7 @@ mod tests {
         let skipped = run(&kept, protocol.clone(), |_, _| {});
         let skip = skipped.records.iter().find(|r| r.decision == Decision::Skip).expect("a skip");
         assert_eq!(skip.planned.map(|p| p.index), Some(10), "{:?}", skipped.records);
+        assert!(skip.flags.iter().any(|f| matches!(f, Flag::LongPause { .. })), "{:?}", skip.flags);
         let labels: Vec<u32> = skipped.accepted.iter().map(|a| a.0).collect();
         assert_eq!(labels, (0..30).filter(|i| *i != 10).collect::<Vec<_>>());
 

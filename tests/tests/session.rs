@@ -204,27 +204,7 @@ fn live_capture_through_natnet_sim_against_the_truth() {
         .arg("--set")
         .arg(format!("motive.config.feed.file={}", raw.display()));
     let mut term = Terminal::spawn(command, 40, 130);
-    let started = std::time::Instant::now();
-    let mut keys = BTreeMap::<&str, usize>::new();
-    loop {
-        let screen = term.wait_for(Duration::from_secs(30), |s| status_of(s).is_some()).unwrap();
-        let status = status_of(&screen).unwrap();
-        match status["phase"].as_str() {
-            "decide" => {
-                let key = operator_key(&status);
-                *keys.entry(key).or_default() += 1;
-                term.send(key);
-                let before = status.clone();
-                term.wait_for(Duration::from_secs(10), |s| status_of(s).is_some_and(|st| st != before)).unwrap();
-            }
-            "complete" => break,
-            _ if screen.contains("the pipeline stopped") => break,
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
-        assert!(started.elapsed() < Duration::from_secs(60 + 5 * trials as u64), "the capture takes too long");
-    }
-    term.send("q");
-    assert!(term.wait_exit(WAIT).is_some_and(|s| s.success()), "{}", term.contents());
+    let keys = operate(&mut term, trials);
 
     let annotations_of = |path: &Path| -> Vec<serde_json::Value> {
         recording_io::read_session(path, |_| true)
@@ -272,4 +252,159 @@ fn live_capture_through_natnet_sim_against_the_truth() {
     assert!(found.len() * 100 >= trials * 99, "found {} of {trials}", found.len());
     assert!(within * 100 >= found.len() * 95);
     assert_eq!(labels_right, found.len());
+}
+
+/// Drives a session to its end with the scripted operator; returns the keys pressed.
+fn operate(term: &mut Terminal, trials: usize) -> BTreeMap<&'static str, usize> {
+    let started = std::time::Instant::now();
+    let mut keys = BTreeMap::<&str, usize>::new();
+    loop {
+        let screen = term.wait_for(Duration::from_secs(30), |s| status_of(s).is_some()).unwrap();
+        let status = status_of(&screen).unwrap();
+        match status["phase"].as_str() {
+            "decide" => {
+                let key = operator_key(&status);
+                *keys.entry(key).or_default() += 1;
+                term.send(key);
+                let before = status.clone();
+                term.wait_for(Duration::from_secs(10), |s| status_of(s).is_some_and(|st| st != before)).unwrap();
+            }
+            "complete" => break,
+            _ if screen.contains("the pipeline stopped") => break,
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+        assert!(started.elapsed() < Duration::from_secs(60 + 5 * trials as u64), "the capture takes too long");
+    }
+    term.send("q");
+    assert!(term.wait_exit(WAIT).is_some_and(|s| s.success()), "{}", term.contents());
+    keys
+}
+
+/// The live fault figure of issue 12: a session with four faults injected into its frames
+/// and its protocol, streamed through natnet-sim into `mpf session` and decided by the
+/// scripted operator; every fault must show in the decisions, and every label stay right.
+///   cargo test --release -p mpf-integration-tests --test session live_faults -- --ignored --nocapture
+#[test]
+#[ignore]
+fn live_faults_through_natnet_sim_are_flagged_and_the_labels_stay_right() {
+    use object_catalogue::Catalogue;
+    use synthetic_rig::{Session, SessionOptions, TrialRecording};
+    let catalogue = Catalogue::ycb();
+    let options = SessionOptions { seed: 5, max_trials: Some(30), ..Default::default() };
+    let trials: Vec<TrialRecording> = Session::new(&catalogue, options).unwrap().collect();
+    let span = |t: &TrialRecording| t.frames.last().unwrap().trace.capture_ns - t.frames[0].trace.capture_ns;
+    // A trial never done (its frames gone, the clock going on); a trial done twice in a row;
+    // the hand lost for 60 ms at one contact; one label naming a small object for a far reach.
+    let (left_out, repeated, dropped) = (10usize, 20usize, 5usize);
+    assert_ne!(trials[repeated].annotation.object_id, trials[repeated + 1].annotation.object_id);
+    let mut frames = Vec::new();
+    let mut shift = 0u64;
+    for (i, trial) in trials.iter().enumerate() {
+        if i == left_out {
+            continue;
+        }
+        let copies = if i == repeated { 2 } else { 1 };
+        for copy in 0..copies {
+            for (k, frame) in trial.frames.iter().enumerate() {
+                let mut frame = *frame;
+                frame.trace.capture_ns += shift;
+                if i == dropped && k + 7 > trial.contact_frame && k < trial.contact_frame + 7 {
+                    frame.bodies[0].flags &= !bus_types::flags::VALID;
+                }
+                frames.push(frame);
+            }
+            if copy + 1 < copies {
+                shift += span(trial) + 4_166_667;
+            }
+        }
+    }
+    for (seq, frame) in frames.iter_mut().enumerate() {
+        frame.trace.origin_seq = seq as u64;
+        frame.frame_number = seq as u64;
+    }
+    let reach_of = |t: &TrialRecording| {
+        let f = &t.frames[t.contact_frame];
+        let (h, o) = (f.bodies[0].pose.translation, f.bodies[1].pose.translation);
+        ((h[0] - o[0]).powi(2) + (h[1] - o[1]).powi(2) + (h[2] - o[2]).powi(2)).sqrt()
+    };
+    // The farthest reach whose pre-shape the small object allows.
+    let marker = catalogue.object("large_marker").unwrap();
+    let far = (0..trials.len())
+        .filter(|&i| ![left_out, repeated, repeated + 1, dropped].contains(&i))
+        .filter(|&i| marker.preshapes.contains(&trials[i].annotation.preshape))
+        .max_by(|a, b| reach_of(&trials[*a]).total_cmp(&reach_of(&trials[*b])))
+        .unwrap();
+
+    let scratch = Scratch::new("lfault");
+    let run_root = scratch.path.join("runs");
+    let raw = scratch.path.join("raw.mcap");
+    let options = recording_io::WriterOptions { foxglove_views: false, ..Default::default() };
+    let mut writer = recording_io::RecordingWriter::create(&raw, options).unwrap();
+    for frame in &frames {
+        writer.write_frame("rig.mocap", frame, frame.trace.capture_ns).unwrap();
+    }
+    writer.finish().unwrap();
+    let mut protocol = String::from("[protocol]\nname = \"faults\"\n");
+    for (i, trial) in trials.iter().enumerate() {
+        let a = &trial.annotation;
+        let object =
+            if i == far { marker.name.as_str() } else { catalogue.objects[a.object_id as usize].name.as_str() };
+        protocol.push_str(&format!(
+            "\n[[trial]]\nsubject = {}\nobject = \"{object}\"\npreshape = \"{}\"\n",
+            a.subject,
+            catalogue.preshape_name(a.preshape)
+        ));
+    }
+    let plan = scratch.path.join("faults.protocol.toml");
+    std::fs::write(&plan, protocol).unwrap();
+
+    let out = scratch.path.join("live.mcap");
+    let mut command = mpf(&run_root);
+    command
+        .arg("session")
+        .arg(&plan)
+        .args(["--pipeline", "pipelines/session-sim.toml", "--out"])
+        .arg(&out)
+        .arg("--set")
+        .arg(format!("motive.config.feed.file={}", raw.display()))
+        .args(["--set", "source.config.idle_stop_s=8"]);
+    let mut term = Terminal::spawn(command, 40, 130);
+    let keys = operate(&mut term, trials.len() + 1);
+
+    let capture = recording_io::read_session(&out, |_| true).unwrap();
+    let json_of = |schema: &str| -> Vec<serde_json::Value> {
+        capture.messages.iter().filter(|m| m.schema_name == schema).map(|m| m.json().unwrap()).collect()
+    };
+    let decisions = json_of("mpf.SessionDecision.v1");
+    let about = |planned: usize, decision: &str| {
+        decisions
+            .iter()
+            .find(|d| d["planned"]["index"] == planned && d["decision"] == decision)
+            .map(|d| d["flags"].as_array().unwrap().iter().map(|f| f["code"].as_str().unwrap().to_string()).collect())
+            .unwrap_or_else(|| panic!("no {decision} of planned trial {planned}: {decisions:#?}"))
+    };
+    let flagged = |codes: Vec<String>, code: &str| codes.iter().any(|c| c == code);
+    let found = [
+        ("a trial left out", flagged(about(left_out, "skip"), "long-pause")),
+        ("a repeat", flagged(about(repeated + 1, "redo"), "object-unchanged")),
+        ("a dropout at contact", flagged(about(dropped, "flag"), "dropout-at-contact")),
+        ("a wrong object", flagged(about(far, "flag"), "far-from-object")),
+    ];
+    let annotations = json_of(TopicType::TrialAnnotation.type_name());
+    let labels_right = annotations
+        .iter()
+        .filter(|a| {
+            let i = a["trial"].as_u64().unwrap() as usize;
+            let t = &trials[i].annotation;
+            i == far || (a["subject"] == t.subject && a["object_id"] == t.object_id && a["preshape"] == t.preshape)
+        })
+        .count();
+    println!(
+        "live faults via natnet-sim: {found:?}; {} of {} planned trials annotated, {labels_right} labels right; keys {keys:?}",
+        annotations.len(),
+        trials.len()
+    );
+    assert!(found.iter().all(|(_, hit)| *hit), "{found:?}");
+    assert_eq!(annotations.len(), trials.len() - 1, "every trial but the one left out");
+    assert_eq!(labels_right, annotations.len());
 }
