@@ -179,6 +179,37 @@ pub enum Quiescence {
     Busy(String),
 }
 
+/// A lock-stepped source's watch on the item it released last: the graph may take its time,
+/// but a graph still busy with one item after `limit` has lost a node (a restart cannot rejoin
+/// a lock-stepped run), and waiting on would hang the run.
+#[derive(Debug, Clone)]
+pub struct StallWatch {
+    limit: std::time::Duration,
+    released_at: Option<std::time::Instant>,
+}
+
+impl StallWatch {
+    pub fn new(limit: std::time::Duration) -> Self {
+        Self { limit, released_at: None }
+    }
+
+    /// An item was released at `now`.
+    pub fn released(&mut self, now: std::time::Instant) {
+        self.released_at = Some(now);
+    }
+
+    /// Whether the graph is still busy with the last item released (`quiescence` is the
+    /// gate's answer at `now`); an error naming what it waits for once past the limit.
+    pub fn still_busy(&self, quiescence: Quiescence, now: std::time::Instant) -> anyhow::Result<bool> {
+        let (Some(since), Quiescence::Busy(what)) = (self.released_at, quiescence) else { return Ok(false) };
+        let waited = now.saturating_duration_since(since);
+        if waited > self.limit {
+            anyhow::bail!("lock-step stalled for {waited:?}: {what} (did a node restart?)");
+        }
+        Ok(true)
+    }
+}
+
 /// The idle test over the latest status of every node (pure: no bus).
 #[derive(Debug, Default, Clone)]
 pub struct LockstepLedger {
@@ -277,6 +308,20 @@ impl<S: Service> Waitable<S> for LockstepGate<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_graph_busy_past_the_limit_is_a_stall_naming_what_it_waits_for() {
+        use std::time::{Duration, Instant};
+        let t0 = Instant::now();
+        let mut watch = StallWatch::new(Duration::from_secs(10));
+        // Nothing released yet: nothing to wait for.
+        assert!(!watch.still_busy(Quiescence::Busy("x".into()), t0).unwrap());
+        watch.released(t0);
+        assert!(!watch.still_busy(Quiescence::Idle, t0 + Duration::from_secs(30)).unwrap());
+        assert!(watch.still_busy(Quiescence::Busy("infer behind".into()), t0 + Duration::from_secs(9)).unwrap());
+        let stall = watch.still_busy(Quiescence::Busy("infer behind".into()), t0 + Duration::from_secs(11));
+        assert!(stall.unwrap_err().to_string().contains("infer behind"));
+    }
 
     fn status(node: &str, ports: &[(&str, u64, u32)]) -> LockstepStatus {
         let mut s = LockstepStatus { node: name_hash(node), n_ports: ports.len() as u32, ..Default::default() };

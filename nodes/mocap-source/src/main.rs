@@ -2,7 +2,7 @@
 
 use bus_types::{MocapFrame, TrialAnnotation};
 use mpf_mocap_source::{Config, NatNetSource, Pace, SourceItem, DESCRIPTOR};
-use node_kit::lockstep::Quiescence;
+use node_kit::lockstep::StallWatch;
 use node_kit::{now_ns, Next};
 
 /// A lock-stepped graph that stays busy this long has lost a sample or a node.
@@ -69,20 +69,15 @@ fn main() -> std::process::ExitCode {
         if let Some(gate) = ctx.lockstep_gate()? {
             // Lock-step: one item at a time, each released when the graph has processed the last.
             tracing::info!("lock-step replay: the graph paces the source");
-            let mut waiting_since: Option<std::time::Instant> = None;
+            let mut watch = StallWatch::new(LOCKSTEP_STALL);
             ctx.run(&[&gate], |_wake| {
-                if let Some(since) = waiting_since {
-                    if let Quiescence::Busy(what) = gate.quiescence()? {
-                        if since.elapsed() > LOCKSTEP_STALL {
-                            anyhow::bail!("lock-step stalled for {:?}: {what} (did a node restart?)", since.elapsed());
-                        }
-                        return Ok(Next::Wait);
-                    }
+                if watch.still_busy(gate.quiescence()?, std::time::Instant::now())? {
+                    return Ok(Next::Wait);
                 }
                 if !feed.release_next(now_ns(), &mut publish)? {
                     return Ok(Next::Stop);
                 }
-                waiting_since = Some(std::time::Instant::now());
+                watch.released(std::time::Instant::now());
                 Ok(Next::Wait)
             })?;
         } else {
