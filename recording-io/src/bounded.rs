@@ -68,7 +68,8 @@ fn layout(opcode: u8) -> Option<&'static [Field]> {
         SCHEMA => &[Fixed(2), Bytes32, Bytes32, Bytes32],
         CHANNEL => &[Fixed(4), Bytes32, Bytes32, Map32],
         MESSAGE => &[Fixed(22)],
-        ATTACHMENT => &[Fixed(16), Bytes32, Bytes32, Bytes64],
+        // The data's crc follows it: the parser slices up to it before checking the data fits.
+        ATTACHMENT => &[Fixed(16), Bytes32, Bytes32, Bytes64, Fixed(4)],
         METADATA => &[Bytes32, Map32],
         _ => return None,
     })
@@ -335,6 +336,24 @@ mod tests {
         let result = for_each_message(&bytes, |_| delivered += 1);
         assert!(result.is_err(), "{result:?}");
         assert!(delivered >= 3, "the first chunk's messages are delivered ({delivered})");
+    }
+
+    #[test]
+    fn an_attachment_without_room_for_its_crc_is_caught_before_parsing() {
+        // log and create time, name "a", media type "b", 2 data bytes: then its crc.
+        let mut ok = vec![0u8; 16];
+        for s in [b"a", b"b"] {
+            ok.extend_from_slice(&1u32.to_le_bytes());
+            ok.extend_from_slice(s);
+        }
+        ok.extend_from_slice(&2u64.to_le_bytes());
+        ok.extend_from_slice(b"xy");
+        ok.extend_from_slice(&0u32.to_le_bytes());
+        assert!(fits(&ok, layout(ATTACHMENT).unwrap()));
+        // Found by fuzzing: the crc cut off made the parser slice backwards (a panic).
+        let cut = &ok[..ok.len() - 3];
+        assert!(!fits(cut, layout(ATTACHMENT).unwrap()));
+        assert!(parse_wanted(ATTACHMENT, cut, &[ATTACHMENT]).is_err());
     }
 
     #[test]
