@@ -1,7 +1,7 @@
 //! `mpf echo`: live samples of a topic, one JSON line each.
 
 use super::parse_duration;
-use node_kit::{InputSpec, IpcService, Next, NodeContext, NodeSpec, Waitable};
+use node_kit::{IpcService, Next, NodeContext, Waitable};
 use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
@@ -35,22 +35,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
             run.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")
         )
     })?;
-    let spec = NodeSpec {
-        run_id: run.run_id.clone(),
-        node_id: format!("echo-{}", std::process::id()),
-        kind: "echo".into(),
-        bus_prefix: run.bus_prefix.clone(),
-        bus_root: run.bus_root.clone(),
-        inputs: vec![InputSpec { name: "echo".into(), topics: vec![topic], buffer_size: run.buffer_size }],
-        outputs: Vec::new(),
-        config: serde_json::Value::Null,
-        ready_file: None,
-        pipeline: serde_json::Value::Null,
-        lockstep: None,
-        attached: true,
-        transport: Default::default(),
-        socket_peers: Default::default(),
-    };
+    let spec = super::attached_reader_spec(&run, format!("echo-{}", std::process::id()), "echo", "echo", topic);
     let context = NodeContext::<IpcService>::new(spec)?;
     let inboxes = context.subscribe_all()?;
     let waitables: Vec<&dyn Waitable<IpcService>> =

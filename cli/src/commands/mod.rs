@@ -156,6 +156,33 @@ pub fn parse_duration(text: &str) -> Result<std::time::Duration, String> {
     Ok(std::time::Duration::from_secs_f64(seconds))
 }
 
+/// The spec of a reader attached to a running pipeline (`mpf echo`, the capture console):
+/// one input `input` reading `topic`, no outputs, in the run's bus domain.
+pub fn attached_reader_spec(
+    run: &launcher::RunRecord,
+    node_id: String,
+    kind: &str,
+    input: &str,
+    topic: node_kit::TopicRef,
+) -> node_kit::NodeSpec {
+    node_kit::NodeSpec {
+        run_id: run.run_id.clone(),
+        node_id,
+        kind: kind.into(),
+        bus_prefix: run.bus_prefix.clone(),
+        bus_root: run.bus_root.clone(),
+        inputs: vec![node_kit::InputSpec { name: input.into(), topics: vec![topic], buffer_size: run.buffer_size }],
+        outputs: Vec::new(),
+        config: serde_json::Value::Null,
+        ready_file: None,
+        pipeline: serde_json::Value::Null,
+        lockstep: None,
+        attached: true,
+        transport: Default::default(),
+        socket_peers: Default::default(),
+    }
+}
+
 /// The directory holding the node binaries: beside the running `mpf`.
 pub fn default_bin_dir() -> PathBuf {
     std::env::current_exe().ok().and_then(|p| p.parent().map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("."))

@@ -8,7 +8,7 @@ use super::{default_bin_dir, PipelineArgs};
 use anyhow::{bail, Context};
 use bus_types::{MocapFrame, TopicType};
 use capture_protocol::{Console, ConsoleOptions, Decided, Decision};
-use node_kit::{InputSpec, IpcService, NodeContext, NodeSpec};
+use node_kit::{IpcService, NodeContext};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use recorder::SessionRecorder;
 use std::os::fd::AsRawFd;
@@ -213,22 +213,13 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
 
     let topic_ref =
         rig.run.topics.iter().find(|t| t.name == topic).cloned().context("the run lost its frames topic")?;
-    let spec = NodeSpec {
-        run_id: rig.run.run_id.clone(),
-        node_id: format!("session-{}", std::process::id()),
-        kind: "session".into(),
-        bus_prefix: rig.run.bus_prefix.clone(),
-        bus_root: rig.run.bus_root.clone(),
-        inputs: vec![InputSpec { name: "frames".into(), topics: vec![topic_ref], buffer_size: rig.run.buffer_size }],
-        outputs: Vec::new(),
-        config: serde_json::Value::Null,
-        ready_file: None,
-        pipeline: serde_json::Value::Null,
-        lockstep: None,
-        attached: true,
-        transport: Default::default(),
-        socket_peers: Default::default(),
-    };
+    let spec = super::attached_reader_spec(
+        &rig.run,
+        format!("session-{}", std::process::id()),
+        "session",
+        "frames",
+        topic_ref,
+    );
     let context = NodeContext::<IpcService>::new(spec)?;
     let inbox = context.subscribe::<MocapFrame>("frames")?;
     let mut console: Console<MocapFrame> = Console::new(protocol.clone(), ConsoleOptions::default(), resume);
