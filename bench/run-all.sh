@@ -27,3 +27,8 @@ else
     echo "recordings/full.mcap missing (target/release/mpf synth --out recordings/full.mcap --no-views): training benchmark skipped" >&2
 fi
 "$bench" recording --seconds 20 | update recording "target/release/mpf-bench recording --seconds 20"
+if [ "$(id -u)" = 0 ]; then
+    "$bench" hosts --seconds 60 | update hosts "target/release/mpf-bench hosts --seconds 60"
+else
+    echo "not root: the two-host benchmark (network namespaces) skipped" >&2
+fi

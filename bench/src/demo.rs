@@ -18,6 +18,12 @@ pub struct DemoArgs {
     pub lockstep_trials: usize,
     #[arg(long, default_value = "/tmp/mpf-bench/demo")]
     pub work_dir: PathBuf,
+    /// Extra `--set KEY=VALUE` overrides for every run (e.g. `infer.realtime=false`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Only the paced 240 Hz runs (bus default, bus real-time, sockets), for quick comparisons.
+    #[arg(long)]
+    pub paced_only: bool,
 }
 
 struct Stages {
@@ -31,10 +37,24 @@ struct Stages {
     cpu_s: Vec<(String, f64)>,
     /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end.
     stages: [Vec<u64>; 5],
+    /// What a Foxglove client subscribed to every channel of the live view saw.
+    live: Option<crate::live::LiveClient>,
 }
 
+/// The demo without its live view (the graph the earlier measurements ran).
 fn run_demo(name: &'static str, extra: &[String], args: &DemoArgs, bin_dir: &Path) -> anyhow::Result<Stages> {
-    run_graph(name, "pipelines/demo.toml", extra, args, bin_dir)
+    let without_view = ["--set".to_string(), "view.enabled=false".to_string()];
+    run_graph(name, "pipelines/demo.toml", &[extra, &without_view[..]].concat(), args, bin_dir)
+}
+
+/// The demo with its live view and a WebSocket client subscribed to every channel.
+fn run_live(extra: &[String], args: &DemoArgs, bin_dir: &Path) -> anyhow::Result<Stages> {
+    let dir = args.work_dir.join("live").join("runs").join("live");
+    let listen = std::time::Duration::from_secs_f64(args.seconds + 10.0);
+    let client = std::thread::spawn(move || crate::live::watch(&dir, "view", listen));
+    let mut run = run_graph("live", "pipelines/demo.toml", extra, args, bin_dir)?;
+    run.live = Some(client.join().map_err(|_| anyhow::anyhow!("the live-view client panicked"))??);
+    Ok(run)
 }
 
 fn run_graph(
@@ -54,6 +74,7 @@ fn run_graph(
         .args(["run", pipeline, "--allow-loss", "--run-id", name, "--set"])
         .arg(format!("logger.config.file={}", output.display()))
         .args(["--set", "logger.config.foxglove_views=false"])
+        .args(args.overrides.iter().flat_map(|o| ["--set".to_string(), o.clone()]))
         .args(extra)
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -84,7 +105,15 @@ fn run_graph(
     if !status.success() {
         bail!("the {name} run failed; see {}", dir.join("runs").display());
     }
-    let recording = recording_io::read_recording(&output, |t| t == "/infer/prediction")?;
+    let (predictions, gaps, stages) = prediction_stages(&output)?;
+    Ok(Stages { name, predictions, gaps, wall_s, peak_rss_kb, cpu_s, stages, live: None })
+}
+
+/// From a run's recording: the predictions, the logger's `total.gaps`, and per prediction (us,
+/// sorted) source -> transformer, transformer -> infer, inside infer, infer -> logger and end
+/// to end (source receive -> logger receive), from its trace stamps.
+pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u64>; 5])> {
+    let recording = recording_io::read_recording(output, |t| t == "/infer/prediction")?;
     let mut stages: [Vec<u64>; 5] = Default::default();
     let on_capture_clock =
         recording.metadata.get("mpf.logger").and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
@@ -107,48 +136,68 @@ fn run_graph(
         s.sort_unstable();
     }
     let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
-    Ok(Stages { name, predictions: recording.messages.len(), gaps, wall_s, peak_rss_kb, cpu_s, stages })
+    Ok((recording.messages.len(), gaps, stages))
+}
+
+/// The nodes the shipped pipelines give real-time treatment (`realtime = { .. }`).
+const CRITICAL_PATH: [&str; 4] = ["source", "stub", "transformer", "infer"];
+
+/// `--set` overrides that switch the critical path's real-time tables off.
+fn realtime_off() -> Vec<String> {
+    CRITICAL_PATH.iter().flat_map(|n| ["--set".to_string(), format!("{n}.realtime=false")]).collect()
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let bin_dir = crate::release_bin_dir()?;
-    eprintln!("demo paced at 240 Hz for {} s ...", args.seconds);
-    let paced = run_demo("paced", &["--duration".into(), format!("{}s", args.seconds)], &args, &bin_dir)?;
+    let duration = ["--duration".to_string(), format!("{}s", args.seconds)];
+    eprintln!("demo paced at 240 Hz for {} s, default scheduling ...", args.seconds);
+    let paced = run_demo("paced", &[&duration[..], &realtime_off()].concat(), &args, &bin_dir)?;
+    eprintln!("demo paced at 240 Hz for {} s, the pipeline's real-time settings ...", args.seconds);
+    let realtime = run_demo("realtime", &duration, &args, &bin_dir)?;
     eprintln!("demo paced at 240 Hz for {} s on the Unix-socket baseline ...", args.seconds);
     let sockets = run_demo(
         "sockets",
-        &["--duration".into(), format!("{}s", args.seconds), "--set".into(), "bus.transport=unix-sockets".into()],
+        &[&duration[..], &["--set".into(), "bus.transport=unix-sockets".into()], &realtime_off()].concat(),
         &args,
         &bin_dir,
     )?;
-    // The rig streams at most 360 Hz; 1 kHz goes through the same graph from a recording
-    // (replay.toml: the graph of demo.toml with a replay source).
-    eprintln!("the same graph fed by a 1 kHz recording for {} s ...", args.seconds);
-    let khz_file = args.work_dir.join("khz.mcap");
-    std::fs::create_dir_all(&args.work_dir)?;
-    crate::transport::write_recording(&khz_file, 1000.0, args.seconds)?;
-    let khz = run_graph(
-        "khz",
-        "pipelines/replay.toml",
-        &["--set".into(), format!("source.config.file={}", khz_file.display())],
-        &args,
-        &bin_dir,
-    )?;
-    eprintln!("demo lock-stepped, {} trials ...", args.lockstep_trials);
-    let lockstep = run_demo(
-        "lockstep",
-        &[
-            "--set".into(),
-            "bus.lockstep=true".into(),
-            "--set".into(),
-            format!("source.config.trials={}", args.lockstep_trials),
-        ],
-        &args,
-        &bin_dir,
-    )?;
+    eprintln!(
+        "demo paced at 240 Hz for {} s with the live view and a Foxglove client on every channel ...",
+        args.seconds
+    );
+    let live = run_live(&duration, &args, &bin_dir)?;
+    let mut runs = vec![paced, realtime, sockets, live];
+    if !args.paced_only {
+        // The rig streams at most 360 Hz; 1 kHz goes through the same graph from a recording
+        // (replay.toml: the graph of demo.toml with a replay source).
+        eprintln!("the same graph fed by a 1 kHz recording for {} s ...", args.seconds);
+        let khz_file = args.work_dir.join("khz.mcap");
+        std::fs::create_dir_all(&args.work_dir)?;
+        crate::transport::write_recording(&khz_file, 1000.0, args.seconds)?;
+        runs.push(run_graph(
+            "khz",
+            "pipelines/replay.toml",
+            &["--set".into(), format!("source.config.file={}", khz_file.display())],
+            &args,
+            &bin_dir,
+        )?);
+        eprintln!("demo lock-stepped, {} trials ...", args.lockstep_trials);
+        runs.push(run_demo(
+            "lockstep",
+            &[
+                "--set".into(),
+                "bus.lockstep=true".into(),
+                "--set".into(),
+                format!("source.config.trials={}", args.lockstep_trials),
+            ],
+            &args,
+            &bin_dir,
+        )?);
+    }
+    let [paced, realtime, sockets] = [&runs[0], &runs[1], &runs[2]];
     println!("| run | predictions | gaps | rate | source->transformer p50/p99 | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) | e2e p50 vs paced |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for r in [&paced, &sockets, &khz, &lockstep] {
+    for r in &runs {
         let rate = match r.name {
             "lockstep" => format!("{:.0} frames/s", r.predictions as f64 / r.wall_s),
             "khz" => "1000 Hz".to_string(),
@@ -174,19 +223,129 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.5) / percentile(&paced.stages[4], 0.5),
         );
     }
-    println!("\n| node (paced 240 Hz runs) | CPU % of one core, bus | CPU % of one core, sockets | peak RSS (MiB), bus | peak RSS (MiB), sockets |\n|---|---|---|---|---|");
+    println!("\n| node (paced 240 Hz runs) | CPU % of one core, bus | CPU % of one core, bus real-time | CPU % of one core, sockets | peak RSS (MiB), bus | peak RSS (MiB), sockets |\n|---|---|---|---|---|---|");
     for (node, kb) in &paced.peak_rss_kb {
         let cpu = |r: &Stages| {
             r.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| 100.0 * s / args.seconds).unwrap_or(f64::NAN)
         };
         let sock_kb =
             sockets.peak_rss_kb.iter().find(|(n, _)| n == node).map(|(_, k)| *k as f64 / 1024.0).unwrap_or(f64::NAN);
-        println!("| {node} | {:.1} | {:.1} | {:.1} | {sock_kb:.1} |", cpu(&paced), cpu(&sockets), *kb as f64 / 1024.0);
+        println!(
+            "| {node} | {:.1} | {:.1} | {:.1} | {:.1} | {sock_kb:.1} |",
+            cpu(paced),
+            cpu(realtime),
+            cpu(sockets),
+            *kb as f64 / 1024.0
+        );
     }
+    if let Some(live) = runs.iter().find(|r| r.name == "live") {
+        print_live(live, realtime, args.seconds);
+    }
+    if let Some(lockstep) = runs.iter().find(|r| r.name == "lockstep") {
+        println!(
+            "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
+            percentile(&lockstep.stages[4], 0.5) / percentile(&paced.stages[4], 0.5),
+            lockstep.wall_s
+        );
+    }
+    Ok(())
+}
+
+/// The live-view run beside the same graph without it (`realtime`, both with the shipped
+/// real-time settings): what a connected Foxglove client costs and sees.
+fn print_live(live: &Stages, without: &Stages, seconds: f64) {
+    let Some(client) = &live.live else { return };
+    let e2e = |r: &Stages, q| percentile(&r.stages[4], q);
+    let view_cpu = live.cpu_s.iter().find(|(n, _)| n == "view").map(|(_, s)| 100.0 * s / seconds).unwrap_or(f64::NAN);
+    let to_client = |q| percentile(&client.prediction_latency_ns, q);
+    println!("\n| live view (a WebSocket client on every channel) | value |\n|---|---|");
+    println!("| gaps in the graph (logger) | {} |", live.gaps);
     println!(
-        "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
-        percentile(&lockstep.stages[4], 0.5) / percentile(&paced.stages[4], 0.5),
-        lockstep.wall_s
+        "| source receive -> client receive, predictions p50 / p99 / p99.9 (us) | {:.0} / {:.0} / {:.0} ({} predictions) |",
+        to_client(0.5),
+        to_client(0.99),
+        to_client(0.999),
+        client.prediction_latency_ns.len()
     );
+    println!(
+        "| end-to-end to the logger p50 / p99 (us), with the view / without | {:.0} / {:.0} / {:.0} / {:.0} |",
+        e2e(live, 0.5),
+        e2e(live, 0.99),
+        e2e(without, 0.5),
+        e2e(without, 0.99)
+    );
+    println!("| view node CPU, % of one core | {view_cpu:.1} |");
+    let total: u64 = client.per_topic.values().sum();
+    println!("| messages the client received | {total} on {} channels |", client.per_topic.len());
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SessionArgs {
+    /// Trials of the synthetic session (made once with `mpf synth`, then reused).
+    #[arg(long, default_value_t = 400)]
+    pub trials: usize,
+    #[arg(long, default_value = "/tmp/mpf-bench/session")]
+    pub work_dir: PathBuf,
+}
+
+/// `mpf-bench session`: a whole synthetic session replayed at `speed = 0` through the
+/// prediction graph (`replay.toml`, backpressure on): frames/s, samples lost, every node's
+/// peak memory, predictions.
+pub fn run_session(args: SessionArgs) -> anyhow::Result<()> {
+    let bin_dir = crate::release_bin_dir()?;
+    std::fs::create_dir_all(&args.work_dir)?;
+    let session = args.work_dir.join(format!("session-{}.mcap", args.trials));
+    if !session.exists() {
+        eprintln!("synthesising a {}-trial session ...", args.trials);
+        let status = Command::new(bin_dir.join("mpf"))
+            .args(["synth", "--trials", &args.trials.to_string(), "--out"])
+            .arg(&session)
+            .status()
+            .context("cannot run mpf synth")?;
+        if !status.success() {
+            bail!("mpf synth failed");
+        }
+    }
+    let frames = {
+        let mut n = 0usize;
+        recording_io::stream_messages(&session, |m| n += usize::from(m.topic == "/rig/mocap"))?;
+        n
+    };
+    let file_mb = std::fs::metadata(&session)?.len() as f64 / 1e6;
+    eprintln!("replaying {frames} frames ({file_mb:.0} MB) at speed 0 through the prediction graph ...");
+    let demo_args = DemoArgs {
+        seconds: 0.0,
+        lockstep_trials: 0,
+        work_dir: args.work_dir.clone(),
+        overrides: vec![],
+        paced_only: true,
+    };
+    let run = run_graph(
+        "session",
+        "pipelines/replay.toml",
+        &[
+            "--set".into(),
+            format!("source.config.file={}", session.display()),
+            "--set".into(),
+            "source.config.speed=0".into(),
+        ],
+        &demo_args,
+        &bin_dir,
+    )?;
+    println!("| session | frames | file MB | predictions | gaps | wall s (start-up included) | frames/s |");
+    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| {} trials | {frames} | {file_mb:.0} | {} | {} | {:.1} | {:.0} |",
+        args.trials,
+        run.predictions,
+        run.gaps,
+        run.wall_s,
+        frames as f64 / run.wall_s
+    );
+    println!("\n| node | peak RSS (MiB) | CPU s |\n|---|---|---|");
+    for (node, kb) in &run.peak_rss_kb {
+        let cpu = run.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| *s).unwrap_or(f64::NAN);
+        println!("| {node} | {:.1} | {cpu:.1} |", *kb as f64 / 1024.0);
+    }
     Ok(())
 }

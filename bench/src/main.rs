@@ -2,8 +2,10 @@
 //! `cargo build --release --workspace`, then `target/release/mpf-bench transport`.
 
 mod demo;
+mod hosts;
 mod import;
 mod inference;
+mod live;
 mod recording;
 mod soak;
 mod training;
@@ -39,6 +41,12 @@ enum Command {
     /// `mpf import motive-csv` (or `c3d`) on a synthetic session in Motive's CSV layout (or as a
     /// C3D marker file): frames/s, memory.
     Import(import::ImportArgs),
+    /// A whole synthetic session replayed as fast as possible (speed 0, backpressure) through
+    /// the prediction graph: frames/s, loss, every node's peak memory.
+    Session(demo::SessionArgs),
+    /// The prediction graph split over two hosts (network namespaces, needs root) over Zenoh,
+    /// beside the same graph on one host: loss, per-stage and cross-host latency.
+    Hosts(hosts::HostsArgs),
     /// The demo graph for a long run (30 min): each node's memory over time, growth per hour.
     Soak(soak::SoakArgs),
 }
@@ -64,6 +72,8 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Transport(args) => transport::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Session(args) => demo::run_session(args),
+        Command::Hosts(args) => hosts::run(args),
         Command::Inference(args) => inference::run(args),
         Command::Training(args) => training::run(args),
         Command::Recording(args) => recording::run(args),

@@ -98,11 +98,23 @@ pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
         );
     }
     println!(
-        "\nReplay read (`load_recording`, decode every frame): {} frames, {:.1} MB in {load_s:.2} s = {:.0} frames/s, {:.0} MB/s.",
+        "\nReplay read (`load_recording`, streamed, decode every frame): {} frames, {:.1} MB in {load_s:.2} s = {:.0} frames/s, {:.0} MB/s.",
         loaded.frames,
         bytes as f64 / 1e6,
         loaded.frames as f64 / load_s,
         bytes as f64 / 1e6 / load_s
+    );
+    // The logger's recording with views: the replay skips every view channel undecoded.
+    let with_views = args.work_dir.join("lv").join("out.mcap");
+    let view_bytes = std::fs::metadata(&with_views)?.len();
+    let started = Instant::now();
+    let replayed = mpf_mocap_source::load_recording(&with_views, None, 0.0)?;
+    let views_s = started.elapsed().as_secs_f64();
+    println!(
+        "Replay read of the logger's recording with Foxglove views (views skipped): {} frames, {:.1} MB in {views_s:.2} s = {:.0} frames/s.",
+        replayed.frames,
+        view_bytes as f64 / 1e6,
+        replayed.frames as f64 / views_s,
     );
     Ok(())
 }

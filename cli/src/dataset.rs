@@ -106,7 +106,7 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             }
         };
     // Every segment of the recording, when a logger rolled over or restarted while recording it.
-    let (segments, damage) = recording_io::stream_session(path, |message| {
+    let (segments, hashes, damage) = recording_io::stream_session_hashed(path, |message| {
         let (schema, payload) = (message.schema_name, message.data);
         if failure.is_some() {
             return;
@@ -167,8 +167,8 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     if trials == 0 {
         bail!("{} has no trial annotations (schema {trial_schema}); the field needs to know which grasp each reach ended in — record with `mpf synth`, or annotate the trials of a real session", path.display());
     }
-    // The dataset is every segment: a model names all of them.
-    let hash = segments.iter().map(|s| recording_io::file_hash(s)).collect::<Result<Vec<_>, _>>()?.join("+");
+    // The dataset is every segment: a model names all of them (hashed in the reading pass).
+    let hash = hashes.join("+");
     if segments.len() > 1 {
         tracing::info!(segments = segments.len(), first = %path.display(), "read a recording in segments");
     }

@@ -14,5 +14,7 @@ pub fn node_kinds() -> Vec<NodeKindDescriptor> {
         mpf_online_eval::DESCRIPTOR,
         mpf_natnet_sim::DESCRIPTOR,
         mpf_logger::DESCRIPTOR,
+        mpf_foxglove_view::DESCRIPTOR,
+        pipeline_spec::hosts::LINK_DESCRIPTOR,
     ]
 }

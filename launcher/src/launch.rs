@@ -104,6 +104,28 @@ impl RunOutcome {
 }
 
 /// Checks every node binary exists before anything starts; names each missing one.
+/// `MPF_REALTIME=off` ignores every node's `realtime` table: debug builds, shared CI machines,
+/// a laptop on battery. Anything else (or unset) applies them.
+pub const REALTIME_ENV: &str = "MPF_REALTIME";
+
+fn realtime_of(node: &pipeline_spec::NodeDecl, bus: &pipeline_spec::BusSettings) -> pipeline_spec::Realtime {
+    if std::env::var(REALTIME_ENV).is_ok_and(|v| v == "off") {
+        if !node.realtime.is_default() {
+            tracing::debug!(node = %node.id, "realtime settings ignored ({REALTIME_ENV}=off)");
+        }
+        return Default::default();
+    }
+    let mut realtime = node.realtime.clone();
+    // A SCHED_FIFO publisher waiting for a full SCHED_OTHER reader keeps it off the CPU it
+    // waits for (iceoryx2's wait then fails: measured). Backpressure is for throughput, not
+    // latency: FIFO is left out there.
+    if bus.backpressure == Some(true) && realtime.scheduling != pipeline_spec::Scheduling::Other {
+        tracing::info!(node = %node.id, "realtime: SCHED_FIFO not applied under backpressure (a real-time publisher would starve the reader it waits for)");
+        realtime.scheduling = pipeline_spec::Scheduling::Other;
+    }
+    realtime
+}
+
 pub fn check_binaries(pipeline: &Pipeline, bin_dir: &Path) -> anyhow::Result<()> {
     let missing: Vec<String> = pipeline
         .nodes
@@ -128,8 +150,11 @@ fn qos(pipeline: &Pipeline, subscribers: usize) -> TopicQos {
         buffer_size: pipeline.bus.buffer_size,
         history: pipeline.bus.history,
         max_subscribers: subscribers + pipeline.bus.spare_subscribers,
-        max_publishers: 2,
+        // Two, so a restarted publisher can join before its dead predecessor is cleaned up; a
+        // third on a graph across hosts, for the link's own publisher on the topics it mirrors.
+        max_publishers: if pipeline.hosts.is_empty() { 2 } else { 3 },
         max_nodes: pipeline.nodes.len() + pipeline.bus.spare_nodes + 4,
+        backpressure: pipeline.bus.backpressure.unwrap_or(false),
     }
 }
 
@@ -207,6 +232,7 @@ fn prepare(
             })
             .collect();
         let ready_path = specs_dir.join(format!("{}.ready", node.id));
+        let realtime = realtime_of(node, &pipeline.bus);
         let spec = NodeSpec {
             run_id: run_id.to_string(),
             node_id: node.id.clone(),
@@ -225,6 +251,8 @@ fn prepare(
             } else {
                 node_kit::Transport::Iceoryx2
             },
+            realtime: realtime.clone(),
+            backpressure: pipeline.bus.backpressure.unwrap_or(false),
             socket_peers: if pipeline.bus.unix_sockets {
                 pipeline
                     .topics
@@ -262,6 +290,7 @@ fn prepare(
             Duration::from_millis(node.shutdown_grace_ms),
         );
         managed_node.is_recorder = descriptor.is_some_and(|k| k.accepts_any_input);
+        managed_node.realtime = realtime;
         managed.push(managed_node);
     }
     Ok(Prepared {
@@ -310,7 +339,40 @@ fn startup_failed(supervisor: &mut Supervisor, error: &anyhow::Error) -> StopRea
 }
 
 /// Supervises until a stop condition, then shuts down in order.
-fn supervise(supervisor: &mut Supervisor, options: &LaunchOptions, target: Option<&RunRecord>) -> StopReason {
+/// Forwards what nodes append to `<run dir>/alerts` to the console, line by line.
+struct AlertFeed {
+    path: PathBuf,
+    offset: u64,
+    checked: Instant,
+}
+
+impl AlertFeed {
+    fn new(run_dir: &Path) -> Self {
+        Self { path: run_dir.join(node_kit::ALERTS_FILE), offset: 0, checked: Instant::now() }
+    }
+
+    fn forward(&mut self) {
+        if self.checked.elapsed() < Duration::from_millis(100) {
+            return;
+        }
+        self.checked = Instant::now();
+        let Ok(bytes) = std::fs::read(&self.path) else { return };
+        let Some(new) = bytes.get(self.offset as usize..) else { return };
+        // Only whole lines: a node may be half-way through appending one.
+        let Some(end) = new.iter().rposition(|b| *b == b'\n') else { return };
+        for line in String::from_utf8_lossy(&new[..end]).lines() {
+            tracing::warn!("{line}");
+        }
+        self.offset += end as u64 + 1;
+    }
+}
+
+fn supervise(
+    supervisor: &mut Supervisor,
+    options: &LaunchOptions,
+    target: Option<&RunRecord>,
+    alerts: &mut AlertFeed,
+) -> StopReason {
     let started = Instant::now();
     let mut last_target_check = Instant::now();
     let has_sources = supervisor.nodes.iter().any(|n| n.is_source);
@@ -353,6 +415,7 @@ fn supervise(supervisor: &mut Supervisor, options: &LaunchOptions, target: Optio
                 }
             }
         }
+        alerts.forward();
         std::thread::sleep(Duration::from_millis(5));
     };
     tracing::info!(?reason, "stopping: sources first, the rest after they drain");
@@ -389,6 +452,10 @@ pub fn run_pipeline(
 ) -> anyhow::Result<RunOutcome> {
     check_binaries(pipeline, &options.bin_dir)?;
     signals::install();
+    if std::env::var(REALTIME_ENV).is_ok_and(|v| v == "off") && pipeline.nodes.iter().any(|n| !n.realtime.is_default())
+    {
+        tracing::info!("the pipeline's realtime settings are ignored ({REALTIME_ENV}=off)");
+    }
     let run_id = options.run_id.clone().unwrap_or_else(runs::new_run_id);
     let run_dir = runs::run_dir(&options.run_root, &run_id);
     if run_dir.join("run.json").exists() {
@@ -432,13 +499,28 @@ pub fn run_pipeline(
     tracing::info!(run = %run_id, pipeline = %pipeline.name, dir = %run_dir.display(), "run started");
 
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
-        Ok(()) => supervise(&mut prepared.supervisor, options, None),
+        Ok(()) => {
+            print_announcements(&run_dir);
+            supervise(&mut prepared.supervisor, options, None, &mut AlertFeed::new(&run_dir))
+        }
         Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };
     let result = outcome(&run_id, &run_dir, reason, &prepared.supervisor);
     drop(prepared);
     cleanup_domain(&domain);
     Ok(result)
+}
+
+/// What the nodes asked to tell the user once the graph is up (a live view's URL).
+fn print_announcements(run_dir: &Path) {
+    let dir = run_dir.join(node_kit::ANNOUNCEMENTS_DIR);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).into_iter().flatten().flatten().map(|e| e.path()).collect();
+    files.sort();
+    for file in files {
+        if let Ok(text) = std::fs::read_to_string(&file) {
+            tracing::info!("{}", text.trim());
+        }
+    }
 }
 
 /// Removes a domain's bus files once none of its nodes is alive.
@@ -477,7 +559,10 @@ pub fn attach_to_run(
     let mut prepared = prepare(fragment, kinds, options, &target.run_id, &domain, &launch_dir, &target.topics)?;
     tracing::info!(run = %target.run_id, nodes = ?fragment.nodes.iter().map(|n| &n.id).collect::<Vec<_>>(), "attaching");
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
-        Ok(()) => supervise(&mut prepared.supervisor, options, Some(target)),
+        Ok(()) => {
+            print_announcements(&launch_dir);
+            supervise(&mut prepared.supervisor, options, Some(target), &mut AlertFeed::new(&launch_dir))
+        }
         Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };
     Ok(outcome(&attach_id, &launch_dir, reason, &prepared.supervisor))

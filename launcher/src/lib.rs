@@ -10,6 +10,7 @@
 
 pub mod doctor;
 pub mod launch;
+mod realtime;
 pub mod runs;
 mod signals;
 pub mod supervisor;

@@ -93,6 +93,8 @@ pub struct ManagedNode {
     /// Records every topic (a logger): stopped last, and spared a repeated stop request until it
     /// has closed its file, within [`RECORDER_BOUND`].
     pub is_recorder: bool,
+    /// CPU set and scheduling applied before exec (the node applies the rest of it itself).
+    pub realtime: pipeline_spec::Realtime,
     pub grace: Duration,
     pub status: NodeStatus,
     pub restarts: u32,
@@ -127,6 +129,7 @@ impl ManagedNode {
             required,
             is_source,
             is_recorder: false,
+            realtime: Default::default(),
             grace,
             status: NodeStatus::NotStarted,
             restarts: 0,
@@ -178,6 +181,9 @@ impl ManagedNode {
         command.arg("--spec").arg(&self.spec_path).stdin(Stdio::null()).stdout(log).stderr(stderr);
         // Which start of the node this is: a restarted recorder keeps what its earlier start wrote.
         command.env(node_kit::START_ENV, self.starts.to_string());
+        let realtime = crate::realtime::plan(&self.realtime)
+            .with_context(|| format!("cannot prepare the realtime settings of node `{}`", self.id))?;
+        let child_plan = realtime.as_ref().map(|(plan, _)| *plan);
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             command.pre_exec(move || {
@@ -194,12 +200,18 @@ impl ManagedNode {
                 if libc::getppid() != parent {
                     libc::_exit(1);
                 }
+                if let Some(plan) = &child_plan {
+                    plan.apply();
+                }
                 Ok(())
             });
         }
         let child =
             command.spawn().with_context(|| format!("cannot start node `{}` ({})", self.id, self.binary.display()))?;
         tracing::debug!(node = %self.id, pid = child.id(), "spawned");
+        if let Some((_, report)) = realtime {
+            report.log(&self.id, child.id());
+        }
         self.child = Some(child);
         self.status = NodeStatus::Running;
         self.restart_at = None;

@@ -215,10 +215,20 @@ impl Network {
                 if xi == 0.0 {
                     continue;
                 }
-                // Column i is contiguous in the column-major weight.
-                let column = w.col(i);
-                for (o, out) in b.iter_mut().enumerate() {
-                    *out += column[o] * xi;
+                // Column i is contiguous in the column-major weight: as a slice, the loop has no
+                // bounds checks and vectorises (indexing the faer column did neither: 3x slower).
+                match w.col(i).try_as_col_major() {
+                    Some(column) => {
+                        for (out, &wv) in b.iter_mut().zip(column.as_slice()) {
+                            *out += wv * xi;
+                        }
+                    }
+                    None => {
+                        let column = w.col(i);
+                        for (o, out) in b.iter_mut().enumerate() {
+                            *out += column[o] * xi;
+                        }
+                    }
                 }
             }
             if l + 1 < self.layers.len() {

@@ -105,6 +105,41 @@ where
         Some(ready.parent()?.parent()?.join("summaries"))
     }
 
+    /// Tells the person running the graph something once it is up (a URL to open): the
+    /// launcher prints it after every node is ready. Outside a launcher it is logged.
+    pub fn announce(&self, text: &str) -> anyhow::Result<()> {
+        tracing::info!("{text}");
+        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return Ok(()) };
+        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return Ok(()) };
+        let dir = run_dir.join(crate::ANNOUNCEMENTS_DIR);
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let file = dir.join(format!("{}.txt", self.spec.node_id));
+        std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))
+    }
+
+    /// Tells the person running the graph, while it runs, that something needs them (a peer
+    /// host gone silent): logged, and appended to `<run dir>/alerts`, which the launcher
+    /// forwards to its console as it goes.
+    pub fn alert(&self, text: &str) {
+        tracing::warn!("{text}");
+        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return };
+        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return };
+        let line = format!("{}: {}\n", self.spec.node_id, text.replace('\n', " "));
+        let appended = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(run_dir.join(crate::ALERTS_FILE))
+            .and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
+        if let Err(e) = appended {
+            tracing::warn!("cannot append to the run's alerts: {e}");
+        }
+    }
+
+    /// The bus domain this node runs in.
+    pub fn domain(&self) -> crate::BusDomain {
+        crate::BusDomain { prefix: self.spec.bus_prefix.clone(), root: PathBuf::from(&self.spec.bus_root) }
+    }
+
     /// This node's progress counter (`<run dir>/state/<node>.progress`) and what an earlier start
     /// of it recorded (0 on a first start), when started by the launcher.
     pub fn progress(&self) -> anyhow::Result<Option<(crate::Progress, u64)>> {
@@ -200,7 +235,9 @@ where
         }
         let sent = self.counters.register(&output.topic.name, 1);
         match self.spec.transport {
-            Transport::Iceoryx2 => Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, sent),
+            Transport::Iceoryx2 => {
+                Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, sent, self.spec.backpressure)
+            }
             Transport::UnixSockets => {
                 let peers = self.spec.socket_peers.get(&output.topic.name).cloned().unwrap_or_default();
                 Outbox::open_sockets(
@@ -220,6 +257,7 @@ where
         inputs: &[&dyn Waitable<S>],
         mut step: impl FnMut(Wake) -> anyhow::Result<Next>,
     ) -> anyhow::Result<()> {
+        crate::realtime::apply_in_node(&self.spec.realtime);
         if let Some(ready) = &self.spec.ready_file {
             std::fs::write(ready, std::process::id().to_string())
                 .with_context(|| format!("cannot write ready file {ready}"))?;
@@ -304,6 +342,19 @@ where
                 Next::Wait => INPUT_WATCHDOG,
                 Next::WaitFor(d) => d.min(INPUT_WATCHDOG),
             };
+            // `wait = "spin"`: poll the inputs for a while first; a sample seen here costs no
+            // wake-up (the scheduler's latency is most of a hop's).
+            let timeout = if let pipeline_spec::WaitStrategy::Spin { spin_us } = self.spec.realtime.wait {
+                let spin = Duration::from_micros(spin_us).min(timeout);
+                if spin_for_input(&listeners, spin) {
+                    *next = step(Wake::Input)?;
+                    self.report_lockstep()?;
+                    continue;
+                }
+                timeout - spin
+            } else {
+                timeout
+            };
             let mut notified = false;
             let result = waitset
                 .wait_and_process_once_with_timeout(
@@ -324,6 +375,25 @@ where
             *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
             self.report_lockstep()?;
         }
+    }
+}
+
+/// Polls `listeners` for up to `spin`; true as soon as one was notified (its notifications are
+/// consumed: the step drains every inbox anyway).
+fn spin_for_input<S: Service>(listeners: &[&iceoryx2::port::listener::Listener<S>], spin: Duration) -> bool {
+    let deadline = std::time::Instant::now() + spin;
+    loop {
+        let mut notified = false;
+        for listener in listeners {
+            notified |= listener.try_wait(|_| {}).is_ok_and(|n| n > 0);
+        }
+        if notified {
+            return true;
+        }
+        if std::time::Instant::now() >= deadline {
+            return false;
+        }
+        std::hint::spin_loop();
     }
 }
 

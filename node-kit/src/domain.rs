@@ -162,6 +162,8 @@ pub struct TopicQos {
     pub max_publishers: usize,
     /// Node slots on the service.
     pub max_nodes: usize,
+    /// Publishers wait for a full reader instead of overwriting (`[bus] backpressure`).
+    pub backpressure: bool,
 }
 
 /// Keeps a topic's pub/sub and event services alive while it is held.
@@ -188,7 +190,8 @@ impl<S: Service + 'static> TopicTypeVisitor for CreateTopic<'_, S> {
             .subscriber_max_buffer_size(self.qos.buffer_size)
             .history_size(self.qos.history)
             .subscriber_max_borrowed_samples(2)
-            .enable_safe_overflow(true)
+            // Overwrite the oldest sample of a full reader, unless publishers wait for it.
+            .enable_safe_overflow(!self.qos.backpressure)
             .max_nodes(self.qos.max_nodes)
             .create()
             .map_err(|e| anyhow!("cannot create topic `{}` ({}): {e:?}", self.topic, T::TOPIC_TYPE))?;

@@ -4,7 +4,8 @@
 //! - [`NodeSpec`]: what the launcher tells a node (its id, bus domain, ports, config), as JSON.
 //! - [`BusDomain`]: an isolated iceoryx2 domain (prefix + root path) per pipeline run.
 //! - [`TopicQos`] and [`create_topic`]: the launcher creates every service up front.
-//! - [`NodeContext`]: opens a node's ports, waits on a WaitSet (never spins), stamps trace
+//! - [`NodeContext`]: opens a node's ports, waits on a WaitSet (spinning first only when the
+//!   node's `realtime` table says `wait = "spin"`), locks its memory if asked, stamps trace
 //!   headers, and turns SIGINT/SIGTERM into one last drain before a clean exit.
 //! - [`run_node`]: the whole `main` of a node binary, minus its own logic.
 //!
@@ -19,7 +20,10 @@ pub mod lockstep;
 mod logging;
 mod ports;
 mod progress;
+mod realtime;
 mod spec;
+#[cfg(feature = "zenoh-link")]
+pub mod zenoh_link;
 
 pub use clock::now_ns;
 pub use context::{run_node, Next, NodeContext, Wake};
@@ -45,3 +49,9 @@ pub type IpcService = iceoryx2::service::ipc::Service;
 pub type LocalService = iceoryx2::service::local::Service;
 /// An iceoryx2 node (a process's membership in a domain), for the launcher to hold.
 pub type BusNode<S = IpcService> = iceoryx2::node::Node<S>;
+
+/// Where nodes leave what the launcher prints once the graph is up (`<run dir>/announcements`).
+pub const ANNOUNCEMENTS_DIR: &str = "announcements";
+
+/// The file nodes append alerts to (`<run dir>/alerts`), forwarded by the launcher as they come.
+pub const ALERTS_FILE: &str = "alerts";

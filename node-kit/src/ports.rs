@@ -8,10 +8,12 @@ use crate::domain::service_name;
 use anyhow::anyhow;
 use bus_types::{BusSample, FixedName, StageStamp, TopicType, TraceHeader};
 use iceoryx2::node::Node;
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::service::Service;
 use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;
@@ -41,16 +43,43 @@ pub struct Outbox<S: Service, T: BusSample> {
     sent: Arc<AtomicU64>,
 }
 
+/// How long a publisher under backpressure waits for one full reader before it drops that
+/// sample for it.
+pub const BACKPRESSURE_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
 impl<S: Service, T: BusSample> Outbox<S, T> {
-    pub(crate) fn open(node: &Node<S>, topic: &str, stage: &str, sent: Arc<AtomicU64>) -> anyhow::Result<Self> {
+    pub(crate) fn open(
+        node: &Node<S>,
+        topic: &str,
+        stage: &str,
+        sent: Arc<AtomicU64>,
+        backpressure: bool,
+    ) -> anyhow::Result<Self> {
         let name = service_name(topic)?;
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
             anyhow!("cannot open topic `{topic}` ({}) to publish: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
         })?;
-        let publisher = pubsub
-            .publisher_builder()
-            .create()
-            .map_err(|e| anyhow!("cannot create a publisher on `{topic}`: {e:?}"))?;
+        let mut builder = pubsub.publisher_builder();
+        if backpressure {
+            // Wait for a full reader; one that has not taken a sample for BACKPRESSURE_WAIT is
+            // stuck, not slow: that sample is dropped for it (its gap counter shows it) and
+            // the graph goes on.
+            let stuck_on = topic.to_string();
+            builder = builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
+                    if info.elapsed_time < BACKPRESSURE_WAIT {
+                        BackpressureAction::Retry
+                    } else {
+                        tracing::warn!(
+                            topic = %stuck_on,
+                            "a reader took nothing for {BACKPRESSURE_WAIT:?}: one sample dropped for it"
+                        );
+                        BackpressureAction::DiscardData
+                    }
+                });
+        }
+        let publisher = builder.create().map_err(|e| anyhow!("cannot create a publisher on `{topic}`: {e:?}"))?;
         let event = node
             .service_builder(&name)
             .event()
@@ -271,6 +300,9 @@ pub fn socket_path(bus_root: &std::path::Path, topic: &str, reader: &str) -> Pat
 /// An inbox whose type is chosen at run time.
 pub trait AnyInbox<S: Service>: Waitable<S> {
     fn receive_any(&self) -> anyhow::Result<Option<AnySample>>;
+    /// The next sample's trace header only (no JSON view built): for nodes that only need to
+    /// know that, and when, something arrived.
+    fn receive_trace(&self) -> anyhow::Result<Option<TraceHeader>>;
     fn topic(&self) -> &str;
     fn topic_type(&self) -> TopicType;
 }
@@ -284,6 +316,9 @@ impl<S: Service, T: BusSample> AnyInbox<S> for Inbox<S, T> {
             json: bus_types::BusJson::to_json(&r.sample),
             recv_ns: r.recv_ns,
         }))
+    }
+    fn receive_trace(&self) -> anyhow::Result<Option<TraceHeader>> {
+        Ok(self.receive()?.map(|r| *r.sample.trace()))
     }
     fn topic(&self) -> &str {
         &self.topic

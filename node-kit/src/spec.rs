@@ -90,6 +90,13 @@ pub struct NodeSpec {
     /// With `unix-sockets`: for each output topic, the reader sockets to send to.
     #[serde(default)]
     pub socket_peers: std::collections::BTreeMap<String, Vec<String>>,
+    /// The node's `realtime` table; the launcher applied its CPU set and scheduling, the node
+    /// applies the memory lock and the wait strategy.
+    #[serde(default)]
+    pub realtime: pipeline_spec::Realtime,
+    /// `[bus] backpressure`: this node's publishers wait for a full reader.
+    #[serde(default)]
+    pub backpressure: bool,
 }
 
 impl NodeSpec {

@@ -13,9 +13,11 @@
 
 mod diagnostics;
 pub mod graph;
+pub mod hosts;
 mod kinds;
 mod load;
 mod model;
+mod realtime;
 mod tree;
 mod validate;
 
@@ -25,7 +27,8 @@ pub use kinds::{
     NodeKindDescriptor, NodeRole, PortDescriptor, VariantValidator,
 };
 pub use load::{load_pipeline, parse_override, LoadOptions, Override};
-pub use model::{BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
+pub use model::{BusSettings, Host, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
+pub use realtime::{cpus_online, machine_warnings, Realtime, Scheduling, WaitStrategy};
 
 /// The TOML value type node configs are validated from (re-exported so node crates need no
 /// TOML dependency of their own).

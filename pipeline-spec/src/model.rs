@@ -15,6 +15,20 @@ pub struct Pipeline {
     pub nodes: Vec<NodeDecl>,
     /// Every topic (one per node output), sorted by name.
     pub topics: Vec<Topic>,
+    /// `[hosts]`: the machines the graph is placed on (empty: one machine).
+    pub hosts: Vec<Host>,
+}
+
+/// `[hosts.<name>] zenoh = "tcp/10.0.0.1:7447"`: a machine of a graph placed on several, and
+/// where its link listens for the others.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Host {
+    pub name: String,
+    /// Zenoh endpoints this host's link listens on; the other hosts connect to them.
+    pub zenoh: Vec<String>,
+    /// Topics written here that its link offers on Zenoh even when no other host reads them
+    /// (`serve = ["infer.prediction"]`), for subscribers outside the graph (Python, a robot).
+    pub serve: Vec<String>,
 }
 
 impl Pipeline {
@@ -48,6 +62,11 @@ pub struct BusSettings {
     /// `transport` ("iceoryx2"): "unix-sockets" swaps the bus for Unix datagram sockets, the
     /// baseline the benchmarks compare it with (no history, no attach).
     pub unix_sockets: bool,
+    /// Backpressure (`backpressure`): a publisher whose reader's buffer is full waits for it
+    /// (up to 5 s per sample) instead of overwriting its oldest sample, so a replay faster than
+    /// real time loses nothing. `None` when the file does not say: `mpf run` then turns it on
+    /// for a replay at `speed = 0` that is not lock-stepped.
+    pub backpressure: Option<bool>,
 }
 
 impl Default for BusSettings {
@@ -59,6 +78,7 @@ impl Default for BusSettings {
             spare_nodes: 8,
             lockstep: false,
             unix_sockets: false,
+            backpressure: None,
         }
     }
 }
@@ -126,6 +146,10 @@ pub struct NodeDecl {
     pub required: bool,
     /// How long the node may take to drain and exit after SIGTERM (`shutdown_grace_ms`, 3000).
     pub shutdown_grace_ms: u64,
+    /// Real-time treatment (`realtime = { .. }`); the default asks for nothing.
+    pub realtime: crate::Realtime,
+    /// The host it runs on (`host = "..."`, default the first of `[hosts]`); `None` without hosts.
+    pub host: Option<String>,
 }
 
 /// One topic: a node output and everyone reading it.

@@ -2,17 +2,32 @@
 
 use crate::diagnostics::{Diagnostic, Diagnostics, Location, SourceMap};
 use crate::kinds::NodeKindDescriptor;
-use crate::model::{BusSettings, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
+use crate::model::{BusSettings, Host, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
+use crate::realtime::{Realtime, Scheduling, WaitStrategy};
 use crate::tree::{At, Entry, Sv, SvKind};
 use bus_types::TopicType;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-const TOP_KEYS: &[&str] = &["pipeline", "bus", "nodes"];
+const TOP_KEYS: &[&str] = &["pipeline", "bus", "nodes", "hosts"];
+const HOST_KEYS: &[&str] = &["zenoh", "serve"];
 const PIPELINE_KEYS: &[&str] = &["name", "description"];
-const BUS_KEYS: &[&str] = &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep", "transport"];
-const NODE_KEYS: &[&str] =
-    &["kind", "description", "inputs", "outputs", "config", "restart", "required", "shutdown_grace_ms"];
+const BUS_KEYS: &[&str] =
+    &["buffer_size", "history", "spare_subscribers", "spare_nodes", "lockstep", "transport", "backpressure"];
+const NODE_KEYS: &[&str] = &[
+    "kind",
+    "description",
+    "inputs",
+    "outputs",
+    "config",
+    "restart",
+    "required",
+    "shutdown_grace_ms",
+    "realtime",
+    "enabled",
+    "host",
+];
+const REALTIME_KEYS: &[&str] = &["cpus", "policy", "priority", "nice", "lock_memory", "wait", "spin_us"];
 const RESTART_KEYS: &[&str] = &["policy", "max_restarts", "backoff_ms", "window_s"];
 const POLICIES: &[&str] = &["never", "on-failure", "always"];
 
@@ -104,6 +119,9 @@ struct RawNode<'t> {
     restart: RestartPolicy,
     required: bool,
     shutdown_grace_ms: u64,
+    realtime: Realtime,
+    /// `host = "..."` and where it was written.
+    host: Option<(String, At)>,
 }
 
 pub(crate) fn validate(
@@ -144,13 +162,14 @@ pub(crate) fn validate(
                     }
                     continue;
                 }
-                if e.key == "lockstep" {
+                if e.key == "lockstep" || e.key == "backpressure" {
                     match e.value.kind {
-                        SvKind::Boolean(v) => bus.lockstep = v,
+                        SvKind::Boolean(v) if e.key == "lockstep" => bus.lockstep = v,
+                        SvKind::Boolean(v) => bus.backpressure = Some(v),
                         _ => c.report(
                             e.value.at,
                             None,
-                            format!("`lockstep` must be true or false, found a {}", e.value.type_name()),
+                            format!("`{}` must be true or false, found a {}", e.key, e.value.type_name()),
                         ),
                     }
                     continue;
@@ -176,6 +195,13 @@ pub(crate) fn validate(
         }
     }
 
+    let parsed_hosts = tree.get("hosts").map(|entry| parse_hosts(&mut c, entry)).unwrap_or_default();
+    let hosts: Vec<Host> = parsed_hosts.iter().map(|(h, _)| h.clone()).collect();
+    if bus.lockstep && !hosts.is_empty() {
+        let at = tree.get("hosts").map(|e| e.key_at).unwrap_or(tree.at);
+        c.report(at, None, "lock-step cannot cross hosts (its gate is shared memory): drop `[hosts]` or `lockstep`");
+    }
+
     let mut raw_nodes = Vec::new();
     match tree.get("nodes") {
         None => c.report(tree.at, None, "the pipeline has no `[nodes.<id>]` tables"),
@@ -190,13 +216,51 @@ pub(crate) fn validate(
         }
     }
 
+    for raw in &mut raw_nodes {
+        raw.host = match (raw.host.take(), hosts.first()) {
+            (Some((name, at)), _) if !hosts.iter().any(|h| h.name == name) => {
+                let known: Vec<&str> = hosts.iter().map(|h| h.name.as_str()).collect();
+                let message = match known.is_empty() {
+                    true => format!("host `{name}` is not declared: add a `[hosts.{name}]` table"),
+                    false => format!("unknown host `{name}`; the pipeline's hosts: {}", known.join(", ")),
+                };
+                c.report(at, Some(raw.id.as_str()), message);
+                None
+            }
+            (Some(host), _) => Some(host),
+            (None, Some(first)) => Some((first.name.clone(), raw.key_at)),
+            (None, None) => None,
+        };
+    }
     let nodes = wire(&mut c, raw_nodes, external_topics);
     if !c.diagnostics.is_empty() {
         return Err(Diagnostics(c.diagnostics));
     }
     let (nodes, topics) = nodes;
+    for (host, serve) in &parsed_hosts {
+        for (topic, at) in serve {
+            let writer = topics.iter().find(|t| &t.name == topic).map(|t| t.publisher.clone());
+            let writer_host =
+                writer.as_ref().and_then(|w| nodes.iter().find(|n| &n.id == w)).and_then(|n| n.host.clone());
+            match writer_host {
+                None => c.report(*at, None, format!("host `{}` serves `{topic}`, which no node writes", host.name)),
+                Some(h) if h != host.name => c.report(
+                    *at,
+                    None,
+                    format!(
+                        "host `{}` serves `{topic}`, which is written on host `{h}`: serve it from there",
+                        host.name
+                    ),
+                ),
+                Some(_) => {}
+            }
+        }
+    }
+    if !c.diagnostics.is_empty() {
+        return Err(Diagnostics(c.diagnostics));
+    }
     let files = sources.paths().filter(|p| *p != Path::new("<--set>")).map(Path::to_path_buf).collect();
-    Ok(Pipeline { name, files, bus, nodes, topics })
+    Ok(Pipeline { name, files, bus, nodes, topics, hosts })
 }
 
 fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDescriptor]) -> Option<RawNode<'t>> {
@@ -207,6 +271,18 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
     }
     let table = c.table(entry, node)?;
     c.known_keys(table, NODE_KEYS, "a node", node);
+    // `enabled = false` (or `--set view.enabled=false`) leaves a node out of the run, as if its
+    // table were not there: an optional part a user can switch off without editing the file.
+    if let Some(e) = table.get("enabled") {
+        match e.value.kind {
+            SvKind::Boolean(true) => {}
+            SvKind::Boolean(false) => return None,
+            _ => {
+                c.report(e.value.at, node, format!("`enabled` must be true or false, found a {}", e.value.type_name()));
+                return None;
+            }
+        }
+    }
 
     let kind = match table.get("kind") {
         None => {
@@ -340,7 +416,199 @@ fn check_node<'t>(c: &mut Checker<'_>, entry: &'t Entry, kinds: &'t [NodeKindDes
     }
     let shutdown_grace_ms = table.get("shutdown_grace_ms").and_then(|e| c.count(e, node, (0, 600_000))).unwrap_or(3000);
 
-    Some(RawNode { id, key_at: entry.key_at, kind, inputs, outputs, config, restart, required, shutdown_grace_ms })
+    let realtime = table.get("realtime").map(|e| parse_realtime(c, e, node)).unwrap_or_default();
+    let host = table.get("host").and_then(|e| c.string(e, node).map(|name| (name, e.value.at)));
+
+    Some(RawNode {
+        id,
+        key_at: entry.key_at,
+        kind,
+        inputs,
+        outputs,
+        config,
+        restart,
+        required,
+        shutdown_grace_ms,
+        realtime,
+        host,
+    })
+}
+
+/// `[hosts.<name>] zenoh = "tcp/10.0.0.1:7447"` (or a list of endpoints), in file order, each
+/// with its `serve` topics and where they were written.
+fn parse_hosts(c: &mut Checker<'_>, entry: &Entry) -> Vec<(Host, Vec<(String, At)>)> {
+    let Some(table) = c.table(entry, None) else { return Vec::new() };
+    let mut hosts = Vec::new();
+    for host in table.entries().unwrap_or_default() {
+        let name = host.key.clone();
+        if name.is_empty() || !name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
+            c.report(host.key_at, None, "host names may contain only letters, digits, `-` and `_`");
+        }
+        let Some(fields) = c.table(host, None) else { continue };
+        c.known_keys(fields, HOST_KEYS, "a host", None);
+        let zenoh = match fields.get("zenoh") {
+            None => {
+                c.report(
+                    host.key_at,
+                    None,
+                    format!("host `{name}` needs `zenoh = \"tcp/<address>:<port>\"`, where its link listens"),
+                );
+                continue;
+            }
+            Some(e) => match &e.value.kind {
+                SvKind::String(s) => vec![s.clone()],
+                SvKind::Array(items) => items
+                    .iter()
+                    .filter_map(|item| match &item.kind {
+                        SvKind::String(s) => Some(s.clone()),
+                        _ => {
+                            c.report(item.at, None, "a zenoh endpoint is a string (`tcp/10.0.0.1:7447`)");
+                            None
+                        }
+                    })
+                    .collect(),
+                _ => {
+                    c.report(
+                        e.value.at,
+                        None,
+                        format!(
+                            "`zenoh` must be an endpoint string or a list of them, found a {}",
+                            e.value.type_name()
+                        ),
+                    );
+                    continue;
+                }
+            },
+        };
+        for endpoint in &zenoh {
+            if !endpoint.split_once('/').is_some_and(|(proto, addr)| !proto.is_empty() && addr.contains(':')) {
+                let at = fields.get("zenoh").map(|e| e.value.at).unwrap_or(host.key_at);
+                c.report(at, None, format!("`{endpoint}` is not a zenoh endpoint: write `<protocol>/<address>:<port>`, e.g. `tcp/10.0.0.1:7447`"));
+            }
+        }
+        let mut serve = Vec::new();
+        if let Some(e) = fields.get("serve") {
+            match &e.value.kind {
+                SvKind::Array(items) => {
+                    for item in items {
+                        match &item.kind {
+                            SvKind::String(s) => serve.push((s.clone(), item.at)),
+                            _ => c.report(item.at, None, "`serve` lists topics as strings (`infer.prediction`)"),
+                        }
+                    }
+                }
+                _ => c.report(e.value.at, None, "`serve` must be a list of topics (`[\"infer.prediction\"]`)"),
+            }
+        }
+        hosts.push((Host { name, zenoh, serve: serve.iter().map(|(s, _)| s.clone()).collect() }, serve));
+    }
+    hosts
+}
+
+/// `realtime = { cpus = [1], policy = "fifo", priority = 20, nice = -5, lock_memory = true,
+/// wait = "spin", spin_us = 200 }`, or `realtime = false`.
+fn parse_realtime(c: &mut Checker<'_>, entry: &Entry, node: Option<&str>) -> Realtime {
+    let mut rt = Realtime::default();
+    // `realtime = false` (`--set infer.realtime=false`) switches a shipped table off.
+    match entry.value.kind {
+        SvKind::Boolean(false) => return rt,
+        SvKind::Boolean(true) => {
+            c.report(entry.value.at, node, "`realtime = true` asks for nothing; write a table (`realtime = { policy = \"fifo\", priority = 20 }`) or `false`");
+            return rt;
+        }
+        _ => {}
+    }
+    let Some(table) = c.table(entry, node) else { return rt };
+    c.known_keys(table, REALTIME_KEYS, "`realtime`", node);
+    let (mut policy, mut priority, mut wait, mut spin_us) = (None, None, None, None);
+    for e in table.entries().unwrap_or_default() {
+        match e.key.as_str() {
+            "cpus" => match &e.value.kind {
+                SvKind::Array(items) => {
+                    for item in items {
+                        match item.kind {
+                            SvKind::Integer(cpu) if (0..=4095).contains(&cpu) => {
+                                if rt.cpus.contains(&(cpu as usize)) {
+                                    c.report(item.at, node, format!("cpu {cpu} is listed twice in `cpus`"));
+                                } else {
+                                    rt.cpus.push(cpu as usize);
+                                }
+                            }
+                            _ => c.report(item.at, node, "`cpus` lists CPU numbers, 0 to 4095"),
+                        }
+                    }
+                }
+                _ => c.report(
+                    e.value.at,
+                    node,
+                    format!("`cpus` must be an array of CPU numbers, found a {}", e.value.type_name()),
+                ),
+            },
+            "policy" => policy = c.string(e, node).map(|p| (p, e.value.at)),
+            "priority" => priority = c.count(e, node, (1, 99)).map(|p| (p as u8, e.value.at)),
+            "nice" => {
+                if let Some(v) = signed(c, e, node, (-20, 19)) {
+                    rt.nice = Some(v as i32);
+                }
+            }
+            "lock_memory" => match e.value.kind {
+                SvKind::Boolean(b) => rt.lock_memory = b,
+                _ => c.report(
+                    e.value.at,
+                    node,
+                    format!("`lock_memory` must be true or false, found a {}", e.value.type_name()),
+                ),
+            },
+            "wait" => wait = c.string(e, node).map(|w| (w, e.value.at)),
+            "spin_us" => spin_us = c.count(e, node, (1, 1_000_000)).map(|s| (s, e.value.at)),
+            _ => {}
+        }
+    }
+    match policy.as_ref().map(|(p, at)| (p.as_str(), *at)) {
+        None | Some(("other", _)) => {
+            if let Some((_, at)) = priority {
+                c.report(at, node, "`priority` applies to `policy = \"fifo\"` only (SCHED_OTHER has nice values)");
+            }
+        }
+        Some(("fifo", at)) => match priority {
+            Some((p, _)) => rt.scheduling = Scheduling::Fifo { priority: p },
+            None => c.report(at, node, "`policy = \"fifo\"` needs a `priority` from 1 (lowest) to 99"),
+        },
+        Some((other, at)) => {
+            c.report(at, node, format!("unknown scheduling policy `{other}`, expected one of: other, fifo"))
+        }
+    }
+    match wait.as_ref().map(|(w, at)| (w.as_str(), *at)) {
+        None | Some(("park", _)) => {
+            if let Some((_, at)) = spin_us {
+                c.report(at, node, "`spin_us` applies to `wait = \"spin\"` only");
+            }
+        }
+        Some(("spin", _)) => rt.wait = WaitStrategy::Spin { spin_us: spin_us.map(|(s, _)| s).unwrap_or(100) },
+        Some((other, at)) => {
+            c.report(at, node, format!("unknown wait strategy `{other}`, expected one of: park, spin"))
+        }
+    }
+    rt
+}
+
+/// A signed integer in `min..=max`.
+fn signed(c: &mut Checker<'_>, entry: &Entry, node: Option<&str>, (min, max): (i64, i64)) -> Option<i64> {
+    match entry.value.kind {
+        SvKind::Integer(v) if (min..=max).contains(&v) => Some(v),
+        SvKind::Integer(v) => {
+            c.report(entry.value.at, node, format!("`{}` must be from {min} to {max}, found {v}", entry.key));
+            None
+        }
+        _ => {
+            c.report(
+                entry.value.at,
+                node,
+                format!("`{}` must be an integer, found a {}", entry.key, entry.value.type_name()),
+            );
+            None
+        }
+    }
 }
 
 fn parse_policy(c: &mut Checker<'_>, text: &str, at: At, node: Option<&str>) -> Option<RestartWhen> {
@@ -509,6 +777,8 @@ fn wire(
             restart: node.restart,
             required: node.required,
             shutdown_grace_ms: node.shutdown_grace_ms,
+            realtime: node.realtime.clone(),
+            host: node.host.as_ref().map(|(name, _)| name.clone()),
         });
     }
 

@@ -163,9 +163,10 @@ fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
 /// of the chunk without checking it fits: an overflow panic, or, without overflow checks, a
 /// wrapped count that reads on past the chunk (found by fuzzing `read_recording`). Compressed
 /// chunks are bounded by their decompressed size and are not walked here.
-fn overrunning_chunk(bytes: &[u8]) -> Option<(usize, u64)> {
+fn overrunning_chunk(bytes: &[u8], passed: &dyn Fn(usize)) -> Option<(usize, u64)> {
     let mut at = 8; // the magic
     loop {
+        passed(at);
         let opcode = *bytes.get(at)?;
         let len = u64_at(bytes, at + 1)?;
         let body = at.checked_add(9)?;
@@ -204,13 +205,30 @@ fn overrunning_chunk(bytes: &[u8]) -> Option<(usize, u64)> {
 /// delivered. Returns the number of messages delivered.
 pub fn for_each_message(
     bytes: &[u8],
+    on_message: impl FnMut(StreamedMessage<'_>),
+) -> Result<usize, (usize, McapError)> {
+    for_each_record(bytes, on_message, |_| {}, &|_| {})
+}
+
+/// [`for_each_message`] that also hands `on_side` every metadata and attachment record (one
+/// pass over the file, not two; a side record whose lengths do not fit is skipped), and tells
+/// `passed` how far into `bytes` the reader is, so a mapped file can give back what is behind
+/// (`passed(0)`: a scan ahead of the reader is over, nothing it touched is needed yet).
+pub fn for_each_record(
+    bytes: &[u8],
     mut on_message: impl FnMut(StreamedMessage<'_>),
+    mut on_side: impl FnMut(Record<'_>),
+    passed: &dyn Fn(usize),
 ) -> Result<usize, (usize, McapError)> {
     let options = LinearReaderOptions::default().with_skip_end_magic(true).with_record_length_limit(RECORD_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     // A chunk the reader cannot be trusted with ends the intact part where it starts.
-    let overrun = overrunning_chunk(bytes);
+    let overrun = overrunning_chunk(bytes, passed);
+    // The scan touched every chunk's header (and the kernel maps pages around each): none of
+    // it is needed before the reader gets there.
+    passed(0);
     let mut rest = &bytes[..overrun.map_or(bytes.len(), |(at, _)| at)];
+    let mut consumed = 0usize;
     let mut schemas: HashMap<u16, Arc<StreamedSchema>> = HashMap::new();
     let mut channels: HashMap<u16, StreamedChannel> = HashMap::new();
     let mut delivered = 0usize;
@@ -221,11 +239,19 @@ pub fn for_each_message(
                 reader.insert(len).copy_from_slice(&rest[..len]);
                 reader.notify_read(len);
                 rest = &rest[len..];
+                consumed += len;
+                passed(consumed);
                 continue;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
             Err(e) => return Err((delivered, e)),
         };
+        if opcode == METADATA || opcode == ATTACHMENT {
+            if let Ok(Some(record)) = parse_wanted(opcode, data, &[METADATA, ATTACHMENT]) {
+                on_side(record);
+            }
+            continue;
+        }
         let Some(record) = parse_wanted(opcode, data, &[SCHEMA, CHANNEL, MESSAGE]).map_err(|e| (delivered, e))? else {
             continue;
         };
@@ -285,7 +311,7 @@ mod tests {
 
     #[test]
     fn an_uncompressed_chunk_whose_record_overruns_it_is_damage_not_a_panic() {
-        assert!(overrunning_chunk(&OVERRUNNING_CHUNK).is_some());
+        assert!(overrunning_chunk(&OVERRUNNING_CHUNK, &|_| {}).is_some());
         // The second input: the chunk itself runs past the end of the file, and its first
         // record claims more than the chunk's records (the reader streams them as they come).
         let mut cut = vec![0u8; 0xa0];
@@ -294,7 +320,7 @@ mod tests {
         cut[9..17].copy_from_slice(&0x0831u64.to_le_bytes());
         cut[0x31] = 0x0a; // the records' length (10), after an empty compression name
         cut[0x39..0x42].copy_from_slice(&[0x05, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
-        assert!(overrunning_chunk(&cut).is_some());
+        assert!(overrunning_chunk(&cut, &|_| {}).is_some());
         assert!(for_each_message(&cut, |_| {}).is_err());
         let result = for_each_message(&OVERRUNNING_CHUNK, |_| panic!("no message in it"));
         assert!(matches!(result, Err((0, _))), "{result:?}");
@@ -314,7 +340,7 @@ mod tests {
         writer.finish().unwrap();
         let mut bytes = std::fs::read(&path).unwrap();
         let _ = std::fs::remove_file(&path);
-        assert_eq!(overrunning_chunk(&bytes), None);
+        assert_eq!(overrunning_chunk(&bytes, &|_| {}), None);
         assert_eq!(for_each_message(&bytes, |_| {}).unwrap(), 6);
         // The last chunk's first record: its length, past the chunk.
         let mut at = 8;
@@ -331,7 +357,7 @@ mod tests {
         }
         let inner = last_chunk_records.expect("the file has chunks");
         bytes[inner + 1..inner + 9].copy_from_slice(&u64::from(u32::MAX).to_le_bytes());
-        assert!(overrunning_chunk(&bytes).is_some());
+        assert!(overrunning_chunk(&bytes, &|_| {}).is_some());
         let mut delivered = 0;
         let result = for_each_message(&bytes, |_| delivered += 1);
         assert!(result.is_err(), "{result:?}");

@@ -1,12 +1,15 @@
 //! MCAP recordings: what the logger writes, what replay and evaluation read.
 //!
 //! - [`RecordingWriter`]: one JSON + jsonschema channel per bus topic, plus Foxglove well-known
-//!   views (`/tf` transforms, `PoseInFrame` poses) so a file opens in Foxglove's 3D panel.
+//!   views (`/tf` transforms, `PoseInFrame` poses, the predicted grasp as a marker; the Foxglove
+//!   SDK's types, protobuf-encoded) so a file opens in Foxglove's 3D panel.
 //!   Chunks are closed by [`RecordingWriter::flush`] so a killed writer loses only the tail.
 //! - [`read_recording`]: every message of a file in order; a truncated file yields its intact
 //!   part together with a [`ReadError`] saying where it broke.
 //! - [`read_session`] / [`stream_session`]: the same over every segment of a recording a
 //!   logger rolled over or restarted (`segments`).
+//! - Files are mapped, not read into memory (`mapped`): a streaming pass gives back the pages
+//!   behind it, so its resident memory is flat whatever the file's size.
 //!
 //! Conventions (see `mcap-foxglove.md` in the reference notes): `log_time` = when recorded,
 //! `publish_time` = capture time, `sequence` = the source frame's sequence number, message
@@ -14,20 +17,22 @@
 
 mod bounded;
 pub mod c3d;
-mod foxglove;
+mod mapped;
 pub mod motive_csv;
 mod reader;
 mod recover;
 mod segments;
+mod views;
 mod writer;
 
-pub use foxglove::{foxglove_schema, views_of};
+pub use mapped::resident_kb;
 pub use reader::{
-    file_hash, read_recording, read_recording_bytes, stream_message_bytes, stream_messages, MessageRef, ReadError,
-    RecordedMessage, Recording,
+    file_hash, read_recording, read_recording_bytes, stream_message_bytes, stream_messages, stream_messages_hashed,
+    MessageRef, ReadError, RecordedMessage, Recording,
 };
 pub use recover::{recover, RecoverError, Recovered};
-pub use segments::{read_session, run_metadata, segment_chain, stream_session};
+pub use segments::{read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
+pub use views::{views_of, View, ViewMessage};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

@@ -66,10 +66,15 @@ pub struct MessageRef<'a> {
     pub data: &'a [u8],
 }
 
-/// Reads every message of `path` whose topic passes `keep`. The file is read once.
+/// Reads every message of `path` whose topic passes `keep`, with its metadata and
+/// attachments. The file is mapped and read once.
 pub fn read_recording(path: &Path, keep: impl Fn(&str) -> bool) -> Result<Recording, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
-    read_recording_bytes(path, &bytes, keep)
+    let mapped = map(path)?;
+    read_recording_bytes(path, mapped.bytes(), keep)
+}
+
+fn map(path: &Path) -> Result<crate::mapped::MappedFile, ReadError> {
+    crate::mapped::MappedFile::open(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })
 }
 
 /// [`read_recording`] of a file already in memory; `path` names it in errors.
@@ -82,59 +87,42 @@ pub fn read_recording_bytes(path: &Path, bytes: &[u8], keep: impl Fn(&str) -> bo
         damage: None,
         segments: vec![path.to_path_buf()],
     };
-    recording.damage = stream_message_bytes(path, bytes, |m| {
-        if keep(m.topic) {
-            recording.messages.push(RecordedMessage {
-                topic: m.topic.to_string(),
-                schema_name: m.schema_name.to_string(),
-                message_encoding: m.message_encoding.to_string(),
-                sequence: m.sequence,
-                log_time: m.log_time,
-                publish_time: m.publish_time,
-                data: m.data.to_vec(),
-            });
-        }
-    })?;
-    // Metadata sits outside chunks; a linear pass finds it (stopping quietly where the
-    // message pass already reported damage).
-    crate::bounded::for_each_side_record(bytes, |record| match record {
-        mcap::records::Record::Metadata(m) => {
-            recording.metadata.insert(m.name, m.metadata);
-        }
-        mcap::records::Record::Attachment { header, data, .. } => {
-            recording.attachments.insert(header.name, (header.media_type, data.into_owned()));
-        }
-        _ => {}
-    });
+    let mut metadata = BTreeMap::new();
+    let mut attachments = BTreeMap::new();
+    // One pass: metadata and attachments come with the messages, up to any damage.
+    let delivered = crate::bounded::for_each_record(
+        bytes,
+        |m| {
+            if keep(&m.channel.channel.topic) {
+                recording.messages.push(RecordedMessage {
+                    topic: m.channel.channel.topic.clone(),
+                    schema_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    message_encoding: m.channel.channel.message_encoding.clone(),
+                    sequence: m.sequence,
+                    log_time: m.log_time,
+                    publish_time: m.publish_time,
+                    data: m.data.to_vec(),
+                });
+            }
+        },
+        |record| match record {
+            mcap::records::Record::Metadata(m) => {
+                metadata.insert(m.name, m.metadata);
+            }
+            mcap::records::Record::Attachment { header, data, .. } => {
+                attachments.insert(header.name, (header.media_type, data.into_owned()));
+            }
+            _ => {}
+        },
+        &|_| {},
+    );
+    recording.damage = damage_of(path, delivered)?;
+    recording.metadata = metadata;
+    recording.attachments = attachments;
     Ok(recording)
 }
 
-/// Calls `on_message` for every message of `path` in file order without keeping them, so
-/// recordings larger than memory can be processed. Returns the damage, if the file broke off
-/// (everything before it was delivered).
-pub fn stream_messages(path: &Path, on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
-    stream_message_bytes(path, &bytes, on_message)
-}
-
-/// [`stream_messages`] of a file already in memory; `path` names it in errors.
-pub fn stream_message_bytes(
-    path: &Path,
-    bytes: &[u8],
-    mut on_message: impl FnMut(MessageRef<'_>),
-) -> Result<Option<ReadError>, ReadError> {
-    // Bounded: a corrupt length is damage, not an allocation of what it says (`bounded`).
-    let delivered = crate::bounded::for_each_message(bytes, |m| {
-        on_message(MessageRef {
-            topic: &m.channel.channel.topic,
-            schema_name: m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
-            message_encoding: &m.channel.channel.message_encoding,
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-            data: m.data,
-        })
-    });
+fn damage_of(path: &Path, delivered: Result<usize, (usize, mcap::McapError)>) -> Result<Option<ReadError>, ReadError> {
     match delivered {
         Ok(_) => Ok(None),
         Err((0, source @ mcap::McapError::BadMagic)) => Err(ReadError::NotMcap { path: path.to_path_buf(), source }),
@@ -144,14 +132,103 @@ pub fn stream_message_bytes(
     }
 }
 
-/// A 64-bit FNV-1a hash of a file's bytes, to name the dataset a model was trained on.
-pub fn file_hash(path: &Path) -> Result<String, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in &bytes {
-        h = (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01B3);
+/// Calls `on_message` for every message of `path` in file order without keeping them: the
+/// file is mapped and read once, and what the reader has passed leaves memory, so resident
+/// memory stays flat whatever the file's size. Returns the damage, if the file broke off
+/// (everything before it was delivered).
+pub fn stream_messages(path: &Path, on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
+    stream_mapped(path, on_message, false).map(|(damage, _)| damage)
+}
+
+/// [`stream_messages`] that also gives the file's [`file_hash`], computed in the same pass.
+pub fn stream_messages_hashed(
+    path: &Path,
+    on_message: impl FnMut(MessageRef<'_>),
+) -> Result<(Option<ReadError>, String), ReadError> {
+    stream_mapped(path, on_message, true).map(|(damage, hash)| (damage, hash.expect("asked for")))
+}
+
+fn stream_mapped(
+    path: &Path,
+    mut on_message: impl FnMut(MessageRef<'_>),
+    hash: bool,
+) -> Result<(Option<ReadError>, Option<String>), ReadError> {
+    let mapped = map(path)?;
+    let bytes = mapped.bytes();
+    let hasher = std::cell::Cell::new((Fnv1a::default(), 0usize));
+    let advance = |to: usize| {
+        // A damaged record's length can point past the end of the file.
+        let to = to.min(bytes.len());
+        if hash {
+            let (mut h, from) = hasher.get();
+            if to > from {
+                h.update(&bytes[from..to]);
+                hasher.set((h, to));
+            }
+        }
+        mapped.passed(to);
+    };
+    let delivered = crate::bounded::for_each_record(bytes, |m| on_message(message_ref(&m)), |_| {}, &advance);
+    let damage = damage_of(path, delivered)?;
+    // What the reader did not reach (after damage) still belongs to the file's hash.
+    advance(bytes.len());
+    Ok((damage, hash.then(|| hasher.get().0.finish(bytes.len()))))
+}
+
+fn message_ref<'a>(m: &'a crate::bounded::StreamedMessage<'a>) -> MessageRef<'a> {
+    MessageRef {
+        topic: &m.channel.channel.topic,
+        schema_name: m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
+        message_encoding: &m.channel.channel.message_encoding,
+        sequence: m.sequence,
+        log_time: m.log_time,
+        publish_time: m.publish_time,
+        data: m.data,
     }
-    Ok(format!("fnv1a64:{h:016x}:{}", bytes.len()))
+}
+
+/// [`stream_messages`] of a file already in memory; `path` names it in errors.
+pub fn stream_message_bytes(
+    path: &Path,
+    bytes: &[u8],
+    mut on_message: impl FnMut(MessageRef<'_>),
+) -> Result<Option<ReadError>, ReadError> {
+    // Bounded: a corrupt length is damage, not an allocation of what it says (`bounded`).
+    damage_of(path, crate::bounded::for_each_message(bytes, |m| on_message(message_ref(&m))))
+}
+
+/// 64-bit FNV-1a, the hash that names the dataset a model was trained on.
+#[derive(Clone, Copy)]
+struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    fn update(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01B3);
+        }
+    }
+
+    fn finish(self, len: usize) -> String {
+        format!("fnv1a64:{:016x}:{len}", self.0)
+    }
+}
+
+/// A 64-bit FNV-1a hash of a file's bytes, to name the dataset a model was trained on (the
+/// file is mapped, not read into memory).
+pub fn file_hash(path: &Path) -> Result<String, ReadError> {
+    let mapped = map(path)?;
+    let mut h = Fnv1a::default();
+    for (i, chunk) in mapped.bytes().chunks(1 << 20).enumerate() {
+        h.update(chunk);
+        mapped.passed((i + 1) << 20);
+    }
+    Ok(h.finish(mapped.bytes().len()))
 }
 
 #[cfg(test)]
@@ -236,6 +313,70 @@ mod tests {
             assert_eq!(m.sequence as usize, i);
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn streaming_gives_the_files_hash_in_the_same_pass() {
+        let path = std::env::temp_dir().join(format!("mpf-hash-{}.mcap", std::process::id()));
+        write_frames(&path, 300, 50).finish().unwrap();
+        let mut n = 0;
+        let (damage, hash) = stream_messages_hashed(&path, |_| n += 1).unwrap();
+        assert!(damage.is_none());
+        assert_eq!(n, 300);
+        assert_eq!(hash, file_hash(&path).unwrap());
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(hash.ends_with(&format!(":{}", bytes.len())), "{hash}");
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn hashing_a_file_cut_inside_a_chunk_reports_the_damage_instead_of_panicking() {
+        // The chunk's record length then points past the end of the file (found by
+        // `mpf train` on a damaged recording).
+        let path = std::env::temp_dir().join(format!("mpf-hash-cut-{}.mcap", std::process::id()));
+        let options = WriterOptions { compression: None, chunk_size: 1 << 20, ..WriterOptions::default() };
+        let mut writer = RecordingWriter::create(&path, options).unwrap();
+        let payload = serde_json::json!({ "pad": "x".repeat(100) });
+        for i in 0..2000u64 {
+            writer.write_json("/x", "x", b"{}", &payload, i, i, i).unwrap();
+        }
+        writer.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let mut n = 0;
+        let (damage, hash) = stream_messages_hashed(&path, |_| n += 1).unwrap();
+        assert!(damage.is_some(), "a cut file is damaged");
+        assert!(n < 2000, "{n}");
+        assert!(hash.ends_with(&format!(":{}", bytes.len() / 2)), "{hash}");
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn streaming_a_file_far_larger_than_a_release_step_keeps_memory_flat() {
+        let path = std::env::temp_dir().join(format!("mpf-big-{}.mcap", std::process::id()));
+        let options = WriterOptions { compression: None, ..WriterOptions::default() };
+        let mut writer = RecordingWriter::create(&path, options).unwrap();
+        let payload = serde_json::json!({ "pad": "x".repeat(1000) });
+        for i in 0..40_000u64 {
+            writer.write_json("/big", "big", b"{}", &payload, i, i, i).unwrap();
+        }
+        writer.finish().unwrap();
+        let size_mb = std::fs::metadata(&path).unwrap().len() >> 20;
+        assert!(size_mb >= 36, "{size_mb} MiB");
+        let before = crate::resident_kb().unwrap();
+        let (mut n, mut peak) = (0u64, before);
+        stream_messages(&path, |_| {
+            n += 1;
+            if n % 500 == 0 {
+                peak = peak.max(crate::resident_kb().unwrap());
+            }
+        })
+        .unwrap();
+        assert_eq!(n, 40_000);
+        // A few release steps of the mapping at most, never the file.
+        let grew_mb = (peak.saturating_sub(before)) >> 10;
+        assert!(grew_mb < 24, "resident grew {grew_mb} MiB streaming a {size_mb} MiB file");
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! `<stem>-1.<ext>`, `<stem>-2.<ext>`, ... beside its first file, each naming the one before it
 //! in its `mpf.run` metadata (`previous_segment`). Readers given the first file read the chain.
 
-use crate::reader::{stream_messages, ReadError, Recording};
+use crate::reader::{stream_messages, stream_messages_hashed, ReadError, Recording};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -88,6 +88,26 @@ pub fn stream_session(
         damage = damage.or(found);
     }
     Ok((chain, damage))
+}
+
+/// What [`stream_session_hashed`] read: the segments, the hash of each, the first damage.
+pub type HashedSession = (Vec<PathBuf>, Vec<String>, Option<ReadError>);
+
+/// [`stream_session`] that also gives each segment's [`crate::file_hash`], computed in the
+/// same pass (the file is read once).
+pub fn stream_session_hashed(
+    first: &Path,
+    mut on_message: impl FnMut(crate::MessageRef<'_>),
+) -> Result<HashedSession, ReadError> {
+    let chain = segment_chain(first);
+    let mut damage = None;
+    let mut hashes = Vec::with_capacity(chain.len());
+    for segment in &chain {
+        let (found, hash) = stream_messages_hashed(segment, &mut on_message)?;
+        damage = damage.or(found);
+        hashes.push(hash);
+    }
+    Ok((chain, hashes, damage))
 }
 
 #[cfg(test)]

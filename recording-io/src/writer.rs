@@ -1,7 +1,7 @@
 //! Writing recordings: our channels, Foxglove views, metadata, bounded loss on a crash.
 
-use crate::foxglove::{foxglove_schema, views_of};
 use crate::mcap_topic;
+use crate::views::views_of;
 use bus_types::{BusJson, MocapFrame, TopicType};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, HashMap};
@@ -42,6 +42,14 @@ impl Default for WriterOptions {
             object_frame: "object".into(),
         }
     }
+}
+
+/// How a channel's schema and messages are encoded.
+struct Encoding<'a> {
+    schema_name: &'a str,
+    schema_encoding: &'a str,
+    schema: &'a [u8],
+    message: &'a str,
 }
 
 /// An MCAP file being written.
@@ -87,22 +95,65 @@ impl RecordingWriter {
         self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })
     }
 
+    /// A JSON channel (ours) with its JSON schema.
     fn channel(&mut self, topic: &str, schema_name: &str, schema: &[u8]) -> Result<u16, WriteError> {
+        self.channel_encoded(topic, Encoding { schema_name, schema_encoding: "jsonschema", schema, message: "json" })
+    }
+
+    fn channel_encoded(&mut self, topic: &str, encoding: Encoding<'_>) -> Result<u16, WriteError> {
         if let Some(id) = self.channels.get(topic) {
             return Ok(*id);
         }
-        let schema_id = match self.schemas.get(schema_name) {
+        let schema_id = match self.schemas.get(encoding.schema_name) {
             Some(id) => *id,
             None => {
-                let id = self.writer()?.add_schema(schema_name, "jsonschema", schema).map_err(|e| self.mcap_err(e))?;
-                self.schemas.insert(schema_name.to_string(), id);
+                let added = self.writer()?.add_schema(encoding.schema_name, encoding.schema_encoding, encoding.schema);
+                let id = added.map_err(|e| self.mcap_err(e))?;
+                self.schemas.insert(encoding.schema_name.to_string(), id);
                 id
             }
         };
-        let id =
-            self.writer()?.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.mcap_err(e))?;
+        let added = self.writer()?.add_channel(schema_id, topic, encoding.message, &BTreeMap::new());
+        let id = added.map_err(|e| self.mcap_err(e))?;
         self.channels.insert(topic.to_string(), id);
         Ok(id)
+    }
+
+    /// Writes one Foxglove view (the SDK's protobuf encoding and schema).
+    pub fn write_view(
+        &mut self,
+        view: &crate::View,
+        sequence: u64,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
+        let channel_id = match self.channels.get(&view.topic) {
+            Some(id) => *id,
+            None => {
+                let schema = view.message.schema();
+                let message = view.message.message_encoding();
+                let encoding = Encoding {
+                    schema_name: view.message.schema_name(),
+                    schema_encoding: &schema.encoding,
+                    schema: &schema.data,
+                    message: &message,
+                };
+                self.channel_encoded(&view.topic, encoding)?
+            }
+        };
+        self.scratch.clear();
+        view.message.encode(&mut self.scratch);
+        let header = MessageHeader {
+            channel_id,
+            sequence: sequence as u32,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
+        let writer = self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })?;
+        let written = writer.write_to_known_channel(&header, &self.scratch);
+        written.map_err(|e| self.mcap_err(e))?;
+        self.messages_written += 1;
+        Ok(())
     }
 
     /// Writes one JSON message on `topic`, registering the channel and schema on first use.
@@ -162,16 +213,7 @@ impl RecordingWriter {
         self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
         if self.options.foxglove_views {
             for view in views_of(ty, &topic, sample, &self.options.object_frame) {
-                let schema = foxglove_schema(view.schema).unwrap_or("{}").as_bytes();
-                self.write_json(
-                    &view.topic,
-                    view.schema,
-                    schema,
-                    &view.message,
-                    sequence,
-                    log_time_ns,
-                    publish_time_ns,
-                )?;
+                self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
             }
         }
         Ok(())

@@ -1,8 +1,8 @@
 """Reads an mpf recording with the official Python `mcap` package, as a user's tools would.
 
-Checks: the summary is present, message counts per topic, and every Foxglove view message
-validates against the official Foxglove JSON schema embedded in its channel (and every mpf
-message against ours).
+Checks: the summary is present, message counts per topic, every mpf message validates against
+the JSON schema embedded in its channel, and every Foxglove view decodes with the protobuf schema
+its channel carries (the Foxglove SDK's own), as the Foxglove app reads it.
 
 Usage: check_mcap.py FILE [--expect-topic TOPIC --expect-count N]
 """
@@ -13,6 +13,8 @@ import sys
 
 import jsonschema
 from mcap.reader import make_reader
+
+from foxglove_proto import message_class
 
 
 def main() -> int:
@@ -32,6 +34,18 @@ def main() -> int:
         validators = {}
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if schema is not None and schema.encoding == "protobuf":
+                if schema.id not in validators:
+                    validators[schema.id] = message_class(schema.name, schema.data)
+                try:
+                    decoded = validators[schema.id].FromString(message.data)
+                except Exception as e:  # noqa: BLE001 - any decode failure is the finding
+                    print(f"{channel.topic} ({schema.name}): does not decode: {e}", file=sys.stderr)
+                    return 1
+                if schema.name == "foxglove.FrameTransforms" and not decoded.transforms:
+                    print(f"{channel.topic}: a FrameTransforms without transforms", file=sys.stderr)
+                    return 1
+                continue
             if schema is None or schema.encoding != "jsonschema":
                 continue
             if schema.id not in validators:

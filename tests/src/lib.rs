@@ -69,10 +69,16 @@ pub fn run_id(name: &str) -> String {
     format!("t{}{}{}", short, std::process::id() % 100_000, unique())
 }
 
-/// `mpf` with the test's run directory.
+/// `mpf` with the test's run directory. The shipped pipelines' real-time settings are off
+/// (`MPF_REALTIME=off`): SCHED_FIFO debug builds on a 2-CPU test machine would starve the
+/// harness; `tests/tests/realtime.rs` turns them on and checks them.
 pub fn mpf(run_root: &Path) -> Command {
     let mut command = Command::new(bin_dir().join("mpf"));
-    command.current_dir(workspace_root()).env("MPF_RUN_DIR", run_root).env_remove("RUST_LOG");
+    command
+        .current_dir(workspace_root())
+        .env("MPF_RUN_DIR", run_root)
+        .env("MPF_REALTIME", "off")
+        .env_remove("RUST_LOG");
     command
 }
 
@@ -182,9 +188,15 @@ pub fn write_reach_recording(path: &Path, n_frames: u64, rate_hz: f64) {
     writer.finish().unwrap();
 }
 
-/// Every message of a recording with the given MCAP topic, as JSON.
+/// Every message of a recording with the given MCAP topic (one of our JSON channels), as JSON.
 pub fn messages_on(recording: &recording_io::Recording, topic: &str) -> Vec<serde_json::Value> {
     recording.messages.iter().filter(|m| m.topic == topic).map(|m| m.json().unwrap()).collect()
+}
+
+/// How many messages a recording holds on an MCAP topic (any encoding: the Foxglove views are
+/// protobuf).
+pub fn count_on(recording: &recording_io::Recording, topic: &str) -> usize {
+    recording.messages.iter().filter(|m| m.topic == topic).count()
 }
 
 /// A pipeline file written for a test.

@@ -73,8 +73,8 @@ fn samples_flow_source_to_transformer_to_logger_without_loss() {
     assert!(pipeline["source"].contains("\"backend\":\"replay\""), "{pipeline:?}");
     assert!(pipeline["transformer"].contains("frame-transformer"));
     // Foxglove views are there.
-    assert_eq!(messages_on(&recording, "/tf").len(), 480);
-    assert_eq!(messages_on(&recording, "/transformer/hand_in_object/pose").len(), 480);
+    assert_eq!(count_on(&recording, "/tf"), 480);
+    assert_eq!(count_on(&recording, "/transformer/hand_in_object/pose"), 480);
 }
 
 fn start_run(scratch: &Scratch, pipeline: &std::path::Path, id: &str, extra: &[&str]) -> Running {
@@ -455,7 +455,7 @@ fn a_truncated_recording_is_reported_and_its_intact_part_replayed() {
     let out = start_run(&scratch, &pipeline, &id, &[]).wait(Duration::from_secs(60));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let log = std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("source.log")).unwrap();
-    assert!(log.contains("is damaged or truncated after") && log.contains("replaying the"), "{log}");
+    assert!(log.contains("is damaged or truncated after") && log.contains("replayed its"), "{log}");
     // ...and said at exit, in the run's summaries, not only in the node log.
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("**Damaged recording**") && stdout.contains("intact mocap frames"), "{stdout}");
@@ -544,7 +544,7 @@ fn the_demo_graph_predicts_one_grasp_per_hand_sample_with_the_shipped_model() {
         assert_eq!(h["object_id"], p["object_id"], "the trial's object, from its annotation");
         assert_eq!(p["trace"]["stamps"].as_array().unwrap().len(), 3, "source, transformer, infer");
     }
-    assert!(!messages_on(&recording, "/infer/prediction/wrist").is_empty(), "Foxglove view of the predicted grasp");
+    assert!(count_on(&recording, "/infer/prediction/wrist") > 0, "Foxglove view of the predicted grasp");
     // The online evaluation is printed at exit, scored against the trial annotations.
     let stdout = stdout_of(&out);
     assert!(
@@ -790,4 +790,37 @@ fn ctrl_c_during_start_up_is_an_interruption_not_a_failed_node() {
     assert!(out.status.success(), "an interruption is not a failure: {stdout}");
     assert!(stdout.contains("stopped: interrupted (Ctrl-C or a signal)"), "{stdout}");
     assert!(!stdout.contains("RequiredNodeFailed") && !stdout.contains("FAILED"), "{stdout}");
+}
+
+#[test]
+fn a_replay_at_speed_0_loses_nothing_and_keeps_the_recorded_spacing() {
+    // As fast as possible through the whole prediction graph, with small reader buffers so
+    // the source outruns them all the time: backpressure (on by default at speed 0) makes every
+    // publisher wait instead of overwriting.
+    let scratch = Scratch::new("fast");
+    let output = scratch.path.join("out.mcap");
+    let id = run_id("fast");
+    let mut c = mpf(&scratch.path.join("runs"));
+    c.args(["run", "pipelines/replay.toml", "--run-id", &id])
+        .args(["--set", "source.config.speed=0", "--set", "bus.buffer_size=32", "--set"])
+        .arg(format!("logger.config.file={}", output.display()));
+    let out = Running::spawn(c).wait(Duration::from_secs(300));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("backpressure on"), "{stderr}");
+    let input =
+        recording_io::read_recording(&workspace_root().join("recordings/small.mcap"), |t| t == "/rig/mocap").unwrap();
+    let recorded: Vec<u64> =
+        input.messages.iter().map(|m| m.json().unwrap()["trace"]["capture_ns"].as_u64().unwrap()).collect();
+    let recording = recording_io::read_recording(&output, |_| true).unwrap();
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
+    let mocap = messages_on(&recording, "/source/mocap");
+    let predictions = messages_on(&recording, "/infer/prediction");
+    assert_eq!(mocap.len(), recorded.len(), "every frame replayed and recorded");
+    assert_eq!(predictions.len(), recorded.len(), "every frame predicted");
+    // Capture times keep the recorded spacing (on the replay's clock), however fast the release.
+    let replayed: Vec<u64> = mocap.iter().map(|m| m["trace"]["capture_ns"].as_u64().unwrap()).collect();
+    for (i, (r, p)) in replayed.windows(2).zip(recorded.windows(2)).enumerate() {
+        assert_eq!(r[1] - r[0], p[1] - p[0], "spacing of frame {i}");
+    }
 }

@@ -91,7 +91,21 @@ impl PipelineArgs {
     /// Loads and validates the pipeline, then checks what it needs from this machine (the
     /// files its nodes read, shared memory): what `mpf run` and `mpf check` start with.
     pub fn load_for_run(&self) -> anyhow::Result<pipeline_spec::Pipeline> {
-        let pipeline = self.load()?;
+        let mut pipeline = self.load()?;
+        // A replay as fast as possible is lossless: publishers wait for full readers (unless the
+        // file says `[bus] backpressure = false`, or lock-step already paces the source).
+        if pipeline.bus.backpressure.is_none() && !pipeline.bus.lockstep {
+            let fast_replay = pipeline.nodes.iter().find(|n| {
+                n.kind == "mocap-source" && n.config["backend"] == "replay" && n.config["speed"].as_f64() == Some(0.0)
+            });
+            if let Some(node) = fast_replay {
+                tracing::info!(
+                    "`{}` replays at speed = 0: backpressure on, publishers wait for full readers (`--set bus.backpressure=false` to overwrite instead)",
+                    node.id
+                );
+                pipeline.bus.backpressure = Some(true);
+            }
+        }
         let kinds = crate::node_kinds();
         let recorders: Vec<&str> = kinds.iter().filter(|k| k.accepts_any_input).map(|k| k.kind).collect();
         let problems = preflight::problems(&pipeline, &recorders);
@@ -103,6 +117,12 @@ impl PipelineArgs {
                 problems.len(),
                 if problems.len() == 1 { "" } else { "s" }
             );
+        }
+        // Settings this machine cannot honour still run; the user hears it before the numbers do.
+        let realtime: Vec<(&str, &pipeline_spec::Realtime)> =
+            pipeline.nodes.iter().map(|n| (n.id.as_str(), &n.realtime)).collect();
+        for warning in pipeline_spec::machine_warnings(&realtime, pipeline_spec::cpus_online()) {
+            eprintln!("{}: warning: {warning}", self.file.display());
         }
         Ok(pipeline)
     }
@@ -180,6 +200,8 @@ pub fn attached_reader_spec(
         attached: true,
         transport: Default::default(),
         socket_peers: Default::default(),
+        realtime: Default::default(),
+        backpressure: false, // a reader publishes nothing
     }
 }
 

@@ -36,6 +36,11 @@ pub struct RunArgs {
     /// table is printed either way.
     #[arg(long)]
     pub allow_loss: bool,
+    /// For a pipeline placed on several machines (`[hosts]`): run the part on this host, with
+    /// the link (Zenoh) that carries the topics crossing to the others. Start each host's part
+    /// with the same pipeline file; the run id gets the host appended (`<run-id>-<host>`).
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 /// A run id names a directory and the bus's shared-memory files: a plain name.
@@ -51,12 +56,32 @@ fn parse_run_id(text: &str) -> Result<String, String> {
 pub const EXIT_LOST: u8 = 3;
 
 pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
-    let pipeline = args.pipeline.load_for_run()?;
+    let mut pipeline = args.pipeline.load_for_run()?;
+    let mut run_id = args.run_id;
+    match (&args.host, pipeline.hosts.is_empty()) {
+        (None, false) => {
+            let names: Vec<&str> = pipeline.hosts.iter().map(|h| h.name.as_str()).collect();
+            anyhow::bail!(
+                "{} places its nodes on hosts {}: start each host's part with `mpf run {} --host NAME`",
+                pipeline.name,
+                names.join(", "),
+                pipeline.files.first().map(|f| f.display().to_string()).unwrap_or_default()
+            );
+        }
+        (Some(host), _) => {
+            pipeline = pipeline_spec::hosts::local_part(&pipeline, host).map_err(anyhow::Error::msg)?;
+            // Hosts may share a machine's shared memory (network namespaces): one domain each.
+            run_id = run_id.map(|id| format!("{id}-{host}"));
+            let ids: Vec<&str> = pipeline.nodes.iter().map(|n| n.id.as_str()).collect();
+            tracing::info!(host = %host, nodes = ?ids, "running this host's part");
+        }
+        (None, true) => {}
+    }
     let options = launcher::LaunchOptions {
         run_root: run_root.to_path_buf(),
         bin_dir: args.bin_dir.unwrap_or_else(default_bin_dir),
         duration: args.duration,
-        run_id: args.run_id,
+        run_id,
         ready_timeout: args.ready_timeout,
     };
     let outcome = launcher::run_pipeline(&pipeline, &crate::node_kinds(), &options)?;

@@ -1,7 +1,7 @@
-//! Where paced items come from: a loaded recording (maybe looped) or the live synthetic rig.
+//! Where paced items come from: a streamed recording (maybe looped) or the live synthetic rig.
 //! Shared by the mocap-source and the simulated NatNet server, which stream the same feeds.
 
-use crate::replay::{load_recording, ReplayConfig};
+use crate::replay::{ReplayConfig, ReplayStream};
 use crate::schedule::Schedule;
 use crate::synthetic::{trial_items, SyntheticConfig};
 use serde::{Deserialize, Serialize};
@@ -16,14 +16,12 @@ pub enum FeedConfig {
 
 /// An open feed.
 pub enum Feed {
-    Recording { items: Vec<crate::SourceItem>, pass_ns: u64, looping: bool, first_pass: bool },
+    Recording { stream: Box<ReplayStream>, looping: bool },
     Rig { session: synthetic_rig::Session, options: synthetic_rig::SessionOptions, looping: bool },
 }
 
 /// A feed with its pacing: what a source node releases, and when.
 pub struct OpenFeed {
-    /// Set when the recording was damaged (only its intact part is replayed).
-    pub damage: Option<String>,
     feed: Feed,
     schedule: Schedule,
     max_frames: Option<u64>,
@@ -45,25 +43,13 @@ impl FeedConfig {
     pub fn open(&self) -> anyhow::Result<OpenFeed> {
         Ok(match self {
             FeedConfig::Replay(c) => {
-                let loaded = load_recording(&c.file, c.topic.as_deref(), c.start_offset_s)?;
-                if let Some(damage) = &loaded.damage {
-                    tracing::error!("{damage}; replaying the {} intact mocap frames", loaded.frames);
-                }
-                tracing::info!(file = %c.file.display(), frames = loaded.frames, trials = loaded.trials, speed = c.speed, "replaying");
-                let damage =
-                    loaded.damage.map(|d| format!("{d}: only its {} intact mocap frames are replayed", loaded.frames));
-                let mut feed = OpenFeed::new(
-                    Feed::Recording {
-                        items: loaded.items,
-                        pass_ns: loaded.pass_ns,
-                        looping: c.loop_playback,
-                        first_pass: true,
-                    },
+                let stream = ReplayStream::open(&c.file, c.topic.as_deref(), c.start_offset_s)?;
+                tracing::info!(file = %c.file.display(), speed = c.speed, read_ahead = crate::replay::READ_AHEAD, "replaying (streamed)");
+                OpenFeed::new(
+                    Feed::Recording { stream: Box::new(stream), looping: c.loop_playback },
                     Schedule::new(c.speed),
                     c.max_frames,
-                );
-                feed.damage = damage;
-                feed
+                )
             }
             FeedConfig::Synthetic(c) => {
                 let options = c.session_options();
@@ -83,7 +69,18 @@ impl FeedConfig {
 
 impl OpenFeed {
     fn new(feed: Feed, schedule: Schedule, max_frames: Option<u64>) -> Self {
-        Self { damage: None, feed, schedule, max_frames, frames_released: 0, exhausted: false }
+        Self { feed, schedule, max_frames, frames_released: 0, exhausted: false }
+    }
+
+    /// Set once a replayed recording was read to a damaged end: only its intact part was
+    /// replayed (known when the reader gets there, not at open).
+    pub fn damage(&self) -> Option<String> {
+        match &self.feed {
+            Feed::Recording { stream, .. } => stream.summary().and_then(|s| {
+                s.damage.as_ref().map(|d| format!("{d}: only its {} intact mocap frames are replayed", s.frames))
+            }),
+            Feed::Rig { .. } => None,
+        }
     }
 
     /// Frames released so far.
@@ -181,24 +178,13 @@ impl OpenFeed {
 }
 
 impl Feed {
-    /// Queues the next batch (a recording pass, a rig trial) when the schedule ran dry; returns
+    /// Queues more (the stream's next items, or a rig trial when the schedule ran dry); returns
     /// false when the feed has nothing more.
     pub fn refill(&mut self, schedule: &mut Schedule) -> anyhow::Result<bool> {
-        if schedule.queued() > 0 {
-            return Ok(true);
-        }
         match self {
-            Feed::Recording { items, pass_ns, looping, first_pass } => {
-                if !*first_pass && !*looping {
-                    return Ok(false);
-                }
-                if !*first_pass {
-                    schedule.next_pass(*pass_ns);
-                }
-                *first_pass = false;
-                schedule.push(items.iter().copied());
-                Ok(true)
-            }
+            // A stream tops the schedule up whenever it runs low.
+            Feed::Recording { stream, looping } => stream.refill(schedule, *looping),
+            Feed::Rig { .. } if schedule.queued() > 0 => Ok(true),
             Feed::Rig { session, options, looping } => {
                 let trial = match session.next() {
                     Some(trial) => Some(trial),

@@ -30,12 +30,6 @@ fn main() -> std::process::ExitCode {
             Config::Synthetic(c) => mpf_mocap_source::FeedConfig::Synthetic(c),
         };
         let mut feed = feed_config.open()?;
-        if let (Some(damage), Some(dir)) = (&feed.damage, ctx.summary_dir()) {
-            // Said at exit by `mpf run` (it prints every summary), not only in this node's log.
-            std::fs::create_dir_all(&dir)?;
-            let text = format!("## Replay source (`{}`)\n\n**Damaged recording**: {damage}. `mpf recover FILE` rewrites the intact part as a complete file.\n", ctx.spec.node_id);
-            std::fs::write(dir.join(format!("{}.md", ctx.spec.node_id)), text)?;
-        }
         // A restarted source resumes after the last item its earlier start sent (frame numbers
         // continue), instead of sending the recording again from frame 0.
         let (mut progress, resume_after) = match ctx.progress()? {
@@ -87,6 +81,12 @@ fn main() -> std::process::ExitCode {
                     Pace::Finished => Next::Stop,
                 })
             })?;
+        }
+        if let (Some(damage), Some(dir)) = (feed.damage(), ctx.summary_dir()) {
+            // Said at exit by `mpf run` (it prints every summary), not only in this node's log.
+            std::fs::create_dir_all(&dir)?;
+            let text = format!("## Replay source (`{}`)\n\n**Damaged recording**: {damage}. `mpf recover FILE` rewrites the intact part as a complete file.\n", ctx.spec.node_id);
+            std::fs::write(dir.join(format!("{}.md", ctx.spec.node_id)), text)?;
         }
         let frames_sent = feed.frames_released();
         tracing::info!(frames = frames_sent, "source finished");

@@ -1,10 +1,12 @@
 //! `backend = "replay"`: the mocap frames (and trial annotations, if any) of a recording.
 
-use crate::schedule::SourceItem;
-use anyhow::{bail, Context};
+use crate::schedule::{Schedule, SourceItem};
+use anyhow::{anyhow, bail, Context};
 use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 
 /// `backend = "replay"`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,7 +36,19 @@ fn one() -> f64 {
     1.0
 }
 
-/// A recording's items, in capture order.
+/// Items a reader thread may have decoded ahead of the schedule (about 1.5 MB of frames):
+/// the read-ahead, all a replay holds of its recording whatever the file's size.
+pub const READ_AHEAD: usize = 2048;
+/// Items are released once an item this much later (capture time) was read: a trial
+/// annotation logged just after the first frames of its trial still goes out before them.
+const REORDER_NS: u64 = 1_000_000_000;
+/// Below this many queued items, the stream tops the schedule up.
+const LOW_WATER: usize = 256;
+/// At most this many items moved into the schedule per top-up, so a step stays short.
+const TOP_UP: usize = 1024;
+
+/// A recording's items, in capture order (all of them: for tests and benchmarks; the source
+/// streams with [`ReplayStream`]).
 #[derive(Debug)]
 pub struct LoadedRecording {
     pub items: Vec<SourceItem>,
@@ -46,93 +60,388 @@ pub struct LoadedRecording {
     pub damage: Option<String>,
 }
 
-/// Loads the mocap frames (and trial annotations) of `path` (and of the segments after it),
-/// skipping `start_offset_s`.
-pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<LoadedRecording> {
-    // Every segment of it, when a logger rolled over or restarted while recording it.
-    let recording =
-        recording_io::read_session(path, |_| true).with_context(|| format!("cannot replay {}", path.display()))?;
-    if recording.segments.len() > 1 {
-        tracing::info!(segments = recording.segments.len(), first = %path.display(), "replaying a recording in segments");
+/// What one pass over a recording held.
+#[derive(Debug, Clone, Default)]
+pub struct PassSummary {
+    pub frames: usize,
+    pub trials: usize,
+    /// Capture span of the frames plus one frame period: how far a loop pass moves the clock.
+    pub pass_ns: u64,
+    /// Set when the file broke off; the pass replayed its intact part.
+    pub damage: Option<String>,
+}
+
+/// Items travel from the reader in batches of this many: one hand-off (and wake-up) per
+/// batch, not per frame.
+const BATCH: usize = 64;
+
+enum StreamEvent {
+    Items(Vec<SourceItem>),
+    End(PassSummary),
+    Failed(String),
+}
+
+/// The mocap frames (and trial annotations) of a recording and of the segments after it,
+/// decoded by a reader thread into a bounded queue: the file is mapped and read once per pass,
+/// every other channel (the Foxglove views) is skipped without decoding, and the source holds
+/// at most [`READ_AHEAD`] items whatever the recording's length.
+pub struct ReplayStream {
+    path: PathBuf,
+    topic: Option<String>,
+    start_offset_s: f64,
+    events: Receiver<StreamEvent>,
+    /// Read but not yet released, by (capture time, read order).
+    reorder: BTreeMap<(u64, u64), SourceItem>,
+    read: u64,
+    newest_ns: u64,
+    /// Set once the current pass's reader has finished.
+    ended: Option<PassSummary>,
+    /// The first pass's summary (loop passes move the clock by its span).
+    first_pass: Option<PassSummary>,
+}
+
+impl ReplayStream {
+    /// Starts reading `path` (and its later segments), skipping `start_offset_s` of it.
+    pub fn open(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<ReplayStream> {
+        // A missing or unreadable file is an error now, not when the first frame is due.
+        std::fs::File::open(path).with_context(|| format!("cannot replay {}", path.display()))?;
+        let mut stream = ReplayStream {
+            path: path.to_path_buf(),
+            topic: topic.map(str::to_string),
+            start_offset_s,
+            events: std::sync::mpsc::sync_channel(1).1,
+            reorder: BTreeMap::new(),
+            read: 0,
+            newest_ns: 0,
+            ended: None,
+            first_pass: None,
+        };
+        stream.start_pass();
+        Ok(stream)
     }
+
+    fn start_pass(&mut self) {
+        let (send, events) = std::sync::mpsc::sync_channel(READ_AHEAD / BATCH);
+        let (path, topic, offset) = (self.path.clone(), self.topic.clone(), self.start_offset_s);
+        // Detached: a source that stops mid-pass exits its process, and the reader with it.
+        std::thread::Builder::new()
+            .name("replay-reader".into())
+            .spawn(move || {
+                let event = match read_pass(&path, topic.as_deref(), offset, &send) {
+                    Ok(summary) => StreamEvent::End(summary),
+                    Err(e) => StreamEvent::Failed(format!("{e:#}")),
+                };
+                let _ = send.send(event);
+            })
+            .expect("spawning the replay reader thread");
+        self.events = events;
+        self.ended = None;
+        self.newest_ns = 0;
+    }
+
+    /// The first pass's summary, once it has been read to its end.
+    pub fn summary(&self) -> Option<&PassSummary> {
+        self.first_pass.as_ref()
+    }
+
+    /// Tops `schedule` up. With `looping`, a pass that ended starts again (once the schedule
+    /// has released it all, so the next pass's clock offset applies to it alone). Returns false
+    /// when nothing more will come.
+    pub fn refill(&mut self, schedule: &mut Schedule, looping: bool) -> anyhow::Result<bool> {
+        if schedule.queued() >= LOW_WATER {
+            return Ok(true);
+        }
+        let mut moved = 0;
+        while moved < TOP_UP {
+            if self.ended.is_some() {
+                moved += self.release(schedule, true);
+                if !looping {
+                    return Ok(false);
+                }
+                if schedule.queued() > 0 {
+                    return Ok(true);
+                }
+                let pass_ns = self.first_pass.as_ref().map_or(0, |p| p.pass_ns);
+                schedule.next_pass(pass_ns);
+                self.start_pass();
+            }
+            // Block when the schedule ran dry (what the reorder buffer holds waits for later
+            // reads); otherwise take only what is ready.
+            let event = if schedule.queued() == 0 {
+                self.events.recv().map_err(|_| anyhow!("the replay reader of {} stopped", self.path.display()))?
+            } else {
+                match self.events.try_recv() {
+                    Ok(event) => event,
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => {
+                        bail!("the replay reader of {} stopped", self.path.display())
+                    }
+                }
+            };
+            match event {
+                StreamEvent::Items(items) => {
+                    for item in items {
+                        self.newest_ns = self.newest_ns.max(item.capture_ns());
+                        self.reorder.insert((item.capture_ns(), self.read), item);
+                        self.read += 1;
+                    }
+                    moved += self.release(schedule, false);
+                    if schedule.queued() > 0 && self.reorder.len() > TOP_UP {
+                        break;
+                    }
+                }
+                StreamEvent::End(summary) => {
+                    if self.first_pass.is_none() {
+                        if let Some(damage) = &summary.damage {
+                            tracing::error!("{damage}; replayed its {} intact mocap frames", summary.frames);
+                        }
+                        tracing::info!(file = %self.path.display(), frames = summary.frames, trials = summary.trials, "recording read to its end");
+                        self.first_pass = Some(summary.clone());
+                    }
+                    self.ended = Some(summary);
+                }
+                StreamEvent::Failed(message) => bail!(message),
+            }
+        }
+        Ok(true)
+    }
+
+    /// Moves into `schedule` what no later read can precede (or everything, at a pass's end).
+    fn release(&mut self, schedule: &mut Schedule, all: bool) -> usize {
+        let mut moved = 0;
+        while let Some(entry) = self.reorder.first_entry() {
+            if !all && entry.key().0 + REORDER_NS > self.newest_ns {
+                break;
+            }
+            schedule.push(std::iter::once(entry.remove()));
+            moved += 1;
+        }
+        moved
+    }
+}
+
+/// One pass: every frame and annotation of `path`'s segments into `send`, in file order.
+fn read_pass(
+    path: &Path,
+    topic: Option<&str>,
+    start_offset_s: f64,
+    send: &SyncSender<StreamEvent>,
+) -> anyhow::Result<PassSummary> {
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
-    if recording.messages.is_empty() {
+    let offset_ns = (start_offset_s.max(0.0) * 1e9) as u64;
+    let mut chosen: Option<String> = topic.map(str::to_string);
+    let mut failure: Option<anyhow::Error> = None;
+    let (mut messages, mut frames, mut trials) = (0usize, 0usize, 0usize);
+    let (mut first_ns, mut last_seen_ns) = (None::<u64>, 0u64);
+    let (mut first_frame_ns, mut last_frame_ns) = (None::<u64>, 0u64);
+    let mut receiver_gone = false;
+    let mut batch = Vec::with_capacity(BATCH);
+    let (segments, damage) = recording_io::stream_session(path, |m| {
+        messages += 1;
+        if failure.is_some() || receiver_gone {
+            return;
+        }
+        if chosen.is_none() && m.schema_name == frame_schema {
+            chosen = Some(m.topic.to_string());
+        }
+        let is_frames = chosen.as_deref() == Some(m.topic);
+        if !is_frames && m.schema_name != trial_schema {
+            return; // views and other channels: not decoded
+        }
+        let index = messages - 1;
+        let decoded = (|| -> anyhow::Result<SourceItem> {
+            let json: serde_json::Value = serde_json::from_slice(m.data)
+                .with_context(|| format!("{}: message {index} on `{}` is not JSON", path.display(), m.topic))?;
+            if is_frames {
+                if m.schema_name != frame_schema {
+                    bail!(
+                        "{}: channel `{}` has schema `{}`, expected {frame_schema}",
+                        path.display(),
+                        m.topic,
+                        m.schema_name
+                    );
+                }
+                let frame = MocapFrame::from_json(&json).with_context(|| {
+                    format!("{}: message {index} on `{}` is not a mocap frame", path.display(), m.topic)
+                })?;
+                Ok(SourceItem::Frame(frame))
+            } else {
+                let trial = TrialAnnotation::from_json(&json).with_context(|| {
+                    format!("{}: message {index} on `{}` is not a trial annotation", path.display(), m.topic)
+                })?;
+                Ok(SourceItem::Trial(trial))
+            }
+        })();
+        let item = match decoded {
+            Ok(item) => item,
+            Err(e) => {
+                failure = Some(e);
+                return;
+            }
+        };
+        let capture = item.capture_ns();
+        let first = *first_ns.get_or_insert(capture);
+        last_seen_ns = last_seen_ns.max(capture);
+        if capture < first + offset_ns {
+            return;
+        }
+        match item {
+            SourceItem::Frame(_) => {
+                frames += 1;
+                first_frame_ns = Some(first_frame_ns.map_or(capture, |f: u64| f.min(capture)));
+                last_frame_ns = last_frame_ns.max(capture);
+            }
+            SourceItem::Trial(_) => trials += 1,
+        }
+        batch.push(item);
+        if batch.len() == BATCH {
+            let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
+            receiver_gone = send.send(StreamEvent::Items(full)).is_err();
+        }
+    })
+    .with_context(|| format!("cannot replay {}", path.display()))?;
+    if !batch.is_empty() {
+        let _ = send.send(StreamEvent::Items(batch));
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if segments.len() > 1 {
+        tracing::info!(segments = segments.len(), first = %path.display(), "replaying a recording in segments");
+    }
+    if messages == 0 {
         bail!(
             "{} holds no messages (an empty recording{}); replay a recording with mocap frames",
             path.display(),
-            if recording.damage.is_some() { ", damaged before its first message" } else { "" }
+            if damage.is_some() { ", damaged before its first message" } else { "" }
         );
     }
-    let chosen_topic = match topic {
-        Some(t) => t.to_string(),
-        None => match recording.messages.iter().find(|m| m.schema_name == frame_schema) {
-            Some(m) => m.topic.clone(),
-            None => bail!("{} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`", path.display()),
-        },
-    };
-    let mut items = Vec::new();
-    let (mut frames, mut trials) = (0, 0);
-    for (index, message) in recording.messages.iter().enumerate() {
-        let is_frames = message.topic == chosen_topic;
-        if !is_frames && message.schema_name != trial_schema {
-            continue;
-        }
-        let json = message
-            .json()
-            .with_context(|| format!("{}: message {index} on `{}` is not JSON", path.display(), message.topic))?;
-        if is_frames {
-            if message.schema_name != frame_schema {
-                bail!(
-                    "{}: channel `{chosen_topic}` has schema `{}`, expected {frame_schema}",
-                    path.display(),
-                    message.schema_name
-                );
-            }
-            let frame = MocapFrame::from_json(&json).with_context(|| {
-                format!("{}: message {index} on `{chosen_topic}` is not a mocap frame", path.display())
-            })?;
-            items.push(SourceItem::Frame(frame));
-            frames += 1;
-        } else {
-            let trial = TrialAnnotation::from_json(&json).with_context(|| {
-                format!("{}: message {index} on `{}` is not a trial annotation", path.display(), message.topic)
-            })?;
-            items.push(SourceItem::Trial(trial));
-            trials += 1;
-        }
-    }
-    if frames == 0 {
-        bail!("{}: channel `{chosen_topic}` holds no mocap frames", path.display());
-    }
-    items.sort_by_key(SourceItem::capture_ns);
-    let first = items[0].capture_ns();
-    let offset_ns = (start_offset_s.max(0.0) * 1e9) as u64;
-    let recorded_s = items.last().map(|l| (l.capture_ns() - first) as f64 / 1e9).unwrap_or(0.0);
-    items.retain(|i| i.capture_ns() >= first + offset_ns);
-    if !items.iter().any(|i| matches!(i, SourceItem::Frame(_))) {
+    let Some(chosen) = chosen else {
         bail!(
-            "{}: start_offset_s = {start_offset_s} is past the end of the recording ({recorded_s:.1} s long)",
+            "{} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`",
             path.display()
         );
+    };
+    if frames == 0 {
+        if let Some(first) = first_ns.filter(|_| offset_ns > 0) {
+            let recorded_s = (last_seen_ns - first) as f64 / 1e9;
+            bail!(
+                "{}: start_offset_s = {start_offset_s} is past the end of the recording ({recorded_s:.1} s long)",
+                path.display()
+            );
+        }
+        bail!("{}: channel `{chosen}` holds no mocap frames", path.display());
     }
-    let captures: Vec<u64> = items
-        .iter()
-        .filter_map(|i| if let SourceItem::Frame(f) = i { Some(f.trace.capture_ns) } else { None })
-        .collect();
-    let span = captures.last().zip(captures.first()).map(|(l, f)| l - f).unwrap_or(0);
-    let period = if captures.len() > 1 { span / (captures.len() as u64 - 1) } else { 0 };
+    let span = first_frame_ns.map_or(0, |f| last_frame_ns - f);
+    let period = if frames > 1 { span / (frames as u64 - 1) } else { 0 };
+    Ok(PassSummary { frames, trials, pass_ns: span + period, damage: damage.map(|d| d.to_string()) })
+}
+
+/// Every item of one pass of `path`, in capture order (the stream drained; for tests and
+/// benchmarks: a source never holds a whole recording).
+pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<LoadedRecording> {
+    let mut stream = ReplayStream::open(path, topic, start_offset_s)?;
+    let mut schedule = Schedule::new(0.0);
+    let mut items = Vec::new();
+    loop {
+        let more = stream.refill(&mut schedule, false)?;
+        while schedule.skip_front_into(&mut items) {}
+        if !more {
+            break;
+        }
+    }
+    let summary = stream.summary().cloned().unwrap_or_default();
     Ok(LoadedRecording {
-        frames: captures.len(),
-        trials,
         items,
-        pass_ns: span + period,
-        damage: recording.damage.map(|d| d.to_string()),
+        frames: summary.frames,
+        trials: summary.trials,
+        pass_ns: summary.pass_ns,
+        damage: summary.damage,
     })
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use bus_types::TraceHeader;
+
+    /// `n` frames at 240 Hz with a trial annotation every 1000 frames, logged just after its
+    /// trial's first frame (as a logger draining two ports may).
+    fn write_long_recording(path: &Path, n: u64) {
+        let mut writer = recording_io::RecordingWriter::create(path, Default::default()).unwrap();
+        let period = 1_000_000_000 / 240;
+        for i in 0..n {
+            let capture = 1_000_000_000 + i * period;
+            let frame = MocapFrame { trace: TraceHeader::new(i, capture), frame_number: i, ..Default::default() };
+            writer.write_sample("source.mocap", TopicType::MocapFrame, &frame.to_json(), capture).unwrap();
+            if i % 1000 == 1 {
+                let trial = TrialAnnotation { rest_start_ns: capture - period, ..Default::default() };
+                writer.write_sample("source.trials", TopicType::TrialAnnotation, &trial.to_json(), capture).unwrap();
+            }
+        }
+        writer.finish().unwrap();
+    }
+
+    #[test]
+    fn a_recording_far_larger_than_the_read_ahead_streams_in_order_with_flat_memory() {
+        let path = std::env::temp_dir().join(format!("mpf-stream-{}.mcap", std::process::id()));
+        let n = 40_000u64;
+        write_long_recording(&path, n);
+        let before = recording_io::resident_kb().unwrap();
+        let mut stream = ReplayStream::open(&path, None, 0.0).unwrap();
+        let mut schedule = Schedule::new(0.0);
+        let (mut frames, mut trials, mut last_capture, mut peak) = (0u64, 0u64, 0u64, before);
+        let mut drained = Vec::new();
+        loop {
+            let more = stream.refill(&mut schedule, false).unwrap();
+            while schedule.skip_front_into(&mut drained) {}
+            for item in drained.drain(..) {
+                assert!(item.capture_ns() >= last_capture, "released in capture order");
+                last_capture = item.capture_ns();
+                match item {
+                    SourceItem::Frame(f) => {
+                        assert_eq!(f.frame_number, frames);
+                        frames += 1;
+                    }
+                    SourceItem::Trial(_) => trials += 1,
+                }
+            }
+            peak = peak.max(recording_io::resident_kb().unwrap());
+            if !more {
+                break;
+            }
+        }
+        assert_eq!((frames, trials), (n, 40));
+        // Holding every frame would take n * size_of::<MocapFrame>() (about 40 MB); the stream
+        // holds its read-ahead.
+        let held_mb = (peak - before) as f64 / 1024.0;
+        let all_mb = (n as usize * std::mem::size_of::<MocapFrame>()) as f64 / (1 << 20) as f64;
+        assert!(held_mb < all_mb / 3.0, "resident grew {held_mb:.1} MB; all frames are {all_mb:.1} MB");
+        let summary = stream.summary().unwrap();
+        assert_eq!(summary.frames, n as usize);
+        assert_eq!(summary.pass_ns, n * (1_000_000_000 / 240));
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn a_loop_pass_continues_the_clock() {
+        let path = std::env::temp_dir().join(format!("mpf-stream-loop-{}.mcap", std::process::id()));
+        write_long_recording(&path, 300);
+        let mut stream = ReplayStream::open(&path, None, 0.0).unwrap();
+        let mut schedule = Schedule::new(0.0);
+        let mut captures = Vec::new();
+        while captures.len() < 600 {
+            assert!(stream.refill(&mut schedule, true).unwrap());
+            if let Some(SourceItem::Frame(f)) = schedule.release_next(0) {
+                captures.push(f.trace.capture_ns);
+            }
+        }
+        let period = 1_000_000_000 / 240;
+        assert!(captures.windows(2).all(|w| w[1] - w[0] == period), "one clock across the loop");
+        std::fs::remove_file(&path).unwrap();
+    }
+
     #[test]
     fn an_empty_recording_says_it_is_empty() {
         let path = std::env::temp_dir().join(format!("mpf-empty-{}.mcap", std::process::id()));

@@ -123,6 +123,17 @@ impl Schedule {
         }
     }
 
+    /// Moves the front item, as queued (not re-stamped), into `out`; false when none is left.
+    pub fn skip_front_into(&mut self, out: &mut Vec<SourceItem>) -> bool {
+        match self.queue.pop_front() {
+            Some(item) => {
+                out.push(item);
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Re-anchors the clock so the front item is due at `now_ns` (after a skip, the rest keeps
     /// the recorded spacing from now on instead of coming out in a burst).
     pub fn anchor_front_at(&mut self, now_ns: u64) {

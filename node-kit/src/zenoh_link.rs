@@ -1,0 +1,259 @@
+//! One graph across machines: iceoryx2's own link (`iceoryx2-link`) over its Zenoh carrier
+//! (`iceoryx2-integrations-zenoh-link-carrier`), restricted to the topics that cross hosts.
+//!
+//! The link mirrors a topic's publish-subscribe and event services between the hosts' bus
+//! domains: the samples cross as the bytes iceoryx2 holds (trace stamps included), keyed by a
+//! fingerprint of the service's types, so a peer with other types never receives them. On top,
+//! each host's link publishes a manifest of the topics it carries with their versioned type
+//! names and sizes, so a mismatch is an error that names both sides instead of silence, and
+//! peers find out that each other's bridges are up before the sources start.
+
+use anyhow::{anyhow, bail, Context};
+use bus_types::{BusSample, TopicType, TopicTypeVisitor};
+use iceoryx2::prelude::*;
+use iceoryx2::service::service_hash::ServiceHash;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+use crate::domain::{service_name, BusDomain};
+
+/// A topic this host's link carries, and which way.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct CrossingTopic {
+    pub topic: String,
+    /// The versioned type name (`mpf.HandInObject.v1`).
+    pub ty: String,
+    /// Written here and read on another host (else read here, written elsewhere).
+    pub outgoing: bool,
+}
+
+/// What one host's link says about itself (`mpf/<run>/manifest/<host>`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Manifest {
+    pub host: String,
+    /// Topic -> `type name/size in bytes`.
+    pub types: BTreeMap<String, String>,
+    /// Whether every topic it carries is bridged (its side of the link is up).
+    pub bridged: bool,
+}
+
+fn type_signature(ty: TopicType) -> String {
+    format!("{}/{}", ty.type_name(), ty.size())
+}
+
+/// The first disagreement between two manifests on a topic both carry, as an error a person
+/// can act on.
+pub fn check_manifests(mine: &Manifest, theirs: &Manifest) -> anyhow::Result<()> {
+    for (topic, signature) in &mine.types {
+        if let Some(other) = theirs.types.get(topic).filter(|other| *other != signature) {
+            bail!(
+                "topic `{topic}` is {signature} on host `{}` but {other} on host `{}` (type/size in bytes): \
+                 both hosts must run the same mpf build",
+                mine.host,
+                theirs.host
+            );
+        }
+    }
+    Ok(())
+}
+
+struct ServiceHashes<'a> {
+    node: &'a Node<ipc::Service>,
+    topic: &'a str,
+}
+
+impl TopicTypeVisitor for ServiceHashes<'_> {
+    type Output = anyhow::Result<[ServiceHash; 2]>;
+    fn visit<T: BusSample>(self) -> Self::Output {
+        let name = service_name(self.topic)?;
+        let pubsub = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .open()
+            .map_err(|e| anyhow!("cannot open topic `{}`: {e:?}", self.topic))?;
+        let event = self
+            .node
+            .service_builder(&name)
+            .event()
+            .open()
+            .map_err(|e| anyhow!("cannot open the event service of `{}`: {e:?}", self.topic))?;
+        Ok([*pubsub.service_hash(), *event.service_hash()])
+    }
+}
+
+/// The link of one host.
+pub struct ZenohLink {
+    link: Link<ipc::Service, Tunnel<ZenohCarrier>>,
+    session: zenoh::Session,
+    manifest_key: String,
+    peers_key: String,
+    mine: Manifest,
+    hashes: Vec<[ServiceHash; 2]>,
+    peers: BTreeMap<String, (Manifest, Instant)>,
+    last_manifest: Option<Instant>,
+    last_discovery: Option<Instant>,
+    peer_manifests: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+}
+
+impl ZenohLink {
+    /// Opens this host's side: a zenoh session listening on `listen` and connecting to
+    /// `connect` (no multicast scouting: peers are the hosts the pipeline names), the link
+    /// over it for `topics` only, and the manifest exchange under `mpf/<run>`.
+    pub fn open(
+        domain: &BusDomain,
+        run: &str,
+        host: &str,
+        listen: &[String],
+        connect: &[String],
+        topics: &[(String, TopicType, bool)],
+    ) -> anyhow::Result<Self> {
+        let mut config = zenoh::Config::default();
+        let set = |config: &mut zenoh::Config, key: &str, value: String| {
+            config.insert_json5(key, &value).map_err(|e| anyhow!("zenoh config `{key}` = {value}: {e}"))
+        };
+        set(&mut config, "mode", "\"peer\"".into())?;
+        set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        set(&mut config, "listen/endpoints", serde_json::to_string(listen)?)?;
+        set(&mut config, "connect/endpoints", serde_json::to_string(connect)?)?;
+        // Peers come and go (a host started later, restarted): keep trying to reach them.
+        set(&mut config, "connect/timeout_ms", "-1".into())?;
+        set(&mut config, "connect/exit_on_failure", "false".into())?;
+        set(&mut config, "listen/exit_on_failure", "true".into())?;
+        // Samples wait for room on the wire instead of being dropped (zenoh's default for
+        // data is to drop after 1 ms of congestion), and go out at once instead of batched.
+        let samples = r#"[{ key_exprs: ["iox2/v1/channel/**"], config: { congestion_control: "block", priority: "data_high", express: true } }]"#;
+        set(&mut config, "qos/publication", samples.into())?;
+        let session = zenoh::open(config)
+            .wait()
+            .map_err(|e| anyhow!("cannot open the zenoh session (listen {listen:?}, connect {connect:?}): {e}"))?;
+        let carrier =
+            ZenohCarrier::open(session.clone()).map_err(|e| anyhow!("cannot start the zenoh carrier: {e}"))?;
+        let node = domain.node::<ipc::Service>(&format!("link-{host}"))?;
+        let iox_config = domain.config()?;
+        let names: Vec<String> =
+            topics.iter().map(|(t, _, _)| service_name(t).map(|n| n.as_str().to_string())).collect::<Result<_, _>>()?;
+        let hashes = topics
+            .iter()
+            .map(|(topic, ty, _)| ty.visit(ServiceHashes { node: &node, topic }))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let link = Link::new(node, Tunnel::new(carrier, &iox_config))
+            .with_filter(move |name: &ServiceName| names.iter().any(|n| n == name.as_str()));
+        let base = format!("mpf/{run}");
+        let peers_key = format!("{base}/manifest/*");
+        let subscriber = session
+            .declare_subscriber(&peers_key)
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to the peers' manifests: {e}"))?;
+        let mine = Manifest {
+            host: host.to_string(),
+            types: topics.iter().map(|(t, ty, _)| (t.clone(), type_signature(*ty))).collect(),
+            bridged: false,
+        };
+        Ok(Self {
+            link,
+            session,
+            manifest_key: format!("{base}/manifest/{host}"),
+            peers_key,
+            mine,
+            hashes,
+            peers: BTreeMap::new(),
+            last_manifest: None,
+            last_discovery: None,
+            peer_manifests: subscriber,
+        })
+    }
+
+    /// Whether every topic this host carries is bridged on its side.
+    pub fn bridged(&self) -> bool {
+        let bridges = self.link.bridges();
+        self.hashes.iter().all(|[pubsub, event]| bridges.contains(pubsub) && bridges.contains(event))
+    }
+
+    /// One turn: discovers services (every 100 ms), moves what is pending across, publishes the
+    /// manifest (every 250 ms) and reads the peers'. An error on a manifest that disagrees.
+    pub fn step(&mut self) -> anyhow::Result<()> {
+        let now = Instant::now();
+        if self.last_discovery.is_none_or(|t| now - t >= Duration::from_millis(100)) {
+            if let Err(e) = self.link.discover() {
+                tracing::warn!("link discovery: {e}");
+            }
+            self.last_discovery = Some(now);
+        }
+        if let Err(e) = self.link.propagate() {
+            tracing::warn!("link propagation: {e}");
+        }
+        if self.last_manifest.is_none_or(|t| now - t >= Duration::from_millis(250)) {
+            self.mine.bridged = self.bridged();
+            let bytes = serde_json::to_vec(&self.mine)?;
+            self.session
+                .put(&self.manifest_key, bytes)
+                .wait()
+                .map_err(|e| anyhow!("cannot publish the manifest on {}: {e}", self.manifest_key))?;
+            self.last_manifest = Some(now);
+        }
+        while let Ok(Some(sample)) = self.peer_manifests.try_recv() {
+            let bytes = sample.payload().to_bytes();
+            let Ok(theirs) = serde_json::from_slice::<Manifest>(&bytes) else {
+                tracing::warn!(key = %sample.key_expr(), "a manifest that does not parse, ignored");
+                continue;
+            };
+            if theirs.host == self.mine.host {
+                continue;
+            }
+            check_manifests(&self.mine, &theirs)
+                .with_context(|| format!("the link to host `{}` ({})", theirs.host, self.peers_key))?;
+            if !self.peers.contains_key(&theirs.host) {
+                tracing::info!(peer = %theirs.host, "peer host's link is up");
+            }
+            self.peers.insert(theirs.host.clone(), (theirs, now));
+        }
+        Ok(())
+    }
+
+    /// Closes the link's bridges, then the zenoh session (its peers see this host leave).
+    pub fn close(self) {
+        let ZenohLink { link, session, peer_manifests, .. } = self;
+        drop(link);
+        drop(peer_manifests);
+        if let Err(e) = session.close().wait() {
+            tracing::warn!("closing the zenoh session: {e}");
+        }
+    }
+
+    /// Peer hosts heard from, with how long ago, and whether their side is bridged.
+    pub fn peers(&self) -> impl Iterator<Item = (&str, Duration, bool)> {
+        self.peers.iter().map(|(host, (manifest, at))| (host.as_str(), at.elapsed(), manifest.bridged))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(host: &str, types: &[(&str, TopicType)]) -> Manifest {
+        Manifest {
+            host: host.into(),
+            types: types.iter().map(|(t, ty)| (t.to_string(), type_signature(*ty))).collect(),
+            bridged: true,
+        }
+    }
+
+    #[test]
+    fn hosts_that_disagree_on_a_topics_type_are_an_error_naming_both() {
+        let mine = manifest("capture", &[("transformer.hand_in_object", TopicType::HandInObject)]);
+        let same = manifest("inference", &[("transformer.hand_in_object", TopicType::HandInObject)]);
+        assert!(check_manifests(&mine, &same).is_ok());
+        let other = manifest("inference", &[("transformer.hand_in_object", TopicType::GraspPrediction)]);
+        let e = check_manifests(&mine, &other).unwrap_err().to_string();
+        assert!(e.contains("transformer.hand_in_object") && e.contains("capture") && e.contains("inference"), "{e}");
+        assert!(e.contains("mpf.HandInObject") && e.contains("mpf.GraspPrediction"), "{e}");
+        // Topics only one side carries are not compared.
+        let unrelated = manifest("inference", &[("infer.prediction", TopicType::GraspPrediction)]);
+        assert!(check_manifests(&mine, &unrelated).is_ok());
+    }
+}

@@ -1,0 +1,120 @@
+//! `mpf-zenoh-link`: started by the launcher of one host's part of a graph; see the library.
+
+use bus_types::TopicType;
+use mpf_zenoh_link::{Change, Config, Silence, DESCRIPTOR};
+use node_kit::zenoh_link::ZenohLink;
+use node_kit::{Next, Waitable, Wake};
+use std::time::{Duration, Instant};
+
+/// How long the link waits for its peers before the graph starts anyway.
+const PEER_WAIT: Duration = Duration::from_secs(8);
+
+fn main() -> std::process::ExitCode {
+    node_kit::run_node(DESCRIPTOR.kind, |ctx| {
+        let config: Config = ctx.config()?;
+        let topics = config.topics()?;
+        let mut link =
+            ZenohLink::open(&ctx.domain(), &config.run, &config.host, &config.listen, &config.connect, &topics)?;
+        tracing::info!(host = %config.host, listen = ?config.listen, connect = ?config.connect, outgoing = ?config.outgoing, incoming = ?config.incoming, "link open");
+        // Bridges up on both sides before this host's sources start (the launcher starts them
+        // once this node is ready), so the first samples cross too.
+        let peers_expected = !config.connect.is_empty();
+        let waited = Instant::now();
+        loop {
+            link.step()?;
+            let peers_up = link.peers().any(|(_, _, bridged)| bridged) || !peers_expected;
+            if link.bridged() && peers_up {
+                // The peers' subscriptions reach this session's routing a moment after their
+                // manifests: give them that moment before the sources start.
+                let settle = Instant::now();
+                while settle.elapsed() < Duration::from_millis(300) {
+                    link.step()?;
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                tracing::info!(after_ms = waited.elapsed().as_millis() as u64, "link and peers up");
+                break;
+            }
+            if waited.elapsed() >= PEER_WAIT {
+                ctx.alert(&format!(
+                    "host `{}`: no peer host's link answered within {} s (connecting to {}); the graph starts and the link keeps trying: start the other hosts' parts (`mpf run ... --host NAME`) and check that the address is reachable",
+                    config.host,
+                    PEER_WAIT.as_secs(),
+                    config.connect.join(", ")
+                ));
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let inboxes = ctx.subscribe_all()?;
+        let incoming: Vec<usize> =
+            (0..inboxes.len()).filter(|i| config.incoming.iter().any(|t| t == inboxes[*i].topic())).collect();
+        let waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
+        // Topics that stream (not trial annotations or a controller's rate-limited commands):
+        // a second without one means the writer or the way to it is gone.
+        let streamed: Vec<String> = topics
+            .iter()
+            .filter(|(_, ty, outgoing)| {
+                !outgoing && !matches!(ty, TopicType::TrialAnnotation | TopicType::ControllerCommand)
+            })
+            .map(|(topic, _, _)| topic.clone())
+            .collect();
+        let mut silence = Silence::default();
+        let mut last_tick = Instant::now();
+        ctx.run(&waitables, |wake| {
+            link.step()?;
+            for (i, inbox) in inboxes.iter().enumerate() {
+                let mut arrived = false;
+                while inbox.receive_trace()?.is_some() {
+                    arrived = true;
+                }
+                if arrived && incoming.contains(&i) {
+                    if let Some(Change::Resumed(topic, after)) = silence.heard(inbox.topic()) {
+                        tracing::info!(%topic, silent_ms = after.as_millis() as u64, "samples again");
+                    }
+                }
+            }
+            if last_tick.elapsed() >= Duration::from_millis(100) {
+                let dt = last_tick.elapsed();
+                last_tick = Instant::now();
+                let heard: Vec<String> = link
+                    .peers()
+                    .filter(|(_, age, _)| *age < Duration::from_millis(300))
+                    .map(|(host, _, _)| peer_name(host))
+                    .collect();
+                for peer in &heard {
+                    if let Some(Change::Resumed(peer, after)) = silence.heard(peer) {
+                        tracing::info!(%peer, silent_ms = after.as_millis() as u64, "peer back");
+                    }
+                }
+                let peers: Vec<String> = link.peers().map(|(host, _, _)| peer_name(host)).collect();
+                let watched = streamed.iter().map(String::as_str).chain(peers.iter().map(String::as_str));
+                for change in silence.tick(watched, dt) {
+                    let Change::WentSilent(what) = change else { continue };
+                    let endpoints = config.connect.join(", ");
+                    ctx.alert(&match what.strip_prefix("host ") {
+                        Some(peer) => format!(
+                            "host `{}`: the link of host `{peer}` has not been heard for 1 s (at {endpoints}); this host keeps running",
+                            config.host
+                        ),
+                        None => format!(
+                            "host `{}`: no samples on {what} for 1 s; check that the host writing it runs its part (`mpf run ... --host NAME`) and that {endpoints} is reachable",
+                            config.host
+                        ),
+                    });
+                }
+            }
+            Ok(if wake == Wake::Shutdown { Next::Stop } else { Next::WaitFor(Duration::from_micros(500)) })
+        })?;
+        // What was sent last is still on its way.
+        for _ in 0..20 {
+            link.step()?;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        link.close();
+        Ok(())
+    })
+}
+
+fn peer_name(host: &str) -> String {
+    format!("host {host}")
+}

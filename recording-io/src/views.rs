@@ -1,0 +1,263 @@
+//! Foxglove well-known views of our samples, as the Foxglove SDK's own message types.
+//!
+//! One source of the Foxglove schemas: the SDK (`foxglove` crate, pinned) gives the message
+//! types, their protobuf encoding and their schemas (a `FileDescriptorSet`). The logger writes
+//! these views into recordings and the live view serves them over the Foxglove WebSocket
+//! protocol, so a recording and a live run show the same panels.
+
+use bus_types::TopicType;
+use foxglove::messages::{
+    Color, CubePrimitive, FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate,
+    TextPrimitive, Timestamp, Vector3,
+};
+use foxglove::Encode;
+use serde_json::Value;
+
+/// One Foxglove message derived from a sample.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ViewMessage {
+    Transforms(FrameTransforms),
+    Pose(PoseInFrame),
+    Scene(SceneUpdate),
+}
+
+impl ViewMessage {
+    /// The schema name (`foxglove.PoseInFrame`).
+    pub fn schema_name(&self) -> &'static str {
+        match self {
+            ViewMessage::Transforms(_) => "foxglove.FrameTransforms",
+            ViewMessage::Pose(_) => "foxglove.PoseInFrame",
+            ViewMessage::Scene(_) => "foxglove.SceneUpdate",
+        }
+    }
+
+    /// The SDK's schema of this message type (protobuf, a serialized `FileDescriptorSet`).
+    pub fn schema(&self) -> foxglove::Schema {
+        let schema = match self {
+            ViewMessage::Transforms(_) => FrameTransforms::get_schema(),
+            ViewMessage::Pose(_) => PoseInFrame::get_schema(),
+            ViewMessage::Scene(_) => SceneUpdate::get_schema(),
+        };
+        schema.expect("the SDK's well-known types carry their schema")
+    }
+
+    /// The message encoding (`protobuf`).
+    pub fn message_encoding(&self) -> String {
+        PoseInFrame::get_message_encoding()
+    }
+
+    /// Appends the encoded message to `out`.
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        // Encoding into a growable Vec cannot run out of space, the only way prost fails.
+        let encoded = match self {
+            ViewMessage::Transforms(m) => m.encode(out),
+            ViewMessage::Pose(m) => m.encode(out),
+            ViewMessage::Scene(m) => m.encode(out),
+        };
+        encoded.expect("encoding into a Vec cannot fail");
+    }
+}
+
+/// One Foxglove message derived from a sample: its topic and body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    pub topic: String,
+    pub message: ViewMessage,
+}
+
+fn time(ns: u64) -> Timestamp {
+    let sec = u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX);
+    Timestamp::new(sec, (ns % 1_000_000_000) as u32)
+}
+
+/// A finite pose from our JSON view, or `None` (Foxglove is never shown an invented pose).
+fn foxglove_pose(pose: &Value) -> Option<Pose> {
+    let number = |v: &Value| v.as_f64().filter(|x| x.is_finite());
+    let t = pose.get("translation")?.as_array()?;
+    let r = pose.get("rotation_xyzw")?.as_array()?;
+    if t.len() != 3 || r.len() != 4 {
+        return None;
+    }
+    let t: Vec<f64> = t.iter().map(number).collect::<Option<_>>()?;
+    let r: Vec<f64> = r.iter().map(number).collect::<Option<_>>()?;
+    Some(Pose {
+        position: Some(Vector3 { x: t[0], y: t[1], z: t[2] }),
+        orientation: Some(Quaternion { x: r[0], y: r[1], z: r[2], w: r[3] }),
+    })
+}
+
+fn is_valid(sample: &Value) -> bool {
+    sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0
+}
+
+fn pose_in_frame(topic: String, stamp: Timestamp, frame: &str, pose: Pose) -> View {
+    View {
+        topic,
+        message: ViewMessage::Pose(PoseInFrame { timestamp: Some(stamp), frame_id: frame.into(), pose: Some(pose) }),
+    }
+}
+
+/// The predicted grasp as a 3D marker: a hand-sized box at the predicted wrist pose and a label
+/// with the pre-shape and its probability (orange until the reach commits, green after).
+fn grasp_marker(topic: String, stamp: Timestamp, frame: &str, pose: Pose, sample: &Value) -> View {
+    let preshape = sample.pointer("/best/preshape").and_then(Value::as_u64).unwrap_or(0);
+    let probability = sample.pointer("/best/probability").and_then(Value::as_f64).unwrap_or(0.0);
+    let committed = sample.pointer("/reach/flags").and_then(Value::as_u64).unwrap_or(0)
+        & u64::from(bus_types::reach_flags::COMMITTED)
+        != 0;
+    let color =
+        if committed { Color { r: 0.2, g: 0.8, b: 0.3, a: 0.8 } } else { Color { r: 1.0, g: 0.6, b: 0.1, a: 0.6 } };
+    let label = format!("pre-shape {preshape}  p={probability:.2}{}", if committed { "  committed" } else { "" });
+    let mut label_pose = pose;
+    if let Some(p) = label_pose.position.as_mut() {
+        p.z += 0.08;
+    }
+    let entity = SceneEntity {
+        timestamp: Some(stamp),
+        frame_id: frame.into(),
+        id: "predicted-grasp".into(),
+        cubes: vec![CubePrimitive {
+            pose: Some(pose),
+            size: Some(Vector3 { x: 0.09, y: 0.03, z: 0.18 }),
+            color: Some(color),
+        }],
+        texts: vec![TextPrimitive {
+            pose: Some(label_pose),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: Some(Color { r: 1.0, g: 1.0, b: 1.0, a: 1.0 }),
+            text: label,
+        }],
+        ..Default::default()
+    };
+    View { topic, message: ViewMessage::Scene(SceneUpdate { deletions: vec![], entities: vec![entity] }) }
+}
+
+/// The Foxglove views of one sample, given as its JSON view. `mcap_topic` is the sample's own
+/// channel topic and `object_frame` the frame name that object-frame poses are expressed in.
+///
+/// Invalid or non-finite poses produce no view: Foxglove is never shown an invented pose.
+pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &str) -> Vec<View> {
+    let capture_ns = sample.pointer("/trace/capture_ns").and_then(Value::as_u64).unwrap_or(0);
+    let stamp = time(capture_ns);
+    let mut views = Vec::new();
+    match ty {
+        TopicType::MocapFrame => {
+            let mut transforms = Vec::new();
+            for body in sample.get("bodies").and_then(Value::as_array).into_iter().flatten() {
+                if body.get("valid") != Some(&Value::Bool(true)) {
+                    continue;
+                }
+                let name = body.get("name").and_then(Value::as_str).unwrap_or("body");
+                let Some(pose) = body.get("pose").and_then(foxglove_pose) else { continue };
+                transforms.push(FrameTransform {
+                    timestamp: Some(stamp),
+                    parent_frame_id: "world".into(),
+                    child_frame_id: name.into(),
+                    translation: pose.position,
+                    rotation: pose.orientation,
+                });
+                views.push(pose_in_frame(format!("/pose/{name}"), stamp, "world", pose));
+            }
+            if !transforms.is_empty() {
+                let tf = View { topic: "/tf".into(), message: ViewMessage::Transforms(FrameTransforms { transforms }) };
+                views.insert(0, tf);
+            }
+        }
+        TopicType::ObjectPoseEstimate | TopicType::HandInObject => {
+            let frame = if ty == TopicType::ObjectPoseEstimate { "world" } else { object_frame };
+            if let (true, Some(pose)) = (is_valid(sample), sample.get("pose").and_then(foxglove_pose)) {
+                views.push(pose_in_frame(format!("{mcap_topic}/pose"), stamp, frame, pose));
+            }
+        }
+        TopicType::GraspPrediction => {
+            if let (true, Some(pose)) = (is_valid(sample), sample.pointer("/best/wrist_pose").and_then(foxglove_pose)) {
+                views.push(pose_in_frame(format!("{mcap_topic}/wrist"), stamp, object_frame, pose));
+                views.push(grasp_marker(format!("{mcap_topic}/grasp"), stamp, object_frame, pose, sample));
+            }
+        }
+        TopicType::ControllerCommand | TopicType::TrialAnnotation => {}
+    }
+    views
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bus_types::{flags, BusJson, FixedName, GraspPrediction, MocapFrame, Pose as BusPose, RigidBody, TraceHeader};
+    use foxglove::Decode;
+
+    #[test]
+    fn mocap_frame_gives_tf_and_poses_for_valid_bodies_only() {
+        let mut frame = MocapFrame { trace: TraceHeader::new(0, 1_500_000_000), ..Default::default() };
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: flags::VALID,
+            name: FixedName::new("hand"),
+            pose: BusPose::IDENTITY,
+            ..Default::default()
+        };
+        frame.bodies[1] = RigidBody {
+            id: 2,
+            flags: 0,
+            name: FixedName::new("object"),
+            pose: BusPose::IDENTITY,
+            ..Default::default()
+        };
+        frame.n_bodies = 2;
+        let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object");
+        assert_eq!(views.len(), 2);
+        assert_eq!(views[0].topic, "/tf");
+        let ViewMessage::Transforms(tf) = &views[0].message else { panic!("not transforms: {:?}", views[0]) };
+        assert_eq!(tf.transforms.len(), 1);
+        assert_eq!(tf.transforms[0].child_frame_id, "hand");
+        assert_eq!(tf.transforms[0].timestamp, Some(Timestamp::new(1, 500_000_000)));
+        assert_eq!(views[1].topic, "/pose/hand");
+    }
+
+    #[test]
+    fn non_finite_pose_gives_no_view() {
+        let mut frame = MocapFrame::default();
+        frame.bodies[0] = RigidBody {
+            id: 1,
+            flags: flags::VALID,
+            name: FixedName::new("hand"),
+            pose: BusPose::IDENTITY,
+            ..Default::default()
+        };
+        frame.bodies[0].pose.translation[0] = f64::NAN;
+        frame.n_bodies = 1;
+        assert!(views_of(TopicType::MocapFrame, "/m", &frame.to_json(), "object").is_empty());
+    }
+
+    #[test]
+    fn a_valid_prediction_gives_a_wrist_pose_and_a_labelled_marker_that_decode_with_the_sdk() {
+        let mut prediction = GraspPrediction { trace: TraceHeader::new(3, 2_000_000_001), ..Default::default() };
+        prediction.flags = flags::VALID;
+        prediction.best.preshape = 2;
+        prediction.best.probability = 0.86;
+        prediction.best.wrist_pose = BusPose { translation: [0.1, 0.0, 0.05], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+        let views = views_of(TopicType::GraspPrediction, "/infer/prediction", &prediction.to_json(), "object");
+        let topics: Vec<&str> = views.iter().map(|v| v.topic.as_str()).collect();
+        assert_eq!(topics, ["/infer/prediction/wrist", "/infer/prediction/grasp"]);
+        for view in &views {
+            let mut bytes = Vec::new();
+            view.message.encode(&mut bytes);
+            assert_eq!(view.message.schema().encoding, "protobuf");
+            assert_eq!(view.message.schema().name, view.message.schema_name());
+            match &view.message {
+                ViewMessage::Pose(pose) => assert_eq!(&PoseInFrame::decode(bytes.as_slice()).unwrap(), pose),
+                ViewMessage::Scene(scene) => {
+                    let back = SceneUpdate::decode(bytes.as_slice()).unwrap();
+                    assert_eq!(&back, scene);
+                    assert_eq!(back.entities[0].texts[0].text, "pre-shape 2  p=0.86");
+                    assert_eq!(back.entities[0].frame_id, "object");
+                }
+                ViewMessage::Transforms(_) => panic!("a prediction gives no transforms"),
+            }
+        }
+        prediction.flags = 0;
+        assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object").is_empty());
+    }
+}
