@@ -22,6 +22,7 @@ pub mod motive_csv;
 mod reader;
 mod recover;
 mod segments;
+#[cfg(feature = "views")]
 mod views;
 mod writer;
 
@@ -32,6 +33,7 @@ pub use reader::{
 };
 pub use recover::{recover, RecoverError, Recovered};
 pub use segments::{read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
+#[cfg(feature = "views")]
 pub use views::{views_of, View, ViewMessage};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 

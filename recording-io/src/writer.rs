@@ -1,6 +1,7 @@
 //! Writing recordings: our channels, Foxglove views, metadata, bounded loss on a crash.
 
 use crate::mcap_topic;
+#[cfg(feature = "views")]
 use crate::views::views_of;
 use bus_types::{BusJson, MocapFrame, TopicType};
 use mcap::records::{MessageHeader, Metadata};
@@ -27,7 +28,8 @@ pub struct WriterOptions {
     pub compression: Option<mcap::Compression>,
     /// Chunk size in bytes before a chunk is closed on its own (flushes close it earlier).
     pub chunk_size: u64,
-    /// Add Foxglove views (`/tf`, poses) beside our own channels.
+    /// Add Foxglove views (`/tf`, poses) beside our own channels (with the `views` feature,
+    /// which is on by default; without it no views are written).
     pub foxglove_views: bool,
     /// The frame name object-frame poses are expressed in (the object's `/tf` child frame).
     pub object_frame: String,
@@ -120,6 +122,7 @@ impl RecordingWriter {
     }
 
     /// Writes one Foxglove view (the SDK's protobuf encoding and schema).
+    #[cfg(feature = "views")]
     pub fn write_view(
         &mut self,
         view: &crate::View,
@@ -211,6 +214,7 @@ impl RecordingWriter {
             false => serde_json::to_vec(&ty.json_schema()).expect("schemas serialise"),
         };
         self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
+        #[cfg(feature = "views")]
         if self.options.foxglove_views {
             for view in views_of(ty, &topic, sample, &self.options.object_frame) {
                 self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;

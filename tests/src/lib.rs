@@ -26,7 +26,11 @@ pub fn bin_dir() -> &'static Path {
         let release = dir.ends_with("release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut build = Command::new(cargo);
-        build.current_dir(workspace_root()).args(["build", "--workspace", "--bins"]);
+        // `--tests` too: it makes cargo resolve features as `cargo test` did (dev-dependencies
+        // unified), so the libraries the test run built are reused and only the binaries link.
+        // Without it every dependency whose features differ (zenoh's stack among them) is
+        // compiled a second time, about six minutes on a 2-core machine.
+        build.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--tests"]);
         if release {
             build.arg("--release");
         }

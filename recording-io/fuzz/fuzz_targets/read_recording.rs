@@ -11,14 +11,15 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 /// A small valid recording with every record kind the readers meet: schemas and channels of
-/// our types, frames and a trial annotation in zstd chunks, a Foxglove view, metadata and an
-/// attachment. Small (a few KiB), so each execution is cheap and the mutations land in chunks,
+/// our types, frames and a trial annotation in zstd chunks, metadata and an attachment (the
+/// reader passes the Foxglove views' channels through as opaque bytes, like any foreign channel;
+/// this build leaves the views out, see Cargo.toml). Small (a few KiB), so each execution is cheap and the mutations land in chunks,
 /// records and payloads rather than in bulk data.
 fn valid_recording() -> &'static [u8] {
     static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
     BYTES.get_or_init(|| {
         let path = std::env::temp_dir().join(format!("mpf-fuzz-seed-{}.mcap", std::process::id()));
-        let options = recording_io::WriterOptions { foxglove_views: true, ..Default::default() };
+        let options = recording_io::WriterOptions { foxglove_views: false, ..Default::default() };
         let mut writer = recording_io::RecordingWriter::create(&path, options).unwrap();
         writer.write_metadata("mpf.run", [("run_id".to_string(), "fuzz".to_string())].into()).unwrap();
         let trial = TrialAnnotation { rest_start_ns: 1, reach_start_ns: 2, contact_ns: 3, end_ns: 4, ..Default::default() };
