@@ -31,6 +31,11 @@ pub trait BusJson: Sized {
     fn from_json(value: &Value) -> Result<Self, JsonError>;
     /// A JSON schema (draft 2020-12) that every `to_json` output validates against.
     fn json_schema() -> Value;
+    /// Appends the bytes of `serde_json::to_vec(&self.to_json())`. Types recorded at high rates
+    /// write them straight from the sample, without the `Value` tree.
+    fn write_json(&self, out: &mut Vec<u8>) {
+        serde_json::to_writer(out, &self.to_json()).expect("a JSON value always serialises");
+    }
 }
 
 fn err(path: &str, message: impl Into<String>) -> JsonError {
@@ -232,6 +237,9 @@ impl BusJson for MocapFrame {
                 }}
             }),
         )
+    }
+    fn write_json(&self, out: &mut Vec<u8>) {
+        mocap_frame_json_bytes(self, out);
     }
 }
 

@@ -30,7 +30,7 @@ pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use histogram::LatencyHistogram;
 pub use logging::{error_chain, init_tracing};
-pub use ports::{socket_path, AnyInbox, AnySample, Inbox, Outbox, Received, WaitSource, Waitable};
+pub use ports::{socket_path, AnyInbox, AnySample, ErasedSample, Inbox, Outbox, Received, WaitSource, Waitable};
 pub use progress::Progress;
 pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
 

@@ -242,14 +242,59 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
     }
 }
 
-/// A sample of a type known only at run time, as the logger and `mpf echo` see it.
-#[derive(Debug, Clone)]
+/// A sample of a type known only at run time, as the logger, the live view and `mpf echo` see
+/// it: the typed sample itself, so each reader builds only the view it needs (the recorder
+/// writes JSON bytes straight from a frame; building a `serde_json::Value` for every sample
+/// was most of a recording's cost).
 pub struct AnySample {
     pub topic: String,
     pub ty: TopicType,
     pub trace: TraceHeader,
-    pub json: serde_json::Value,
+    pub sample: Box<dyn ErasedSample>,
     pub recv_ns: u64,
+}
+
+impl AnySample {
+    /// `sample`, received on `topic` at `recv_ns`.
+    pub fn new<T: BusSample>(topic: impl Into<String>, sample: T, recv_ns: u64) -> Self {
+        Self { topic: topic.into(), ty: T::TOPIC_TYPE, trace: *sample.trace(), sample: Box::new(sample), recv_ns }
+    }
+
+    /// The sample's JSON view.
+    pub fn json(&self) -> serde_json::Value {
+        self.sample.to_json()
+    }
+
+    /// Appends the bytes of the sample's JSON view (the same bytes as `json()` serialised).
+    pub fn write_json(&self, out: &mut Vec<u8>) {
+        self.sample.write_json(out);
+    }
+}
+
+impl std::fmt::Debug for AnySample {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AnySample")
+            .field("topic", &self.topic)
+            .field("ty", &self.ty)
+            .field("trace", &self.trace)
+            .field("recv_ns", &self.recv_ns)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A bus sample behind a pointer, with its JSON views (any [`BusSample`] is one).
+pub trait ErasedSample: Send {
+    fn to_json(&self) -> serde_json::Value;
+    fn write_json(&self, out: &mut Vec<u8>);
+}
+
+impl<T: BusSample> ErasedSample for T {
+    fn to_json(&self) -> serde_json::Value {
+        bus_types::BusJson::to_json(self)
+    }
+    fn write_json(&self, out: &mut Vec<u8>) {
+        bus_types::BusJson::write_json(self, out);
+    }
 }
 
 /// What the runner waits on for an input.
@@ -309,13 +354,7 @@ pub trait AnyInbox<S: Service>: Waitable<S> {
 
 impl<S: Service, T: BusSample> AnyInbox<S> for Inbox<S, T> {
     fn receive_any(&self) -> anyhow::Result<Option<AnySample>> {
-        Ok(self.receive()?.map(|r| AnySample {
-            topic: self.topic.clone(),
-            ty: T::TOPIC_TYPE,
-            trace: *r.sample.trace(),
-            json: bus_types::BusJson::to_json(&r.sample),
-            recv_ns: r.recv_ns,
-        }))
+        Ok(self.receive()?.map(|r| AnySample::new(self.topic.clone(), r.sample, r.recv_ns)))
     }
     fn receive_trace(&self) -> anyhow::Result<Option<TraceHeader>> {
         Ok(self.receive()?.map(|r| *r.sample.trace()))

@@ -250,6 +250,52 @@ mod tests {
     }
 
     #[test]
+    fn a_sample_written_from_its_json_bytes_is_the_same_file_as_from_its_json_view() {
+        let dir = std::env::temp_dir().join(format!("mpf-bytes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let options = WriterOptions { foxglove_views: false, ..Default::default() };
+        let write = |name: &str, from_bytes: bool| {
+            let path = dir.join(name);
+            let mut writer = RecordingWriter::create(&path, options.clone()).unwrap();
+            for i in 0..20u64 {
+                let mut frame = MocapFrame {
+                    trace: TraceHeader::new(i, 1_000 + i),
+                    frame_number: i,
+                    n_bodies: 1,
+                    ..Default::default()
+                };
+                frame.bodies[0].pose.translation = [0.1 * i as f64, f64::NAN, -3.0];
+                frame.bodies[0].name = bus_types::FixedName::new("hand");
+                let hand = bus_types::HandInObject { trace: frame.trace, ..Default::default() };
+                if from_bytes {
+                    let mut json = Vec::new();
+                    frame.write_json(&mut json);
+                    writer
+                        .write_sample_json("source.mocap", TopicType::MocapFrame, &frame.trace, &json, 5 + i, 1_000 + i)
+                        .unwrap();
+                    json.clear();
+                    hand.write_json(&mut json);
+                    writer
+                        .write_sample_json("t.hand", TopicType::HandInObject, &hand.trace, &json, 6 + i, 1_000 + i)
+                        .unwrap();
+                } else {
+                    writer
+                        .write_sample_at("source.mocap", TopicType::MocapFrame, &frame.to_json(), 5 + i, 1_000 + i)
+                        .unwrap();
+                    writer
+                        .write_sample_at("t.hand", TopicType::HandInObject, &hand.to_json(), 6 + i, 1_000 + i)
+                        .unwrap();
+                }
+            }
+            writer.finish().unwrap();
+            std::fs::read(&path).unwrap()
+        };
+        let (from_view, from_bytes) = (write("view.mcap", false), write("bytes.mcap", true));
+        assert!(from_view == from_bytes, "the two ways of writing a sample gave different files");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn round_trip_with_metadata() {
         let dir = std::env::temp_dir().join(format!("mpf-rec-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -3,7 +3,7 @@
 use crate::mcap_topic;
 #[cfg(feature = "views")]
 use crate::views::views_of;
-use bus_types::{BusJson, MocapFrame, TopicType};
+use bus_types::{BusJson, MocapFrame, TopicType, TraceHeader};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -61,6 +61,8 @@ pub struct RecordingWriter {
     options: WriterOptions,
     schemas: HashMap<String, u16>,
     channels: HashMap<String, u16>,
+    /// [`Self::channels`] by bus topic, for samples written from their JSON bytes.
+    bus_channels: HashMap<String, u16>,
     messages_written: u64,
     /// A frame's JSON bytes, reused from frame to frame.
     scratch: Vec<u8>,
@@ -84,6 +86,7 @@ impl RecordingWriter {
             options,
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            bus_channels: HashMap::new(),
             messages_written: 0,
             scratch: Vec::new(),
         })
@@ -230,22 +233,55 @@ impl RecordingWriter {
         if self.options.foxglove_views {
             return self.write_sample(bus_topic, TopicType::MocapFrame, &frame.to_json(), log_time_ns);
         }
-        let topic = mcap_topic(bus_topic);
-        let schema = match self.channels.contains_key(&topic) {
-            true => Vec::new(),
-            false => serde_json::to_vec(&MocapFrame::json_schema()).expect("schemas serialise"),
+        let mut json = std::mem::take(&mut self.scratch);
+        json.clear();
+        frame.write_json(&mut json);
+        let written = self.write_sample_json(
+            bus_topic,
+            TopicType::MocapFrame,
+            &frame.trace,
+            &json,
+            log_time_ns,
+            frame.trace.capture_ns,
+        );
+        self.scratch = json;
+        written
+    }
+
+    /// Whether samples get Foxglove views beside their own channel ([`WriterOptions`]).
+    pub fn writes_views(&self) -> bool {
+        cfg!(feature = "views") && self.options.foxglove_views
+    }
+
+    /// Writes a bus sample given as the bytes of its JSON view (`BusJson::write_json`), on its
+    /// own channel only: views are built from the JSON view ([`Self::write_sample_at`]).
+    pub fn write_sample_json(
+        &mut self,
+        bus_topic: &str,
+        ty: TopicType,
+        trace: &TraceHeader,
+        json: &[u8],
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
+        // By bus topic: no MCAP topic name is built for each sample.
+        let channel_id = match self.bus_channels.get(bus_topic) {
+            Some(id) => *id,
+            None => {
+                let schema = serde_json::to_vec(&ty.json_schema()).expect("schemas serialise");
+                let id = self.channel(&mcap_topic(bus_topic), ty.type_name(), &schema)?;
+                self.bus_channels.insert(bus_topic.to_string(), id);
+                id
+            }
         };
-        let channel_id = self.channel(&topic, TopicType::MocapFrame.type_name(), &schema)?;
-        self.scratch.clear();
-        bus_types::mocap_frame_json_bytes(frame, &mut self.scratch);
         let header = MessageHeader {
             channel_id,
-            sequence: frame.trace.origin_seq as u32,
+            sequence: trace.origin_seq as u32,
             log_time: log_time_ns,
-            publish_time: frame.trace.capture_ns,
+            publish_time: publish_time_ns,
         };
         let writer = self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })?;
-        let written = writer.write_to_known_channel(&header, &self.scratch);
+        let written = writer.write_to_known_channel(&header, json);
         written.map_err(|e| self.mcap_err(e))?;
         self.messages_written += 1;
         Ok(())

@@ -44,6 +44,7 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let mut printed = 0u64;
     let mut run_stopped = false;
     let stdout = std::io::stdout();
+    let mut line = Vec::new();
     context.run(&waitables, |_| {
         let mut out = stdout.lock();
         // The runner calls once more after a stop (to drain): never print past --count.
@@ -52,7 +53,10 @@ pub fn execute(args: EchoArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         }
         for inbox in &inboxes {
             while let Some(sample) = inbox.receive_any()? {
-                writeln!(out, "{}", sample.json)?;
+                line.clear();
+                sample.write_json(&mut line);
+                line.push(b'\n');
+                out.write_all(&line)?;
                 printed += 1;
                 if args.count.is_some_and(|c| printed >= c) {
                     out.flush()?;

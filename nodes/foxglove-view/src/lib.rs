@@ -14,7 +14,7 @@ use bus_types::TopicType;
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 /// `[nodes.<id>.config]` of a live view.
@@ -81,6 +81,8 @@ pub struct LiveView {
     own: HashMap<String, Arc<RawChannel>>,
     /// View channels, by their topic (made on first use, as the logger makes them).
     views: HashMap<String, Arc<RawChannel>>,
+    /// Bus topics whose views were built at least once.
+    views_built_for: HashSet<String>,
     object_frame: String,
     with_views: bool,
     scratch: Vec<u8>,
@@ -95,6 +97,7 @@ impl LiveView {
             context,
             own: HashMap::new(),
             views: HashMap::new(),
+            views_built_for: HashSet::new(),
             object_frame: config.object_frame.clone(),
             with_views: config.views,
             scratch: Vec::new(),
@@ -124,15 +127,23 @@ impl LiveView {
         };
         if channel.has_sinks() {
             self.scratch.clear();
-            serde_json::to_writer(&mut self.scratch, &sample.json)?;
+            sample.write_json(&mut self.scratch);
             channel.log_with_meta(&self.scratch, at);
             self.logged += 1;
         }
         if !self.with_views {
             return Ok(());
         }
+        // While no client listens to anything, views are not built (past each topic's first
+        // sample, which advertises its views): a client that subscribes brings them back, and
+        // views that appear later (a prediction's marker, once one is valid) are advertised then.
+        let listened = || self.own.values().chain(self.views.values()).any(|c| c.has_sinks());
+        if self.views_built_for.contains(&sample.topic) && !listened() {
+            return Ok(());
+        }
+        self.views_built_for.insert(sample.topic.clone());
         let topic = recording_io::mcap_topic(&sample.topic);
-        for view in recording_io::views_of(sample.ty, &topic, &sample.json, &self.object_frame) {
+        for view in recording_io::views_of(sample.ty, &topic, &sample.json(), &self.object_frame) {
             let channel = match self.views.get(&view.topic) {
                 Some(channel) => channel,
                 None => {
@@ -168,7 +179,7 @@ impl LiveView {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TraceHeader};
+    use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader};
 
     fn frame_sample() -> node_kit::AnySample {
         let mut frame = MocapFrame { trace: TraceHeader::new(1, 5_000_000_000), n_bodies: 1, ..Default::default() };
@@ -179,13 +190,7 @@ mod tests {
             pose: Pose::IDENTITY,
             ..Default::default()
         };
-        node_kit::AnySample {
-            topic: "source.mocap".into(),
-            ty: TopicType::MocapFrame,
-            trace: frame.trace,
-            json: frame.to_json(),
-            recv_ns: 5_000_000_100,
-        }
+        node_kit::AnySample::new("source.mocap", frame, 5_000_000_100)
     }
 
     #[test]

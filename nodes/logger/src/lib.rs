@@ -296,6 +296,8 @@ pub struct Logger {
     latest_capture_ns: u64,
     /// `total.gaps` of earlier segments (their ranges are not kept).
     carried_gaps: u64,
+    /// A sample's JSON bytes, reused from sample to sample.
+    scratch: Vec<u8>,
 }
 
 impl Logger {
@@ -318,6 +320,7 @@ impl Logger {
             clock: LogClock::Receive,
             latest_capture_ns: 0,
             carried_gaps: 0,
+            scratch: Vec::new(),
         })
     }
 
@@ -398,21 +401,29 @@ impl Logger {
 
     /// Records one sample.
     pub fn record(&mut self, sample: &node_kit::AnySample) -> anyhow::Result<()> {
-        if let Some(lost) = self.counts.entry(sample.topic.clone()).or_default().observe(sample.trace.origin_seq) {
+        // The topic's name is copied once, when it is first seen, not for every sample.
+        if !self.counts.contains_key(&sample.topic) {
+            self.counts.insert(sample.topic.clone(), TopicCounts::default());
+        }
+        let counts = self.counts.get_mut(&sample.topic).expect("inserted above");
+        if let Some(lost) = counts.observe(sample.trace.origin_seq) {
             self.missing.entry(sample.topic.clone()).or_default().push(lost);
         }
         self.latest_capture_ns = self.latest_capture_ns.max(sample.trace.capture_ns);
         let writer = self.writer.as_mut().ok_or_else(|| anyhow::anyhow!("the logger was already finished"))?;
-        match self.clock {
-            LogClock::Receive => writer.write_sample(&sample.topic, sample.ty, &sample.json, sample.recv_ns)?,
-            // The receive time stays in the publish time, for latency.
-            LogClock::Capture => writer.write_sample_at(
-                &sample.topic,
-                sample.ty,
-                &sample.json,
-                sample.trace.capture_ns,
-                sample.recv_ns,
-            )?,
+        // On the receive clock the publish time is the capture time; on the capture clock it
+        // keeps the receive time, for latency.
+        let (log_time, publish_time) = match self.clock {
+            LogClock::Receive => (sample.recv_ns, sample.trace.capture_ns),
+            LogClock::Capture => (sample.trace.capture_ns, sample.recv_ns),
+        };
+        if writer.writes_views() {
+            // The views are made from the JSON view.
+            writer.write_sample_at(&sample.topic, sample.ty, &sample.json(), log_time, publish_time)?;
+        } else {
+            self.scratch.clear();
+            sample.write_json(&mut self.scratch);
+            writer.write_sample_json(&sample.topic, sample.ty, &sample.trace, &self.scratch, log_time, publish_time)?;
         }
         Ok(())
     }
@@ -476,18 +487,12 @@ impl Logger {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{BusJson, MocapFrame, TraceHeader};
+    use bus_types::{MocapFrame, TraceHeader};
 
     /// A mocap frame on `source.mocap` with sequence `seq`, as the logger receives it.
     fn mocap_sample(seq: u64) -> node_kit::AnySample {
         let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
-        node_kit::AnySample {
-            topic: "source.mocap".into(),
-            ty: TopicType::MocapFrame,
-            trace: frame.trace,
-            json: frame.to_json(),
-            recv_ns: 20 + seq,
-        }
+        node_kit::AnySample::new("source.mocap", frame, 20 + seq)
     }
 
     #[test]
@@ -532,9 +537,10 @@ mod tests {
         // Frame 2 never made it: mocap, hand and prediction all miss it; the hand also lost 4.
         let mut sample = |topic: &str, ty: TopicType, seq: u64| {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq), ..Default::default() };
-            let json = frame.to_json();
+            // Shaped as a frame whatever `ty` says: only the numbering matters here.
+            let sample = Box::new(frame);
             logger
-                .record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, json, recv_ns: 0 })
+                .record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, sample, recv_ns: 0 })
                 .unwrap();
         };
         for seq in [0, 1, 3, 4, 5] {
@@ -563,13 +569,7 @@ mod tests {
         logger.expect_topic("idle.topic", TopicType::HandInObject, true);
         for seq in [0u64, 1, 2, 4] {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 10 + seq), ..Default::default() };
-            let sample = node_kit::AnySample {
-                topic: "source.mocap".into(),
-                ty: TopicType::MocapFrame,
-                trace: frame.trace,
-                json: frame.to_json(),
-                recv_ns: 20 + seq,
-            };
+            let sample = node_kit::AnySample::new("source.mocap", frame, 20 + seq);
             logger.record(&sample).unwrap();
         }
         logger.flush(100).unwrap();
@@ -665,13 +665,8 @@ mod tests {
         logger.set_log_clock(LogClock::Capture);
         for seq in 0..3u64 {
             let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq * 4_000_000), ..Default::default() };
-            let sample = node_kit::AnySample {
-                topic: "source.mocap".into(),
-                ty: TopicType::MocapFrame,
-                trace: frame.trace,
-                json: frame.to_json(),
-                recv_ns: 26_000_000_000 + seq, // the wall clock, far behind a virtual clock
-            };
+            // Received on the wall clock, far behind a virtual clock.
+            let sample = node_kit::AnySample::new("source.mocap", frame, 26_000_000_000 + seq);
             logger.record(&sample).unwrap();
         }
         logger.flush(99_000_000_000).unwrap();
