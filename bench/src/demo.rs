@@ -112,6 +112,14 @@ fn run_graph(
 /// From a run's recording: the predictions, the logger's `total.gaps`, and per prediction (us,
 /// sorted) source -> transformer, transformer -> infer, inside infer, infer -> logger and end
 /// to end (source receive -> logger receive), from its trace stamps.
+/// The stage columns of a latency table row: p50 / p99 of the four hops (source->transformer,
+/// transformer->infer, infer compute, infer->logger), then end to end p50 / p99 / p99.9, in us.
+pub fn stage_cells(stages: &[Vec<u64>; 5]) -> String {
+    let p = |i: usize, q: f64| percentile(&stages[i], q);
+    let hops: Vec<String> = (0..4).map(|i| format!("{:.0} / {:.0}", p(i, 0.5), p(i, 0.99))).collect();
+    format!("{} | {:.0} / {:.0} / {:.0}", hops.join(" | "), p(4, 0.5), p(4, 0.99), p(4, 0.999))
+}
+
 pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u64>; 5])> {
     let recording = recording_io::read_recording(output, |t| t == "/infer/prediction")?;
     let mut stages: [Vec<u64>; 5] = Default::default();
@@ -203,24 +211,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             "khz" => "1000 Hz".to_string(),
             _ => "240 Hz".to_string(),
         };
-        let s = &r.stages;
         println!(
-            "| {} | {} | {} | {rate} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {:.2}x |",
+            "| {} | {} | {} | {rate} | {} | {:.2}x |",
             r.name,
             r.predictions,
             r.gaps,
-            percentile(&s[0], 0.5),
-            percentile(&s[0], 0.99),
-            percentile(&s[1], 0.5),
-            percentile(&s[1], 0.99),
-            percentile(&s[2], 0.5),
-            percentile(&s[2], 0.99),
-            percentile(&s[3], 0.5),
-            percentile(&s[3], 0.99),
-            percentile(&s[4], 0.5),
-            percentile(&s[4], 0.99),
-            percentile(&s[4], 0.999),
-            percentile(&s[4], 0.5) / percentile(&paced.stages[4], 0.5),
+            stage_cells(&r.stages),
+            percentile(&r.stages[4], 0.5) / percentile(&paced.stages[4], 0.5),
         );
     }
     println!("\n| node (paced 240 Hz runs) | CPU % of one core, bus | CPU % of one core, bus real-time | CPU % of one core, sockets | peak RSS (MiB), bus | peak RSS (MiB), sockets |\n|---|---|---|---|---|---|");

@@ -1,7 +1,7 @@
 //! `mpf-bench hosts`: the prediction graph split over two hosts (two network namespaces joined
 //! by a veth pair, made here; needs root) beside the same graph on one host.
 
-use crate::demo::prediction_stages;
+use crate::demo::{prediction_stages, stage_cells};
 use crate::transport::percentile;
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
@@ -143,18 +143,8 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
     println!("|---|---|---|---|---|---|---|---|---|");
     for (name, (predictions, gaps, s)) in [("one host", &one), ("two hosts (transformer->infer crosses)", &two)] {
         println!(
-            "| {name} | {predictions} | {gaps} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {:.2}x / {:.2}x |",
-            percentile(&s[0], 0.5),
-            percentile(&s[0], 0.99),
-            percentile(&s[1], 0.5),
-            percentile(&s[1], 0.99),
-            percentile(&s[2], 0.5),
-            percentile(&s[2], 0.99),
-            percentile(&s[3], 0.5),
-            percentile(&s[3], 0.99),
-            percentile(&s[4], 0.5),
-            percentile(&s[4], 0.99),
-            percentile(&s[4], 0.999),
+            "| {name} | {predictions} | {gaps} | {} | {:.2}x / {:.2}x |",
+            stage_cells(s),
             percentile(&s[4], 0.5) / percentile(&one.2[4], 0.5),
             percentile(&s[4], 0.99) / percentile(&one.2[4], 0.99),
         );

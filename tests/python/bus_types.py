@@ -133,6 +133,12 @@ class GraspPrediction(ctypes.Structure):
         return "mpf.GraspPrediction.v2"
 
 
+def prediction_summary(p: GraspPrediction) -> dict:
+    """What the example subscribers print of a prediction, one JSON line each."""
+    return {"origin_seq": p.trace.origin_seq, "object_id": p.object_id, "preshape": p.best.preshape,
+            "probability": round(p.best.probability, 4), "flags": p.flags, "stamps": p.trace.n_stamps}
+
+
 class ControllerCommand(ctypes.Structure):
     _fields_ = [
         ("trace", TraceHeader),

@@ -11,7 +11,7 @@ import time
 
 import iceoryx2 as iox2
 
-from bus_types import GraspPrediction
+from bus_types import GraspPrediction, prediction_summary
 
 
 def main() -> int:
@@ -35,8 +35,7 @@ def main() -> int:
             node.wait(iox2.Duration.from_millis(5))
             continue
         p = sample.payload().contents
-        print(json.dumps({"origin_seq": p.trace.origin_seq, "object_id": p.object_id, "preshape": p.best.preshape,
-                          "probability": round(p.best.probability, 4), "flags": p.flags, "stamps": p.trace.n_stamps}))
+        print(json.dumps(prediction_summary(p)))
         read += 1
     return 0
 

@@ -22,7 +22,7 @@ import time
 
 import zenoh
 
-from bus_types import GraspPrediction
+from bus_types import GraspPrediction, prediction_summary
 
 
 def channel_key(topic: str) -> str:
@@ -52,8 +52,7 @@ def main() -> int:
                 print(f"a {len(data)}-byte sample, not a {ctypes.sizeof(GraspPrediction)}-byte GraspPrediction", file=sys.stderr)
                 return 1
             p = GraspPrediction.from_buffer_copy(data)
-            print(json.dumps({"origin_seq": p.trace.origin_seq, "object_id": p.object_id, "preshape": p.best.preshape,
-                              "probability": round(p.best.probability, 4), "flags": p.flags, "stamps": p.trace.n_stamps}))
+            print(json.dumps(prediction_summary(p)))
             read += 1
     return 0
 
