@@ -98,19 +98,29 @@ where
         self.spec.config()
     }
 
+    /// The run directory, when started by the launcher (its ready files are `<run dir>/ready/*`).
+    fn run_dir(&self) -> Option<PathBuf> {
+        let ready = PathBuf::from(self.spec.ready_file.as_ref()?);
+        Some(ready.parent()?.parent()?.to_path_buf())
+    }
+
     /// Where a node leaves a summary for `mpf run` to print at exit (`<run dir>/summaries`),
     /// when started by the launcher.
     pub fn summary_dir(&self) -> Option<PathBuf> {
-        let ready = PathBuf::from(self.spec.ready_file.as_ref()?);
-        Some(ready.parent()?.parent()?.join("summaries"))
+        Some(self.run_dir()?.join(crate::SUMMARIES_DIR))
+    }
+
+    /// Where a node leaves figures for a program to read after the run (`<run dir>/scores`,
+    /// read by `mpf eval --online`), when started by the launcher.
+    pub fn scores_dir(&self) -> Option<PathBuf> {
+        Some(self.run_dir()?.join(crate::SCORES_DIR))
     }
 
     /// Tells the person running the graph something once it is up (a URL to open): the
     /// launcher prints it after every node is ready. Outside a launcher it is logged.
     pub fn announce(&self, text: &str) -> anyhow::Result<()> {
         tracing::info!("{text}");
-        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return Ok(()) };
-        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return Ok(()) };
+        let Some(run_dir) = self.run_dir() else { return Ok(()) };
         let dir = run_dir.join(crate::ANNOUNCEMENTS_DIR);
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let file = dir.join(format!("{}.txt", self.spec.node_id));
@@ -122,8 +132,7 @@ where
     /// forwards to its console as it goes.
     pub fn alert(&self, text: &str) {
         tracing::warn!("{text}");
-        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return };
-        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return };
+        let Some(run_dir) = self.run_dir() else { return };
         let line = format!("{}: {}\n", self.spec.node_id, text.replace('\n', " "));
         let appended = std::fs::OpenOptions::new()
             .create(true)

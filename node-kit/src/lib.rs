@@ -30,7 +30,9 @@ pub use context::{run_node, Next, NodeContext, Wake};
 pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use histogram::LatencyHistogram;
 pub use logging::{error_chain, init_tracing};
-pub use ports::{socket_path, AnyInbox, AnySample, ErasedSample, Inbox, Outbox, Received, WaitSource, Waitable};
+pub use ports::{
+    drain_side_input, socket_path, AnyInbox, AnySample, ErasedSample, Inbox, Outbox, Received, WaitSource, Waitable,
+};
 pub use progress::Progress;
 pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
 
@@ -52,6 +54,10 @@ pub type BusNode<S = IpcService> = iceoryx2::node::Node<S>;
 
 /// Where nodes leave what the launcher prints once the graph is up (`<run dir>/announcements`).
 pub const ANNOUNCEMENTS_DIR: &str = "announcements";
+/// `<run dir>/summaries/<node>.md`: what a node tells the user at exit (`mpf run` prints them).
+pub const SUMMARIES_DIR: &str = "summaries";
+/// `<run dir>/scores/<node>.json`: figures a node leaves for a program (`mpf eval --online`).
+pub const SCORES_DIR: &str = "scores";
 
 /// The file nodes append alerts to (`<run dir>/alerts`), forwarded by the launcher as they come.
 pub const ALERTS_FILE: &str = "alerts";

@@ -30,8 +30,16 @@ pub struct Received<T> {
 
 /// Where an outbox's samples go.
 enum Sender<S: Service, T: BusSample> {
-    Bus { publisher: Publisher<S, T, ()>, notifier: Notifier<S> },
-    Sockets { socket: UnixDatagram, peers: Vec<PathBuf> },
+    /// `backpressure`: a send may wait for a full reader.
+    Bus {
+        publisher: Publisher<S, T, ()>,
+        notifier: Notifier<S>,
+        backpressure: bool,
+    },
+    Sockets {
+        socket: UnixDatagram,
+        peers: Vec<PathBuf>,
+    },
 }
 
 /// The publishing side of one output.
@@ -41,6 +49,36 @@ pub struct Outbox<S: Service, T: BusSample> {
     topic: String,
     /// Samples sent (lock-step runs report it).
     sent: Arc<AtomicU64>,
+}
+
+/// SIGINT and SIGTERM held back from this thread while it lives (delivered when it drops).
+struct TerminationHeld {
+    previous: libc::sigset_t,
+}
+
+impl TerminationHeld {
+    fn new() -> Self {
+        // SAFETY: sigset_t is plain data, initialised by sigemptyset before use; pthread_sigmask
+        // only changes this thread's mask and writes the previous one into `previous`.
+        unsafe {
+            let mut held: libc::sigset_t = std::mem::zeroed();
+            let mut previous: libc::sigset_t = std::mem::zeroed();
+            libc::sigemptyset(&mut held);
+            libc::sigaddset(&mut held, libc::SIGINT);
+            libc::sigaddset(&mut held, libc::SIGTERM);
+            libc::pthread_sigmask(libc::SIG_BLOCK, &held, &mut previous);
+            Self { previous }
+        }
+    }
+}
+
+impl Drop for TerminationHeld {
+    fn drop(&mut self) {
+        // SAFETY: restores the mask saved in `new`; a signal that came meanwhile is delivered now.
+        unsafe {
+            libc::pthread_sigmask(libc::SIG_SETMASK, &self.previous, std::ptr::null_mut());
+        }
+    }
 }
 
 /// How long a publisher under backpressure waits for one full reader before it drops that
@@ -88,7 +126,7 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
         let notifier =
             event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
         Ok(Self {
-            sender: Sender::Bus { publisher, notifier },
+            sender: Sender::Bus { publisher, notifier, backpressure },
             stage: FixedName::new(stage),
             topic: topic.to_string(),
             sent,
@@ -115,10 +153,15 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
     /// wakes the readers. Returns how many subscribers received it.
     pub fn send(&self, mut sample: T, recv_ns: u64) -> anyhow::Result<usize> {
         let delivered = match &self.sender {
-            Sender::Bus { publisher, notifier } => {
+            Sender::Bus { publisher, notifier, backpressure } => {
                 let sample_slot =
                     publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
                 sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
+                // A send waiting for a full reader sleeps in iceoryx2's adaptive wait, which fails
+                // the send when a signal interrupts the sleep: the launcher's SIGTERM, sent while
+                // the node drains, lost the sample in flight (and the rest of the queue with the
+                // node). The signal waits until the sample is delivered, then stops the node.
+                let _held = backpressure.then(TerminationHeld::new);
                 let delivered = sample_slot
                     .write_payload(sample)
                     .send()
@@ -175,6 +218,24 @@ pub struct Inbox<S: Service, T: BusSample> {
     topic: String,
     /// Samples taken (lock-step runs report it).
     taken: Arc<AtomicU64>,
+}
+
+/// Takes every sample waiting on an optional side input (trial annotations) and hands each to
+/// `on_sample`. Call it after receiving each sample of the main input, before using that
+/// sample: whatever the publisher sent on the side input before the main sample is visible
+/// then, so a frame is never handled with the previous trial's annotation. (Draining the side
+/// input only once per wake-up fails under backpressure: the main queue never empties, and a
+/// whole reach was labelled with the previous trial's object.)
+pub fn drain_side_input<S: Service, T: BusSample>(
+    side: Option<&Inbox<S, T>>,
+    mut on_sample: impl FnMut(&T),
+) -> anyhow::Result<()> {
+    if let Some(inbox) = side {
+        while let Some(received) = inbox.receive()? {
+            on_sample(&received.sample);
+        }
+    }
+    Ok(())
 }
 
 impl<S: Service, T: BusSample> Inbox<S, T> {

@@ -2,7 +2,7 @@
 //! equal-width confidence bins, and the bins themselves for a reliability plot.
 
 /// One bin of a reliability diagram.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ReliabilityBin {
     pub count: u64,
     pub confidence_sum: f64,
@@ -19,7 +19,7 @@ impl ReliabilityBin {
 }
 
 /// Confidence / correctness pairs gathered into bins.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Reliability {
     pub bins: Vec<ReliabilityBin>,
 }

@@ -7,7 +7,7 @@
 use crate::calibration::Reliability;
 
 /// One tenth of the reach.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tenth {
     pub samples: u64,
     pub preshape_right: u64,
@@ -50,7 +50,7 @@ pub fn tenth_of(progress: f64) -> usize {
 
 /// One method's answers along reaches: pre-shape right, wrist error, and (when the method has
 /// one) the confidence of its pre-shape for calibration.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MethodScore {
     pub by_tenth: [Tenth; 10],
     pub reliability: Reliability,
@@ -123,7 +123,7 @@ pub struct TrialCommit {
 }
 
 /// Commit figures over trials.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CommitScore {
     pub trials: u64,
     pub committed: u64,

@@ -26,14 +26,32 @@ use std::process::ExitCode;
 ///            --protocol point,trial --out-dir results/paper-table
 ///   mpf eval --data day1.annotated.mcap,day2.annotated.mcap --protocol trial,subject --out-dir results/lab
 ///   mpf eval --data my-session.mcap --model models/mpfnet-7d-k100.safetensors --out-dir results/mine
-///   (the last: a trained model on every reach of a recording; no training, no protocol)
+///   (a trained model on every reach of a recording; no training, no protocol)
+///   mpf eval --online my-session.mcap --pipeline pipelines/replay.toml --out-dir results/online
+///   (the whole session replayed through the prediction graph, scored beside the same model
+///   offline; --set stub.config.mode=passthrough for mocap-grade object poses)
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct EvalArgs {
     /// Recordings with mocap frames and trial annotations; several at once (one per subject or
     /// day): `--data a.mcap,b.mcap`.
-    #[arg(long, required = true, num_args = 1.., value_delimiter = ',')]
+    #[arg(long, required_unless_present = "online", num_args = 1.., value_delimiter = ',')]
     pub data: Vec<PathBuf>,
+    /// Replay this whole annotated session through a prediction pipeline (--pipeline), as fast
+    /// as the graph goes without losing a sample, score what the graph predicted and write it
+    /// beside the same model scored offline (online.md, reach.md). The pipeline's model, or
+    /// --model; its loggers and live views are switched off.
+    #[arg(long, value_name = "SESSION.mcap", conflicts_with = "data")]
+    pub online: Option<PathBuf>,
+    /// The prediction pipeline of --online [default: pipelines/replay.toml].
+    #[arg(long, value_name = "P.toml", requires = "online")]
+    pub pipeline: Option<PathBuf>,
+    /// --online: override a pipeline field, as `mpf run --set` does; repeatable.
+    #[arg(long = "set", value_name = "NODE.KEY=VALUE", requires = "online")]
+    pub overrides: Vec<String>,
+    /// --online: directory of the node binaries (default: beside this `mpf`).
+    #[arg(long, env = "MPF_BIN_DIR")]
+    pub bin_dir: Option<PathBuf>,
     /// Score this trained model file on every reach of --data, as the inference node would
     /// answer them (no training: the protocols, K and noise do not apply; kNN is not scored).
     #[arg(long = "model")]
@@ -131,7 +149,10 @@ fn pct(v: f64) -> String {
     format!("{:.1}", 100.0 * v)
 }
 
-pub fn execute(args: EvalArgs) -> anyhow::Result<ExitCode> {
+pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<ExitCode> {
+    if let Some(session) = &args.online {
+        return super::eval_online::execute(&args, session, run_root);
+    }
     let catalogue = Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
     let dataset = load_fields(&args.data, &FieldOptions::default(), &bar)?;

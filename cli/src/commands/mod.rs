@@ -6,6 +6,7 @@ mod check;
 mod doctor;
 mod echo;
 mod eval;
+mod eval_online;
 mod graph;
 mod import;
 mod kinds;
@@ -69,7 +70,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Kinds(args) => kinds::execute(args),
         Command::Synth(args) => synth::execute(args),
         Command::Train(args) => train::execute(args),
-        Command::Eval(args) => eval::execute(args),
+        Command::Eval(args) => eval::execute(args, &cli.run_dir),
         Command::Recover(args) => recover::execute(args),
         Command::Annotate(args) => annotate::execute(args),
         Command::Import(args) => import::execute(args),
@@ -95,15 +96,27 @@ impl PipelineArgs {
         // A replay as fast as possible is lossless: publishers wait for full readers (unless the
         // file says `[bus] backpressure = false`, or lock-step already paces the source).
         if pipeline.bus.backpressure.is_none() && !pipeline.bus.lockstep {
-            let fast_replay = pipeline.nodes.iter().find(|n| {
-                n.kind == "mocap-source" && n.config["backend"] == "replay" && n.config["speed"].as_f64() == Some(0.0)
-            });
-            if let Some(node) = fast_replay {
+            if let Some(node) = pipeline.nodes.iter().find(|n| is_fast_replay(n)) {
                 tracing::info!(
                     "`{}` replays at speed = 0: backpressure on, publishers wait for full readers (`--set bus.backpressure=false` to overwrite instead)",
                     node.id
                 );
                 pipeline.bus.backpressure = Some(true);
+            }
+        }
+        // Faster than real time the estimator's hop falls behind the frames' direct path: the
+        // transformer holds each frame until the estimator has released past it, so it joins the
+        // estimate a paced run joins (lock-step already lets one frame through at a time).
+        if !pipeline.bus.lockstep && fast_replay(&pipeline) {
+            for node in pipeline.nodes.iter_mut().filter(|n| n.kind == "frame-transformer") {
+                let joins_estimates = node.inputs.iter().any(|i| i.name == "object");
+                if joins_estimates && node.config.get("wait_for_estimates").is_none_or(|v| v == false) {
+                    tracing::info!(
+                        "`{}` holds each frame until the estimator has released past it (speed = 0)",
+                        node.id
+                    );
+                    node.config["wait_for_estimates"] = serde_json::Value::Bool(true);
+                }
             }
         }
         let kinds = crate::node_kinds();
@@ -152,6 +165,15 @@ impl PipelineArgs {
             )
         })
     }
+}
+
+/// A replay source as fast as possible (`speed = 0`).
+fn is_fast_replay(node: &pipeline_spec::NodeDecl) -> bool {
+    node.kind == "mocap-source" && node.config["backend"] == "replay" && node.config["speed"].as_f64() == Some(0.0)
+}
+
+fn fast_replay(pipeline: &pipeline_spec::Pipeline) -> bool {
+    pipeline.nodes.iter().any(is_fast_replay)
 }
 
 /// Parses `10s`, `500ms`, `2m`, `1h` or a plain number of seconds.

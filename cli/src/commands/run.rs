@@ -143,7 +143,7 @@ pub fn print_outcome(outcome: &launcher::RunOutcome) {
     }
     println!("logs: {}", outcome.run_dir.join("logs").display());
     // Summaries nodes left for the user (the online evaluation).
-    if let Ok(entries) = std::fs::read_dir(outcome.run_dir.join("summaries")) {
+    if let Ok(entries) = std::fs::read_dir(outcome.run_dir.join(node_kit::SUMMARIES_DIR)) {
         let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
         files.sort();
         for file in files {

@@ -30,6 +30,13 @@ pub struct Config {
     /// hand sample may be joined with; older gives a STALE sample, not a silently wrong one.
     #[serde(default = "default_max_age")]
     pub max_object_age_ms: f64,
+    /// With the `object` input wired: hold each frame until the estimator has released past
+    /// its capture time, so the frame is joined with exactly the estimate a paced run joins it
+    /// with. For replays faster than real time (`speed = 0`), where the estimator's hop runs
+    /// behind the frames' direct path; `mpf run` sets it for them. Live, frames are joined at
+    /// once (wall-clock order is the capture order there).
+    #[serde(default)]
+    pub wait_for_estimates: bool,
 }
 
 fn default_max_age() -> f64 {
@@ -50,6 +57,7 @@ impl Default for Config {
             object_body: default_object_body(),
             object_id: 0,
             max_object_age_ms: default_max_age(),
+            wait_for_estimates: false,
         }
     }
 }
@@ -85,7 +93,15 @@ pub struct TransformStats {
     /// Frames with no usable estimate of the current object (none yet, or only estimates of
     /// another object or an earlier trial): flagged STALE.
     pub no_estimate: u64,
+    /// Frames decided without waiting for the estimator to catch up (`wait_for_estimates`):
+    /// the hold was full, or the input ended. They may join an older estimate than a paced
+    /// run would (the age rule still applies).
+    pub decided_early: u64,
 }
+
+/// How many frames `wait_for_estimates` holds at most (about 8.5 s at 240 Hz: longer than any
+/// estimator dropout worth waiting for, and far more than an estimator's queue can lag by).
+pub const MAX_HELD_FRAMES: usize = 2048;
 
 /// How many usable estimates are kept (a 30 Hz camera: about two seconds).
 const HELD_ESTIMATES: usize = 64;
@@ -132,12 +148,70 @@ pub struct FrameTransformer {
     timeline: TrialTimeline,
     /// Estimated object poses (when joined with an estimator).
     estimates: Option<EstimateJoin>,
+    /// `wait_for_estimates`: frames (with their receive time) not decided yet, and the latest
+    /// release time the estimator has shown (it releases in order, so every estimate released
+    /// before it has arrived).
+    held_frames: VecDeque<(MocapFrame, u64)>,
+    released_through_ns: Option<u64>,
     pub stats: TransformStats,
 }
 
 impl FrameTransformer {
     pub fn new(config: Config) -> Self {
-        Self { config, timeline: TrialTimeline::default(), estimates: None, stats: TransformStats::default() }
+        Self {
+            config,
+            timeline: TrialTimeline::default(),
+            estimates: None,
+            held_frames: VecDeque::new(),
+            released_through_ns: None,
+            stats: TransformStats::default(),
+        }
+    }
+
+    /// A frame received at `recv_ns`; the samples decided by it, in frame order, are appended
+    /// to `out` with their frames' receive times. Without `wait_for_estimates` (or without an
+    /// estimator) that is this frame's sample at once; with it, the frames whose estimates
+    /// have all arrived.
+    pub fn accept_frame(&mut self, frame: &MocapFrame, recv_ns: u64, out: &mut Vec<(HandInObject, u64)>) {
+        if !(self.config.wait_for_estimates && self.estimates.is_some()) {
+            out.push((self.on_frame(frame), recv_ns));
+            return;
+        }
+        self.held_frames.push_back((*frame, recv_ns));
+        self.release_held(out);
+    }
+
+    /// Decides the held frames the estimator has released past (and the oldest beyond the hold).
+    fn release_held(&mut self, out: &mut Vec<(HandInObject, u64)>) {
+        while let Some((frame, recv_ns)) = self.held_frames.front().copied() {
+            let caught_up = self.released_through_ns.is_some_and(|t| t >= frame.trace.capture_ns);
+            if !caught_up && self.held_frames.len() <= MAX_HELD_FRAMES {
+                break;
+            }
+            self.held_frames.pop_front();
+            self.stats.decided_early += u64::from(!caught_up);
+            out.push((self.on_frame(&frame), recv_ns));
+        }
+    }
+
+    /// The input ended: every held frame is decided with what has arrived.
+    pub fn flush(&mut self, out: &mut Vec<(HandInObject, u64)>) {
+        while let Some((frame, recv_ns)) = self.held_frames.pop_front() {
+            let caught_up = self.released_through_ns.is_some_and(|t| t >= frame.trace.capture_ns);
+            self.stats.decided_early += u64::from(!caught_up);
+            out.push((self.on_frame(&frame), recv_ns));
+        }
+    }
+
+    /// Frames held for the estimator (`wait_for_estimates`).
+    pub fn held(&self) -> usize {
+        self.held_frames.len()
+    }
+
+    /// An estimate arrived: the frames it lets through (`wait_for_estimates`) go to `out`.
+    pub fn accept_estimate(&mut self, estimate: &ObjectPoseEstimate, out: &mut Vec<(HandInObject, u64)>) {
+        self.on_estimate(estimate);
+        self.release_held(out);
     }
 
     /// Take the object pose from an estimator's stream instead of the mocap frame.
@@ -150,6 +224,7 @@ impl FrameTransformer {
     pub fn on_estimate(&mut self, estimate: &ObjectPoseEstimate) {
         if let Some(join) = &mut self.estimates {
             join.arrived.push_back(*estimate);
+            self.released_through_ns = self.released_through_ns.max(Some(estimate.available_ns));
         }
     }
 

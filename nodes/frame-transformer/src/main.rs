@@ -21,22 +21,45 @@ fn main() -> std::process::ExitCode {
         if let Some(e) = &estimates {
             inputs.push(e);
         }
-        ctx.run(&inputs, |_wake| {
+        // Samples decided, with their frames' receive times (several at once when frames were
+        // held for the estimator: `wait_for_estimates`).
+        let mut decided = Vec::new();
+        let mut drain = |transformer: &mut FrameTransformer| -> anyhow::Result<()> {
             // Which trial and which estimate a frame uses is decided by capture times (the
             // library), so the order in which the three queues are drained does not change the
             // output: lock-stepped replays stay deterministic, and a transformer that fell
-            // behind still joins each frame with the newest estimate released before it.
-            while let Some(trial) = trials.as_ref().map(|t| t.receive()).transpose()?.flatten() {
-                transformer.on_trial(&trial.sample);
-            }
-            while let Some(estimate) = estimates.as_ref().map(|e| e.receive()).transpose()?.flatten() {
-                transformer.on_estimate(&estimate.sample);
-            }
+            // behind still joins each frame with the newest estimate released before it. The
+            // side inputs are taken again before every frame: under backpressure the frame
+            // queue never empties.
+            let side_inputs = |transformer: &mut FrameTransformer, decided: &mut Vec<_>| -> anyhow::Result<()> {
+                node_kit::drain_side_input(trials.as_ref(), |t| transformer.on_trial(t))?;
+                node_kit::drain_side_input(estimates.as_ref(), |e| transformer.accept_estimate(e, decided))
+            };
+            side_inputs(transformer, &mut decided)?;
             while let Some(frame) = mocap.receive()? {
-                hand_in_object.send(transformer.on_frame(&frame.sample), frame.recv_ns)?;
+                side_inputs(transformer, &mut decided)?;
+                transformer.accept_frame(&frame.sample, frame.recv_ns, &mut decided);
+                for (sample, recv_ns) in decided.drain(..) {
+                    hand_in_object.send(sample, recv_ns)?;
+                }
             }
+            for (sample, recv_ns) in decided.drain(..) {
+                hand_in_object.send(sample, recv_ns)?;
+            }
+            Ok(())
+        };
+        ctx.run(&inputs, |_wake| {
+            drain(&mut transformer)?;
             Ok(Next::Wait)
         })?;
+        // What arrived after the last wake, then every frame still held for the estimator:
+        // no input is left behind at exit.
+        drain(&mut transformer)?;
+        let mut held = Vec::new();
+        transformer.flush(&mut held);
+        for (sample, recv_ns) in held {
+            hand_in_object.send(sample, recv_ns)?;
+        }
         tracing::info!(?transformer.stats, "transformer done");
         Ok(())
     })

@@ -26,10 +26,8 @@ fn main() -> std::process::ExitCode {
             inputs.push(t);
         }
         ctx.run(&inputs, |_wake| {
-            while let Some(trial) = trials.as_ref().map(|t| t.receive()).transpose()?.flatten() {
-                stub.on_trial(&trial.sample);
-            }
             while let Some(frame) = mocap.receive()? {
+                node_kit::drain_side_input(trials.as_ref(), |t| stub.on_trial(t))?;
                 let estimates = stub.on_frame(&frame.sample);
                 for estimate in &estimates {
                     object.send(*estimate, frame.recv_ns)?;

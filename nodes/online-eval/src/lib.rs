@@ -76,6 +76,9 @@ pub struct OnlineEvaluation {
     start: u32,
     /// The first prediction's `origin_seq`: everything before it was never scored.
     first_seq: Option<u64>,
+    predictions: u64,
+    last_seq: Option<u64>,
+    frames_missed: u64,
 }
 
 /// Translation (m) and rotation (rad) between a predicted and a true wrist pose.
@@ -86,16 +89,45 @@ fn pose_error(predicted: &Pose, truth: &Pose) -> (f64, f64) {
     (m, 2.0 * dot.abs().min(1.0).acos())
 }
 
+/// The evaluation's figures, for a program to read after the run
+/// (`<run dir>/scores/<node>.json`; `mpf eval --online` writes its tables from them).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct OnlineScores {
+    /// Trials announced.
+    pub trials: u64,
+    /// Predictions received, valid or not, and the frames between them that none came for
+    /// (gaps in the frames' `origin_seq`).
+    pub predictions: u64,
+    pub frames_missed: u64,
+    /// Valid predictions scored during reaches, outside them, and predictions not valid.
+    pub scored: u64,
+    pub outside_reach: u64,
+    pub invalid: u64,
+    /// The single-frame answer (`best`) along the reach.
+    pub frame: MethodScore,
+    /// The reach-so-far answer (`reach`): the fused MPFNet posteriors, or the sequence head's
+    /// where the model has one; the single frame's until the reach is recognised.
+    pub fused: MethodScore,
+    /// The node's commit rule, per reach with scored predictions.
+    pub commit: CommitScore,
+    /// End-to-end latency (source receive to this node), microseconds.
+    pub latency_p50_us: f64,
+    pub latency_p99_us: f64,
+    /// Which start of the node this is (above 1: earlier predictions were missed).
+    pub start: u32,
+}
+
 impl OnlineEvaluation {
     pub fn on_trial(&mut self, trial: &TrialAnnotation) {
-        self.fold_finished(trial.rest_start_ns);
         self.trials.push(*trial);
         self.per_trial.push(TrialScore::default());
         self.trials_seen += 1;
     }
 
     /// Folds trials that ended before `now_ns`, past the first [`TRIALS_LISTED`] (which the
-    /// summary lists), into the totals: no prediction can score them any more.
+    /// summary lists), into the totals: no prediction can score them any more. `now_ns` is a
+    /// prediction's capture time, not a new trial's start: a replay's annotations run ahead of
+    /// the predictions still in the graph, whose trials must stay until they are scored.
     fn fold_finished(&mut self, now_ns: u64) {
         let mut index = TRIALS_LISTED;
         while index < self.trials.len() {
@@ -117,7 +149,12 @@ impl OnlineEvaluation {
 
     /// Scores one prediction; `recv_ns` is when this node took it (for end-to-end latency).
     pub fn on_prediction(&mut self, prediction: &GraspPrediction, recv_ns: u64) {
-        self.first_seq.get_or_insert(prediction.trace.origin_seq);
+        let seq = prediction.trace.origin_seq;
+        self.first_seq.get_or_insert(seq);
+        self.predictions += 1;
+        if let Some(last) = self.last_seq.replace(seq) {
+            self.frames_missed += seq.saturating_sub(last + 1);
+        }
         if let Some(first) = prediction.trace.stamps().first() {
             self.latencies_ns.record(recv_ns.saturating_sub(first.recv_ns));
         }
@@ -126,6 +163,7 @@ impl OnlineEvaluation {
             return;
         }
         let t = prediction.trace.capture_ns;
+        self.fold_finished(t);
         let Some(index) = self.trials.iter().rposition(|a| a.rest_start_ns <= t && t <= a.end_ns) else {
             self.outside_reach += 1;
             return;
@@ -188,6 +226,24 @@ impl OnlineEvaluation {
         } else {
             // Before the reach is recognised the node's answer is the single frame's.
             self.fused_score.add(progress, right, m, rad, None);
+        }
+    }
+
+    /// Every figure, for `<run dir>/scores`.
+    pub fn scores(&self) -> OnlineScores {
+        OnlineScores {
+            trials: self.trials_seen,
+            predictions: self.predictions,
+            frames_missed: self.frames_missed,
+            scored: self.by_tenth.iter().map(|t| t.predictions).sum(),
+            outside_reach: self.outside_reach,
+            invalid: self.invalid,
+            frame: self.frame_score.clone(),
+            fused: self.fused_score.clone(),
+            commit: self.commit_score(),
+            latency_p50_us: self.percentile_us(0.5),
+            latency_p99_us: self.percentile_us(0.99),
+            start: self.start,
         }
     }
 

@@ -12,18 +12,22 @@ fn main() -> std::process::ExitCode {
         let trials = ctx.subscribe::<TrialAnnotation>("trials")?;
         let predictions = ctx.subscribe::<GraspPrediction>("prediction")?;
         ctx.run(&[&trials, &predictions], |_wake| {
-            while let Some(t) = trials.receive()? {
-                eval.on_trial(&t.sample);
-            }
             while let Some(p) = predictions.receive()? {
+                // The annotation of a prediction's trial was sent before its frame.
+                node_kit::drain_side_input(Some(&trials), |t| eval.on_trial(t))?;
                 eval.on_prediction(&p.sample, p.recv_ns);
             }
+            node_kit::drain_side_input(Some(&trials), |t| eval.on_trial(t))?;
             Ok(Next::Wait)
         })?;
         let summary = eval.summary(&ctx.spec.node_id);
         if let Some(dir) = ctx.summary_dir() {
             std::fs::create_dir_all(&dir)?;
             std::fs::write(dir.join(format!("{}.md", ctx.spec.node_id)), &summary)?;
+        }
+        if let Some(dir) = ctx.scores_dir() {
+            std::fs::create_dir_all(&dir)?;
+            std::fs::write(dir.join(format!("{}.json", ctx.spec.node_id)), serde_json::to_vec(&eval.scores())?)?;
         }
         tracing::info!("\n{summary}");
         Ok(())
