@@ -823,4 +823,36 @@ fn a_replay_at_speed_0_loses_nothing_and_keeps_the_recorded_spacing() {
     for (i, (r, p)) in replayed.windows(2).zip(recorded.windows(2)).enumerate() {
         assert_eq!(r[1] - r[0], p[1] - p[0], "spacing of frame {i}");
     }
+    // Every sample names the object of the trial its capture time falls in: the annotations
+    // travel on their own topic, and under backpressure the frame queue never empties (a node
+    // that took annotations once per wake-up labelled whole reaches with the previous object).
+    let trials = messages_on(&recording, "/source/trials");
+    assert_eq!(trials.len(), 12);
+    let object_at = |t: u64| {
+        trials
+            .iter()
+            .rev()
+            .find(|a| a["rest_start_ns"].as_u64().unwrap() <= t)
+            .map(|a| a["object_id"].as_u64().unwrap())
+    };
+    for topic in ["/stub/object", "/transformer/hand_in_object"] {
+        let samples = messages_on(&recording, topic);
+        assert!(!samples.is_empty(), "{topic} recorded");
+        for sample in samples {
+            let t = sample["trace"]["capture_ns"].as_u64().unwrap();
+            let Some(object) = object_at(t) else { continue };
+            assert_eq!(sample["object_id"].as_u64(), Some(object), "{topic} at {t}: {sample}");
+        }
+    }
+    // Every frame waited for the estimator to release past it (the transformer's hold at
+    // speed 0) but the last few, after the estimator's last release.
+    let log =
+        std::fs::read_to_string(scratch.path.join("runs").join(&id).join("logs").join("transformer.log")).unwrap();
+    let early: u64 = log
+        .split("decided_early: ")
+        .nth(1)
+        .and_then(|rest| rest.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the transformer's exit stats: {log}"));
+    assert!(early <= 24, "{early} frames decided before the estimator caught up: {log}");
 }

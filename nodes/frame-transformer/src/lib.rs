@@ -340,7 +340,7 @@ mod tests {
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.bodies[0].pose.translation[2] = f64::NAN;
         assert_eq!(transformer.on_frame(&frame).flags, flags::REJECTED_INPUT);
-        assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2, no_estimate: 0 });
+        assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2, ..Default::default() });
     }
 
     #[test]
@@ -350,6 +350,112 @@ mod tests {
         assert_eq!(transformer.on_frame(&frame).object_id, 3);
         transformer.on_trial(&TrialAnnotation { object_id: 13, ..Default::default() });
         assert_eq!(transformer.on_frame(&frame).object_id, 13);
+    }
+
+    /// A 240 Hz frame stream and a 30 Hz estimator releasing each pose 2 frames after its capture.
+    fn stream_and_estimates() -> (Vec<MocapFrame>, Vec<ObjectPoseEstimate>) {
+        let period = 4_166_667u64;
+        let frames: Vec<MocapFrame> = (0..240u64)
+            .map(|i| {
+                let object = Pose { translation: [0.5 + i as f64 * 1e-3, 0.0, 0.0], ..Pose::IDENTITY };
+                let mut frame = frame_with(Pose::IDENTITY, object);
+                frame.trace = TraceHeader::new(i, 1_000_000_000 + i * period);
+                frame
+            })
+            .collect();
+        let estimates = frames
+            .iter()
+            .step_by(8)
+            .filter_map(|f| {
+                let released_by = frames.get(f.trace.origin_seq as usize + 2)?;
+                Some(ObjectPoseEstimate {
+                    trace: TraceHeader::new(f.trace.origin_seq, f.trace.capture_ns),
+                    object_id: 0,
+                    flags: flags::VALID,
+                    available_ns: released_by.trace.capture_ns,
+                    pose: f.bodies[1].pose,
+                })
+            })
+            .collect();
+        (frames, estimates)
+    }
+
+    #[test]
+    fn held_frames_join_the_estimate_a_paced_run_joins_whatever_arrives_first() {
+        let (frames, estimates) = stream_and_estimates();
+        // Paced: each estimate arrives as soon as it is released, before the next frame.
+        let mut paced = FrameTransformer::new(Config::default());
+        paced.use_estimates();
+        let (mut expected, mut delivered) = (Vec::new(), 0);
+        for frame in &frames {
+            while estimates.get(delivered).is_some_and(|e| e.available_ns < frame.trace.capture_ns) {
+                paced.on_estimate(&estimates[delivered]);
+                delivered += 1;
+            }
+            expected.push(paced.on_frame(frame));
+        }
+        assert!(expected.iter().filter(|o| o.flags == flags::VALID).count() > 200, "most frames joined an estimate");
+        // As fast as possible, the estimator's hop behind: frames in runs of 50 before the
+        // estimates released by them.
+        let mut fast = FrameTransformer::new(Config { wait_for_estimates: true, ..Config::default() });
+        fast.use_estimates();
+        let (mut got, mut next_estimate) = (Vec::new(), 0);
+        for chunk in frames.chunks(50) {
+            for frame in chunk {
+                fast.accept_frame(frame, 7, &mut got);
+            }
+            let last = chunk.last().unwrap().trace.capture_ns;
+            while estimates.get(next_estimate).is_some_and(|e| e.available_ns <= last) {
+                fast.accept_estimate(&estimates[next_estimate], &mut got);
+                next_estimate += 1;
+            }
+        }
+        assert!(fast.held() > 0, "the last frames wait for an estimate released after them");
+        fast.flush(&mut got);
+        let got: Vec<HandInObject> = got
+            .into_iter()
+            .map(|(sample, recv_ns)| {
+                assert_eq!(recv_ns, 7, "each sample keeps its frame's receive time");
+                sample
+            })
+            .collect();
+        assert_eq!(got, expected, "the same sample for every frame, in frame order");
+        assert!(fast.stats.decided_early > 0 && fast.stats.decided_early < 8, "only the tail: {:?}", fast.stats);
+
+        // Without waiting, the same arrival order joins older estimates (or none).
+        let mut eager = FrameTransformer::new(Config::default());
+        eager.use_estimates();
+        let mut eager_out = Vec::new();
+        let mut next_estimate = 0;
+        for chunk in frames.chunks(50) {
+            for frame in chunk {
+                eager.accept_frame(frame, 7, &mut eager_out);
+            }
+            let last = chunk.last().unwrap().trace.capture_ns;
+            while estimates.get(next_estimate).is_some_and(|e| e.available_ns <= last) {
+                eager.accept_estimate(&estimates[next_estimate], &mut eager_out);
+                next_estimate += 1;
+            }
+        }
+        let eager_out: Vec<HandInObject> = eager_out.into_iter().map(|(s, _)| s).collect();
+        assert_ne!(eager_out, expected, "the race this mode exists for");
+    }
+
+    #[test]
+    fn a_silent_estimator_holds_frames_only_up_to_the_limit() {
+        let (frames, _) = stream_and_estimates();
+        let mut transformer = FrameTransformer::new(Config { wait_for_estimates: true, ..Config::default() });
+        transformer.use_estimates();
+        let mut out = Vec::new();
+        for i in 0..MAX_HELD_FRAMES + 10 {
+            let mut frame = frames[i % frames.len()];
+            frame.trace.capture_ns = 1_000_000_000 + i as u64 * 4_166_667;
+            transformer.accept_frame(&frame, 0, &mut out);
+        }
+        assert_eq!(transformer.held(), MAX_HELD_FRAMES);
+        assert_eq!(out.len(), 10, "the oldest beyond the limit are decided");
+        assert!(out.iter().all(|(s, _)| s.flags == flags::STALE), "with no estimate: stale, never valid");
+        assert_eq!(transformer.stats.decided_early, 10);
     }
 
     #[test]
