@@ -281,6 +281,9 @@ pub struct SessionArgs {
     /// Trials of the synthetic session (made once with `mpf synth`, then reused).
     #[arg(long, default_value_t = 400)]
     pub trials: usize,
+    /// Seed of the session (6: one the shipped model never saw; it was trained on seed 1).
+    #[arg(long, default_value_t = 6)]
+    pub seed: u64,
     #[arg(long, default_value = "/tmp/mpf-bench/session")]
     pub work_dir: PathBuf,
 }
@@ -291,11 +294,11 @@ pub struct SessionArgs {
 pub fn run_session(args: SessionArgs) -> anyhow::Result<()> {
     let bin_dir = crate::release_bin_dir()?;
     std::fs::create_dir_all(&args.work_dir)?;
-    let session = args.work_dir.join(format!("session-{}.mcap", args.trials));
+    let session = args.work_dir.join(format!("session-{}-seed{}.mcap", args.trials, args.seed));
     if !session.exists() {
-        eprintln!("synthesising a {}-trial session ...", args.trials);
+        eprintln!("synthesising a {}-trial session (seed {}) ...", args.trials, args.seed);
         let status = Command::new(bin_dir.join("mpf"))
-            .args(["synth", "--trials", &args.trials.to_string(), "--out"])
+            .args(["synth", "--trials", &args.trials.to_string(), "--seed", &args.seed.to_string(), "--out"])
             .arg(&session)
             .status()
             .context("cannot run mpf synth")?;

@@ -19,7 +19,11 @@ pub struct JsonError {
 
 impl core::fmt::Display for JsonError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "field `{}`: {}", self.path, self.message)
+        if self.path.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "field `{}`: {}", self.path, self.message)
+        }
     }
 }
 
@@ -35,6 +39,13 @@ pub trait BusJson: Sized {
     /// write them straight from the sample, without the `Value` tree.
     fn write_json(&self, out: &mut Vec<u8>) {
         serde_json::to_writer(out, &self.to_json()).expect("a JSON value always serialises");
+    }
+    /// The sample of a message's JSON bytes: `from_json` of the parsed document, with the same
+    /// errors. Types read at high rates parse the bytes straight into the sample, without the
+    /// `Value` tree, and take the `Value` path only to name what is wrong.
+    fn from_json_bytes(bytes: &[u8]) -> Result<Self, JsonError> {
+        let value: Value = serde_json::from_slice(bytes).map_err(|e| err("", format!("not JSON: {e}")))?;
+        Self::from_json(&value)
     }
 }
 
@@ -240,6 +251,116 @@ impl BusJson for MocapFrame {
     }
     fn write_json(&self, out: &mut Vec<u8>) {
         mocap_frame_json_bytes(self, out);
+    }
+    fn from_json_bytes(bytes: &[u8]) -> Result<Self, JsonError> {
+        match typed::mocap_frame(bytes) {
+            Some(frame) => Ok(frame),
+            // Not the shape the fast path knows: the `Value` path says which field is wrong.
+            None => {
+                let value: Value = serde_json::from_slice(bytes).map_err(|e| err("", format!("not JSON: {e}")))?;
+                Self::from_json(&value)
+            }
+        }
+    }
+}
+
+/// Mocap frames parsed straight from their bytes (a replay reads millions). Accepts exactly
+/// what `MocapFrame::from_json` accepts and gives the same frame (a test checks both on every
+/// frame of a recording); anything else returns `None` for the `Value` path to report.
+mod typed {
+    use crate::{FixedName, MocapFrame, Pose, RigidBody, StageStamp, TraceHeader, MAX_RIGID_BODIES, MAX_STAGES};
+    use serde::Deserialize;
+    use std::borrow::Cow;
+
+    /// A number or null (NaN and infinities are written as null; they read back as NaN).
+    #[derive(Deserialize)]
+    struct Number(Option<f64>);
+
+    impl Number {
+        fn value(&self) -> f64 {
+            self.0.unwrap_or(f64::NAN)
+        }
+    }
+
+    #[derive(Deserialize)]
+    struct PoseJson {
+        translation: [Number; 3],
+        rotation_xyzw: [Number; 4],
+    }
+
+    #[derive(Deserialize)]
+    struct StampJson<'a> {
+        #[serde(borrow)]
+        node: Cow<'a, str>,
+        recv_ns: u64,
+        send_ns: u64,
+    }
+
+    #[derive(Deserialize)]
+    struct TraceJson<'a> {
+        origin_seq: u64,
+        capture_ns: u64,
+        #[serde(borrow)]
+        stamps: Vec<StampJson<'a>>,
+    }
+
+    #[derive(Deserialize)]
+    struct BodyJson<'a> {
+        id: u32,
+        #[serde(borrow)]
+        name: Cow<'a, str>,
+        flags: u32,
+        mean_error_m: Number,
+        pose: PoseJson,
+    }
+
+    #[derive(Deserialize)]
+    struct FrameJson<'a> {
+        #[serde(borrow)]
+        trace: TraceJson<'a>,
+        frame_number: u64,
+        #[serde(borrow)]
+        bodies: Vec<BodyJson<'a>>,
+    }
+
+    fn pose(p: &PoseJson) -> Pose {
+        Pose {
+            translation: [p.translation[0].value(), p.translation[1].value(), p.translation[2].value()],
+            rotation_xyzw: [
+                p.rotation_xyzw[0].value(),
+                p.rotation_xyzw[1].value(),
+                p.rotation_xyzw[2].value(),
+                p.rotation_xyzw[3].value(),
+            ],
+        }
+    }
+
+    pub(super) fn mocap_frame(bytes: &[u8]) -> Option<MocapFrame> {
+        let parsed: FrameJson = serde_json::from_slice(bytes).ok()?;
+        if parsed.bodies.len() > MAX_RIGID_BODIES || parsed.trace.stamps.len() > MAX_STAGES {
+            return None;
+        }
+        let mut trace = TraceHeader::new(parsed.trace.origin_seq, parsed.trace.capture_ns);
+        for stamp in &parsed.trace.stamps {
+            trace.push_stamp(StageStamp {
+                node: FixedName::new(&stamp.node),
+                recv_ns: stamp.recv_ns,
+                send_ns: stamp.send_ns,
+            });
+        }
+        let mut frame = MocapFrame { trace, frame_number: parsed.frame_number, ..Default::default() };
+        for (slot, body) in frame.bodies.iter_mut().zip(&parsed.bodies) {
+            *slot = RigidBody {
+                id: body.id,
+                flags: body.flags,
+                mean_error_m: body.mean_error_m.value() as f32,
+                reserved: 0,
+                name: FixedName::new(&body.name),
+                pose: pose(&body.pose),
+            };
+        }
+        frame.n_bodies = parsed.bodies.len() as u32;
+        Some(frame)
     }
 }
 
@@ -504,6 +625,63 @@ mod tests {
     fn every_type_round_trips_and_names_its_schema() {
         for t in TopicType::ALL {
             t.visit(RoundTripDefault);
+        }
+    }
+
+    /// `from_json_bytes` against `from_json` of the parsed document: the same frame (compared
+    /// by their JSON, as NaN is not equal to itself) or the same error.
+    fn same_as_the_value_path(text: &str) {
+        let by_value = serde_json::from_str::<Value>(text)
+            .map_err(|e| err("", format!("not JSON: {e}")))
+            .and_then(|v| MocapFrame::from_json(&v));
+        let by_bytes = MocapFrame::from_json_bytes(text.as_bytes());
+        match (by_value, by_bytes) {
+            (Ok(a), Ok(b)) => {
+                let (mut ja, mut jb) = (Vec::new(), Vec::new());
+                a.write_json(&mut ja);
+                b.write_json(&mut jb);
+                assert_eq!(String::from_utf8(ja).unwrap(), String::from_utf8(jb).unwrap(), "{text}");
+            }
+            (Err(a), Err(b)) => assert_eq!(a, b, "{text}"),
+            (a, b) => panic!("{text}: by value {a:?}, by bytes {b:?}"),
+        }
+    }
+
+    #[test]
+    fn frames_read_from_bytes_as_from_the_parsed_document() {
+        let mut frame = sample_frame();
+        frame.bodies[1] = RigidBody { id: 7, name: FixedName::new("obj\"quoted\""), ..frame.bodies[0] };
+        frame.bodies[1].pose.translation[1] = f64::NAN;
+        frame.bodies[1].mean_error_m = f32::NAN;
+        frame.n_bodies = 2;
+        let good = serde_json::to_string(&frame.to_json()).unwrap();
+        same_as_the_value_path(&good);
+        assert_eq!(MocapFrame::from_json_bytes(good.as_bytes()).unwrap().bodies[1].name, frame.bodies[1].name);
+        let edits: [(&str, Value); 8] = [
+            ("/bodies/0/id", json!(1u64 << 40)),
+            ("/bodies/0/pose/translation", json!([1.0, 2.0])),
+            ("/bodies/0/flags", json!(-1)),
+            ("/frame_number", json!(1.5)),
+            ("/trace/stamps", json!([{"node": "a", "recv_ns": 1}])),
+            ("/bodies/0/name", json!(12)),
+            ("/bodies/0/mean_error_m", json!(3)),
+            ("/trace/origin_seq", json!("42")),
+        ];
+        for (pointer, value) in edits {
+            let mut doc = frame.to_json();
+            *doc.pointer_mut(pointer).unwrap() = value;
+            same_as_the_value_path(&doc.to_string());
+        }
+        let mut doc = frame.to_json();
+        doc["bodies"] = Value::Array(vec![doc["bodies"][0].clone(); MAX_RIGID_BODIES + 1]);
+        same_as_the_value_path(&doc.to_string());
+        let mut doc = frame.to_json();
+        doc.as_object_mut().unwrap().insert("extra".into(), json!({"ignored": true}));
+        same_as_the_value_path(&doc.to_string());
+        doc.as_object_mut().unwrap().remove("bodies");
+        same_as_the_value_path(&doc.to_string());
+        for text in ["", "{", "[1, 2]", "null", "{\"trace\": 5}"] {
+            same_as_the_value_path(text);
         }
     }
 

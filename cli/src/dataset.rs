@@ -112,25 +112,24 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             return;
         }
         if schema == trial_schema {
-            match serde_json::from_slice(payload)
-                .map_err(anyhow::Error::from)
-                .and_then(|j| Ok(TrialAnnotation::from_json(&j)?))
-            {
+            match TrialAnnotation::from_json_bytes(payload) {
                 Ok(a) => {
                     pending.push(Pending { annotation: a, frames: Vec::new(), track: Vec::new() });
                     trials += 1;
                     progress.inc(1);
                 }
-                Err(e) => failure = Some(e.context(format!("{}: a trial annotation is not valid", path.display()))),
+                Err(e) => {
+                    failure = Some(
+                        anyhow::Error::from(e).context(format!("{}: a trial annotation is not valid", path.display())),
+                    )
+                }
             }
         } else if schema == frame_schema {
-            let frame = match serde_json::from_slice(payload)
-                .map_err(anyhow::Error::from)
-                .and_then(|j| Ok(MocapFrame::from_json(&j)?))
-            {
+            let frame = match MocapFrame::from_json_bytes(payload) {
                 Ok(f) => f,
                 Err(e) => {
-                    failure = Some(e.context(format!("{}: a mocap frame is not valid", path.display())));
+                    failure =
+                        Some(anyhow::Error::from(e).context(format!("{}: a mocap frame is not valid", path.display())));
                     return;
                 }
             };

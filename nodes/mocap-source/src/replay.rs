@@ -251,8 +251,6 @@ fn read_pass(
         }
         let index = messages - 1;
         let decoded = (|| -> anyhow::Result<SourceItem> {
-            let json: serde_json::Value = serde_json::from_slice(m.data)
-                .with_context(|| format!("{}: message {index} on `{}` is not JSON", path.display(), m.topic))?;
             if is_frames {
                 if m.schema_name != frame_schema {
                     bail!(
@@ -262,12 +260,12 @@ fn read_pass(
                         m.schema_name
                     );
                 }
-                let frame = MocapFrame::from_json(&json).with_context(|| {
+                let frame = MocapFrame::from_json_bytes(m.data).with_context(|| {
                     format!("{}: message {index} on `{}` is not a mocap frame", path.display(), m.topic)
                 })?;
                 Ok(SourceItem::Frame(frame))
             } else {
-                let trial = TrialAnnotation::from_json(&json).with_context(|| {
+                let trial = TrialAnnotation::from_json_bytes(m.data).with_context(|| {
                     format!("{}: message {index} on `{}` is not a trial annotation", path.display(), m.topic)
                 })?;
                 Ok(SourceItem::Trial(trial))
