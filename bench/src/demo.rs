@@ -121,30 +121,46 @@ pub fn stage_cells(stages: &[Vec<u64>; 5]) -> String {
 }
 
 pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u64>; 5])> {
-    let recording = recording_io::read_recording(output, |t| t == "/infer/prediction")?;
+    // Every segment (a whole session rolls the logger over), streamed: the predictions of a
+    // long run do not fit in memory as messages.
+    let segments = recording_io::segment_chain(output);
+    let last = segments.last().cloned().unwrap_or_else(|| output.to_path_buf());
+    let metadata = recording_io::read_recording(&last, |_| false)?.metadata;
+    let logger = metadata.get("mpf.logger");
+    // A lock-stepped recording logs on the capture clock and keeps the receive time in
+    // `publish_time`.
+    let on_capture_clock = logger.and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
     let mut stages: [Vec<u64>; 5] = Default::default();
-    let on_capture_clock =
-        recording.metadata.get("mpf.logger").and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
-    for message in &recording.messages {
-        // A lock-stepped recording logs on the capture clock and keeps the receive time here.
-        let logger_recv = if on_capture_clock { message.publish_time } else { message.log_time };
-        let json = message.json()?;
-        let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
-        if stamps.len() != 3 {
-            continue;
+    let (mut predictions, mut failure) = (0usize, None);
+    recording_io::stream_session(output, |message| {
+        if message.topic != "/infer/prediction" || failure.is_some() {
+            return;
         }
+        predictions += 1;
+        let logger_recv = if on_capture_clock { message.publish_time } else { message.log_time };
+        let json: serde_json::Value = match serde_json::from_slice(message.data) {
+            Ok(json) => json,
+            Err(e) => {
+                failure = Some(e);
+                return;
+            }
+        };
+        let Some(stamps) = json["trace"]["stamps"].as_array().filter(|s| s.len() == 3) else { return };
         let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
         stages[0].push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
         stages[1].push(get(2, "recv_ns").saturating_sub(get(1, "send_ns")));
         stages[2].push(get(2, "send_ns").saturating_sub(get(2, "recv_ns")));
         stages[3].push(logger_recv.saturating_sub(get(2, "send_ns")));
         stages[4].push(logger_recv.saturating_sub(get(0, "recv_ns")));
+    })?;
+    if let Some(e) = failure {
+        anyhow::bail!("{}: a prediction is not JSON: {e}", output.display());
     }
     for s in &mut stages {
         s.sort_unstable();
     }
-    let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
-    Ok((recording.messages.len(), gaps, stages))
+    let gaps = logger.and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
+    Ok((predictions, gaps, stages))
 }
 
 /// The nodes the shipped pipelines give real-time treatment (`realtime = { .. }`).
