@@ -12,8 +12,8 @@ use std::time::Duration;
 /// file last. Exit status 1 if a required node failed.
 ///
 /// Examples:
-///   mpf run pipelines/flow.toml
-///   mpf run pipelines/flow.toml --duration 10s --set source.config.speed=2.0
+///   mpf run pipelines/replay.toml
+///   mpf run pipelines/replay.toml --duration 10s --set source.config.speed=2.0
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct RunArgs {
