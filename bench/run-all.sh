@@ -3,7 +3,7 @@
 #   bench/run-all.sh            # sets up PyTorch in a venv first (pip, about 3 GB with CUDA libs)
 #   MPF_BENCH_PYTHON=/path/to/python-with-torch bench/run-all.sh
 # The training benchmark needs recordings/full.mcap (mpf synth --out recordings/full.mcap --no-views).
-# PyTorch is installed here, never by the tests or .ci/run.
+# PyTorch and the dora-rs peer are installed here, never by the tests or .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${MPF_BENCH_PYTHON:-}" ]; then
@@ -27,6 +27,15 @@ else
     echo "recordings/full.mcap missing (target/release/mpf synth --out recordings/full.mcap --no-views): training benchmark skipped" >&2
 fi
 "$bench" recording --seconds 20 | update recording "target/release/mpf-bench recording --seconds 20"
+# The peer: dora-rs's CLI from PyPI (in its own venv) and bench/dora's Rust nodes on
+# dora-node-api from crates.io, never in the tests or .ci/run.
+dora_venv="${MPF_BENCH_DORA_VENV:-/tmp/mpf-bench-dora-venv}"
+if [ ! -x "$dora_venv/bin/dora" ]; then
+    python3 -m venv "$dora_venv"
+    "$dora_venv/bin/pip" install -q "dora-rs-cli==1.1.0"
+fi
+(cd bench/dora && cargo build --release)
+MPF_BENCH_DORA="$dora_venv/bin/dora" "$bench" peer --seconds 60 | update peer "target/release/mpf-bench peer --seconds 60"
 if [ "$(id -u)" = 0 ]; then
     "$bench" hosts --seconds 60 | update hosts "target/release/mpf-bench hosts --seconds 60"
 else

@@ -6,6 +6,7 @@ mod hosts;
 mod import;
 mod inference;
 mod live;
+mod peer;
 mod recording;
 mod soak;
 mod training;
@@ -49,6 +50,9 @@ enum Command {
     Hosts(hosts::HostsArgs),
     /// The demo graph for a long run (30 min): each node's memory over time, growth per hour.
     Soak(soak::SoakArgs),
+    /// dora-rs beside mpf: the same three-process shape, 1 KB samples, paced; latency, loss,
+    /// CPU (set up by bench/run-all.sh: the dora CLI from PyPI, bench/dora's nodes).
+    Peer(peer::PeerArgs),
 }
 
 /// Where the release binaries are: beside `mpf-bench`, with `mpf` among them.
@@ -78,6 +82,7 @@ fn main() -> anyhow::Result<()> {
         Command::Training(args) => training::run(args),
         Command::Recording(args) => recording::run(args),
         Command::Soak(args) => soak::run(args),
+        Command::Peer(args) => peer::run(args),
         Command::Import(args) => import::run(args),
     }
 }

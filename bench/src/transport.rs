@@ -109,20 +109,29 @@ pub(crate) fn node_pids(run_dir: &Path) -> Vec<(String, u32)> {
     found
 }
 
-struct RateResult {
+/// One rate on one transport: every hop's latency (ns, sorted), memory and CPU.
+pub(crate) struct RateResult {
     rate: f64,
     transport: String,
-    frames: u64,
-    recorded: usize,
+    pub(crate) frames: u64,
+    pub(crate) recorded: usize,
     gaps: String,
-    hop1: Vec<u64>,
-    hop2: Vec<u64>,
+    pub(crate) hop1: Vec<u64>,
+    pub(crate) hop2: Vec<u64>,
     end_to_end: Vec<u64>,
+    /// Source send -> logger receive (what a peer measures from its source's send).
+    pub(crate) from_send: Vec<u64>,
     memory: Vec<(String, u64, u64, u64)>, // node, rss early, rss late, peak
-    cpu: Vec<(String, f64)>,              // node, CPU seconds over the run
+    pub(crate) cpu: Vec<(String, f64)>,   // node, CPU seconds over the run
 }
 
-fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
+impl TransportArgs {
+    pub(crate) fn new(rates: Vec<f64>, seconds: f64, work_dir: PathBuf) -> Self {
+        Self { rates, seconds, work_dir, transports: vec!["iceoryx2".into()] }
+    }
+}
+
+pub(crate) fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
     // Short: iceoryx2 event sockets live under the run directory (Unix socket paths <= 107 bytes).
     let dir = args.work_dir.join(format!("r{rate}{}", &transport[..3]));
     let _ = std::fs::remove_dir_all(&dir);
@@ -186,6 +195,7 @@ fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> 
         hop1: Vec::new(),
         hop2: Vec::new(),
         end_to_end: Vec::new(),
+        from_send: Vec::new(),
         memory: Vec::new(),
     };
     for message in &recording.messages {
@@ -199,8 +209,9 @@ fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> 
         result.hop1.push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
         result.hop2.push(logger_recv.saturating_sub(get(1, "send_ns")));
         result.end_to_end.push(logger_recv.saturating_sub(get(0, "recv_ns")));
+        result.from_send.push(logger_recv.saturating_sub(get(0, "send_ns")));
     }
-    for list in [&mut result.hop1, &mut result.hop2, &mut result.end_to_end] {
+    for list in [&mut result.hop1, &mut result.hop2, &mut result.end_to_end, &mut result.from_send] {
         list.sort_unstable();
     }
     for (node, rss_late, hwm) in late {
