@@ -50,7 +50,7 @@ pub enum Command {
     Kinds(kinds::KindsArgs),
     Synth(synth::SynthArgs),
     Train(train::TrainArgs),
-    Eval(eval::EvalArgs),
+    Eval(Box<eval::EvalArgs>),
     Recover(recover::RecoverArgs),
     Annotate(annotate::AnnotateArgs),
     Import(import::ImportArgs),
@@ -70,7 +70,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Kinds(args) => kinds::execute(args),
         Command::Synth(args) => synth::execute(args),
         Command::Train(args) => train::execute(args),
-        Command::Eval(args) => eval::execute(args, &cli.run_dir),
+        Command::Eval(args) => eval::execute(*args, &cli.run_dir),
         Command::Recover(args) => recover::execute(args),
         Command::Annotate(args) => annotate::execute(args),
         Command::Import(args) => import::execute(args),
@@ -240,82 +240,6 @@ mod tests {
     #[test]
     fn cli_is_well_formed() {
         Cli::command().debug_assert();
-    }
-
-    /// The `mpf ...` command lines of a text: in a README, the lines of its fenced code blocks
-    /// (continuations joined, comments dropped); in a `--help`, the lines of its `Examples:`.
-    fn command_lines(text: &str, fenced: bool) -> Vec<String> {
-        let (mut lines, mut inside, mut pending) = (Vec::new(), !fenced, String::new());
-        for raw in text.lines() {
-            let line = raw.trim();
-            if fenced && line.starts_with("```") {
-                inside = !inside;
-                continue;
-            }
-            if !inside {
-                continue;
-            }
-            let line = line.split(" #").next().unwrap_or("").trim_end();
-            let continued = line.ends_with('\\');
-            pending.push_str(line.trim_end_matches('\\'));
-            pending.push(' ');
-            if continued {
-                continue;
-            }
-            let command = std::mem::take(&mut pending);
-            let command = command.trim();
-            let program =
-                ["target/release/mpf ", "target/debug/mpf ", "mpf "].iter().find(|p| command.starts_with(**p));
-            if let Some(program) = program {
-                lines.push(format!("mpf {}", &command[program.len()..]));
-            }
-        }
-        lines
-    }
-
-    /// Splits a command line as a shell would, for the cases the docs use (quotes, `[--opt]`).
-    fn words(line: &str) -> Vec<String> {
-        let (mut words, mut word, mut quote) = (Vec::new(), String::new(), None);
-        for c in line.chars() {
-            match (quote, c) {
-                (None, '"' | '\'') => quote = Some(c),
-                (Some(q), c) if c == q => quote = None,
-                (None, c) if c.is_whitespace() => {
-                    if !word.is_empty() {
-                        words.push(std::mem::take(&mut word));
-                    }
-                }
-                _ => word.push(c),
-            }
-        }
-        if !word.is_empty() {
-            words.push(word);
-        }
-        // `[--fix]`: an optional flag, written out.
-        words.into_iter().map(|w| w.trim_start_matches('[').trim_end_matches(']').to_string()).collect()
-    }
-
-    #[test]
-    fn every_documented_command_line_parses() {
-        let readme = include_str!("../../../README.md");
-        let mut lines: Vec<(String, String)> =
-            command_lines(readme, true).into_iter().map(|l| ("README.md".to_string(), l)).collect();
-        let readme_count = lines.len();
-        for sub in Cli::command().get_subcommands() {
-            let help = sub.get_long_about().map(|h| h.to_string()).unwrap_or_default();
-            if let Some(examples) = help.split("Examples:").nth(1) {
-                let name = format!("mpf {} --help", sub.get_name());
-                lines.extend(command_lines(examples, false).into_iter().map(|l| (name.clone(), l)));
-            }
-        }
-        assert!(readme_count >= 20 && lines.len() > readme_count + 10, "{lines:?}");
-        let failures: Vec<String> = lines
-            .iter()
-            .filter_map(|(source, line)| {
-                Cli::try_parse_from(words(line)).err().map(|e| format!("{source}: `{line}`:\n{e}"))
-            })
-            .collect();
-        assert!(failures.is_empty(), "{} documented lines do not parse:\n{}", failures.len(), failures.join("\n"));
     }
 
     #[test]

@@ -26,6 +26,9 @@ fn main() -> std::process::ExitCode {
             inputs.push(t);
         }
         ctx.run(&inputs, |_wake| {
+            // Annotations on their own too: a lock-stepped source waits for them to be taken
+            // before it sends the trial's first frame.
+            node_kit::drain_side_input(trials.as_ref(), |t| stub.on_trial(t))?;
             while let Some(frame) = mocap.receive()? {
                 node_kit::drain_side_input(trials.as_ref(), |t| stub.on_trial(t))?;
                 let estimates = stub.on_frame(&frame.sample);
