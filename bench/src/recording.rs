@@ -8,6 +8,10 @@ use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct RecordingArgs {
+    /// Also time a replay read of this (large) recording, views skipped (e.g. a session of
+    /// `mpf-bench session`).
+    #[arg(long)]
+    pub session: Option<PathBuf>,
     /// Seconds of 240 Hz frames in the generated recording.
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
@@ -115,6 +119,56 @@ pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
         replayed.frames,
         view_bytes as f64 / 1e6,
         replayed.frames as f64 / views_s,
+    );
+    decode_rates(&input)?;
+    if let Some(session) = &args.session {
+        let bytes = std::fs::metadata(session)?.len();
+        let started = Instant::now();
+        let loaded = mpf_mocap_source::load_recording(session, None, 0.0)?;
+        let s = started.elapsed().as_secs_f64();
+        println!(
+            "Replay read of {} (views skipped): {} frames, {:.0} MB in {s:.2} s = {:.0} frames/s, {:.0} MB/s.",
+            session.display(),
+            loaded.frames,
+            bytes as f64 / 1e6,
+            loaded.frames as f64 / s,
+            bytes as f64 / 1e6 / s
+        );
+    }
+    Ok(())
+}
+
+/// Decoding alone: a frame's JSON bytes into a `MocapFrame`, typed (`from_json_bytes`) beside
+/// the `Value` tree (`from_json` of the parsed document), over the recording's frames.
+fn decode_rates(input: &std::path::Path) -> anyhow::Result<()> {
+    use bus_types::{BusJson, MocapFrame};
+    let mut payloads: Vec<Vec<u8>> = Vec::new();
+    recording_io::stream_messages(input, |m| {
+        if m.schema_name == bus_types::TopicType::MocapFrame.type_name() {
+            payloads.push(m.data.to_vec());
+        }
+    })?;
+    let rounds = (1_000_000 / payloads.len().max(1)).max(1);
+    let started = Instant::now();
+    let mut checksum = 0u64;
+    for _ in 0..rounds {
+        for p in &payloads {
+            checksum = checksum.wrapping_add(MocapFrame::from_json_bytes(p)?.frame_number);
+        }
+    }
+    let typed = (rounds * payloads.len()) as f64 / started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    for p in &payloads {
+        let value: serde_json::Value = serde_json::from_slice(p)?;
+        checksum = checksum.wrapping_add(MocapFrame::from_json(&value)?.frame_number);
+    }
+    let by_value = payloads.len() as f64 / started.elapsed().as_secs_f64();
+    println!(
+        "Decoding a frame's JSON ({} bytes): typed {typed:.0} frames/s ({:.2} us), through the Value tree {by_value:.0} frames/s ({:.2} us): {:.2}x (checksum {checksum}).",
+        payloads.first().map(Vec::len).unwrap_or(0),
+        1e6 / typed,
+        1e6 / by_value,
+        typed / by_value
     );
     Ok(())
 }
