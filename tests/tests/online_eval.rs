@@ -27,6 +27,8 @@ fn a_session_through_the_graph_scores_as_the_same_model_offline() {
     let md = std::fs::read_to_string(out.join("online.md")).unwrap();
     assert!(md.contains("6969 predictions received, 0 frames without one"), "{md}");
     assert!(md.contains("Online and offline agree"), "{md}");
+    let plot = std::fs::read_to_string(out.join("online_vs_offline.svg")).expect("the plot");
+    assert!(plot.starts_with("<svg") && plot.contains("sequence-fused online"), "{plot}");
     // The offline side's full table is written beside it.
     assert!(std::fs::read_to_string(out.join("reach.md")).unwrap().contains("| sequence-fused |"));
 }

@@ -5,6 +5,7 @@
 //! differently, an estimator's noise.
 
 use super::eval::EvalArgs;
+use super::plot::{line_chart, Series};
 use super::PipelineArgs;
 use crate::dataset::{by_object, load_fields};
 use anyhow::{bail, Context};
@@ -262,10 +263,42 @@ impl OnlineReport<'_> {
                 m.by_tenth.iter().map(|t| format!("{:.1}", 100.0 * t.preshape_accuracy())).collect();
             let _ = writeln!(md, "| {label} | {} |", cells.join(" | "));
         }
-        let _ = writeln!(md, "\nEvery offline method along the same reaches: [reach.md](reach.md)");
+        let _ = writeln!(md, "\n![pre-shape accuracy along the reach, online and offline]({PLOT_FILE})\n");
+        let _ = writeln!(md, "Every offline method along the same reaches: [reach.md](reach.md)");
         (md, agree)
     }
+
+    /// Pre-shape accuracy by tenth of the reach, online beside offline, as an SVG.
+    pub fn plot(&self) -> String {
+        let (fused_index, fused_name) = if self.sequence_head { (7, "sequence-fused") } else { (1, "mpfnet-fused") };
+        let curve = |label: String, m: &MethodScore| Series {
+            label,
+            points: m
+                .by_tenth
+                .iter()
+                .enumerate()
+                .map(|(t, x)| (t as f64 * 10.0 + 5.0, x.preshape_accuracy()))
+                .collect(),
+        };
+        let series = [
+            curve("mpfnet-frame offline".into(), &self.offline.methods[0]),
+            curve("mpfnet-frame online".into(), &self.online.frame),
+            curve(format!("{fused_name} offline"), &self.offline.methods[fused_index]),
+            curve(format!("{fused_name} online"), &self.online.fused),
+        ];
+        line_chart(
+            "Pre-shape accuracy along the reach: the graph (online) and offline",
+            "progress through the reach (%)",
+            "pre-shape accuracy",
+            &series,
+            (0.0, 1.0),
+            false,
+        )
+    }
 }
+
+/// The plot `online.md` shows.
+const PLOT_FILE: &str = "online_vs_offline.svg";
 
 /// The session's mocap frames: what the graph is to predict on, one answer each.
 fn mocap_frames(session: &Path) -> anyhow::Result<u64> {
@@ -367,6 +400,7 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
     };
     super::reach_report::write(&args.out_dir, &[row], 1)?;
     std::fs::write(args.out_dir.join("online.md"), &md)?;
+    std::fs::write(args.out_dir.join(PLOT_FILE), report.plot())?;
     std::fs::write(args.out_dir.join("online.json"), serde_json::to_vec_pretty(&online)?)?;
     print!("{md}");
     println!("written to {}", args.out_dir.display());
