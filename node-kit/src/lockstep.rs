@@ -85,6 +85,15 @@ impl PortCounters {
         counter
     }
 
+    /// How many ports are counted.
+    pub fn len(&self) -> usize {
+        self.ports.lock().map(|p| p.len()).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// The node's status now.
     pub fn status(&self, node: u64) -> LockstepStatus {
         let mut status = LockstepStatus { node, ..Default::default() };
@@ -158,6 +167,7 @@ impl<S: Service> LockstepReporter<S> {
 
     /// Publishes the counts if they changed since the last report.
     pub(crate) fn report(&mut self, counters: &PortCounters) -> anyhow::Result<()> {
+        check_port_count(counters.len())?;
         let status = counters.status(self.node);
         if self.last == Some(status) {
             use iceoryx2::port::update_connections::UpdateConnections;
@@ -170,6 +180,17 @@ impl<S: Service> LockstepReporter<S> {
         self.last = Some(status);
         Ok(())
     }
+}
+
+/// Every port of a lock-stepped node must fit its status sample: a port left out would be one the
+/// gate never waits for, so the source could release the next item while that port is behind.
+pub(crate) fn check_port_count(ports: usize) -> anyhow::Result<()> {
+    if ports > MAX_LOCKSTEP_PORTS {
+        anyhow::bail!(
+            "this node has {ports} ports, and a lock-stepped run counts at most {MAX_LOCKSTEP_PORTS} per node: split its inputs over two nodes, or run without `bus.lockstep`"
+        );
+    }
+    Ok(())
 }
 
 /// Whether the graph is idle, and if not, what it waits for.
@@ -329,6 +350,18 @@ mod tests {
             s.ports[i] = PortCount { topic: name_hash(topic), count: *count, direction: *direction, reserved: 0 };
         }
         s
+    }
+
+    #[test]
+    fn more_ports_than_a_status_holds_is_an_error_not_a_silent_cut() {
+        assert!(check_port_count(MAX_LOCKSTEP_PORTS).is_ok());
+        let e = check_port_count(MAX_LOCKSTEP_PORTS + 1).unwrap_err().to_string();
+        assert!(e.contains("17 ports") && e.contains("at most 16"), "{e}");
+        let counters = PortCounters::default();
+        for i in 0..3 {
+            counters.register(&format!("t{i}"), 0);
+        }
+        assert_eq!(counters.len(), 3);
     }
 
     #[test]
