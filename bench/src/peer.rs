@@ -4,7 +4,7 @@
 //! graph), one after the other in one run, so the ratios are rewritten with every benchmark run.
 //! bench/run-all.sh sets dora up; the tests and .ci/run never do.
 
-use crate::transport::{cpu_seconds, measure, percentile, RateResult, TransportArgs};
+use crate::transport::{cpu_seconds, measure, percentile, record_cpu, RateResult, TransportArgs};
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -110,10 +110,7 @@ fn run_dora(rate: f64, args: &PeerArgs) -> anyhow::Result<DoraRun> {
             }
         }
         for (name, seconds) in now {
-            match cpu.iter_mut().find(|(n, _)| *n == name) {
-                Some(entry) => entry.1 = entry.1.max(seconds),
-                None => cpu.push((name, seconds)),
-            }
+            record_cpu(&mut cpu, &name, seconds);
         }
     }
     let _ = dora(args, &["destroy"], &dir);

@@ -27,6 +27,15 @@ pub struct TransportArgs {
     transports: Vec<String>,
 }
 
+/// Keeps the largest CPU time seen per node (a polled process's time only grows; the last
+/// poll before it exits is the closest to its total).
+pub(crate) fn record_cpu(cpu: &mut Vec<(String, f64)>, node: &str, seconds: f64) {
+    match cpu.iter_mut().find(|(n, _)| n == node) {
+        Some(entry) => entry.1 = entry.1.max(seconds),
+        None => cpu.push((node.to_string(), seconds)),
+    }
+}
+
 /// CPU seconds (user + system) a process has used.
 pub(crate) fn cpu_seconds(pid: u32) -> Option<f64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -165,10 +174,7 @@ pub(crate) fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir:
         let pids = node_pids(&run_dir);
         for (node, pid) in &pids {
             if let Some(seconds) = cpu_seconds(*pid) {
-                match cpu.iter_mut().find(|(n, _)| n == node) {
-                    Some(entry) => entry.1 = entry.1.max(seconds),
-                    None => cpu.push((node.clone(), seconds)),
-                }
+                record_cpu(&mut cpu, node, seconds);
             }
         }
         let sample: Vec<(String, u64, u64)> =

@@ -14,6 +14,8 @@ pub struct Dataset {
     /// contact, for scoring predictions along the reach as a live graph makes them.
     pub tracks: Vec<ReachTrack>,
     pub trials: usize,
+    /// Mocap frames read (every frame of the recording, in a reach or not).
+    pub frames: u64,
     pub skipped: Vec<FieldSkip>,
     pub hash: String,
     pub damage: Option<String>,
@@ -57,6 +59,7 @@ pub fn load_fields(
         all.points.extend(next.points);
         all.tracks.extend(next.tracks);
         all.trials += next.trials;
+        all.frames += next.frames;
         all.skipped.extend(next.skipped);
         all.hash = format!("{}+{}", all.hash, next.hash);
         all.damage = all.damage.take().or(next.damage.map(|d| format!("{}: {d}", path.display())));
@@ -77,6 +80,7 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     let mut tracks = Vec::new();
     let mut skipped = Vec::new();
     let mut trials = 0usize;
+    let mut frames = 0u64;
     let mut failure: Option<anyhow::Error> = None;
     let finish =
         |trial: Pending, points: &mut Vec<FieldPoint>, tracks: &mut Vec<ReachTrack>, skipped: &mut Vec<FieldSkip>| {
@@ -126,7 +130,10 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
             }
         } else if schema == frame_schema {
             let frame = match MocapFrame::from_json_bytes(payload) {
-                Ok(f) => f,
+                Ok(f) => {
+                    frames += 1;
+                    f
+                }
                 Err(e) => {
                     failure =
                         Some(anyhow::Error::from(e).context(format!("{}: a mocap frame is not valid", path.display())));
@@ -171,7 +178,7 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
     if segments.len() > 1 {
         tracing::info!(segments = segments.len(), first = %path.display(), "read a recording in segments");
     }
-    Ok(Dataset { points, tracks, trials, skipped, hash, damage: damage.map(|d| d.to_string()) })
+    Ok(Dataset { points, tracks, trials, frames, skipped, hash, damage: damage.map(|d| d.to_string()) })
 }
 
 /// Points grouped by object, restricted to `wanted` (names) if any.

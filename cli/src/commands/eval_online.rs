@@ -300,15 +300,6 @@ impl OnlineReport<'_> {
 /// The plot `online.md` shows.
 const PLOT_FILE: &str = "online_vs_offline.svg";
 
-/// The session's mocap frames: what the graph is to predict on, one answer each.
-fn mocap_frames(session: &Path) -> anyhow::Result<u64> {
-    let schema = bus_types::TopicType::MocapFrame.type_name();
-    let mut frames = 0;
-    recording_io::stream_messages(session, |m| frames += u64::from(m.schema_name == schema))
-        .with_context(|| format!("cannot read {}", session.display()))?;
-    Ok(frames)
-}
-
 pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Result<ExitCode> {
     let file = args.pipeline.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_PIPELINE));
     let probe = PipelineArgs { file: file.clone(), overrides: args.overrides.clone() }.load()?;
@@ -349,7 +340,7 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
             .map_err(|e| anyhow::anyhow!("{}: {e}", infer_config.model.display()))?;
     bar.finish_and_clear();
 
-    let frames = mocap_frames(session)?;
+    let frames = dataset.frames;
     eprintln!("replaying {} ({frames} frames) through {} ...", session.display(), file.display());
     let options = launcher::LaunchOptions {
         run_root: run_root.to_path_buf(),

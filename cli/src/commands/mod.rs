@@ -109,8 +109,7 @@ impl PipelineArgs {
         // estimate a paced run joins (lock-step already lets one frame through at a time).
         if !pipeline.bus.lockstep && fast_replay(&pipeline) {
             for node in pipeline.nodes.iter_mut().filter(|n| n.kind == "frame-transformer") {
-                let joins_estimates = node.inputs.iter().any(|i| i.name == "object");
-                if joins_estimates && node.config.get("wait_for_estimates").is_none_or(|v| v == false) {
+                if node.inputs.iter().any(|i| i.name == "object") {
                     tracing::info!(
                         "`{}` holds each frame until the estimator has released past it (speed = 0)",
                         node.id

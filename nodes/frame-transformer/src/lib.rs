@@ -183,22 +183,28 @@ impl FrameTransformer {
 
     /// Decides the held frames the estimator has released past (and the oldest beyond the hold).
     fn release_held(&mut self, out: &mut Vec<(HandInObject, u64)>) {
-        while let Some((frame, recv_ns)) = self.held_frames.front().copied() {
-            let caught_up = self.released_through_ns.is_some_and(|t| t >= frame.trace.capture_ns);
-            if !caught_up && self.held_frames.len() <= MAX_HELD_FRAMES {
-                break;
-            }
-            self.held_frames.pop_front();
-            self.stats.decided_early += u64::from(!caught_up);
-            out.push((self.on_frame(&frame), recv_ns));
+        while self.held_frames.front().is_some_and(|(frame, _)| self.caught_up(frame))
+            || self.held_frames.len() > MAX_HELD_FRAMES
+        {
+            self.decide_oldest_held(out);
         }
     }
 
     /// The input ended: every held frame is decided with what has arrived.
     pub fn flush(&mut self, out: &mut Vec<(HandInObject, u64)>) {
-        while let Some((frame, recv_ns)) = self.held_frames.pop_front() {
-            let caught_up = self.released_through_ns.is_some_and(|t| t >= frame.trace.capture_ns);
-            self.stats.decided_early += u64::from(!caught_up);
+        while !self.held_frames.is_empty() {
+            self.decide_oldest_held(out);
+        }
+    }
+
+    /// Whether every estimate `frame` may join has arrived.
+    fn caught_up(&self, frame: &MocapFrame) -> bool {
+        self.released_through_ns.is_some_and(|t| t >= frame.trace.capture_ns)
+    }
+
+    fn decide_oldest_held(&mut self, out: &mut Vec<(HandInObject, u64)>) {
+        if let Some((frame, recv_ns)) = self.held_frames.pop_front() {
+            self.stats.decided_early += u64::from(!self.caught_up(&frame));
             out.push((self.on_frame(&frame), recv_ns));
         }
     }
@@ -380,6 +386,26 @@ mod tests {
         (frames, estimates)
     }
 
+    /// Frames in runs of 50, each run before the estimates released by its frames (received at 7).
+    fn fed_ahead_of_the_estimator(
+        transformer: &mut FrameTransformer,
+        frames: &[MocapFrame],
+        estimates: &[ObjectPoseEstimate],
+    ) -> Vec<(HandInObject, u64)> {
+        let (mut out, mut next_estimate) = (Vec::new(), 0);
+        for chunk in frames.chunks(50) {
+            for frame in chunk {
+                transformer.accept_frame(frame, 7, &mut out);
+            }
+            let last = chunk.last().expect("a run of frames").trace.capture_ns;
+            while estimates.get(next_estimate).is_some_and(|e| e.available_ns <= last) {
+                transformer.accept_estimate(&estimates[next_estimate], &mut out);
+                next_estimate += 1;
+            }
+        }
+        out
+    }
+
     #[test]
     fn held_frames_join_the_estimate_a_paced_run_joins_whatever_arrives_first() {
         let (frames, estimates) = stream_and_estimates();
@@ -395,21 +421,10 @@ mod tests {
             expected.push(paced.on_frame(frame));
         }
         assert!(expected.iter().filter(|o| o.flags == flags::VALID).count() > 200, "most frames joined an estimate");
-        // As fast as possible, the estimator's hop behind: frames in runs of 50 before the
-        // estimates released by them.
+        // As fast as possible, the estimator's hop behind.
         let mut fast = FrameTransformer::new(Config { wait_for_estimates: true, ..Config::default() });
         fast.use_estimates();
-        let (mut got, mut next_estimate) = (Vec::new(), 0);
-        for chunk in frames.chunks(50) {
-            for frame in chunk {
-                fast.accept_frame(frame, 7, &mut got);
-            }
-            let last = chunk.last().unwrap().trace.capture_ns;
-            while estimates.get(next_estimate).is_some_and(|e| e.available_ns <= last) {
-                fast.accept_estimate(&estimates[next_estimate], &mut got);
-                next_estimate += 1;
-            }
-        }
+        let mut got = fed_ahead_of_the_estimator(&mut fast, &frames, &estimates);
         assert!(fast.held() > 0, "the last frames wait for an estimate released after them");
         fast.flush(&mut got);
         let got: Vec<HandInObject> = got
@@ -425,18 +440,7 @@ mod tests {
         // Without waiting, the same arrival order joins older estimates (or none).
         let mut eager = FrameTransformer::new(Config::default());
         eager.use_estimates();
-        let mut eager_out = Vec::new();
-        let mut next_estimate = 0;
-        for chunk in frames.chunks(50) {
-            for frame in chunk {
-                eager.accept_frame(frame, 7, &mut eager_out);
-            }
-            let last = chunk.last().unwrap().trace.capture_ns;
-            while estimates.get(next_estimate).is_some_and(|e| e.available_ns <= last) {
-                eager.accept_estimate(&estimates[next_estimate], &mut eager_out);
-                next_estimate += 1;
-            }
-        }
+        let eager_out = fed_ahead_of_the_estimator(&mut eager, &frames, &estimates);
         let eager_out: Vec<HandInObject> = eager_out.into_iter().map(|(s, _)| s).collect();
         assert_ne!(eager_out, expected, "the race this mode exists for");
     }
