@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 pub const UNIT_NORM_TOLERANCE: f64 = 1e-3;
 
 /// A rigid transform: translation in metres, rotation as a unit quaternion `[x, y, z, w]`.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Pose {
     pub translation: [f64; 3],

@@ -9,7 +9,7 @@ pub const MAX_RIGID_BODIES: usize = 8;
 pub const MAX_RUNNER_UPS: usize = 2;
 
 /// One tracked rigid body in a mocap frame (world frame, Z up).
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct RigidBody {
     /// Streaming id (NatNet) or the synthetic rig's body id.
@@ -35,7 +35,7 @@ impl RigidBody {
 }
 
 /// One motion-capture frame: every tracked rigid body at one capture instant.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.MocapFrame.v1")]
 #[repr(C)]
 pub struct MocapFrame {
@@ -62,7 +62,7 @@ impl MocapFrame {
 }
 
 /// An object's pose as an estimator (camera, mocap) reports it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.ObjectPoseEstimate.v2")]
 #[repr(C)]
 pub struct ObjectPoseEstimate {
@@ -81,7 +81,7 @@ pub struct ObjectPoseEstimate {
 }
 
 /// The hand's pose expressed in the object's frame: `inv(T_world_obj) * T_world_hand`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.HandInObject.v1")]
 #[repr(C)]
 pub struct HandInObject {
@@ -96,7 +96,7 @@ pub struct HandInObject {
 }
 
 /// One candidate grasp: a pre-shape, a cluster manifold and its mean wrist pose.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct GraspCandidate {
     /// Index into the object's pre-shape list (the model file names them).
@@ -127,7 +127,7 @@ pub mod reach_flags {
 
 /// The answer from the reach so far: per-frame posteriors fused since the reach started, and
 /// the commit rule's decision. All zero (no IN_REACH) at rest and between reaches.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct ReachState {
     /// [`reach_flags`] bits.
@@ -152,7 +152,7 @@ pub struct ReachState {
 }
 
 /// MPFNet's answer for one hand sample.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.GraspPrediction.v2")]
 #[repr(C)]
 pub struct GraspPrediction {
@@ -169,7 +169,7 @@ pub struct GraspPrediction {
 }
 
 /// What a controller asks of the prosthesis: a wrist target and a pre-shape.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.ControllerCommand.v1")]
 #[repr(C)]
 pub struct ControllerCommand {
@@ -191,7 +191,7 @@ pub struct ControllerCommand {
 
 /// The truth of one approach-grasp trial, as a rig's operator (or the synthetic rig) records
 /// it: who reached for what, which grasp it ended in, and when.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("mpf.TrialAnnotation.v1")]
 #[repr(C)]
 pub struct TrialAnnotation {

@@ -8,7 +8,12 @@ use crate::{
 use iceoryx2::prelude::ZeroCopySend;
 
 /// What every bus sample type provides beyond its layout.
-pub trait BusSample: ZeroCopySend + BusJson + Copy + Default + core::fmt::Debug + Send + 'static {
+///
+/// `bytemuck::Pod` makes "plain data without padding" a compile-time fact: the socket baseline
+/// sends a sample's bytes as they are, and a padded or `bool` field fails to derive.
+pub trait BusSample:
+    ZeroCopySend + bytemuck::Pod + BusJson + Copy + Default + core::fmt::Debug + Send + 'static
+{
     /// The run-time tag of this type.
     const TOPIC_TYPE: TopicType;
     /// The sample's trace header.

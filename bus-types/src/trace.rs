@@ -8,7 +8,7 @@ pub const MAX_STAGES: usize = 8;
 /// A short, NUL-padded ASCII name (a node id or rigid-body name) stored inline.
 ///
 /// Longer names are truncated to 16 bytes; the bus never carries heap strings.
-#[derive(Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct FixedName {
     pub bytes: [u8; 16],
@@ -40,7 +40,7 @@ impl core::fmt::Debug for FixedName {
 }
 
 /// One stage's visit: when it received its input and when it sent this sample.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct StageStamp {
     /// The node id of the stage (truncated to 16 bytes).
@@ -55,7 +55,7 @@ pub struct StageStamp {
 ///
 /// `origin_seq` is the source's frame sequence number and is copied, not renumbered, by every
 /// stage: a consumer that sees it jump knows exactly how many source frames were lost upstream.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct TraceHeader {
     /// Sequence number of the source frame this sample derives from (starts at 0 per run).

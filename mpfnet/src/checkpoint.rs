@@ -122,7 +122,7 @@ impl ObjectModel {
     /// Every number a prediction is made from is finite, every scale positive and every class
     /// rotation a unit quaternion: a corrupted file is refused at load, not turned into NaN
     /// predictions. Names the first bad value.
-    pub fn check_values(&self) -> Result<(), String> {
+    fn check_values(&self) -> Result<(), String> {
         let first_bad = |values: &[f32], what: &str| match values.iter().position(|v| !v.is_finite()) {
             Some(i) => Err(format!("{what}[{i}] is {}", values[i])),
             None => Ok(()),
@@ -180,6 +180,8 @@ pub enum CheckpointError {
     Format { path: PathBuf, message: String },
     #[error("model {path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    #[error("cannot write model {path}: {source}")]
+    Encode { path: PathBuf, source: EncodeError },
 }
 
 fn f32_bytes(values: &[f32]) -> Vec<u8> {
@@ -237,7 +239,7 @@ fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
 
 impl ModelFile {
     /// Serialises to safetensors bytes (the same model, the same bytes).
-    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, EncodeError> {
         let mut buffers: Buffers = Vec::new();
         let mut objects_meta = Vec::new();
         for o in &self.objects {
@@ -278,7 +280,10 @@ impl ModelFile {
         }
         let mut views = Vec::new();
         for (name, dtype, shape, bytes) in &buffers {
-            views.push((name.clone(), TensorView::new(*dtype, shape.clone(), bytes).map_err(|e| e.to_string())?));
+            views.push((
+                name.clone(),
+                TensorView::new(*dtype, shape.clone(), bytes).map_err(|e| EncodeError(e.to_string()))?,
+            ));
         }
         let mut metadata = HashMap::new();
         metadata.insert("format".into(), FORMAT.into());
@@ -289,13 +294,13 @@ impl ModelFile {
         metadata.insert("train_config".into(), serde_json::to_string(&self.train_config).unwrap_or_default());
         metadata.insert("dataset_hash".into(), self.dataset_hash.clone());
         metadata.insert("notes".into(), serde_json::to_string(&self.notes).unwrap_or_default());
-        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())?;
-        canonical_header(bytes)
+        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| EncodeError(e.to_string()))?;
+        canonical_header(bytes).map_err(EncodeError)
     }
 
     /// Writes the file.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let bytes = self.to_bytes().map_err(|message| CheckpointError::Format { path: path.to_path_buf(), message })?;
+        let bytes = self.to_bytes().map_err(|source| CheckpointError::Encode { path: path.to_path_buf(), source })?;
         std::fs::write(path, bytes).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })
     }
 
@@ -303,149 +308,235 @@ impl ModelFile {
     pub fn load(path: &Path) -> Result<ModelFile, CheckpointError> {
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
         Self::from_bytes(&bytes).map_err(|e| match e {
-            Err(message) => CheckpointError::Format { path: path.to_path_buf(), message },
-            Ok(message) => CheckpointError::Invalid { path: path.to_path_buf(), message },
+            ModelBytesError::NotThisFormat(message) => CheckpointError::Format { path: path.to_path_buf(), message },
+            ModelBytesError::Inconsistent(message) => CheckpointError::Invalid { path: path.to_path_buf(), message },
         })
     }
 
-    /// Parses bytes; `Err(Err(_))` = not our format, `Err(Ok(_))` = inconsistent content.
-    pub fn from_bytes(bytes: &[u8]) -> Result<ModelFile, Result<String, String>> {
-        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| Err(e.to_string()))?;
-        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| Err(e.to_string()))?;
-        let meta = header.metadata().clone().unwrap_or_default();
-        let get = |key: &str| meta.get(key).cloned().ok_or_else(|| Err(format!("metadata `{key}` is missing")));
-        if get("format")? != FORMAT {
-            return Err(Err(format!("format `{}` is not {FORMAT}", get("format")?)));
-        }
-        let input = InputKind::parse(&get("input")?)
-            .ok_or_else(|| Ok(format!("unknown input kind `{}`, expected 3d or 7d", meta["input"])))?;
-        let k: usize = get("k")?.parse().map_err(|_| Ok("metadata `k` is not a number".to_string()))?;
-        let preshapes: Vec<String> =
-            serde_json::from_str(&get("preshapes")?).map_err(|e| Ok(format!("metadata `preshapes`: {e}")))?;
-        let train_config: TrainConfig =
-            serde_json::from_str(&get("train_config")?).map_err(|e| Ok(format!("metadata `train_config`: {e}")))?;
-        let notes: BTreeMap<String, String> =
-            meta.get("notes").and_then(|n| serde_json::from_str(n).ok()).unwrap_or_default();
-        let objects_meta: Vec<serde_json::Value> =
-            serde_json::from_str(&get("objects")?).map_err(|e| Ok(format!("metadata `objects`: {e}")))?;
-        let f32s = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Result<String, String>> {
-            let t = tensors.tensor(name).map_err(|_| Ok(format!("tensor `{name}` is missing")))?;
-            if t.dtype() != Dtype::F32 || t.shape() != shape {
-                return Err(Ok(format!("tensor `{name}` is {:?} {:?}, expected F32 {shape:?}", t.dtype(), t.shape())));
-            }
-            Ok(t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
-        };
-        let u32s = |name: &str, len: usize| -> Result<Vec<u32>, Result<String, String>> {
-            let t = tensors.tensor(name).map_err(|_| Ok(format!("tensor `{name}` is missing")))?;
-            if t.dtype() != Dtype::U32 || t.shape() != [len] {
-                return Err(Ok(format!("tensor `{name}` is {:?} {:?}, expected U32 [{len}]", t.dtype(), t.shape())));
-            }
-            Ok(t.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
-        };
-        let mut objects = Vec::new();
-        for om in &objects_meta {
-            let id = om["id"].as_u64().ok_or_else(|| Ok("an object entry has no id".to_string()))? as u32;
-            let name = om["name"].as_str().unwrap_or("").to_string();
-            let n_layers = om["layers"].as_u64().unwrap_or(0) as usize;
-            let p = format!("obj{id}");
-            let mut layers = Vec::new();
-            let mut expected_inputs = input.dims();
-            for l in 0..n_layers {
-                let wname = format!("{p}.layer{l}.weight");
-                let t = tensors.tensor(&wname).map_err(|_| Ok(format!("tensor `{wname}` is missing")))?;
-                let shape = t.shape().to_vec();
-                if shape.len() != 2 || shape[1] != expected_inputs {
-                    return Err(Ok(format!("object {id} ({name}): layer {l} weight is {shape:?}, but its input has {expected_inputs} values (input kind {})", input.name())));
-                }
-                let (rows, cols) = (shape[0], shape[1]);
-                let w = f32s(&wname, &[rows, cols])?;
-                let bias = f32s(&format!("{p}.layer{l}.bias"), &[rows])?;
-                layers.push(Linear { weight: Mat::from_fn(rows, cols, |i, j| w[i * cols + j]), bias });
-                expected_inputs = rows;
-            }
-            if layers.is_empty() {
-                return Err(Ok(format!("object {id} ({name}) has no layers")));
-            }
-            let m = expected_inputs;
-            let class_preshape = u32s(&format!("{p}.class_preshape"), m)
-                .map_err(|e| e.map(|msg| format!("object {id} ({name}): the network has {m} outputs but {msg}")))?;
-            if let Some(bad) = class_preshape.iter().find(|&&c| c as usize >= preshapes.len()) {
-                return Err(Ok(format!(
-                    "object {id} ({name}): pre-shape {bad} is not among the {} named",
-                    preshapes.len()
-                )));
-            }
-            let translation = f32s(&format!("{p}.class_translation"), &[m, 3])?;
-            let rotation = f32s(&format!("{p}.class_rotation"), &[m, 4])?;
-            let sequence_layers = om["sequence_layers"].as_u64().unwrap_or(0) as usize;
-            let sequence = if sequence_layers == 0 {
-                None
-            } else {
-                let sp = format!("{p}.seq");
-                let mut seq_layers = Vec::new();
-                let inputs = tensors
-                    .tensor(&format!("{sp}.input_mean"))
-                    .map(|t| t.shape().first().copied().unwrap_or(0))
-                    .map_err(|_| Ok(format!("object {id} ({name}): tensor `{sp}.input_mean` is missing")))?;
-                let mut expected = inputs;
-                for l in 0..sequence_layers {
-                    let wname = format!("{sp}.layer{l}.weight");
-                    let shape = tensors
-                        .tensor(&wname)
-                        .map_err(|_| Ok(format!("tensor `{wname}` is missing")))?
-                        .shape()
-                        .to_vec();
-                    if shape.len() != 2 || shape[1] != expected {
-                        return Err(Ok(format!("object {id} ({name}): sequence layer {l} weight is {shape:?}, but its input has {expected} values")));
-                    }
-                    let w = f32s(&wname, &[shape[0], shape[1]])?;
-                    let bias = f32s(&format!("{sp}.layer{l}.bias"), &[shape[0]])?;
-                    let cols = shape[1];
-                    seq_layers.push(Linear { weight: Mat::from_fn(shape[0], cols, |i, j| w[i * cols + j]), bias });
-                    expected = shape[0];
-                }
-                if expected <= m {
-                    return Err(Ok(format!("object {id} ({name}): the sequence head has {expected} outputs, not the {m} classes and its regressed values")));
-                }
-                let regressed = expected - m;
-                Some(SequenceHead {
-                    network: Network { layers: seq_layers },
-                    window: om["sequence_window"].as_str().unwrap_or_default().to_string(),
-                    input_mean: f32s(&format!("{sp}.input_mean"), &[inputs])?,
-                    input_std: f32s(&format!("{sp}.input_std"), &[inputs])?,
-                    target_mean: f32s(&format!("{sp}.target_mean"), &[regressed])?,
-                    target_std: f32s(&format!("{sp}.target_std"), &[regressed])?,
-                })
-            };
-            let object = ObjectModel {
-                object_id: id,
-                object_name: name,
-                network: Network { layers },
-                input_mean: f32s(&format!("{p}.input_mean"), &[input.dims()])?,
-                input_std: f32s(&format!("{p}.input_std"), &[input.dims()])?,
-                class_preshape,
-                class_cluster: u32s(&format!("{p}.class_cluster"), m)?,
-                class_translation: translation.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-                class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
-                sequence,
-            };
-            object.check_values().map_err(|msg| Ok(format!("object {id} ({}): {msg}", object.object_name)))?;
-            objects.push(object);
-        }
+    /// Parses and checks bytes: the metadata, then each object's tensors in turn.
+    pub fn from_bytes(bytes: &[u8]) -> Result<ModelFile, ModelBytesError> {
+        let not_ours = |e: safetensors::SafeTensorError| ModelBytesError::NotThisFormat(e.to_string());
+        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(not_ours)?;
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(not_ours)?;
+        let meta = Metadata::read(header.metadata().clone().unwrap_or_default())?;
+        let reader = TensorReader { tensors: &tensors };
+        let objects = meta
+            .objects
+            .iter()
+            .map(|entry| reader.object(entry, meta.input, meta.preshapes.len()))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(ModelFile {
-            input,
-            k,
-            preshapes,
+            input: meta.input,
+            k: meta.k,
+            preshapes: meta.preshapes,
             objects,
-            train_config,
-            dataset_hash: meta.get("dataset_hash").cloned().unwrap_or_default(),
-            notes,
+            train_config: meta.train_config,
+            dataset_hash: meta.dataset_hash,
+            notes: meta.notes,
         })
     }
 
     /// The model of object `id`.
     pub fn object(&self, id: u32) -> Option<&ObjectModel> {
         self.objects.iter().find(|o| o.object_id == id)
+    }
+}
+
+/// Why bytes are not a usable model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelBytesError {
+    /// Not a safetensors file of this format.
+    #[error("{0}")]
+    NotThisFormat(String),
+    /// This format, but its content does not hold together (dimensions, classes, values).
+    #[error("{0}")]
+    Inconsistent(String),
+}
+
+/// A model that safetensors could not encode (a tensor view it refused).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("cannot encode the model: {0}")]
+pub struct EncodeError(String);
+
+/// A model file's metadata, parsed: everything but the tensors.
+struct Metadata {
+    input: InputKind,
+    k: usize,
+    preshapes: Vec<String>,
+    train_config: TrainConfig,
+    notes: BTreeMap<String, String>,
+    objects: Vec<serde_json::Value>,
+    dataset_hash: String,
+}
+
+impl Metadata {
+    fn read(meta: HashMap<String, String>) -> Result<Self, ModelBytesError> {
+        use ModelBytesError::{Inconsistent, NotThisFormat};
+        let get =
+            |key: &str| meta.get(key).cloned().ok_or_else(|| NotThisFormat(format!("metadata `{key}` is missing")));
+        let format = get("format")?;
+        if format != FORMAT {
+            return Err(NotThisFormat(format!("format `{format}` is not {FORMAT}")));
+        }
+        let input_text = get("input")?;
+        let input = InputKind::parse(&input_text)
+            .ok_or_else(|| Inconsistent(format!("unknown input kind `{input_text}`, expected 3d or 7d")))?;
+        let k: usize = get("k")?.parse().map_err(|_| Inconsistent("metadata `k` is not a number".to_string()))?;
+        let json = |key: &str| -> Result<String, ModelBytesError> { get(key) };
+        let preshapes = serde_json::from_str(&json("preshapes")?)
+            .map_err(|e| Inconsistent(format!("metadata `preshapes`: {e}")))?;
+        let train_config = serde_json::from_str(&json("train_config")?)
+            .map_err(|e| Inconsistent(format!("metadata `train_config`: {e}")))?;
+        let objects =
+            serde_json::from_str(&json("objects")?).map_err(|e| Inconsistent(format!("metadata `objects`: {e}")))?;
+        Ok(Self {
+            input,
+            k,
+            preshapes,
+            train_config,
+            notes: meta.get("notes").and_then(|n| serde_json::from_str(n).ok()).unwrap_or_default(),
+            objects,
+            dataset_hash: meta.get("dataset_hash").cloned().unwrap_or_default(),
+        })
+    }
+}
+
+/// Reads one model's tensors by name, checking each one's type and shape.
+struct TensorReader<'a, 'data> {
+    tensors: &'a safetensors::SafeTensors<'data>,
+}
+
+impl TensorReader<'_, '_> {
+    fn tensor(&self, name: &str) -> Result<TensorView<'_>, ModelBytesError> {
+        self.tensors.tensor(name).map_err(|_| ModelBytesError::Inconsistent(format!("tensor `{name}` is missing")))
+    }
+
+    fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, ModelBytesError> {
+        let t = self.tensor(name)?;
+        if t.dtype() != Dtype::F32 || t.shape() != shape {
+            let found = format!("{:?} {:?}", t.dtype(), t.shape());
+            return Err(ModelBytesError::Inconsistent(format!("tensor `{name}` is {found}, expected F32 {shape:?}")));
+        }
+        Ok(t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    fn u32s(&self, name: &str, len: usize) -> Result<Vec<u32>, ModelBytesError> {
+        let t = self.tensor(name)?;
+        if t.dtype() != Dtype::U32 || t.shape() != [len] {
+            let found = format!("{:?} {:?}", t.dtype(), t.shape());
+            return Err(ModelBytesError::Inconsistent(format!("tensor `{name}` is {found}, expected U32 [{len}]")));
+        }
+        Ok(t.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    /// `n_layers` layers under `prefix`, each taking the previous one's outputs (the first takes
+    /// `inputs`); `mismatch` words the error for a layer whose input width is wrong.
+    fn network(
+        &self,
+        prefix: &str,
+        n_layers: usize,
+        inputs: usize,
+        mismatch: impl Fn(usize, &[usize], usize) -> String,
+    ) -> Result<Network, ModelBytesError> {
+        let mut layers = Vec::with_capacity(n_layers);
+        let mut expected = inputs;
+        for l in 0..n_layers {
+            let wname = format!("{prefix}.layer{l}.weight");
+            let shape = self.tensor(&wname)?.shape().to_vec();
+            if shape.len() != 2 || shape[1] != expected {
+                return Err(ModelBytesError::Inconsistent(mismatch(l, &shape, expected)));
+            }
+            let (rows, cols) = (shape[0], shape[1]);
+            let w = self.f32s(&wname, &[rows, cols])?;
+            let bias = self.f32s(&format!("{prefix}.layer{l}.bias"), &[rows])?;
+            layers.push(Linear { weight: Mat::from_fn(rows, cols, |i, j| w[i * cols + j]), bias });
+            expected = rows;
+        }
+        Ok(Network { layers })
+    }
+
+    /// One object's network, classes and sequence head, from its metadata entry.
+    fn object(
+        &self,
+        entry: &serde_json::Value,
+        input: InputKind,
+        preshapes: usize,
+    ) -> Result<ObjectModel, ModelBytesError> {
+        use ModelBytesError::Inconsistent;
+        let id = entry["id"].as_u64().ok_or_else(|| Inconsistent("an object entry has no id".to_string()))? as u32;
+        let name = entry["name"].as_str().unwrap_or("").to_string();
+        let p = format!("obj{id}");
+        let n_layers = entry["layers"].as_u64().unwrap_or(0) as usize;
+        let network = self.network(&p, n_layers, input.dims(), |l, shape, expected| {
+            format!("object {id} ({name}): layer {l} weight is {shape:?}, but its input has {expected} values (input kind {})", input.name())
+        })?;
+        let Some(m) = network.layers.last().map(|layer| layer.outputs()) else {
+            return Err(Inconsistent(format!("object {id} ({name}) has no layers")));
+        };
+        let class_preshape = self
+            .u32s(&format!("{p}.class_preshape"), m)
+            .map_err(|e| Inconsistent(format!("object {id} ({name}): the network has {m} outputs but {e}")))?;
+        if let Some(bad) = class_preshape.iter().find(|&&c| c as usize >= preshapes) {
+            return Err(Inconsistent(format!(
+                "object {id} ({name}): pre-shape {bad} is not among the {preshapes} named"
+            )));
+        }
+        let translation = self.f32s(&format!("{p}.class_translation"), &[m, 3])?;
+        let rotation = self.f32s(&format!("{p}.class_rotation"), &[m, 4])?;
+        let sequence = self.sequence_head(entry, id, &name, m)?;
+        let object = ObjectModel {
+            object_id: id,
+            network,
+            input_mean: self.f32s(&format!("{p}.input_mean"), &[input.dims()])?,
+            input_std: self.f32s(&format!("{p}.input_std"), &[input.dims()])?,
+            class_preshape,
+            class_cluster: self.u32s(&format!("{p}.class_cluster"), m)?,
+            class_translation: translation.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            class_rotation: rotation.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
+            sequence,
+            object_name: name,
+        };
+        object.check_values().map_err(|msg| Inconsistent(format!("object {id} ({}): {msg}", object.object_name)))?;
+        Ok(object)
+    }
+
+    /// The object's sequence head, if its entry names one; its outputs hold the `classes`
+    /// logits first and at least one regressed value after them.
+    fn sequence_head(
+        &self,
+        entry: &serde_json::Value,
+        id: u32,
+        name: &str,
+        classes: usize,
+    ) -> Result<Option<SequenceHead>, ModelBytesError> {
+        use ModelBytesError::Inconsistent;
+        let n_layers = entry["sequence_layers"].as_u64().unwrap_or(0) as usize;
+        if n_layers == 0 {
+            return Ok(None);
+        }
+        let sp = format!("obj{id}.seq");
+        let inputs = self
+            .tensor(&format!("{sp}.input_mean"))
+            .map(|t| t.shape().first().copied().unwrap_or(0))
+            .map_err(|_| Inconsistent(format!("object {id} ({name}): tensor `{sp}.input_mean` is missing")))?;
+        let network = self.network(&sp, n_layers, inputs, |l, shape, expected| {
+            format!("object {id} ({name}): sequence layer {l} weight is {shape:?}, but its input has {expected} values")
+        })?;
+        let outputs = network.layers.last().map_or(inputs, |layer| layer.outputs());
+        if outputs <= classes {
+            return Err(Inconsistent(format!(
+                "object {id} ({name}): the sequence head has {outputs} outputs, not the {classes} classes and its regressed values"
+            )));
+        }
+        let regressed = outputs - classes;
+        Ok(Some(SequenceHead {
+            network,
+            window: entry["sequence_window"].as_str().unwrap_or_default().to_string(),
+            input_mean: self.f32s(&format!("{sp}.input_mean"), &[inputs])?,
+            input_std: self.f32s(&format!("{sp}.input_std"), &[inputs])?,
+            target_mean: self.f32s(&format!("{sp}.target_mean"), &[regressed])?,
+            target_std: self.f32s(&format!("{sp}.target_std"), &[regressed])?,
+        }))
     }
 }
 
@@ -504,7 +595,7 @@ mod tests {
         m.objects[0].sequence.as_mut().unwrap().network = Network::new(&[16, 8, 3], 2);
         m.objects[0].sequence.as_mut().unwrap().target_mean = vec![];
         m.objects[0].sequence.as_mut().unwrap().target_std = vec![];
-        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().to_string();
         assert!(err.contains("the sequence head has 3 outputs"), "{err}");
     }
 
@@ -512,16 +603,16 @@ mod tests {
     fn a_model_whose_dimensions_do_not_match_is_refused_with_a_reason() {
         let mut m = model();
         m.input = InputKind::ThreeD; // weights take 7 inputs
-        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().to_string();
         assert!(err.contains("layer 0 weight is [16, 7], but its input has 3 values"), "{err}");
         let mut m = model();
         m.objects[0].class_preshape.pop();
         m.objects[0].class_cluster.pop();
         m.objects[0].class_translation.pop();
         m.objects[0].class_rotation.pop();
-        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+        let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().to_string();
         assert!(err.contains("the network has 4 outputs"), "{err}");
-        assert!(ModelFile::from_bytes(b"not a model").unwrap_err().is_err());
+        assert!(matches!(ModelFile::from_bytes(b"not a model"), Err(ModelBytesError::NotThisFormat(_))));
     }
 
     #[test]
@@ -536,7 +627,7 @@ mod tests {
         for (corrupt, expected) in cases {
             let mut m = model();
             corrupt(&mut m.objects[0]);
-            let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().unwrap();
+            let err = ModelFile::from_bytes(&m.to_bytes().unwrap()).unwrap_err().to_string();
             assert!(err.contains("object 13 (025_mug)") && err.contains(expected), "{err}");
         }
     }

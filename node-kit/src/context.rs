@@ -1,5 +1,6 @@
 //! The node runner: opens ports from the spec, waits without spinning, drains on shutdown.
 
+use crate::bus_error::bus_error;
 use crate::domain::BusDomain;
 use crate::lockstep::{LockstepGate, LockstepReporter, PortCounters};
 use crate::ports::{socket_path, AnyInbox, Inbox, OpenAnyInbox, Outbox, WaitSource, Waitable};
@@ -330,13 +331,14 @@ where
             }
             return self.run_with_sockets(&fds, next, step);
         }
-        let waitset = WaitSetBuilder::new().create::<S>().map_err(|e| anyhow!("cannot create a wait set: {e:?}"))?;
+        let waitset =
+            WaitSetBuilder::new().create::<S>().map_err(|e| bus_error(format_args!("cannot create a wait set"), e))?;
         let mut guards = Vec::with_capacity(inputs.len());
         for listener in &listeners {
             guards.push(
                 waitset
                     .attach_notification(*listener)
-                    .map_err(|e| anyhow!("cannot attach an input to the wait set: {e:?}"))?,
+                    .map_err(|e| bus_error(format_args!("cannot attach an input to the wait set"), e))?,
             );
         }
         // Samples may already be queued (history, or sent before we attached).
@@ -373,7 +375,7 @@ where
                     },
                     timeout,
                 )
-                .map_err(|e| anyhow!("waiting for input failed: {e:?}"))?;
+                .map_err(|e| bus_error(format_args!("waiting for input failed"), e))?;
             if matches!(result, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
                 return Ok(());
             }

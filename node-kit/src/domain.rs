@@ -1,6 +1,7 @@
 //! An isolated iceoryx2 domain per pipeline run, and the services of its topics.
 
-use anyhow::{anyhow, Context};
+use crate::bus_error::bus_error;
+use anyhow::Context;
 use bus_types::{BusSample, TopicType, TopicTypeVisitor};
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
@@ -62,13 +63,13 @@ impl BusDomain {
     pub fn config(&self) -> anyhow::Result<Config> {
         let mut config = Config::default();
         config.global.prefix = FileName::new(self.prefix.as_bytes())
-            .map_err(|e| anyhow!("bus prefix `{}` is not a valid file name: {e:?}", self.prefix))?;
+            .map_err(|e| bus_error(format_args!("bus prefix `{}` is not a valid file name", self.prefix), e))?;
         let mut root = self.root.to_string_lossy().into_owned();
         if !root.ends_with('/') {
             root.push('/');
         }
-        let root_path =
-            IoxPath::new(root.as_bytes()).map_err(|e| anyhow!("bus root `{root}` is not a valid path: {e:?}"))?;
+        let root_path = IoxPath::new(root.as_bytes())
+            .map_err(|e| bus_error(format_args!("bus root `{root}` is not a valid path"), e))?;
         config.global.set_root_path(&root_path);
         Ok(config)
     }
@@ -77,12 +78,12 @@ impl BusDomain {
     pub fn node<S: Service>(&self, name: &str) -> anyhow::Result<Node<S>> {
         std::fs::create_dir_all(&self.root)
             .with_context(|| format!("cannot create bus root {}", self.root.display()))?;
-        let node_name = NodeName::new(name).map_err(|e| anyhow!("invalid node name `{name}`: {e:?}"))?;
+        let node_name = NodeName::new(name).map_err(|e| bus_error(format_args!("invalid node name `{name}`"), e))?;
         NodeBuilder::new()
             .name(&node_name)
             .config(&self.config()?)
             .create::<S>()
-            .map_err(|e| anyhow!("cannot create bus node `{name}` in domain {}: {e:?}", self.prefix))
+            .map_err(|e| bus_error(format_args!("cannot create bus node `{name}` in domain {}", self.prefix), e))
     }
 
     /// Removes the resources of nodes whose process died (kill -9, crash); returns how many
@@ -96,11 +97,11 @@ impl BusDomain {
             }
             CallbackProgression::Continue
         })
-        .map_err(|e| anyhow!("cannot list bus nodes of domain {}: {e:?}", self.prefix))?;
+        .map_err(|e| bus_error(format_args!("cannot list bus nodes of domain {}", self.prefix), e))?;
         let found = dead.len();
         for view in dead {
             if let Err(e) = view.try_remove_stale_resources() {
-                tracing::warn!("could not clean up a dead bus node: {e:?}");
+                tracing::warn!("could not clean up a dead bus node: {e}");
             }
         }
         Ok(found)
@@ -117,7 +118,7 @@ impl BusDomain {
             }
             CallbackProgression::Continue
         })
-        .map_err(|e| anyhow!("cannot list bus nodes of domain {}: {e:?}", self.prefix))?;
+        .map_err(|e| bus_error(format_args!("cannot list bus nodes of domain {}", self.prefix), e))?;
         Ok(alive)
     }
 
@@ -194,7 +195,7 @@ impl<S: Service + 'static> TopicTypeVisitor for CreateTopic<'_, S> {
             .enable_safe_overflow(!self.qos.backpressure)
             .max_nodes(self.qos.max_nodes)
             .create()
-            .map_err(|e| anyhow!("cannot create topic `{}` ({}): {e:?}", self.topic, T::TOPIC_TYPE))?;
+            .map_err(|e| bus_error(format_args!("cannot create topic `{}` ({})", self.topic, T::TOPIC_TYPE), e))?;
         let event = self
             .node
             .service_builder(&name)
@@ -203,7 +204,7 @@ impl<S: Service + 'static> TopicTypeVisitor for CreateTopic<'_, S> {
             .max_listeners(self.qos.max_subscribers)
             .max_nodes(self.qos.max_nodes)
             .create()
-            .map_err(|e| anyhow!("cannot create the event service of topic `{}`: {e:?}", self.topic))?;
+            .map_err(|e| bus_error(format_args!("cannot create the event service of topic `{}`", self.topic), e))?;
         Ok(TopicHandles { _keep_alive: Box::new((pubsub, event)) })
     }
 }
@@ -221,7 +222,7 @@ pub fn create_topic<S: Service + 'static>(
 /// The iceoryx2 service name of a topic.
 pub(crate) fn service_name(topic: &str) -> anyhow::Result<ServiceName> {
     let name = format!("mpf/{topic}");
-    ServiceName::new(&name).map_err(|e| anyhow!("invalid topic name `{topic}`: {e:?}"))
+    ServiceName::new(&name).map_err(|e| bus_error(format_args!("invalid topic name `{topic}`"), e))
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 //! The runner is generic over the iceoryx2 service variant, so tests can run nodes in-process
 //! on `local::Service` without touching `/dev/shm`.
 
+mod bus_error;
 mod clock;
 mod context;
 mod domain;

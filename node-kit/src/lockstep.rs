@@ -7,9 +7,9 @@
 //! the writers sent. Nodes send only in response to input, and report after their sends, so a
 //! sample in flight always shows as a reader behind its writer.
 
+use crate::bus_error::bus_error;
 use crate::domain::service_name;
 use crate::ports::Waitable;
-use anyhow::anyhow;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -130,7 +130,7 @@ pub fn create_lockstep_service<S: Service + 'static>(
         .enable_safe_overflow(true)
         .max_nodes(2 * nodes + 4)
         .create()
-        .map_err(|e| anyhow!("cannot create the lock-step status topic: {e:?}"))?;
+        .map_err(|e| bus_error(format_args!("cannot create the lock-step status topic"), e))?;
     let event = node
         .service_builder(&name)
         .event()
@@ -138,7 +138,7 @@ pub fn create_lockstep_service<S: Service + 'static>(
         .max_listeners(4)
         .max_nodes(2 * nodes + 4)
         .create()
-        .map_err(|e| anyhow!("cannot create the lock-step event service: {e:?}"))?;
+        .map_err(|e| bus_error(format_args!("cannot create the lock-step event service"), e))?;
     Ok(crate::TopicHandles { _keep_alive: Box::new((pubsub, event)) })
 }
 
@@ -157,11 +157,15 @@ impl<S: Service> LockstepReporter<S> {
             .service_builder(&name)
             .publish_subscribe::<LockstepStatus>()
             .open()
-            .map_err(|e| anyhow!("cannot open the lock-step status topic: {e:?}"))?;
-        let publisher =
-            pubsub.publisher_builder().create().map_err(|e| anyhow!("cannot publish lock-step status: {e:?}"))?;
-        let event = node.service_builder(&name).event().open().map_err(|e| anyhow!("lock-step events: {e:?}"))?;
-        let notifier = event.notifier_builder().create().map_err(|e| anyhow!("lock-step notifier: {e:?}"))?;
+            .map_err(|e| bus_error(format_args!("cannot open the lock-step status topic"), e))?;
+        let publisher = pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| bus_error(format_args!("cannot publish lock-step status"), e))?;
+        let event =
+            node.service_builder(&name).event().open().map_err(|e| bus_error(format_args!("lock-step events"), e))?;
+        let notifier =
+            event.notifier_builder().create().map_err(|e| bus_error(format_args!("lock-step notifier"), e))?;
         Ok(Self { publisher, notifier, node: name_hash(node_id), last: None })
     }
 
@@ -174,9 +178,10 @@ impl<S: Service> LockstepReporter<S> {
             let _ = self.publisher.update_connections();
             return Ok(());
         }
-        let slot = self.publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a lock-step status: {e:?}"))?;
-        slot.write_payload(status).send().map_err(|e| anyhow!("cannot send a lock-step status: {e:?}"))?;
-        self.notifier.notify().map_err(|e| anyhow!("cannot notify lock-step status: {e:?}"))?;
+        let slot =
+            self.publisher.loan_uninit().map_err(|e| bus_error(format_args!("cannot loan a lock-step status"), e))?;
+        slot.write_payload(status).send().map_err(|e| bus_error(format_args!("cannot send a lock-step status"), e))?;
+        self.notifier.notify().map_err(|e| bus_error(format_args!("cannot notify lock-step status"), e))?;
         self.last = Some(status);
         Ok(())
     }
@@ -291,14 +296,16 @@ impl<S: Service> LockstepGate<S> {
             .service_builder(&name)
             .publish_subscribe::<LockstepStatus>()
             .open()
-            .map_err(|e| anyhow!("cannot open the lock-step status topic: {e:?}"))?;
+            .map_err(|e| bus_error(format_args!("cannot open the lock-step status topic"), e))?;
         let subscriber = pubsub
             .subscriber_builder()
             .buffer_size(4096)
             .create()
-            .map_err(|e| anyhow!("cannot read lock-step status: {e:?}"))?;
-        let event = node.service_builder(&name).event().open().map_err(|e| anyhow!("lock-step events: {e:?}"))?;
-        let listener = event.listener_builder().create().map_err(|e| anyhow!("lock-step listener: {e:?}"))?;
+            .map_err(|e| bus_error(format_args!("cannot read lock-step status"), e))?;
+        let event =
+            node.service_builder(&name).event().open().map_err(|e| bus_error(format_args!("lock-step events"), e))?;
+        let listener =
+            event.listener_builder().create().map_err(|e| bus_error(format_args!("lock-step listener"), e))?;
         Ok(Self {
             subscriber,
             listener,
@@ -312,7 +319,9 @@ impl<S: Service> LockstepGate<S> {
     /// counts included as they are now).
     pub fn quiescence(&self) -> anyhow::Result<Quiescence> {
         let mut ledger = self.ledger.borrow_mut();
-        while let Some(sample) = self.subscriber.receive().map_err(|e| anyhow!("lock-step status: {e:?}"))? {
+        while let Some(sample) =
+            self.subscriber.receive().map_err(|e| bus_error(format_args!("lock-step status"), e))?
+        {
             ledger.update(*sample.payload());
         }
         ledger.update(self.own.status(self.own_node));

@@ -3,6 +3,7 @@
 //! Every pub/sub service is paired with an event service of the same name: a send is followed
 //! by a notify, and readers wait on the event's listener in a WaitSet instead of polling.
 
+use crate::bus_error::bus_error;
 use crate::clock::now_ns;
 use crate::domain::service_name;
 use anyhow::anyhow;
@@ -95,7 +96,7 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
     ) -> anyhow::Result<Self> {
         let name = service_name(topic)?;
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
-            anyhow!("cannot open topic `{topic}` ({}) to publish: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
+            bus_error(format_args!("cannot open topic `{topic}` ({}) to publish (nodes must be started by `mpf run` or `mpf attach`, which create the topics)", T::TOPIC_TYPE), e)
         })?;
         let mut builder = pubsub.publisher_builder();
         if backpressure {
@@ -117,14 +118,17 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
                     }
                 });
         }
-        let publisher = builder.create().map_err(|e| anyhow!("cannot create a publisher on `{topic}`: {e:?}"))?;
+        let publisher =
+            builder.create().map_err(|e| bus_error(format_args!("cannot create a publisher on `{topic}`"), e))?;
         let event = node
             .service_builder(&name)
             .event()
             .open()
-            .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
-        let notifier =
-            event.notifier_builder().create().map_err(|e| anyhow!("cannot create a notifier on `{topic}`: {e:?}"))?;
+            .map_err(|e| bus_error(format_args!("cannot open the event service of `{topic}`"), e))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| bus_error(format_args!("cannot create a notifier on `{topic}`"), e))?;
         Ok(Self {
             sender: Sender::Bus { publisher, notifier, backpressure },
             stage: FixedName::new(stage),
@@ -154,8 +158,9 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
     pub fn send(&self, mut sample: T, recv_ns: u64) -> anyhow::Result<usize> {
         let delivered = match &self.sender {
             Sender::Bus { publisher, notifier, backpressure } => {
-                let sample_slot =
-                    publisher.loan_uninit().map_err(|e| anyhow!("cannot loan a sample on `{}`: {e:?}", self.topic))?;
+                let sample_slot = publisher
+                    .loan_uninit()
+                    .map_err(|e| bus_error(format_args!("cannot loan a sample on `{}`", self.topic), e))?;
                 sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
                 // A send waiting for a full reader sleeps in iceoryx2's adaptive wait, which fails
                 // the send when a signal interrupts the sleep: the launcher's SIGTERM, sent while
@@ -165,13 +170,15 @@ impl<S: Service, T: BusSample> Outbox<S, T> {
                 let delivered = sample_slot
                     .write_payload(sample)
                     .send()
-                    .map_err(|e| anyhow!("cannot send on `{}`: {e:?}", self.topic))?;
-                notifier.notify().map_err(|e| anyhow!("cannot notify readers of `{}`: {e:?}", self.topic))?;
+                    .map_err(|e| bus_error(format_args!("cannot send on `{}`", self.topic), e))?;
+                notifier
+                    .notify()
+                    .map_err(|e| bus_error(format_args!("cannot notify readers of `{}`", self.topic), e))?;
                 delivered
             }
             Sender::Sockets { socket, peers } => {
                 sample.trace_mut().push_stamp(StageStamp { node: self.stage, recv_ns, send_ns: now_ns() });
-                let bytes = sample_bytes(&sample);
+                let bytes = bytemuck::bytes_of(&sample);
                 let mut delivered = 0;
                 for peer in peers {
                     match socket.send_to(bytes, peer) {
@@ -242,19 +249,19 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
     pub(crate) fn open(node: &Node<S>, topic: &str, buffer_size: usize, taken: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let name = service_name(topic)?;
         let pubsub = node.service_builder(&name).publish_subscribe::<T>().open().map_err(|e| {
-            anyhow!("cannot open topic `{topic}` ({}) to subscribe: {e:?}; nodes must be started by `mpf run` or `mpf attach`, which create the topics", T::TOPIC_TYPE)
+            bus_error(format_args!("cannot open topic `{topic}` ({}) to subscribe (nodes must be started by `mpf run` or `mpf attach`, which create the topics)", T::TOPIC_TYPE), e)
         })?;
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(buffer_size)
-            .create()
-            .map_err(|e| anyhow!("cannot subscribe to `{topic}` with a buffer of {buffer_size}: {e:?}"))?;
+        let subscriber =
+            pubsub.subscriber_builder().buffer_size(buffer_size).create().map_err(|e| {
+                bus_error(format_args!("cannot subscribe to `{topic}` with a buffer of {buffer_size}"), e)
+            })?;
         let event = node
             .service_builder(&name)
             .event()
             .open()
-            .map_err(|e| anyhow!("cannot open the event service of `{topic}`: {e:?}"))?;
-        let listener = event.listener_builder().create().map_err(|e| anyhow!("cannot listen on `{topic}`: {e:?}"))?;
+            .map_err(|e| bus_error(format_args!("cannot open the event service of `{topic}`"), e))?;
+        let listener =
+            event.listener_builder().create().map_err(|e| bus_error(format_args!("cannot listen on `{topic}`"), e))?;
         Ok(Self { receiver: Receiver::Bus { subscriber, listener }, topic: topic.to_string(), taken })
     }
 
@@ -276,15 +283,12 @@ impl<S: Service, T: BusSample> Inbox<S, T> {
             Receiver::Bus { subscriber, .. } => match subscriber.receive() {
                 Ok(Some(sample)) => *sample.payload(),
                 Ok(None) => return Ok(None),
-                Err(e) => return Err(anyhow!("cannot receive from `{}`: {e:?}", self.topic)),
+                Err(e) => return Err(bus_error(format_args!("cannot receive from `{}`", self.topic), e)),
             },
             Receiver::Socket { socket, .. } => {
                 let mut sample = T::default();
-                // SAFETY: see `sample_bytes`; the datagram was written from a `T` of this build
-                // and its length is checked before the value is used.
-                let buffer = unsafe {
-                    std::slice::from_raw_parts_mut(&mut sample as *mut T as *mut u8, std::mem::size_of::<T>())
-                };
+                // The datagram was written from a `T` of this build; its length is checked below.
+                let buffer = bytemuck::bytes_of_mut(&mut sample);
                 match socket.recv(buffer) {
                     Ok(n) if n == std::mem::size_of::<T>() => sample,
                     Ok(n) => return Err(anyhow!("a {n}-byte datagram on `{}` is not a {}", self.topic, T::TOPIC_TYPE)),
@@ -387,14 +391,6 @@ impl<S: Service, T: BusSample> Drop for Inbox<S, T> {
             let _ = std::fs::remove_file(path);
         }
     }
-}
-
-/// A sample's bytes, as the socket baseline sends them.
-fn sample_bytes<T: BusSample>(sample: &T) -> &[u8] {
-    // SAFETY: bus samples are `#[repr(C)]` plain data (numbers and byte arrays) without implicit
-    // padding (reserved fields fill the gaps; the layout tests in bus-types pin every size and
-    // offset), the same bytes iceoryx2 copies into shared memory.
-    unsafe { std::slice::from_raw_parts(sample as *const T as *const u8, std::mem::size_of::<T>()) }
 }
 
 /// The socket a reader binds for `topic` in the socket baseline (short, hashed: socket paths

@@ -8,6 +8,7 @@
 //! names and sizes, so a mismatch is an error that names both sides instead of silence, and
 //! peers find out that each other's bridges are up before the sources start.
 
+use crate::bus_error::bus_error;
 use anyhow::{anyhow, bail, Context};
 use bus_types::{BusSample, TopicType, TopicTypeVisitor};
 use iceoryx2::prelude::*;
@@ -75,13 +76,13 @@ impl TopicTypeVisitor for ServiceHashes<'_> {
             .service_builder(&name)
             .publish_subscribe::<T>()
             .open()
-            .map_err(|e| anyhow!("cannot open topic `{}`: {e:?}", self.topic))?;
+            .map_err(|e| bus_error(format_args!("cannot open topic `{}`", self.topic), e))?;
         let event = self
             .node
             .service_builder(&name)
             .event()
             .open()
-            .map_err(|e| anyhow!("cannot open the event service of `{}`: {e:?}", self.topic))?;
+            .map_err(|e| bus_error(format_args!("cannot open the event service of `{}`", self.topic), e))?;
         Ok([*pubsub.service_hash(), *event.service_hash()])
     }
 }

@@ -108,7 +108,7 @@ impl C3dTake {
         let name = path.display().to_string();
         let invalid = |message: String| C3dError::Invalid { path: name.clone(), message };
         let c3d = c3dio::C3d::load_path(path.to_path_buf())
-            .map_err(|e| C3dError::Parse { path: name.clone(), message: format!("{e:?}") })?;
+            .map_err(|e| C3dError::Parse { path: name.clone(), message: parse_reason(&e) })?;
         let points = &c3d.points;
         let labels: Vec<String> = points.labels.iter().map(|l| l.trim().to_string()).collect();
         let units: String = points.units.iter().collect::<String>().trim().to_string();
@@ -274,7 +274,26 @@ pub fn write_c3d(
     c3d.points.format = c3dio::data::DataFormat::Integer;
     c3d.write_path(path.to_path_buf())
         .map(|_| ())
-        .map_err(|e| C3dError::Invalid { path: name, message: format!("cannot write: {e:?}") })
+        .map_err(|e| C3dError::Invalid { path: name, message: format!("cannot write: {}", write_reason(&e)) })
+}
+
+/// c3dio's reason for a load that failed: an I/O error by its own message, not as a Debug dump.
+fn parse_reason(error: &c3dio::C3dParseError) -> String {
+    match error {
+        c3dio::C3dParseError::ReadError(io) => io.to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// c3dio's reason for a write that failed, as [`parse_reason`] gives a load's.
+fn write_reason(error: &c3dio::C3dWriteError) -> String {
+    use c3dio::C3dWriteError as E;
+    match error {
+        E::WriteError(_, io) | E::WriteHeaderError(io) | E::WriteParametersError(io) | E::WriteDataError(io) => {
+            io.to_string()
+        }
+        other => other.to_string(),
+    }
 }
 
 #[cfg(test)]
