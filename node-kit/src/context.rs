@@ -12,6 +12,7 @@ use iceoryx2::node::Node;
 use iceoryx2::prelude::{CallbackProgression, SynchronousMultiplexing, WaitSetBuilder};
 use iceoryx2::service::Service;
 use iceoryx2::waitset::WaitSetRunResult;
+use pipeline_spec::{In, OptIn, OptOut, Out};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -165,8 +166,28 @@ where
         self.node.wait(std::time::Duration::ZERO).is_err()
     }
 
+    /// Opens a required input, declared by its node kind as a typed constant.
+    pub fn input<T: BusSample>(&self, port: &In<T>) -> anyhow::Result<Inbox<S, T>> {
+        self.subscribe(port.name())
+    }
+
+    /// Opens an optional input if the pipeline wires it.
+    pub fn optional_input<T: BusSample>(&self, port: &OptIn<T>) -> anyhow::Result<Option<Inbox<S, T>>> {
+        self.subscribe_optional(port.name())
+    }
+
+    /// Opens an output the node always writes.
+    pub fn output<T: BusSample>(&self, port: &Out<T>) -> anyhow::Result<Outbox<S, T>> {
+        self.publish(port.name())
+    }
+
+    /// Opens an optional output if the pipeline declares it.
+    pub fn optional_output<T: BusSample>(&self, port: &OptOut<T>) -> anyhow::Result<Option<Outbox<S, T>>> {
+        self.publish_optional(port.name())
+    }
+
     /// Opens the single-topic input `name` with its declared type `T`.
-    pub fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
+    fn subscribe<T: BusSample>(&self, name: &str) -> anyhow::Result<Inbox<S, T>> {
         let input = self.spec.input(name)?;
         let [topic] = input.topics.as_slice() else {
             bail!(
@@ -196,7 +217,7 @@ where
     }
 
     /// Opens input `name` if it is wired (optional inputs).
-    pub fn subscribe_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Inbox<S, T>>> {
+    fn subscribe_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Inbox<S, T>>> {
         if self.spec.inputs.iter().any(|i| i.name == name) {
             self.subscribe(name).map(Some)
         } else {
@@ -224,7 +245,7 @@ where
 
     /// Opens output `name` if the pipeline declares it (optional outputs: trials a source may
     /// forward).
-    pub fn publish_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Outbox<S, T>>> {
+    fn publish_optional<T: BusSample>(&self, name: &str) -> anyhow::Result<Option<Outbox<S, T>>> {
         if self.spec.outputs.iter().any(|o| o.name == name) {
             self.publish(name).map(Some)
         } else {
@@ -233,7 +254,7 @@ where
     }
 
     /// Opens output `name`, checking it carries `T`.
-    pub fn publish<T: BusSample>(&self, name: &str) -> anyhow::Result<Outbox<S, T>> {
+    fn publish<T: BusSample>(&self, name: &str) -> anyhow::Result<Outbox<S, T>> {
         let output = self.spec.output(name)?;
         let ty = output.topic.topic_type()?;
         if ty != T::TOPIC_TYPE {

@@ -32,7 +32,8 @@ pub use domain::{create_topic, BusDomain, TopicHandles, TopicQos};
 pub use histogram::LatencyHistogram;
 pub use logging::{error_chain, init_tracing};
 pub use ports::{
-    drain_side_input, socket_path, AnyInbox, AnySample, ErasedSample, Inbox, Outbox, Received, WaitSource, Waitable,
+    drain_side_input, send_if_declared, socket_path, AnyInbox, AnySample, ErasedSample, Inbox, Outbox, Received,
+    WaitSource, Waitable,
 };
 pub use progress::Progress;
 pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};

@@ -205,6 +205,10 @@ pub enum Quiescence {
     Busy(String),
 }
 
+/// A lock-stepped graph that stays busy this long has lost a sample or a node (the source's
+/// [`StallWatch`] limit: a full replay step takes milliseconds).
+pub const STALL_LIMIT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// A lock-stepped source's watch on the item it released last: the graph may take its time,
 /// but a graph still busy with one item after `limit` has lost a node (a restart cannot rejoin
 /// a lock-stepped run), and waiting on would hang the run.

@@ -245,6 +245,19 @@ pub fn drain_side_input<S: Service, T: BusSample>(
     Ok(())
 }
 
+/// Sends `sample` on an optional output if the pipeline declared it; without the output the
+/// sample is dropped (a source forwards trial annotations only where something reads them).
+pub fn send_if_declared<S: Service, T: BusSample>(
+    out: Option<&Outbox<S, T>>,
+    sample: T,
+    recv_ns: u64,
+) -> anyhow::Result<()> {
+    match out {
+        Some(outbox) => outbox.send(sample, recv_ns).map(|_| ()),
+        None => Ok(()),
+    }
+}
+
 impl<S: Service, T: BusSample> Inbox<S, T> {
     pub(crate) fn open(node: &Node<S>, topic: &str, buffer_size: usize, taken: Arc<AtomicU64>) -> anyhow::Result<Self> {
         let name = service_name(topic)?;

@@ -17,6 +17,7 @@ pub mod hosts;
 mod kinds;
 mod load;
 mod model;
+mod ports;
 mod realtime;
 mod tree;
 mod validate;
@@ -28,6 +29,7 @@ pub use kinds::{
 };
 pub use load::{load_pipeline, parse_override, LoadOptions, Override};
 pub use model::{BusSettings, Host, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
+pub use ports::{In, OptIn, OptOut, Out};
 pub use realtime::{cpus_online, machine_warnings, Realtime, Scheduling, WaitStrategy};
 
 /// The TOML value type node configs are validated from (re-exported so node crates need no

@@ -5,9 +5,9 @@
 //! a frame in which either body is untracked, or carries a NaN or non-unit quaternion, gives a
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
-use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TrialAnnotation, TrialTimeline};
+use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TrialAnnotation, TrialTimeline};
 use pipeline_spec::{
-    check_range, validate_checked_config_as, CheckRanges, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor,
+    check_range, validate_checked_config_as, CheckRanges, ConfigIssue, In, NodeKindDescriptor, NodeRole, OptIn, Out,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -68,19 +68,21 @@ impl CheckRanges for Config {
     }
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const MOCAP: In<MocapFrame> = In::new("mocap");
+pub const TRIALS: OptIn<TrialAnnotation> = OptIn::new("trials");
+pub const ESTIMATES: OptIn<ObjectPoseEstimate> = OptIn::new("object");
+pub const HAND_IN_OBJECT: Out<HandInObject> = Out::new("hand_in_object");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "frame-transformer",
     binary: "mpf-frame-transformer",
     role: NodeRole::Transform,
     summary: "hand pose in the object frame from mocap frames",
-    inputs: &[
-        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true },
-        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
-        PortDescriptor { name: "object", ty: TopicType::ObjectPoseEstimate, required: false },
-    ],
+    inputs: &[MOCAP.descriptor(), TRIALS.descriptor(), ESTIMATES.descriptor()],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "hand_in_object", ty: TopicType::HandInObject, required: false }],
+    outputs: &[HAND_IN_OBJECT.descriptor()],
     validate_config: validate_checked_config_as::<Config>,
 };
 

@@ -1,19 +1,18 @@
 //! `mpf-frame-transformer`: started by the launcher; see the library for the logic.
 
-use bus_types::{HandInObject, MocapFrame, ObjectPoseEstimate, TrialAnnotation};
 use mpf_frame_transformer::{FrameTransformer, DESCRIPTOR};
 use node_kit::Next;
 
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let mut transformer = FrameTransformer::new(ctx.config()?);
-        let mocap = ctx.subscribe::<MocapFrame>("mocap")?;
-        let trials = ctx.subscribe_optional::<TrialAnnotation>("trials")?;
-        let estimates = ctx.subscribe_optional::<ObjectPoseEstimate>("object")?;
+        let mocap = ctx.input(&mpf_frame_transformer::MOCAP)?;
+        let trials = ctx.optional_input(&mpf_frame_transformer::TRIALS)?;
+        let estimates = ctx.optional_input(&mpf_frame_transformer::ESTIMATES)?;
         if estimates.is_some() {
             transformer.use_estimates();
         }
-        let hand_in_object = ctx.publish::<HandInObject>("hand_in_object")?;
+        let hand_in_object = ctx.output(&mpf_frame_transformer::HAND_IN_OBJECT)?;
         let mut inputs: Vec<&dyn node_kit::Waitable<_>> = vec![&mocap];
         if let Some(t) = &trials {
             inputs.push(t);

@@ -16,9 +16,9 @@ pub use replay::{load_recording, LoadedRecording, ReplayConfig};
 pub use schedule::{Schedule, SourceItem, FAST_BATCH};
 pub use synthetic::{trial_items, SyntheticConfig};
 
-use bus_types::TopicType;
+use bus_types::{MocapFrame, TrialAnnotation};
 use pipeline_spec::{
-    validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue,
+    validate_config_as, validate_tagged_config, ConfigIssue, NodeKindDescriptor, NodeRole, OptOut, Out, TomlValue,
 };
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +34,10 @@ pub enum Config {
     Natnet(NatNetConfig),
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const MOCAP: Out<MocapFrame> = Out::new("mocap");
+pub const TRIALS: OptOut<TrialAnnotation> = OptOut::new("trials");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "mocap-source",
@@ -42,10 +46,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     summary: "motion-capture frames and trial annotations (backend = \"replay\" | \"synthetic\" | \"natnet\")",
     inputs: &[],
     accepts_any_input: false,
-    outputs: &[
-        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: false },
-        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
-    ],
+    outputs: &[MOCAP.descriptor(), TRIALS.descriptor()],
     validate_config: validate,
 };
 

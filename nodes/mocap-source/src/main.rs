@@ -1,18 +1,14 @@
 //! `mpf-mocap-source`: started by the launcher; see the library for the logic.
 
-use bus_types::{MocapFrame, TrialAnnotation};
 use mpf_mocap_source::{Config, NatNetSource, Pace, SourceItem, DESCRIPTOR};
 use node_kit::lockstep::StallWatch;
 use node_kit::{now_ns, Next};
 
-/// A lock-stepped graph that stays busy this long has lost a sample or a node.
-const LOCKSTEP_STALL: std::time::Duration = std::time::Duration::from_secs(10);
-
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let config: Config = ctx.config()?;
-        let mocap = ctx.publish::<MocapFrame>("mocap")?;
-        let trials = ctx.publish_optional::<TrialAnnotation>("trials")?;
+        let mocap = ctx.output(&mpf_mocap_source::MOCAP)?;
+        let trials = ctx.optional_output(&mpf_mocap_source::TRIALS)?;
         let feed_config = match config {
             Config::Natnet(c) => {
                 // Live frames are published as they arrive; Motive carries no trial annotations.
@@ -48,11 +44,7 @@ fn main() -> std::process::ExitCode {
         let mut publish = |item: SourceItem| -> anyhow::Result<()> {
             match item {
                 SourceItem::Frame(frame) => mocap.send(frame, now_ns()).map(|_| ())?,
-                SourceItem::Trial(trial) => {
-                    if let Some(out) = &trials {
-                        out.send(trial, now_ns())?;
-                    }
-                }
+                SourceItem::Trial(trial) => node_kit::send_if_declared(trials.as_ref(), trial, now_ns())?,
             }
             released += 1;
             if let Some(p) = &mut progress {
@@ -63,7 +55,7 @@ fn main() -> std::process::ExitCode {
         if let Some(gate) = ctx.lockstep_gate()? {
             // Lock-step: one item at a time, each released when the graph has processed the last.
             tracing::info!("lock-step replay: the graph paces the source");
-            let mut watch = StallWatch::new(LOCKSTEP_STALL);
+            let mut watch = StallWatch::new(node_kit::lockstep::STALL_LIMIT);
             ctx.run(&[&gate], |_wake| {
                 if watch.still_busy(gate.quiescence()?, std::time::Instant::now())? {
                     return Ok(Next::Wait);

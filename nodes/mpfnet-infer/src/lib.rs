@@ -10,13 +10,11 @@
 //! the network pass, the fusion and the commit are the model library's (`grasp-model`), the
 //! same lines `mpf eval` scores.
 
-use bus_types::{
-    flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, TopicType, MAX_RUNNER_UPS,
-};
+use bus_types::{flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, MAX_RUNNER_UPS};
 use grasp_model::end_pose::{self, EndPoseConfig};
 use grasp_model::sequence::{check_head, predict_sequence, window_features, SequenceOutput};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
-use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use reach::commit::CommitEvent;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -67,15 +65,19 @@ impl pipeline_spec::CheckRanges for Config {
     }
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const HAND: In<HandInObject> = In::new("hand");
+pub const PREDICTION: Out<GraspPrediction> = Out::new("prediction");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "mpfnet-infer",
     binary: "mpf-mpfnet-infer",
     role: NodeRole::Transform,
     summary: "grasp predictions from hand-in-object poses with an MPFNet model file",
-    inputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true }],
+    inputs: &[HAND.descriptor()],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: false }],
+    outputs: &[PREDICTION.descriptor()],
     validate_config: pipeline_spec::validate_checked_config_as::<Config>,
 };
 

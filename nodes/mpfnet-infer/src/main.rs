@@ -1,7 +1,6 @@
 //! `mpf-mpfnet-infer`: started by the launcher; see the library for the logic.
 
 use anyhow::Context;
-use bus_types::{GraspPrediction, HandInObject};
 use mpf_mpfnet_infer::{Config, GraspPredictor, DESCRIPTOR};
 use mpfnet::checkpoint::ModelFile;
 use node_kit::Next;
@@ -17,8 +16,8 @@ fn main() -> std::process::ExitCode {
         tracing::info!(model = %config.model.display(), objects = model.objects.len(), input = model.input.name(), k = model.k, "model loaded");
         let mut predictor = GraspPredictor::new(model, config.reach)
             .map_err(|e| anyhow::anyhow!("mpfnet-infer cannot use {}: {e}", config.model.display()))?;
-        let hand = ctx.subscribe::<HandInObject>("hand")?;
-        let prediction = ctx.publish::<GraspPrediction>("prediction")?;
+        let hand = ctx.input(&mpf_mpfnet_infer::HAND)?;
+        let prediction = ctx.output(&mpf_mpfnet_infer::PREDICTION)?;
         ctx.run(&[&hand], |_wake| {
             while let Some(sample) = hand.receive()? {
                 prediction.send(predictor.predict(&sample.sample), sample.recv_ns)?;

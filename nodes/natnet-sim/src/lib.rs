@@ -4,11 +4,11 @@
 //! Trial annotations of the feed, which Motive does not carry, go on the bus (`trials`), as an
 //! experiment-control application would publish them.
 
-use bus_types::{MocapFrame, TopicType};
+use bus_types::MocapFrame;
 use mpf_mocap_source::FeedConfig;
 use natnet_link::server::{rigid_body_model, SimServerConfig};
 use natnet_link::{Transport, UpAxis};
-use pipeline_spec::{ConfigIssue, NodeKindDescriptor, NodeRole, PortDescriptor, TomlValue};
+use pipeline_spec::{ConfigIssue, NodeKindDescriptor, NodeRole, TomlValue};
 use serde::{Deserialize, Serialize};
 use std::net::Ipv4Addr;
 use std::time::Duration;
@@ -119,7 +119,8 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     summary: "a simulated OptiTrack Motive server: a recording or the synthetic rig as NatNet datagrams",
     inputs: &[],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false }],
+    // The same `trials` output as the mocap source (its main forwards them the same way).
+    outputs: &[mpf_mocap_source::TRIALS.descriptor()],
     validate_config: validate,
 };
 

@@ -1,6 +1,5 @@
 //! `mpf-natnet-sim`: started by the launcher; see the library for the logic.
 
-use bus_types::TrialAnnotation;
 use mpf_mocap_source::{Pace, SourceItem};
 use mpf_natnet_sim::{model_for, Config, DESCRIPTOR};
 use natnet_link::SimServer;
@@ -28,7 +27,7 @@ fn main() -> std::process::ExitCode {
             bodies = ?model.rigid_bodies().map(|(n, id)| format!("{n}#{id}")).collect::<Vec<_>>(),
             "simulated Motive server up"
         );
-        let trials = ctx.publish_optional::<TrialAnnotation>("trials")?;
+        let trials = ctx.optional_output(&mpf_mocap_source::TRIALS)?;
         ctx.run(&[], |_wake| {
             server.poll()?;
             if config.wait_for_client && feed.frames_released() == 0 && !server.has_listeners() {
@@ -39,10 +38,7 @@ fn main() -> std::process::ExitCode {
                     let natnet_frame = server.frame_for(&frame, frame.frame_number as i32, now_ns());
                     Ok(server.send(&natnet_frame)?)
                 }
-                SourceItem::Trial(trial) => match &trials {
-                    Some(out) => out.send(trial, now_ns()).map(|_| ()),
-                    None => Ok(()),
-                },
+                SourceItem::Trial(trial) => node_kit::send_if_declared(trials.as_ref(), trial, now_ns()),
             })?;
             // Commands are answered at least every 2 ms while frames are paced.
             Ok(match pace {

@@ -3,9 +3,9 @@
 //! recording of the run by the logger (`mpf.pipeline` metadata), so a replay is reproducible.
 //! Noisy samples carry the AUGMENTED flag; invalid samples pass through untouched.
 
-use bus_types::{flags, HandInObject, Pose, TopicType};
+use bus_types::{flags, HandInObject, Pose};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{validate_config_as, In, NodeKindDescriptor, NodeRole, Out};
 use serde::{Deserialize, Serialize};
 use synthetic_rig::random::Rng;
 
@@ -31,15 +31,19 @@ fn one() -> u64 {
     1
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const HAND_IN: In<HandInObject> = In::new("hand");
+pub const HAND_OUT: Out<HandInObject> = Out::new("hand");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "noise-augmenter",
     binary: "mpf-noise-augmenter",
     role: NodeRole::Transform,
     summary: "seeded Gaussian noise on hand-in-object poses (robustness runs)",
-    inputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true }],
+    inputs: &[HAND_IN.descriptor()],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: false }],
+    outputs: &[HAND_OUT.descriptor()],
     validate_config: validate_config_as::<Config>,
 };
 

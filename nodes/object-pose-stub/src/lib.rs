@@ -6,9 +6,9 @@
 //! The logic runs on capture time only (no wall clock): camera frames are taken on the mocap
 //! clock and released once a mocap frame shows the latency has passed.
 
-use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TopicType, TraceHeader, TrialAnnotation, TrialTimeline};
+use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TraceHeader, TrialAnnotation, TrialTimeline};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
+use pipeline_spec::{In, NodeKindDescriptor, NodeRole, OptIn, Out};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use synthetic_rig::random::Rng;
@@ -117,18 +117,20 @@ fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipel
     Ok(json)
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const MOCAP: In<MocapFrame> = In::new("mocap");
+pub const TRIALS: OptIn<TrialAnnotation> = OptIn::new("trials");
+pub const ESTIMATES: Out<ObjectPoseEstimate> = Out::new("object");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "object-pose-stub",
     binary: "mpf-object-pose-stub",
     role: NodeRole::Transform,
     summary: "object pose as an RGB estimator would give it (bias, jitter, 30 Hz, latency, dropouts)",
-    inputs: &[
-        PortDescriptor { name: "mocap", ty: TopicType::MocapFrame, required: true },
-        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: false },
-    ],
+    inputs: &[MOCAP.descriptor(), TRIALS.descriptor()],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "object", ty: TopicType::ObjectPoseEstimate, required: false }],
+    outputs: &[ESTIMATES.descriptor()],
     validate_config: validate,
 };
 

@@ -1,6 +1,5 @@
 //! `mpf-object-pose-stub`: started by the launcher; see the library for the logic.
 
-use bus_types::{MocapFrame, ObjectPoseEstimate, TrialAnnotation};
 use mpf_object_pose_stub::{PoseEstimatorStub, DESCRIPTOR};
 use node_kit::Next;
 
@@ -18,9 +17,9 @@ fn main() -> std::process::ExitCode {
             }
             None => None,
         };
-        let mocap = ctx.subscribe::<MocapFrame>("mocap")?;
-        let trials = ctx.subscribe_optional::<TrialAnnotation>("trials")?;
-        let object = ctx.publish::<ObjectPoseEstimate>("object")?;
+        let mocap = ctx.input(&mpf_object_pose_stub::MOCAP)?;
+        let trials = ctx.optional_input(&mpf_object_pose_stub::TRIALS)?;
+        let object = ctx.output(&mpf_object_pose_stub::ESTIMATES)?;
         let mut inputs: Vec<&dyn node_kit::Waitable<_>> = vec![&mocap];
         if let Some(t) = &trials {
             inputs.push(t);

@@ -4,8 +4,8 @@
 //! the reach (hand leaving rest to contact), plus end-to-end latency from the trace headers.
 //! At exit it writes a Markdown summary into the run directory, which `mpf run` prints.
 
-use bus_types::{flags, reach_flags, GraspPrediction, Pose, TopicType, TrialAnnotation};
-use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole, PortDescriptor};
+use bus_types::{flags, reach_flags, GraspPrediction, Pose, TrialAnnotation};
+use pipeline_spec::{validate_config_as, In, NodeKindDescriptor, NodeRole};
 use reach::score::{CommitScore, MethodScore, TrialCommit};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write;
@@ -15,16 +15,17 @@ use std::fmt::Write;
 #[serde(deny_unknown_fields)]
 pub struct Config {}
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const TRIALS: In<TrialAnnotation> = In::new("trials");
+pub const PREDICTION: In<GraspPrediction> = In::new("prediction");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "online-eval",
     binary: "mpf-online-eval",
     role: NodeRole::Sink,
     summary: "scores live predictions against trial annotations; a summary at exit",
-    inputs: &[
-        PortDescriptor { name: "trials", ty: TopicType::TrialAnnotation, required: true },
-        PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: true },
-    ],
+    inputs: &[TRIALS.descriptor(), PREDICTION.descriptor()],
     accepts_any_input: false,
     outputs: &[],
     validate_config: validate_config_as::<Config>,

@@ -1,6 +1,5 @@
 //! `mpf-online-eval`: started by the launcher; see the library for the logic.
 
-use bus_types::{GraspPrediction, TrialAnnotation};
 use mpf_online_eval::{Config, OnlineEvaluation, DESCRIPTOR};
 use node_kit::Next;
 
@@ -9,8 +8,8 @@ fn main() -> std::process::ExitCode {
         let _config: Config = ctx.config()?;
         let mut eval = OnlineEvaluation::default();
         eval.set_start(node_kit::start_number());
-        let trials = ctx.subscribe::<TrialAnnotation>("trials")?;
-        let predictions = ctx.subscribe::<GraspPrediction>("prediction")?;
+        let trials = ctx.input(&mpf_online_eval::TRIALS)?;
+        let predictions = ctx.input(&mpf_online_eval::PREDICTION)?;
         ctx.run(&[&trials, &predictions], |_wake| {
             while let Some(p) = predictions.receive()? {
                 // The annotation of a prediction's trial was sent before its frame.

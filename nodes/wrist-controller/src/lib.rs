@@ -9,8 +9,8 @@
 //! flicker. `act_on = "frame"` acts on each confident frame, as before. A prediction is joined
 //! only with a hand sample of the same object captured within `max_hand_age_ms` of it.
 
-use bus_types::{flags, reach_flags, ControllerCommand, GraspPrediction, HandInObject, Pose, TopicType};
-use pipeline_spec::{NodeKindDescriptor, NodeRole, PortDescriptor};
+use bus_types::{flags, reach_flags, ControllerCommand, GraspPrediction, HandInObject, Pose};
+use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a wrist-controller.
@@ -60,18 +60,20 @@ impl pipeline_spec::CheckRanges for Config {
     }
 }
 
+/// The ports, declared once: the descriptor lists them and `main` opens them.
+pub const PREDICTION: In<GraspPrediction> = In::new("prediction");
+pub const HAND: In<HandInObject> = In::new("hand");
+pub const COMMAND: Out<ControllerCommand> = Out::new("command");
+
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     kind: "wrist-controller",
     binary: "mpf-wrist-controller",
     role: NodeRole::Sink,
     summary: "predictions -> rate-limited wrist target (pronation, flexion) and pre-shape commands",
-    inputs: &[
-        PortDescriptor { name: "prediction", ty: TopicType::GraspPrediction, required: true },
-        PortDescriptor { name: "hand", ty: TopicType::HandInObject, required: true },
-    ],
+    inputs: &[PREDICTION.descriptor(), HAND.descriptor()],
     accepts_any_input: false,
-    outputs: &[PortDescriptor { name: "command", ty: TopicType::ControllerCommand, required: false }],
+    outputs: &[COMMAND.descriptor()],
     validate_config: pipeline_spec::validate_checked_config_as::<Config>,
 };
 

@@ -67,6 +67,9 @@ pub struct SessionArgs {
     pub bin_dir: Option<PathBuf>,
 }
 
+/// The console's one input: the rig's mocap frames, read as an attached reader.
+const FRAMES: pipeline_spec::In<MocapFrame> = pipeline_spec::In::new("frames");
+
 /// The frames topic: the one named, or the pipeline's only MocapFrame topic.
 fn frames_topic(pipeline: &pipeline_spec::Pipeline, wanted: Option<&str>) -> anyhow::Result<String> {
     let frames: Vec<&str> =
@@ -217,11 +220,11 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         &rig.run,
         format!("session-{}", std::process::id()),
         "session",
-        "frames",
+        FRAMES.name(),
         topic_ref,
     );
     let context = NodeContext::<IpcService>::new(spec)?;
-    let inbox = context.subscribe::<MocapFrame>("frames")?;
+    let inbox = context.input(&FRAMES)?;
     let mut console: Console<MocapFrame> = Console::new(protocol.clone(), ConsoleOptions::default(), resume);
 
     let mut terminal = ratatui::try_init().context("cannot take over the terminal")?;
