@@ -1,10 +1,10 @@
 //! `mpf eval`: MPFNet beside kNN under the point, trial and subject protocols.
 
 use super::plot::{line_chart, Series};
-use super::train::{parse_input, parse_noise, ModelArgs};
+use super::train::{InputChoice, ModelArgs, NoiseChoice};
 use crate::dataset::{by_object, data_label, load_fields};
 use crate::experiment::{combine, run_object, ExperimentConfig};
-use anyhow::{bail, Context};
+use anyhow::Context;
 use motion_field::eval::{Evaluation, Protocol};
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::InputKind;
@@ -59,18 +59,18 @@ pub struct EvalArgs {
     /// Score every N-th frame along the reaches (1: every frame, as the online evaluation does).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub score_every: u32,
-    /// Protocols: point, trial, subject.
-    #[arg(long, value_delimiter = ',', default_value = "point,trial")]
-    pub protocol: Vec<String>,
-    /// Inputs to compare: 7d, 3d.
-    #[arg(long = "inputs", value_delimiter = ',', default_value = "7d")]
-    pub inputs: Vec<String>,
+    /// Protocols to run.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "point,trial")]
+    pub protocol: Vec<ProtocolChoice>,
+    /// Inputs to compare.
+    #[arg(long = "inputs", value_enum, value_delimiter = ',', default_value = "7d")]
+    pub inputs: Vec<InputChoice>,
     /// K values to compare.
     #[arg(long = "ks", value_delimiter = ',', default_value = "100")]
     pub ks: Vec<usize>,
-    /// Noise settings to compare: none, default.
-    #[arg(long = "noises", value_delimiter = ',', default_value = "none")]
-    pub noises: Vec<String>,
+    /// Noise settings to compare.
+    #[arg(long = "noises", value_enum, value_delimiter = ',', default_value = "none")]
+    pub noises: Vec<NoiseChoice>,
     /// Share held out by the point and trial protocols.
     #[arg(long, default_value_t = 0.2)]
     pub test_fraction: f64,
@@ -90,6 +90,18 @@ pub struct EvalArgs {
     /// Hidden widths of the sequence model (the default is `mpf train --sequence`'s).
     #[arg(long, value_delimiter = ',', default_value = "64,64,64,64")]
     pub sequence_hidden: Vec<usize>,
+}
+
+/// How the held-out part is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProtocolChoice {
+    /// Random field points (the paper's; flattering: a test point's neighbours on its own
+    /// reach are in training).
+    Point,
+    /// Whole trials held out.
+    Trial,
+    /// Leave one subject out, every subject in turn.
+    Subject,
 }
 
 /// Settings of the reach so far (fusion, commit rule), for scoring along held-out reaches. The
@@ -162,17 +174,17 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
         return score_model_file(&args, &dataset, &groups, model_file);
     }
     let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
-    let mut protocols = Vec::new();
-    for p in &args.protocol {
-        match p.as_str() {
-            "point" => protocols.push(vec![Protocol::Point]),
-            "trial" => protocols.push(vec![Protocol::Trial]),
-            "subject" => protocols.push(subjects.iter().map(|s| Protocol::Subject(*s)).collect()),
-            other => bail!("unknown protocol `{other}`, expected point, trial or subject"),
-        }
-    }
-    let inputs: Vec<InputKind> =
-        args.inputs.iter().map(|i| parse_input(i).map_err(anyhow::Error::msg)).collect::<Result<_, _>>()?;
+    let protocols: Vec<Vec<Protocol>> = args
+        .protocol
+        .iter()
+        .map(|p| match p {
+            ProtocolChoice::Point => vec![Protocol::Point],
+            ProtocolChoice::Trial => vec![Protocol::Trial],
+            ProtocolChoice::Subject => subjects.iter().map(|s| Protocol::Subject(*s)).collect(),
+        })
+        .collect();
+    let inputs: Vec<InputKind> = args.inputs.iter().map(|i| i.kind()).collect();
+    let header = ReportHeader::new(&args, &dataset, groups.len());
     let runs: usize =
         protocols.iter().map(Vec::len).sum::<usize>() * inputs.len() * args.ks.len() * args.noises.len() * groups.len();
     let progress = indicatif::ProgressBar::new(runs as u64).with_style(
@@ -183,8 +195,9 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     for folds in &protocols {
         for &input in &inputs {
             for &k in &args.ks {
-                for noise_name in &args.noises {
-                    let noise = parse_noise(noise_name, args.model.seed)?;
+                for &noise_choice in &args.noises {
+                    let noise = noise_choice.options(args.model.seed);
+                    let noise_name = noise_choice.name();
                     let (mut mpfnet, mut knn, mut seconds, mut sequence_seconds) = (Vec::new(), Vec::new(), 0.0, 0.0);
                     let mut reach = grasp_model::ReachEvaluation::default();
                     for &protocol in folds {
@@ -228,7 +241,7 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
                         protocol,
                         input,
                         k,
-                        noise: noise_name.clone(),
+                        noise: noise_name.to_string(),
                         mpfnet: combine(&mpfnet),
                         knn: combine(&knn),
                         reach,
@@ -237,19 +250,13 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
                     });
                     // A long table is written after every configuration, so an interrupted run keeps
                     // what it finished.
-                    write_report(
-                        &args,
-                        &dataset,
-                        groups.len(),
-                        &rows,
-                        progress.position() < progress.length().unwrap_or(0),
-                    )?;
+                    write_report(&header, &rows, progress.position() < progress.length().unwrap_or(0))?;
                 }
             }
         }
     }
     progress.finish_and_clear();
-    let md = write_report(&args, &dataset, groups.len(), &rows, false)?;
+    let md = write_report(&header, &rows, false)?;
     print!("{md}");
     println!("written to {}", args.out_dir.display());
     Ok(ExitCode::SUCCESS)
@@ -294,15 +301,63 @@ fn score_model_file(
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes results.md, results.csv and the plots for the rows finished so far; returns the Markdown.
-fn write_report(
-    args: &EvalArgs,
-    dataset: &crate::dataset::Dataset,
-    objects: usize,
-    rows: &[Row],
-    partial: bool,
-) -> anyhow::Result<String> {
-    std::fs::create_dir_all(&args.out_dir)?;
+/// What the report says of the whole run, fixed before the first configuration (the command
+/// line is read here, at the edge, not by the writers).
+struct ReportHeader {
+    out_dir: PathBuf,
+    intro: String,
+    command: String,
+    /// Whether K is compared (the plots against K are drawn).
+    several_ks: bool,
+    score_every: usize,
+}
+
+impl ReportHeader {
+    fn new(args: &EvalArgs, dataset: &crate::dataset::Dataset, objects: usize) -> Self {
+        Self {
+            out_dir: args.out_dir.clone(),
+            intro: format!(
+                "Data: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.",
+                data_label(&args.data),
+                dataset.hash,
+                dataset.trials,
+                dataset.points.len(),
+                objects,
+                args.model.hidden,
+                args.model.epochs,
+                args.model.seed
+            ),
+            command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+            several_ks: args.ks.len() > 1,
+            score_every: args.score_every as usize,
+        }
+    }
+}
+
+/// Writes results.md, results.csv, the plots and reach.md for the rows finished so far;
+/// returns the Markdown.
+fn write_report(header: &ReportHeader, rows: &[Row], partial: bool) -> anyhow::Result<String> {
+    std::fs::create_dir_all(&header.out_dir)?;
+    let md = results_markdown(header, rows, partial);
+    write_plots(&header.out_dir, rows, header.several_ks)?;
+    let reach_rows: Vec<super::reach_report::ReachRow> = rows
+        .iter()
+        .map(|r| super::reach_report::ReachRow {
+            label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
+            stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
+            sequence_seconds: r.sequence_seconds,
+            eval: &r.reach,
+        })
+        .collect();
+    super::reach_report::write(&header.out_dir, &reach_rows, header.score_every)?;
+    std::fs::write(header.out_dir.join("results.md"), &md)?;
+    std::fs::write(header.out_dir.join("results.csv"), results_csv(rows))?;
+    Ok(md)
+}
+
+/// results.md: the table of every configuration and method, the training times, accuracy by
+/// tenth of the approach, and the plots' links.
+fn results_markdown(header: &ReportHeader, rows: &[Row], partial: bool) -> String {
     let mut md = String::new();
     if partial {
         let _ = writeln!(
@@ -311,13 +366,10 @@ fn write_report(
             rows.len()
         );
     }
-    let _ = writeln!(md, "# mpf eval\n\nData: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.\n",
-        data_label(&args.data), dataset.hash, dataset.trials, dataset.points.len(), objects, args.model.hidden, args.model.epochs, args.model.seed);
-    let _ = writeln!(md, "Command: `mpf {}`\n", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+    let _ = writeln!(md, "# mpf eval\n\n{}\n", header.intro);
+    let _ = writeln!(md, "Command: `mpf {}`\n", header.command);
     let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    let mut csv =
-        String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
     for row in rows {
         for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
             let stays = e.median_stays_right_from().map(|v| format!("{:.0} %", 100.0 * v)).unwrap_or("-".into());
@@ -334,22 +386,6 @@ fn write_report(
                 e.overall.rotation_deg(),
                 e.overall.points
             );
-            let tenths = e.by_tenth.iter().enumerate().map(|(t, m)| (t.to_string(), m));
-            for (tenth, m) in std::iter::once(("all".to_string(), &e.overall)).chain(tenths) {
-                let _ = writeln!(
-                    csv,
-                    "{},{},{},{},{method},{tenth},{},{:.4},{:.4},{:.3},{:.2}",
-                    row.protocol,
-                    row.input.name(),
-                    row.k,
-                    row.noise,
-                    m.points,
-                    m.accuracy(),
-                    m.preshape_accuracy(),
-                    m.error_cm(),
-                    m.rotation_deg()
-                );
-            }
         }
     }
     let _ = writeln!(
@@ -379,7 +415,42 @@ fn write_report(
         );
     }
     let _ = writeln!(md, "\n![accuracy vs progress](accuracy_vs_progress.svg)\n");
+    if header.several_ks {
+        let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
+    }
+    let _ = writeln!(md, "Along the reach, every method frame by frame (fused MPFNet, the commit rule, baselines): [reach.md](reach.md)\n");
+    md
+}
 
+/// results.csv: every configuration and method, overall and by tenth of the approach.
+fn results_csv(rows: &[Row]) -> String {
+    let mut csv =
+        String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
+    for row in rows {
+        for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
+            let tenths = e.by_tenth.iter().enumerate().map(|(t, m)| (t.to_string(), m));
+            for (tenth, m) in std::iter::once(("all".to_string(), &e.overall)).chain(tenths) {
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{},{method},{tenth},{},{:.4},{:.4},{:.3},{:.2}",
+                    row.protocol,
+                    row.input.name(),
+                    row.k,
+                    row.noise,
+                    m.points,
+                    m.accuracy(),
+                    m.preshape_accuracy(),
+                    m.error_cm(),
+                    m.rotation_deg()
+                );
+            }
+        }
+    }
+    csv
+}
+
+/// accuracy_vs_progress.svg, and with several K accuracy_vs_k.svg and error_vs_k.svg.
+fn write_plots(out_dir: &std::path::Path, rows: &[Row], several_ks: bool) -> anyhow::Result<()> {
     let series: Vec<Series> = rows
         .iter()
         .map(|r| Series {
@@ -388,7 +459,7 @@ fn write_report(
         })
         .collect();
     std::fs::write(
-        args.out_dir.join("accuracy_vs_progress.svg"),
+        out_dir.join("accuracy_vs_progress.svg"),
         line_chart(
             "MPFNet accuracy along the approach",
             "progress through the retained window (%)",
@@ -398,49 +469,95 @@ fn write_report(
             false,
         ),
     )?;
-    if args.ks.len() > 1 {
-        // Per configuration: (k, accuracy) of MPFNet and of kNN.
-        type Curves = (Vec<(f64, f64)>, Vec<(f64, f64)>);
-        let mut by_config: std::collections::BTreeMap<String, Curves> = Default::default();
-        for r in rows {
-            let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
-            entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
-            entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
-        }
-        let acc: Vec<Series> =
-            by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
-        let err: Vec<Series> =
-            by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
-        let max_err = err.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(1.0, f64::max);
-        std::fs::write(
-            args.out_dir.join("accuracy_vs_k.svg"),
-            line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true),
-        )?;
-        std::fs::write(
-            args.out_dir.join("error_vs_k.svg"),
-            line_chart(
-                "MPFNet error distance vs K",
-                "K (clusters per pre-shape)",
-                "error (cm)",
-                &err,
-                (0.0, max_err * 1.1),
-                true,
-            ),
-        )?;
-        let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
+    if !several_ks {
+        return Ok(());
     }
-    let reach_rows: Vec<super::reach_report::ReachRow> = rows
-        .iter()
-        .map(|r| super::reach_report::ReachRow {
-            label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
-            stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
-            sequence_seconds: r.sequence_seconds,
-            eval: &r.reach,
-        })
-        .collect();
-    super::reach_report::write(&args.out_dir, &reach_rows, args.score_every as usize)?;
-    let _ = writeln!(md, "Along the reach, every method frame by frame (fused MPFNet, the commit rule, baselines): [reach.md](reach.md)\n");
-    std::fs::write(args.out_dir.join("results.md"), &md)?;
-    std::fs::write(args.out_dir.join("results.csv"), &csv)?;
-    Ok(md)
+    // Per configuration: (k, accuracy) and (k, error) of MPFNet.
+    type Curves = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+    let mut by_config: std::collections::BTreeMap<String, Curves> = Default::default();
+    for r in rows {
+        let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
+        entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
+        entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
+    }
+    let acc: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
+    let err: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
+    let max_err = err.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(1.0, f64::max);
+    std::fs::write(
+        out_dir.join("accuracy_vs_k.svg"),
+        line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true),
+    )?;
+    std::fs::write(
+        out_dir.join("error_vs_k.svg"),
+        line_chart(
+            "MPFNet error distance vs K",
+            "K (clusters per pre-shape)",
+            "error (cm)",
+            &err,
+            (0.0, max_err * 1.1),
+            true,
+        ),
+    )?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(several_ks: bool) -> ReportHeader {
+        ReportHeader {
+            out_dir: PathBuf::from("unused"),
+            intro: "Data: `d.mcap`.".into(),
+            command: "eval --data d.mcap".into(),
+            several_ks,
+            score_every: 4,
+        }
+    }
+
+    fn row(k: usize) -> Row {
+        let mut mpfnet = Evaluation::default();
+        mpfnet.overall.points = 10;
+        mpfnet.overall.correct = 7;
+        mpfnet.overall.preshape_correct = 9;
+        mpfnet.by_tenth[0].points = 2;
+        mpfnet.by_tenth[0].correct = 1;
+        Row {
+            protocol: "trial".into(),
+            input: InputKind::SevenD,
+            k,
+            noise: "none".into(),
+            mpfnet,
+            knn: Evaluation::default(),
+            reach: Default::default(),
+            train_seconds: 12.4,
+            sequence_seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_results_table_reads_one_line_per_configuration_and_method() {
+        let md = results_markdown(&header(false), &[row(100)], true);
+        let lines: Vec<&str> = md.lines().collect();
+        assert_eq!(lines[0], "> **Partial**: the run is still going (or was interrupted); 1 configurations finished.");
+        assert_eq!(&lines[2..7], ["# mpf eval", "", "Data: `d.mcap`.", "", "Command: `mpf eval --data d.mcap`"]);
+        assert!(md.contains("| trial | 7d | 100 | none | MPFNet | 70.0 | 90.0 | 0.00 | 0.0 | - | 10 |\n"), "{md}");
+        assert!(md.contains("| trial | 7d | 100 | none | kNN | 0.0 | 0.0 | 0.00 | 0.0 | - | 0 |\n"), "{md}");
+        assert!(md.contains("MPFNet training time, all objects: trial 7d K=100 none: 12 s\n"), "{md}");
+        assert!(md.contains("| trial | 7d | 100 | none | 50.0 | 0.0 |"), "{md}");
+        assert!(!md.contains("accuracy_vs_k.svg"), "one K: no plots against K");
+        assert!(
+            results_markdown(&header(true), &[row(1), row(5)], false).contains("![accuracy vs K](accuracy_vs_k.svg)")
+        );
+    }
+
+    #[test]
+    fn the_csv_has_the_overall_line_then_ten_tenths_per_method() {
+        let csv = results_csv(&[row(100)]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + 2 * 11);
+        assert_eq!(lines[1], "trial,7d,100,none,MPFNet,all,10,0.7000,0.9000,0.000,0.00");
+        assert_eq!(lines[2], "trial,7d,100,none,MPFNet,0,2,0.5000,0.0000,0.000,0.00");
+        assert!(lines[12].starts_with("trial,7d,100,none,kNN,all,0,"));
+    }
 }

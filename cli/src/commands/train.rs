@@ -1,7 +1,6 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
 use crate::dataset::{by_object, data_label, load_fields};
-use anyhow::bail;
 use grasp_model::fit_object;
 use motion_field::augment::NoiseOptions;
 use motion_field::{FieldOptions, PoseMetric};
@@ -29,14 +28,14 @@ pub struct TrainArgs {
     #[arg(long, short)]
     pub out: PathBuf,
     /// Network input: 7d (quaternion + translation) or 3d (translation).
-    #[arg(long, default_value = "7d", value_parser = parse_input)]
-    pub input: InputKind,
+    #[arg(long, value_enum, default_value = "7d")]
+    pub input: InputChoice,
     /// Cluster manifolds per pre-shape (100 = one class per grasp).
     #[arg(long, default_value_t = 100)]
     pub k: usize,
     /// Training noise: `none` or `default` (2 cm, 5 degrees, two noisy copies per point).
-    #[arg(long, default_value = "none")]
-    pub noise: String,
+    #[arg(long, value_enum, default_value = "none")]
+    pub noise: NoiseChoice,
     #[command(flatten)]
     pub model: ModelArgs,
     /// Only these objects (names or short names); default all in the recording.
@@ -66,15 +65,50 @@ pub struct ModelArgs {
     pub seed: u64,
 }
 
-pub fn parse_input(text: &str) -> Result<InputKind, String> {
-    InputKind::parse(text).ok_or_else(|| format!("unknown input `{text}`, expected 3d or 7d"))
+/// The network's input, as the command line names it (`--input`, `mpf eval --inputs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum InputChoice {
+    /// Quaternion + translation.
+    #[value(name = "7d", alias = "7")]
+    SevenD,
+    /// Translation only.
+    #[value(name = "3d", alias = "3")]
+    ThreeD,
 }
 
-pub fn parse_noise(text: &str, seed: u64) -> anyhow::Result<Option<NoiseOptions>> {
-    match text {
-        "none" => Ok(None),
-        "default" => Ok(Some(NoiseOptions { seed, ..Default::default() })),
-        other => bail!("unknown noise `{other}`, expected none or default"),
+impl InputChoice {
+    pub fn kind(self) -> InputKind {
+        match self {
+            InputChoice::SevenD => InputKind::SevenD,
+            InputChoice::ThreeD => InputKind::ThreeD,
+        }
+    }
+}
+
+/// Training noise, as the command line names it (`--noise`, `mpf eval --noises`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum NoiseChoice {
+    /// No noise.
+    None,
+    /// 2 cm, 5 degrees, two noisy copies per point.
+    Default,
+}
+
+impl NoiseChoice {
+    /// The name written in reports and model notes (`none`, `default`).
+    pub fn name(self) -> &'static str {
+        match self {
+            NoiseChoice::None => "none",
+            NoiseChoice::Default => "default",
+        }
+    }
+
+    /// The noise options, seeded with the training seed.
+    pub fn options(self, seed: u64) -> Option<NoiseOptions> {
+        match self {
+            NoiseChoice::None => None,
+            NoiseChoice::Default => Some(NoiseOptions { seed, ..Default::default() }),
+        }
     }
 }
 
@@ -104,7 +138,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
         skipped = dataset.skipped.len(),
         "field built"
     );
-    let noise = parse_noise(&args.noise, args.model.seed)?;
+    let noise = args.noise.options(args.model.seed);
     let config = args.model.train_config();
     let groups = by_object(&dataset.points, &catalogue, &args.objects)?;
     let progress = indicatif::ProgressBar::new(groups.len() as u64).with_style(
@@ -119,7 +153,7 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
             *object_id,
             &name,
             args.k,
-            args.input,
+            args.input.kind(),
             noise.as_ref(),
             &config,
             &PoseMetric::default(),
@@ -146,14 +180,14 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     }
     progress.finish_and_clear();
     let file = ModelFile {
-        input: args.input,
+        input: args.input.kind(),
         k: args.k,
         preshapes: catalogue.preshapes.clone(),
         objects,
         train_config: config,
         dataset_hash: dataset.hash.clone(),
         notes: BTreeMap::from([
-            ("noise".to_string(), args.noise.clone()),
+            ("noise".to_string(), args.noise.name().to_string()),
             ("data".to_string(), data_label(&args.data)),
         ]),
     };
