@@ -1,8 +1,11 @@
 //! A whole launch: run directory, bus domain and services, node specs, supervision, cleanup.
 
+use crate::layout::RunLayout;
 use crate::runs::{self, RunRecord};
 use crate::signals;
-use crate::supervisor::{Decision, ExitKind, ManagedNode, NodeStatus, Supervisor, SupervisorEvent};
+use crate::supervisor::{
+    Decision, ExitKind, ManagedNode, NodePaths, NodePolicy, NodeStatus, Supervisor, SupervisorEvent,
+};
 use anyhow::{bail, Context};
 use node_kit::{
     create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef,
@@ -91,6 +94,11 @@ pub struct NodeReport {
 }
 
 impl RunOutcome {
+    /// The files of the run (or attach) this outcome is of.
+    pub fn layout(&self) -> RunLayout {
+        RunLayout::new(&self.run_dir)
+    }
+
     /// True unless a required node failed.
     pub fn success(&self) -> bool {
         !self.nodes.iter().any(|n| n.required && n.failed)
@@ -172,6 +180,25 @@ struct Prepared {
     _bus_node: node_kit::BusNode,
 }
 
+/// A fresh run, or an attach into a running one.
+#[derive(Clone, Copy)]
+enum Launch<'a> {
+    /// The run owns its graph: lock-step applies, every topic is its own.
+    Fresh,
+    /// `mpf attach`: nodes join the running graph (they are not waited for by its lock-step
+    /// gate) and may read the topics it already has.
+    Attach { target_topics: &'a [TopicRef] },
+}
+
+impl Launch<'_> {
+    fn known_topics(&self) -> &[TopicRef] {
+        match self {
+            Launch::Fresh => &[],
+            Launch::Attach { target_topics } => target_topics,
+        }
+    }
+}
+
 /// Creates the topics of `pipeline` in `domain`, writes the node specs and builds the
 /// supervisor (nothing started yet).
 fn prepare(
@@ -180,47 +207,102 @@ fn prepare(
     options: &LaunchOptions,
     run_id: &str,
     domain: &BusDomain,
-    launch_dir: &Path,
-    known_topics: &[TopicRef],
+    layout: &RunLayout,
+    launch: Launch<'_>,
 ) -> anyhow::Result<Prepared> {
-    let specs_dir = launch_dir.join("specs");
-    let logs_dir = launch_dir.join("logs");
-    for dir in [&specs_dir, &logs_dir] {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for dir in [layout.specs_dir(), layout.logs_dir()] {
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let dead = domain.cleanup_dead_nodes::<IpcService>()?;
     if dead > 0 {
         tracing::info!(dead, "cleaned up dead bus nodes before start");
     }
     let bus_node = domain.node::<IpcService>(&format!("launcher-{}", std::process::id()))?;
-    let mut handles = Vec::new();
-    for topic in &pipeline.topics {
-        handles.push(create_topic(&bus_node, &topic.name, topic.ty, qos(pipeline, topic.subscribers.len()))?);
-        tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
-    }
+    let mut handles = create_topics(&bus_node, pipeline)?;
     // A lock-stepped run (never an attach: attached nodes are not waited for) has a status topic
     // every node reports its counts on.
-    let lockstep = (pipeline.bus.lockstep && known_topics.is_empty()).then(|| node_kit::lockstep::LockstepSpec {
-        reporting_nodes: pipeline.nodes.iter().filter(|n| !n.inputs.is_empty()).map(|n| n.id.clone()).collect(),
-    });
+    let lockstep =
+        (pipeline.bus.lockstep && matches!(launch, Launch::Fresh)).then(|| node_kit::lockstep::LockstepSpec {
+            reporting_nodes: pipeline.nodes.iter().filter(|n| !n.inputs.is_empty()).map(|n| n.id.clone()).collect(),
+        });
     if lockstep.is_some() {
         handles.push(node_kit::lockstep::create_lockstep_service(&bus_node, pipeline.nodes.len())?);
     }
-    let refs = topic_refs(pipeline, known_topics);
-    let pipeline_summary: serde_json::Map<String, serde_json::Value> = pipeline
-        .nodes
-        .iter()
-        .map(|n| (n.id.clone(), serde_json::json!({ "kind": n.kind, "config": n.config })))
-        .collect();
+    let specs = SpecWriter {
+        pipeline,
+        run_id,
+        domain,
+        layout,
+        launch,
+        refs: topic_refs(pipeline, launch.known_topics()),
+        summary: pipeline
+            .nodes
+            .iter()
+            .map(|n| (n.id.clone(), serde_json::json!({ "kind": n.kind, "config": n.config })))
+            .collect(),
+        lockstep: lockstep.clone(),
+    };
     let mut managed = Vec::new();
     for node in &pipeline.nodes {
+        let spec = specs.spec(node);
+        let spec_path = layout.spec_file(&node.id);
+        std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)
+            .with_context(|| format!("cannot write {}", spec_path.display()))?;
+        let descriptor = kinds.iter().find(|k| k.kind == node.kind);
+        managed.push(ManagedNode::new(
+            node.id.clone(),
+            options.bin_dir.join(&node.binary),
+            NodePaths { spec: spec_path, log: layout.log_file(&node.id), ready: layout.ready_file(&node.id) },
+            NodePolicy {
+                restart: node.restart,
+                required: node.required,
+                is_source: descriptor.is_some_and(|k| k.role == NodeRole::Source),
+                is_recorder: descriptor.is_some_and(|k| k.accepts_any_input),
+                realtime: spec.realtime,
+                grace: Duration::from_millis(node.shutdown_grace_ms),
+            },
+        ));
+    }
+    Ok(Prepared {
+        supervisor: Supervisor { nodes: managed, lockstep: lockstep.is_some() },
+        _topics: handles,
+        _bus_node: bus_node,
+    })
+}
+
+/// Every topic the pipeline's nodes write, sized for its readers.
+fn create_topics(bus_node: &node_kit::BusNode, pipeline: &Pipeline) -> anyhow::Result<Vec<TopicHandles>> {
+    let mut handles = Vec::new();
+    for topic in &pipeline.topics {
+        handles.push(create_topic(bus_node, &topic.name, topic.ty, qos(pipeline, topic.subscribers.len()))?);
+        tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
+    }
+    Ok(handles)
+}
+
+/// What every node's spec shares, and how one node's spec is made from it.
+struct SpecWriter<'a> {
+    pipeline: &'a Pipeline,
+    run_id: &'a str,
+    domain: &'a BusDomain,
+    layout: &'a RunLayout,
+    launch: Launch<'a>,
+    refs: BTreeMap<String, TopicRef>,
+    /// `{id: {kind, config}}` of every node of the launch.
+    summary: serde_json::Map<String, serde_json::Value>,
+    lockstep: Option<node_kit::lockstep::LockstepSpec>,
+}
+
+impl SpecWriter<'_> {
+    fn spec(&self, node: &pipeline_spec::NodeDecl) -> NodeSpec {
+        let bus = &self.pipeline.bus;
         let inputs = node
             .inputs
             .iter()
             .map(|input| InputSpec {
                 name: input.name.clone(),
-                topics: input.topics.iter().filter_map(|t| refs.get(t).cloned()).collect(),
-                buffer_size: pipeline.bus.buffer_size,
+                topics: input.topics.iter().filter_map(|t| self.refs.get(t).cloned()).collect(),
+                buffer_size: bus.buffer_size,
             })
             .collect();
         let outputs = node
@@ -228,76 +310,47 @@ fn prepare(
             .iter()
             .filter_map(|o| {
                 let name = format!("{}.{o}", node.id);
-                refs.get(&name).map(|topic| OutputSpec { name: o.clone(), topic: topic.clone() })
+                self.refs.get(&name).map(|topic| OutputSpec { name: o.clone(), topic: topic.clone() })
             })
             .collect();
-        let ready_path = specs_dir.join(format!("{}.ready", node.id));
-        let realtime = realtime_of(node, &pipeline.bus);
-        let spec = NodeSpec {
-            run_id: run_id.to_string(),
+        NodeSpec {
+            run_id: self.run_id.to_string(),
             node_id: node.id.clone(),
             kind: node.kind.clone(),
-            bus_prefix: domain.prefix.clone(),
-            bus_root: domain.root.to_string_lossy().into_owned(),
+            bus_prefix: self.domain.prefix.clone(),
+            bus_root: self.domain.root.to_string_lossy().into_owned(),
             inputs,
             outputs,
             config: node.config.clone(),
-            ready_file: Some(ready_path.to_string_lossy().into_owned()),
-            pipeline: serde_json::Value::Object(pipeline_summary.clone()),
-            lockstep: lockstep.clone(),
-            attached: !known_topics.is_empty(),
-            transport: if pipeline.bus.unix_sockets {
-                node_kit::Transport::UnixSockets
-            } else {
-                node_kit::Transport::Iceoryx2
-            },
-            realtime: realtime.clone(),
-            backpressure: pipeline.bus.backpressure.unwrap_or(false),
-            socket_peers: if pipeline.bus.unix_sockets {
-                pipeline
-                    .topics
-                    .iter()
-                    .filter(|t| t.publisher == node.id)
-                    .map(|t| {
-                        let readers = t
-                            .subscribers
-                            .iter()
-                            .map(|(reader, _)| {
-                                node_kit::socket_path(&domain.root, &t.name, reader).to_string_lossy().into_owned()
-                            })
-                            .collect();
-                        (t.name.clone(), readers)
-                    })
-                    .collect()
-            } else {
-                Default::default()
-            },
-        };
-        let spec_path = specs_dir.join(format!("{}.json", node.id));
-        std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec)?)
-            .with_context(|| format!("cannot write {}", spec_path.display()))?;
-        let descriptor = kinds.iter().find(|k| k.kind == node.kind);
-        let is_source = descriptor.is_some_and(|k| k.role == NodeRole::Source);
-        let mut managed_node = ManagedNode::new(
-            node.id.clone(),
-            options.bin_dir.join(&node.binary),
-            spec_path,
-            logs_dir.join(format!("{}.log", node.id)),
-            ready_path,
-            node.restart,
-            node.required,
-            is_source,
-            Duration::from_millis(node.shutdown_grace_ms),
-        );
-        managed_node.is_recorder = descriptor.is_some_and(|k| k.accepts_any_input);
-        managed_node.realtime = realtime;
-        managed.push(managed_node);
+            files: Some(self.layout.node_files(&node.id)),
+            pipeline: serde_json::Value::Object(self.summary.clone()),
+            lockstep: self.lockstep.clone(),
+            attached: matches!(self.launch, Launch::Attach { .. }),
+            transport: if bus.unix_sockets { node_kit::Transport::UnixSockets } else { node_kit::Transport::Iceoryx2 },
+            realtime: realtime_of(node, bus),
+            backpressure: bus.backpressure.unwrap_or(false),
+            socket_peers: if bus.unix_sockets { self.socket_peers(node) } else { Default::default() },
+        }
     }
-    Ok(Prepared {
-        supervisor: Supervisor { nodes: managed, lockstep: lockstep.is_some() },
-        _topics: handles,
-        _bus_node: bus_node,
-    })
+
+    /// The socket baseline: for each topic the node writes, its readers' sockets.
+    fn socket_peers(&self, node: &pipeline_spec::NodeDecl) -> BTreeMap<String, Vec<String>> {
+        self.pipeline
+            .topics
+            .iter()
+            .filter(|t| t.publisher == node.id)
+            .map(|t| {
+                let readers = t
+                    .subscribers
+                    .iter()
+                    .map(|(reader, _)| {
+                        node_kit::socket_path(&self.domain.root, &t.name, reader).to_string_lossy().into_owned()
+                    })
+                    .collect();
+                (t.name.clone(), readers)
+            })
+            .collect()
+    }
 }
 
 fn report_event(event: &SupervisorEvent) {
@@ -347,8 +400,8 @@ struct AlertFeed {
 }
 
 impl AlertFeed {
-    fn new(run_dir: &Path) -> Self {
-        Self { path: run_dir.join(node_kit::ALERTS_FILE), offset: 0, checked: Instant::now() }
+    fn new(layout: &RunLayout) -> Self {
+        Self { path: layout.alerts_file(), offset: 0, checked: Instant::now() }
     }
 
     fn forward(&mut self) {
@@ -478,7 +531,8 @@ pub fn run_pipeline(
     domain.check_paths()?;
     std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create run directory {}", run_dir.display()))?;
 
-    let mut prepared = prepare(pipeline, kinds, options, &run_id, &domain, &run_dir, &[])?;
+    let layout = RunLayout::new(&run_dir);
+    let mut prepared = prepare(pipeline, kinds, options, &run_id, &domain, &layout, Launch::Fresh)?;
     let record = RunRecord {
         run_id: run_id.clone(),
         pipeline: pipeline.name.clone(),
@@ -500,8 +554,8 @@ pub fn run_pipeline(
 
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
         Ok(()) => {
-            print_announcements(&run_dir);
-            supervise(&mut prepared.supervisor, options, None, &mut AlertFeed::new(&run_dir))
+            print_announcements(&layout);
+            supervise(&mut prepared.supervisor, options, None, &mut AlertFeed::new(&layout))
         }
         Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };
@@ -512,8 +566,8 @@ pub fn run_pipeline(
 }
 
 /// What the nodes asked to tell the user once the graph is up (a live view's URL).
-fn print_announcements(run_dir: &Path) {
-    let dir = run_dir.join(node_kit::ANNOUNCEMENTS_DIR);
+fn print_announcements(layout: &RunLayout) {
+    let dir = layout.announcements_dir();
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).into_iter().flatten().flatten().map(|e| e.path()).collect();
     files.sort();
     for file in files {
@@ -556,12 +610,14 @@ pub fn attach_to_run(
     let target_dir = runs::run_dir(&options.run_root, &target.run_id);
     let launch_dir = target_dir.join(&attach_id);
     let domain = target.domain();
-    let mut prepared = prepare(fragment, kinds, options, &target.run_id, &domain, &launch_dir, &target.topics)?;
+    let layout = RunLayout::new(&launch_dir);
+    let launch = Launch::Attach { target_topics: &target.topics };
+    let mut prepared = prepare(fragment, kinds, options, &target.run_id, &domain, &layout, launch)?;
     tracing::info!(run = %target.run_id, nodes = ?fragment.nodes.iter().map(|n| &n.id).collect::<Vec<_>>(), "attaching");
     let reason = match prepared.supervisor.start_all(options.ready_timeout) {
         Ok(()) => {
-            print_announcements(&launch_dir);
-            supervise(&mut prepared.supervisor, options, Some(target), &mut AlertFeed::new(&launch_dir))
+            print_announcements(&layout);
+            supervise(&mut prepared.supervisor, options, Some(target), &mut AlertFeed::new(&layout))
         }
         Err(e) => startup_failed(&mut prepared.supervisor, &e),
     };

@@ -10,11 +10,13 @@
 
 pub mod doctor;
 pub mod launch;
+pub mod layout;
 mod realtime;
 pub mod runs;
 mod signals;
 pub mod supervisor;
 
 pub use launch::{attach_to_run, run_pipeline, LaunchOptions, RunOutcome};
+pub use layout::RunLayout;
 pub use runs::{default_run_root, find_run, list_runs, RunRecord};
 pub use signals::{request_stop, stop_requests};

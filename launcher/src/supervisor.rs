@@ -106,31 +106,42 @@ pub struct ManagedNode {
     restart_times: std::collections::VecDeque<Instant>,
 }
 
+/// The files of one node's launch: its spec, its log and the ready file it writes.
+#[derive(Debug, Clone)]
+pub struct NodePaths {
+    pub spec: PathBuf,
+    pub log: PathBuf,
+    pub ready: PathBuf,
+}
+
+/// How the supervisor treats one node: restarts, whether the run needs it, its stop order.
+#[derive(Debug, Clone)]
+pub struct NodePolicy {
+    pub restart: RestartPolicy,
+    pub required: bool,
+    pub is_source: bool,
+    /// Records every topic (a logger): stopped last, and spared a repeated stop request.
+    pub is_recorder: bool,
+    /// CPU set and scheduling applied before exec.
+    pub realtime: pipeline_spec::Realtime,
+    /// How long it may drain after SIGTERM.
+    pub grace: Duration,
+}
+
 impl ManagedNode {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        id: String,
-        binary: PathBuf,
-        spec_path: PathBuf,
-        log_path: PathBuf,
-        ready_path: PathBuf,
-        restart: RestartPolicy,
-        required: bool,
-        is_source: bool,
-        grace: Duration,
-    ) -> Self {
+    pub fn new(id: String, binary: PathBuf, paths: NodePaths, policy: NodePolicy) -> Self {
         Self {
             id,
             binary,
-            spec_path,
-            log_path,
-            ready_path,
-            restart,
-            required,
-            is_source,
-            is_recorder: false,
-            realtime: Default::default(),
-            grace,
+            spec_path: paths.spec,
+            log_path: paths.log,
+            ready_path: paths.ready,
+            restart: policy.restart,
+            required: policy.required,
+            is_source: policy.is_source,
+            is_recorder: policy.is_recorder,
+            realtime: policy.realtime,
+            grace: policy.grace,
             status: NodeStatus::NotStarted,
             restarts: 0,
             last_exit: None,
@@ -453,13 +464,15 @@ mod tests {
         let mut node = ManagedNode::new(
             "n".into(),
             "bin".into(),
-            "spec".into(),
-            "log".into(),
-            "ready".into(),
-            RestartPolicy { window_s: 60, ..policy(RestartWhen::OnFailure, 2) },
-            true,
-            false,
-            Duration::from_secs(1),
+            NodePaths { spec: "spec".into(), log: "log".into(), ready: "ready".into() },
+            NodePolicy {
+                restart: RestartPolicy { window_s: 60, ..policy(RestartWhen::OnFailure, 2) },
+                required: true,
+                is_source: false,
+                is_recorder: false,
+                realtime: Default::default(),
+                grace: Duration::from_secs(1),
+            },
         );
         let start = Instant::now();
         // Two crashes an hour ago and one a minute and a half ago: none counts any more.

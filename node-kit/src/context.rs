@@ -100,30 +100,24 @@ where
         self.spec.config()
     }
 
-    /// The run directory, when started by the launcher (its ready files are `<run dir>/ready/*`).
-    fn run_dir(&self) -> Option<PathBuf> {
-        let ready = PathBuf::from(self.spec.ready_file.as_ref()?);
-        Some(ready.parent()?.parent()?.to_path_buf())
-    }
-
-    /// Where a node leaves a summary for `mpf run` to print at exit (`<run dir>/summaries`),
-    /// when started by the launcher.
+    /// Where a node leaves a summary for `mpf run` to print at exit, when started by the
+    /// launcher.
     pub fn summary_dir(&self) -> Option<PathBuf> {
-        Some(self.run_dir()?.join(crate::SUMMARIES_DIR))
+        self.spec.files.as_ref().map(|files| PathBuf::from(&files.summaries_dir))
     }
 
-    /// Where a node leaves figures for a program to read after the run (`<run dir>/scores`,
-    /// read by `mpf eval --online`), when started by the launcher.
+    /// Where a node leaves figures for a program to read after the run (read by
+    /// `mpf eval --online`), when started by the launcher.
     pub fn scores_dir(&self) -> Option<PathBuf> {
-        Some(self.run_dir()?.join(crate::SCORES_DIR))
+        self.spec.files.as_ref().map(|files| PathBuf::from(&files.scores_dir))
     }
 
     /// Tells the person running the graph something once it is up (a URL to open): the
     /// launcher prints it after every node is ready. Outside a launcher it is logged.
     pub fn announce(&self, text: &str) -> anyhow::Result<()> {
         tracing::info!("{text}");
-        let Some(run_dir) = self.run_dir() else { return Ok(()) };
-        let dir = run_dir.join(crate::ANNOUNCEMENTS_DIR);
+        let Some(files) = &self.spec.files else { return Ok(()) };
+        let dir = PathBuf::from(&files.announcements_dir);
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let file = dir.join(format!("{}.txt", self.spec.node_id));
         std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))
@@ -134,12 +128,12 @@ where
     /// forwards to its console as it goes.
     pub fn alert(&self, text: &str) {
         tracing::warn!("{text}");
-        let Some(run_dir) = self.run_dir() else { return };
+        let Some(files) = &self.spec.files else { return };
         let line = format!("{}: {}\n", self.spec.node_id, text.replace('\n', " "));
         let appended = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
-            .open(run_dir.join(crate::ALERTS_FILE))
+            .open(&files.alerts)
             .and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
         if let Err(e) = appended {
             tracing::warn!("cannot append to the run's alerts: {e}");
@@ -151,13 +145,11 @@ where
         crate::BusDomain { prefix: self.spec.bus_prefix.clone(), root: PathBuf::from(&self.spec.bus_root) }
     }
 
-    /// This node's progress counter (`<run dir>/state/<node>.progress`) and what an earlier start
+    /// This node's progress counter and what an earlier start
     /// of it recorded (0 on a first start), when started by the launcher.
     pub fn progress(&self) -> anyhow::Result<Option<(crate::Progress, u64)>> {
-        let Some(ready) = self.spec.ready_file.as_ref().map(PathBuf::from) else { return Ok(None) };
-        let Some(run_dir) = ready.parent().and_then(|p| p.parent()) else { return Ok(None) };
-        let path = run_dir.join("state").join(format!("{}.progress", self.spec.node_id));
-        crate::Progress::open(&path, crate::start_number() <= 1).map(Some)
+        let Some(files) = &self.spec.files else { return Ok(None) };
+        crate::Progress::open(std::path::Path::new(&files.progress), crate::start_number() <= 1).map(Some)
     }
 
     /// Whether SIGINT or SIGTERM reached this process: once a bus node exists, iceoryx2's
@@ -289,7 +281,7 @@ where
         mut step: impl FnMut(Wake) -> anyhow::Result<Next>,
     ) -> anyhow::Result<()> {
         crate::realtime::apply_in_node(&self.spec.realtime);
-        if let Some(ready) = &self.spec.ready_file {
+        if let Some(ready) = self.spec.files.as_ref().map(|files| &files.ready) {
             std::fs::write(ready, std::process::id().to_string())
                 .with_context(|| format!("cannot write ready file {ready}"))?;
         }

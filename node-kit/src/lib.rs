@@ -36,7 +36,7 @@ pub use ports::{
     WaitSource, Waitable,
 };
 pub use progress::Progress;
-pub use spec::{InputSpec, NodeSpec, OutputSpec, TopicRef, Transport};
+pub use spec::{InputSpec, NodeFiles, NodeSpec, OutputSpec, TopicRef, Transport};
 
 /// The environment variable in which the launcher tells a node which start of it this is (1 for
 /// the first, 2 after the first restart, ...).
@@ -53,13 +53,3 @@ pub type IpcService = iceoryx2::service::ipc::Service;
 pub type LocalService = iceoryx2::service::local::Service;
 /// An iceoryx2 node (a process's membership in a domain), for the launcher to hold.
 pub type BusNode<S = IpcService> = iceoryx2::node::Node<S>;
-
-/// Where nodes leave what the launcher prints once the graph is up (`<run dir>/announcements`).
-pub const ANNOUNCEMENTS_DIR: &str = "announcements";
-/// `<run dir>/summaries/<node>.md`: what a node tells the user at exit (`mpf run` prints them).
-pub const SUMMARIES_DIR: &str = "summaries";
-/// `<run dir>/scores/<node>.json`: figures a node leaves for a program (`mpf eval --online`).
-pub const SCORES_DIR: &str = "scores";
-
-/// The file nodes append alerts to (`<run dir>/alerts`), forwarded by the launcher as they come.
-pub const ALERTS_FILE: &str = "alerts";

@@ -70,10 +70,10 @@ pub struct NodeSpec {
     pub outputs: Vec<OutputSpec>,
     /// The node's config as validated by its kind (defaults filled in).
     pub config: serde_json::Value,
-    /// Written by the runner once every port is open, so the launcher can start upstream
-    /// nodes only when their readers are listening (no sample lost at start-up).
+    /// The files this node writes for its launcher, named by the launcher's run layout; absent
+    /// for a node started by hand or attached as a reader.
     #[serde(default)]
-    pub ready_file: Option<String>,
+    pub files: Option<NodeFiles>,
     /// Every node of the launch with its kind and config (`{id: {kind, config}}`), so a logger
     /// can record the seeds and parameters a run used.
     #[serde(default)]
@@ -97,6 +97,25 @@ pub struct NodeSpec {
     /// `[bus] backpressure`: this node's publishers wait for a full reader.
     #[serde(default)]
     pub backpressure: bool,
+}
+
+/// Where a node started by a launcher writes what the launcher or a program reads: paths the
+/// launcher chose (`launcher::RunLayout`), so no node derives one from another.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NodeFiles {
+    /// Written once every port is open, so the launcher starts upstream nodes only when their
+    /// readers are listening (no sample lost at start-up).
+    pub ready: String,
+    /// The node's summary for `mpf run` to print at exit (`<node>.md`).
+    pub summaries_dir: String,
+    /// Figures for a program to read after the run (`<node>.json`, `mpf eval --online`).
+    pub scores_dir: String,
+    /// What the launcher prints once the graph is up (`<node>.txt`: a live view's URL).
+    pub announcements_dir: String,
+    /// Lines the launcher forwards to its console as they come (appended).
+    pub alerts: String,
+    /// The node's progress counter, kept across its restarts.
+    pub progress: String,
 }
 
 impl NodeSpec {

@@ -354,15 +354,15 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
     let wall = started.elapsed();
     if !outcome.success() {
         super::run::print_outcome(&outcome);
-        bail!("the graph run failed ({}); its logs: {}", outcome.reason, outcome.run_dir.join("logs").display());
+        bail!("the graph run failed ({}); its logs: {}", outcome.reason, outcome.layout().logs_dir().display());
     }
-    let scores_file = outcome.run_dir.join(node_kit::SCORES_DIR).join(format!("{}.json", roles.online_eval));
+    let scores_file = outcome.layout().scores_dir().join(format!("{}.json", roles.online_eval));
     let text = std::fs::read(&scores_file).with_context(|| {
         format!(
             "node `{}` left no scores ({}); its log is in {}",
             roles.online_eval,
             scores_file.display(),
-            outcome.run_dir.join("logs").display()
+            outcome.layout().logs_dir().display()
         )
     })?;
     let online: OnlineScores = serde_json::from_slice(&text)

@@ -215,7 +215,7 @@ pub fn attached_reader_spec(
         inputs: vec![node_kit::InputSpec { name: input.into(), topics: vec![topic], buffer_size: run.buffer_size }],
         outputs: Vec::new(),
         config: serde_json::Value::Null,
-        ready_file: None,
+        files: None,
         pipeline: serde_json::Value::Null,
         lockstep: None,
         attached: true,

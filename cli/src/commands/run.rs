@@ -141,9 +141,9 @@ pub fn print_outcome(outcome: &launcher::RunOutcome) {
         };
         println!("{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"));
     }
-    println!("logs: {}", outcome.run_dir.join("logs").display());
+    println!("logs: {}", outcome.layout().logs_dir().display());
     // Summaries nodes left for the user (the online evaluation).
-    if let Ok(entries) = std::fs::read_dir(outcome.run_dir.join(node_kit::SUMMARIES_DIR)) {
+    if let Ok(entries) = std::fs::read_dir(outcome.layout().summaries_dir()) {
         let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
         files.sort();
         for file in files {
