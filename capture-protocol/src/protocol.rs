@@ -125,129 +125,155 @@ fn location(file: &str, text: &str, offset: usize) -> String {
     format!("{file}:{line}:{column}")
 }
 
+/// The protocol file being parsed, for errors that name it.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Source<'_> {
+    /// An error at a place in the file (`file:line:column`).
+    fn at(&self, span: Range<usize>, message: String) -> ProtocolError {
+        ProtocolError::At { location: location(self.file, self.text, span.start), message }
+    }
+
+    /// An error of the file as a whole.
+    fn error(&self, message: String) -> ProtocolError {
+        ProtocolError::File { file: self.file.to_string(), message }
+    }
+}
+
+/// The shipped catalogue, with the lab's objects when the protocol names a lab catalogue.
+fn protocol_catalogue(header: &Header, lab_catalogue: Option<&str>, file: &str) -> Result<Catalogue, ProtocolError> {
+    let shipped = Catalogue::ycb();
+    match (&header.catalogue, lab_catalogue) {
+        (None, _) => Ok(shipped),
+        (Some(name), Some(lab)) => shipped.with_lab_objects(lab).map_err(|e| ProtocolError::File {
+            file: name.clone(),
+            message: format!("{e} (the lab catalogue the protocol {file} names)"),
+        }),
+        (Some(name), None) => Err(ProtocolError::File {
+            file: file.to_string(),
+            message: format!("names the lab catalogue `{name}`, which was not read"),
+        }),
+    }
+}
+
+/// Object and pre-shape names of a protocol file, resolved against its catalogue.
+struct Names<'a> {
+    catalogue: &'a Catalogue,
+    source: Source<'a>,
+}
+
+impl Names<'_> {
+    fn object_id(&self, name: &toml::Spanned<String>) -> Result<u32, ProtocolError> {
+        let catalogue = self.catalogue;
+        catalogue.object(name.get_ref()).map(|o| o.id).ok_or_else(|| {
+            let known: Vec<&str> = catalogue.objects.iter().map(|o| o.name.as_str()).collect();
+            self.source.at(
+                name.span(),
+                format!(
+                    "unknown object `{}`; add it to a lab catalogue (`catalogue = \"lab-objects.toml\"`) or use one of: {}",
+                    name.get_ref(),
+                    known.join(", ")
+                ),
+            )
+        })
+    }
+
+    /// A pre-shape by name; with `object`, one that object is grasped with.
+    fn preshape_id(&self, name: &toml::Spanned<String>, object: Option<u32>) -> Result<u32, ProtocolError> {
+        let catalogue = self.catalogue;
+        let id = catalogue.preshapes.iter().position(|p| p == name.get_ref()).ok_or_else(|| {
+            let message =
+                format!("unknown pre-shape `{}`, expected one of: {}", name.get_ref(), catalogue.preshapes.join(", "));
+            self.source.at(name.span(), message)
+        })? as u32;
+        if let Some(object) = object.map(|o| &catalogue.objects[o as usize]) {
+            if !object.preshapes.contains(&id) {
+                let allowed: Vec<&str> = object.preshapes.iter().map(|p| catalogue.preshape_name(*p)).collect();
+                let message = format!(
+                    "`{}` is not grasped with `{}`; its pre-shapes: {}",
+                    object.name,
+                    name.get_ref(),
+                    allowed.join(", ")
+                );
+                return Err(self.source.at(name.span(), message));
+            }
+        }
+        Ok(id)
+    }
+
+    /// `[[trial]]` tables, in file order.
+    fn listed_trials(&self, listed: &[FileTrial]) -> Result<Vec<PlannedTrial>, ProtocolError> {
+        let mut trials = Vec::new();
+        for t in listed {
+            let object = self.object_id(&t.object)?;
+            let preshape = self.preshape_id(&t.preshape, Some(object))?;
+            trials.push(PlannedTrial { index: trials.len() as u32, subject: t.subject, object_id: object, preshape });
+        }
+        Ok(trials)
+    }
+
+    /// The trials `[protocol]` asks for: per subject a block of every object with each of its
+    /// wanted pre-shapes, `repetitions` times, shuffled by `seed` when `order = "random"`.
+    fn generated_trials(&self, header: &Header) -> Result<Vec<PlannedTrial>, ProtocolError> {
+        if header.subjects.is_empty() || header.objects.is_empty() {
+            return Err(self.source.error(
+                "a protocol needs `subjects` and `objects` in [protocol], or a list of [[trial]] tables".into(),
+            ));
+        }
+        let objects = header.objects.iter().map(|o| self.object_id(o)).collect::<Result<Vec<_>, _>>()?;
+        let wanted = header.preshapes.iter().map(|p| self.preshape_id(p, None)).collect::<Result<Vec<_>, _>>()?;
+        let mut rng = synthetic_rig::random::Rng::derive(header.seed, "capture-protocol", 0);
+        let mut trials = Vec::new();
+        for &subject in &header.subjects {
+            let mut block = Vec::new();
+            for &object in &objects {
+                for &preshape in &self.catalogue.objects[object as usize].preshapes {
+                    if wanted.is_empty() || wanted.contains(&preshape) {
+                        block.extend(std::iter::repeat_n((object, preshape), header.repetitions as usize));
+                    }
+                }
+            }
+            if header.order == Order::Random {
+                rng.shuffle(&mut block);
+            }
+            for (object_id, preshape) in block {
+                trials.push(PlannedTrial { index: trials.len() as u32, subject, object_id, preshape });
+            }
+        }
+        if trials.is_empty() {
+            return Err(self
+                .source
+                .error("no object is grasped with any of the protocol's `preshapes`: no trials".into()));
+        }
+        Ok(trials)
+    }
+}
+
 impl Protocol {
     /// Parses `text` (named `file` in errors); `lab_catalogue` is the text of the file the
     /// protocol's `catalogue` names, when it names one (see [`Protocol::catalogue_file`]).
     pub fn parse(file: &str, text: &str, lab_catalogue: Option<&str>) -> Result<Protocol, ProtocolError> {
-        let at = |span: Range<usize>, message: String| ProtocolError::At {
-            location: location(file, text, span.start),
-            message,
-        };
+        let source = Source { file, text };
         let parsed: File = toml::from_str(text).map_err(|e| match e.span() {
-            Some(span) => at(span, e.message().to_string()),
-            None => ProtocolError::File { file: file.to_string(), message: e.to_string() },
+            Some(span) => source.at(span, e.message().to_string()),
+            None => source.error(e.to_string()),
         })?;
         let header = parsed.protocol;
-        let shipped = Catalogue::ycb();
-        let catalogue = match (&header.catalogue, lab_catalogue) {
-            (None, _) => shipped,
-            (Some(name), Some(lab)) => shipped.with_lab_objects(lab).map_err(|e| ProtocolError::File {
-                file: name.clone(),
-                message: format!("{e} (the lab catalogue the protocol {file} names)"),
-            })?,
-            (Some(name), None) => {
-                return Err(ProtocolError::File {
-                    file: file.to_string(),
-                    message: format!("names the lab catalogue `{name}`, which was not read"),
-                })
-            }
-        };
+        let catalogue = protocol_catalogue(&header, lab_catalogue, file)?;
         for (value, name, lo, hi) in [(header.rest_s, "rest_s", 0.0, 60.0), (header.hold_s, "hold_s", 0.0, 60.0)] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
-                return Err(ProtocolError::File {
-                    file: file.to_string(),
-                    message: format!("`{name}` = {value} is out of range: expected {lo} to {hi} s"),
-                });
+                return Err(source.error(format!("`{name}` = {value} is out of range: expected {lo} to {hi} s")));
             }
         }
-        let object_id = |name: &toml::Spanned<String>| {
-            catalogue.object(name.get_ref()).map(|o| o.id).ok_or_else(|| {
-                let known: Vec<&str> = catalogue.objects.iter().map(|o| o.name.as_str()).collect();
-                at(
-                    name.span(),
-                    format!(
-                        "unknown object `{}`; add it to a lab catalogue (`catalogue = \"lab-objects.toml\"`) or use one of: {}",
-                        name.get_ref(),
-                        known.join(", ")
-                    ),
-                )
-            })
+        let names = Names { catalogue: &catalogue, source };
+        let trials = match parsed.trial.is_empty() {
+            false => names.listed_trials(&parsed.trial)?,
+            true => names.generated_trials(&header)?,
         };
-        let preshape_id = |name: &toml::Spanned<String>, object: Option<u32>| {
-            let id = catalogue.preshapes.iter().position(|p| p == name.get_ref()).ok_or_else(|| {
-                at(
-                    name.span(),
-                    format!(
-                        "unknown pre-shape `{}`, expected one of: {}",
-                        name.get_ref(),
-                        catalogue.preshapes.join(", ")
-                    ),
-                )
-            })? as u32;
-            if let Some(object) = object.map(|o| &catalogue.objects[o as usize]) {
-                if !object.preshapes.contains(&id) {
-                    let allowed: Vec<&str> = object.preshapes.iter().map(|p| catalogue.preshape_name(*p)).collect();
-                    return Err(at(
-                        name.span(),
-                        format!(
-                            "`{}` is not grasped with `{}`; its pre-shapes: {}",
-                            object.name,
-                            name.get_ref(),
-                            allowed.join(", ")
-                        ),
-                    ));
-                }
-            }
-            Ok(id)
-        };
-        let mut trials = Vec::new();
-        if !parsed.trial.is_empty() {
-            for t in &parsed.trial {
-                let object = object_id(&t.object)?;
-                let preshape = preshape_id(&t.preshape, Some(object))?;
-                trials.push(PlannedTrial {
-                    index: trials.len() as u32,
-                    subject: t.subject,
-                    object_id: object,
-                    preshape,
-                });
-            }
-        } else {
-            if header.subjects.is_empty() || header.objects.is_empty() {
-                return Err(ProtocolError::File {
-                    file: file.to_string(),
-                    message: "a protocol needs `subjects` and `objects` in [protocol], or a list of [[trial]] tables"
-                        .into(),
-                });
-            }
-            let objects = header.objects.iter().map(object_id).collect::<Result<Vec<_>, _>>()?;
-            let wanted = header.preshapes.iter().map(|p| preshape_id(p, None)).collect::<Result<Vec<_>, _>>()?;
-            let mut rng = synthetic_rig::random::Rng::derive(header.seed, "capture-protocol", 0);
-            for &subject in &header.subjects {
-                let mut block = Vec::new();
-                for &object in &objects {
-                    for &preshape in &catalogue.objects[object as usize].preshapes {
-                        if wanted.is_empty() || wanted.contains(&preshape) {
-                            for _ in 0..header.repetitions {
-                                block.push((object, preshape));
-                            }
-                        }
-                    }
-                }
-                if header.order == Order::Random {
-                    rng.shuffle(&mut block);
-                }
-                for (object_id, preshape) in block {
-                    trials.push(PlannedTrial { index: trials.len() as u32, subject, object_id, preshape });
-                }
-            }
-            if trials.is_empty() {
-                return Err(ProtocolError::File {
-                    file: file.to_string(),
-                    message: "no object is grasped with any of the protocol's `preshapes`: no trials".into(),
-                });
-            }
-        }
         Ok(Protocol { name: header.name, rest_s: header.rest_s, hold_s: header.hold_s, catalogue, trials })
     }
 

@@ -4,9 +4,9 @@
 
 use crate::baselines::{constant_velocity, current_pose, minimum_jerk_endpoint};
 use crate::encoding::encode_field;
-use crate::frame::FramePredictor;
+use crate::frame::{FrameOutput, FramePredictor};
 use crate::reach_predictor::{ReachConfig, ReachOutput, ReachPredictor};
-use crate::sequence::{predict_sequence, window_features};
+use crate::sequence::{predict_sequence, window_features, SequenceOutput};
 use motion_field::eval::ClassTable;
 use motion_field::knn::{knn_classify, KnnPoint};
 use motion_field::{FieldPose, PoseMetric, ReachTrack};
@@ -138,152 +138,266 @@ fn nearest_preshape(table: &ClassTable, pose: &FieldPose, metric: &PoseMetric) -
 }
 
 fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEvaluation) {
-    let model = setup.model;
-    let classes = &setup.table.classes;
-    let mut predictor = ReachPredictor::new(setup.config, setup.preshapes);
-    predictor.record_steps();
-    let mut frames = FramePredictor::default();
-    let mut history: Vec<(u64, FieldPose)> = Vec::new();
-    // (progress, dt, fused pre-shape posterior) of every fusion step, for the sweep.
-    let mut steps: Vec<(f64, f64, Vec<f64>)> = Vec::new();
-    let mut commit = CommitTracker::default();
-    let mut recognised = false;
-    // The sequence model: its own window and its own fused state.
-    let mut sequence_predictor = ReachPredictor::new(setup.config, setup.preshapes);
-    sequence_predictor.record_steps();
-    let mut sequence_steps: Vec<(f64, f64, Vec<f64>)> = Vec::new();
-    let mut sequence_commit = CommitTracker::default();
-    let mut window: Vec<(f64, FieldPose)> = Vec::new();
-    let mut scratch = (Vec::new(), Vec::new());
+    let mut run = TrackRun::new(setup);
     for (i, (t_ns, pose)) in track.samples.iter().enumerate() {
         let progress = track.progress(*t_ns);
-        let frame = pose.map(|p| frames.predict(model, &encode_field(&p, setup.input)));
-        let fused = predictor.observe(model, *t_ns, pose.map(|p| p.translation), frame.as_ref());
-        // The reach so far, from the recognised start on (the baselines' history).
-        match predictor.phase() {
-            Phase::Reaching { start_ns } | Phase::Contact { start_ns, .. } => {
-                recognised = true;
-                history.retain(|(t, _)| *t >= start_ns);
-            }
-            Phase::Idle | Phase::TimedOut { .. } => {
-                history.retain(|(t, _)| t_ns.saturating_sub(*t) < 300_000_000);
-            }
-        }
-        if let Some(p) = pose {
-            history.push((*t_ns, *p));
-            window.push((*t_ns as f64 * 1e-9, *p));
-            let old = window.partition_point(|(t, _)| *t < *t_ns as f64 * 1e-9 - 0.25);
-            window.drain(..old);
-        }
-        let sequence = setup.sequence.and_then(|head| {
-            let now = (*pose)?;
-            let features = window_features(&window)?;
-            Some((model, predict_sequence(model, head, &features, &now, &setup.config.end_pose, &mut scratch)))
-        });
-        let sequence_fused = setup.sequence.and_then(|_| {
-            let output = sequence.as_ref().map(|(_, o)| &o.frame);
-            sequence_predictor.observe(model, *t_ns, pose.map(|p| p.translation), output)
-        });
-        collect_steps(
-            &mut sequence_predictor,
-            sequence_fused.as_ref(),
-            progress,
-            &mut sequence_commit,
-            &mut sequence_steps,
-        );
-        collect_steps(&mut predictor, fused.as_ref(), progress, &mut commit, &mut steps);
-        let (Some(pose), Some(frame)) = (pose, &frame) else { continue };
+        let answers = run.advance(*t_ns, pose.as_ref(), progress);
+        let (Some(pose), Some(frame)) = (pose, &answers.frame) else { continue };
         if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {
             continue;
         }
-        let score = |class: usize| {
-            let c = &classes[class.min(classes.len() - 1)];
-            let (m, rad) = c.pose.distance_to(&track.grasp);
-            (c.preshape == track.preshape, m, rad)
-        };
+        let sample = ScoredSample { setup, track, t_ns: *t_ns, progress };
+        let frame_answer = sample.frame_and_fused(frame, answers.fused.as_ref(), eval);
+        if let Some(class) =
+            knn_classify(setup.knn_train, pose, setup.knn_neighbours, setup.input == InputKind::SevenD, &setup.metric)
+        {
+            let (right, m, rad) = sample.class_answer(class);
+            eval.methods[2].add(progress, right, m, rad, None);
+        }
+        if let Some(out) = &answers.sequence {
+            sample.sequence(out, eval);
+        }
+        if setup.sequence.is_some() {
+            sample.sequence_fused(answers.sequence_fused.as_ref(), answers.sequence.as_ref(), frame_answer, eval);
+        }
+        sample.baselines(&run.causal_history(), eval);
+    }
+    run.finish(track, eval);
+}
+
+/// What each predictor answered at one sample of a reach.
+struct Answers {
+    /// MPFNet on this frame alone (where the frame has a pose).
+    frame: Option<FrameOutput>,
+    /// MPFNet fused over the reach so far.
+    fused: Option<ReachOutput>,
+    /// The sequence head on the window up to this frame.
+    sequence: Option<SequenceOutput>,
+    /// The sequence head fused over the reach so far.
+    sequence_fused: Option<ReachOutput>,
+}
+
+/// One fused predictor over a reach, with the commit it made and its fusion steps (for the sweep).
+struct FusedRun {
+    predictor: ReachPredictor,
+    /// (progress, dt, fused pre-shape posterior) of every fusion step.
+    steps: Vec<(f64, f64, Vec<f64>)>,
+    commit: CommitTracker,
+}
+
+impl FusedRun {
+    fn new(setup: &ReachEvalSetup) -> Self {
+        let mut predictor = ReachPredictor::new(setup.config, setup.preshapes);
+        predictor.record_steps();
+        Self { predictor, steps: Vec::new(), commit: CommitTracker::default() }
+    }
+
+    fn at_contact(&self) -> bool {
+        matches!(self.predictor.phase(), Phase::Contact { .. })
+    }
+}
+
+/// One reach being scored: both fused predictors (MPFNet frames, the sequence head) and the
+/// histories the baselines and the head read.
+struct TrackRun<'s, 'a> {
+    setup: &'s ReachEvalSetup<'a>,
+    frames: FramePredictor,
+    mpfnet: FusedRun,
+    sequence: FusedRun,
+    /// The reach so far, from the recognised start on (the baselines' history).
+    history: Vec<(u64, FieldPose)>,
+    /// The last 0.25 s (the sequence head's window).
+    window: Vec<(f64, FieldPose)>,
+    /// Whether the onset detector recognised the reach.
+    recognised: bool,
+    scratch: (Vec<f32>, Vec<f32>),
+}
+
+impl<'s, 'a> TrackRun<'s, 'a> {
+    fn new(setup: &'s ReachEvalSetup<'a>) -> Self {
+        Self {
+            setup,
+            frames: FramePredictor::default(),
+            mpfnet: FusedRun::new(setup),
+            sequence: FusedRun::new(setup),
+            history: Vec::new(),
+            window: Vec::new(),
+            recognised: false,
+            scratch: (Vec::new(), Vec::new()),
+        }
+    }
+
+    /// Feeds one sample to every predictor, causally, and returns their answers.
+    fn advance(&mut self, t_ns: u64, pose: Option<&FieldPose>, progress: f64) -> Answers {
+        let setup = self.setup;
+        let model = setup.model;
+        let frame = pose.map(|p| self.frames.predict(model, &encode_field(p, setup.input)));
+        let fused = self.mpfnet.predictor.observe(model, t_ns, pose.map(|p| p.translation), frame.as_ref());
+        match self.mpfnet.predictor.phase() {
+            Phase::Reaching { start_ns } | Phase::Contact { start_ns, .. } => {
+                self.recognised = true;
+                self.history.retain(|(t, _)| *t >= start_ns);
+            }
+            Phase::Idle | Phase::TimedOut { .. } => {
+                self.history.retain(|(t, _)| t_ns.saturating_sub(*t) < 300_000_000);
+            }
+        }
+        if let Some(p) = pose {
+            self.history.push((t_ns, *p));
+            self.window.push((t_ns as f64 * 1e-9, *p));
+            let old = self.window.partition_point(|(t, _)| *t < t_ns as f64 * 1e-9 - 0.25);
+            self.window.drain(..old);
+        }
+        let sequence = setup.sequence.and_then(|head| {
+            let now = pose?;
+            let features = window_features(&self.window)?;
+            Some(predict_sequence(model, head, &features, now, &setup.config.end_pose, &mut self.scratch))
+        });
+        let sequence_fused = setup.sequence.and_then(|_| {
+            let output = sequence.as_ref().map(|o| &o.frame);
+            self.sequence.predictor.observe(model, t_ns, pose.map(|p| p.translation), output)
+        });
+        let FusedRun { predictor, steps, commit } = &mut self.sequence;
+        collect_steps(predictor, sequence_fused.as_ref(), progress, commit, steps);
+        let FusedRun { predictor, steps, commit } = &mut self.mpfnet;
+        collect_steps(predictor, fused.as_ref(), progress, commit, steps);
+        Answers { frame, fused, sequence, sequence_fused }
+    }
+
+    /// The reach so far in seconds, as the kinematic baselines read it.
+    fn causal_history(&self) -> Vec<(f64, FieldPose)> {
+        self.history.iter().map(|(t, p)| (*t as f64 * 1e-9, *p)).collect()
+    }
+
+    /// The reach's commits, onset and sweep, once every sample is in.
+    fn finish(self, track: &ReachTrack, eval: &mut ReachEvaluation) {
+        eval.trials += 1;
+        eval.onset_missed += usize::from(!self.recognised);
+        eval.commit.add(track.preshape, &self.mpfnet.commit.commit);
+        if self.setup.sequence.is_some() {
+            eval.commit_sequence.add(track.preshape, &self.sequence.commit.commit);
+        }
+        replay_sweep(&mut eval.sweep, &self.mpfnet.steps, self.mpfnet.at_contact(), track.preshape);
+        replay_sweep(&mut eval.sweep_sequence, &self.sequence.steps, self.sequence.at_contact(), track.preshape);
+    }
+}
+
+/// One scored sample of a reach: each method's answer against the reach's true grasp.
+struct ScoredSample<'s, 'a> {
+    setup: &'s ReachEvalSetup<'a>,
+    track: &'s ReachTrack,
+    t_ns: u64,
+    progress: f64,
+}
+
+/// A method's answer as scored: (pre-shape right, wrist error m, rad).
+type Answer = (bool, f64, f64);
+
+impl ScoredSample<'_, '_> {
+    fn classes(&self) -> &[motion_field::eval::GraspClass] {
+        &self.setup.table.classes
+    }
+
+    /// A class as the answer: its pre-shape, and its centroid as the wrist.
+    fn class_answer(&self, class: usize) -> Answer {
+        let classes = self.classes();
+        let c = &classes[class.min(classes.len() - 1)];
+        let (m, rad) = c.pose.distance_to(&self.track.grasp);
+        (c.preshape == self.track.preshape, m, rad)
+    }
+
+    /// MPFNet on the frame alone (method 0) and fused (method 1); returns the frame's answer
+    /// and its pre-shape confidence, which the fused methods fall back on before the onset.
+    fn frame_and_fused(
+        &self,
+        frame: &FrameOutput,
+        fused: Option<&ReachOutput>,
+        eval: &mut ReachEvaluation,
+    ) -> (Answer, f64) {
+        let setup = self.setup;
+        let classes = self.classes();
         let frame_preshapes = reach::fusion::marginal(
             &frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
-            &model.class_preshape,
+            &setup.model.class_preshape,
             setup.preshapes,
         );
         let best = frame.ranked()[0];
-        let (right, m, rad) = score(best);
-        let frame_confidence = frame_preshapes[classes[best].preshape as usize];
-        let (frame_right, frame_m, frame_rad) = (right, m, rad);
-        eval.methods[0].add(progress, right, m, rad, Some(frame_confidence));
-        match &fused {
+        let (right, m, rad) = self.class_answer(best);
+        let confidence = frame_preshapes[classes[best].preshape as usize];
+        eval.methods[0].add(self.progress, right, m, rad, Some(confidence));
+        match fused {
             Some(out) => {
-                let (_, m, rad) = score(out.class);
-                eval.methods[1].add(progress, out.preshape == track.preshape, m, rad, Some(out.preshape_confidence));
+                let (_, m, rad) = self.class_answer(out.class);
+                let right = out.preshape == self.track.preshape;
+                eval.methods[1].add(self.progress, right, m, rad, Some(out.preshape_confidence));
             }
             // Before the reach is recognised the node publishes the single-frame answer alone.
-            None => {
-                eval.methods[1].add(progress, right, m, rad, Some(frame_preshapes[classes[best].preshape as usize]))
-            }
+            None => eval.methods[1].add(self.progress, right, m, rad, Some(confidence)),
         }
-        let seven_d = setup.input == InputKind::SevenD;
-        if let Some(class) = knn_classify(setup.knn_train, pose, setup.knn_neighbours, seven_d, &setup.metric) {
-            let (right, m, rad) = score(class);
-            eval.methods[2].add(progress, right, m, rad, None);
+        ((right, m, rad), confidence)
+    }
+
+    /// The sequence head on this window (method 6), and its time to contact (methods 6 and 7).
+    fn sequence(&self, out: &SequenceOutput, eval: &mut ReachEvaluation) {
+        let setup = self.setup;
+        let classes = self.classes();
+        let best = out.frame.ranked()[0];
+        // The wrist answered: the chosen class's centroid blended with the regressed end pose.
+        let wrist = setup.config.end_pose.blend(Some(&classes[best].pose), out).unwrap_or(classes[best].pose);
+        let (wm, wrad) = wrist.distance_to(&self.track.grasp);
+        let preshapes = reach::fusion::marginal(
+            &out.frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
+            &setup.model.class_preshape,
+            setup.preshapes,
+        );
+        let best_preshape = classes[best].preshape;
+        let right = best_preshape == self.track.preshape;
+        eval.methods[6].add(self.progress, right, wm, wrad, Some(preshapes[best_preshape as usize]));
+        if let Some(ttc) = out.time_to_contact_s {
+            let truth = self.track.contact_ns.saturating_sub(self.t_ns) as f64 * 1e-9;
+            eval.methods[6].add_time_to_contact(self.progress, ttc - truth);
+            eval.methods[7].add_time_to_contact(self.progress, ttc - truth);
         }
-        let causal: Vec<(f64, FieldPose)> = history.iter().map(|(t, p)| (*t as f64 * 1e-9, *p)).collect();
-        let baselines = [current_pose(&causal), constant_velocity(&causal, 0.05), minimum_jerk_endpoint(&causal)];
-        if let Some((m, out)) = &sequence {
-            let best = out.frame.ranked()[0];
-            // The wrist answered: the chosen class's centroid blended with the regressed end pose.
-            let end_pose = &setup.config.end_pose;
-            let wrist = end_pose.blend(Some(&classes[best].pose), out).unwrap_or(classes[best].pose);
-            let (wm, wrad) = wrist.distance_to(&track.grasp);
-            let preshapes = reach::fusion::marginal(
-                &out.frame.probabilities.iter().map(|p| f64::from(*p)).collect::<Vec<_>>(),
-                &m.class_preshape,
-                setup.preshapes,
-            );
-            let best_preshape = classes[best].preshape;
-            let right = best_preshape == track.preshape;
-            eval.methods[6].add(progress, right, wm, wrad, Some(preshapes[best_preshape as usize]));
-            if let Some(ttc) = out.time_to_contact_s {
-                let truth = track.contact_ns.saturating_sub(*t_ns) as f64 * 1e-9;
-                eval.methods[6].add_time_to_contact(progress, ttc - truth);
-                eval.methods[7].add_time_to_contact(progress, ttc - truth);
-            }
-        }
-        // What the node publishes with a sequence head: the fused state (the wrist its class's
-        // centroid blended with the regression), and before the reach is recognised the single
-        // MPFNet frame's answer.
-        if setup.sequence.is_some() {
-            match &sequence_fused {
-                Some(f) => {
-                    // The head's own wrist estimate where it answered (as the node sends it).
-                    let centroid = &classes[f.class.min(classes.len() - 1)].pose;
-                    let regressed = sequence.as_ref().map(|(_, o)| o);
-                    let wrist = regressed.and_then(|o| {
-                        let best = o.frame.best().map(|c| classes[c].pose);
-                        setup.config.end_pose.blend(best.as_ref(), o)
-                    });
-                    let (wm, wrad) = wrist.unwrap_or(*centroid).distance_to(&track.grasp);
-                    eval.methods[7].add(progress, f.preshape == track.preshape, wm, wrad, Some(f.preshape_confidence))
-                }
-                None => eval.methods[7].add(progress, frame_right, frame_m, frame_rad, Some(frame_confidence)),
-            }
-        }
+    }
+
+    /// What the node publishes with a sequence head (method 7): the fused state, the wrist its
+    /// class's centroid blended with the regression, and before the reach is recognised the
+    /// single MPFNet frame's answer.
+    fn sequence_fused(
+        &self,
+        fused: Option<&ReachOutput>,
+        sequence: Option<&SequenceOutput>,
+        (frame, frame_confidence): (Answer, f64),
+        eval: &mut ReachEvaluation,
+    ) {
+        let Some(f) = fused else {
+            let (right, m, rad) = frame;
+            eval.methods[7].add(self.progress, right, m, rad, Some(frame_confidence));
+            return;
+        };
+        let classes = self.classes();
+        // The head's own wrist estimate where it answered (as the node sends it).
+        let centroid = &classes[f.class.min(classes.len() - 1)].pose;
+        let wrist = sequence.and_then(|o| {
+            let best = o.frame.best().map(|c| classes[c].pose);
+            self.setup.config.end_pose.blend(best.as_ref(), o)
+        });
+        let (wm, wrad) = wrist.unwrap_or(*centroid).distance_to(&self.track.grasp);
+        eval.methods[7].add(self.progress, f.preshape == self.track.preshape, wm, wrad, Some(f.preshape_confidence))
+    }
+
+    /// The kinematic baselines (methods 3 to 5) on the reach so far.
+    fn baselines(&self, causal: &[(f64, FieldPose)], eval: &mut ReachEvaluation) {
+        let setup = self.setup;
+        let baselines = [current_pose(causal), constant_velocity(causal, 0.05), minimum_jerk_endpoint(causal)];
         for (slot, predicted) in eval.methods[3..6].iter_mut().zip(baselines) {
             if let Some(predicted) = predicted {
-                let (m, rad) = predicted.distance_to(&track.grasp);
-                let right = nearest_preshape(setup.table, &predicted, &setup.metric) == Some(track.preshape);
-                slot.add(progress, right, m, rad, None);
+                let (m, rad) = predicted.distance_to(&self.track.grasp);
+                let right = nearest_preshape(setup.table, &predicted, &setup.metric) == Some(self.track.preshape);
+                slot.add(self.progress, right, m, rad, None);
             }
         }
     }
-    eval.trials += 1;
-    eval.onset_missed += usize::from(!recognised);
-    eval.commit.add(track.preshape, &commit.commit);
-    if setup.sequence.is_some() {
-        eval.commit_sequence.add(track.preshape, &sequence_commit.commit);
-    }
-    let at_contact = |p: &ReachPredictor| matches!(p.phase(), Phase::Contact { .. });
-    replay_sweep(&mut eval.sweep, &steps, at_contact(&predictor), track.preshape);
-    replay_sweep(&mut eval.sweep_sequence, &sequence_steps, at_contact(&sequence_predictor), track.preshape);
 }
 
 /// After one sample: the commit tracker follows the fused output, and the fusion steps taken

@@ -117,46 +117,140 @@ fn multicast_socket(interface: Ipv4Addr, group: Ipv4Addr, port: u16) -> io::Resu
     Ok(socket.into())
 }
 
+/// The client's command socket, on the configured interface with a large receive buffer.
+fn command_socket(config: &ClientConfig) -> Result<UdpSocket, ClientError> {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let socket = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))?;
+    socket.set_recv_buffer_size(4 << 20)?;
+    socket.bind(&SocketAddrV4::new(config.local_interface, 0).into())?;
+    Ok(UdpSocket::from(socket))
+}
+
+/// Sends the connect request until the server's info answers it, or the timeout passes.
+fn await_server_info(
+    command: &UdpSocket,
+    server: SocketAddr,
+    options: ConnectOptions,
+    config: &ClientConfig,
+    buffer: &mut [u8],
+) -> Result<ServerInfo, ClientError> {
+    let connect = connect_request_with(options).map_err(|e| ClientError::Unsupported(e.to_string()))?;
+    let started = Instant::now();
+    loop {
+        if started.elapsed() >= config.connect_timeout {
+            return Err(ClientError::NoServerInfo {
+                server: config.server,
+                port: config.command_port,
+                timeout: config.connect_timeout,
+            });
+        }
+        // A refused send (nothing listening yet) is retried like a lost reply.
+        let _ = command.send_to(connect.as_bytes(), server);
+        command.set_read_timeout(Some(Duration::from_millis(250)))?;
+        match command.recv_from(buffer) {
+            Ok((n, from))
+                if from == server && crate::wire::message_id(&buffer[..n]) == Some(natnet::NAT_SERVERINFO) =>
+            {
+                match decode_server_info(&buffer[..n]) {
+                    Ok(info) => return Ok(info),
+                    Err(e) => tracing::warn!("unreadable server info from {from}: {e}"),
+                }
+            }
+            Ok(_) => {}
+            Err(e) if nothing_arrived(&e) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
+/// The multicast data socket: the configured group and port, or the server's.
+fn data_socket(config: &ClientConfig, info: &ServerInfo) -> Result<UdpSocket, ClientError> {
+    let group = config.multicast_group.unwrap_or(Ipv4Addr::from(info.connection.multicast_group));
+    let group = if group.is_multicast() { group } else { crate::DEFAULT_MULTICAST_GROUP };
+    let port = config.data_port.unwrap_or(match info.connection.data_port {
+        0 => crate::DEFAULT_DATA_PORT,
+        p => p,
+    });
+    Ok(multicast_socket(config.local_interface, group, port)?)
+}
+
+/// The wait for the model definitions, asked for every 500 ms until the timeout.
+struct ModelWait<'a> {
+    command: &'a UdpSocket,
+    data: Option<&'a UdpSocket>,
+    server: SocketAddr,
+    config: &'a ClientConfig,
+}
+
+impl ModelWait<'_> {
+    /// The model definitions; frames that arrive meanwhile (on either socket) go to `pending`.
+    fn model(
+        &self,
+        decoder: &mut StreamDecoder,
+        buffer: &mut [u8],
+        pending: &mut VecDeque<(Box<natnet::FrameOfData>, u64)>,
+    ) -> Result<ModelDef, ClientError> {
+        let request = request_modeldef().map_err(|e| ClientError::Unsupported(e.to_string()))?;
+        let started = Instant::now();
+        let mut last_request: Option<Instant> = None;
+        let model = loop {
+            if started.elapsed() >= self.config.connect_timeout {
+                return Err(ClientError::NoModelDef {
+                    server: self.config.server,
+                    timeout: self.config.connect_timeout,
+                });
+            }
+            if last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+                let _ = self.command.send_to(request.as_bytes(), self.server);
+                last_request = Some(Instant::now());
+            }
+            self.keep_multicast_frames(decoder, buffer, pending)?;
+            self.command.set_read_timeout(Some(Duration::from_millis(20)))?;
+            let n = match self.command.recv_from(buffer) {
+                Ok((n, _)) => n,
+                Err(e) if nothing_arrived(&e) => continue,
+                Err(e) => return Err(e.into()),
+            };
+            let received = host_now_ns();
+            match decoder.decode(&buffer[..n]) {
+                Ok(Incoming::ModelDef(model)) => break model,
+                Ok(Incoming::Frame(f)) => pending.push_back((f, received)),
+                Ok(_) => {}
+                Err(e) => tracing::debug!("skipped a datagram while connecting: {e}"),
+            }
+        };
+        if let Some(d) = self.data {
+            d.set_nonblocking(false)?;
+        }
+        Ok(model)
+    }
+
+    /// Multicast frames queue on the data socket during the wait: kept for after it.
+    fn keep_multicast_frames(
+        &self,
+        decoder: &mut StreamDecoder,
+        buffer: &mut [u8],
+        pending: &mut VecDeque<(Box<natnet::FrameOfData>, u64)>,
+    ) -> Result<(), ClientError> {
+        let Some(d) = self.data else { return Ok(()) };
+        d.set_nonblocking(true)?;
+        while let Ok((n, _)) = d.recv_from(buffer) {
+            if let Ok(Incoming::Frame(f)) = decoder.decode(&buffer[..n]) {
+                pending.push_back((f, host_now_ns()));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl NatNetClient {
     /// Connects: server info, then model definitions (frames arriving meanwhile are kept).
     pub fn connect(config: &ClientConfig) -> Result<Self, ClientError> {
-        let command = {
-            use socket2::{Domain, Protocol, Socket, Type};
-            let socket = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))?;
-            socket.set_recv_buffer_size(4 << 20)?;
-            socket.bind(&SocketAddrV4::new(config.local_interface, 0).into())?;
-            UdpSocket::from(socket)
-        };
+        let command = command_socket(config)?;
         let server = SocketAddr::V4(SocketAddrV4::new(config.server, config.command_port));
         let options = ConnectOptions { subscribed_data_only: false, bitstream_version: config.bitstream };
-        let connect = connect_request_with(options).map_err(|e| ClientError::Unsupported(e.to_string()))?;
-        let started = Instant::now();
         let mut buffer = vec![0u8; MAX_DATAGRAM + 1];
-        let info = loop {
-            if started.elapsed() >= config.connect_timeout {
-                return Err(ClientError::NoServerInfo {
-                    server: config.server,
-                    port: config.command_port,
-                    timeout: config.connect_timeout,
-                });
-            }
-            // A refused send (nothing listening yet) is retried like a lost reply.
-            let _ = command.send_to(connect.as_bytes(), server);
-            command.set_read_timeout(Some(Duration::from_millis(250)))?;
-            match command.recv_from(&mut buffer) {
-                Ok((n, from))
-                    if from == server && crate::wire::message_id(&buffer[..n]) == Some(natnet::NAT_SERVERINFO) =>
-                {
-                    match decode_server_info(&buffer[..n]) {
-                        Ok(info) => break info,
-                        Err(e) => tracing::warn!("unreadable server info from {from}: {e}"),
-                    }
-                }
-                Ok(_) => {}
-                Err(e) if nothing_arrived(&e) => {}
-                Err(e) => return Err(e.into()),
-            }
-        };
+        let info = await_server_info(&command, server, options, config, &mut buffer)?;
         let version = options.stream_version(&info);
         let mut decoder = StreamDecoder::new(version).map_err(ClientError::Unsupported)?;
         tracing::info!(
@@ -168,56 +262,12 @@ impl NatNetClient {
             "connected to NatNet server"
         );
         let data = match config.transport {
-            Transport::Multicast => {
-                let group = config.multicast_group.unwrap_or(Ipv4Addr::from(info.connection.multicast_group));
-                let group = if group.is_multicast() { group } else { crate::DEFAULT_MULTICAST_GROUP };
-                let port = config.data_port.unwrap_or(match info.connection.data_port {
-                    0 => crate::DEFAULT_DATA_PORT,
-                    p => p,
-                });
-                Some(multicast_socket(config.local_interface, group, port)?)
-            }
+            Transport::Multicast => Some(data_socket(config, &info)?),
             Transport::Unicast => None,
         };
-
-        let request = request_modeldef().map_err(|e| ClientError::Unsupported(e.to_string()))?;
         let mut pending = VecDeque::new();
-        let model_started = Instant::now();
-        let mut last_request: Option<Instant> = None;
-        let model = loop {
-            if model_started.elapsed() >= config.connect_timeout {
-                return Err(ClientError::NoModelDef { server: config.server, timeout: config.connect_timeout });
-            }
-            if last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
-                let _ = command.send_to(request.as_bytes(), server);
-                last_request = Some(Instant::now());
-            }
-            // Multicast frames queue on the data socket meanwhile; keep them for after the wait.
-            if let Some(d) = &data {
-                d.set_nonblocking(true)?;
-                while let Ok((n, _)) = d.recv_from(&mut buffer) {
-                    if let Ok(Incoming::Frame(f)) = decoder.decode(&buffer[..n]) {
-                        pending.push_back((f, host_now_ns()));
-                    }
-                }
-            }
-            command.set_read_timeout(Some(Duration::from_millis(20)))?;
-            let received = match command.recv_from(&mut buffer) {
-                Ok((n, _)) => Some((n, host_now_ns())),
-                Err(e) if nothing_arrived(&e) => None,
-                Err(e) => return Err(e.into()),
-            };
-            let Some((n, received)) = received else { continue };
-            match decoder.decode(&buffer[..n]) {
-                Ok(Incoming::ModelDef(model)) => break model,
-                Ok(Incoming::Frame(f)) => pending.push_back((f, received)),
-                Ok(_) => {}
-                Err(e) => tracing::debug!("skipped a datagram while connecting: {e}"),
-            }
-        };
-        if let Some(d) = &data {
-            d.set_nonblocking(false)?;
-        }
+        let wait = ModelWait { command: &command, data: data.as_ref(), server, config };
+        let model = wait.model(&mut decoder, &mut buffer, &mut pending)?;
         tracing::info!(
             rigid_bodies = ?model.rigid_bodies().map(|(n, id)| format!("{n}#{id}")).collect::<Vec<_>>(),
             "model definitions received"

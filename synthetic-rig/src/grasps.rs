@@ -128,9 +128,6 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
     let standoff = if is_precision(name) { PRECISION_STANDOFF } else { POWER_STANDOFF };
     let mut rng = Rng::derive(seed, "grasps", (object.id as u64) << 8 | preshape as u64);
     let phase = (rng.unit(), rng.unit(), rng.unit());
-    let shape = object.shape;
-    let height = shape.height();
-    let [hx, hy, _] = shape.half_extents();
     (0..count)
         .map(|i| {
             let u = [
@@ -138,105 +135,146 @@ pub fn generate_grasps(object: &Object, preshape: u32, catalogue: &Catalogue, co
                 (halton(i as u64, 3) + phase.1) % 1.0,
                 (halton(i as u64, 5) + phase.2) % 1.0,
             ];
-            let roll = rng.uniform(-ROLL_JITTER, ROLL_JITTER);
+            let draw = Draw { u, standoff, roll: rng.uniform(-ROLL_JITTER, ROLL_JITTER) };
             let pose = match family {
-                Family::SideWrap { avoid_handle } => {
-                    let azimuth = match shape {
-                        Shape::Box { x, y, .. } => {
-                            // Approach a face whose width across the palm fits the hand.
-                            let mut faces: Vec<f64> = Vec::new();
-                            if x <= HAND_SPAN {
-                                faces.extend([FRAC_PI_2, -FRAC_PI_2]);
-                            }
-                            if y <= HAND_SPAN {
-                                faces.extend([0.0, PI]);
-                            }
-                            if faces.is_empty() {
-                                faces.extend([FRAC_PI_2, -FRAC_PI_2]);
-                            }
-                            if avoid_handle {
-                                faces.retain(|f| f.cos() < 0.5);
-                            }
-                            let face = faces[((u[0] * faces.len() as f64) as usize).min(faces.len() - 1)];
-                            face + ((u[0] * faces.len() as f64).fract() - 0.5) * 50f64.to_radians()
-                        }
-                        _ if avoid_handle => 45f64.to_radians() + u[0] * 270f64.to_radians(),
-                        _ => u[0] * TAU,
-                    };
-                    let out = horizontal(azimuth);
-                    let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * height * (0.3 + 0.4 * u[1]);
-                    wrist_pose(-out, Vector3::new(-azimuth.sin(), azimuth.cos(), 0.0), contact, standoff, roll)
-                }
-                Family::Top { max_tilt, align, offset } => {
-                    let tilt = max_tilt * u[1];
-                    let tilt_dir = u[2] * TAU;
-                    let approach = (-Vector3::z() * tilt.cos() + horizontal(tilt_dir) * tilt.sin()).normalize();
-                    let roll_about_vertical = if align {
-                        // Thumb across the thinnest horizontal dimension, either way round.
-                        let across = if hx <= hy { 0.0 } else { FRAC_PI_2 };
-                        across + if u[0] < 0.5 { 0.0 } else { PI } + (u[0] * 2.0).fract() * 0.3 - 0.15
-                    } else {
-                        u[0] * TAU
-                    };
-                    let long_axis = if hx >= hy { Vector3::x() * hx } else { Vector3::y() * hy };
-                    let along = (u[2] * 2.0 - 1.0) * offset;
-                    let contact = Vector3::z() * height + long_axis * along * if align { 1.0 } else { 0.3 };
-                    wrist_pose(approach, horizontal(roll_about_vertical + FRAC_PI_2), contact, standoff, roll)
-                }
-                Family::Rim => {
-                    let azimuth =
-                        if object.handle { 45f64.to_radians() + u[0] * 270f64.to_radians() } else { u[0] * TAU };
-                    let elevation = (30.0 + 40.0 * u[1]).to_radians();
-                    let out = horizontal(azimuth);
-                    let approach = -out * elevation.cos() - Vector3::z() * elevation.sin();
-                    let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * height;
-                    wrist_pose(approach, Vector3::new(-azimuth.sin(), azimuth.cos(), 0.0), contact, standoff, roll)
-                }
-                Family::Handle => {
-                    let azimuth = (u[0] - 0.5) * 90f64.to_radians();
-                    let out = horizontal(azimuth);
-                    let handle_centre = Vector3::new(hx + 0.025, 0.0, height * (0.35 + 0.4 * u[1]));
-                    wrist_pose(-out, -Vector3::z(), handle_centre + out * 0.015, standoff, roll)
-                }
-                Family::Lateral => {
-                    let azimuth = match shape {
-                        Shape::Box { .. } | Shape::Flat { .. } => {
-                            // The thin edges: approach along the longer horizontal axis.
-                            let base = if hx >= hy { 0.0 } else { FRAC_PI_2 };
-                            base + if u[0] < 0.5 { 0.0 } else { PI } + ((u[0] * 2.0).fract() - 0.5) * 60f64.to_radians()
-                        }
-                        _ => u[0] * TAU,
-                    };
-                    let out = horizontal(azimuth);
-                    let z = match shape {
-                        Shape::Bowl { .. } => height * 0.9,
-                        _ => height * (0.4 + 0.3 * u[1]),
-                    };
-                    let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * z;
-                    // Thumb on top: fingers point along the edge's tangent.
-                    let sign = if u[2] < 0.5 { 1.0 } else { -1.0 };
-                    wrist_pose(-out, Vector3::new(-azimuth.sin(), azimuth.cos(), 0.0) * sign, contact, standoff, roll)
-                }
-                Family::LyingTop { at_end } => {
-                    let Shape::Lying { length, diameter } = shape else {
-                        unreachable!("lying family on a lying shape")
-                    };
-                    let along = if at_end {
-                        (if u[0] < 0.5 { -1.0 } else { 1.0 }) * (0.25 + 0.2 * (u[0] * 2.0).fract())
-                    } else {
-                        (u[0] - 0.5) * 0.6
-                    };
-                    let tilt = (if at_end { 35.0 } else { 25.0 } * u[1]).to_radians();
-                    let tilt_dir = u[2] * TAU;
-                    let approach = (-Vector3::z() * tilt.cos() + horizontal(tilt_dir) * tilt.sin()).normalize();
-                    let across = FRAC_PI_2 + if u[2] < 0.5 { 0.0 } else { PI } + (u[1] - 0.5) * 0.4;
-                    let contact = Vector3::new(along * length, 0.0, diameter);
-                    wrist_pose(approach, horizontal(across + FRAC_PI_2), contact, standoff, roll)
-                }
+                Family::SideWrap { avoid_handle } => draw.side_wrap(object.shape, avoid_handle),
+                Family::Top { max_tilt, align, offset } => draw.top(object.shape, max_tilt, align, offset),
+                Family::Rim => draw.rim(object),
+                Family::Handle => draw.handle(object.shape),
+                Family::Lateral => draw.lateral(object.shape),
+                Family::LyingTop { at_end } => draw.lying_top(object.shape, at_end),
             };
             Grasp { id: i as u32, object_id: object.id, preshape, pose }
         })
         .collect()
+}
+
+/// One grasp's draw: three quasi-random parameters in [0, 1), the standoff and the roll
+/// jitter; each family turns them into a wrist pose.
+struct Draw {
+    u: [f64; 3],
+    standoff: f64,
+    roll: f64,
+}
+
+impl Draw {
+    fn pose(&self, approach: Vector3<f64>, fingers_hint: Vector3<f64>, contact: Vector3<f64>) -> Isometry3<f64> {
+        wrist_pose(approach, fingers_hint, contact, self.standoff, self.roll)
+    }
+
+    /// Fingers along the horizontal tangent at `azimuth`.
+    fn tangent(azimuth: f64) -> Vector3<f64> {
+        Vector3::new(-azimuth.sin(), azimuth.cos(), 0.0)
+    }
+
+    fn side_wrap(&self, shape: Shape, avoid_handle: bool) -> Isometry3<f64> {
+        let u = self.u;
+        let azimuth = match shape {
+            Shape::Box { x, y, .. } => {
+                // Approach a face whose width across the palm fits the hand.
+                let mut faces: Vec<f64> = Vec::new();
+                if x <= HAND_SPAN {
+                    faces.extend([FRAC_PI_2, -FRAC_PI_2]);
+                }
+                if y <= HAND_SPAN {
+                    faces.extend([0.0, PI]);
+                }
+                if faces.is_empty() {
+                    faces.extend([FRAC_PI_2, -FRAC_PI_2]);
+                }
+                if avoid_handle {
+                    faces.retain(|f| f.cos() < 0.5);
+                }
+                let face = faces[((u[0] * faces.len() as f64) as usize).min(faces.len() - 1)];
+                face + ((u[0] * faces.len() as f64).fract() - 0.5) * 50f64.to_radians()
+            }
+            _ if avoid_handle => 45f64.to_radians() + u[0] * 270f64.to_radians(),
+            _ => u[0] * TAU,
+        };
+        let out = horizontal(azimuth);
+        let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * shape.height() * (0.3 + 0.4 * u[1]);
+        self.pose(-out, Self::tangent(azimuth), contact)
+    }
+
+    fn top(&self, shape: Shape, max_tilt: f64, align: bool, offset: f64) -> Isometry3<f64> {
+        let u = self.u;
+        let [hx, hy, _] = shape.half_extents();
+        let tilt = max_tilt * u[1];
+        let tilt_dir = u[2] * TAU;
+        let approach = (-Vector3::z() * tilt.cos() + horizontal(tilt_dir) * tilt.sin()).normalize();
+        let roll_about_vertical = if align {
+            // Thumb across the thinnest horizontal dimension, either way round.
+            let across = if hx <= hy { 0.0 } else { FRAC_PI_2 };
+            across + if u[0] < 0.5 { 0.0 } else { PI } + (u[0] * 2.0).fract() * 0.3 - 0.15
+        } else {
+            u[0] * TAU
+        };
+        let long_axis = if hx >= hy { Vector3::x() * hx } else { Vector3::y() * hy };
+        let along = (u[2] * 2.0 - 1.0) * offset;
+        let contact = Vector3::z() * shape.height() + long_axis * along * if align { 1.0 } else { 0.3 };
+        self.pose(approach, horizontal(roll_about_vertical + FRAC_PI_2), contact)
+    }
+
+    fn rim(&self, object: &Object) -> Isometry3<f64> {
+        let u = self.u;
+        let azimuth = if object.handle { 45f64.to_radians() + u[0] * 270f64.to_radians() } else { u[0] * TAU };
+        let elevation = (30.0 + 40.0 * u[1]).to_radians();
+        let out = horizontal(azimuth);
+        let approach = -out * elevation.cos() - Vector3::z() * elevation.sin();
+        let contact = out * footprint_radius(&object.shape, azimuth) + Vector3::z() * object.shape.height();
+        self.pose(approach, Self::tangent(azimuth), contact)
+    }
+
+    fn handle(&self, shape: Shape) -> Isometry3<f64> {
+        let [hx, _, _] = shape.half_extents();
+        let azimuth = (self.u[0] - 0.5) * 90f64.to_radians();
+        let out = horizontal(azimuth);
+        let handle_centre = Vector3::new(hx + 0.025, 0.0, shape.height() * (0.35 + 0.4 * self.u[1]));
+        self.pose(-out, -Vector3::z(), handle_centre + out * 0.015)
+    }
+
+    fn lateral(&self, shape: Shape) -> Isometry3<f64> {
+        let u = self.u;
+        let [hx, hy, _] = shape.half_extents();
+        let azimuth = match shape {
+            Shape::Box { .. } | Shape::Flat { .. } => {
+                // The thin edges: approach along the longer horizontal axis.
+                let base = if hx >= hy { 0.0 } else { FRAC_PI_2 };
+                base + if u[0] < 0.5 { 0.0 } else { PI } + ((u[0] * 2.0).fract() - 0.5) * 60f64.to_radians()
+            }
+            _ => u[0] * TAU,
+        };
+        let out = horizontal(azimuth);
+        let z = match shape {
+            Shape::Bowl { .. } => shape.height() * 0.9,
+            _ => shape.height() * (0.4 + 0.3 * u[1]),
+        };
+        let contact = out * footprint_radius(&shape, azimuth) + Vector3::z() * z;
+        // Thumb on top: fingers point along the edge's tangent.
+        let sign = if u[2] < 0.5 { 1.0 } else { -1.0 };
+        self.pose(-out, Self::tangent(azimuth) * sign, contact)
+    }
+
+    /// A lying cylinder from above (`family` gives this family to lying shapes only; another
+    /// shape is treated as a lying cylinder of its height and width).
+    fn lying_top(&self, shape: Shape, at_end: bool) -> Isometry3<f64> {
+        let u = self.u;
+        let (length, diameter) = match shape {
+            Shape::Lying { length, diameter } => (length, diameter),
+            other => (2.0 * other.half_extents()[0], other.height()),
+        };
+        let along = if at_end {
+            (if u[0] < 0.5 { -1.0 } else { 1.0 }) * (0.25 + 0.2 * (u[0] * 2.0).fract())
+        } else {
+            (u[0] - 0.5) * 0.6
+        };
+        let tilt = (if at_end { 35.0 } else { 25.0 } * u[1]).to_radians();
+        let tilt_dir = u[2] * TAU;
+        let approach = (-Vector3::z() * tilt.cos() + horizontal(tilt_dir) * tilt.sin()).normalize();
+        let across = FRAC_PI_2 + if u[2] < 0.5 { 0.0 } else { PI } + (u[1] - 0.5) * 0.4;
+        let contact = Vector3::new(along * length, 0.0, diameter);
+        self.pose(approach, horizontal(across + FRAC_PI_2), contact)
+    }
 }
 
 #[cfg(test)]
