@@ -7,6 +7,7 @@
 //!   logs/<node>.log     each node's stdout and stderr
 //!   summaries/<node>.md what a node tells the user at exit (`mpf run` prints them)
 //!   scores/<node>.json  figures a node leaves for a program (`mpf eval --online`)
+//!   losses/<node>.json  what a recorder lost (`mpf run` fails the run when it lost samples)
 //!   announcements/      what the launcher prints once the graph is up (a live view's URL)
 //!   alerts              lines nodes append while the run goes, forwarded to the console
 //!   state/<node>.progress  a node's progress counter, kept across its restarts
@@ -55,6 +56,10 @@ impl RunLayout {
         self.dir.join("announcements")
     }
 
+    pub fn losses_dir(&self) -> PathBuf {
+        self.dir.join("losses")
+    }
+
     pub fn alerts_file(&self) -> PathBuf {
         self.dir.join("alerts")
     }
@@ -85,6 +90,7 @@ impl RunLayout {
             announcements_dir: text(self.announcements_dir()),
             alerts: text(self.alerts_file()),
             progress: text(self.progress_file(node)),
+            losses_dir: text(self.losses_dir()),
         }
     }
 }

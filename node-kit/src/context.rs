@@ -106,6 +106,11 @@ where
         self.spec.files.as_ref().map(|files| PathBuf::from(&files.summaries_dir))
     }
 
+    /// Where a recorder reports what it lost, when started by the launcher.
+    pub fn losses_dir(&self) -> Option<PathBuf> {
+        self.spec.files.as_ref().map(|files| PathBuf::from(&files.losses_dir))
+    }
+
     /// Where a node leaves figures for a program to read after the run (read by
     /// `mpf eval --online`), when started by the launcher.
     pub fn scores_dir(&self) -> Option<PathBuf> {

@@ -116,6 +116,8 @@ pub struct NodeFiles {
     pub alerts: String,
     /// The node's progress counter, kept across its restarts.
     pub progress: String,
+    /// What a recorder lost (`<node>.json`); `mpf run` fails a run whose recorder lost samples.
+    pub losses_dir: String,
 }
 
 impl NodeSpec {

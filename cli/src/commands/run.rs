@@ -99,7 +99,7 @@ pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
 
 /// The loss table the recorders left (`<run dir>/losses/<node>.json`); returns the total lost.
 fn print_losses(run_dir: &Path) -> u64 {
-    let Ok(entries) = std::fs::read_dir(run_dir.join("losses")) else { return 0 };
+    let Ok(entries) = std::fs::read_dir(launcher::RunLayout::new(run_dir).losses_dir()) else { return 0 };
     let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
     files.sort();
     let mut total = 0;

@@ -484,6 +484,72 @@ impl Logger {
     }
 }
 
+/// The metadata every segment of a recording carries: the run, the logger, its topics and
+/// which start of the logger wrote it.
+pub fn run_metadata(spec: &node_kit::NodeSpec, topics: &[&str], start: u32) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("run_id".to_string(), spec.run_id.clone()),
+        ("logger_node".to_string(), spec.node_id.clone()),
+        ("topics".to_string(), topics.join(",")),
+        ("start".to_string(), start.to_string()),
+    ])
+}
+
+/// Every node's kind and config (seeds, sigmas, files), so each segment says how it was made.
+pub fn pipeline_metadata(spec: &node_kit::NodeSpec) -> BTreeMap<String, String> {
+    spec.pipeline
+        .as_object()
+        .map(|nodes| nodes.iter().map(|(id, v)| (id.clone(), v.to_string())).collect())
+        .unwrap_or_default()
+}
+
+/// The clock log times follow. A source replaying at another speed than recorded stamps the
+/// recorded spacing, so capture times run ahead of (or behind) the wall clock, as in lock-step,
+/// where the capture clock is virtual: Foxglove plays by log time, so log on the capture clock.
+pub fn log_clock_for(spec: &node_kit::NodeSpec) -> LogClock {
+    let off_pace = spec
+        .pipeline
+        .as_object()
+        .is_some_and(|nodes| nodes.values().any(|n| n["config"]["speed"].as_f64().is_some_and(|speed| speed != 1.0)));
+    if spec.lockstep.is_some() || off_pace {
+        LogClock::Capture
+    } else {
+        LogClock::Receive
+    }
+}
+
+impl Logger {
+    /// Attaches every node summary (`*.md` in `dir`) to the recording: sinks stop before
+    /// recorders, so their summaries (online-eval's scores) are written by now.
+    pub fn attach_summaries(&mut self, dir: &Path, now_ns: u64) -> anyhow::Result<()> {
+        let mut summaries: Vec<_> = std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.path()).collect();
+        summaries.sort();
+        for file in summaries.iter().filter(|p| p.extension().is_some_and(|e| e == "md")) {
+            let name = format!("summaries/{}", file.file_name().unwrap_or_default().to_string_lossy());
+            match std::fs::read(file) {
+                Ok(bytes) => self.attach(&name, "text/markdown", &bytes, self.log_time_at(now_ns))?,
+                Err(e) => tracing::warn!("cannot attach {}: {e}", file.display()),
+            }
+        }
+        Ok(())
+    }
+
+    /// What was lost, per topic, where `mpf run` looks at exit (a recorder that lost samples
+    /// fails the run): `<dir>/<node>.json`. A report that cannot be written is logged.
+    pub fn write_loss_report(&self, file: &Path, dir: &Path, node: &str) {
+        let totals = self.totals();
+        let by_topic: BTreeMap<&str, u64> =
+            self.counts.iter().filter(|(_, c)| c.gaps > 0).map(|(t, c)| (t.as_str(), c.gaps)).collect();
+        let report =
+            serde_json::json!({ "file": file.display().to_string(), "gaps": totals.gaps, "by_topic": by_topic });
+        let written = std::fs::create_dir_all(dir)
+            .and_then(|()| std::fs::write(dir.join(format!("{node}.json")), report.to_string()));
+        if let Err(e) = written {
+            tracing::warn!("cannot write the loss report into {}: {e}", dir.display());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
