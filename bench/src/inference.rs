@@ -39,7 +39,7 @@ pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
     };
     let dims = model.input.dims();
     // Inputs near the classes' own wrist poses (2 cm, ~0.05 quaternion noise), normalised.
-    let mut rng = mpfnet::SeededRng::new(7);
+    let mut rng = mpfnet::training_rng(7);
     let mut inputs: Vec<Vec<f32>> = Vec::with_capacity(args.samples);
     for _ in 0..args.samples {
         let c = (rng.next_u64() % object.classes() as u64) as usize;

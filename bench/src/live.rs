@@ -16,13 +16,9 @@ pub struct LiveClient {
     pub prediction_latency_ns: Vec<u64>,
 }
 
-fn now_ns() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
-}
-
 /// The URL a run's live view announced (`<run dir>/announcements/<node>.txt`).
 fn announced_url(run_dir: &Path, node: &str) -> Option<String> {
-    let text = std::fs::read_to_string(run_dir.join("announcements").join(format!("{node}.txt"))).ok()?;
+    let text = std::fs::read_to_string(launcher::RunLayout::new(run_dir).announcements_dir().join(format!("{node}.txt"))).ok()?;
     Some(text[text.find("ws://")?..].split_whitespace().next()?.to_string())
 }
 
@@ -74,7 +70,7 @@ pub fn watch(run_dir: &Path, node: &str, stop_after: Duration) -> anyhow::Result
                 socket.send(Message::Text(request.to_string().into()))?;
             }
             Message::Binary(data) if data.first() == Some(&1) && data.len() >= 13 => {
-                let received = now_ns();
+                let received = node_kit::now_ns();
                 let subscription = u32::from_le_bytes(data[1..5].try_into()?) as usize;
                 let Some(topic) = subscriptions.get(subscription.wrapping_sub(1)) else { continue };
                 *seen.per_topic.entry(topic.clone()).or_default() += 1;

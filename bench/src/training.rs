@@ -100,7 +100,7 @@ fn prepare_sequence(
     let set = grasp_model::sequence::training_set(&object_tracks, &class_of_trial, 4)?;
     let n = set.labels.len();
     let mut order: Vec<usize> = (0..n).collect();
-    mpfnet::SeededRng::new(object_id as u64).shuffle(&mut order);
+    mpfnet::training_rng(object_id as u64).shuffle_modulo(&mut order);
     let (test, train) = order.split_at(n / 5);
     let pick = |rows: &[Vec<f32>], idx: &[usize]| -> Vec<Vec<f32>> { idx.iter().map(|&i| rows[i].clone()).collect() };
     Some(Prepared {

@@ -5,7 +5,7 @@
 //! "unix-sockets"`): the same binaries, graph and samples.
 
 use anyhow::{bail, Context};
-use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
+use bus_types::{BusJson, MocapFrame, Pose, TopicType};
 use nalgebra::{Isometry3, Vector3};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -60,17 +60,8 @@ pub(crate) fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow
             Vector3::new(0.1 * s, 0.2, 0.3),
         ));
         let capture = 1_700_000_000_000_000_000 + (i as f64 * period) as u64;
-        let mut frame =
-            MocapFrame { trace: TraceHeader::new(i, capture), frame_number: i, n_bodies: 2, ..Default::default() };
-        frame.bodies[0] =
-            RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
-        frame.bodies[1] = RigidBody {
-            id: 2,
-            flags: flags::VALID,
-            name: FixedName::new("object"),
-            pose: object,
-            ..Default::default()
-        };
+        let bodies = [(1, "hand", hand), (2, "object", object)];
+        let frame = MocapFrame { frame_number: i, ..MocapFrame::of_bodies(i, capture, &bodies) };
         writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture)?;
         if i % 1000 == 999 {
             writer.flush()?;

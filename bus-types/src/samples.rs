@@ -50,6 +50,24 @@ pub struct MocapFrame {
 }
 
 impl MocapFrame {
+    /// A frame of tracked bodies (`(id, name, pose)`; past [`MAX_RIGID_BODIES`] they are left
+    /// out), numbered `origin_seq` and captured at `capture_ns`: what tests, benches and
+    /// simple sources build a frame from.
+    pub fn of_bodies(origin_seq: u64, capture_ns: u64, bodies: &[(u32, &str, Pose)]) -> MocapFrame {
+        let mut frame = MocapFrame { trace: TraceHeader::new(origin_seq, capture_ns), ..Default::default() };
+        for (slot, (id, name, pose)) in frame.bodies.iter_mut().zip(bodies) {
+            *slot = RigidBody {
+                id: *id,
+                flags: crate::flags::VALID,
+                name: FixedName::new(name),
+                pose: *pose,
+                ..Default::default()
+            };
+            frame.n_bodies += 1;
+        }
+        frame
+    }
+
     /// The filled bodies (a corrupt count from a foreign writer is clamped).
     pub fn bodies(&self) -> &[RigidBody] {
         &self.bodies[..(self.n_bodies as usize).min(MAX_RIGID_BODIES)]

@@ -226,7 +226,7 @@ impl Names<'_> {
         }
         let objects = header.objects.iter().map(|o| self.object_id(o)).collect::<Result<Vec<_>, _>>()?;
         let wanted = header.preshapes.iter().map(|p| self.preshape_id(p, None)).collect::<Result<Vec<_>, _>>()?;
-        let mut rng = synthetic_rig::random::Rng::derive(header.seed, "capture-protocol", 0);
+        let mut rng = seeded::Rng::derive(header.seed, "capture-protocol", 0);
         let mut trials = Vec::new();
         for &subject in &header.subjects {
             let mut block = Vec::new();

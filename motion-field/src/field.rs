@@ -166,7 +166,7 @@ mod tests {
     use object_free_helpers::*;
 
     mod object_free_helpers {
-        use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader};
+        use bus_types::{MocapFrame, Pose};
         use nalgebra::{Isometry3, Vector3};
 
         /// A straight reach whose speed varies, with the object rotated and placed away.
@@ -179,23 +179,11 @@ mod tests {
                         Vector3::new(0.0 + 0.35 * s, 0.0 + 0.15 * s, 0.1),
                         Vector3::new(0.0, 0.0, 0.5 * s),
                     );
-                    let mut f =
-                        MocapFrame { trace: TraceHeader::new(i as u64, i as u64), n_bodies: 2, ..Default::default() };
-                    f.bodies[0] = RigidBody {
-                        id: 1,
-                        flags: flags::VALID,
-                        name: FixedName::new("hand"),
-                        pose: Pose::from_isometry(&hand),
-                        ..Default::default()
-                    };
-                    f.bodies[1] = RigidBody {
-                        id: 2,
-                        flags: flags::VALID,
-                        name: FixedName::new("object"),
-                        pose: Pose::from_isometry(&object),
-                        ..Default::default()
-                    };
-                    f
+                    MocapFrame::of_bodies(
+                        i as u64,
+                        i as u64,
+                        &[(1, "hand", Pose::from_isometry(&hand)), (2, "object", Pose::from_isometry(&object))],
+                    )
                 })
                 .collect();
             (frames, object)

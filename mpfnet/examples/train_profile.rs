@@ -1,13 +1,13 @@
 //! Where a training step's time goes (batch 256, widths 7-128x4-300): `cargo run --release -p
 //! mpfnet --example train_profile`.
 use faer::Mat;
-use mpfnet::{Network, SeededRng};
+use mpfnet::{training_rng, Network};
 use std::time::Instant;
 
 fn main() {
     let widths = [7, 128, 128, 128, 128, 300];
     let net = Network::new(&widths, 1);
-    let mut rng = SeededRng::new(3);
+    let mut rng = training_rng(3);
     let x = Mat::<f32>::from_fn(7, 256, |_, _| rng.normal() as f32);
     let labels: Vec<usize> = (0..256).map(|i| i % 300).collect();
     let n = 200;

@@ -1,6 +1,6 @@
 //! The network: layers, forward, backward.
 
-use crate::SeededRng;
+use crate::training_rng;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -13,7 +13,7 @@ pub struct Linear {
 
 impl Linear {
     /// He-initialised weights (suited to ReLU), zero bias.
-    pub fn init(inputs: usize, outputs: usize, rng: &mut SeededRng) -> Self {
+    pub fn init(inputs: usize, outputs: usize, rng: &mut seeded::Rng) -> Self {
         let scale = (2.0 / inputs as f64).sqrt();
         Self { weight: Mat::from_fn(outputs, inputs, |_, _| (rng.normal() * scale) as f32), bias: vec![0.0; outputs] }
     }
@@ -95,7 +95,7 @@ impl Network {
     }
     /// A network with the given widths (`[in, hidden..., out]`).
     pub fn new(widths: &[usize], seed: u64) -> Self {
-        let mut rng = SeededRng::new(seed);
+        let mut rng = training_rng(seed);
         Self { layers: widths.windows(2).map(|w| Linear::init(w[0], w[1], &mut rng)).collect() }
     }
 
@@ -268,7 +268,7 @@ mod tests {
         assert_eq!(exp_or_zero(0.0), 1.0);
     }
 
-    fn batch(rng: &mut SeededRng, inputs: usize, n: usize) -> Mat<f32> {
+    fn batch(rng: &mut seeded::Rng, inputs: usize, n: usize) -> Mat<f32> {
         Mat::from_fn(inputs, n, |_, _| rng.normal() as f32)
     }
 
@@ -276,7 +276,7 @@ mod tests {
     fn backward_matches_finite_differences() {
         // f64-like accuracy from f32 needs a small net and a relative check.
         let net = Network::new(&[7, 6, 5, 5, 4, 3], 11);
-        let mut rng = SeededRng::new(5);
+        let mut rng = training_rng(5);
         let x = batch(&mut rng, 7, 4);
         let labels = [0, 2, 1, 2];
         let (_, grads) = net.loss_and_gradients(x.as_ref(), &labels);
@@ -321,7 +321,7 @@ mod tests {
     fn the_joint_classification_and_regression_backward_matches_finite_differences() {
         // 3 classes and 2 regressed outputs.
         let net = Network::new(&[5, 6, 6, 5], 3);
-        let mut rng = SeededRng::new(9);
+        let mut rng = training_rng(9);
         let x = batch(&mut rng, 5, 4);
         let labels = [0, 2, 1, 2];
         let target = batch(&mut rng, 2, 4);
@@ -361,7 +361,7 @@ mod tests {
     #[test]
     fn single_sample_path_equals_batch_path() {
         let net = Network::new(&[7, 32, 32, 32, 32, 10], 3);
-        let mut rng = SeededRng::new(9);
+        let mut rng = training_rng(9);
         let x = batch(&mut rng, 7, 3);
         let logits = net.forward(x.as_ref());
         let mut scratch = (Vec::new(), Vec::new());

@@ -1,7 +1,7 @@
 //! The training loop: softmax cross-entropy, Adam, mini-batches, early stopping.
 
 use crate::network::{BatchTargets, Gradients, Network};
-use crate::SeededRng;
+use crate::training_rng;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -176,9 +176,9 @@ pub fn train_with(
     widths.extend(&config.hidden);
     widths.push(classes + regression.and_then(|r| r.targets.first()).map(Vec::len).unwrap_or(0));
     let mut net = Network::new(&widths, config.seed);
-    let mut rng = SeededRng::new(config.seed ^ 0x5EED);
+    let mut rng = training_rng(config.seed ^ 0x5EED);
     let mut order: Vec<usize> = (0..features.len()).collect();
-    rng.shuffle(&mut order);
+    rng.shuffle_modulo(&mut order);
     let n_validation = ((features.len() as f64) * config.validation_fraction).round() as usize;
     let (validation, training) = order.split_at(n_validation.min(features.len().saturating_sub(1)));
     let mut training = training.to_vec();
@@ -194,7 +194,7 @@ pub fn train_with(
         validation_points: validation.len(),
     };
     for epoch in 0..config.max_epochs {
-        rng.shuffle(&mut training);
+        rng.shuffle_modulo(&mut training);
         let mut epoch_loss = 0.0f64;
         for chunk in training.chunks(config.batch_size.max(1)) {
             let (loss, grads) = chunk_loss(&net, features, labels, regression, chunk);
@@ -229,7 +229,7 @@ mod tests {
     #[test]
     fn learns_to_separate_its_own_training_points() {
         // Four clusters in 3-D, one class each.
-        let mut rng = SeededRng::new(2);
+        let mut rng = training_rng(2);
         let centres = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         let mut features = Vec::new();
         let mut labels = Vec::new();

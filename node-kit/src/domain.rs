@@ -36,10 +36,7 @@ impl BusDomain {
         if plain.check_paths().is_ok() {
             return plain;
         }
-        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in run_dir.as_os_str().as_encoded_bytes() {
-            hash = (hash ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01B3);
-        }
+        let hash = seeded::fnv1a(run_dir.as_os_str().as_encoded_bytes());
         let short = format!("{:012x}", hash >> 16);
         BusDomain { prefix: format!("mpf_{short}_"), root: std::env::temp_dir().join(format!("mpf-bus-{short}")) }
     }

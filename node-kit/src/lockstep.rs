@@ -36,7 +36,7 @@ pub struct LockstepSpec {
 
 /// A stable 64-bit name hash (FNV-1a) for node ids and topic names.
 pub fn name_hash(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+    seeded::fnv1a(name.as_bytes())
 }
 
 /// Taken (`direction` 0) or sent (1) samples on one topic.

@@ -1,5 +1,6 @@
 //! Reading recordings, keeping the intact part of a damaged file.
 
+use seeded::Fnv1a;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -172,7 +173,7 @@ fn stream_mapped(
     let damage = damage_of(path, delivered)?;
     // What the reader did not reach (after damage) still belongs to the file's hash.
     advance(bytes.len());
-    Ok((damage, hash.then(|| hasher.get().0.finish(bytes.len()))))
+    Ok((damage, hash.then(|| hash_name(hasher.get().0, bytes.len()))))
 }
 
 fn message_ref<'a>(m: &'a crate::bounded::StreamedMessage<'a>) -> MessageRef<'a> {
@@ -197,26 +198,10 @@ pub fn stream_message_bytes(
     damage_of(path, crate::bounded::for_each_message(bytes, |m| on_message(message_ref(&m))))
 }
 
-/// 64-bit FNV-1a, the hash that names the dataset a model was trained on.
-#[derive(Clone, Copy)]
-struct Fnv1a(u64);
-
-impl Default for Fnv1a {
-    fn default() -> Self {
-        Fnv1a(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Fnv1a {
-    fn update(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01B3);
-        }
-    }
-
-    fn finish(self, len: usize) -> String {
-        format!("fnv1a64:{:016x}:{len}", self.0)
-    }
+/// How a file's hash is written: `fnv1a64:<hash>:<length>`, the name of the dataset a model
+/// was trained on.
+fn hash_name(hash: Fnv1a, len: usize) -> String {
+    format!("fnv1a64:{:016x}:{len}", hash.value())
 }
 
 /// A 64-bit FNV-1a hash of a file's bytes, to name the dataset a model was trained on (the
@@ -228,7 +213,7 @@ pub fn file_hash(path: &Path) -> Result<String, ReadError> {
         h.update(chunk);
         mapped.passed((i + 1) << 20);
     }
-    Ok(h.finish(mapped.bytes().len()))
+    Ok(hash_name(h, mapped.bytes().len()))
 }
 
 #[cfg(test)]

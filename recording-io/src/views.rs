@@ -185,27 +185,14 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{flags, BusJson, FixedName, GraspPrediction, MocapFrame, Pose as BusPose, RigidBody, TraceHeader};
+    use bus_types::{flags, BusJson, GraspPrediction, MocapFrame, Pose as BusPose, TraceHeader};
     use foxglove::Decode;
 
     #[test]
     fn mocap_frame_gives_tf_and_poses_for_valid_bodies_only() {
-        let mut frame = MocapFrame { trace: TraceHeader::new(0, 1_500_000_000), ..Default::default() };
-        frame.bodies[0] = RigidBody {
-            id: 1,
-            flags: flags::VALID,
-            name: FixedName::new("hand"),
-            pose: BusPose::IDENTITY,
-            ..Default::default()
-        };
-        frame.bodies[1] = RigidBody {
-            id: 2,
-            flags: 0,
-            name: FixedName::new("object"),
-            pose: BusPose::IDENTITY,
-            ..Default::default()
-        };
-        frame.n_bodies = 2;
+        let bodies = [(1, "hand", BusPose::IDENTITY), (2, "object", BusPose::IDENTITY)];
+        let mut frame = MocapFrame::of_bodies(0, 1_500_000_000, &bodies);
+        frame.bodies[1].flags = 0;
         let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object");
         assert_eq!(views.len(), 2);
         assert_eq!(views[0].topic, "/tf");
@@ -218,16 +205,8 @@ mod tests {
 
     #[test]
     fn non_finite_pose_gives_no_view() {
-        let mut frame = MocapFrame::default();
-        frame.bodies[0] = RigidBody {
-            id: 1,
-            flags: flags::VALID,
-            name: FixedName::new("hand"),
-            pose: BusPose::IDENTITY,
-            ..Default::default()
-        };
+        let mut frame = MocapFrame::of_bodies(0, 0, &[(1, "hand", BusPose::IDENTITY)]);
         frame.bodies[0].pose.translation[0] = f64::NAN;
-        frame.n_bodies = 1;
         assert!(views_of(TopicType::MocapFrame, "/m", &frame.to_json(), "object").is_empty());
     }
 

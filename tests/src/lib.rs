@@ -4,7 +4,7 @@
 
 pub mod terminal;
 
-use bus_types::{flags, BusJson, FixedName, MocapFrame, Pose, RigidBody, TopicType, TraceHeader};
+use bus_types::{BusJson, MocapFrame, Pose, TopicType};
 use nalgebra::{Isometry3, Vector3};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -178,26 +178,8 @@ pub fn write_reach_recording(path: &Path, n_frames: u64, rate_hz: f64) {
             Vector3::new(0.1 * s, 0.2, 0.3 * s),
         );
         let capture = 1_700_000_000_000_000_000 + i * period_ns;
-        let mut frame = MocapFrame {
-            trace: TraceHeader::new(i, capture),
-            frame_number: 1000 + i,
-            n_bodies: 2,
-            ..Default::default()
-        };
-        frame.bodies[0] = RigidBody {
-            id: 1,
-            flags: flags::VALID,
-            name: FixedName::new("hand"),
-            pose: Pose::from_isometry(&hand),
-            ..Default::default()
-        };
-        frame.bodies[1] = RigidBody {
-            id: 2,
-            flags: flags::VALID,
-            name: FixedName::new("object"),
-            pose: Pose::from_isometry(&object),
-            ..Default::default()
-        };
+        let bodies = [(1, "hand", Pose::from_isometry(&hand)), (2, "object", Pose::from_isometry(&object))];
+        let frame = MocapFrame { frame_number: 1000 + i, ..MocapFrame::of_bodies(i, capture, &bodies) };
         writer.write_sample("rig.mocap", TopicType::MocapFrame, &frame.to_json(), capture).unwrap();
         if i % 240 == 239 {
             writer.flush().unwrap();

@@ -179,17 +179,10 @@ impl LiveView {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader};
+    use bus_types::{MocapFrame, Pose};
 
     fn frame_sample() -> node_kit::AnySample {
-        let mut frame = MocapFrame { trace: TraceHeader::new(1, 5_000_000_000), n_bodies: 1, ..Default::default() };
-        frame.bodies[0] = RigidBody {
-            id: 1,
-            flags: flags::VALID,
-            name: FixedName::new("hand"),
-            pose: Pose::IDENTITY,
-            ..Default::default()
-        };
+        let frame = MocapFrame::of_bodies(1, 5_000_000_000, &[(1, "hand", Pose::IDENTITY)]);
         node_kit::AnySample::new("source.mocap", frame, 5_000_000_100)
     }
 

@@ -294,22 +294,11 @@ impl FrameTransformer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{FixedName, RigidBody, TraceHeader};
+    use bus_types::TraceHeader;
     use nalgebra::{Isometry3, Vector3};
 
     fn frame_with(hand: Pose, object: Pose) -> MocapFrame {
-        let mut frame =
-            MocapFrame { trace: TraceHeader::new(5, 77), frame_number: 5, n_bodies: 2, ..Default::default() };
-        frame.bodies[0] =
-            RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose: hand, ..Default::default() };
-        frame.bodies[1] = RigidBody {
-            id: 2,
-            flags: flags::VALID,
-            name: FixedName::new("object"),
-            pose: object,
-            ..Default::default()
-        };
-        frame
+        MocapFrame { frame_number: 5, ..MocapFrame::of_bodies(5, 77, &[(1, "hand", hand), (2, "object", object)]) }
     }
 
     #[test]

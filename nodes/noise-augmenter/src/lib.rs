@@ -6,8 +6,8 @@
 use bus_types::{flags, HandInObject, Pose};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use pipeline_spec::{validate_config_as, In, NodeKindDescriptor, NodeRole, Out};
+use seeded::Rng;
 use serde::{Deserialize, Serialize};
-use synthetic_rig::random::Rng;
 
 /// `[nodes.<id>.config]` of a noise-augmenter (defaults: NOTES.md's 2 cm and 5 degrees).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

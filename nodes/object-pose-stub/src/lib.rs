@@ -9,9 +9,9 @@
 use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TraceHeader, TrialAnnotation, TrialTimeline};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, OptIn, Out};
+use seeded::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
-use synthetic_rig::random::Rng;
 
 /// `[nodes.<id>.config]` of an object-pose-stub.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
