@@ -18,7 +18,9 @@ pub struct LiveClient {
 
 /// The URL a run's live view announced (`<run dir>/announcements/<node>.txt`).
 fn announced_url(run_dir: &Path, node: &str) -> Option<String> {
-    let text = std::fs::read_to_string(launcher::RunLayout::new(run_dir).announcements_dir().join(format!("{node}.txt"))).ok()?;
+    let text =
+        std::fs::read_to_string(launcher::RunLayout::new(run_dir).announcements_dir().join(format!("{node}.txt")))
+            .ok()?;
     Some(text[text.find("ws://")?..].split_whitespace().next()?.to_string())
 }
 

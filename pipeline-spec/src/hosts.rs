@@ -37,18 +37,65 @@ pub struct Crossing {
     pub incoming: Vec<String>,
 }
 
+/// Why a host's part of a pipeline cannot be made.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HostPartError {
+    #[error("--host {host}: the pipeline has no `[hosts]`; it runs on one machine")]
+    NoHosts { host: String },
+    #[error("--host {host}: the pipeline's hosts are {known}")]
+    UnknownHost { host: String, known: String },
+    #[error("node id `link` is reserved for the hosts' link; rename that node")]
+    ReservedLinkId,
+}
+
 /// The part of `pipeline` that runs on `host`: its nodes, the topics they touch, and a link node
 /// ([`LINK_DESCRIPTOR`]) that reads the outgoing topics and writes the incoming
 /// ones, with `config` describing the crossing (`run`, `host`, `listen`, `connect`, topics).
-pub fn local_part(pipeline: &Pipeline, host: &str) -> Result<Pipeline, String> {
+pub fn local_part(pipeline: &Pipeline, host: &str) -> Result<Pipeline, HostPartError> {
     let Some(this) = pipeline.hosts.iter().find(|h| h.name == host) else {
         let names: Vec<&str> = pipeline.hosts.iter().map(|h| h.name.as_str()).collect();
         return Err(match names.is_empty() {
-            true => format!("--host {host}: the pipeline has no `[hosts]`; it runs on one machine"),
-            false => format!("--host {host}: the pipeline's hosts are {}", names.join(", ")),
+            true => HostPartError::NoHosts { host: host.to_string() },
+            false => HostPartError::UnknownHost { host: host.to_string(), known: names.join(", ") },
         });
     };
     let here = |node: &str| pipeline.node(node).is_some_and(|n| n.host.as_deref() == Some(host));
+    let (topics, crossing) = local_topics(pipeline, this, &here);
+    let mut nodes: Vec<NodeDecl> = pipeline
+        .nodes
+        .iter()
+        .filter(|n| here(&n.id))
+        .map(|n| {
+            let mut n = n.clone();
+            // A wildcard reads what this part has.
+            for input in &mut n.inputs {
+                input.topics.retain(|t| topics.iter().any(|local| &local.name == t));
+            }
+            n
+        })
+        .collect();
+    if nodes.iter().any(|n| n.id == LINK_NODE) {
+        return Err(HostPartError::ReservedLinkId);
+    }
+    if crossing.outgoing.is_empty() && crossing.incoming.is_empty() {
+        return Ok(Pipeline { nodes, topics, ..pipeline.clone() });
+    }
+    let link = link_node(pipeline, this, &crossing, &topics);
+    // Every node after the nodes it reads from: the link after the writers of what it sends,
+    // before the readers of what it receives. A node that does both (it answers what arrives
+    // with what leaves) puts the link before it: it sends only in answer to what the link
+    // brings, so the link (started after it) is up before it has anything to send.
+    let after = nodes.iter().rposition(|n| crossing.outgoing.iter().any(|t| topic_writer(&topics, t) == n.id));
+    let before =
+        nodes.iter().position(|n| n.inputs.iter().any(|i| i.topics.iter().any(|t| crossing.incoming.contains(t))));
+    let at = after.map_or(0, |i| i + 1).min(before.unwrap_or(usize::MAX));
+    nodes.insert(at, link);
+    Ok(Pipeline { nodes, topics, ..pipeline.clone() })
+}
+
+/// The topics this host's nodes write or read, each with its local readers (and the link as
+/// reader or writer of what crosses), and what crosses.
+fn local_topics(pipeline: &Pipeline, this: &crate::model::Host, here: &dyn Fn(&str) -> bool) -> (Vec<Topic>, Crossing) {
     let mut crossing = Crossing { outgoing: Vec::new(), incoming: Vec::new() };
     let mut topics: Vec<Topic> = Vec::new();
     for topic in &pipeline.topics {
@@ -73,29 +120,16 @@ pub fn local_part(pipeline: &Pipeline, host: &str) -> Result<Pipeline, String> {
         }
         topics.push(local);
     }
-    let mut nodes: Vec<NodeDecl> = pipeline
-        .nodes
-        .iter()
-        .filter(|n| here(&n.id))
-        .map(|n| {
-            let mut n = n.clone();
-            // A wildcard reads what this part has.
-            for input in &mut n.inputs {
-                input.topics.retain(|t| topics.iter().any(|local| &local.name == t));
-            }
-            n
-        })
-        .collect();
-    if nodes.iter().any(|n| n.id == LINK_NODE) {
-        return Err(format!("node id `{LINK_NODE}` is reserved for the hosts' link; rename that node"));
-    }
-    if crossing.outgoing.is_empty() && crossing.incoming.is_empty() {
-        return Ok(Pipeline { nodes, topics, ..pipeline.clone() });
-    }
-    let others: Vec<&crate::model::Host> = pipeline.hosts.iter().filter(|h| h.name != host).collect();
+    (topics, crossing)
+}
+
+/// The link node of this host's part: what it sends and receives, where it listens and which
+/// peers it connects to.
+fn link_node(pipeline: &Pipeline, this: &crate::model::Host, crossing: &Crossing, topics: &[Topic]) -> NodeDecl {
+    let others: Vec<&crate::model::Host> = pipeline.hosts.iter().filter(|h| h.name != this.name).collect();
     let config = serde_json::json!({
         "run": pipeline.name,
-        "host": host,
+        "host": this.name,
         "listen": this.zenoh.iter().map(|e| listen_endpoint(e)).collect::<Vec<_>>(),
         "connect": others.iter().flat_map(|h| h.zenoh.iter().cloned()).collect::<Vec<_>>(),
         "outgoing": crossing.outgoing,
@@ -106,7 +140,7 @@ pub fn local_part(pipeline: &Pipeline, host: &str) -> Result<Pipeline, String> {
             .map(|t| (t.name.clone(), serde_json::Value::String(t.ty.name().to_string())))
             .collect::<serde_json::Map<_, _>>(),
     });
-    let link = NodeDecl {
+    NodeDecl {
         id: LINK_NODE.to_string(),
         kind: LINK_DESCRIPTOR.kind.to_string(),
         binary: LINK_DESCRIPTOR.binary.to_string(),
@@ -121,18 +155,8 @@ pub fn local_part(pipeline: &Pipeline, host: &str) -> Result<Pipeline, String> {
         // Closing a zenoh session waits for its tasks.
         shutdown_grace_ms: 10_000,
         realtime: crate::Realtime::default(),
-        host: Some(host.to_string()),
-    };
-    // Every node after the nodes it reads from: the link after the writers of what it sends,
-    // before the readers of what it receives. A node that does both (it answers what arrives
-    // with what leaves) puts the link before it: it sends only in answer to what the link
-    // brings, so the link (started after it) is up before it has anything to send.
-    let after = nodes.iter().rposition(|n| crossing.outgoing.iter().any(|t| topic_writer(&topics, t) == n.id));
-    let before =
-        nodes.iter().position(|n| n.inputs.iter().any(|i| i.topics.iter().any(|t| crossing.incoming.contains(t))));
-    let at = after.map_or(0, |i| i + 1).min(before.unwrap_or(usize::MAX));
-    nodes.insert(at, link);
-    Ok(Pipeline { nodes, topics, ..pipeline.clone() })
+        host: Some(this.name.clone()),
+    }
 }
 
 fn topic_writer<'a>(topics: &'a [Topic], name: &str) -> &'a str {
@@ -244,7 +268,7 @@ mod tests {
 
     #[test]
     fn an_unknown_host_names_the_known_ones() {
-        let e = local_part(&two_hosts(), "robot").unwrap_err();
+        let e = local_part(&two_hosts(), "robot").unwrap_err().to_string();
         assert!(e.contains("capture, inference"), "{e}");
     }
 

@@ -36,63 +36,16 @@ pub fn recover(damaged: &Path, out: &Path) -> Result<Recovered, RecoverError> {
         return Err(RecoverError::OutputExists(out.to_path_buf()));
     }
     let bytes = std::fs::read(damaged).map_err(|source| ReadError::Io { path: damaged.to_path_buf(), source })?;
-    let write_err = |e: &dyn std::fmt::Display| RecoverError::Write { path: out.to_path_buf(), message: e.to_string() };
-    let file = File::create(out).map_err(|e| write_err(&e))?;
-    let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .profile("")
-        .library(concat!("mpf recover ", env!("CARGO_PKG_VERSION")))
-        .create(BufWriter::new(file))
-        .map_err(|e| write_err(&e))?;
+    let mut copy = Rewrite::create(out)?;
     let mut report = Recovered { messages: 0, metadata: 0, attachments: 0, damage: None };
-    let mut schemas: HashMap<(String, String, Vec<u8>), u16> = HashMap::new();
-    let mut channels: HashMap<u16, u16> = HashMap::new();
     let mut failure: Option<RecoverError> = None;
     // Bounded reading: a corrupt length is damage (`bounded`), never an allocation of it.
     let streamed = crate::bounded::for_each_message(&bytes, |message| {
-        if failure.is_some() {
-            return;
-        }
-        let mut copy = || -> Result<(), RecoverError> {
-            let c = &message.channel.channel;
-            let channel_id = match channels.get(&c.id) {
-                Some(id) => *id,
-                None => {
-                    let schema_id = match &message.channel.schema {
-                        Some(s) => {
-                            let key = (s.name.clone(), s.encoding.clone(), s.data.clone());
-                            match schemas.get(&key) {
-                                Some(id) => *id,
-                                None => {
-                                    let id =
-                                        writer.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| write_err(&e))?;
-                                    schemas.insert(key, id);
-                                    id
-                                }
-                            }
-                        }
-                        None => 0,
-                    };
-                    let id = writer
-                        .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)
-                        .map_err(|e| write_err(&e))?;
-                    channels.insert(c.id, id);
-                    id
-                }
-            };
-            let header = mcap::records::MessageHeader {
-                channel_id,
-                sequence: message.sequence,
-                log_time: message.log_time,
-                publish_time: message.publish_time,
-            };
-            writer.write_to_known_channel(&header, message.data).map_err(|e| write_err(&e))?;
-            report.messages += 1;
-            Ok(())
-        };
-        if let Err(e) = copy() {
-            failure = Some(e);
+        if failure.is_none() {
+            match copy.message(&message) {
+                Ok(()) => report.messages += 1,
+                Err(e) => failure = Some(e),
+            }
         }
     });
     if let Some(e) = failure {
@@ -108,11 +61,87 @@ pub fn recover(damaged: &Path, out: &Path) -> Result<Recovered, RecoverError> {
     // Metadata and attachments sit outside chunks: a linear pass up to the damage.
     let mut side: Result<(), RecoverError> = Ok(());
     crate::bounded::for_each_side_record(&bytes, |record| {
-        if side.is_err() {
-            return;
+        if side.is_ok() {
+            side = copy.side_record(record, &mut report);
         }
-        side = match record {
-            mcap::records::Record::Metadata(m) => writer.write_metadata(&m).map(|_| report.metadata += 1),
+    });
+    side?;
+    copy.finish(damaged, &report)?;
+    Ok(report)
+}
+
+/// The complete file being written: the schemas and channels copied so far, by their ids in
+/// the damaged file.
+struct Rewrite {
+    writer: mcap::Writer<BufWriter<File>>,
+    out: PathBuf,
+    schemas: HashMap<(String, String, Vec<u8>), u16>,
+    channels: HashMap<u16, u16>,
+}
+
+impl Rewrite {
+    fn create(out: &Path) -> Result<Self, RecoverError> {
+        let write_err =
+            |e: &dyn std::fmt::Display| RecoverError::Write { path: out.to_path_buf(), message: e.to_string() };
+        let file = File::create(out).map_err(|e| write_err(&e))?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .profile("")
+            .library(concat!("mpf recover ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|e| write_err(&e))?;
+        Ok(Self { writer, out: out.to_path_buf(), schemas: HashMap::new(), channels: HashMap::new() })
+    }
+
+    fn write_err(&self, e: &dyn std::fmt::Display) -> RecoverError {
+        RecoverError::Write { path: self.out.clone(), message: e.to_string() }
+    }
+
+    /// One intact message, on its channel (added, with its schema, the first time).
+    fn message(&mut self, message: &crate::bounded::StreamedMessage<'_>) -> Result<(), RecoverError> {
+        let channel_id = self.channel(message.channel)?;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: message.sequence,
+            log_time: message.log_time,
+            publish_time: message.publish_time,
+        };
+        self.writer.write_to_known_channel(&header, message.data).map_err(|e| self.write_err(&e))
+    }
+
+    fn channel(&mut self, streamed: &crate::bounded::StreamedChannel) -> Result<u16, RecoverError> {
+        let c = &streamed.channel;
+        if let Some(id) = self.channels.get(&c.id) {
+            return Ok(*id);
+        }
+        let schema_id = match &streamed.schema {
+            Some(s) => {
+                let key = (s.name.clone(), s.encoding.clone(), s.data.clone());
+                match self.schemas.get(&key) {
+                    Some(id) => *id,
+                    None => {
+                        let id =
+                            self.writer.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| self.write_err(&e))?;
+                        self.schemas.insert(key, id);
+                        id
+                    }
+                }
+            }
+            None => 0,
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)
+            .map_err(|e| self.write_err(&e))?;
+        self.channels.insert(c.id, id);
+        Ok(id)
+    }
+
+    /// A metadata record or an attachment, as it was.
+    fn side_record(&mut self, record: mcap::records::Record<'_>, report: &mut Recovered) -> Result<(), RecoverError> {
+        match record {
+            mcap::records::Record::Metadata(m) => self.writer.write_metadata(&m).map(|_| report.metadata += 1),
             mcap::records::Record::Attachment { header, data, .. } => {
                 let attachment = mcap::Attachment {
                     log_time: header.log_time,
@@ -121,23 +150,26 @@ pub fn recover(damaged: &Path, out: &Path) -> Result<Recovered, RecoverError> {
                     media_type: header.media_type,
                     data: std::borrow::Cow::Owned(data.into_owned()),
                 };
-                writer.attach(&attachment).map(|_| report.attachments += 1)
+                self.writer.attach(&attachment).map(|_| report.attachments += 1)
             }
             _ => Ok(()),
         }
-        .map_err(|e| write_err(&e));
-    });
-    side?;
-    let note = BTreeMap::from([
-        ("from".to_string(), damaged.display().to_string()),
-        ("messages".to_string(), report.messages.to_string()),
-        ("damage".to_string(), report.damage.clone().unwrap_or_else(|| "none".into())),
-    ]);
-    writer
-        .write_metadata(&mcap::records::Metadata { name: "mpf.recovered".into(), metadata: note })
-        .map_err(|e| write_err(&e))?;
-    writer.finish().map_err(|e| write_err(&e))?;
-    Ok(report)
+        .map_err(|e| self.write_err(&e))
+    }
+
+    /// The `mpf.recovered` record, then the summary and footer that make the file complete.
+    fn finish(mut self, damaged: &Path, report: &Recovered) -> Result<(), RecoverError> {
+        let note = BTreeMap::from([
+            ("from".to_string(), damaged.display().to_string()),
+            ("messages".to_string(), report.messages.to_string()),
+            ("damage".to_string(), report.damage.clone().unwrap_or_else(|| "none".into())),
+        ]);
+        self.writer
+            .write_metadata(&mcap::records::Metadata { name: "mpf.recovered".into(), metadata: note })
+            .map_err(|e| self.write_err(&e))?;
+        self.writer.finish().map_err(|e| self.write_err(&e))?;
+        Ok(())
+    }
 }
 
 #[cfg(test)]

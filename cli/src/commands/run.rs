@@ -69,7 +69,7 @@ pub fn execute(args: RunArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
             );
         }
         (Some(host), _) => {
-            pipeline = pipeline_spec::hosts::local_part(&pipeline, host).map_err(anyhow::Error::msg)?;
+            pipeline = pipeline_spec::hosts::local_part(&pipeline, host)?;
             // Hosts may share a machine's shared memory (network namespaces): one domain each.
             run_id = run_id.map(|id| format!("{id}-{host}"));
             let ids: Vec<&str> = pipeline.nodes.iter().map(|n| n.id.as_str()).collect();

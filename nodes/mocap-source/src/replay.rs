@@ -227,113 +227,139 @@ fn read_pass(
     start_offset_s: f64,
     send: &SyncSender<StreamEvent>,
 ) -> anyhow::Result<PassSummary> {
-    let frame_schema = TopicType::MocapFrame.type_name();
-    let trial_schema = TopicType::TrialAnnotation.type_name();
-    let offset_ns = (start_offset_s.max(0.0) * 1e9) as u64;
-    let mut chosen: Option<String> = topic.map(str::to_string);
-    let mut failure: Option<anyhow::Error> = None;
-    let (mut messages, mut frames, mut trials) = (0usize, 0usize, 0usize);
-    let (mut first_ns, mut last_seen_ns) = (None::<u64>, 0u64);
-    let (mut first_frame_ns, mut last_frame_ns) = (None::<u64>, 0u64);
-    let mut receiver_gone = false;
-    let mut batch = Vec::with_capacity(BATCH);
-    let (segments, damage) = recording_io::stream_session(path, |m| {
-        messages += 1;
-        if failure.is_some() || receiver_gone {
-            return;
-        }
-        if chosen.is_none() && m.schema_name == frame_schema {
-            chosen = Some(m.topic.to_string());
-        }
-        let is_frames = chosen.as_deref() == Some(m.topic);
-        if !is_frames && m.schema_name != trial_schema {
-            return; // views and other channels: not decoded
-        }
-        let index = messages - 1;
-        let decoded = (|| -> anyhow::Result<SourceItem> {
-            if is_frames {
-                if m.schema_name != frame_schema {
-                    bail!(
-                        "{}: channel `{}` has schema `{}`, expected {frame_schema}",
-                        path.display(),
-                        m.topic,
-                        m.schema_name
-                    );
-                }
-                let frame = MocapFrame::from_json_bytes(m.data).with_context(|| {
-                    format!("{}: message {index} on `{}` is not a mocap frame", path.display(), m.topic)
-                })?;
-                Ok(SourceItem::Frame(frame))
-            } else {
-                let trial = TrialAnnotation::from_json_bytes(m.data).with_context(|| {
-                    format!("{}: message {index} on `{}` is not a trial annotation", path.display(), m.topic)
-                })?;
-                Ok(SourceItem::Trial(trial))
-            }
-        })();
-        let item = match decoded {
-            Ok(item) => item,
-            Err(e) => {
-                failure = Some(e);
-                return;
-            }
-        };
-        let capture = item.capture_ns();
-        let first = *first_ns.get_or_insert(capture);
-        last_seen_ns = last_seen_ns.max(capture);
-        if capture < first + offset_ns {
-            return;
-        }
-        match item {
-            SourceItem::Frame(_) => {
-                frames += 1;
-                first_frame_ns = Some(first_frame_ns.map_or(capture, |f: u64| f.min(capture)));
-                last_frame_ns = last_frame_ns.max(capture);
-            }
-            SourceItem::Trial(_) => trials += 1,
-        }
-        batch.push(item);
-        if batch.len() == BATCH {
-            let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
-            receiver_gone = send.send(StreamEvent::Items(full)).is_err();
-        }
-    })
-    .with_context(|| format!("cannot replay {}", path.display()))?;
-    if !batch.is_empty() {
-        let _ = send.send(StreamEvent::Items(batch));
+    let mut pass = Pass {
+        path,
+        offset_ns: (start_offset_s.max(0.0) * 1e9) as u64,
+        chosen: topic.map(str::to_string),
+        failure: None,
+        messages: 0,
+        frames: 0,
+        trials: 0,
+        first_ns: None,
+        last_seen_ns: 0,
+        first_frame_ns: None,
+        last_frame_ns: 0,
+        receiver_gone: false,
+        batch: Vec::with_capacity(BATCH),
+        send,
+    };
+    let (segments, damage) = recording_io::stream_session(path, |m| pass.take(m))
+        .with_context(|| format!("cannot replay {}", path.display()))?;
+    if !pass.batch.is_empty() {
+        let _ = send.send(StreamEvent::Items(std::mem::take(&mut pass.batch)));
     }
-    if let Some(e) = failure {
+    if let Some(e) = pass.failure.take() {
         return Err(e);
     }
     if segments.len() > 1 {
         tracing::info!(segments = segments.len(), first = %path.display(), "replaying a recording in segments");
     }
-    if messages == 0 {
-        bail!(
-            "{} holds no messages (an empty recording{}); replay a recording with mocap frames",
-            path.display(),
-            if damage.is_some() { ", damaged before its first message" } else { "" }
-        );
+    pass.summary(start_offset_s, damage.map(|d| d.to_string()))
+}
+
+/// What one pass over a recording has seen so far, and the batch it is filling.
+struct Pass<'a> {
+    path: &'a Path,
+    offset_ns: u64,
+    /// The frames' channel: the one named, or the first with the frame schema.
+    chosen: Option<String>,
+    failure: Option<anyhow::Error>,
+    messages: usize,
+    frames: usize,
+    trials: usize,
+    first_ns: Option<u64>,
+    last_seen_ns: u64,
+    first_frame_ns: Option<u64>,
+    last_frame_ns: u64,
+    receiver_gone: bool,
+    batch: Vec<SourceItem>,
+    send: &'a SyncSender<StreamEvent>,
+}
+
+impl Pass<'_> {
+    /// One message of the recording: a frame or an annotation is decoded, counted and batched
+    /// (past the start offset); views and other channels are passed over.
+    fn take(&mut self, m: recording_io::MessageRef<'_>) {
+        self.messages += 1;
+        if self.failure.is_some() || self.receiver_gone {
+            return;
+        }
+        let frame_schema = TopicType::MocapFrame.type_name();
+        if self.chosen.is_none() && m.schema_name == frame_schema {
+            self.chosen = Some(m.topic.to_string());
+        }
+        let is_frames = self.chosen.as_deref() == Some(m.topic);
+        if !is_frames && m.schema_name != TopicType::TrialAnnotation.type_name() {
+            return; // views and other channels: not decoded
+        }
+        let item = match self.decode(&m, is_frames) {
+            Ok(item) => item,
+            Err(e) => {
+                self.failure = Some(e);
+                return;
+            }
+        };
+        let capture = item.capture_ns();
+        let first = *self.first_ns.get_or_insert(capture);
+        self.last_seen_ns = self.last_seen_ns.max(capture);
+        if capture < first + self.offset_ns {
+            return;
+        }
+        match item {
+            SourceItem::Frame(_) => {
+                self.frames += 1;
+                self.first_frame_ns = Some(self.first_frame_ns.map_or(capture, |f| f.min(capture)));
+                self.last_frame_ns = self.last_frame_ns.max(capture);
+            }
+            SourceItem::Trial(_) => self.trials += 1,
+        }
+        self.batch.push(item);
+        if self.batch.len() == BATCH {
+            let full = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+            self.receiver_gone = self.send.send(StreamEvent::Items(full)).is_err();
+        }
     }
-    let Some(chosen) = chosen else {
-        bail!(
-            "{} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`",
-            path.display()
-        );
-    };
-    if frames == 0 {
-        if let Some(first) = first_ns.filter(|_| offset_ns > 0) {
-            let recorded_s = (last_seen_ns - first) as f64 / 1e9;
+
+    fn decode(&self, m: &recording_io::MessageRef<'_>, is_frames: bool) -> anyhow::Result<SourceItem> {
+        let (path, index) = (self.path.display(), self.messages - 1);
+        if !is_frames {
+            let trial = TrialAnnotation::from_json_bytes(m.data)
+                .with_context(|| format!("{path}: message {index} on `{}` is not a trial annotation", m.topic))?;
+            return Ok(SourceItem::Trial(trial));
+        }
+        let frame_schema = TopicType::MocapFrame.type_name();
+        if m.schema_name != frame_schema {
+            bail!("{path}: channel `{}` has schema `{}`, expected {frame_schema}", m.topic, m.schema_name);
+        }
+        let frame = MocapFrame::from_json_bytes(m.data)
+            .with_context(|| format!("{path}: message {index} on `{}` is not a mocap frame", m.topic))?;
+        Ok(SourceItem::Frame(frame))
+    }
+
+    /// The pass's counts and span, or why the recording cannot be replayed.
+    fn summary(&self, start_offset_s: f64, damage: Option<String>) -> anyhow::Result<PassSummary> {
+        let path = self.path.display();
+        if self.messages == 0 {
             bail!(
-                "{}: start_offset_s = {start_offset_s} is past the end of the recording ({recorded_s:.1} s long)",
-                path.display()
+                "{path} holds no messages (an empty recording{}); replay a recording with mocap frames",
+                if damage.is_some() { ", damaged before its first message" } else { "" }
             );
         }
-        bail!("{}: channel `{chosen}` holds no mocap frames", path.display());
+        let Some(chosen) = &self.chosen else {
+            let frame_schema = TopicType::MocapFrame.type_name();
+            bail!("{path} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`");
+        };
+        if self.frames == 0 {
+            if let Some(first) = self.first_ns.filter(|_| self.offset_ns > 0) {
+                let recorded_s = (self.last_seen_ns - first) as f64 / 1e9;
+                bail!("{path}: start_offset_s = {start_offset_s} is past the end of the recording ({recorded_s:.1} s long)");
+            }
+            bail!("{path}: channel `{chosen}` holds no mocap frames");
+        }
+        let span = self.first_frame_ns.map_or(0, |f| self.last_frame_ns - f);
+        let period = if self.frames > 1 { span / (self.frames as u64 - 1) } else { 0 };
+        Ok(PassSummary { frames: self.frames, trials: self.trials, pass_ns: span + period, damage })
     }
-    let span = first_frame_ns.map_or(0, |f| last_frame_ns - f);
-    let period = if frames > 1 { span / (frames as u64 - 1) } else { 0 };
-    Ok(PassSummary { frames, trials, pass_ns: span + period, damage: damage.map(|d| d.to_string()) })
 }
 
 /// Every item of one pass of `path`, in capture order (the stream drained; for tests and

@@ -88,6 +88,33 @@ impl Silence {
     }
 }
 
+/// Topics that stream (not trial annotations or a controller's rate-limited commands) and
+/// come in from another host: a second without one means the writer or the way to it is gone.
+pub fn streamed_topics(topics: &[(String, TopicType, bool)]) -> Vec<String> {
+    topics
+        .iter()
+        .filter(|(_, ty, outgoing)| {
+            !outgoing && !matches!(ty, TopicType::TrialAnnotation | TopicType::ControllerCommand)
+        })
+        .map(|(topic, _, _)| topic.clone())
+        .collect()
+}
+
+/// The alert for something gone silent: a peer host's link (`host <name>`) or a topic.
+pub fn silence_alert(config: &Config, what: &str) -> String {
+    let endpoints = config.connect.join(", ");
+    match what.strip_prefix("host ") {
+        Some(peer) => format!(
+            "host `{}`: the link of host `{peer}` has not been heard for 1 s (at {endpoints}); this host keeps running",
+            config.host
+        ),
+        None => format!(
+            "host `{}`: no samples on {what} for 1 s; check that the host writing it runs its part (`mpf run ... --host NAME`) and that {endpoints} is reachable",
+            config.host
+        ),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,9 +1,8 @@
 //! `mpf-zenoh-link`: started by the launcher of one host's part of a graph; see the library.
 
-use bus_types::TopicType;
-use mpf_zenoh_link::{Change, Config, Silence, DESCRIPTOR};
+use mpf_zenoh_link::{silence_alert, streamed_topics, Change, Config, Silence, DESCRIPTOR};
 use node_kit::zenoh_link::ZenohLink;
-use node_kit::{Next, Waitable, Wake};
+use node_kit::{Next, NodeContext, Waitable, Wake};
 use std::time::{Duration, Instant};
 
 /// How long the link waits for its peers before the graph starts anyway.
@@ -16,48 +15,12 @@ fn main() -> std::process::ExitCode {
         let mut link =
             ZenohLink::open(&ctx.domain(), &config.run, &config.host, &config.listen, &config.connect, &topics)?;
         tracing::info!(host = %config.host, listen = ?config.listen, connect = ?config.connect, outgoing = ?config.outgoing, incoming = ?config.incoming, "link open");
-        // Bridges up on both sides before this host's sources start (the launcher starts them
-        // once this node is ready), so the first samples cross too.
-        let peers_expected = !config.connect.is_empty();
-        let waited = Instant::now();
-        loop {
-            link.step()?;
-            let peers_up = link.peers().any(|(_, _, bridged)| bridged) || !peers_expected;
-            if link.bridged() && peers_up {
-                // The peers' subscriptions reach this session's routing a moment after their
-                // manifests: give them that moment before the sources start.
-                let settle = Instant::now();
-                while settle.elapsed() < Duration::from_millis(300) {
-                    link.step()?;
-                    std::thread::sleep(Duration::from_millis(5));
-                }
-                tracing::info!(after_ms = waited.elapsed().as_millis() as u64, "link and peers up");
-                break;
-            }
-            if waited.elapsed() >= PEER_WAIT {
-                ctx.alert(&format!(
-                    "host `{}`: no peer host's link answered within {} s (connecting to {}); the graph starts and the link keeps trying: start the other hosts' parts (`mpf run ... --host NAME`) and check that the address is reachable",
-                    config.host,
-                    PEER_WAIT.as_secs(),
-                    config.connect.join(", ")
-                ));
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        wait_for_peers(&ctx, &mut link, &config)?;
         let inboxes = ctx.subscribe_all()?;
         let incoming: Vec<usize> =
             (0..inboxes.len()).filter(|i| config.incoming.iter().any(|t| t == inboxes[*i].topic())).collect();
         let waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
-        // Topics that stream (not trial annotations or a controller's rate-limited commands):
-        // a second without one means the writer or the way to it is gone.
-        let streamed: Vec<String> = topics
-            .iter()
-            .filter(|(_, ty, outgoing)| {
-                !outgoing && !matches!(ty, TopicType::TrialAnnotation | TopicType::ControllerCommand)
-            })
-            .map(|(topic, _, _)| topic.clone())
-            .collect();
+        let streamed = streamed_topics(&topics);
         let mut silence = Silence::default();
         let mut last_tick = Instant::now();
         ctx.run(&waitables, |wake| {
@@ -76,31 +39,8 @@ fn main() -> std::process::ExitCode {
             if last_tick.elapsed() >= Duration::from_millis(100) {
                 let dt = last_tick.elapsed();
                 last_tick = Instant::now();
-                let heard: Vec<String> = link
-                    .peers()
-                    .filter(|(_, age, _)| *age < Duration::from_millis(300))
-                    .map(|(host, _, _)| peer_name(host))
-                    .collect();
-                for peer in &heard {
-                    if let Some(Change::Resumed(peer, after)) = silence.heard(peer) {
-                        tracing::info!(%peer, silent_ms = after.as_millis() as u64, "peer back");
-                    }
-                }
-                let peers: Vec<String> = link.peers().map(|(host, _, _)| peer_name(host)).collect();
-                let watched = streamed.iter().map(String::as_str).chain(peers.iter().map(String::as_str));
-                for change in silence.tick(watched, dt) {
-                    let Change::WentSilent(what) = change else { continue };
-                    let endpoints = config.connect.join(", ");
-                    ctx.alert(&match what.strip_prefix("host ") {
-                        Some(peer) => format!(
-                            "host `{}`: the link of host `{peer}` has not been heard for 1 s (at {endpoints}); this host keeps running",
-                            config.host
-                        ),
-                        None => format!(
-                            "host `{}`: no samples on {what} for 1 s; check that the host writing it runs its part (`mpf run ... --host NAME`) and that {endpoints} is reachable",
-                            config.host
-                        ),
-                    });
+                for what in watch_peers(&link, &mut silence, &streamed, dt) {
+                    ctx.alert(&silence_alert(&config, &what));
                 }
             }
             Ok(if wake == Wake::Shutdown { Next::Stop } else { Next::WaitFor(Duration::from_micros(500)) })
@@ -113,6 +53,65 @@ fn main() -> std::process::ExitCode {
         link.close();
         Ok(())
     })
+}
+
+/// Bridges up on both sides before this host's sources start (the launcher starts them once
+/// this node is ready), so the first samples cross too; after [`PEER_WAIT`] the graph starts
+/// anyway, with an alert, and the link keeps trying.
+fn wait_for_peers(
+    ctx: &NodeContext<node_kit::IpcService>,
+    link: &mut ZenohLink,
+    config: &Config,
+) -> anyhow::Result<()> {
+    let peers_expected = !config.connect.is_empty();
+    let waited = Instant::now();
+    loop {
+        link.step()?;
+        let peers_up = link.peers().any(|(_, _, bridged)| bridged) || !peers_expected;
+        if link.bridged() && peers_up {
+            // The peers' subscriptions reach this session's routing a moment after their
+            // manifests: give them that moment before the sources start.
+            let settle = Instant::now();
+            while settle.elapsed() < Duration::from_millis(300) {
+                link.step()?;
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            tracing::info!(after_ms = waited.elapsed().as_millis() as u64, "link and peers up");
+            return Ok(());
+        }
+        if waited.elapsed() >= PEER_WAIT {
+            ctx.alert(&format!(
+                "host `{}`: no peer host's link answered within {} s (connecting to {}); the graph starts and the link keeps trying: start the other hosts' parts (`mpf run ... --host NAME`) and check that the address is reachable",
+                config.host,
+                PEER_WAIT.as_secs(),
+                config.connect.join(", ")
+            ));
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// One tick of the silence watch: peers heard lately are marked heard; what went silent (a
+/// streamed topic, or `host <name>`) is returned.
+fn watch_peers(link: &ZenohLink, silence: &mut Silence, streamed: &[String], dt: Duration) -> Vec<String> {
+    for (host, age, _) in link.peers() {
+        if age < Duration::from_millis(300) {
+            if let Some(Change::Resumed(peer, after)) = silence.heard(&peer_name(host)) {
+                tracing::info!(%peer, silent_ms = after.as_millis() as u64, "peer back");
+            }
+        }
+    }
+    let peers: Vec<String> = link.peers().map(|(host, _, _)| peer_name(host)).collect();
+    let watched = streamed.iter().map(String::as_str).chain(peers.iter().map(String::as_str));
+    silence
+        .tick(watched, dt)
+        .into_iter()
+        .filter_map(|change| match change {
+            Change::WentSilent(what) => Some(what),
+            _ => None,
+        })
+        .collect()
 }
 
 fn peer_name(host: &str) -> String {
