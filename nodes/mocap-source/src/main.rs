@@ -10,18 +10,8 @@ fn main() -> std::process::ExitCode {
         let mocap = ctx.output(&mpf_mocap_source::MOCAP)?;
         let trials = ctx.optional_output(&mpf_mocap_source::TRIALS)?;
         let feed_config = match config {
-            Config::Natnet(c) => {
-                // Live frames are published as they arrive; Motive carries no trial annotations.
-                let mut source = NatNetSource::new(c)?;
-                ctx.run(&[], |_wake| {
-                    for frame in source.poll()? {
-                        mocap.send(frame, now_ns())?;
-                    }
-                    Ok(if source.finished() { Next::Stop } else { Next::WaitFor(std::time::Duration::ZERO) })
-                })?;
-                source.report();
-                return Ok(());
-            }
+            // Live frames are published as they arrive; Motive carries no trial annotations.
+            Config::Natnet(c) => return stream_natnet(&ctx, c, &mocap),
             Config::Replay(c) => mpf_mocap_source::FeedConfig::Replay(c),
             Config::Synthetic(c) => mpf_mocap_source::FeedConfig::Synthetic(c),
         };
@@ -75,13 +65,36 @@ fn main() -> std::process::ExitCode {
             })?;
         }
         if let (Some(damage), Some(dir)) = (feed.damage(), ctx.summary_dir()) {
-            // Said at exit by `mpf run` (it prints every summary), not only in this node's log.
-            std::fs::create_dir_all(&dir)?;
-            let text = format!("## Replay source (`{}`)\n\n**Damaged recording**: {damage}. `mpf recover FILE` rewrites the intact part as a complete file.\n", ctx.spec.node_id);
-            std::fs::write(dir.join(format!("{}.md", ctx.spec.node_id)), text)?;
+            write_damage_summary(&dir, &ctx.spec.node_id, &damage.to_string())?;
         }
         let frames_sent = feed.frames_released();
         tracing::info!(frames = frames_sent, "source finished");
         Ok(())
     })
+}
+
+/// The NatNet backend: frames as Motive streams them, until the client reports the end.
+fn stream_natnet(
+    ctx: &node_kit::NodeContext<node_kit::IpcService>,
+    config: mpf_mocap_source::NatNetConfig,
+    mocap: &node_kit::Outbox<node_kit::IpcService, bus_types::MocapFrame>,
+) -> anyhow::Result<()> {
+    let mut source = NatNetSource::new(config)?;
+    ctx.run(&[], |_wake| {
+        for frame in source.poll()? {
+            mocap.send(frame, now_ns())?;
+        }
+        Ok(if source.finished() { Next::Stop } else { Next::WaitFor(std::time::Duration::ZERO) })
+    })?;
+    source.report();
+    Ok(())
+}
+
+/// A damaged recording is said at exit by `mpf run` (it prints every summary), not only in
+/// this node's log.
+fn write_damage_summary(dir: &std::path::Path, node: &str, damage: &str) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let text = format!("## Replay source (`{node}`)\n\n**Damaged recording**: {damage}. `mpf recover FILE` rewrites the intact part as a complete file.\n");
+    std::fs::write(dir.join(format!("{node}.md")), text)?;
+    Ok(())
 }

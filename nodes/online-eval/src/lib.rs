@@ -316,6 +316,13 @@ impl OnlineEvaluation {
             self.percentile_us(0.5),
             self.percentile_us(0.99)
         );
+        self.write_tenths(&mut md);
+        self.write_per_trial(&mut md);
+        md
+    }
+
+    /// The table of the reach by tenth: single-frame and fused scores.
+    fn write_tenths(&self, md: &mut String) {
         let _ = writeln!(md, "| reach progress | predictions | pre-shape right % | error distance cm | fused pre-shape right % | fused error cm | fused error deg | time-to-contact error ms |");
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
         for (i, t) in self.by_tenth.iter().enumerate() {
@@ -337,6 +344,10 @@ impl OnlineEvaluation {
                 fused.time_to_contact_error_ms().map(|v| format!("{v:.0}")).unwrap_or_else(|| "-".into())
             );
         }
+    }
+
+    /// The first trials scored, one line each.
+    fn write_per_trial(&self, md: &mut String) {
         let catalogue = object_catalogue::Catalogue::ycb();
         let scored_trials: Vec<(usize, &TrialScore)> =
             self.per_trial.iter().enumerate().filter(|(_, s)| s.predictions > 0).collect();
@@ -370,7 +381,6 @@ impl OnlineEvaluation {
                 let _ = writeln!(md, "\n({} more trials in the totals above.)", scored_trials.len() - TRIALS_LISTED);
             }
         }
-        md
     }
 }
 
