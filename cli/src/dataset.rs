@@ -75,110 +75,138 @@ pub fn data_label(paths: &[std::path::PathBuf]) -> String {
 pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::ProgressBar) -> anyhow::Result<Dataset> {
     let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
-    let mut pending: Vec<Pending> = Vec::new();
-    let mut points = Vec::new();
-    let mut tracks = Vec::new();
-    let mut skipped = Vec::new();
-    let mut trials = 0usize;
-    let mut frames = 0u64;
+    let mut field = FieldBuilder::new(options);
     let mut failure: Option<anyhow::Error> = None;
-    let finish =
-        |trial: Pending, points: &mut Vec<FieldPoint>, tracks: &mut Vec<ReachTrack>, skipped: &mut Vec<FieldSkip>| {
-            let annotation = trial.annotation;
-            let data = TrialData {
-                trial: annotation.trial,
-                subject: annotation.subject,
-                object_id: annotation.object_id,
-                preshape: annotation.preshape,
-                frames: trial.frames,
-            };
-            match trial_points(&data, options) {
-                Ok(p) => {
-                    tracks.push(ReachTrack {
-                        trial: annotation.trial,
-                        subject: annotation.subject,
-                        object_id: annotation.object_id,
-                        preshape: annotation.preshape,
-                        reach_start_ns: annotation.reach_start_ns,
-                        contact_ns: annotation.contact_ns,
-                        grasp: p[0].grasp,
-                        samples: trial.track,
-                    });
-                    points.extend(p);
-                }
-                Err(skip) => skipped.push(skip),
-            }
-        };
     // Every segment of the recording, when a logger rolled over or restarted while recording it.
     let (segments, hashes, damage) = recording_io::stream_session_hashed(path, |message| {
-        let (schema, payload) = (message.schema_name, message.data);
         if failure.is_some() {
             return;
         }
-        if schema == trial_schema {
-            match TrialAnnotation::from_json_bytes(payload) {
-                Ok(a) => {
-                    pending.push(Pending { annotation: a, frames: Vec::new(), track: Vec::new() });
-                    trials += 1;
+        let taken = if message.schema_name == trial_schema {
+            TrialAnnotation::from_json_bytes(message.data)
+                .map(|a| {
+                    field.on_annotation(a);
                     progress.inc(1);
-                }
-                Err(e) => {
-                    failure = Some(
-                        anyhow::Error::from(e).context(format!("{}: a trial annotation is not valid", path.display())),
-                    )
-                }
-            }
-        } else if schema == frame_schema {
-            let frame = match MocapFrame::from_json_bytes(payload) {
-                Ok(f) => {
-                    frames += 1;
-                    f
-                }
-                Err(e) => {
-                    failure =
-                        Some(anyhow::Error::from(e).context(format!("{}: a mocap frame is not valid", path.display())));
-                    return;
-                }
-            };
-            let t = frame.trace.capture_ns;
-            let mut i = 0;
-            while i < pending.len() {
-                let trial = &mut pending[i];
-                let annotation = &trial.annotation;
-                if t >= annotation.reach_start_ns && t <= annotation.contact_ns {
-                    trial.frames.push(frame);
-                }
-                if t + TRACK_LEAD_NS >= annotation.reach_start_ns
-                    && t >= annotation.rest_start_ns
-                    && t <= annotation.contact_ns
-                {
-                    trial.track.push((t, hand_in_object(&frame, options)));
-                }
-                if t > annotation.contact_ns {
-                    let trial = pending.remove(i);
-                    finish(trial, &mut points, &mut tracks, &mut skipped);
-                } else {
-                    i += 1;
-                }
-            }
-        }
+                })
+                .map_err(|e| {
+                    anyhow::Error::from(e).context(format!("{}: a trial annotation is not valid", path.display()))
+                })
+        } else if message.schema_name == frame_schema {
+            MocapFrame::from_json_bytes(message.data)
+                .map(|frame| field.on_frame(&frame))
+                .map_err(|e| anyhow::Error::from(e).context(format!("{}: a mocap frame is not valid", path.display())))
+        } else {
+            Ok(())
+        };
+        failure = taken.err();
     })
     .with_context(|| format!("cannot read {}", path.display()))?;
     if let Some(e) = failure {
         return Err(e);
     }
-    for trial in pending.drain(..) {
-        finish(trial, &mut points, &mut tracks, &mut skipped);
-    }
-    if trials == 0 {
+    if field.trials == 0 {
         bail!("{} has no trial annotations (schema {trial_schema}); the field needs to know which grasp each reach ended in — record with `mpf synth`, or annotate the trials of a real session", path.display());
     }
-    // The dataset is every segment: a model names all of them (hashed in the reading pass).
-    let hash = hashes.join("+");
     if segments.len() > 1 {
         tracing::info!(segments = segments.len(), first = %path.display(), "read a recording in segments");
     }
-    Ok(Dataset { points, tracks, trials, frames, skipped, hash, damage: damage.map(|d| d.to_string()) })
+    // The dataset is every segment: a model names all of them (hashed in the reading pass).
+    Ok(field.into_dataset(hashes.join("+"), damage.map(|d| d.to_string())))
+}
+
+/// The field as a recording streams past: trials announced and not yet past contact collect
+/// their frames; a trial past contact becomes field points and a reach track.
+struct FieldBuilder<'o> {
+    options: &'o FieldOptions,
+    pending: Vec<Pending>,
+    points: Vec<FieldPoint>,
+    tracks: Vec<ReachTrack>,
+    skipped: Vec<FieldSkip>,
+    trials: usize,
+    frames: u64,
+}
+
+impl<'o> FieldBuilder<'o> {
+    fn new(options: &'o FieldOptions) -> Self {
+        Self {
+            options,
+            pending: Vec::new(),
+            points: Vec::new(),
+            tracks: Vec::new(),
+            skipped: Vec::new(),
+            trials: 0,
+            frames: 0,
+        }
+    }
+
+    fn on_annotation(&mut self, annotation: TrialAnnotation) {
+        self.pending.push(Pending { annotation, frames: Vec::new(), track: Vec::new() });
+        self.trials += 1;
+    }
+
+    /// A frame goes to every pending trial whose reach (or track lead-in) it falls in; a trial
+    /// it is past the contact of is finished.
+    fn on_frame(&mut self, frame: &MocapFrame) {
+        self.frames += 1;
+        let t = frame.trace.capture_ns;
+        let mut i = 0;
+        while i < self.pending.len() {
+            let trial = &mut self.pending[i];
+            let annotation = &trial.annotation;
+            if t >= annotation.reach_start_ns && t <= annotation.contact_ns {
+                trial.frames.push(*frame);
+            }
+            if t + TRACK_LEAD_NS >= annotation.reach_start_ns
+                && t >= annotation.rest_start_ns
+                && t <= annotation.contact_ns
+            {
+                trial.track.push((t, hand_in_object(frame, self.options)));
+            }
+            if t > annotation.contact_ns {
+                let trial = self.pending.remove(i);
+                self.finish(trial);
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    /// A trial's frames as field points and its reach track, or the reason it was skipped.
+    fn finish(&mut self, trial: Pending) {
+        let annotation = trial.annotation;
+        let data = TrialData {
+            trial: annotation.trial,
+            subject: annotation.subject,
+            object_id: annotation.object_id,
+            preshape: annotation.preshape,
+            frames: trial.frames,
+        };
+        match trial_points(&data, self.options) {
+            Ok(p) => {
+                self.tracks.push(ReachTrack {
+                    trial: annotation.trial,
+                    subject: annotation.subject,
+                    object_id: annotation.object_id,
+                    preshape: annotation.preshape,
+                    reach_start_ns: annotation.reach_start_ns,
+                    contact_ns: annotation.contact_ns,
+                    grasp: p[0].grasp,
+                    samples: trial.track,
+                });
+                self.points.extend(p);
+            }
+            Err(skip) => self.skipped.push(skip),
+        }
+    }
+
+    /// Every trial finished (those still pending at the end of the recording too).
+    fn into_dataset(mut self, hash: String, damage: Option<String>) -> Dataset {
+        for trial in std::mem::take(&mut self.pending) {
+            self.finish(trial);
+        }
+        let Self { points, tracks, trials, frames, skipped, .. } = self;
+        Dataset { points, tracks, trials, frames, skipped, hash, damage }
+    }
 }
 
 /// Points grouped by object, restricted to `wanted` (names) if any.

@@ -62,91 +62,9 @@ pub fn write(out_dir: &Path, rows: &[ReachRow], score_every: usize) -> anyhow::R
             "{} reaches; the onset detector missed {} of them (their frames are scored with the single-frame answer). Sequence model training: {:.0} s.\n",
             e.trials, e.onset_missed, row.sequence_seconds
         );
-        let _ = writeln!(md, "| method | pre-shape % | pre-shape % from 50 % | error cm (all) | error cm at 50 % | error cm last tenth | deg at 50 % | deg last tenth | ECE |");
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
-        for (name, m) in METHODS.iter().zip(&e.methods) {
-            let all = m.overall();
-            let ece = if m.reliability.count() > 0 {
-                format!("{:.3}", m.reliability.expected_calibration_error())
-            } else {
-                "-".into()
-            };
-            let _ = writeln!(
-                md,
-                "| {name} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {ece} |",
-                pct(all.preshape_accuracy()),
-                pct(m.from_tenth(5).preshape_accuracy()),
-                all.error_cm(),
-                m.by_tenth[5].error_cm(),
-                m.by_tenth[9].error_cm(),
-                m.by_tenth[5].rotation_deg(),
-                m.by_tenth[9].rotation_deg(),
-            );
-            for (tenth, t) in m.by_tenth.iter().enumerate() {
-                let _ = writeln!(
-                    csv,
-                    "{},{name},{tenth},{},{:.4},{:.3},{:.2}",
-                    row.stem,
-                    t.samples,
-                    t.preshape_accuracy(),
-                    t.error_cm(),
-                    t.rotation_deg()
-                );
-            }
-        }
-        let _ = writeln!(md, "\nThe commit rule (fused pre-shape), per reach: committed by contact, committed pre-shape right at contact (a reach never committed counts as wrong), median progress of the first commit (never committed = 100 %), flips after the commit.\n");
-        let _ =
-            writeln!(md, "| rule | reaches | committed % | committed right % | median commit at | flips per reach |");
-        let _ = writeln!(md, "|---|---|---|---|---|---|");
-        commit_line(&mut md, "configured", &e.commit);
-        if e.commit_sequence.trials > 0 {
-            commit_line(&mut md, "configured, on the sequence model", &e.commit_sequence);
-        }
-        for (config, score) in &e.sweep {
-            commit_line(&mut md, &format!("confidence >= {}, held {} s", config.confidence, config.hold_s), score);
-        }
-        for (config, score) in &e.sweep_sequence {
-            let rule = format!("on the sequence model, confidence >= {}, held {} s", config.confidence, config.hold_s);
-            commit_line(&mut md, &rule, score);
-        }
-        let _ = writeln!(
-            md,
-            "\n| method | {} |",
-            (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | ")
-        );
-        let _ = writeln!(md, "|---|{}", "---|".repeat(10));
-        for (name, m) in METHODS.iter().zip(&e.methods) {
-            let _ = writeln!(
-                md,
-                "| {name} pre-shape % | {} |",
-                m.by_tenth.iter().map(|t| pct(t.preshape_accuracy())).collect::<Vec<_>>().join(" | ")
-            );
-        }
-        for (name, m) in METHODS.iter().zip(&e.methods) {
-            let _ = writeln!(
-                md,
-                "| {name} error cm | {} |",
-                m.by_tenth.iter().map(|t| format!("{:.2}", t.error_cm())).collect::<Vec<_>>().join(" | ")
-            );
-        }
-        for (name, m) in METHODS.iter().zip(&e.methods) {
-            let _ = writeln!(
-                md,
-                "| {name} error deg | {} |",
-                m.by_tenth.iter().map(|t| format!("{:.1}", t.rotation_deg())).collect::<Vec<_>>().join(" | ")
-            );
-        }
-        // Only the sequence head estimates the time to contact (the fused variant shares it).
-        for (name, m) in METHODS.iter().zip(&e.methods).filter(|(n, _)| **n == "sequence") {
-            if m.overall().time_to_contact_error_ms().is_some() {
-                let cells: Vec<String> = m
-                    .by_tenth
-                    .iter()
-                    .map(|t| t.time_to_contact_error_ms().map(|v| format!("{v:.0}")).unwrap_or("-".into()))
-                    .collect();
-                let _ = writeln!(md, "| {name} time-to-contact error ms | {} |", cells.join(" | "));
-            }
-        }
+        method_table(&mut md, &mut csv, row);
+        commit_table(&mut md, e);
+        tenths_table(&mut md, e);
         write_plots(out_dir, row)?;
         let s = &row.stem;
         let _ = writeln!(md, "\n![pre-shape accuracy]({s}_preshape.svg) ![wrist error cm]({s}_error_cm.svg)\n![wrist error deg]({s}_error_deg.svg) ![commit curve]({s}_commit.svg) ![reliability]({s}_reliability.svg)\n");
@@ -154,6 +72,103 @@ pub fn write(out_dir: &Path, rows: &[ReachRow], score_every: usize) -> anyhow::R
     std::fs::write(out_dir.join("reach.md"), &md)?;
     std::fs::write(out_dir.join("reach.csv"), &csv)?;
     Ok(md)
+}
+
+/// Every method's headline figures (and their rows of reach.csv).
+fn method_table(md: &mut String, csv: &mut String, row: &ReachRow) {
+    let e = row.eval;
+    let _ = writeln!(md, "| method | pre-shape % | pre-shape % from 50 % | error cm (all) | error cm at 50 % | error cm last tenth | deg at 50 % | deg last tenth | ECE |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    for (name, m) in METHODS.iter().zip(&e.methods) {
+        let all = m.overall();
+        let ece = if m.reliability.count() > 0 {
+            format!("{:.3}", m.reliability.expected_calibration_error())
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {ece} |",
+            pct(all.preshape_accuracy()),
+            pct(m.from_tenth(5).preshape_accuracy()),
+            all.error_cm(),
+            m.by_tenth[5].error_cm(),
+            m.by_tenth[9].error_cm(),
+            m.by_tenth[5].rotation_deg(),
+            m.by_tenth[9].rotation_deg(),
+        );
+        for (tenth, t) in m.by_tenth.iter().enumerate() {
+            let _ = writeln!(
+                csv,
+                "{},{name},{tenth},{},{:.4},{:.3},{:.2}",
+                row.stem,
+                t.samples,
+                t.preshape_accuracy(),
+                t.error_cm(),
+                t.rotation_deg()
+            );
+        }
+    }
+}
+
+/// The commit rule as configured and across its sweep.
+fn commit_table(md: &mut String, e: &ReachEvaluation) {
+    let _ = writeln!(md, "\nThe commit rule (fused pre-shape), per reach: committed by contact, committed pre-shape right at contact (a reach never committed counts as wrong), median progress of the first commit (never committed = 100 %), flips after the commit.\n");
+    let _ = writeln!(md, "| rule | reaches | committed % | committed right % | median commit at | flips per reach |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    commit_line(md, "configured", &e.commit);
+    if e.commit_sequence.trials > 0 {
+        commit_line(md, "configured, on the sequence model", &e.commit_sequence);
+    }
+    for (config, score) in &e.sweep {
+        commit_line(md, &format!("confidence >= {}, held {} s", config.confidence, config.hold_s), score);
+    }
+    for (config, score) in &e.sweep_sequence {
+        let rule = format!("on the sequence model, confidence >= {}, held {} s", config.confidence, config.hold_s);
+        commit_line(md, &rule, score);
+    }
+}
+
+/// Every method by tenth of the reach: pre-shape accuracy, wrist error, time to contact.
+fn tenths_table(md: &mut String, e: &ReachEvaluation) {
+    let _ = writeln!(
+        md,
+        "\n| method | {} |",
+        (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | ")
+    );
+    let _ = writeln!(md, "|---|{}", "---|".repeat(10));
+    for (name, m) in METHODS.iter().zip(&e.methods) {
+        let _ = writeln!(
+            md,
+            "| {name} pre-shape % | {} |",
+            m.by_tenth.iter().map(|t| pct(t.preshape_accuracy())).collect::<Vec<_>>().join(" | ")
+        );
+    }
+    for (name, m) in METHODS.iter().zip(&e.methods) {
+        let _ = writeln!(
+            md,
+            "| {name} error cm | {} |",
+            m.by_tenth.iter().map(|t| format!("{:.2}", t.error_cm())).collect::<Vec<_>>().join(" | ")
+        );
+    }
+    for (name, m) in METHODS.iter().zip(&e.methods) {
+        let _ = writeln!(
+            md,
+            "| {name} error deg | {} |",
+            m.by_tenth.iter().map(|t| format!("{:.1}", t.rotation_deg())).collect::<Vec<_>>().join(" | ")
+        );
+    }
+    // Only the sequence head estimates the time to contact (the fused variant shares it).
+    for (name, m) in METHODS.iter().zip(&e.methods).filter(|(n, _)| **n == "sequence") {
+        if m.overall().time_to_contact_error_ms().is_some() {
+            let cells: Vec<String> = m
+                .by_tenth
+                .iter()
+                .map(|t| t.time_to_contact_error_ms().map(|v| format!("{v:.0}")).unwrap_or("-".into()))
+                .collect();
+            let _ = writeln!(md, "| {name} time-to-contact error ms | {} |", cells.join(" | "));
+        }
+    }
 }
 
 fn by_tenth(e: &ReachEvaluation, value: impl Fn(&reach::score::Tenth) -> f64) -> Vec<Series> {
