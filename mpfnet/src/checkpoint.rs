@@ -305,6 +305,17 @@ impl ModelFile {
     }
 
     /// Reads and checks a file: every dimension must chain, and match the input kind.
+    ///
+    /// ```no_run
+    /// use mpfnet::checkpoint::ModelFile;
+    ///
+    /// let model = ModelFile::load(std::path::Path::new("models/mpfnet-7d-k100.safetensors"))?;
+    /// let mug = model.object(13).expect("the model knows the mug");
+    /// let mut scratch = (Vec::new(), Vec::new());
+    /// let logits = mug.network.forward_one(&mug.normalise(&[0.0; 7]), &mut scratch);
+    /// assert_eq!(logits.len(), mug.classes());
+    /// # Ok::<(), mpfnet::checkpoint::CheckpointError>(())
+    /// ```
     pub fn load(path: &Path) -> Result<ModelFile, CheckpointError> {
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
         Self::from_bytes(&bytes).map_err(|e| match e {

@@ -466,6 +466,32 @@ where
 /// The whole `main` of a node binary: reads `--spec FILE` (or `MPF_NODE_SPEC`), sets up
 /// tracing, joins the bus and calls `body`; errors are logged with their chain and give exit
 /// code 1.
+///
+/// A node that turns each mocap frame into a hand sample (its ports declared once, as its
+/// descriptor lists them):
+///
+/// ```no_run
+/// use bus_types::{HandInObject, MocapFrame};
+/// use node_kit::Next;
+/// use pipeline_spec::{In, Out};
+///
+/// const FRAMES: In<MocapFrame> = In::new("mocap");
+/// const HANDS: Out<HandInObject> = Out::new("hand");
+///
+/// fn main() -> std::process::ExitCode {
+///     node_kit::run_node("my-kind", |ctx| {
+///         let frames = ctx.input(&FRAMES)?;
+///         let hands = ctx.output(&HANDS)?;
+///         ctx.run(&[&frames], |_wake| {
+///             while let Some(frame) = frames.receive()? {
+///                 let hand = HandInObject { trace: frame.sample.trace, ..Default::default() };
+///                 hands.send(hand, frame.recv_ns)?;
+///             }
+///             Ok(Next::Wait)
+///         })
+///     })
+/// }
+/// ```
 pub fn run_node(kind: &str, body: impl FnOnce(NodeContext<IpcService>) -> anyhow::Result<()>) -> ExitCode {
     crate::logging::init_tracing();
     let result = (|| {

@@ -137,6 +137,17 @@ fn damage_of(path: &Path, delivered: Result<usize, (usize, mcap::McapError)>) ->
 /// file is mapped and read once, and what the reader has passed leaves memory, so resident
 /// memory stays flat whatever the file's size. Returns the damage, if the file broke off
 /// (everything before it was delivered).
+///
+/// ```no_run
+/// let mut frames = 0;
+/// let damage = recording_io::stream_messages(std::path::Path::new("recordings/small.mcap"), |m| {
+///     if m.schema_name == "mpf.MocapFrame.v1" {
+///         frames += 1;
+///     }
+/// })?;
+/// println!("{frames} frames{}", damage.map(|d| format!(", then damage: {d}")).unwrap_or_default());
+/// # Ok::<(), recording_io::ReadError>(())
+/// ```
 pub fn stream_messages(path: &Path, on_message: impl FnMut(MessageRef<'_>)) -> Result<Option<ReadError>, ReadError> {
     stream_mapped(path, on_message, false).map(|(damage, _)| damage)
 }
