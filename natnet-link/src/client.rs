@@ -67,6 +67,8 @@ pub enum ClientError {
     NoServerInfo { server: Ipv4Addr, port: u16, timeout: Duration },
     #[error("no model definitions from Motive at {server} within {timeout:?}")]
     NoModelDef { server: Ipv4Addr, timeout: Duration },
+    #[error(transparent)]
+    Version(#[from] crate::wire::VersionError),
     #[error("{0}")]
     Unsupported(String),
 }
@@ -252,7 +254,7 @@ impl NatNetClient {
         let mut buffer = vec![0u8; MAX_DATAGRAM + 1];
         let info = await_server_info(&command, server, options, config, &mut buffer)?;
         let version = options.stream_version(&info);
-        let mut decoder = StreamDecoder::new(version).map_err(ClientError::Unsupported)?;
+        let mut decoder = StreamDecoder::new(version)?;
         tracing::info!(
             app = %info.application_name,
             app_version = %info.server_version,

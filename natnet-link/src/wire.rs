@@ -52,28 +52,39 @@ impl WireCounts {
     }
 }
 
+/// A NatNet version this client cannot use, or text that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum VersionError {
+    #[error(
+        "NatNet bitstream {major}.{minor} is not supported (3.0 to 4.x are); set Motive's streaming \
+         bitstream version, or request one with `bitstream = \"4.1\"`"
+    )]
+    Unsupported { major: u8, minor: u8 },
+    #[error("`{0}` is not a NatNet version; write it as 4.1 or 3.1.0.0")]
+    NotAVersion(String),
+    #[error("the natnet crate has no decoder for this bitstream: {0}")]
+    NoDecoder(String),
+}
+
 /// The bitstream layout used to read a server's version: 3.0-4.1 as they are, 4.2 and later
 /// 4.x as 4.1 (the SDK reads them alike; only model definitions grew).
-pub fn layout_for(reported: Version) -> Result<Version, String> {
+pub fn layout_for(reported: Version) -> Result<Version, VersionError> {
     match (reported.major, reported.minor) {
         (3, 0 | 1) | (4, 0 | 1) => Ok(reported),
         (4, _) => Ok(Version::new(4, 1, 0, 0)),
-        (major, minor) => Err(format!(
-            "NatNet bitstream {major}.{minor} is not supported (3.0 to 4.x are); set Motive's streaming \
-             bitstream version, or request one with `bitstream = \"4.1\"`"
-        )),
+        (major, minor) => Err(VersionError::Unsupported { major, minor }),
     }
 }
 
 /// Parses `"4.1"` or `"3.1.0.0"`.
-pub fn parse_version(text: &str) -> Result<Version, String> {
+pub fn parse_version(text: &str) -> Result<Version, VersionError> {
     let parts: Vec<&str> = text.trim().split('.').collect();
     if parts.len() < 2 || parts.len() > 4 {
-        return Err(format!("`{text}` is not a NatNet version; write it as 4.1 or 3.1.0.0"));
+        return Err(VersionError::NotAVersion(text.to_string()));
     }
     let mut bytes = [0u8; 4];
     for (slot, part) in bytes.iter_mut().zip(&parts) {
-        *slot = part.parse().map_err(|_| format!("`{text}` is not a NatNet version; write it as 4.1 or 3.1.0.0"))?;
+        *slot = part.parse().map_err(|_| VersionError::NotAVersion(text.to_string()))?;
     }
     Ok(Version::from_bytes(bytes))
 }
@@ -99,9 +110,9 @@ pub struct StreamDecoder {
 
 impl StreamDecoder {
     /// A decoder for a server reporting bitstream `reported`.
-    pub fn new(reported: Version) -> Result<Self, String> {
+    pub fn new(reported: Version) -> Result<Self, VersionError> {
         let layout = layout_for(reported)?;
-        let decoder = Decoder::new(layout).map_err(|e| e.to_string())?;
+        let decoder = Decoder::new(layout).map_err(|e| VersionError::NoDecoder(e.to_string()))?;
         Ok(Self {
             frames: decoder.with_policy(ParsePolicy::Strict),
             model_defs: decoder.with_policy(ParsePolicy::Compatible),

@@ -138,7 +138,7 @@ fn frames_of_3_1_and_4_1_decode_field_by_field() {
     // 4.2 and 4.3 frames are laid out like 4.1.
     check_frame(Version::new(4, 3, 0, 0), &frame_packet(true));
     assert_eq!(layout_for(Version::new(4, 2, 0, 0)).unwrap(), Version::new(4, 1, 0, 0));
-    assert!(layout_for(Version::new(2, 9, 0, 0)).unwrap_err().contains("not supported"));
+    assert!(layout_for(Version::new(2, 9, 0, 0)).unwrap_err().to_string().contains("not supported"));
 }
 
 #[test]

@@ -82,7 +82,7 @@ impl NatNetConfig {
             ));
         }
         if let Some(v) = &self.bitstream {
-            natnet_link::wire::layout_for(natnet_link::wire::parse_version(v)?)?;
+            natnet_link::wire::parse_version(v).and_then(natnet_link::wire::layout_for).map_err(|e| e.to_string())?;
         }
         if !(self.connect_timeout_s.is_finite() && self.connect_timeout_s > 0.0) {
             return Err("`connect_timeout_s` must be a positive number of seconds".into());

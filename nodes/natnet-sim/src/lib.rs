@@ -69,8 +69,8 @@ fn client_timeout() -> f64 {
 impl Config {
     /// The server settings.
     pub fn server_config(&self) -> Result<SimServerConfig, String> {
-        let version = natnet_link::wire::parse_version(&self.version)?;
-        if natnet_link::wire::layout_for(version)? != version {
+        let version = natnet_link::wire::parse_version(&self.version).map_err(|e| e.to_string())?;
+        if natnet_link::wire::layout_for(version).map_err(|e| e.to_string())? != version {
             return Err(format!("natnet-sim serves 3.0, 3.1, 4.0 or 4.1, not {}", self.version));
         }
         if !(self.client_timeout_s.is_finite() && self.client_timeout_s > 0.0) {
