@@ -19,57 +19,50 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `[nodes.<id>.config]` of a logger.
+/// How the recording's chunks are compressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compression {
+    #[default]
+    Zstd,
+    Lz4,
+    None,
+}
+
+/// `[nodes.<id>.config]` of a logger; a field left out takes its default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Output file; `{run_id}` and `{node}` are replaced (default `recordings/{run_id}.mcap`).
-    #[serde(default = "default_file")]
     pub file: String,
     /// Close the open chunk this often (ms), so a killed logger loses at most this much.
-    #[serde(default = "default_flush_interval_ms")]
     pub flush_interval_ms: u64,
-    /// `zstd` (default), `lz4` or `none`.
-    #[serde(default = "default_compression")]
-    pub compression: String,
+    pub compression: Compression,
     /// Also write Foxglove views (`/tf`, poses) for the 3D panel (default true).
-    #[serde(default = "yes")]
     pub foxglove_views: bool,
     /// Frame name of object-frame poses in the views (default `object`).
-    #[serde(default = "default_object_frame")]
     pub object_frame: String,
     /// Start the next segment after this many seconds (0: never; default 900). Readers given
     /// the first file read every segment. Besides bounding what a damaged file costs, this
     /// bounds the writer's memory: the MCAP summary's chunk index grows with every chunk
     /// (about 6 MiB an hour at the default flush interval).
-    #[serde(default = "default_segment_s")]
     pub segment_s: f64,
     /// Start the next segment once the file reaches this many MiB (0: never; default 1024).
-    #[serde(default = "default_segment_mb")]
     pub segment_mb: u64,
 }
 
-fn default_segment_s() -> f64 {
-    900.0
-}
-fn default_segment_mb() -> u64 {
-    1024
-}
-
-fn default_file() -> String {
-    "recordings/{run_id}.mcap".into()
-}
-fn default_flush_interval_ms() -> u64 {
-    500
-}
-fn default_compression() -> String {
-    "zstd".into()
-}
-fn yes() -> bool {
-    true
-}
-fn default_object_frame() -> String {
-    "object".into()
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            file: "recordings/{run_id}.mcap".into(),
+            flush_interval_ms: 500,
+            compression: Compression::Zstd,
+            foxglove_views: true,
+            object_frame: "object".into(),
+            segment_s: 900.0,
+            segment_mb: 1024,
+        }
+    }
 }
 
 impl Config {
@@ -86,11 +79,10 @@ impl Config {
 
     /// The writer options this config asks for.
     pub fn writer_options(&self) -> anyhow::Result<WriterOptions> {
-        let compression = match self.compression.as_str() {
-            "zstd" => Some(mcap::Compression::Zstd),
-            "lz4" => Some(mcap::Compression::Lz4),
-            "none" => None,
-            other => anyhow::bail!("unknown compression `{other}`, expected one of: zstd, lz4, none"),
+        let compression = match self.compression {
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+            Compression::None => None,
         };
         Ok(WriterOptions {
             compression,
@@ -105,9 +97,6 @@ fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipel
     let json = validate_config_as::<Config>(value)?;
     let config: Config = serde_json::from_value(json.clone())
         .map_err(|e| pipeline_spec::ConfigIssue { path: vec![], message: e.to_string() })?;
-    config
-        .writer_options()
-        .map_err(|e| pipeline_spec::ConfigIssue { path: vec!["compression".into()], message: e.to_string() })?;
     if !(config.segment_s.is_finite() && (config.segment_s == 0.0 || config.segment_s >= 1.0)) {
         return Err(pipeline_spec::ConfigIssue {
             path: vec!["segment_s".into()],

@@ -13,76 +13,56 @@ use seeded::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
-/// `[nodes.<id>.config]` of an object-pose-stub.
+/// What the stub gives: the RGB estimator's error model, or mocap-grade poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StubMode {
+    /// Per-trial bias, per-frame jitter, the camera's rate, latency and dropouts.
+    #[default]
+    Estimated,
+    /// The mocap object pose, every frame, without error.
+    Passthrough,
+}
+
+/// `[nodes.<id>.config]` of an object-pose-stub; a field left out takes its default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// `estimated` (the error model) or `passthrough` (mocap-grade poses, every frame).
-    #[serde(default = "estimated")]
-    pub mode: String,
-    #[serde(default = "object")]
+    pub mode: StubMode,
     pub object_body: String,
-    #[serde(default = "thirty")]
     pub rate_hz: f64,
-    #[serde(default = "latency")]
     pub latency_ms: f64,
     /// Per-trial bias ranges: translation (m) and rotation (degrees), drawn uniformly.
-    #[serde(default = "bias_t")]
     pub bias_translation_m: [f64; 2],
-    #[serde(default = "bias_r")]
     pub bias_rotation_deg: [f64; 2],
     /// Per-frame jitter sigmas.
-    #[serde(default = "jitter_t")]
     pub jitter_translation_m: f64,
-    #[serde(default = "jitter_r")]
     pub jitter_rotation_deg: f64,
     /// Share of camera frames with no estimate.
-    #[serde(default = "dropout")]
     pub dropout_probability: f64,
-    #[serde(default = "one")]
     pub seed: u64,
     /// Catalogue index of the object the estimator looks at, until a trial annotation
     /// (optional `trials` input) names the object of the current trial. A live rig without
     /// annotations sets it to the transformer's `object_id`: the transformer joins only
     /// estimates of the object it expresses the hand in.
-    #[serde(default)]
     pub object_id: u32,
-}
-
-fn estimated() -> String {
-    "estimated".into()
-}
-fn object() -> String {
-    "object".into()
-}
-fn thirty() -> f64 {
-    30.0
-}
-fn latency() -> f64 {
-    33.0
-}
-fn bias_t() -> [f64; 2] {
-    [0.01, 0.05]
-}
-fn bias_r() -> [f64; 2] {
-    [1.0, 5.0]
-}
-fn jitter_t() -> f64 {
-    0.003
-}
-fn jitter_r() -> f64 {
-    0.5
-}
-fn dropout() -> f64 {
-    0.03
-}
-fn one() -> u64 {
-    1
 }
 
 impl Default for Config {
     fn default() -> Self {
-        serde_json::from_value(serde_json::json!({})).expect("every field has a default")
+        Self {
+            mode: StubMode::Estimated,
+            object_body: "object".into(),
+            rate_hz: 30.0,
+            latency_ms: 33.0,
+            bias_translation_m: [0.01, 0.05],
+            bias_rotation_deg: [1.0, 5.0],
+            jitter_translation_m: 0.003,
+            jitter_rotation_deg: 0.5,
+            dropout_probability: 0.03,
+            seed: 1,
+            object_id: 0,
+        }
     }
 }
 
@@ -105,18 +85,6 @@ impl pipeline_spec::CheckRanges for Config {
     }
 }
 
-fn validate(value: &pipeline_spec::TomlValue) -> Result<serde_json::Value, pipeline_spec::ConfigIssue> {
-    let json = pipeline_spec::validate_checked_config_as::<Config>(value)?;
-    let mode = json["mode"].as_str().unwrap_or_default();
-    if mode != "estimated" && mode != "passthrough" {
-        return Err(pipeline_spec::ConfigIssue {
-            path: vec!["mode".into()],
-            message: format!("unknown mode `{mode}`, expected estimated or passthrough"),
-        });
-    }
-    Ok(json)
-}
-
 /// The ports, declared once: the descriptor lists them and `main` opens them.
 pub const MOCAP: In<MocapFrame> = In::new("mocap");
 pub const TRIALS: OptIn<TrialAnnotation> = OptIn::new("trials");
@@ -131,7 +99,7 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     inputs: &[MOCAP.descriptor(), TRIALS.descriptor()],
     accepts_any_input: false,
     outputs: &[ESTIMATES.descriptor()],
-    validate_config: validate,
+    validate_config: pipeline_spec::validate_checked_config_as::<Config>,
 };
 
 /// The estimator stub's logic.
@@ -213,7 +181,7 @@ impl PoseEstimatorStub {
     /// Estimates released by this frame's capture time (in order).
     pub fn on_frame(&mut self, frame: &MocapFrame) -> Vec<ObjectPoseEstimate> {
         let now = frame.trace.capture_ns;
-        let passthrough = self.config.mode == "passthrough";
+        let passthrough = self.config.mode == StubMode::Passthrough;
         let body = frame.bodies().iter().find(|b| b.name.as_string() == self.config.object_body);
         let period_ns = (1e9 / self.config.rate_hz.max(1.0)) as u64;
         let camera_due = passthrough || self.next_camera_ns.is_none_or(|t| now >= t);
@@ -308,7 +276,7 @@ mod tests {
         let e = stub.on_frame(&frame(0, 0));
         assert_eq!(e.len(), 1);
         assert_eq!(e[0].flags & flags::VALID, 0);
-        let mut stub = PoseEstimatorStub::new(Config { mode: "passthrough".into(), ..Config::default() });
+        let mut stub = PoseEstimatorStub::new(Config { mode: StubMode::Passthrough, ..Config::default() });
         let mut untracked = frame(1, 10);
         untracked.bodies[0].flags = 0;
         assert_eq!(stub.on_frame(&untracked)[0].flags & flags::VALID, 0);
