@@ -91,7 +91,7 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.work_dir)?;
     let catalogue = object_catalogue::Catalogue::ycb();
     let options = synthetic_rig::SessionOptions { seed: 11, max_trials: Some(args.trials), ..Default::default() };
-    let session = synthetic_rig::Session::new(&catalogue, options).map_err(anyhow::Error::msg)?;
+    let session = synthetic_rig::Session::new(&catalogue, options)?;
     let frames: Vec<bus_types::MocapFrame> = session.flat_map(|t| t.frames).collect();
     let mut sizes = Vec::new();
     for (label, n) in [("a tenth", frames.len() / 10), ("the whole", frames.len())] {

@@ -17,5 +17,5 @@ pub mod protocol;
 pub mod random;
 pub mod session;
 
-pub use protocol::{SessionOptions, TrialPlan};
+pub use protocol::{SessionError, SessionOptions, TrialPlan};
 pub use session::{Session, TrialRecording};

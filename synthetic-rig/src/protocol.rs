@@ -148,23 +148,32 @@ fn feasible_yaw(grasp: &Grasp, placement: &Placement, subject: &Subject, rng: &m
 }
 
 /// The shuffled plan of every trial of a session.
-pub fn plan_session(catalogue: &Catalogue, options: &SessionOptions) -> Result<Vec<TrialPlan>, String> {
+/// Why a session cannot be made from its options.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    #[error("unknown object `{name}`; the catalogue has: {known}")]
+    UnknownObject { name: String, known: String },
+    #[error("a session needs at least one subject")]
+    NoSubjects,
+    #[error("frame rate {0} Hz is out of range; use 120, 240 or 360")]
+    RateOutOfRange(f64),
+}
+
+pub fn plan_session(catalogue: &Catalogue, options: &SessionOptions) -> Result<Vec<TrialPlan>, SessionError> {
     let mut objects = Vec::new();
     if options.objects.is_empty() {
         objects.extend(catalogue.objects.iter());
     } else {
         for name in &options.objects {
-            let object = catalogue.object(name).ok_or_else(|| {
-                format!(
-                    "unknown object `{name}`; the catalogue has: {}",
-                    catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", ")
-                )
+            let object = catalogue.object(name).ok_or_else(|| SessionError::UnknownObject {
+                name: name.clone(),
+                known: catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "),
             })?;
             objects.push(object);
         }
     }
     if options.subjects == 0 {
-        return Err("a session needs at least one subject".into());
+        return Err(SessionError::NoSubjects);
     }
     let subjects = subjects(options.seed, options.subjects);
     let mut grasps: Vec<Grasp> = Vec::new();
@@ -232,6 +241,6 @@ mod tests {
     fn unknown_object_is_named() {
         let catalogue = Catalogue::ycb();
         let options = SessionOptions { objects: vec!["teapot".into()], ..Default::default() };
-        assert!(plan_session(&catalogue, &options).unwrap_err().contains("unknown object `teapot`"));
+        assert!(plan_session(&catalogue, &options).unwrap_err().to_string().contains("unknown object `teapot`"));
     }
 }

@@ -50,9 +50,9 @@ pub struct Session {
 }
 
 impl Session {
-    pub fn new(catalogue: &Catalogue, options: SessionOptions) -> Result<Session, String> {
+    pub fn new(catalogue: &Catalogue, options: SessionOptions) -> Result<Session, crate::protocol::SessionError> {
         if !(options.rate_hz.is_finite() && options.rate_hz >= 30.0 && options.rate_hz <= 2000.0) {
-            return Err(format!("frame rate {} Hz is out of range; use 120, 240 or 360", options.rate_hz));
+            return Err(crate::protocol::SessionError::RateOutOfRange(options.rate_hz));
         }
         let plan = plan_session(catalogue, &options)?;
         Ok(Session { subjects: subjects(options.seed, options.subjects), plan, options, next_trial: 0, next_frame: 0 })

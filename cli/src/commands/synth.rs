@@ -76,7 +76,7 @@ impl SynthArgs {
 
 pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
     let catalogue = Catalogue::ycb();
-    let session = Session::new(&catalogue, args.session_options()).map_err(anyhow::Error::msg)?;
+    let session = Session::new(&catalogue, args.session_options())?;
     let n_trials = session.trial_count();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -53,8 +53,7 @@ impl FeedConfig {
             }
             FeedConfig::Synthetic(c) => {
                 let options = c.session_options();
-                let session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
-                    .map_err(anyhow::Error::msg)?;
+                let session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())?;
                 tracing::info!(
                     trials = session.trial_count(),
                     seed = c.seed,
@@ -190,8 +189,7 @@ impl Feed {
                     Some(trial) => Some(trial),
                     None if *looping => {
                         let span = session.capture_ns(session.plan().len() as u64) - session.capture_ns(0);
-                        *session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())
-                            .map_err(anyhow::Error::msg)?;
+                        *session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())?;
                         schedule.next_pass(span);
                         session.next()
                     }

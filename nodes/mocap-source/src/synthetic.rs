@@ -61,7 +61,7 @@ impl SyntheticConfig {
 
     /// Checks the options by planning the session (unknown objects, bad rates).
     pub fn check(&self) -> Result<(), String> {
-        Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ())
+        Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ()).map_err(|e| e.to_string())
     }
 }
 
