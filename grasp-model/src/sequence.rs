@@ -40,20 +40,25 @@ pub const REGRESSION_WEIGHT: f32 = 10.0;
 /// Regressed outputs: the final wrist pose ([`POSE_VALUES`]) and the time to contact (s).
 pub const REGRESSED: usize = POSE_VALUES + 1;
 
-/// Whether this build can use `head` (its window and outputs); the error says what to do.
-pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), String> {
+/// A sequence head this build cannot use; the message says what to do.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HeadError {
+    #[error("its sequence head was trained on the window `{0}`, this build computes `{WINDOW}`: retrain it (mpf train --sequence)")]
+    OtherWindow(String),
+    #[error("its sequence head takes {inputs} inputs and gives {outputs} outputs; this build needs {WINDOW_INPUTS} and {needed} ({classes} classes, {REGRESSED} regressed)")]
+    Shape { inputs: usize, outputs: usize, needed: usize, classes: usize },
+}
+
+/// Whether this build can use `head` (its window and outputs).
+pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), HeadError> {
     if head.window != WINDOW {
-        return Err(format!(
-            "its sequence head was trained on the window `{}`, this build computes `{WINDOW}`: retrain it (mpf train --sequence)",
-            if head.window.is_empty() { "pose7+dt3@40/80/160ms -> pose9 (unnamed, older)" } else { &head.window }
-        ));
+        let trained =
+            if head.window.is_empty() { "pose7+dt3@40/80/160ms -> pose9 (unnamed, older)" } else { &head.window };
+        return Err(HeadError::OtherWindow(trained.to_string()));
     }
     let (inputs, outputs) = (head.network.inputs(), head.network.outputs());
     if inputs != WINDOW_INPUTS || outputs != classes + REGRESSED {
-        return Err(format!(
-            "its sequence head takes {inputs} inputs and gives {outputs} outputs; this build needs {WINDOW_INPUTS} and {} ({classes} classes, {REGRESSED} regressed)",
-            classes + REGRESSED
-        ));
+        return Err(HeadError::Shape { inputs, outputs, needed: classes + REGRESSED, classes });
     }
     Ok(())
 }
