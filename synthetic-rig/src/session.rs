@@ -84,6 +84,73 @@ impl Session {
     }
 }
 
+/// A dropout window (frames) while the hand is near the object, in some trials.
+fn dropout_window(
+    truth: &[Isometry3<f64>],
+    reach_start_frame: usize,
+    grasp_world: &Isometry3<f64>,
+    period: f64,
+    rng: &mut Rng,
+) -> Option<std::ops::Range<usize>> {
+    if rng.unit() >= DROPOUT_PROBABILITY {
+        return None;
+    }
+    let near: Vec<usize> = (reach_start_frame..truth.len())
+        .filter(|&i| (truth[i].translation.vector - grasp_world.translation.vector).norm() < NEAR_OBJECT_M)
+        .collect();
+    let (Some(&first), Some(&last)) = (near.first(), near.last()) else { return None };
+    let length = ((rng.uniform(0.010, 0.080) / period).round() as usize).max(1);
+    let start = first + rng.below((last - first + 1).saturating_sub(length).max(1));
+    Some(start..start + length)
+}
+
+impl Session {
+    /// The trial's frames as the rig measures them, numbered on from the previous trial's: the
+    /// hand with measurement noise (its last pose, untracked, inside `dropout`), the object.
+    fn measured_frames(
+        &self,
+        truth: &[Isometry3<f64>],
+        dropout: Option<std::ops::Range<usize>>,
+        object_pose: &Isometry3<f64>,
+        rng: &mut Rng,
+    ) -> Vec<MocapFrame> {
+        let first_frame = self.next_frame;
+        let mut frames = Vec::with_capacity(truth.len());
+        let mut last_hand = Pose::from_isometry(&truth[0]);
+        for (i, true_hand) in truth.iter().enumerate() {
+            let seq = first_frame + i as u64;
+            let mut frame = MocapFrame {
+                trace: TraceHeader::new(seq, self.capture_ns(seq)),
+                frame_number: seq,
+                n_bodies: 2,
+                ..Default::default()
+            };
+            let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
+            if hand_tracked {
+                last_hand = Self::measure(true_hand, rng);
+            }
+            frame.bodies[0] = RigidBody {
+                id: HAND_BODY.0,
+                flags: if hand_tracked { flags::VALID } else { 0 },
+                mean_error_m: if hand_tracked { 0.000_2 } else { 0.0 },
+                reserved: 0,
+                name: FixedName::new(HAND_BODY.1),
+                pose: last_hand,
+            };
+            frame.bodies[1] = RigidBody {
+                id: OBJECT_BODY.0,
+                flags: flags::VALID,
+                mean_error_m: 0.000_15,
+                reserved: 0,
+                name: FixedName::new(OBJECT_BODY.1),
+                pose: Self::measure(object_pose, rng),
+            };
+            frames.push(frame);
+        }
+        frames
+    }
+}
+
 impl Iterator for Session {
     type Item = TrialRecording;
 
@@ -105,51 +172,10 @@ impl Iterator for Session {
         for i in 0..n_frames {
             truth.push(motion.pose_at(i as f64 * period));
         }
-        let mut dropout = None;
-        if rng.unit() < DROPOUT_PROBABILITY {
-            let near: Vec<usize> = (reach_start_frame..n_frames)
-                .filter(|&i| (truth[i].translation.vector - grasp_world.translation.vector).norm() < NEAR_OBJECT_M)
-                .collect();
-            if let (Some(&first), Some(&last)) = (near.first(), near.last()) {
-                let length = ((rng.uniform(0.010, 0.080) / period).round() as usize).max(1);
-                let start = first + rng.below((last - first + 1).saturating_sub(length).max(1));
-                dropout = Some(start..start + length);
-            }
-        }
+        let dropout = dropout_window(&truth, reach_start_frame, &grasp_world, period, &mut rng);
 
         let first_frame = self.next_frame;
-        let mut frames = Vec::with_capacity(n_frames);
-        let mut last_hand = Pose::from_isometry(&truth[0]);
-        for (i, true_hand) in truth.iter().enumerate() {
-            let seq = first_frame + i as u64;
-            let mut frame = MocapFrame {
-                trace: TraceHeader::new(seq, self.capture_ns(seq)),
-                frame_number: seq,
-                n_bodies: 2,
-                ..Default::default()
-            };
-            let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
-            if hand_tracked {
-                last_hand = Self::measure(true_hand, &mut rng);
-            }
-            frame.bodies[0] = RigidBody {
-                id: HAND_BODY.0,
-                flags: if hand_tracked { flags::VALID } else { 0 },
-                mean_error_m: if hand_tracked { 0.000_2 } else { 0.0 },
-                reserved: 0,
-                name: FixedName::new(HAND_BODY.1),
-                pose: last_hand,
-            };
-            frame.bodies[1] = RigidBody {
-                id: OBJECT_BODY.0,
-                flags: flags::VALID,
-                mean_error_m: 0.000_15,
-                reserved: 0,
-                name: FixedName::new(OBJECT_BODY.1),
-                pose: Self::measure(&object_pose, &mut rng),
-            };
-            frames.push(frame);
-        }
+        let frames = self.measured_frames(&truth, dropout, &object_pose, &mut rng);
         self.next_frame += n_frames as u64;
 
         let capture = |i: usize| self.capture_ns(first_frame + i as u64);
