@@ -101,41 +101,59 @@ impl<R: BufRead> MotiveCsv<R> {
             base_ns,
             previous: None,
         };
-        let first = csv.next_line()?.ok_or_else(|| csv.error("empty file: not a Motive CSV export"))?;
+        csv.read_metadata_line()?;
+        let rows = csv.read_column_rows()?;
+        csv.resolve_bodies(&rows)?;
+        Ok(csv)
+    }
+
+    /// Line 1: the format, rotation type, frame rates and length units.
+    fn read_metadata_line(&mut self) -> Result<(), CsvError> {
+        let first = self.next_line()?.ok_or_else(|| self.error("empty file: not a Motive CSV export"))?;
         let pairs = header_pairs(&first);
         let get = |key: &str| pairs.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
         if get("Format Version").is_none() {
             return Err(
-                csv.error("not a Motive CSV export (no `Format Version` in line 1); export with the header enabled")
+                self.error("not a Motive CSV export (no `Format Version` in line 1); export with the header enabled")
             );
         }
         if let Some(rotation) = get("Rotation Type").filter(|r| *r != "Quaternion") {
-            return Err(csv.error(&format!("rotations are `{rotation}`; export with Rotation Type = Quaternion")));
+            return Err(self.error(&format!("rotations are `{rotation}`; export with Rotation Type = Quaternion")));
         }
         let rate = |key: &str| get(key).and_then(|v| v.parse::<f64>().ok()).filter(|r| r.is_finite() && *r > 0.0);
-        csv.header.export_rate_hz =
-            rate("Export Frame Rate").ok_or_else(|| csv.error("no valid `Export Frame Rate` in the header"))?;
-        csv.header.capture_rate_hz = rate("Capture Frame Rate").unwrap_or(csv.header.export_rate_hz);
+        self.header.export_rate_hz =
+            rate("Export Frame Rate").ok_or_else(|| self.error("no valid `Export Frame Rate` in the header"))?;
+        self.header.capture_rate_hz = rate("Capture Frame Rate").unwrap_or(self.header.export_rate_hz);
         let units = get("Length Units").unwrap_or("Meters").to_string();
-        csv.header.metres_per_unit = match units.as_str() {
+        self.header.metres_per_unit = match units.as_str() {
             "Meters" => 1.0,
             "Centimeters" => 0.01,
             "Millimeters" => 0.001,
             other => {
-                return Err(csv.error(&format!("unknown Length Units `{other}` (Meters, Centimeters or Millimeters)")))
+                return Err(self.error(&format!("unknown Length Units `{other}` (Meters, Centimeters or Millimeters)")))
             }
         };
-        csv.header.units = units;
+        self.header.units = units;
+        Ok(())
+    }
+
+    /// The five column header rows (types, names, ids, quantities, axes), blank lines skipped.
+    fn read_column_rows(&mut self) -> Result<Vec<Vec<String>>, CsvError> {
         let mut rows = Vec::new();
         while rows.len() < 5 {
-            let line = csv.next_line()?.ok_or_else(|| csv.error("the file ends inside its column header rows"))?;
+            let line = self.next_line()?.ok_or_else(|| self.error("the file ends inside its column header rows"))?;
             if !line.trim().is_empty() {
                 rows.push(line.split(',').map(|c| c.trim().to_string()).collect::<Vec<_>>());
             }
         }
+        Ok(rows)
+    }
+
+    /// Each rigid body's columns (its pose's seven, and its marker error where exported).
+    fn resolve_bodies(&mut self, rows: &[Vec<String>]) -> Result<(), CsvError> {
         let (types, names, ids, quantities, axes) = (&rows[0], &rows[1], &rows[2], &rows[3], &rows[4]);
         if axes.first().map(String::as_str) != Some("Frame") {
-            return Err(csv.error("expected the column row `Frame,Time (Seconds),X,Y,...` here"));
+            return Err(self.error("expected the column row `Frame,Time (Seconds),X,Y,...` here"));
         }
         let mut order: Vec<String> = Vec::new();
         for (c, ty) in types.iter().enumerate().skip(2) {
@@ -144,10 +162,10 @@ impl<R: BufRead> MotiveCsv<R> {
             }
         }
         if order.is_empty() {
-            return Err(csv.error("no rigid body columns; export with Rigid Bodies enabled"));
+            return Err(self.error("no rigid body columns; export with Rigid Bodies enabled"));
         }
         if order.len() > MAX_RIGID_BODIES {
-            return Err(csv.error(&format!("{} rigid bodies; at most {MAX_RIGID_BODIES} are carried", order.len())));
+            return Err(self.error(&format!("{} rigid bodies; at most {MAX_RIGID_BODIES} are carried", order.len())));
         }
         for name in &order {
             let find = |quantity: &str, axis: &str| {
@@ -161,15 +179,15 @@ impl<R: BufRead> MotiveCsv<R> {
             let mut columns = [0usize; 7];
             for (k, (quantity, axis)) in POSE_COLUMNS.into_iter().enumerate() {
                 columns[k] = find(quantity, axis).ok_or_else(|| {
-                    csv.error(&format!("rigid body `{name}` has no `{quantity} {axis}` column; export its rotation (as a quaternion) and position"))
+                    self.error(&format!("rigid body `{name}` has no `{quantity} {axis}` column; export its rotation (as a quaternion) and position"))
                 })?;
             }
             let id = ids.get(columns[0]).and_then(|v| v.parse().ok()).unwrap_or(0);
             let error_column = find("Mean Marker Error", "");
-            csv.bodies.push(BodyColumns { name: name.clone(), id, error_column, columns });
+            self.bodies.push(BodyColumns { name: name.clone(), id, error_column, columns });
         }
-        csv.header.bodies = order;
-        Ok(csv)
+        self.header.bodies = order;
+        Ok(())
     }
 
     fn error(&self, message: &str) -> CsvError {
