@@ -428,7 +428,7 @@ fn supervise(
 ) -> StopReason {
     let started = Instant::now();
     let mut last_target_check = Instant::now();
-    let has_sources = supervisor.nodes.iter().any(|n| n.is_source);
+    let has_sources = supervisor.nodes.iter().any(|n| n.policy.is_source);
     let reason = loop {
         if signals::stop_requests() > 0 {
             break StopReason::Signal;
@@ -450,11 +450,11 @@ fn supervise(
             tracing::error!("{reason}");
             break reason;
         }
-        if let Some(failed) = supervisor.nodes.iter().find(|n| n.required && n.status == NodeStatus::Failed) {
+        if let Some(failed) = supervisor.nodes.iter().find(|n| n.policy.required && n.status == NodeStatus::Failed) {
             break StopReason::RequiredNodeFailed(failed.id.clone());
         }
         let done = |n: &ManagedNode| matches!(n.status, NodeStatus::Finished | NodeStatus::Failed);
-        if has_sources && supervisor.nodes.iter().filter(|n| n.is_source).all(done) {
+        if has_sources && supervisor.nodes.iter().filter(|n| n.policy.is_source).all(done) {
             break StopReason::SourcesFinished;
         }
         if supervisor.nodes.iter().all(done) {
@@ -486,11 +486,11 @@ fn outcome(run_id: &str, run_dir: &Path, reason: StopReason, supervisor: &Superv
             .iter()
             .map(|n| NodeReport {
                 id: n.id.clone(),
-                required: n.required,
+                required: n.policy.required,
                 restarts: n.restarts,
                 failed: n.status == NodeStatus::Failed,
                 last_exit: n.last_exit.map(|e| e.to_string()),
-                log: n.log_path.clone(),
+                log: n.paths.log.clone(),
             })
             .collect(),
     }

@@ -84,18 +84,8 @@ pub enum NodeStatus {
 pub struct ManagedNode {
     pub id: String,
     pub binary: PathBuf,
-    pub spec_path: PathBuf,
-    pub log_path: PathBuf,
-    pub ready_path: PathBuf,
-    pub restart: RestartPolicy,
-    pub required: bool,
-    pub is_source: bool,
-    /// Records every topic (a logger): stopped last, and spared a repeated stop request until it
-    /// has closed its file, within [`RECORDER_BOUND`].
-    pub is_recorder: bool,
-    /// CPU set and scheduling applied before exec (the node applies the rest of it itself).
-    pub realtime: pipeline_spec::Realtime,
-    pub grace: Duration,
+    pub paths: NodePaths,
+    pub policy: NodePolicy,
     pub status: NodeStatus,
     pub restarts: u32,
     pub last_exit: Option<ExitKind>,
@@ -133,15 +123,8 @@ impl ManagedNode {
         Self {
             id,
             binary,
-            spec_path: paths.spec,
-            log_path: paths.log,
-            ready_path: paths.ready,
-            restart: policy.restart,
-            required: policy.required,
-            is_source: policy.is_source,
-            is_recorder: policy.is_recorder,
-            realtime: policy.realtime,
-            grace: policy.grace,
+            paths,
+            policy,
             status: NodeStatus::NotStarted,
             restarts: 0,
             last_exit: None,
@@ -154,7 +137,7 @@ impl ManagedNode {
 
     /// Restarts within the policy's window before `now` (older ones no longer count).
     pub fn restarts_in_window(&mut self, now: Instant) -> u32 {
-        let window = Duration::from_secs(self.restart.window_s);
+        let window = Duration::from_secs(self.policy.restart.window_s);
         self.restart_times.retain(|t| now.duration_since(*t) < window);
         self.restart_times.len() as u32
     }
@@ -179,20 +162,20 @@ impl ManagedNode {
 
     fn spawn(&mut self) -> anyhow::Result<()> {
         self.starts += 1;
-        let _ = std::fs::remove_file(&self.ready_path);
+        let _ = std::fs::remove_file(&self.paths.ready);
         let mut log = OpenOptions::new()
             .create(true)
             .append(true)
-            .open(&self.log_path)
-            .with_context(|| format!("cannot open log {}", self.log_path.display()))?;
+            .open(&self.paths.log)
+            .with_context(|| format!("cannot open log {}", self.paths.log.display()))?;
         writeln!(log, "--- mpf: start #{} of node `{}` ---", self.starts, self.id)?;
         let stderr = log.try_clone()?;
         let parent = std::process::id() as libc::pid_t;
         let mut command = Command::new(&self.binary);
-        command.arg("--spec").arg(&self.spec_path).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        command.arg("--spec").arg(&self.paths.spec).stdin(Stdio::null()).stdout(log).stderr(stderr);
         // Which start of the node this is: a restarted recorder keeps what its earlier start wrote.
         command.env(node_kit::START_ENV, self.starts.to_string());
-        let realtime = crate::realtime::plan(&self.realtime)
+        let realtime = crate::realtime::plan(&self.policy.realtime)
             .with_context(|| format!("cannot prepare the realtime settings of node `{}`", self.id))?;
         let child_plan = realtime.as_ref().map(|(plan, _)| *plan);
         // SAFETY: only async-signal-safe calls between fork and exec.
@@ -230,12 +213,12 @@ impl ManagedNode {
     }
 
     fn is_ready(&self) -> bool {
-        self.ready_path.exists()
+        self.paths.ready.exists()
     }
 
     /// The last lines the node wrote in its current (or last) start.
     pub fn log_tail(&self, lines: usize) -> Vec<String> {
-        let text = std::fs::read_to_string(&self.log_path).unwrap_or_default();
+        let text = std::fs::read_to_string(&self.paths.log).unwrap_or_default();
         let since_start = text
             .rsplit_once("--- mpf: start #")
             .map(|(_, rest)| rest.split_once('\n').map(|(_, r)| r).unwrap_or(""))
@@ -299,7 +282,7 @@ impl Supervisor {
                     bail!(
                         "node `{}` {exit} during start-up; its last lines ({}):\n{}",
                         node.id,
-                        node.log_path.display(),
+                        node.paths.log.display(),
                         node.log_tail(15).join("\n")
                     );
                 }
@@ -309,7 +292,7 @@ impl Supervisor {
                         "node `{}` did not open its ports within {:?}; see {}",
                         node.id,
                         ready_timeout,
-                        node.log_path.display()
+                        node.paths.log.display()
                     );
                 }
                 if crate::signals::stop_requests() > 0 {
@@ -328,7 +311,7 @@ impl Supervisor {
             if node.status == NodeStatus::Running {
                 if let Some(exit) = node.try_reap() {
                     let recent = node.restarts_in_window(Instant::now());
-                    let decision = decide(&node.restart, exit, recent);
+                    let decision = decide(&node.policy.restart, exit, recent);
                     let log_tail = if exit == ExitKind::Success { Vec::new() } else { node.log_tail(10) };
                     match decision {
                         Decision::Restart { after } => {
@@ -380,7 +363,7 @@ impl Supervisor {
                 continue;
             }
             node.signal(libc::SIGTERM);
-            let deadline = Instant::now() + node.grace;
+            let deadline = Instant::now() + node.policy.grace;
             loop {
                 if let Some(exit) = node.try_reap() {
                     tracing::info!(node = %node.id, "stopped ({exit})");
@@ -393,7 +376,7 @@ impl Supervisor {
                     break;
                 }
                 if Instant::now() > deadline {
-                    tracing::warn!(node = %node.id, "did not stop within {:?}; killing it", node.grace);
+                    tracing::warn!(node = %node.id, "did not stop within {:?}; killing it", node.policy.grace);
                     node.signal(libc::SIGKILL);
                     if let Some(child) = node.child.as_mut() {
                         let _ = child.wait();
@@ -416,9 +399,9 @@ impl Supervisor {
     /// once; the recorders get SIGTERM and up to `RECORDER_BOUND` to close their files (a file
     /// without its summary defeats the standard readers), unless stop request `kill_at` comes.
     fn escalate(&mut self, kill_at: usize) {
-        self.nodes.iter_mut().filter(|n| !n.is_recorder).for_each(ManagedNode::kill);
+        self.nodes.iter_mut().filter(|n| !n.policy.is_recorder).for_each(ManagedNode::kill);
         let deadline = Instant::now() + RECORDER_BOUND;
-        for node in self.nodes.iter_mut().filter(|n| n.is_recorder && n.child.is_some()) {
+        for node in self.nodes.iter_mut().filter(|n| n.policy.is_recorder && n.child.is_some()) {
             tracing::warn!(node = %node.id, "stopping at once; the recorder may close its file (up to {:?}, stop again to kill it)", RECORDER_BOUND);
             node.signal(libc::SIGTERM);
         }
@@ -480,11 +463,15 @@ mod tests {
             node.restart_times.push_back(start.checked_sub(Duration::from_secs(ago)).unwrap_or(start));
         }
         assert_eq!(node.restarts_in_window(start), 0);
-        assert!(matches!(decide(&node.restart, ExitKind::Signal(9), 0), Decision::Restart { .. }));
+        assert!(matches!(decide(&node.policy.restart, ExitKind::Signal(9), 0), Decision::Restart { .. }));
         node.restart_times.push_back(start);
         node.restart_times.push_back(start);
         assert_eq!(node.restarts_in_window(start + Duration::from_secs(10)), 2);
-        assert_eq!(decide(&node.restart, ExitKind::Signal(9), 2), Decision::Failed, "two in a minute exhaust it");
+        assert_eq!(
+            decide(&node.policy.restart, ExitKind::Signal(9), 2),
+            Decision::Failed,
+            "two in a minute exhaust it"
+        );
     }
 
     #[test]
