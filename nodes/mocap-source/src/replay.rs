@@ -229,6 +229,8 @@ fn read_pass(
 ) -> anyhow::Result<PassSummary> {
     let mut pass = Pass {
         path,
+        frame_schema: TopicType::MocapFrame.type_name(),
+        trial_schema: TopicType::TrialAnnotation.type_name(),
         offset_ns: (start_offset_s.max(0.0) * 1e9) as u64,
         chosen: topic.map(str::to_string),
         failure: None,
@@ -260,6 +262,9 @@ fn read_pass(
 /// What one pass over a recording has seen so far, and the batch it is filling.
 struct Pass<'a> {
     path: &'a Path,
+    /// The schema names looked for, once per pass (not once per message).
+    frame_schema: &'static str,
+    trial_schema: &'static str,
     offset_ns: u64,
     /// The frames' channel: the one named, or the first with the frame schema.
     chosen: Option<String>,
@@ -284,12 +289,11 @@ impl Pass<'_> {
         if self.failure.is_some() || self.receiver_gone {
             return;
         }
-        let frame_schema = TopicType::MocapFrame.type_name();
-        if self.chosen.is_none() && m.schema_name == frame_schema {
+        if self.chosen.is_none() && m.schema_name == self.frame_schema {
             self.chosen = Some(m.topic.to_string());
         }
         let is_frames = self.chosen.as_deref() == Some(m.topic);
-        if !is_frames && m.schema_name != TopicType::TrialAnnotation.type_name() {
+        if !is_frames && m.schema_name != self.trial_schema {
             return; // views and other channels: not decoded
         }
         let item = match self.decode(&m, is_frames) {
@@ -327,9 +331,9 @@ impl Pass<'_> {
                 .with_context(|| format!("{path}: message {index} on `{}` is not a trial annotation", m.topic))?;
             return Ok(SourceItem::Trial(trial));
         }
-        let frame_schema = TopicType::MocapFrame.type_name();
-        if m.schema_name != frame_schema {
-            bail!("{path}: channel `{}` has schema `{}`, expected {frame_schema}", m.topic, m.schema_name);
+        if m.schema_name != self.frame_schema {
+            let expected = self.frame_schema;
+            bail!("{path}: channel `{}` has schema `{}`, expected {expected}", m.topic, m.schema_name);
         }
         let frame = MocapFrame::from_json_bytes(m.data)
             .with_context(|| format!("{path}: message {index} on `{}` is not a mocap frame", m.topic))?;
@@ -346,7 +350,7 @@ impl Pass<'_> {
             );
         }
         let Some(chosen) = &self.chosen else {
-            let frame_schema = TopicType::MocapFrame.type_name();
+            let frame_schema = self.frame_schema;
             bail!("{path} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`");
         };
         if self.frames == 0 {
