@@ -170,5 +170,36 @@ fn decode_rates(input: &std::path::Path) -> anyhow::Result<()> {
         1e6 / by_value,
         typed / by_value
     );
+    encode_rates(&payloads)
+}
+
+/// Encoding alone: a `MocapFrame` into its JSON bytes, straight from the sample
+/// (`write_json`, what the logger does) beside `serde_json::to_vec` of its `Value` tree.
+fn encode_rates(payloads: &[Vec<u8>]) -> anyhow::Result<()> {
+    use bus_types::{BusJson, MocapFrame};
+    let frames = payloads.iter().map(|p| MocapFrame::from_json_bytes(p)).collect::<Result<Vec<_>, _>>()?;
+    let rounds = (1_000_000 / frames.len().max(1)).max(1);
+    let mut out = Vec::with_capacity(1024);
+    let mut bytes = 0usize;
+    let started = Instant::now();
+    for _ in 0..rounds {
+        for frame in &frames {
+            out.clear();
+            frame.write_json(&mut out);
+            bytes += out.len();
+        }
+    }
+    let direct = (rounds * frames.len()) as f64 / started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    for frame in &frames {
+        bytes += serde_json::to_vec(&frame.to_json())?.len();
+    }
+    let by_value = frames.len() as f64 / started.elapsed().as_secs_f64();
+    println!(
+        "Encoding a frame's JSON: straight from the sample {direct:.0} frames/s ({:.2} us), through the Value tree {by_value:.0} frames/s ({:.2} us): {:.2}x (bytes {bytes}).",
+        1e6 / direct,
+        1e6 / by_value,
+        direct / by_value
+    );
     Ok(())
 }

@@ -16,7 +16,7 @@ mod timeline;
 mod topic_type;
 mod trace;
 
-pub use json::{mocap_frame_json_bytes, BusJson, JsonError};
+pub use json::{BusJson, JsonError};
 pub use pose::{Pose, PoseError, UNIT_NORM_TOLERANCE};
 pub use samples::{
     reach_flags, ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,

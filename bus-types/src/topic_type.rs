@@ -101,6 +101,24 @@ impl core::fmt::Display for TopicType {
     }
 }
 
+/// Written as its short name; read from the short or the versioned name, an unknown one
+/// refused with the names this binary knows (a spec or file written by another build).
+impl serde::Serialize for TopicType {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for TopicType {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = <std::borrow::Cow<str> as serde::Deserialize>::deserialize(deserializer)?;
+        TopicType::from_name(&name).ok_or_else(|| {
+            let known = TopicType::ALL.map(TopicType::name).join(", ");
+            serde::de::Error::custom(format!("unknown topic type `{name}`; this binary knows {known}"))
+        })
+    }
+}
+
 struct TypeNameOf;
 impl TopicTypeVisitor for TypeNameOf {
     type Output = &'static str;
@@ -150,5 +168,14 @@ mod tests {
             assert!(version.is_some_and(|v| v.parse::<u32>().is_ok()), "{}", t.type_name());
         }
         assert_eq!(TopicType::from_name("Mocapframe"), None);
+    }
+
+    #[test]
+    fn a_type_is_written_by_its_short_name_and_an_unknown_one_is_refused() {
+        assert_eq!(serde_json::to_string(&TopicType::HandInObject).unwrap(), "\"HandInObject\"");
+        let versioned: TopicType = serde_json::from_str("\"mpf.HandInObject.v1\"").unwrap();
+        assert_eq!(versioned, TopicType::HandInObject);
+        let e = serde_json::from_str::<TopicType>("\"HandPose\"").unwrap_err().to_string();
+        assert!(e.contains("unknown topic type `HandPose`") && e.contains("MocapFrame, "), "{e}");
     }
 }

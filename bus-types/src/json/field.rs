@@ -1,0 +1,267 @@
+//! The leaves of the JSON views: numbers, names, fixed arrays, and the path that names where a
+//! foreign document went wrong.
+
+use super::JsonError;
+use crate::FixedName;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde_json::{json, Value};
+use std::marker::PhantomData;
+
+/// Where a value sits in a document, built on the stack as a reader descends and rendered only
+/// when something is wrong (`bodies[2].pose.translation`).
+#[derive(Clone, Copy)]
+pub(crate) enum Path<'a> {
+    Root,
+    Field(&'a Path<'a>, &'a str),
+    Index(&'a Path<'a>, usize),
+}
+
+impl core::fmt::Display for Path<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Path::Root => Ok(()),
+            Path::Field(Path::Root, key) => f.write_str(key),
+            Path::Field(parent, key) => write!(f, "{parent}.{key}"),
+            Path::Index(parent, i) => write!(f, "{parent}[{i}]"),
+        }
+    }
+}
+
+pub(crate) fn err(path: &Path, message: impl Into<String>) -> JsonError {
+    JsonError { path: path.to_string(), message: message.into() }
+}
+
+/// The value under `key` of the object at `path`.
+pub(crate) fn field<'v>(value: &'v Value, path: &Path, key: &str) -> Result<&'v Value, JsonError> {
+    let object = value.as_object().ok_or_else(|| err(path, "expected an object"))?;
+    object.get(key).ok_or_else(|| err(&Path::Field(path, key), "missing"))
+}
+
+/// One value of a JSON view, written, read and described the same way wherever it appears.
+pub(crate) trait JsonField: Copy + Default {
+    /// How an array of these calls its entries in an error ("expected 3 numbers, found 2").
+    const NOUN: &'static str = "entries";
+    fn to_value(&self) -> Value;
+    /// The bytes of `serde_json::to_writer(&self.to_value())`, written without the tree.
+    fn write_bytes(&self, out: &mut Vec<u8>);
+    /// Reads the value at `path`, naming it in the error.
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError>;
+    /// Reads the value straight from the bytes. It accepts exactly what `from_value` accepts
+    /// and gives the same value; its errors are not shown (the `Value` path names the field).
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error>;
+    fn schema() -> Value;
+}
+
+/// A [`JsonField`] as a serde seed.
+pub(crate) struct Seed<T>(pub PhantomData<T>);
+
+impl<'de, T: JsonField> de::DeserializeSeed<'de> for Seed<T> {
+    type Value = T;
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<T, D::Error> {
+        T::deserialize(deserializer)
+    }
+}
+
+pub(crate) fn write_serde(value: &impl serde::Serialize, out: &mut Vec<u8>) {
+    serde_json::to_writer(out, value).expect("a number, a string or a bool always serialises");
+}
+
+impl JsonField for u64 {
+    fn to_value(&self) -> Value {
+        Value::from(*self)
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_serde(self, out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        value.as_u64().ok_or_else(|| err(path, "expected an unsigned integer"))
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        <u64 as serde::Deserialize>::deserialize(deserializer)
+    }
+    fn schema() -> Value {
+        json!({"type": "integer", "minimum": 0})
+    }
+}
+
+impl JsonField for u32 {
+    fn to_value(&self) -> Value {
+        Value::from(*self)
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_serde(self, out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        let wide = u64::from_value(value, path)?;
+        u32::try_from(wide).map_err(|_| err(path, format!("{wide} does not fit in u32")))
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        <u32 as serde::Deserialize>::deserialize(deserializer)
+    }
+    fn schema() -> Value {
+        json!({"type": "integer", "minimum": 0, "maximum": u32::MAX})
+    }
+}
+
+/// NaN and infinities are written as null (JSON has no spelling for them); null reads back as
+/// NaN, so validation downstream rejects it instead of the reader inventing a value.
+impl JsonField for f64 {
+    const NOUN: &'static str = "numbers";
+    fn to_value(&self) -> Value {
+        Value::from(*self)
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_serde(self, out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        match value {
+            Value::Null => Ok(f64::NAN),
+            v => v.as_f64().ok_or_else(|| err(path, "expected a number")),
+        }
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        Ok(<Option<f64> as serde::Deserialize>::deserialize(deserializer)?.unwrap_or(f64::NAN))
+    }
+    fn schema() -> Value {
+        json!({"type": "number"})
+    }
+}
+
+/// Written widened to f64 (as serde_json writes an f32 inside a `Value`), read as an f64 and
+/// narrowed.
+impl JsonField for f32 {
+    const NOUN: &'static str = "numbers";
+    fn to_value(&self) -> Value {
+        f64::from(*self).to_value()
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        f64::from(*self).write_bytes(out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        Ok(f64::from_value(value, path)? as f32)
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        Ok(<f64 as JsonField>::deserialize(deserializer)? as f32)
+    }
+    fn schema() -> Value {
+        json!({"type": "number"})
+    }
+}
+
+/// Only ever written (a body's `valid`, derived from its flags).
+impl JsonField for bool {
+    fn to_value(&self) -> Value {
+        Value::Bool(*self)
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_serde(self, out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        value.as_bool().ok_or_else(|| err(path, "expected a boolean"))
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        <bool as serde::Deserialize>::deserialize(deserializer)
+    }
+    fn schema() -> Value {
+        json!({"type": "boolean"})
+    }
+}
+
+/// A name is a string; a longer one is truncated on reading, as `FixedName::new` does.
+impl JsonField for FixedName {
+    fn to_value(&self) -> Value {
+        Value::String(self.as_string())
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_serde(&self.as_string(), out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        value.as_str().map(FixedName::new).ok_or_else(|| err(path, "expected a string"))
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct NameVisitor;
+        impl Visitor<'_> for NameVisitor {
+            type Value = FixedName;
+            fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+                f.write_str("a string")
+            }
+            fn visit_str<E: de::Error>(self, text: &str) -> Result<FixedName, E> {
+                Ok(FixedName::new(text))
+            }
+        }
+        deserializer.deserialize_str(NameVisitor)
+    }
+    fn schema() -> Value {
+        json!({"type": "string"})
+    }
+}
+
+/// A fixed array is written whole and read only at its exact length.
+impl<T: JsonField, const N: usize> JsonField for [T; N]
+where
+    [T; N]: Default,
+{
+    fn to_value(&self) -> Value {
+        Value::Array(self.iter().map(T::to_value).collect())
+    }
+    fn write_bytes(&self, out: &mut Vec<u8>) {
+        write_array(self, out);
+    }
+    fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+        let items = value.as_array().ok_or_else(|| err(path, "expected an array"))?;
+        if items.len() != N {
+            return Err(err(path, format!("expected {N} {}, found {}", T::NOUN, items.len())));
+        }
+        let mut out = <[T; N]>::default();
+        for (i, (slot, item)) in out.iter_mut().zip(items).enumerate() {
+            *slot = T::from_value(item, &Path::Index(path, i))?;
+        }
+        Ok(out)
+    }
+    fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut out = <[T; N]>::default();
+        let filled = deserializer.deserialize_seq(PrefixVisitor { slots: &mut out })?;
+        if filled != N {
+            return Err(de::Error::invalid_length(filled, &"the array's exact length"));
+        }
+        Ok(out)
+    }
+    fn schema() -> Value {
+        json!({"type": "array", "items": T::schema(), "minItems": N, "maxItems": N})
+    }
+}
+
+/// `[a,b,...]` of the entries' bytes.
+pub(crate) fn write_array<T: JsonField>(items: &[T], out: &mut Vec<u8>) {
+    out.push(b'[');
+    for (i, item) in items.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        item.write_bytes(out);
+    }
+    out.push(b']');
+}
+
+/// Reads a JSON array into the front of `slots` and returns how many it filled; more entries
+/// than slots is an error.
+pub(crate) struct PrefixVisitor<'s, T> {
+    pub slots: &'s mut [T],
+}
+
+impl<'de, T: JsonField> Visitor<'de> for PrefixVisitor<'_, T> {
+    type Value = usize;
+    fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+        write!(f, "an array of at most {} entries", self.slots.len())
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<usize, A::Error> {
+        let mut filled = 0;
+        while let Some(item) = seq.next_element_seed(Seed::<T>(PhantomData))? {
+            let slot =
+                self.slots.get_mut(filled).ok_or_else(|| de::Error::custom("more entries than the array holds"))?;
+            *slot = item;
+            filled += 1;
+        }
+        Ok(filled)
+    }
+}
