@@ -157,6 +157,21 @@ pub struct DecisionRecord {
     pub capture_ns: u64,
 }
 
+/// Why the console refused a decision now, with what the operator can do instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    #[error("no complete reach to {} yet", .0.code())]
+    NoReach(Decision),
+    #[error("every planned trial is decided")]
+    AllDecided,
+    #[error("decide on the waiting reach first (accept, flag, redo or skip)")]
+    ReachWaiting,
+    #[error("already paused")]
+    AlreadyPaused,
+    #[error("not paused")]
+    NotPaused,
+}
+
 /// What a decision hands out to be written, in this order: the accepted trial's annotation
 /// (from `frames` at the indices in `accepted`), the frames, the record.
 #[derive(Debug)]
@@ -449,11 +464,11 @@ impl<F> Console<F> {
     }
 
     /// The operator's decision. Refused (with what to do instead) when it does not apply now.
-    pub fn decide(&mut self, decision: Decision) -> Result<Decided<F>, String> {
+    pub fn decide(&mut self, decision: Decision) -> Result<Decided<F>, Refusal> {
         match decision {
             Decision::Accept | Decision::Flag | Decision::Redo => {
                 let Some(reach) = self.pending.take() else {
-                    return Err(format!("no complete reach to {} yet", decision.code()));
+                    return Err(Refusal::NoReach(decision));
                 };
                 let keep = decision != Decision::Redo;
                 if keep {
@@ -474,7 +489,7 @@ impl<F> Console<F> {
                 Ok(Decided { record, accepted: keep.then_some((reach.planned, reach.frames)), frames })
             }
             Decision::Skip => {
-                let Some(&skipped) = self.current() else { return Err("every planned trial is decided".into()) };
+                let Some(&skipped) = self.current() else { return Err(Refusal::AllDecided) };
                 self.next += 1;
                 self.last_accepted_start = None;
                 let reach = self.pending.take();
@@ -495,10 +510,10 @@ impl<F> Console<F> {
             }
             Decision::Pause => {
                 if self.pending.is_some() {
-                    return Err("decide on the waiting reach first (accept, flag, redo or skip)".into());
+                    return Err(Refusal::ReachWaiting);
                 }
                 if self.phase == Phase::Paused {
-                    return Err("already paused".into());
+                    return Err(Refusal::AlreadyPaused);
                 }
                 self.last_accepted_start = None;
                 let frames = self.release_front(self.held.len());
@@ -507,7 +522,7 @@ impl<F> Console<F> {
             }
             Decision::Resume => {
                 if self.phase != Phase::Paused {
-                    return Err("not paused".into());
+                    return Err(Refusal::NotPaused);
                 }
                 self.phase = Phase::AtRest;
                 self.after_decision();
@@ -712,7 +727,7 @@ mod tests {
         let trials = session(3, 2);
         let mut console: Console<u32> =
             Console::new(protocol_of(&trials), ConsoleOptions::default(), ResumePoint::default());
-        assert!(console.decide(Decision::Accept).unwrap_err().contains("no complete reach"));
+        assert!(console.decide(Decision::Accept).unwrap_err().to_string().contains("no complete reach"));
         assert!(console.decide(Decision::Resume).is_err());
         let paused = console.decide(Decision::Pause).unwrap();
         assert_eq!(console.phase(), Phase::Paused);

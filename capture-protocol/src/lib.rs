@@ -16,7 +16,7 @@ mod protocol;
 
 pub use annotate::{annotate, AnnotateOptions, Annotated, Flag, FoundTrial, Frames, SessionTrack};
 pub use console::{
-    scripted_decision, Console, ConsoleOptions, Decided, Decision, DecisionRecord, PendingReach, Phase, ResumePoint,
-    Tally,
+    scripted_decision, Console, ConsoleOptions, Decided, Decision, DecisionRecord, PendingReach, Phase, Refusal,
+    ResumePoint, Tally,
 };
 pub use protocol::{Order, PlannedTrial, Protocol, ProtocolError};

@@ -28,14 +28,23 @@ pub struct BodyMap {
     pub bodies: Vec<(i32, String)>,
 }
 
+/// A body selection that the server's model definitions cannot satisfy.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BodyMapError {
+    #[error("{0} bodies selected; a mocap frame carries at most {MAX_RIGID_BODIES}")]
+    TooMany(usize),
+    #[error(
+        "rigid body `{motive}` (for `{published}`) is not in Motive's model definitions; it streams: {}",
+        if streamed.is_empty() { "no rigid bodies".to_string() } else { streamed.join(", ") }
+    )]
+    Undefined { motive: String, published: String, streamed: Vec<String> },
+}
+
 impl BodyMap {
     /// Resolves names; a name Motive does not define is an error listing the ones it does.
-    pub fn resolve(selection: &BodySelection, model: &ModelDef) -> Result<Self, String> {
+    pub fn resolve(selection: &BodySelection, model: &ModelDef) -> Result<Self, BodyMapError> {
         if selection.0.len() > MAX_RIGID_BODIES {
-            return Err(format!(
-                "{} bodies selected; a mocap frame carries at most {MAX_RIGID_BODIES}",
-                selection.0.len()
-            ));
+            return Err(BodyMapError::TooMany(selection.0.len()));
         }
         let defined: Vec<(&str, i32)> = model.rigid_bodies().collect();
         let mut bodies = Vec::new();
@@ -43,11 +52,11 @@ impl BodyMap {
             match defined.iter().find(|(name, _)| name == motive) {
                 Some((_, id)) => bodies.push((*id, published.clone())),
                 None => {
-                    let names: Vec<&str> = defined.iter().map(|(n, _)| *n).collect();
-                    return Err(format!(
-                        "rigid body `{motive}` (for `{published}`) is not in Motive's model definitions; it streams: {}",
-                        if names.is_empty() { "no rigid bodies".to_string() } else { names.join(", ") }
-                    ));
+                    return Err(BodyMapError::Undefined {
+                        motive: motive.clone(),
+                        published: published.clone(),
+                        streamed: defined.iter().map(|(n, _)| n.to_string()).collect(),
+                    });
                 }
             }
         }
@@ -206,7 +215,7 @@ mod tests {
     fn names_resolve_and_a_missing_one_lists_the_streamed_ones() {
         let map = BodyMap::resolve(&selection(), &model(&[("Mug", 4), ("RightHand", 9)])).unwrap();
         assert_eq!(map.bodies, vec![(9, "hand".to_string()), (4, "object".to_string())]);
-        let err = BodyMap::resolve(&selection(), &model(&[("Mug", 4), ("LeftHand", 3)])).unwrap_err();
+        let err = BodyMap::resolve(&selection(), &model(&[("Mug", 4), ("LeftHand", 3)])).unwrap_err().to_string();
         assert!(err.contains("`RightHand`") && err.contains("Mug, LeftHand"), "{err}");
     }
 

@@ -22,7 +22,7 @@ pub mod server;
 pub mod wire;
 
 pub use axes::UpAxis;
-pub use bodies::{BodyMap, BodySelection, FrameConverter};
+pub use bodies::{BodyMap, BodyMapError, BodySelection, FrameConverter};
 pub use client::{ClientConfig, NatNetClient, Transport};
 pub use clock::CaptureClock;
 pub use server::{SimServer, SimServerConfig};

@@ -27,7 +27,7 @@ pub use kinds::{
     check_range, validate_checked_config_as, validate_config_as, validate_tagged_config, CheckRanges, ConfigIssue,
     NodeKindDescriptor, NodeRole, PortDescriptor, VariantValidator,
 };
-pub use load::{load_pipeline, parse_override, LoadOptions, Override};
+pub use load::{load_pipeline, parse_override, LoadOptions, Override, OverrideError};
 pub use model::{BusSettings, Host, InputDecl, InputSource, NodeDecl, Pipeline, RestartPolicy, RestartWhen, Topic};
 pub use ports::{In, OptIn, OptOut, Out};
 pub use realtime::{cpus_online, machine_warnings, Realtime, Scheduling, WaitStrategy};

@@ -15,13 +15,21 @@ pub struct Override {
     pub value: String,
 }
 
+/// A `--set` that is not `node.key=value`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OverrideError {
+    #[error("override `{0}` has no `=`; write it as node.key=value")]
+    NoEquals(String),
+    #[error("override `{0}`: the path must name a node and a key, like source.config.speed=2.0")]
+    NoNodeAndKey(String),
+}
+
 /// Parses `path=value` as given on the command line.
-pub fn parse_override(text: &str) -> Result<Override, String> {
-    let (path, value) =
-        text.split_once('=').ok_or_else(|| format!("override `{text}` has no `=`; write it as node.key=value"))?;
+pub fn parse_override(text: &str) -> Result<Override, OverrideError> {
+    let (path, value) = text.split_once('=').ok_or_else(|| OverrideError::NoEquals(text.to_string()))?;
     let path: Vec<String> = path.trim().split('.').map(|s| s.trim().to_string()).collect();
     if path.len() < 2 || path.iter().any(|s| s.is_empty()) {
-        return Err(format!("override `{text}`: the path must name a node and a key, like source.config.speed=2.0"));
+        return Err(OverrideError::NoNodeAndKey(text.to_string()));
     }
     Ok(Override { path, value: value.trim().to_string() })
 }

@@ -69,7 +69,7 @@ fn validate_synthetic(value: &TomlValue) -> Result<serde_json::Value, ConfigIssu
     let json = pipeline_spec::validate_checked_config_as::<SyntheticConfig>(value)?;
     let config: SyntheticConfig =
         serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
-    config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
+    config.check().map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
     Ok(json)
 }
 
@@ -77,7 +77,7 @@ fn validate_natnet(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> 
     let json = validate_config_as::<NatNetConfig>(value)?;
     let config: NatNetConfig =
         serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
-    config.check().map_err(|message| ConfigIssue { path: vec![], message })?;
+    config.check().map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
     Ok(json)
 }
 

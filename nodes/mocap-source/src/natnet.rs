@@ -66,26 +66,33 @@ fn connect_timeout() -> f64 {
     30.0
 }
 
+/// A NatNet source setting that cannot work, whatever Motive streams.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NatNetConfigError {
+    #[error("`bodies` names no rigid body; write e.g. bodies = {{ hand = \"RightHand\", object = \"Mug\" }}")]
+    NoBodies,
+    #[error("`bodies` names {0} rigid bodies; at most {max}", max = bus_types::MAX_RIGID_BODIES)]
+    TooManyBodies(usize),
+    #[error(transparent)]
+    Bitstream(#[from] natnet_link::wire::VersionError),
+    #[error("`connect_timeout_s` must be a positive number of seconds")]
+    ConnectTimeout,
+}
+
 impl NatNetConfig {
     /// Checks what can be checked without Motive.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), NatNetConfigError> {
         if self.bodies.is_empty() {
-            return Err(
-                "`bodies` names no rigid body; write e.g. bodies = { hand = \"RightHand\", object = \"Mug\" }".into()
-            );
+            return Err(NatNetConfigError::NoBodies);
         }
         if self.bodies.len() > bus_types::MAX_RIGID_BODIES {
-            return Err(format!(
-                "`bodies` names {} rigid bodies; at most {}",
-                self.bodies.len(),
-                bus_types::MAX_RIGID_BODIES
-            ));
+            return Err(NatNetConfigError::TooManyBodies(self.bodies.len()));
         }
         if let Some(v) = &self.bitstream {
-            natnet_link::wire::parse_version(v).and_then(natnet_link::wire::layout_for).map_err(|e| e.to_string())?;
+            natnet_link::wire::parse_version(v).and_then(natnet_link::wire::layout_for)?;
         }
         if !(self.connect_timeout_s.is_finite() && self.connect_timeout_s > 0.0) {
-            return Err("`connect_timeout_s` must be a positive number of seconds".into());
+            return Err(NatNetConfigError::ConnectTimeout);
         }
         Ok(())
     }
@@ -117,7 +124,7 @@ pub struct NatNetSource {
 
 impl NatNetSource {
     pub fn new(config: NatNetConfig) -> anyhow::Result<Self> {
-        config.check().map_err(anyhow::Error::msg)?;
+        config.check()?;
         Ok(Self {
             config,
             connection: None,
@@ -139,7 +146,7 @@ impl NatNetSource {
         match NatNetClient::connect(&self.config.client_config(attempt)) {
             Ok(client) => {
                 let selection = BodySelection::from_map(&self.config.bodies);
-                let map = BodyMap::resolve(&selection, client.model()).map_err(anyhow::Error::msg)?;
+                let map = BodyMap::resolve(&selection, client.model())?;
                 let converter =
                     FrameConverter::new(map, self.config.up_axis, client.server_info().high_res_clock_frequency);
                 self.connection = Some((client, converter));

@@ -6,45 +6,37 @@ use synthetic_rig::{Session, SessionOptions};
 
 /// `backend = "synthetic"`: the same trials `mpf synth` writes for the same options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SyntheticConfig {
-    #[serde(default = "one_u64")]
     pub seed: u64,
-    #[serde(default = "eight")]
     pub subjects: u32,
     /// Objects to include (names or short names); all 19 when empty.
-    #[serde(default)]
     pub objects: Vec<String>,
     /// Stop after this many trials (default: the whole plan, every grasp once).
-    #[serde(default)]
     pub trials: Option<usize>,
-    #[serde(default = "hundred")]
     pub grasps_per_pair: usize,
     /// Frame rate (120, 240 or 360 Hz).
-    #[serde(default = "rate")]
     pub rate_hz: f64,
     /// Pace factor (1 = real time); 0 = as fast as possible.
-    #[serde(default = "one_f64")]
     pub speed: f64,
     /// Start the session again when it ends.
-    #[serde(default, rename = "loop")]
+    #[serde(rename = "loop")]
     pub loop_playback: bool,
 }
 
-fn one_u64() -> u64 {
-    1
-}
-fn eight() -> u32 {
-    8
-}
-fn hundred() -> usize {
-    100
-}
-fn rate() -> f64 {
-    240.0
-}
-fn one_f64() -> f64 {
-    1.0
+impl Default for SyntheticConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            subjects: 8,
+            objects: Vec::new(),
+            trials: None,
+            grasps_per_pair: 100,
+            rate_hz: 240.0,
+            speed: 1.0,
+            loop_playback: false,
+        }
+    }
 }
 
 impl SyntheticConfig {
@@ -60,8 +52,8 @@ impl SyntheticConfig {
     }
 
     /// Checks the options by planning the session (unknown objects, bad rates).
-    pub fn check(&self) -> Result<(), String> {
-        Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ()).map_err(|e| e.to_string())
+    pub fn check(&self) -> Result<(), synthetic_rig::SessionError> {
+        Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ())
     }
 }
 

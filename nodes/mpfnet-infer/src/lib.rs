@@ -21,19 +21,19 @@ use std::path::PathBuf;
 
 /// `[nodes.<id>.config]` of an mpfnet-infer node.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The model file (`mpf train` writes one; relative to where `mpf run` was started).
-    #[serde(default = "default_model")]
     pub model: PathBuf,
     /// Temporal fusion, the commit rule and the reach-onset detector (`[nodes.<id>.config.reach]`;
     /// defaults in ARCHITECTURE.md, "The reach so far").
-    #[serde(default)]
     pub reach: ReachConfig,
 }
 
-fn default_model() -> PathBuf {
-    PathBuf::from("models/mpfnet-7d-k100.safetensors")
+impl Default for Config {
+    fn default() -> Self {
+        Self { model: PathBuf::from("models/mpfnet-7d-k100.safetensors"), reach: ReachConfig::default() }
+    }
 }
 
 impl pipeline_spec::CheckRanges for Config {
@@ -94,6 +94,15 @@ pub struct InferStats {
     pub in_reach: u64,
 }
 
+/// A model this build cannot run: an object's sequence head reads a window it does not compute.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("object {object_id} ({object_name}): {head}")]
+pub struct UnusableModel {
+    pub object_id: u32,
+    pub object_name: String,
+    pub head: grasp_model::sequence::HeadError,
+}
+
 /// The node's logic: a loaded model, its single-frame path and the reach state.
 pub struct GraspPredictor {
     model: ModelFile,
@@ -114,11 +123,14 @@ const WINDOW_KEPT_S: f64 = 0.25;
 impl GraspPredictor {
     /// The predictor for `model`; refused (with the object named) when a sequence head was
     /// trained on a window this build does not compute.
-    pub fn new(model: ModelFile, reach: ReachConfig) -> Result<Self, String> {
+    pub fn new(model: ModelFile, reach: ReachConfig) -> Result<Self, UnusableModel> {
         for object in &model.objects {
             if let Some(head) = &object.sequence {
-                check_head(head, object.classes())
-                    .map_err(|e| format!("object {} ({}): {e}", object.object_id, object.object_name))?;
+                check_head(head, object.classes()).map_err(|head| UnusableModel {
+                    object_id: object.object_id,
+                    object_name: object.object_name.clone(),
+                    head,
+                })?;
             }
         }
         let preshapes = model.preshapes.len();
@@ -397,10 +409,10 @@ mod tests {
         };
         let mut m = model();
         m.objects[0].sequence = Some(head("", WINDOW_INPUTS));
-        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap();
+        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap().to_string();
         assert!(err.contains("object 4 (x)") && err.contains("retrain"), "{err}");
         m.objects[0].sequence = Some(head(WINDOW, WINDOW_INPUTS + 1));
-        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap();
+        let err = GraspPredictor::new(m.clone(), ReachConfig::default()).err().unwrap().to_string();
         assert!(err.contains(&format!("takes {} inputs", WINDOW_INPUTS + 1)), "{err}");
         m.objects[0].sequence = Some(head(WINDOW, WINDOW_INPUTS));
         assert!(GraspPredictor::new(m, ReachConfig::default()).is_ok());

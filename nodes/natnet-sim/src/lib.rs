@@ -66,15 +66,26 @@ fn client_timeout() -> f64 {
     5.0
 }
 
+/// A simulator setting it cannot serve.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimConfigError {
+    #[error(transparent)]
+    Version(#[from] natnet_link::wire::VersionError),
+    #[error("natnet-sim serves 3.0, 3.1, 4.0 or 4.1, not {0}")]
+    NotServed(String),
+    #[error("`client_timeout_s` must be a positive number of seconds")]
+    ClientTimeout,
+}
+
 impl Config {
     /// The server settings.
-    pub fn server_config(&self) -> Result<SimServerConfig, String> {
-        let version = natnet_link::wire::parse_version(&self.version).map_err(|e| e.to_string())?;
-        if natnet_link::wire::layout_for(version).map_err(|e| e.to_string())? != version {
-            return Err(format!("natnet-sim serves 3.0, 3.1, 4.0 or 4.1, not {}", self.version));
+    pub fn server_config(&self) -> Result<SimServerConfig, SimConfigError> {
+        let version = natnet_link::wire::parse_version(&self.version)?;
+        if natnet_link::wire::layout_for(version)? != version {
+            return Err(SimConfigError::NotServed(self.version.clone()));
         }
         if !(self.client_timeout_s.is_finite() && self.client_timeout_s > 0.0) {
-            return Err("`client_timeout_s` must be a positive number of seconds".into());
+            return Err(SimConfigError::ClientTimeout);
         }
         Ok(SimServerConfig {
             version,
@@ -107,7 +118,7 @@ fn validate(value: &TomlValue) -> Result<serde_json::Value, ConfigIssue> {
     }
     let config: Config =
         serde_json::from_value(json.clone()).map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
-    config.server_config().map_err(|message| ConfigIssue { path: vec![], message })?;
+    config.server_config().map_err(|e| ConfigIssue { path: vec![], message: e.to_string() })?;
     Ok(json)
 }
 

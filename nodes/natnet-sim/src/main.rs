@@ -9,7 +9,7 @@ use std::time::Duration;
 fn main() -> std::process::ExitCode {
     node_kit::run_node(DESCRIPTOR.kind, |ctx| {
         let config: Config = ctx.config()?;
-        let server_config = config.server_config().map_err(anyhow::Error::msg)?;
+        let server_config = config.server_config()?;
         let mut feed = config.feed.open()?;
         let first = feed.first_frame()?.ok_or_else(|| anyhow::anyhow!("the feed has no mocap frames"))?;
         let model = model_for(&first);
