@@ -169,7 +169,7 @@ fn qos(pipeline: &Pipeline, subscribers: usize) -> TopicQos {
 fn topic_refs(pipeline: &Pipeline, known: &[TopicRef]) -> BTreeMap<String, TopicRef> {
     let mut refs: BTreeMap<String, TopicRef> = known.iter().map(|t| (t.name.clone(), t.clone())).collect();
     for topic in &pipeline.topics {
-        refs.insert(topic.name.clone(), TopicRef { name: topic.name.clone(), ty: topic.ty.name().to_string() });
+        refs.insert(topic.name.clone(), TopicRef { name: topic.name.clone(), ty: topic.ty });
     }
     refs
 }
@@ -542,11 +542,7 @@ pub fn run_pipeline(
         bus_prefix: domain.prefix.clone(),
         bus_root: domain.root.to_string_lossy().into_owned(),
         buffer_size: pipeline.bus.buffer_size,
-        topics: pipeline
-            .topics
-            .iter()
-            .map(|t| TopicRef { name: t.name.clone(), ty: t.ty.name().to_string() })
-            .collect(),
+        topics: pipeline.topics.iter().map(|t| TopicRef { name: t.name.clone(), ty: t.ty }).collect(),
         nodes: pipeline.nodes.iter().map(|n| n.id.clone()).collect(),
     };
     runs::write_record(&run_dir, &record)?;

@@ -193,7 +193,7 @@ where
                 input.topics.len()
             );
         };
-        let ty = topic.topic_type()?;
+        let ty = topic.ty;
         if ty != T::TOPIC_TYPE {
             bail!(
                 "input `{name}` of node `{}` is wired to `{}` ({ty}), but the node reads {}",
@@ -202,7 +202,7 @@ where
                 T::TOPIC_TYPE
             );
         }
-        let taken = self.counters.register(&topic.name, 0);
+        let taken = self.counters.register(&topic.name, crate::lockstep::Direction::Taken);
         match self.spec.transport {
             Transport::Iceoryx2 => Inbox::open(&self.node, &topic.name, input.buffer_size, taken),
             Transport::UnixSockets => Inbox::open_socket(&topic.name, self.reader_socket(&topic.name), taken),
@@ -227,12 +227,12 @@ where
         let mut inboxes = Vec::new();
         for input in &self.spec.inputs {
             for topic in &input.topics {
-                let ty = topic.topic_type()?;
+                let ty = topic.ty;
                 inboxes.push(ty.visit(OpenAnyInbox {
                     node: &self.node,
                     topic: &topic.name,
                     buffer_size: input.buffer_size,
-                    taken: self.counters.register(&topic.name, 0),
+                    taken: self.counters.register(&topic.name, crate::lockstep::Direction::Taken),
                     socket: (self.spec.transport == Transport::UnixSockets).then(|| self.reader_socket(&topic.name)),
                 })?);
             }
@@ -253,7 +253,7 @@ where
     /// Opens output `name`, checking it carries `T`.
     fn publish<T: BusSample>(&self, name: &str) -> anyhow::Result<Outbox<S, T>> {
         let output = self.spec.output(name)?;
-        let ty = output.topic.topic_type()?;
+        let ty = output.topic.ty;
         if ty != T::TOPIC_TYPE {
             bail!(
                 "output `{name}` of node `{}` is declared as {ty}, but the node writes {}",
@@ -261,7 +261,7 @@ where
                 T::TOPIC_TYPE
             );
         }
-        let sent = self.counters.register(&output.topic.name, 1);
+        let sent = self.counters.register(&output.topic.name, crate::lockstep::Direction::Sent);
         match self.spec.transport {
             Transport::Iceoryx2 => {
                 Outbox::open(&self.node, &output.topic.name, &self.spec.node_id, sent, self.spec.backpressure)

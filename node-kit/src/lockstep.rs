@@ -39,14 +39,41 @@ pub fn name_hash(name: &str) -> u64 {
     seeded::fnv1a(name.as_bytes())
 }
 
-/// Taken (`direction` 0) or sent (1) samples on one topic.
+/// Which way a port's samples go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    /// Samples an input took.
+    Taken,
+    /// Samples an output sent.
+    Sent,
+}
+
+impl Direction {
+    /// Its code in a [`PortCount`], which crosses processes as plain data.
+    pub const fn code(self) -> u32 {
+        match self {
+            Direction::Taken => 0,
+            Direction::Sent => 1,
+        }
+    }
+}
+
+/// Taken or sent samples on one topic.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
 pub struct PortCount {
     pub topic: u64,
     pub count: u64,
+    /// [`Direction::code`].
     pub direction: u32,
     pub reserved: u32,
+}
+
+impl PortCount {
+    /// The port's direction; `None` for a code no build writes (a foreign process).
+    pub fn direction(&self) -> Option<Direction> {
+        [Direction::Taken, Direction::Sent].into_iter().find(|d| d.code() == self.direction)
+    }
 }
 
 /// One node's counts after a step.
@@ -68,7 +95,7 @@ impl LockstepStatus {
 
 /// The counters of a node's ports, shared with its inboxes and outboxes.
 /// One port's count: (topic hash, direction, samples).
-type PortCount3 = (u64, u32, Arc<AtomicU64>);
+type PortCount3 = (u64, Direction, Arc<AtomicU64>);
 
 #[derive(Debug, Default, Clone)]
 pub struct PortCounters {
@@ -76,8 +103,8 @@ pub struct PortCounters {
 }
 
 impl PortCounters {
-    /// A counter for `topic` in `direction` (0 taken, 1 sent).
-    pub(crate) fn register(&self, topic: &str, direction: u32) -> Arc<AtomicU64> {
+    /// A counter for `topic` in `direction`.
+    pub(crate) fn register(&self, topic: &str, direction: Direction) -> Arc<AtomicU64> {
         let counter = Arc::new(AtomicU64::new(0));
         if let Ok(mut ports) = self.ports.lock() {
             ports.push((name_hash(topic), direction, counter.clone()));
@@ -102,7 +129,7 @@ impl PortCounters {
                 status.ports[status.n_ports as usize] = PortCount {
                     topic: *topic,
                     count: counter.load(Ordering::Relaxed),
-                    direction: *direction,
+                    direction: direction.code(),
                     reserved: 0,
                 };
                 status.n_ports += 1;
@@ -263,12 +290,12 @@ impl LockstepLedger {
         }
         let mut sent: BTreeMap<u64, u64> = BTreeMap::new();
         for status in self.latest.values() {
-            for p in status.ports().iter().filter(|p| p.direction == 1) {
+            for p in status.ports().iter().filter(|p| p.direction() == Some(Direction::Sent)) {
                 *sent.entry(p.topic).or_default() += p.count;
             }
         }
         for status in self.latest.values() {
-            for p in status.ports().iter().filter(|p| p.direction == 0) {
+            for p in status.ports().iter().filter(|p| p.direction() == Some(Direction::Taken)) {
                 let written = sent.get(&p.topic).copied().unwrap_or(0);
                 if p.count != written {
                     let node =
@@ -342,6 +369,7 @@ impl<S: Service> Waitable<S> for LockstepGate<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use Direction::{Sent, Taken};
 
     #[test]
     fn a_graph_busy_past_the_limit_is_a_stall_naming_what_it_waits_for() {
@@ -357,10 +385,10 @@ mod tests {
         assert!(stall.unwrap_err().to_string().contains("infer behind"));
     }
 
-    fn status(node: &str, ports: &[(&str, u64, u32)]) -> LockstepStatus {
+    fn status(node: &str, ports: &[(&str, u64, Direction)]) -> LockstepStatus {
         let mut s = LockstepStatus { node: name_hash(node), n_ports: ports.len() as u32, ..Default::default() };
         for (i, (topic, count, direction)) in ports.iter().enumerate() {
-            s.ports[i] = PortCount { topic: name_hash(topic), count: *count, direction: *direction, reserved: 0 };
+            s.ports[i] = PortCount { topic: name_hash(topic), count: *count, direction: direction.code(), reserved: 0 };
         }
         s
     }
@@ -372,7 +400,7 @@ mod tests {
         assert!(e.contains("17 ports") && e.contains("at most 16"), "{e}");
         let counters = PortCounters::default();
         for i in 0..3 {
-            counters.register(&format!("t{i}"), 0);
+            counters.register(&format!("t{i}"), Direction::Taken);
         }
         assert_eq!(counters.len(), 3);
     }
@@ -380,18 +408,18 @@ mod tests {
     #[test]
     fn idle_only_when_everyone_reported_and_every_reader_caught_up() {
         let mut ledger = LockstepLedger::new(&["transformer".into(), "logger".into()]);
-        ledger.update(status("source", &[("source.mocap", 3, 1)]));
+        ledger.update(status("source", &[("source.mocap", 3, Sent)]));
         assert!(matches!(ledger.quiescence(), Quiescence::Busy(m) if m.contains("`transformer`")));
-        ledger.update(status("transformer", &[("source.mocap", 3, 0), ("transformer.hand", 2, 1)]));
-        ledger.update(status("logger", &[("source.mocap", 3, 0), ("transformer.hand", 2, 0)]));
+        ledger.update(status("transformer", &[("source.mocap", 3, Taken), ("transformer.hand", 2, Sent)]));
+        ledger.update(status("logger", &[("source.mocap", 3, Taken), ("transformer.hand", 2, Taken)]));
         assert_eq!(ledger.quiescence(), Quiescence::Idle);
         // The source sends one more: the transformer is behind until it reports again.
-        ledger.update(status("source", &[("source.mocap", 4, 1)]));
+        ledger.update(status("source", &[("source.mocap", 4, Sent)]));
         assert!(matches!(ledger.quiescence(), Quiescence::Busy(m) if m.contains("3 of 4")));
-        ledger.update(status("transformer", &[("source.mocap", 4, 0), ("transformer.hand", 3, 1)]));
-        ledger.update(status("logger", &[("source.mocap", 4, 0), ("transformer.hand", 2, 0)]));
+        ledger.update(status("transformer", &[("source.mocap", 4, Taken), ("transformer.hand", 3, Sent)]));
+        ledger.update(status("logger", &[("source.mocap", 4, Taken), ("transformer.hand", 2, Taken)]));
         assert!(matches!(ledger.quiescence(), Quiescence::Busy(m) if m.contains("`logger`") && m.contains("2 of 3")));
-        ledger.update(status("logger", &[("source.mocap", 4, 0), ("transformer.hand", 3, 0)]));
+        ledger.update(status("logger", &[("source.mocap", 4, Taken), ("transformer.hand", 3, Taken)]));
         assert_eq!(ledger.quiescence(), Quiescence::Idle);
     }
 }

@@ -8,23 +8,9 @@ use serde::{Deserialize, Serialize};
 pub struct TopicRef {
     /// `node.output`.
     pub name: String,
-    /// The short type name (`MocapFrame`).
+    /// Written as the short type name (`MocapFrame`).
     #[serde(rename = "type")]
-    pub ty: String,
-}
-
-impl TopicRef {
-    /// The topic's type; an unknown name is an error naming the topic.
-    pub fn topic_type(&self) -> anyhow::Result<TopicType> {
-        TopicType::from_name(&self.ty).ok_or_else(|| {
-            anyhow::anyhow!(
-                "topic `{}` has unknown type `{}`; this binary knows {:?}",
-                self.name,
-                self.ty,
-                TopicType::ALL.map(|t| t.name())
-            )
-        })
-    }
+    pub ty: TopicType,
 }
 
 /// One named input: the topic(s) it reads and how many samples it may queue.

@@ -29,7 +29,7 @@ pub fn execute(args: AttachArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let target = launcher::find_run(run_root, &args.run)?;
     let mut external = Vec::new();
     for topic in &target.topics {
-        external.push((topic.name.clone(), topic.topic_type()?));
+        external.push((topic.name.clone(), topic.ty));
     }
     let fragment = args.pipeline.load_with(external)?;
     let options = launcher::LaunchOptions {

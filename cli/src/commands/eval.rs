@@ -173,16 +173,7 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     if let Some(model_file) = &args.model_file {
         return score_model_file(&args, &dataset, &groups, model_file);
     }
-    let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
-    let protocols: Vec<Vec<Protocol>> = args
-        .protocol
-        .iter()
-        .map(|p| match p {
-            ProtocolChoice::Point => vec![Protocol::Point],
-            ProtocolChoice::Trial => vec![Protocol::Trial],
-            ProtocolChoice::Subject => subjects.iter().map(|s| Protocol::Subject(*s)).collect(),
-        })
-        .collect();
+    let protocols = protocol_folds(&args.protocol, &dataset);
     let inputs: Vec<InputKind> = args.inputs.iter().map(|i| i.kind()).collect();
     let header = ReportHeader::new(&args, &dataset, groups.len());
     let runs: usize =
@@ -195,59 +186,9 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     for folds in &protocols {
         for &input in &inputs {
             for &k in &args.ks {
-                for &noise_choice in &args.noises {
-                    let noise = noise_choice.options(args.model.seed);
-                    let noise_name = noise_choice.name();
-                    let (mut mpfnet, mut knn, mut seconds, mut sequence_seconds) = (Vec::new(), Vec::new(), 0.0, 0.0);
-                    let mut reach = grasp_model::ReachEvaluation::default();
-                    for &protocol in folds {
-                        let config = ExperimentConfig {
-                            k,
-                            input,
-                            noise,
-                            protocol,
-                            test_fraction: args.test_fraction,
-                            train: args.model.train_config(),
-                            knn_neighbours: args.knn,
-                            metric: PoseMetric::default(),
-                            seed: args.model.seed,
-                            reach: args.reach.config(),
-                            sequence_hidden: args.sequence_hidden.clone(),
-                            score_every: args.score_every as usize,
-                        };
-                        for (object_id, points) in &groups {
-                            progress.set_message(format!(
-                                "{} {} K={k} noise={noise_name} object {object_id}",
-                                protocol.name(),
-                                input.name()
-                            ));
-                            let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
-                            let tracks: Vec<&motion_field::ReachTrack> =
-                                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
-                            let result = run_object(&owned, &tracks, *object_id, &config);
-                            seconds += result.train_seconds;
-                            sequence_seconds += result.sequence_seconds;
-                            reach.merge(&result.reach);
-                            mpfnet.push(result.mpfnet);
-                            knn.push(result.knn);
-                            progress.inc(1);
-                        }
-                    }
-                    let protocol = match folds[0] {
-                        Protocol::Subject(_) => "subject".to_string(),
-                        p => p.name(),
-                    };
-                    rows.push(Row {
-                        protocol,
-                        input,
-                        k,
-                        noise: noise_name.to_string(),
-                        mpfnet: combine(&mpfnet),
-                        knn: combine(&knn),
-                        reach,
-                        train_seconds: seconds,
-                        sequence_seconds,
-                    });
+                for &noise in &args.noises {
+                    let configuration = Configuration { folds, input, k, noise };
+                    rows.push(run_configuration(&args, &dataset, &groups, &configuration, &progress));
                     // A long table is written after every configuration, so an interrupted run keeps
                     // what it finished.
                     write_report(&header, &rows, progress.position() < progress.length().unwrap_or(0))?;
@@ -260,6 +201,91 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     print!("{md}");
     println!("written to {}", args.out_dir.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The folds of each protocol asked for: one for `point` and `trial`, one per subject (left
+/// out in turn) for `subject`.
+fn protocol_folds(choices: &[ProtocolChoice], dataset: &crate::dataset::Dataset) -> Vec<Vec<Protocol>> {
+    let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
+    choices
+        .iter()
+        .map(|p| match p {
+            ProtocolChoice::Point => vec![Protocol::Point],
+            ProtocolChoice::Trial => vec![Protocol::Trial],
+            ProtocolChoice::Subject => subjects.iter().map(|s| Protocol::Subject(*s)).collect(),
+        })
+        .collect()
+}
+
+/// One row of the table: a protocol's folds, an input encoding, a K and a noise.
+struct Configuration<'a> {
+    folds: &'a [Protocol],
+    input: InputKind,
+    k: usize,
+    noise: NoiseChoice,
+}
+
+/// Trains and scores every object of every fold of one configuration: its row.
+fn run_configuration(
+    args: &EvalArgs,
+    dataset: &crate::dataset::Dataset,
+    groups: &std::collections::BTreeMap<u32, Vec<&motion_field::FieldPoint>>,
+    configuration: &Configuration,
+    progress: &indicatif::ProgressBar,
+) -> Row {
+    let Configuration { folds, input, k, noise: noise_choice } = *configuration;
+    let noise = noise_choice.options(args.model.seed);
+    let noise_name = noise_choice.name();
+    let (mut mpfnet, mut knn, mut seconds, mut sequence_seconds) = (Vec::new(), Vec::new(), 0.0, 0.0);
+    let mut reach = grasp_model::ReachEvaluation::default();
+    for &protocol in folds {
+        let config = ExperimentConfig {
+            k,
+            input,
+            noise,
+            protocol,
+            test_fraction: args.test_fraction,
+            train: args.model.train_config(),
+            knn_neighbours: args.knn,
+            metric: PoseMetric::default(),
+            seed: args.model.seed,
+            reach: args.reach.config(),
+            sequence_hidden: args.sequence_hidden.clone(),
+            score_every: args.score_every as usize,
+        };
+        for (object_id, points) in groups {
+            progress.set_message(format!(
+                "{} {} K={k} noise={noise_name} object {object_id}",
+                protocol.name(),
+                input.name()
+            ));
+            let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
+            let tracks: Vec<&motion_field::ReachTrack> =
+                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
+            let result = run_object(&owned, &tracks, *object_id, &config);
+            seconds += result.train_seconds;
+            sequence_seconds += result.sequence_seconds;
+            reach.merge(&result.reach);
+            mpfnet.push(result.mpfnet);
+            knn.push(result.knn);
+            progress.inc(1);
+        }
+    }
+    let protocol = match folds[0] {
+        Protocol::Subject(_) => "subject".to_string(),
+        p => p.name(),
+    };
+    Row {
+        protocol,
+        input,
+        k,
+        noise: noise_name.to_string(),
+        mpfnet: combine(&mpfnet),
+        knn: combine(&knn),
+        reach,
+        train_seconds: seconds,
+        sequence_seconds,
+    }
 }
 
 /// `mpf eval --model`: the model file's answers along every reach of the recording.

@@ -208,25 +208,7 @@ impl OnlineReport<'_> {
             self.model.display(),
             if self.sequence_head { " (with a sequence head: the reach answer is `sequence-fused`)" } else { "" }
         );
-        let seconds = self.wall.as_secs_f64();
-        let o = self.online;
-        let _ = writeln!(
-            md,
-            "Graph run `{}`: {} frames replayed in {:.1} s ({:.0} frames/s); {} predictions received, {} frames without one; {} trials announced; {} predictions during reaches, {} outside them, {} not valid; end to end p50 {:.0} us, p99 {:.0} us{}.\n",
-            self.run_id,
-            self.frames,
-            seconds,
-            self.frames as f64 / seconds.max(1e-9),
-            o.predictions,
-            self.frames.saturating_sub(o.predictions),
-            o.trials,
-            o.scored,
-            o.outside_reach,
-            o.invalid,
-            o.latency_p50_us,
-            o.latency_p99_us,
-            if o.start > 1 { format!("; **the evaluation node restarted** (start {}): it missed what came before", o.start) } else { String::new() }
-        );
+        md.push_str(&self.graph_paragraph());
         let _ = writeln!(md, "| figure | offline | online (graph) | online - offline |");
         let _ = writeln!(md, "|---|---|---|---|");
         for l in &lines {
@@ -246,6 +228,37 @@ impl OnlineReport<'_> {
             if agree { "Online and offline agree" } else { "**Online and offline disagree**" },
             worst
         );
+        md.push_str(&self.tenths_table(fused_index, fused_name));
+        let _ = writeln!(md, "\n![pre-shape accuracy along the reach, online and offline]({PLOT_FILE})\n");
+        let _ = writeln!(md, "Every offline method along the same reaches: [reach.md](reach.md)");
+        (md, agree)
+    }
+
+    /// What the graph run did: frames, predictions, trials, latency, a restart.
+    fn graph_paragraph(&self) -> String {
+        let seconds = self.wall.as_secs_f64();
+        let o = self.online;
+        format!(
+            "Graph run `{}`: {} frames replayed in {:.1} s ({:.0} frames/s); {} predictions received, {} frames without one; {} trials announced; {} predictions during reaches, {} outside them, {} not valid; end to end p50 {:.0} us, p99 {:.0} us{}.\n\n",
+            self.run_id,
+            self.frames,
+            seconds,
+            self.frames as f64 / seconds.max(1e-9),
+            o.predictions,
+            self.frames.saturating_sub(o.predictions),
+            o.trials,
+            o.scored,
+            o.outside_reach,
+            o.invalid,
+            o.latency_p50_us,
+            o.latency_p99_us,
+            if o.start > 1 { format!("; **the evaluation node restarted** (start {}): it missed what came before", o.start) } else { String::new() }
+        )
+    }
+
+    /// Pre-shape accuracy by tenth of the reach, offline and online, per method.
+    fn tenths_table(&self, fused_index: usize, fused_name: &str) -> String {
+        let mut md = String::new();
         let _ = writeln!(
             md,
             "| pre-shape % by tenth of the reach | {} |",
@@ -254,18 +267,16 @@ impl OnlineReport<'_> {
         let _ = writeln!(md, "|---|{}", "---|".repeat(10));
         let rows = [
             ("mpfnet-frame offline", &self.offline.methods[0]),
-            ("mpfnet-frame online", &o.frame),
+            ("mpfnet-frame online", &self.online.frame),
             (&format!("{fused_name} offline") as &str, &self.offline.methods[fused_index]),
-            (&format!("{fused_name} online"), &o.fused),
+            (&format!("{fused_name} online"), &self.online.fused),
         ];
         for (label, m) in rows {
             let cells: Vec<String> =
                 m.by_tenth.iter().map(|t| format!("{:.1}", 100.0 * t.preshape_accuracy())).collect();
             let _ = writeln!(md, "| {label} | {} |", cells.join(" | "));
         }
-        let _ = writeln!(md, "\n![pre-shape accuracy along the reach, online and offline]({PLOT_FILE})\n");
-        let _ = writeln!(md, "Every offline method along the same reaches: [reach.md](reach.md)");
-        (md, agree)
+        md
     }
 
     /// Pre-shape accuracy by tenth of the reach, online beside offline, as an SVG.
@@ -307,7 +318,61 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
     if !session.is_file() {
         bail!("--online {}: no such recording; record one with `mpf session` or `mpf synth`", session.display());
     }
-    // Ours first, the user's after them, so `--set` can undo any of ours.
+    let pipeline = replay_pipeline(args, session, &file, &roles)?;
+    let infer = pipeline.nodes.iter().find(|n| n.id == roles.infer).context("the inference node")?;
+    let infer_config: mpf_mpfnet_infer::Config = serde_json::from_value(infer.config.clone())
+        .with_context(|| format!("{}: node `{}`'s config", file.display(), roles.infer))?;
+
+    // Offline first: it reads the session (its frame count, its hash) and fails early on a
+    // recording without annotations, before a graph is started.
+    let offline = score_offline(args, session, &infer_config)?;
+    let frames = offline.dataset.frames;
+    eprintln!("replaying {} ({frames} frames) through {} ...", session.display(), file.display());
+    let (outcome, wall, online) = run_graph(args, &pipeline, &roles, run_root)?;
+
+    std::fs::create_dir_all(&args.out_dir)?;
+    let report = OnlineReport {
+        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        session,
+        session_hash: &offline.dataset.hash,
+        pipeline: &file,
+        model: &infer_config.model,
+        sequence_head: offline.sequence_head,
+        run_id: &outcome.run_id,
+        wall,
+        frames,
+        online: &online,
+        offline: &offline.scores,
+    };
+    let (md, agree) = report.markdown();
+    let row = super::reach_report::ReachRow {
+        label: format!("model {} on {}, offline", infer_config.model.display(), session.display()),
+        stem: "reach_offline".into(),
+        eval: &offline.scores,
+        sequence_seconds: 0.0,
+    };
+    super::reach_report::write(&args.out_dir, &[row], 1)?;
+    std::fs::write(args.out_dir.join("online.md"), &md)?;
+    std::fs::write(args.out_dir.join(PLOT_FILE), report.plot())?;
+    std::fs::write(args.out_dir.join("online.json"), serde_json::to_vec_pretty(&online)?)?;
+    print!("{md}");
+    println!("written to {}", args.out_dir.display());
+    if !agree {
+        eprintln!(
+            "warning: the graph's figures differ from the offline ones by more than {AGREEMENT_POINTS} points (table above)"
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The pipeline set to replay `session` as fast as the graph goes, recorders off, with the
+/// model asked for; the user's `--set`s come after ours, so they can undo any of them.
+fn replay_pipeline(
+    args: &EvalArgs,
+    session: &Path,
+    file: &Path,
+    roles: &Roles,
+) -> anyhow::Result<pipeline_spec::Pipeline> {
     let mut overrides = vec![
         format!("{}.config.file={}", roles.source, toml_string(session)),
         format!("{}.config.speed=0", roles.source),
@@ -317,13 +382,17 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
         overrides.push(format!("{}.config.model={}", roles.infer, toml_string(model)));
     }
     overrides.extend(args.overrides.iter().cloned());
-    let pipeline = PipelineArgs { file: file.clone(), overrides }.load_for_run()?;
-    let infer = pipeline.nodes.iter().find(|n| n.id == roles.infer).context("the inference node")?;
-    let infer_config: mpf_mpfnet_infer::Config = serde_json::from_value(infer.config.clone())
-        .with_context(|| format!("{}: node `{}`'s config", file.display(), roles.infer))?;
+    PipelineArgs { file: file.to_path_buf(), overrides }.load_for_run()
+}
 
-    // Offline first: it reads the session (its frame count, its hash) and fails early on a
-    // recording without annotations, before a graph is started.
+/// The session's reaches scored offline by the model the graph runs.
+struct Offline {
+    dataset: crate::dataset::Dataset,
+    sequence_head: bool,
+    scores: grasp_model::ReachEvaluation,
+}
+
+fn score_offline(args: &EvalArgs, session: &Path, infer_config: &mpf_mpfnet_infer::Config) -> anyhow::Result<Offline> {
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", session.display()));
     let dataset = load_fields(&[session.to_path_buf()], &motion_field::FieldOptions::default(), &bar)?;
     bar.finish_and_clear();
@@ -335,13 +404,20 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
     let bar =
         indicatif::ProgressBar::new_spinner().with_message("scoring the model offline, every frame of every reach");
     bar.enable_steady_tick(Duration::from_millis(200));
-    let offline =
+    let scores =
         crate::experiment::score_model(&model, groups.keys().copied(), &dataset.tracks, &infer_config.reach, 1)
             .map_err(|e| anyhow::anyhow!("{}: {e}", infer_config.model.display()))?;
     bar.finish_and_clear();
+    Ok(Offline { dataset, sequence_head, scores })
+}
 
-    let frames = dataset.frames;
-    eprintln!("replaying {} ({frames} frames) through {} ...", session.display(), file.display());
+/// Runs the graph to its end and reads the online evaluation node's scores.
+fn run_graph(
+    args: &EvalArgs,
+    pipeline: &pipeline_spec::Pipeline,
+    roles: &Roles,
+    run_root: &Path,
+) -> anyhow::Result<(launcher::RunOutcome, Duration, OnlineScores)> {
     let options = launcher::LaunchOptions {
         run_root: run_root.to_path_buf(),
         bin_dir: args.bin_dir.clone().unwrap_or_else(super::default_bin_dir),
@@ -350,7 +426,7 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
         ready_timeout: Duration::from_secs(10),
     };
     let started = Instant::now();
-    let outcome = launcher::run_pipeline(&pipeline, &crate::node_kinds(), &options)?;
+    let outcome = launcher::run_pipeline(pipeline, &crate::node_kinds(), &options)?;
     let wall = started.elapsed();
     if !outcome.success() {
         super::run::print_outcome(&outcome);
@@ -367,38 +443,5 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
     })?;
     let online: OnlineScores = serde_json::from_slice(&text)
         .with_context(|| format!("{}: not an online evaluation's scores", scores_file.display()))?;
-
-    std::fs::create_dir_all(&args.out_dir)?;
-    let report = OnlineReport {
-        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
-        session,
-        session_hash: &dataset.hash,
-        pipeline: &file,
-        model: &infer_config.model,
-        sequence_head,
-        run_id: &outcome.run_id,
-        wall,
-        frames,
-        online: &online,
-        offline: &offline,
-    };
-    let (md, agree) = report.markdown();
-    let row = super::reach_report::ReachRow {
-        label: format!("model {} on {}, offline", infer_config.model.display(), session.display()),
-        stem: "reach_offline".into(),
-        eval: &offline,
-        sequence_seconds: 0.0,
-    };
-    super::reach_report::write(&args.out_dir, &[row], 1)?;
-    std::fs::write(args.out_dir.join("online.md"), &md)?;
-    std::fs::write(args.out_dir.join(PLOT_FILE), report.plot())?;
-    std::fs::write(args.out_dir.join("online.json"), serde_json::to_vec_pretty(&online)?)?;
-    print!("{md}");
-    println!("written to {}", args.out_dir.display());
-    if !agree {
-        eprintln!(
-            "warning: the graph's figures differ from the offline ones by more than {AGREEMENT_POINTS} points (table above)"
-        );
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok((outcome, wall, online))
 }

@@ -124,6 +124,81 @@ impl ModelArgs {
     }
 }
 
+/// One object's points, to be fitted.
+struct ObjectToTrain<'a> {
+    object_id: u32,
+    name: &'a str,
+    points: &'a [&'a motion_field::FieldPoint],
+}
+
+/// Fits one object's MPFNet (and, with `--sequence`, its sequence head on the object's reaches).
+fn train_object(
+    args: &TrainArgs,
+    dataset: &crate::dataset::Dataset,
+    object: &ObjectToTrain,
+    noise: Option<&NoiseOptions>,
+    config: &TrainConfig,
+    progress: &indicatif::ProgressBar,
+) -> mpfnet::checkpoint::ObjectModel {
+    let name = object.name;
+    let grasp_model::FittedObject { mut model, report, table, class_of_trial } = fit_object(
+        object.points,
+        object.object_id,
+        name,
+        args.k,
+        args.input.kind(),
+        noise,
+        config,
+        &PoseMetric::default(),
+        |epoch, train, val| {
+            progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
+        },
+    );
+    tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
+    if args.sequence {
+        progress.set_message(format!("{name}: sequence head"));
+        let tracks: Vec<&motion_field::ReachTrack> =
+            dataset.tracks.iter().filter(|t| t.object_id == object.object_id).collect();
+        let sequence_config = grasp_model::sequence::training_config(config, &args.sequence_hidden);
+        match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
+            Some((head, report)) => {
+                tracing::info!(object = %name, epochs = report.epochs_run, val_loss = report.best_validation_loss, "sequence head trained");
+                model.sequence = Some(head);
+            }
+            None => tracing::warn!(object = %name, "no reach tracks: no sequence head"),
+        }
+    }
+    model
+}
+
+/// The model file of the trained objects, noting what it was trained on (and a damaged
+/// recording's damage).
+fn model_file(
+    args: &TrainArgs,
+    catalogue: &Catalogue,
+    objects: Vec<mpfnet::checkpoint::ObjectModel>,
+    config: TrainConfig,
+    dataset: &crate::dataset::Dataset,
+) -> ModelFile {
+    let mut file = ModelFile {
+        input: args.input.kind(),
+        k: args.k,
+        preshapes: catalogue.preshapes.clone(),
+        objects,
+        train_config: config,
+        dataset_hash: dataset.hash.clone(),
+        notes: BTreeMap::from([
+            ("noise".to_string(), args.noise.name().to_string()),
+            ("data".to_string(), data_label(&args.data)),
+        ]),
+    };
+    if let Some(damage) = &dataset.damage {
+        // The model says it was trained on part of a file.
+        file.notes.insert("data_damaged".to_string(), damage.to_string());
+    }
+    file
+}
+
 pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let catalogue = Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
@@ -148,54 +223,12 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let mut objects = Vec::new();
     for (object_id, points) in &groups {
         let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let grasp_model::FittedObject { mut model, report, table, class_of_trial } = fit_object(
-            points,
-            *object_id,
-            &name,
-            args.k,
-            args.input.kind(),
-            noise.as_ref(),
-            &config,
-            &PoseMetric::default(),
-            |epoch, train, val| {
-                progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
-            },
-        );
-        tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
-        if args.sequence {
-            progress.set_message(format!("{name}: sequence head"));
-            let tracks: Vec<&motion_field::ReachTrack> =
-                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
-            let sequence_config = grasp_model::sequence::training_config(&config, &args.sequence_hidden);
-            match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
-                Some((head, report)) => {
-                    tracing::info!(object = %name, epochs = report.epochs_run, val_loss = report.best_validation_loss, "sequence head trained");
-                    model.sequence = Some(head);
-                }
-                None => tracing::warn!(object = %name, "no reach tracks: no sequence head"),
-            }
-        }
-        objects.push(model);
+        let object = ObjectToTrain { object_id: *object_id, name: &name, points };
+        objects.push(train_object(&args, &dataset, &object, noise.as_ref(), &config, &progress));
         progress.inc(1);
     }
     progress.finish_and_clear();
-    let file = ModelFile {
-        input: args.input.kind(),
-        k: args.k,
-        preshapes: catalogue.preshapes.clone(),
-        objects,
-        train_config: config,
-        dataset_hash: dataset.hash.clone(),
-        notes: BTreeMap::from([
-            ("noise".to_string(), args.noise.name().to_string()),
-            ("data".to_string(), data_label(&args.data)),
-        ]),
-    };
-    let mut file = file;
-    if let Some(damage) = &dataset.damage {
-        // The model says it was trained on part of a file.
-        file.notes.insert("data_damaged".to_string(), damage.to_string());
-    }
+    let file = model_file(&args, &catalogue, objects, config, &dataset);
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }

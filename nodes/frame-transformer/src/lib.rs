@@ -14,49 +14,33 @@ use std::collections::VecDeque;
 
 /// `[nodes.<id>.config]` of a frame-transformer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Name of the hand's rigid body in the mocap frame (default `hand`).
-    #[serde(default = "default_hand_body")]
     pub hand_body: String,
     /// Name of the object's rigid body (default `object`).
-    #[serde(default = "default_object_body")]
     pub object_body: String,
     /// Catalogue index of the object, written into every output (default 0) until a trial
     /// annotation (optional `trials` input) names the object of the current trial.
-    #[serde(default)]
     pub object_id: u32,
     /// With the `object` input wired (an estimator's poses): the oldest object pose (ms) a
     /// hand sample may be joined with; older gives a STALE sample, not a silently wrong one.
-    #[serde(default = "default_max_age")]
     pub max_object_age_ms: f64,
     /// With the `object` input wired: hold each frame until the estimator has released past
     /// its capture time, so the frame is joined with exactly the estimate a paced run joins it
     /// with. For replays faster than real time (`speed = 0`), where the estimator's hop runs
     /// behind the frames' direct path; `mpf run` sets it for them. Live, frames are joined at
     /// once (wall-clock order is the capture order there).
-    #[serde(default)]
     pub wait_for_estimates: bool,
-}
-
-fn default_max_age() -> f64 {
-    100.0
-}
-
-fn default_hand_body() -> String {
-    "hand".into()
-}
-fn default_object_body() -> String {
-    "object".into()
 }
 
 impl Default for Config {
     fn default() -> Self {
         Self {
-            hand_body: default_hand_body(),
-            object_body: default_object_body(),
+            hand_body: "hand".into(),
+            object_body: "object".into(),
             object_id: 0,
-            max_object_age_ms: default_max_age(),
+            max_object_age_ms: 100.0,
             wait_for_estimates: false,
         }
     }

@@ -11,24 +11,17 @@ use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a noise-augmenter (defaults: NOTES.md's 2 cm and 5 degrees).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
-    #[serde(default = "sigma_t")]
     pub translation_sigma_m: f64,
-    #[serde(default = "sigma_r")]
     pub rotation_sigma_deg: f64,
-    #[serde(default = "one")]
     pub seed: u64,
 }
 
-fn sigma_t() -> f64 {
-    0.02
-}
-fn sigma_r() -> f64 {
-    5.0
-}
-fn one() -> u64 {
-    1
+impl Default for Config {
+    fn default() -> Self {
+        Self { translation_sigma_m: 0.02, rotation_sigma_deg: 5.0, seed: 1 }
+    }
 }
 
 /// The ports, declared once: the descriptor lists them and `main` opens them.

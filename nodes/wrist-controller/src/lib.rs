@@ -15,20 +15,22 @@ use serde::{Deserialize, Serialize};
 
 /// `[nodes.<id>.config]` of a wrist-controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Most commands per second (capture time).
-    #[serde(default = "fifty")]
     pub rate_hz: f64,
     /// Predictions less probable than this are not acted on (`act_on = "frame"`).
-    #[serde(default = "min_probability")]
     pub min_probability: f32,
     /// `commit` (act on the committed pre-shape and the fused wrist pose) or `frame`.
-    #[serde(default)]
     pub act_on: ActOn,
     /// The oldest hand sample (ms, capture time) a prediction may be joined with.
-    #[serde(default = "max_hand_age_ms")]
     pub max_hand_age_ms: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self { rate_hz: 50.0, min_probability: 0.3, act_on: ActOn::Commit, max_hand_age_ms: 50.0 }
+    }
 }
 
 /// What the controller acts on.
@@ -38,17 +40,6 @@ pub enum ActOn {
     #[default]
     Commit,
     Frame,
-}
-
-fn max_hand_age_ms() -> f64 {
-    50.0
-}
-
-fn fifty() -> f64 {
-    50.0
-}
-fn min_probability() -> f32 {
-    0.3
 }
 
 impl pipeline_spec::CheckRanges for Config {

@@ -214,99 +214,14 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let redirect = StderrToFile::redirect(&log)?;
     let mut rig = Rig::start(pipeline, run_root, &run_id, args.bin_dir.clone().unwrap_or_else(default_bin_dir))?;
 
-    let topic_ref =
-        rig.run.topics.iter().find(|t| t.name == topic).cloned().context("the run lost its frames topic")?;
-    let spec = super::attached_reader_spec(
-        &rig.run,
-        format!("session-{}", std::process::id()),
-        "session",
-        FRAMES.name(),
-        topic_ref,
-    );
-    let context = NodeContext::<IpcService>::new(spec)?;
-    let inbox = context.input(&FRAMES)?;
+    let (context, inbox) = attach_frames(&rig, &topic)?;
     let mut console: Console<MocapFrame> = Console::new(protocol.clone(), ConsoleOptions::default(), resume);
 
     let mut terminal = ratatui::try_init().context("cannot take over the terminal")?;
     let out_label = recorder.path().map(|p| p.display().to_string()).unwrap_or_default();
-    let result = (|| -> anyhow::Result<&'static str> {
-        let mut message = String::from(if resume.decisions > 0 { "resumed" } else { "" });
-        let mut recent: Vec<String> = Vec::new();
-        let mut last_seq: Option<u64> = None;
-        let mut lost_frames = 0u64;
-        let mut last_frame_at: Option<Instant> = None;
-        let mut last_draw = Instant::now() - Duration::from_secs(1);
-        let mut stream_ended = false;
-        loop {
-            while let Some(received) = inbox.receive()? {
-                let frame = received.sample;
-                let seq = frame.trace.origin_seq;
-                if let Some(last) = last_seq {
-                    lost_frames += seq.saturating_sub(last + 1);
-                }
-                last_seq = Some(seq);
-                last_frame_at = Some(Instant::now());
-                let position = |name: &str| {
-                    frame
-                        .bodies()
-                        .iter()
-                        .find(|b| b.name.as_string() == name && b.is_valid())
-                        .map(|b| b.pose.translation)
-                };
-                let (hand, object) = (position(&args.hand_body), position(&args.object_body));
-                let out = console.push(frame.trace.capture_ns, hand, object, frame);
-                recorder.frames(&out)?;
-            }
-            let mut redraw = false;
-            if event::poll(Duration::from_millis(5))? {
-                if let Event::Key(key) = event::read()? {
-                    if key.kind == KeyEventKind::Press {
-                        let ctrl_c = key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL);
-                        if ctrl_c || key.code == KeyCode::Char('q') || key.code == KeyCode::Esc {
-                            return Ok("finished by the operator");
-                        }
-                        let paused = console.phase() == capture_protocol::Phase::Paused;
-                        if let Some(decision) = key_decision(key.code, paused) {
-                            match console.decide(decision) {
-                                Ok(decided) => {
-                                    recorder.decided(&decided, &protocol)?;
-                                    message = summary_of(&decided, &console);
-                                    recent.push(message.clone());
-                                    if recent.len() > 5 {
-                                        recent.remove(0);
-                                    }
-                                }
-                                Err(why) => message = why,
-                            }
-                        }
-                        redraw = true;
-                    }
-                }
-            }
-            if launcher::stop_requests() > 0 || context.termination_requested() {
-                return Ok("interrupted");
-            }
-            if !rig.running() && !stream_ended {
-                // A replay's end, or the rig's source gave up: what waits can still be decided.
-                stream_ended = true;
-                console.end_of_stream();
-                message = "the pipeline stopped (its source finished): decide what waits, then q".into();
-                redraw = true;
-            }
-            if redraw || last_draw.elapsed() >= Duration::from_millis(100) {
-                last_draw = Instant::now();
-                let view = screen::View {
-                    console: &console,
-                    out: &out_label,
-                    lost_frames,
-                    frame_age_ms: last_frame_at.map(|t| t.elapsed().as_secs_f64() * 1e3),
-                    message: &message,
-                    recent: &recent,
-                };
-                terminal.draw(|f| screen::draw(f, &view))?;
-            }
-        }
-    })();
+    let mut operator = Operator::new(if resume.decisions > 0 { "resumed" } else { "" });
+    let mut live = Live { context: &context, inbox: &inbox, rig: &mut rig, recorder: &mut recorder, args: &args };
+    let result = operator.run(&mut live, &mut console, &protocol, &mut terminal, &out_label);
     ratatui::restore();
     let held = console.finish();
     let written = recorder.frames(&held);
@@ -328,6 +243,34 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         tally.skipped,
         (next + 1).min(planned)
     );
+    print_recording(&path, &recorder, &args.out);
+    println!("logs: {}", log.display());
+    if let Some(outcome) = outcome {
+        println!("pipeline {}: {}", outcome.run_id, outcome.reason);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The console's reader of the rig's frames topic, attached to the running graph.
+fn attach_frames(
+    rig: &Rig,
+    topic: &str,
+) -> anyhow::Result<(NodeContext<IpcService>, node_kit::Inbox<IpcService, MocapFrame>)> {
+    let topic_ref =
+        rig.run.topics.iter().find(|t| t.name == topic).cloned().context("the run lost its frames topic")?;
+    let spec = super::attached_reader_spec(
+        &rig.run,
+        format!("session-{}", std::process::id()),
+        "session",
+        FRAMES.name(),
+        topic_ref,
+    );
+    let context = NodeContext::<IpcService>::new(spec)?;
+    let inbox = context.input(&FRAMES)?;
+    Ok((context, inbox))
+}
+
+fn print_recording(path: &Path, recorder: &SessionRecorder, out: &Path) {
     println!(
         "recording: {} ({} frames, {} trial annotations)",
         path.display(),
@@ -335,11 +278,138 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
         recorder.annotations_written
     );
     if !recorder.earlier_segments.is_empty() {
-        println!("  after {} earlier segment(s) of {}", recorder.earlier_segments.len(), args.out.display());
+        println!("  after {} earlier segment(s) of {}", recorder.earlier_segments.len(), out.display());
     }
-    println!("logs: {}", log.display());
-    if let Some(outcome) = outcome {
-        println!("pipeline {}: {}", outcome.run_id, outcome.reason);
+}
+
+/// What the console loop reads from and writes to while the session runs.
+struct Live<'a> {
+    context: &'a NodeContext<IpcService>,
+    inbox: &'a node_kit::Inbox<IpcService, MocapFrame>,
+    rig: &'a mut Rig,
+    recorder: &'a mut SessionRecorder,
+    args: &'a SessionArgs,
+}
+
+/// The operator's side of the screen: the answer to the last key, the latest decisions, and
+/// what the frame stream looks like.
+struct Operator {
+    message: String,
+    recent: Vec<String>,
+    last_seq: Option<u64>,
+    lost_frames: u64,
+    last_frame_at: Option<Instant>,
+    last_draw: Instant,
+    stream_ended: bool,
+}
+
+impl Operator {
+    fn new(message: &str) -> Self {
+        Self {
+            message: message.to_string(),
+            recent: Vec::new(),
+            last_seq: None,
+            lost_frames: 0,
+            last_frame_at: None,
+            last_draw: Instant::now() - Duration::from_secs(1),
+            stream_ended: false,
+        }
     }
-    Ok(ExitCode::SUCCESS)
+
+    /// Frames in, keys in, the screen out, until the operator ends the session or it is
+    /// interrupted; returns how it ended.
+    fn run(
+        &mut self,
+        live: &mut Live,
+        console: &mut Console<MocapFrame>,
+        protocol: &capture_protocol::Protocol,
+        terminal: &mut ratatui::DefaultTerminal,
+        out_label: &str,
+    ) -> anyhow::Result<&'static str> {
+        loop {
+            self.take_frames(live, console)?;
+            let mut redraw = false;
+            if event::poll(Duration::from_millis(5))? {
+                if let Event::Key(key) = event::read()? {
+                    if key.kind == KeyEventKind::Press {
+                        if let Some(ended) = self.key(key, live, console, protocol)? {
+                            return Ok(ended);
+                        }
+                        redraw = true;
+                    }
+                }
+            }
+            if launcher::stop_requests() > 0 || live.context.termination_requested() {
+                return Ok("interrupted");
+            }
+            if !live.rig.running() && !self.stream_ended {
+                // A replay's end, or the rig's source gave up: what waits can still be decided.
+                self.stream_ended = true;
+                console.end_of_stream();
+                self.message = "the pipeline stopped (its source finished): decide what waits, then q".into();
+                redraw = true;
+            }
+            if redraw || self.last_draw.elapsed() >= Duration::from_millis(100) {
+                self.last_draw = Instant::now();
+                let view = screen::View {
+                    console,
+                    out: out_label,
+                    lost_frames: self.lost_frames,
+                    frame_age_ms: self.last_frame_at.map(|t| t.elapsed().as_secs_f64() * 1e3),
+                    message: &self.message,
+                    recent: &self.recent,
+                };
+                terminal.draw(|f| screen::draw(f, &view))?;
+            }
+        }
+    }
+
+    /// Every waiting frame into the console, and what it releases into the recording.
+    fn take_frames(&mut self, live: &mut Live, console: &mut Console<MocapFrame>) -> anyhow::Result<()> {
+        while let Some(received) = live.inbox.receive()? {
+            let frame = received.sample;
+            let seq = frame.trace.origin_seq;
+            if let Some(last) = self.last_seq {
+                self.lost_frames += seq.saturating_sub(last + 1);
+            }
+            self.last_seq = Some(seq);
+            self.last_frame_at = Some(Instant::now());
+            let position = |name: &str| {
+                frame.bodies().iter().find(|b| b.name.as_string() == name && b.is_valid()).map(|b| b.pose.translation)
+            };
+            let (hand, object) = (position(&live.args.hand_body), position(&live.args.object_body));
+            let out = console.push(frame.trace.capture_ns, hand, object, frame);
+            live.recorder.frames(&out)?;
+        }
+        Ok(())
+    }
+
+    /// One key press: a decision (recorded, or refused with why), or the end of the session.
+    fn key(
+        &mut self,
+        key: event::KeyEvent,
+        live: &mut Live,
+        console: &mut Console<MocapFrame>,
+        protocol: &capture_protocol::Protocol,
+    ) -> anyhow::Result<Option<&'static str>> {
+        let ctrl_c = key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL);
+        if ctrl_c || key.code == KeyCode::Char('q') || key.code == KeyCode::Esc {
+            return Ok(Some("finished by the operator"));
+        }
+        let paused = console.phase() == capture_protocol::Phase::Paused;
+        if let Some(decision) = key_decision(key.code, paused) {
+            match console.decide(decision) {
+                Ok(decided) => {
+                    live.recorder.decided(&decided, protocol)?;
+                    self.message = summary_of(&decided, console);
+                    self.recent.push(self.message.clone());
+                    if self.recent.len() > 5 {
+                        self.recent.remove(0);
+                    }
+                }
+                Err(why) => self.message = why.to_string(),
+            }
+        }
+        Ok(None)
+    }
 }
