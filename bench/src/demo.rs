@@ -218,10 +218,27 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             &bin_dir,
         )?);
     }
+    print_tables(&runs, args.seconds);
+    if let Some(live) = runs.iter().find(|r| r.name == "live") {
+        print_live(live, &runs[1], args.seconds);
+    }
+    if let Some(lockstep) = runs.iter().find(|r| r.name == "lockstep") {
+        println!(
+            "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
+            percentile(&lockstep.stages[4], 0.5) / percentile(&runs[0].stages[4], 0.5),
+            lockstep.wall_s
+        );
+    }
+    Ok(())
+}
+
+/// The latency table of every run, and the CPU and memory of each node in the paced runs
+/// (`runs` starts with the paced, real-time and socket runs).
+fn print_tables(runs: &[Stages], seconds: f64) {
     let [paced, realtime, sockets] = [&runs[0], &runs[1], &runs[2]];
     println!("| run | predictions | gaps | rate | source->transformer p50/p99 | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) | e2e p50 vs paced |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for r in &runs {
+    for r in runs {
         let rate = match r.name {
             "lockstep" => format!("{:.0} frames/s", r.predictions as f64 / r.wall_s),
             "khz" => "1000 Hz".to_string(),
@@ -238,9 +255,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     println!("\n| node (paced 240 Hz runs) | CPU % of one core, bus | CPU % of one core, bus real-time | CPU % of one core, sockets | peak RSS (MiB), bus | peak RSS (MiB), sockets |\n|---|---|---|---|---|---|");
     for (node, kb) in &paced.peak_rss_kb {
-        let cpu = |r: &Stages| {
-            r.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| 100.0 * s / args.seconds).unwrap_or(f64::NAN)
-        };
+        let cpu =
+            |r: &Stages| r.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| 100.0 * s / seconds).unwrap_or(f64::NAN);
         let sock_kb =
             sockets.peak_rss_kb.iter().find(|(n, _)| n == node).map(|(_, k)| *k as f64 / 1024.0).unwrap_or(f64::NAN);
         println!(
@@ -251,17 +267,6 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             *kb as f64 / 1024.0
         );
     }
-    if let Some(live) = runs.iter().find(|r| r.name == "live") {
-        print_live(live, realtime, args.seconds);
-    }
-    if let Some(lockstep) = runs.iter().find(|r| r.name == "lockstep") {
-        println!(
-            "\nlock-step end-to-end p50 vs paced: {:.2}x; lock-step wall time {:.1} s (start-up and drain included)",
-            percentile(&lockstep.stages[4], 0.5) / percentile(&paced.stages[4], 0.5),
-            lockstep.wall_s
-        );
-    }
-    Ok(())
 }
 
 /// The live-view run beside the same graph without it (`realtime`, both with the shipped

@@ -2,7 +2,7 @@
 //! running the same weights on the same inputs, outputs checked equal.
 
 use anyhow::{bail, Context};
-use mpfnet::checkpoint::ModelFile;
+use mpfnet::checkpoint::{ModelFile, ObjectModel};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
@@ -31,43 +31,42 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
-    let model = ModelFile::load(&args.model)?;
-    let object = match args.object {
-        Some(id) => model.object(id).with_context(|| format!("the model has no object {id}"))?,
-        None => model.objects.iter().max_by_key(|o| o.classes()).context("the model has no objects")?,
-    };
-    let dims = model.input.dims();
-    // Inputs near the classes' own wrist poses (2 cm, ~0.05 quaternion noise), normalised.
+/// Inputs near the classes' own wrist poses (2 cm, ~0.05 quaternion noise), encoded through the
+/// model contract (quaternion first, canonical sign) as online, and normalised.
+fn sample_inputs(model: &ModelFile, object: &ObjectModel, samples: usize) -> anyhow::Result<Vec<Vec<f32>>> {
     let mut rng = mpfnet::training_rng(7);
-    let mut inputs: Vec<Vec<f32>> = Vec::with_capacity(args.samples);
-    for _ in 0..args.samples {
+    let mut inputs: Vec<Vec<f32>> = Vec::with_capacity(samples);
+    for _ in 0..samples {
         let c = (rng.next_u64() % object.classes() as u64) as usize;
         let t = object.class_translation[c];
         let q = object.class_rotation[c];
-        // Through the model contract's encoding (quaternion first, canonical sign), as online.
         let translation = t.map(|v| f64::from(v) + 0.02 * rng.normal());
         let noisy = q.map(|v| f64::from(v) + 0.05 * rng.normal());
         let norm = noisy.iter().map(|v| v * v).sum::<f64>().sqrt();
         let raw = grasp_model::encode(translation, noisy.map(|v| v / norm), model.input)?;
-        debug_assert_eq!(raw.len(), dims);
+        debug_assert_eq!(raw.len(), model.input.dims());
         inputs.push(object.normalise(&raw));
     }
-    // Single sample: the online path (`forward_one`), each call timed.
+    Ok(inputs)
+}
+
+/// mpf's single-sample p50 (us, `forward_one`, the online path, each call timed after a warm-up),
+/// its batch rate (points/s, faer matmuls over `batch` columns, median of 30) and its logits.
+fn time_mpf(object: &ObjectModel, inputs: &[Vec<f32>], batch: usize) -> (f64, f64, Vec<Vec<f32>>) {
     let mut scratch = (Vec::new(), Vec::new());
     let mut logits: Vec<Vec<f32>> = Vec::with_capacity(inputs.len());
     for x in inputs.iter().take(200) {
         std::hint::black_box(object.network.forward_one(x, &mut scratch));
     }
     let mut single_us = Vec::with_capacity(inputs.len());
-    for x in &inputs {
+    for x in inputs {
         let started = Instant::now();
         let out = object.network.forward_one(x, &mut scratch);
         single_us.push(started.elapsed().as_secs_f64() * 1e6);
         logits.push(out);
     }
-    // Batch: faer matmuls over `batch` columns, repeated.
-    let batch = args.batch.min(inputs.len());
+    let batch = batch.min(inputs.len());
+    let dims = inputs.first().map(Vec::len).unwrap_or(0);
     let x = faer::Mat::<f32>::from_fn(dims, batch, |i, j| inputs[j][i]);
     let mut batch_rates = Vec::new();
     for _ in 0..30 {
@@ -75,8 +74,19 @@ pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
         std::hint::black_box(object.network.forward(x.as_ref()));
         batch_rates.push(batch as f64 / started.elapsed().as_secs_f64());
     }
-    let mpf_single = median(single_us);
-    let mpf_batch = median(batch_rates);
+    (median(single_us), median(batch_rates), logits)
+}
+
+pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
+    let model = ModelFile::load(&args.model)?;
+    let object = match args.object {
+        Some(id) => model.object(id).with_context(|| format!("the model has no object {id}"))?,
+        None => model.objects.iter().max_by_key(|o| o.classes()).context("the model has no objects")?,
+    };
+    let dims = model.input.dims();
+    let inputs = sample_inputs(&model, object, args.samples)?;
+    let (mpf_single, mpf_batch, logits) = time_mpf(object, &inputs, args.batch);
+    let batch = args.batch.min(inputs.len());
 
     std::fs::create_dir_all(&args.work_dir)?;
     let io = args.work_dir.join("io.bin");

@@ -142,6 +142,75 @@ fn accuracy(net: &Network, classes: usize, x: &[Vec<f32>], y: &[usize]) -> f64 {
     right as f64 / y.len().max(1) as f64
 }
 
+/// PyTorch's inputs, as little-endian f32s: mpf's initial weights and biases layer by layer,
+/// then the train and test inputs, labels and regression targets.
+fn write_torch_inputs(file: &std::path::Path, initial: &Network, data: &Prepared) -> anyhow::Result<()> {
+    let mut bytes = Vec::new();
+    for layer in &initial.layers {
+        let w = layer.weight.as_ref();
+        f32s(&mut bytes, (0..w.nrows()).flat_map(|i| (0..w.ncols()).map(move |j| w[(i, j)])));
+        f32s(&mut bytes, layer.bias.iter().copied());
+    }
+    for rows in [&data.train_x, &data.test_x] {
+        f32s(&mut bytes, rows.iter().flatten().copied());
+    }
+    for labels in [&data.train_y, &data.test_y] {
+        f32s(&mut bytes, labels.iter().map(|&l| l as f32));
+    }
+    for rows in [&data.train_t, &data.test_t] {
+        f32s(&mut bytes, rows.iter().flatten().copied());
+    }
+    std::fs::write(file, bytes)?;
+    Ok(())
+}
+
+/// The same training in PyTorch (`bench/python/torch_train.py`), from the same start.
+struct TorchRun<'a> {
+    python: &'a std::path::Path,
+    file: &'a std::path::Path,
+    widths: &'a [usize],
+    regressed: usize,
+    weight: f32,
+}
+
+impl TorchRun<'_> {
+    /// Seconds, test accuracy and regression MSE, as the script reports them.
+    fn train(&self, data: &Prepared, args: &TrainingArgs) -> anyhow::Result<(f64, f64, f64)> {
+        let widths_arg = self.widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join(",");
+        let out = Command::new(self.python)
+            .arg(crate::workspace_file("bench/python/torch_train.py"))
+            .arg("--data")
+            .arg(self.file)
+            .args(["--widths", &widths_arg])
+            .args(["--train", &data.train_y.len().to_string(), "--test", &data.test_y.len().to_string()])
+            .args(["--epochs", &args.epochs.to_string(), "--batch-size", &args.batch_size.to_string()])
+            .args(["--regressed", &self.regressed.to_string(), "--weight", &self.weight.to_string()])
+            .output()
+            .with_context(|| format!("cannot run {}", self.python.display()))?;
+        if !out.status.success() {
+            bail!("PyTorch training failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        }
+        let r: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+        let number = |key: &str| r[key].as_f64().unwrap_or(f64::NAN);
+        Ok((number("seconds"), number("accuracy"), number("mse")))
+    }
+}
+
+/// What is trained, and the table's header.
+fn print_header(args: &TrainingArgs, objects: usize) {
+    let what = if args.sequence {
+        "sequence head (window inputs, classes + 9 regressed outputs, cross-entropy + 10 x MSE)"
+    } else {
+        "MPFNet (7-D input)"
+    };
+    println!(
+        "{} objects, K = {}, {what}, widths {:?}, batch {}, {} epochs, Adam (lr 1e-3), 80/20 split, one thread each.\n",
+        objects, args.k, args.hidden, args.batch_size, args.epochs
+    );
+    println!("| object | classes | train / test samples | mpf time (s) | mpf accuracy % | PyTorch time (s) | PyTorch accuracy % | mpf speed-up |{}", if args.sequence { " mpf MSE | PyTorch MSE |" } else { "" });
+    println!("|---|---|---|---|---|---|---|---|{}", if args.sequence { "---|---|" } else { "" });
+}
+
 pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
     let catalogue = object_catalogue::Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
@@ -159,21 +228,7 @@ pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
         seed: 1,
     };
     std::fs::create_dir_all(&args.work_dir)?;
-    let what = if args.sequence {
-        "sequence head (window inputs, classes + 9 regressed outputs, cross-entropy + 10 x MSE)"
-    } else {
-        "MPFNet (7-D input)"
-    };
-    println!(
-        "{} objects, K = {}, {what}, widths {:?}, batch {}, {} epochs, Adam (lr 1e-3), 80/20 split, one thread each.\n",
-        groups.len(),
-        args.k,
-        args.hidden,
-        args.batch_size,
-        args.epochs
-    );
-    println!("| object | classes | train / test samples | mpf time (s) | mpf accuracy % | PyTorch time (s) | PyTorch accuracy % | mpf speed-up |{}", if args.sequence { " mpf MSE | PyTorch MSE |" } else { "" });
-    println!("|---|---|---|---|---|---|---|---|{}", if args.sequence { "---|---|" } else { "" });
+    print_header(&args, groups.len());
     let (mut mpf_total, mut torch_total) = (0.0, 0.0);
     for (object_id, points) in &groups {
         let name = catalogue.objects[*object_id as usize].name.clone();
@@ -202,39 +257,9 @@ pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
         let (torch_seconds, torch_acc, torch_mse) = match &args.python {
             Some(python) => {
                 let file = args.work_dir.join(format!("obj{object_id}.bin"));
-                let mut bytes = Vec::new();
-                for layer in &initial.layers {
-                    let w = layer.weight.as_ref();
-                    f32s(&mut bytes, (0..w.nrows()).flat_map(|i| (0..w.ncols()).map(move |j| w[(i, j)])));
-                    f32s(&mut bytes, layer.bias.iter().copied());
-                }
-                for rows in [&data.train_x, &data.test_x] {
-                    f32s(&mut bytes, rows.iter().flatten().copied());
-                }
-                for labels in [&data.train_y, &data.test_y] {
-                    f32s(&mut bytes, labels.iter().map(|&l| l as f32));
-                }
-                for rows in [&data.train_t, &data.test_t] {
-                    f32s(&mut bytes, rows.iter().flatten().copied());
-                }
-                std::fs::write(&file, bytes)?;
-                let widths_arg = widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join(",");
-                let out = Command::new(python)
-                    .arg(crate::workspace_file("bench/python/torch_train.py"))
-                    .arg("--data")
-                    .arg(&file)
-                    .args(["--widths", &widths_arg])
-                    .args(["--train", &data.train_y.len().to_string(), "--test", &data.test_y.len().to_string()])
-                    .args(["--epochs", &args.epochs.to_string(), "--batch-size", &args.batch_size.to_string()])
-                    .args(["--regressed", &regressed.to_string(), "--weight", &weight.to_string()])
-                    .output()
-                    .with_context(|| format!("cannot run {}", python.display()))?;
-                if !out.status.success() {
-                    bail!("PyTorch training failed:\n{}", String::from_utf8_lossy(&out.stderr));
-                }
-                let r: serde_json::Value = serde_json::from_slice(&out.stdout)?;
-                let number = |key: &str| r[key].as_f64().unwrap_or(f64::NAN);
-                (number("seconds"), number("accuracy"), number("mse"))
+                write_torch_inputs(&file, &initial, &data)?;
+                let run = TorchRun { python, file: &file, widths: &widths, regressed, weight };
+                run.train(&data, &args)?
             }
             None => (f64::NAN, f64::NAN, f64::NAN),
         };

@@ -131,6 +131,62 @@ impl TransportArgs {
     }
 }
 
+/// What the nodes of a run used while it ran: CPU seconds, resident memory a fifth of the way in
+/// (`early`) and at the end (`late`, with the high-water mark).
+struct Watched {
+    cpu: Vec<(String, f64)>,
+    early: Vec<(String, u64)>,
+    late: Vec<(String, u64, u64)>,
+}
+
+/// Polls the run's three nodes every 250 ms until `mpf run` exits.
+fn watch(child: &mut std::process::Child, run_dir: &Path, seconds: f64) -> anyhow::Result<Watched> {
+    let started = Instant::now();
+    let mut watched = Watched { cpu: Vec::new(), early: Vec::new(), late: Vec::new() };
+    while child.try_wait()?.is_none() {
+        std::thread::sleep(Duration::from_millis(250));
+        let pids = node_pids(run_dir);
+        for (node, pid) in &pids {
+            if let Some(seconds) = cpu_seconds(*pid) {
+                record_cpu(&mut watched.cpu, node, seconds);
+            }
+        }
+        let sample: Vec<(String, u64, u64)> =
+            pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
+        if watched.early.is_empty()
+            && started.elapsed() > Duration::from_secs_f64(seconds * 0.2 + 1.0)
+            && sample.len() == 3
+        {
+            watched.early = sample.iter().map(|(n, rss, _)| (n.clone(), *rss)).collect();
+        }
+        if sample.len() == 3 {
+            watched.late = sample;
+        }
+    }
+    Ok(watched)
+}
+
+/// Each recorded hand sample's hops (source -> transformer -> logger), sorted.
+fn add_hops(result: &mut RateResult, messages: &[recording_io::RecordedMessage]) -> anyhow::Result<()> {
+    for message in messages {
+        let json = message.json()?;
+        let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
+        if stamps.len() != 2 {
+            continue;
+        }
+        let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
+        let logger_recv = message.log_time;
+        result.hop1.push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
+        result.hop2.push(logger_recv.saturating_sub(get(1, "send_ns")));
+        result.end_to_end.push(logger_recv.saturating_sub(get(0, "recv_ns")));
+        result.from_send.push(logger_recv.saturating_sub(get(0, "send_ns")));
+    }
+    for list in [&mut result.hop1, &mut result.hop2, &mut result.end_to_end, &mut result.from_send] {
+        list.sort_unstable();
+    }
+    Ok(())
+}
+
 pub(crate) fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir: &Path) -> anyhow::Result<RateResult> {
     // Short: iceoryx2 event sockets live under the run directory (Unix socket paths <= 107 bytes).
     let dir = args.work_dir.join(format!("r{rate}{}", &transport[..3]));
@@ -156,30 +212,7 @@ pub(crate) fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir:
         .spawn()
         .context("cannot start mpf")?;
     let run_dir = run_root.join(&run_id);
-    let started = Instant::now();
-    let mut early: Vec<(String, u64)> = Vec::new();
-    let mut late: Vec<(String, u64, u64)> = Vec::new();
-    let mut cpu: Vec<(String, f64)> = Vec::new();
-    while child.try_wait()?.is_none() {
-        std::thread::sleep(Duration::from_millis(250));
-        let pids = node_pids(&run_dir);
-        for (node, pid) in &pids {
-            if let Some(seconds) = cpu_seconds(*pid) {
-                record_cpu(&mut cpu, node, seconds);
-            }
-        }
-        let sample: Vec<(String, u64, u64)> =
-            pids.iter().filter_map(|(n, p)| memory_kb(*p).map(|(rss, hwm)| (n.clone(), rss, hwm))).collect();
-        if early.is_empty()
-            && started.elapsed() > Duration::from_secs_f64(args.seconds * 0.2 + 1.0)
-            && sample.len() == 3
-        {
-            early = sample.iter().map(|(n, rss, _)| (n.clone(), *rss)).collect();
-        }
-        if sample.len() == 3 {
-            late = sample;
-        }
-    }
+    let Watched { cpu, early, late } = watch(&mut child, &run_dir, args.seconds)?;
     let recording = recording_io::read_recording(&output, |t| t == "/transformer/hand_in_object")?;
     let meta = recording_io::read_recording(&output, |_| false)?.metadata;
     let mut result = RateResult {
@@ -195,22 +228,7 @@ pub(crate) fn measure(rate: f64, transport: &str, args: &TransportArgs, bin_dir:
         from_send: Vec::new(),
         memory: Vec::new(),
     };
-    for message in &recording.messages {
-        let json = message.json()?;
-        let stamps = json["trace"]["stamps"].as_array().cloned().unwrap_or_default();
-        if stamps.len() != 2 {
-            continue;
-        }
-        let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
-        let logger_recv = message.log_time;
-        result.hop1.push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));
-        result.hop2.push(logger_recv.saturating_sub(get(1, "send_ns")));
-        result.end_to_end.push(logger_recv.saturating_sub(get(0, "recv_ns")));
-        result.from_send.push(logger_recv.saturating_sub(get(0, "send_ns")));
-    }
-    for list in [&mut result.hop1, &mut result.hop2, &mut result.end_to_end, &mut result.from_send] {
-        list.sort_unstable();
-    }
+    add_hops(&mut result, &recording.messages)?;
     for (node, rss_late, hwm) in late {
         let rss_early = early.iter().find(|(n, _)| *n == node).map(|(_, r)| *r).unwrap_or(0);
         result.memory.push((node, rss_early, rss_late, hwm));

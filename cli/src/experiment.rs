@@ -98,18 +98,10 @@ pub fn run_object(
     let mpfnet_predictions = predict_classes(&model, &test_points, config.input);
     let knn_train: Vec<KnnPoint> =
         train_points.iter().map(|p| KnnPoint { pose: p.pose, class: class_of_trial[&p.trial] }).collect();
-    let knn_predictions: Vec<usize> = test_points
-        .iter()
-        .map(|p| {
-            knn_classify(&knn_train, &p.pose, config.knn_neighbours, config.input == InputKind::SevenD, &config.metric)
-                .unwrap_or(0)
-        })
-        .collect();
-    let test_trials: std::collections::BTreeSet<u32> = test_points.iter().map(|p| p.trial).collect();
-    let test_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| test_trials.contains(&t.trial)).collect();
+    let knn_predictions = knn_classes(&knn_train, &test_points, config);
+    let test_tracks = tracks_of(tracks, &test_points);
     // The sequence model on the training reaches, with the single-frame model's classes.
-    let train_trials: std::collections::BTreeSet<u32> = train_points.iter().map(|p| p.trial).collect();
-    let train_tracks: Vec<&ReachTrack> = tracks.iter().copied().filter(|t| train_trials.contains(&t.trial)).collect();
+    let train_tracks = tracks_of(tracks, &train_points);
     let started = std::time::Instant::now();
     let sequence = grasp_model::sequence::fit_sequence(
         &train_tracks,
@@ -146,6 +138,21 @@ pub fn run_object(
         report: Some(report),
         train_seconds,
     }
+}
+
+/// The kNN baseline's class for every test point.
+fn knn_classes(knn_train: &[KnnPoint], test_points: &[&FieldPoint], config: &ExperimentConfig) -> Vec<usize> {
+    let seven_d = config.input == InputKind::SevenD;
+    test_points
+        .iter()
+        .map(|p| knn_classify(knn_train, &p.pose, config.knn_neighbours, seven_d, &config.metric).unwrap_or(0))
+        .collect()
+}
+
+/// The reaches of the trials the points come from.
+fn tracks_of<'a>(tracks: &[&'a ReachTrack], points: &[&FieldPoint]) -> Vec<&'a ReachTrack> {
+    let trials: std::collections::BTreeSet<u32> = points.iter().map(|p| p.trial).collect();
+    tracks.iter().copied().filter(|t| trials.contains(&t.trial)).collect()
 }
 
 /// A trained model file's answers along every reach of `tracks` of the objects `objects`, as

@@ -103,6 +103,10 @@ fn assert_parses(words: &[String], source: &str) {
     if let Err(e) = <mpf::Cli as clap::Parser>::try_parse_from(words) {
         panic!("{source}: `{}` does not parse:\n{e}", words.join(" "));
     }
+    // A shipped pipeline an example names must be one that ships.
+    for word in words.iter().filter(|w| w.starts_with("pipelines/") && w.ends_with(".toml")) {
+        assert!(root().join(word).is_file(), "{source}: `{}` names {word}, which does not exist", words.join(" "));
+    }
 }
 
 #[test]

@@ -346,26 +346,8 @@ fn write_report(
         let (start, contact, plot) = match trial.frames {
             Some(f) => {
                 let svg = svg_dir.join(format!("trial-{number}.svg"));
-                let lo = f.rest_start.saturating_sub((annotated.rate_hz * 0.5) as usize);
-                let hi = (f.end + (annotated.rate_hz * 0.5) as usize).min(speeds.len() - 1);
-                let peak = speeds[lo..=hi].iter().cloned().fold(0.1, f64::max);
-                let marker = |label: &str, frame: usize| Series {
-                    label: format!("{label} ({:.2} s)", seconds(frame)),
-                    points: vec![(seconds(frame), 0.0), (seconds(frame), peak)],
-                };
-                let series = [
-                    Series { label: "hand speed".into(), points: (lo..=hi).map(|k| (seconds(k), speeds[k])).collect() },
-                    marker("reach start", f.reach_start),
-                    marker("contact", f.contact),
-                ];
-                let chart = line_chart(
-                    &format!("trial {number}: {}", flags.join("; ")),
-                    "session time (s)",
-                    "hand speed (m/s)",
-                    &series,
-                    (0.0, peak * 1.05),
-                    false,
-                );
+                let title = format!("trial {number}: {}", flags.join("; "));
+                let chart = speed_chart(&title, &f, &speeds, annotated.rate_hz, &seconds);
                 std::fs::write(&svg, chart).with_context(|| format!("cannot write {}", svg.display()))?;
                 let link =
                     format!("[svg]({}/trial-{number}.svg)", svg_dir.file_name().unwrap_or_default().to_string_lossy());
@@ -380,6 +362,30 @@ fn write_report(
     }
     std::fs::write(&report, md).with_context(|| format!("cannot write {}", report.display()))?;
     Ok(report)
+}
+
+/// A trial's hand speed from half a second before its rest to half a second after its end,
+/// with its reach start and contact marked.
+fn speed_chart(
+    title: &str,
+    f: &capture_protocol::Frames,
+    speeds: &[f64],
+    rate_hz: f64,
+    seconds: &dyn Fn(usize) -> f64,
+) -> String {
+    let lo = f.rest_start.saturating_sub((rate_hz * 0.5) as usize);
+    let hi = (f.end + (rate_hz * 0.5) as usize).min(speeds.len() - 1);
+    let peak = speeds[lo..=hi].iter().cloned().fold(0.1, f64::max);
+    let marker = |label: &str, frame: usize| Series {
+        label: format!("{label} ({:.2} s)", seconds(frame)),
+        points: vec![(seconds(frame), 0.0), (seconds(frame), peak)],
+    };
+    let series = [
+        Series { label: "hand speed".into(), points: (lo..=hi).map(|k| (seconds(k), speeds[k])).collect() },
+        marker("reach start", f.reach_start),
+        marker("contact", f.contact),
+    ];
+    line_chart(title, "session time (s)", "hand speed (m/s)", &series, (0.0, peak * 1.05), false)
 }
 
 /// A file that already carries annotations must agree with the protocol, label for label.

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 /// Validate a pipeline: unknown fields and kinds, dangling, duplicate or mistyped inputs, and
 /// each node's config, every problem with file:line:column and the node id.
 ///
-/// Example: mpf check pipelines/flow.toml --set source.config.speed=2
+/// Example: mpf check pipelines/demo.toml --set source.config.speed=2
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct CheckArgs {

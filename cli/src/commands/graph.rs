@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 /// Print a pipeline as a Mermaid flowchart (default) or Graphviz DOT.
 ///
-/// Example: mpf graph pipelines/flow.toml --format dot | dot -Tpng > flow.png
+/// Example: mpf graph pipelines/demo.toml --format dot | dot -Tpng > demo.png
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct GraphArgs {

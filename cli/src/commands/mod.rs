@@ -168,7 +168,9 @@ impl PipelineArgs {
 
 /// A replay source as fast as possible (`speed = 0`).
 fn is_fast_replay(node: &pipeline_spec::NodeDecl) -> bool {
-    node.kind == "mocap-source" && node.config["backend"] == "replay" && node.config["speed"].as_f64() == Some(0.0)
+    use mpf_mocap_source::Pacing;
+    let pacing = node.config["speed"].as_f64().map(Pacing::from_speed);
+    node.kind == "mocap-source" && node.config["backend"] == "replay" && pacing == Some(Pacing::AsFastAsPossible)
 }
 
 fn fast_replay(pipeline: &pipeline_spec::Pipeline) -> bool {

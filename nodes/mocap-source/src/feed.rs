@@ -2,7 +2,7 @@
 //! Shared by the mocap-source and the simulated NatNet server, which stream the same feeds.
 
 use crate::replay::{ReplayConfig, ReplayStream};
-use crate::schedule::Schedule;
+use crate::schedule::{Pacing, Schedule};
 use crate::synthetic::{trial_items, SyntheticConfig};
 use serde::{Deserialize, Serialize};
 
@@ -47,7 +47,7 @@ impl FeedConfig {
                 tracing::info!(file = %c.file.display(), speed = c.speed, read_ahead = crate::replay::READ_AHEAD, "replaying (streamed)");
                 OpenFeed::new(
                     Feed::Recording { stream: Box::new(stream), looping: c.loop_playback },
-                    Schedule::new(c.speed),
+                    Schedule::new(Pacing::from_speed(c.speed)),
                     c.max_frames,
                 )
             }
@@ -60,7 +60,11 @@ impl FeedConfig {
                     rate_hz = c.rate_hz,
                     "streaming the synthetic rig"
                 );
-                OpenFeed::new(Feed::Rig { session, options, looping: c.loop_playback }, Schedule::new(c.speed), None)
+                OpenFeed::new(
+                    Feed::Rig { session, options, looping: c.loop_playback },
+                    Schedule::new(Pacing::from_speed(c.speed)),
+                    None,
+                )
             }
         })
     }

@@ -13,7 +13,7 @@ mod synthetic;
 pub use feed::{Feed, FeedConfig, OpenFeed, Pace};
 pub use natnet::{NatNetConfig, NatNetSource};
 pub use replay::{load_recording, LoadedRecording, ReplayConfig};
-pub use schedule::{Schedule, SourceItem, FAST_BATCH};
+pub use schedule::{Pacing, Schedule, SourceItem, FAST_BATCH};
 pub use synthetic::{trial_items, SyntheticConfig};
 
 use bus_types::{MocapFrame, TrialAnnotation};

@@ -370,7 +370,7 @@ impl Pass<'_> {
 /// benchmarks: a source never holds a whole recording).
 pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> anyhow::Result<LoadedRecording> {
     let mut stream = ReplayStream::open(path, topic, start_offset_s)?;
-    let mut schedule = Schedule::new(0.0);
+    let mut schedule = Schedule::new(crate::schedule::Pacing::AsFastAsPossible);
     let mut items = Vec::new();
     loop {
         let more = stream.refill(&mut schedule, false)?;
@@ -418,7 +418,7 @@ mod tests {
         write_long_recording(&path, n);
         let before = recording_io::resident_kb().unwrap();
         let mut stream = ReplayStream::open(&path, None, 0.0).unwrap();
-        let mut schedule = Schedule::new(0.0);
+        let mut schedule = Schedule::new(crate::schedule::Pacing::AsFastAsPossible);
         let (mut frames, mut trials, mut last_capture, mut peak) = (0u64, 0u64, 0u64, before);
         let mut drained = Vec::new();
         loop {
@@ -457,7 +457,7 @@ mod tests {
         let path = std::env::temp_dir().join(format!("mpf-stream-loop-{}.mcap", std::process::id()));
         write_long_recording(&path, 300);
         let mut stream = ReplayStream::open(&path, None, 0.0).unwrap();
-        let mut schedule = Schedule::new(0.0);
+        let mut schedule = Schedule::new(crate::schedule::Pacing::AsFastAsPossible);
         let mut captures = Vec::new();
         while captures.len() < 600 {
             assert!(stream.refill(&mut schedule, true).unwrap());

@@ -33,6 +33,28 @@ impl SourceItem {
 /// Items released per call when replaying as fast as possible, so shutdown stays responsive.
 pub const FAST_BATCH: usize = 64;
 
+/// How a source paces what it replays (`speed` in a pipeline file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pacing {
+    /// Items are due at the recorded spacing divided by this factor (1 = real time).
+    Scaled(f64),
+    /// Every item is due at once, released [`FAST_BATCH`] at a time (the graph, or its
+    /// backpressure, sets the rate).
+    AsFastAsPossible,
+}
+
+impl Pacing {
+    /// The pace a pipeline file's `speed` names: 0 (or anything not above it) is as fast as
+    /// possible.
+    pub fn from_speed(speed: f64) -> Pacing {
+        if speed > 0.0 {
+            Pacing::Scaled(speed)
+        } else {
+            Pacing::AsFastAsPossible
+        }
+    }
+}
+
 /// The pacing of a stream of items.
 #[derive(Debug)]
 pub struct Schedule {
@@ -42,20 +64,19 @@ pub struct Schedule {
     start_wall_ns: Option<u64>,
     /// Added to capture times of later loop passes.
     loop_offset_ns: u64,
-    /// 0 = as fast as possible.
-    speed: f64,
+    pace: Pacing,
     frames_released: u64,
     trials_released: u64,
 }
 
 impl Schedule {
-    pub fn new(speed: f64) -> Self {
+    pub fn new(pace: Pacing) -> Self {
         Self {
             queue: VecDeque::new(),
             base_ns: None,
             start_wall_ns: None,
             loop_offset_ns: 0,
-            speed: speed.max(0.0),
+            pace,
             frames_released: 0,
             trials_released: 0,
         }
@@ -97,9 +118,15 @@ impl Schedule {
         (capture_ns + self.loop_offset_ns).saturating_sub(base)
     }
 
-    /// When an item is due on the host clock (scaled by the speed).
-    fn wall_of(&self, capture_ns: u64) -> u64 {
-        self.start_wall_ns.unwrap_or(0) + (self.elapsed_of(capture_ns) as f64 / self.speed) as u64
+    /// When an item is due on the host clock (scaled by the pace); `None` when every item is
+    /// due at once.
+    fn due_at(&self, capture_ns: u64) -> Option<u64> {
+        match self.pace {
+            Pacing::Scaled(speed) => {
+                Some(self.start_wall_ns.unwrap_or(0) + (self.elapsed_of(capture_ns) as f64 / speed) as u64)
+            }
+            Pacing::AsFastAsPossible => None,
+        }
     }
 
     /// The capture time an item is stamped with: the recorded spacing from the first release.
@@ -140,7 +167,10 @@ impl Schedule {
         let Some(front) = self.queue.front().map(|i| i.capture_ns()) else { return };
         let base = self.base_ns.unwrap_or(front);
         let dt = (front + self.loop_offset_ns).saturating_sub(base);
-        let ahead = if self.speed == 0.0 { 0 } else { (dt as f64 / self.speed) as u64 };
+        let ahead = match self.pace {
+            Pacing::Scaled(speed) => (dt as f64 / speed) as u64,
+            Pacing::AsFastAsPossible => 0,
+        };
         self.start_wall_ns = Some(now_ns.saturating_sub(ahead));
     }
 
@@ -151,8 +181,8 @@ impl Schedule {
         }
         let mut out = Vec::new();
         while let Some(item) = self.queue.front() {
-            let due_ns = if self.speed == 0.0 { now_ns } else { self.wall_of(item.capture_ns()) };
-            if due_ns > now_ns || (self.speed == 0.0 && out.len() >= FAST_BATCH) {
+            let due_ns = self.due_at(item.capture_ns()).unwrap_or(now_ns);
+            if due_ns > now_ns || (self.pace == Pacing::AsFastAsPossible && out.len() >= FAST_BATCH) {
                 break;
             }
             out.push(self.release_front().expect("front exists"));
@@ -197,10 +227,10 @@ impl Schedule {
     /// How long until the next queued item is due; `None` when nothing is queued.
     pub fn next_due_in(&self, now_ns: u64) -> Option<Duration> {
         let item = self.queue.front()?;
-        if self.speed == 0.0 {
-            return Some(Duration::ZERO);
-        }
-        Some(Duration::from_nanos(self.wall_of(item.capture_ns()).saturating_sub(now_ns)))
+        Some(match self.due_at(item.capture_ns()) {
+            Some(due_ns) => Duration::from_nanos(due_ns.saturating_sub(now_ns)),
+            None => Duration::ZERO,
+        })
     }
 
     /// Frames released so far.
@@ -234,7 +264,7 @@ mod tests {
 
     #[test]
     fn releases_on_the_recorded_clock_scaled_by_speed() {
-        let mut schedule = Schedule::new(2.0);
+        let mut schedule = Schedule::new(Pacing::Scaled(2.0));
         schedule.push(frames(10, 4_000_000));
         let start = 5_000_000_000;
         assert_eq!(schedule.due(start).len(), 1);
@@ -251,7 +281,7 @@ mod tests {
 
     #[test]
     fn later_passes_continue_the_clock_and_the_sequence() {
-        let mut schedule = Schedule::new(1.0);
+        let mut schedule = Schedule::new(Pacing::Scaled(1.0));
         schedule.push(frames(5, 4_000_000));
         let mut first = schedule.due(10_000_000_000);
         first.extend(schedule.due(11_000_000_000));
@@ -268,7 +298,7 @@ mod tests {
 
     #[test]
     fn annotations_share_the_clock() {
-        let mut schedule = Schedule::new(2.0);
+        let mut schedule = Schedule::new(Pacing::Scaled(2.0));
         let trial = TrialAnnotation {
             rest_start_ns: 1_000_000,
             reach_start_ns: 3_000_000,
@@ -286,7 +316,7 @@ mod tests {
 
     #[test]
     fn lock_step_releases_one_at_a_time_on_the_recorded_spacing() {
-        let mut schedule = Schedule::new(0.0);
+        let mut schedule = Schedule::new(Pacing::AsFastAsPossible);
         schedule.push(frames(3, 4_000_000));
         let start = 7_000_000_000;
         let captures: Vec<u64> = (0..3)
@@ -301,7 +331,7 @@ mod tests {
 
     #[test]
     fn as_fast_as_possible_batches() {
-        let mut schedule = Schedule::new(0.0);
+        let mut schedule = Schedule::new(Pacing::AsFastAsPossible);
         schedule.push(frames(100, 4_000_000));
         let batch = schedule.due(0);
         assert_eq!(batch.len(), FAST_BATCH);

@@ -65,8 +65,6 @@ fn tracked(name: &str, ok: bool) -> Span<'static> {
 }
 
 pub fn draw(frame: &mut Frame, view: &View) {
-    let console = view.console;
-    let protocol = console.protocol();
     let [header, live, pending, keys, recent, status] = Layout::vertical([
         Constraint::Length(4),
         Constraint::Length(4),
@@ -76,22 +74,41 @@ pub fn draw(frame: &mut Frame, view: &View) {
         Constraint::Length(1),
     ])
     .areas(frame.area());
+    frame.render_widget(trial_panel(view), header);
+    frame.render_widget(live_panel(view), live);
+    frame.render_widget(pending_panel(view), pending);
+    frame.render_widget(
+        Paragraph::new(format!(
+            "[a] accept  [f] flag for review  [r] redo  [s] skip trial  [p] pause/resume  [q] finish    {}",
+            view.message
+        ))
+        .block(Block::default().borders(Borders::ALL).title(" keys ")),
+        keys,
+    );
+    frame.render_widget(decisions_panel(view), recent);
+    frame.render_widget(Paragraph::new(status_line(view.console)), status);
+}
 
+/// The trial to do now and the one after it.
+fn trial_panel<'a>(view: &View) -> Paragraph<'a> {
+    let console = view.console;
+    let protocol = console.protocol();
     let next = match console.current() {
         Some(trial) => describe(protocol, trial),
         None => "every planned trial is decided: press q to finish".into(),
     };
     let after = console.upcoming().map(|t| format!("then {}", describe(protocol, t))).unwrap_or_default();
     let title = format!(" mpf session: {} -> {} ", protocol.name, view.out);
-    frame.render_widget(
-        Paragraph::new(vec![
-            Line::from(Span::styled(next, Style::default().add_modifier(Modifier::BOLD))),
-            Line::from(after),
-        ])
-        .block(Block::default().borders(Borders::ALL).title(title)),
-        header,
-    );
+    Paragraph::new(vec![
+        Line::from(Span::styled(next, Style::default().add_modifier(Modifier::BOLD))),
+        Line::from(after),
+    ])
+    .block(Block::default().borders(Borders::ALL).title(title))
+}
 
+/// Tracking, the frame stream and the phase of the reach.
+fn live_panel<'a>(view: &View) -> Paragraph<'a> {
+    let console = view.console;
     let (hand, object) = console.tracking();
     let phase_style = match console.phase() {
         Phase::BackAtRest => Style::default().fg(Color::Yellow).add_modifier(Modifier::BOLD),
@@ -105,26 +122,26 @@ pub fn draw(frame: &mut Frame, view: &View) {
     } else {
         Span::raw("")
     };
-    frame.render_widget(
-        Paragraph::new(vec![
-            Line::from(vec![
-                tracked("hand", hand),
-                tracked("object", object),
-                Span::raw(format!("{:.0} Hz, {age}", console.rate_hz())),
-                lost,
-            ]),
-            Line::from(vec![Span::raw("phase: "), Span::styled(console.phase().label(), phase_style)]),
-        ])
-        .block(Block::default().borders(Borders::ALL).title(" live ")),
-        live,
-    );
+    Paragraph::new(vec![
+        Line::from(vec![
+            tracked("hand", hand),
+            tracked("object", object),
+            Span::raw(format!("{:.0} Hz, {age}", console.rate_hz())),
+            lost,
+        ]),
+        Line::from(vec![Span::raw("phase: "), Span::styled(console.phase().label(), phase_style)]),
+    ])
+    .block(Block::default().borders(Borders::ALL).title(" live "))
+}
 
+/// The reach waiting for a decision, and its doubts.
+fn pending_panel<'a>(view: &View) -> Paragraph<'a> {
     let mut lines = Vec::new();
-    match console.pending() {
+    match view.console.pending() {
         Some(reach) => {
             lines.push(Line::from(format!(
                 "{}: reach of {:.2} s found",
-                describe(protocol, &reach.planned),
+                describe(view.console.protocol(), &reach.planned),
                 reach.reach_s()
             )));
             if reach.flags.is_empty() {
@@ -136,30 +153,17 @@ pub fn draw(frame: &mut Frame, view: &View) {
         }
         None => lines.push(Line::from("waiting for a reach, contact and the hand back at rest")),
     }
-    frame.render_widget(
-        Paragraph::new(lines)
-            .wrap(Wrap { trim: true })
-            .block(Block::default().borders(Borders::ALL).title(" reach to decide ")),
-        pending,
-    );
+    Paragraph::new(lines)
+        .wrap(Wrap { trim: true })
+        .block(Block::default().borders(Borders::ALL).title(" reach to decide "))
+}
 
-    frame.render_widget(
-        Paragraph::new(format!(
-            "[a] accept  [f] flag for review  [r] redo  [s] skip trial  [p] pause/resume  [q] finish    {}",
-            view.message
-        ))
-        .block(Block::default().borders(Borders::ALL).title(" keys ")),
-        keys,
-    );
-
-    let t = console.tally();
-    let recent_lines: Vec<Line> = view.recent.iter().map(|r| Line::from(r.as_str())).collect();
-    frame.render_widget(
-        Paragraph::new(recent_lines).block(Block::default().borders(Borders::ALL).title(format!(
-            " decisions: {} accepted, {} flagged, {} redone, {} skipped ",
-            t.accepted, t.flagged, t.redone, t.skipped
-        ))),
-        recent,
-    );
-    frame.render_widget(Paragraph::new(status_line(console)), status);
+/// The latest decisions under the session's tally.
+fn decisions_panel<'a>(view: &View) -> Paragraph<'a> {
+    let t = view.console.tally();
+    let recent_lines: Vec<Line> = view.recent.iter().map(|r| Line::from(r.clone())).collect();
+    Paragraph::new(recent_lines).block(Block::default().borders(Borders::ALL).title(format!(
+        " decisions: {} accepted, {} flagged, {} redone, {} skipped ",
+        t.accepted, t.flagged, t.redone, t.skipped
+    )))
 }
