@@ -9,6 +9,7 @@
 //! This crate knows nothing of ports or services: it is plain data, JSON views of it (for MCAP
 //! channels and `mpf echo`) and conversions to and from nalgebra.
 
+mod flags;
 mod json;
 mod pose;
 mod samples;
@@ -16,24 +17,13 @@ mod timeline;
 mod topic_type;
 mod trace;
 
+pub use flags::{ReachFlags, SampleFlags};
 pub use json::{BusJson, JsonError};
 pub use pose::{Pose, PoseError, UNIT_NORM_TOLERANCE};
 pub use samples::{
-    reach_flags, ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate,
-    ReachState, RigidBody, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
+    ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, ReachState,
+    RigidBody, TrialAnnotation, MAX_RIGID_BODIES, MAX_RUNNER_UPS,
 };
 pub use timeline::TrialTimeline;
 pub use topic_type::{BusSample, TopicType, TopicTypeVisitor};
 pub use trace::{FixedName, StageStamp, TraceHeader, MAX_STAGES};
-
-/// Flag bits shared by the sample types' `flags` fields.
-pub mod flags {
-    /// The pose is a real measurement (a rigid body tracked, an estimate available).
-    pub const VALID: u32 = 1 << 0;
-    /// The object pose used for this sample was older than the edge's maximum age.
-    pub const STALE: u32 = 1 << 1;
-    /// The input carried a NaN or a non-unit quaternion; the pose fields are not to be used.
-    pub const REJECTED_INPUT: u32 = 1 << 2;
-    /// Gaussian noise was added to the pose (robustness runs).
-    pub const AUGMENTED: u32 = 1 << 3;
-}

@@ -1,6 +1,6 @@
 //! The sample types themselves: one struct per kind of topic.
 
-use crate::{FixedName, Pose, TraceHeader};
+use crate::{FixedName, Pose, ReachFlags, SampleFlags, TraceHeader};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// How many rigid bodies one mocap frame can carry.
@@ -14,9 +14,9 @@ pub const MAX_RUNNER_UPS: usize = 2;
 pub struct RigidBody {
     /// Streaming id (NatNet) or the synthetic rig's body id.
     pub id: u32,
-    /// [`crate::flags::VALID`] when tracked in this frame; an untracked body keeps its last
+    /// [`SampleFlags::VALID`] when tracked in this frame; an untracked body keeps its last
     /// pose but is never to be used as a measurement.
-    pub flags: u32,
+    pub flags: SampleFlags,
     /// Mean marker residual in metres (0 where the source does not report it).
     pub mean_error_m: f32,
     /// Reserved, zero.
@@ -30,7 +30,7 @@ pub struct RigidBody {
 impl RigidBody {
     /// Whether the body was tracked in this frame.
     pub fn is_valid(&self) -> bool {
-        self.flags & crate::flags::VALID != 0
+        self.flags.contains(SampleFlags::VALID)
     }
 }
 
@@ -58,7 +58,7 @@ impl MocapFrame {
         for (slot, (id, name, pose)) in frame.bodies.iter_mut().zip(bodies) {
             *slot = RigidBody {
                 id: *id,
-                flags: crate::flags::VALID,
+                flags: SampleFlags::VALID,
                 name: FixedName::new(name),
                 pose: *pose,
                 ..Default::default()
@@ -88,8 +88,8 @@ pub struct ObjectPoseEstimate {
     pub trace: TraceHeader,
     /// Index of the object in the catalogue.
     pub object_id: u32,
-    /// [`crate::flags::VALID`] when an estimate is available.
-    pub flags: u32,
+    /// [`SampleFlags::VALID`] when an estimate is available.
+    pub flags: SampleFlags,
     /// When the estimate became available, on the capture clock (capture time plus the
     /// estimator's latency): a consumer joins it only with frames captured after this, so the
     /// join does not depend on which process ran first.
@@ -105,8 +105,8 @@ pub struct ObjectPoseEstimate {
 pub struct HandInObject {
     pub trace: TraceHeader,
     pub object_id: u32,
-    /// VALID, STALE, REJECTED_INPUT, AUGMENTED (see [`crate::flags`]).
-    pub flags: u32,
+    /// VALID, STALE, REJECTED_INPUT, AUGMENTED (see [`SampleFlags`]).
+    pub flags: SampleFlags,
     /// Age of the object pose used, relative to the hand sample's capture time (ns).
     pub object_pose_age_ns: u64,
     /// `T_obj_hand`.
@@ -129,27 +129,12 @@ pub struct GraspCandidate {
     pub wrist_pose: Pose,
 }
 
-/// Bits of [`ReachState::flags`].
-pub mod reach_flags {
-    /// A reach has been recognised (causally, from kinematics) and the fields below describe it.
-    pub const IN_REACH: u32 = 1 << 0;
-    /// The reach has reached contact: the fused answer no longer changes.
-    pub const AT_CONTACT: u32 = 1 << 1;
-    /// The commit rule has committed to `committed_preshape`: a controller may act on it.
-    pub const COMMITTED: u32 = 1 << 2;
-    /// The commitment changed at this sample (the evidence reversed strongly).
-    pub const FLIPPED: u32 = 1 << 3;
-    /// `time_to_contact_s` holds an estimate (a model with a sequence head).
-    pub const HAS_TIME_TO_CONTACT: u32 = 1 << 4;
-}
-
 /// The answer from the reach so far: per-frame posteriors fused since the reach started, and
 /// the commit rule's decision. All zero (no IN_REACH) at rest and between reaches.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct ReachState {
-    /// [`reach_flags`] bits.
-    pub flags: u32,
+    pub flags: ReachFlags,
     /// The fused pre-shape (index into the model's pre-shapes) and its fused probability.
     pub preshape: u32,
     pub preshape_confidence: f32,
@@ -178,7 +163,7 @@ pub struct GraspPrediction {
     pub object_id: u32,
     /// VALID when the prediction may be acted on; STALE or REJECTED_INPUT otherwise. Without
     /// VALID, `reach` carries nothing either.
-    pub flags: u32,
+    pub flags: SampleFlags,
     /// This frame's answer alone.
     pub best: GraspCandidate,
     pub runner_ups: [GraspCandidate; MAX_RUNNER_UPS],
@@ -196,7 +181,7 @@ pub struct ControllerCommand {
     /// The pre-shape to form.
     pub preshape: u32,
     /// VALID when the command may be executed.
-    pub flags: u32,
+    pub flags: SampleFlags,
     /// Reserved, zero.
     pub reserved: u32,
     /// Wrist pronation (+) / supination (-) target in radians.

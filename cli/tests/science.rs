@@ -96,7 +96,7 @@ fn the_online_path_answers_exactly_as_the_offline_one(
         let hand = bus_types::HandInObject {
             trace: bus_types::TraceHeader::new(i as u64, i as u64 * 4_166_667),
             object_id: 13,
-            flags: bus_types::flags::VALID,
+            flags: bus_types::SampleFlags::VALID,
             object_pose_age_ns: 0,
             pose: bus_types::Pose {
                 translation: point.pose.translation,
@@ -104,7 +104,7 @@ fn the_online_path_answers_exactly_as_the_offline_one(
             },
         };
         let prediction = online.predict(&hand);
-        assert_eq!(prediction.flags & bus_types::flags::VALID, bus_types::flags::VALID);
+        assert_eq!(prediction.flags & bus_types::SampleFlags::VALID, bus_types::SampleFlags::VALID);
         let probabilities = offline.predict(mug, &grasp_model::encode_field(&point.pose, model.input)).probabilities;
         assert_eq!(prediction.best.cluster as usize, class, "point {i}: online and offline classes differ");
         assert_eq!(prediction.best.probability, probabilities[class], "point {i}: probabilities differ");

@@ -213,7 +213,7 @@ mod tests {
     fn untracked_and_nan_frames_are_skipped_not_used() {
         let (mut frames, _) = frames(200);
         for f in frames.iter_mut().take(195) {
-            f.bodies[0].flags = 0;
+            f.bodies[0].flags = bus_types::SampleFlags::empty();
         }
         frames[196].bodies[0].pose.translation[0] = f64::NAN;
         let trial = TrialData { trial: 9, subject: 0, object_id: 0, preshape: 0, frames };

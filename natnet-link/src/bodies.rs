@@ -7,7 +7,9 @@
 
 use crate::axes::UpAxis;
 use crate::clock::CaptureClock;
-use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader, MAX_RIGID_BODIES, UNIT_NORM_TOLERANCE};
+use bus_types::{
+    FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader, MAX_RIGID_BODIES, UNIT_NORM_TOLERANCE,
+};
 use natnet::{FrameOfData, ModelDef};
 use std::collections::BTreeMap;
 
@@ -144,7 +146,7 @@ impl FrameConverter {
                 Some(rb) if rb.tracking_valid() => match self.pose_of(rb) {
                     Some(pose) => {
                         self.last_pose[slot] = pose;
-                        body.flags = flags::VALID;
+                        body.flags = SampleFlags::VALID;
                         body.mean_error_m = rb.mean_marker_error;
                     }
                     None => self.counts.rejected_poses += 1,

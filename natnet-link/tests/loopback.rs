@@ -1,6 +1,6 @@
 //! The client against the simulated server over real UDP sockets on loopback, in-process.
 
-use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader};
+use bus_types::{FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader};
 use natnet::Version;
 use natnet_link::bodies::{BodyMap, BodySelection, FrameConverter};
 use natnet_link::client::{host_now_ns, ClientConfig, NatNetClient, Transport};
@@ -16,14 +16,14 @@ fn mocap(i: u64) -> MocapFrame {
     let (s, c) = (angle / 2.0).sin_cos();
     frame.bodies[0] = RigidBody {
         id: 1,
-        flags: flags::VALID,
+        flags: SampleFlags::VALID,
         name: FixedName::new("hand"),
         pose: Pose { translation: [0.1 + i as f64 * 1e-3, -0.2, 0.3], rotation_xyzw: [0.0, 0.0, s, c] },
         ..Default::default()
     };
     frame.bodies[1] = RigidBody {
         id: 2,
-        flags: if i % 50 == 7 { 0 } else { flags::VALID },
+        flags: if i % 50 == 7 { SampleFlags::empty() } else { SampleFlags::VALID },
         name: FixedName::new("object"),
         pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
         ..Default::default()

@@ -11,7 +11,7 @@
 //! world is taken as Z-up, the C3D convention of biomechanics (Motive exports it so when its
 //! axes are set for Visual3D).
 
-use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader, MAX_RIGID_BODIES};
+use bus_types::{FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader, MAX_RIGID_BODIES};
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -220,7 +220,7 @@ impl C3dTake {
                 Some((rotation, translation, rms)) => {
                     let q = UnitQuaternion::from_rotation_matrix(&rotation);
                     rigid.pose = Pose { translation: translation.into(), rotation_xyzw: [q.i, q.j, q.k, q.w] };
-                    rigid.flags = flags::VALID;
+                    rigid.flags = SampleFlags::VALID;
                     rigid.mean_error_m = rms as f32;
                     let worst = self.report.worst_residual_m.entry(body.clone()).or_insert(0.0);
                     *worst = worst.max(rms);

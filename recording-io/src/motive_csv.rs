@@ -13,7 +13,7 @@
 //! body keeps the local axes Motive gave it, so a pose in another body's frame is unchanged),
 //! unless the export was made Z-up.
 
-use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader, MAX_RIGID_BODIES};
+use bus_types::{FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader, MAX_RIGID_BODIES};
 use std::io::BufRead;
 
 /// A Motive CSV that cannot be read; `line` is 1-based.
@@ -277,7 +277,7 @@ impl<R: BufRead> MotiveCsv<R> {
                 }
                 rigid.pose =
                     Pose { translation: self.position([v[4], v[5], v[6]]), rotation_xyzw: q.map(|x| x / norm) };
-                rigid.flags = flags::VALID;
+                rigid.flags = SampleFlags::VALID;
                 if let Some(error) = body.error_column.and_then(number).and_then(|v| v.parse::<f64>().ok()) {
                     rigid.mean_error_m = (error * self.header.metres_per_unit) as _;
                 }
@@ -368,10 +368,10 @@ mod tests {
         let q = nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.2, 0.1 * i as f64);
         let pose = Pose { translation: [0.1 * i as f64, 0.2, 0.3], rotation_xyzw: [q.i, q.j, q.k, q.w] };
         f.bodies[0] =
-            RigidBody { id: 1, flags: flags::VALID, name: FixedName::new("hand"), pose, ..Default::default() };
+            RigidBody { id: 1, flags: SampleFlags::VALID, name: FixedName::new("hand"), pose, ..Default::default() };
         f.bodies[1] = RigidBody {
             id: 2,
-            flags: if valid { flags::VALID } else { 0 },
+            flags: if valid { SampleFlags::VALID } else { SampleFlags::empty() },
             name: FixedName::new("object"),
             pose,
             ..Default::default()

@@ -87,7 +87,7 @@ fn foxglove_pose(pose: &Value) -> Option<Pose> {
 }
 
 fn is_valid(sample: &Value) -> bool {
-    sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::flags::VALID) != 0
+    sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::SampleFlags::VALID.bits()) != 0
 }
 
 fn pose_in_frame(topic: String, stamp: Timestamp, frame: &str, pose: Pose) -> View {
@@ -103,7 +103,7 @@ fn grasp_marker(topic: String, stamp: Timestamp, frame: &str, pose: Pose, sample
     let preshape = sample.pointer("/best/preshape").and_then(Value::as_u64).unwrap_or(0);
     let probability = sample.pointer("/best/probability").and_then(Value::as_f64).unwrap_or(0.0);
     let committed = sample.pointer("/reach/flags").and_then(Value::as_u64).unwrap_or(0)
-        & u64::from(bus_types::reach_flags::COMMITTED)
+        & u64::from(bus_types::ReachFlags::COMMITTED.bits())
         != 0;
     let color =
         if committed { Color { r: 0.2, g: 0.8, b: 0.3, a: 0.8 } } else { Color { r: 1.0, g: 0.6, b: 0.1, a: 0.6 } };
@@ -185,14 +185,14 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::{flags, BusJson, GraspPrediction, MocapFrame, Pose as BusPose, TraceHeader};
+    use bus_types::{BusJson, GraspPrediction, MocapFrame, Pose as BusPose, SampleFlags, TraceHeader};
     use foxglove::Decode;
 
     #[test]
     fn mocap_frame_gives_tf_and_poses_for_valid_bodies_only() {
         let bodies = [(1, "hand", BusPose::IDENTITY), (2, "object", BusPose::IDENTITY)];
         let mut frame = MocapFrame::of_bodies(0, 1_500_000_000, &bodies);
-        frame.bodies[1].flags = 0;
+        frame.bodies[1].flags = SampleFlags::empty();
         let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object");
         assert_eq!(views.len(), 2);
         assert_eq!(views[0].topic, "/tf");
@@ -213,7 +213,7 @@ mod tests {
     #[test]
     fn a_valid_prediction_gives_a_wrist_pose_and_a_labelled_marker_that_decode_with_the_sdk() {
         let mut prediction = GraspPrediction { trace: TraceHeader::new(3, 2_000_000_001), ..Default::default() };
-        prediction.flags = flags::VALID;
+        prediction.flags = SampleFlags::VALID;
         prediction.best.preshape = 2;
         prediction.best.probability = 0.86;
         prediction.best.wrist_pose = BusPose { translation: [0.1, 0.0, 0.05], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
@@ -236,7 +236,7 @@ mod tests {
                 ViewMessage::Transforms(_) => panic!("a prediction gives no transforms"),
             }
         }
-        prediction.flags = 0;
+        prediction.flags = SampleFlags::empty();
         assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object").is_empty());
     }
 }

@@ -8,7 +8,7 @@
 use crate::kinematics::TrialMotion;
 use crate::protocol::{plan_session, subjects, SessionOptions, Subject, TrialPlan};
 use crate::random::Rng;
-use bus_types::{flags, FixedName, MocapFrame, Pose, RigidBody, TraceHeader, TrialAnnotation};
+use bus_types::{FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader, TrialAnnotation};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use object_catalogue::Catalogue;
 
@@ -131,7 +131,7 @@ impl Session {
             }
             frame.bodies[0] = RigidBody {
                 id: HAND_BODY.0,
-                flags: if hand_tracked { flags::VALID } else { 0 },
+                flags: if hand_tracked { SampleFlags::VALID } else { SampleFlags::empty() },
                 mean_error_m: if hand_tracked { 0.000_2 } else { 0.0 },
                 reserved: 0,
                 name: FixedName::new(HAND_BODY.1),
@@ -139,7 +139,7 @@ impl Session {
             };
             frame.bodies[1] = RigidBody {
                 id: OBJECT_BODY.0,
-                flags: flags::VALID,
+                flags: SampleFlags::VALID,
                 mean_error_m: 0.000_15,
                 reserved: 0,
                 name: FixedName::new(OBJECT_BODY.1),

@@ -148,7 +148,7 @@ fn the_recorded_predictions_are_what_the_offline_path_gives(recording: &recordin
         expected.reach.wrist_pose = got.reach.wrist_pose;
         assert_eq!(expected, got, "sample {}: the node and the offline path disagree", hand.trace.origin_seq);
         compared += 1;
-        in_reach += usize::from(got.reach.flags & bus_types::reach_flags::IN_REACH != 0);
+        in_reach += usize::from(got.reach.flags.contains(bus_types::ReachFlags::IN_REACH));
     }
     assert_eq!(compared, online.len());
     assert!(in_reach > compared / 4, "{in_reach} of {compared} predictions carry a reach state");
@@ -172,7 +172,7 @@ fn every_valid_hand_pose_is_in_its_own_trials_object(recording: &recording_io::R
         typed("/transformer/hand_in_object").iter().map(|j| HandInObject::from_json(j).unwrap()).collect();
     assert!(trials.len() >= 15 && !hands.is_empty());
     let (mut valid, mut wrong) = (0, Vec::new());
-    for hand in hands.iter().filter(|h| h.flags & bus_types::flags::VALID != 0) {
+    for hand in hands.iter().filter(|h| h.flags.contains(bus_types::SampleFlags::VALID)) {
         valid += 1;
         let t = hand.trace.capture_ns;
         let trial = trials.iter().rev().find(|a| a.rest_start_ns <= t).expect("a trial");

@@ -309,7 +309,7 @@ fn live_faults_through_natnet_sim_are_flagged_and_the_labels_stay_right() {
                 let mut frame = *frame;
                 frame.trace.capture_ns += shift;
                 if i == dropped && k + 7 > trial.contact_frame && k < trial.contact_frame + 7 {
-                    frame.bodies[0].flags &= !bus_types::flags::VALID;
+                    frame.bodies[0].flags &= !bus_types::SampleFlags::VALID;
                 }
                 frames.push(frame);
             }

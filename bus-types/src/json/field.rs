@@ -265,3 +265,27 @@ impl<'de, T: JsonField> Visitor<'de> for PrefixVisitor<'_, T> {
         Ok(filled)
     }
 }
+
+/// A flag word is written as its bits, every bit kept (a newer build's too).
+macro_rules! flags_as_bits {
+    ($($flags:ty),*) => {$(
+        impl JsonField for $flags {
+            fn to_value(&self) -> Value {
+                self.bits().to_value()
+            }
+            fn write_bytes(&self, out: &mut Vec<u8>) {
+                self.bits().write_bytes(out);
+            }
+            fn from_value(value: &Value, path: &Path) -> Result<Self, JsonError> {
+                u32::from_value(value, path).map(<$flags>::from_bits_retain)
+            }
+            fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                <u32 as JsonField>::deserialize(deserializer).map(<$flags>::from_bits_retain)
+            }
+            fn schema() -> Value {
+                u32::schema()
+            }
+        }
+    )*};
+}
+flags_as_bits!(crate::SampleFlags, crate::ReachFlags);

@@ -1,6 +1,6 @@
 use super::*;
 use crate::{
-    flags, BusSample, FixedName, Pose, RigidBody, StageStamp, TopicType, TopicTypeVisitor, TraceHeader,
+    BusSample, FixedName, Pose, RigidBody, SampleFlags, StageStamp, TopicType, TopicTypeVisitor, TraceHeader,
     MAX_RIGID_BODIES,
 };
 
@@ -9,7 +9,7 @@ fn sample_frame() -> MocapFrame {
     frame.trace.push_stamp(StageStamp { node: FixedName::new("source"), recv_ns: 1_000, send_ns: 1_500 });
     frame.bodies[0] = RigidBody {
         id: 1,
-        flags: flags::VALID,
+        flags: SampleFlags::VALID,
         mean_error_m: 0.0002,
         reserved: 0,
         name: FixedName::new("hand"),

@@ -5,7 +5,7 @@
 //! a frame in which either body is untracked, or carries a NaN or non-unit quaternion, gives a
 //! sample without the VALID flag (and REJECTED_INPUT for bad numbers), never an invented pose.
 
-use bus_types::{flags, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, TrialAnnotation, TrialTimeline};
+use bus_types::{HandInObject, MocapFrame, ObjectPoseEstimate, Pose, SampleFlags, TrialAnnotation, TrialTimeline};
 use pipeline_spec::{
     check_range, validate_checked_config_as, CheckRanges, ConfigIssue, In, NodeKindDescriptor, NodeRole, OptIn, Out,
 };
@@ -119,7 +119,7 @@ impl EstimateJoin {
     /// trial's start) and no later than `capture_ns`.
     fn newest(&self, object_id: u32, not_before_ns: u64, capture_ns: u64) -> Option<&ObjectPoseEstimate> {
         self.held.iter().rev().find(|e| {
-            e.flags & flags::VALID != 0
+            e.flags.contains(SampleFlags::VALID)
                 && e.object_id == object_id
                 && (not_before_ns..=capture_ns).contains(&e.trace.capture_ns)
         })
@@ -245,7 +245,7 @@ impl FrameTransformer {
             // the previous object (or placement) is never joined with the new trial's frames.
             let Some(estimate) = join.newest(object_id, trial_start_ns, capture_ns) else {
                 self.stats.no_estimate += 1;
-                out.flags = flags::STALE;
+                out.flags = SampleFlags::STALE;
                 out.object_pose_age_ns = u64::MAX;
                 return out;
             };
@@ -264,11 +264,11 @@ impl FrameTransformer {
         match (hand.pose.to_isometry(), object_pose.to_isometry()) {
             (Ok(world_hand), Ok(world_object)) => {
                 out.pose = Pose::from_isometry(&(world_object.inverse() * world_hand));
-                out.flags = if stale { flags::STALE } else { flags::VALID };
+                out.flags = if stale { SampleFlags::STALE } else { SampleFlags::VALID };
             }
             _ => {
                 self.stats.rejected += 1;
-                out.flags = flags::REJECTED_INPUT;
+                out.flags = SampleFlags::REJECTED_INPUT;
             }
         }
         out
@@ -292,7 +292,7 @@ mod tests {
         let mut transformer = FrameTransformer::new(Config::default());
         let out =
             transformer.on_frame(&frame_with(Pose::from_isometry(&world_hand), Pose::from_isometry(&world_object)));
-        assert_eq!(out.flags, flags::VALID);
+        assert_eq!(out.flags, SampleFlags::VALID);
         assert_eq!(out.trace.origin_seq, 5);
         let object_hand = out.pose.to_isometry().unwrap();
         // Composing back gives the hand in the world.
@@ -309,18 +309,18 @@ mod tests {
     fn untracked_or_bad_bodies_are_flagged_not_invented() {
         let mut transformer = FrameTransformer::new(Config::default());
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
-        frame.bodies[1].flags = 0;
+        frame.bodies[1].flags = SampleFlags::empty();
         let out = transformer.on_frame(&frame);
-        assert_eq!(out.flags & flags::VALID, 0);
+        assert!(!out.flags.contains(SampleFlags::VALID));
 
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.bodies[0].pose.rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
         let out = transformer.on_frame(&frame);
-        assert_eq!(out.flags, flags::REJECTED_INPUT);
+        assert_eq!(out.flags, SampleFlags::REJECTED_INPUT);
 
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.bodies[0].pose.translation[2] = f64::NAN;
-        assert_eq!(transformer.on_frame(&frame).flags, flags::REJECTED_INPUT);
+        assert_eq!(transformer.on_frame(&frame).flags, SampleFlags::REJECTED_INPUT);
         assert_eq!(transformer.stats, TransformStats { frames: 3, untracked: 1, rejected: 2, ..Default::default() });
     }
 
@@ -352,7 +352,7 @@ mod tests {
                 Some(ObjectPoseEstimate {
                     trace: TraceHeader::new(f.trace.origin_seq, f.trace.capture_ns),
                     object_id: 0,
-                    flags: flags::VALID,
+                    flags: SampleFlags::VALID,
                     available_ns: released_by.trace.capture_ns,
                     pose: f.bodies[1].pose,
                 })
@@ -395,7 +395,10 @@ mod tests {
             }
             expected.push(paced.on_frame(frame));
         }
-        assert!(expected.iter().filter(|o| o.flags == flags::VALID).count() > 200, "most frames joined an estimate");
+        assert!(
+            expected.iter().filter(|o| o.flags == SampleFlags::VALID).count() > 200,
+            "most frames joined an estimate"
+        );
         // As fast as possible, the estimator's hop behind.
         let mut fast = FrameTransformer::new(Config { wait_for_estimates: true, ..Config::default() });
         fast.use_estimates();
@@ -433,7 +436,7 @@ mod tests {
         }
         assert_eq!(transformer.held(), MAX_HELD_FRAMES);
         assert_eq!(out.len(), 10, "the oldest beyond the limit are decided");
-        assert!(out.iter().all(|(s, _)| s.flags == flags::STALE), "with no estimate: stale, never valid");
+        assert!(out.iter().all(|(s, _)| s.flags == SampleFlags::STALE), "with no estimate: stale, never valid");
         assert_eq!(transformer.stats.decided_early, 10);
     }
 
@@ -443,30 +446,30 @@ mod tests {
         transformer.use_estimates();
         let mut frame = frame_with(Pose::IDENTITY, Pose::IDENTITY);
         frame.trace.capture_ns = 1_000_000_000;
-        assert_eq!(transformer.on_frame(&frame).flags, flags::STALE, "no estimate yet");
+        assert_eq!(transformer.on_frame(&frame).flags, SampleFlags::STALE, "no estimate yet");
         let estimate = |capture_ns: u64| ObjectPoseEstimate {
             trace: bus_types::TraceHeader::new(0, capture_ns),
             object_id: 0,
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             available_ns: capture_ns,
             pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
         };
         transformer.on_estimate(&estimate(960_000_000));
         transformer.on_estimate(&estimate(1_100_000_000)); // newer than the hand sample: not used
         let out = transformer.on_frame(&frame);
-        assert_eq!(out.flags, flags::VALID);
+        assert_eq!(out.flags, SampleFlags::VALID);
         assert_eq!(out.object_pose_age_ns, 40_000_000);
         assert!((out.pose.translation[0] + 0.5).abs() < 1e-12, "in the estimated object's frame");
         frame.trace.capture_ns = 1_090_000_000; // 130 ms after the usable estimate
         let out = transformer.on_frame(&frame);
-        assert_eq!(out.flags, flags::STALE, "too old: flagged, not silently wrong");
+        assert_eq!(out.flags, SampleFlags::STALE, "too old: flagged, not silently wrong");
     }
 
     fn estimate_of(object_id: u32, capture_ns: u64, available_ns: u64, x: f64) -> ObjectPoseEstimate {
         ObjectPoseEstimate {
             trace: bus_types::TraceHeader::new(0, capture_ns),
             object_id,
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             available_ns,
             pose: Pose { translation: [x, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
         }
@@ -486,7 +489,7 @@ mod tests {
         transformer.use_estimates();
         transformer.on_trial(&TrialAnnotation { trial: 0, object_id: 3, rest_start_ns: 0, ..Default::default() });
         transformer.on_estimate(&estimate_of(3, 10 * MS, 40 * MS, 0.5));
-        assert_eq!(transformer.on_frame(&frame_at(50 * MS)).flags, flags::VALID);
+        assert_eq!(transformer.on_frame(&frame_at(50 * MS)).flags, SampleFlags::VALID);
         // Trial 1 (object 5) starts at 100 ms; the stub still releases object 3's last frame.
         transformer.on_trial(&TrialAnnotation {
             trial: 1,
@@ -496,7 +499,7 @@ mod tests {
         });
         transformer.on_estimate(&estimate_of(3, 90 * MS, 105 * MS, 0.5));
         let out = transformer.on_frame(&frame_at(110 * MS));
-        assert_eq!((out.object_id, out.flags), (5, flags::STALE), "object 3's pose is not object 5's");
+        assert_eq!((out.object_id, out.flags), (5, SampleFlags::STALE), "object 3's pose is not object 5's");
         assert_eq!(out.object_pose_age_ns, u64::MAX);
         // The same object in consecutive trials (another placement): an estimate taken before
         // the trial began is not used either.
@@ -507,11 +510,15 @@ mod tests {
             ..Default::default()
         });
         transformer.on_estimate(&estimate_of(5, 150 * MS, 190 * MS, 0.7));
-        assert_eq!(transformer.on_frame(&frame_at(195 * MS)).flags, flags::VALID, "trial 1's own estimate");
-        assert_eq!(transformer.on_frame(&frame_at(205 * MS)).flags, flags::STALE, "trial 1's estimate in trial 2");
+        assert_eq!(transformer.on_frame(&frame_at(195 * MS)).flags, SampleFlags::VALID, "trial 1's own estimate");
+        assert_eq!(
+            transformer.on_frame(&frame_at(205 * MS)).flags,
+            SampleFlags::STALE,
+            "trial 1's estimate in trial 2"
+        );
         transformer.on_estimate(&estimate_of(5, 201 * MS, 230 * MS, 0.9));
         let out = transformer.on_frame(&frame_at(235 * MS));
-        assert_eq!(out.flags, flags::VALID);
+        assert_eq!(out.flags, SampleFlags::VALID);
         assert!((out.pose.translation[0] + 0.9).abs() < 1e-12, "in trial 2's estimate");
         assert_eq!(transformer.stats.no_estimate, 2);
     }
@@ -562,10 +569,10 @@ mod tests {
             let newest = estimates.iter().rfind(|e| e.available_ns < t);
             match newest {
                 Some(e) => {
-                    assert_eq!(out.flags, flags::VALID, "frame at {t}");
+                    assert_eq!(out.flags, SampleFlags::VALID, "frame at {t}");
                     assert_eq!(out.object_pose_age_ns, t - e.trace.capture_ns);
                 }
-                None => assert_eq!(out.flags, flags::STALE),
+                None => assert_eq!(out.flags, SampleFlags::STALE),
             }
         }
     }

@@ -10,7 +10,9 @@
 //! the network pass, the fusion and the commit are the model library's (`grasp-model`), the
 //! same lines `mpf eval` scores.
 
-use bus_types::{flags, reach_flags, GraspCandidate, GraspPrediction, HandInObject, Pose, ReachState, MAX_RUNNER_UPS};
+use bus_types::{
+    GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, ReachState, SampleFlags, MAX_RUNNER_UPS,
+};
 use grasp_model::end_pose::{self, EndPoseConfig};
 use grasp_model::sequence::{check_head, predict_sequence, window_features, SequenceOutput};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
@@ -157,16 +159,17 @@ impl GraspPredictor {
         let mut out = GraspPrediction {
             trace: hand.trace,
             object_id: hand.object_id,
-            flags: hand.flags & !flags::VALID,
+            flags: hand.flags & !SampleFlags::VALID,
             ..Default::default()
         };
-        let usable = hand.flags & flags::VALID != 0 && hand.flags & (flags::STALE | flags::REJECTED_INPUT) == 0;
+        let usable = hand.flags.contains(SampleFlags::VALID)
+            && !hand.flags.intersects(SampleFlags::STALE | SampleFlags::REJECTED_INPUT);
         let encoded = encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input);
         let encoded = match (usable, encoded) {
             (true, Ok(encoded)) => encoded,
             (_, encoded) => {
                 if encoded.is_err() {
-                    out.flags |= flags::REJECTED_INPUT;
+                    out.flags |= SampleFlags::REJECTED_INPUT;
                 }
                 self.stats.invalid_input += 1;
                 return out;
@@ -226,7 +229,7 @@ impl GraspPredictor {
             out.reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
             self.stats.in_reach += 1;
         }
-        out.flags |= flags::VALID;
+        out.flags |= SampleFlags::VALID;
         self.stats.predicted += 1;
         out
     }
@@ -252,20 +255,20 @@ fn reach_state(
     sequence: Option<&SequenceOutput>,
     end_pose: &EndPoseConfig,
 ) -> ReachState {
-    let mut state_flags = reach_flags::IN_REACH;
+    let mut state_flags = ReachFlags::IN_REACH;
     if fused.at_contact {
-        state_flags |= reach_flags::AT_CONTACT;
+        state_flags |= ReachFlags::AT_CONTACT;
     }
     if fused.committed.is_some() {
-        state_flags |= reach_flags::COMMITTED;
+        state_flags |= ReachFlags::COMMITTED;
     }
     if matches!(fused.event, CommitEvent::Flipped(_)) {
-        state_flags |= reach_flags::FLIPPED;
+        state_flags |= ReachFlags::FLIPPED;
     }
     let centroid = end_pose::centroid(object, fused.class);
     let time_to_contact_s = sequence.and_then(|s| s.time_to_contact_s).filter(|t| t.is_finite());
     if time_to_contact_s.is_some() {
-        state_flags |= reach_flags::HAS_TIME_TO_CONTACT;
+        state_flags |= ReachFlags::HAS_TIME_TO_CONTACT;
     }
     // With a sequence head the wrist pose is its own estimate: the centroid of the class its
     // frame answer prefers (reweighed by the regressed end pose) blended with that end pose and
@@ -323,7 +326,7 @@ mod tests {
         }
     }
 
-    fn hand(flags: u32) -> HandInObject {
+    fn hand(flags: SampleFlags) -> HandInObject {
         HandInObject {
             trace: TraceHeader::new(9, 1),
             object_id: 4,
@@ -336,8 +339,8 @@ mod tests {
     #[test]
     fn predicts_best_and_runner_ups_in_probability_order() {
         let mut predictor = GraspPredictor::new(model(), ReachConfig::default()).unwrap();
-        let p = predictor.predict(&hand(flags::VALID));
-        assert_eq!(p.flags & flags::VALID, flags::VALID);
+        let p = predictor.predict(&hand(SampleFlags::VALID));
+        assert!(p.flags.contains(SampleFlags::VALID));
         assert_eq!(p.trace.origin_seq, 9);
         let probs = [p.best.probability, p.runner_ups[0].probability, p.runner_ups[1].probability];
         assert!(probs[0] >= probs[1] && probs[1] >= probs[2]);
@@ -351,19 +354,22 @@ mod tests {
     #[test]
     fn bad_input_never_becomes_a_valid_prediction() {
         let mut predictor = GraspPredictor::new(model(), ReachConfig::default()).unwrap();
-        assert_eq!(predictor.predict(&hand(0)).flags & flags::VALID, 0, "untracked");
-        assert_eq!(predictor.predict(&hand(flags::VALID | flags::STALE)).flags & flags::VALID, 0, "stale");
-        let mut nan = hand(flags::VALID);
+        assert!(!predictor.predict(&hand(SampleFlags::empty())).flags.contains(SampleFlags::VALID), "untracked");
+        assert!(
+            !predictor.predict(&hand(SampleFlags::VALID | SampleFlags::STALE)).flags.contains(SampleFlags::VALID),
+            "stale"
+        );
+        let mut nan = hand(SampleFlags::VALID);
         nan.pose.translation[1] = f64::NAN;
         let p = predictor.predict(&nan);
-        assert_eq!(p.flags & flags::VALID, 0);
-        assert_ne!(p.flags & flags::REJECTED_INPUT, 0);
-        let mut non_unit = hand(flags::VALID);
+        assert!(!p.flags.contains(SampleFlags::VALID));
+        assert!(p.flags.contains(SampleFlags::REJECTED_INPUT));
+        let mut non_unit = hand(SampleFlags::VALID);
         non_unit.pose.rotation_xyzw = [0.0, 0.0, 0.0, 1.5];
-        assert_eq!(predictor.predict(&non_unit).flags & flags::VALID, 0);
-        let mut other = hand(flags::VALID);
+        assert!(!predictor.predict(&non_unit).flags.contains(SampleFlags::VALID));
+        let mut other = hand(SampleFlags::VALID);
         other.object_id = 7;
-        assert_eq!(predictor.predict(&other).flags & flags::VALID, 0, "no network for that object");
+        assert!(!predictor.predict(&other).flags.contains(SampleFlags::VALID), "no network for that object");
         assert_eq!(
             predictor.stats,
             InferStats { samples: 5, predicted: 0, invalid_input: 4, unknown_object: 1, bad_output: 0, in_reach: 0 }
@@ -389,10 +395,10 @@ mod tests {
             layer.weight.fill(1e30);
         }
         let mut predictor = GraspPredictor::new(m, ReachConfig::default()).unwrap();
-        let mut huge = hand(flags::VALID);
+        let mut huge = hand(SampleFlags::VALID);
         huge.pose.translation = [1e30, 1e30, 1e30];
         let p = predictor.predict(&huge);
-        assert_eq!(p.flags & flags::VALID, 0, "{p:?}");
+        assert!(!p.flags.contains(SampleFlags::VALID), "{p:?}");
         assert_eq!(predictor.stats.bad_output, 1);
     }
 

@@ -3,7 +3,7 @@
 //! recording of the run by the logger (`mpf.pipeline` metadata), so a replay is reproducible.
 //! Noisy samples carry the AUGMENTED flag; invalid samples pass through untouched.
 
-use bus_types::{flags, HandInObject, Pose};
+use bus_types::{HandInObject, Pose, SampleFlags};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use pipeline_spec::{validate_config_as, In, NodeKindDescriptor, NodeRole, Out};
 use seeded::Rng;
@@ -54,11 +54,11 @@ impl NoiseAugmenter {
     /// The sample with noise added (VALID samples only).
     pub fn augment(&mut self, sample: &HandInObject) -> HandInObject {
         let mut out = *sample;
-        if sample.flags & flags::VALID == 0 {
+        if !sample.flags.contains(SampleFlags::VALID) {
             return out;
         }
         let Ok(pose) = sample.pose.to_isometry() else {
-            out.flags = (out.flags & !flags::VALID) | flags::REJECTED_INPUT;
+            out.flags = (out.flags & !SampleFlags::VALID) | SampleFlags::REJECTED_INPUT;
             return out;
         };
         let dt =
@@ -70,7 +70,7 @@ impl NoiseAugmenter {
             UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
         );
         out.pose = Pose::from_isometry(&noisy);
-        out.flags |= flags::AUGMENTED;
+        out.flags |= SampleFlags::AUGMENTED;
         out
     }
 }
@@ -82,7 +82,7 @@ mod tests {
     #[test]
     fn seeded_noise_of_the_requested_size_on_valid_samples_only() {
         let sample = HandInObject {
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
             ..Default::default()
         };
@@ -94,13 +94,13 @@ mod tests {
         for _ in 0..n {
             let x = a.augment(&sample);
             assert_eq!(x, b.augment(&sample), "same seed, same noise");
-            assert_eq!(x.flags, flags::VALID | flags::AUGMENTED);
+            assert_eq!(x.flags, SampleFlags::VALID | SampleFlags::AUGMENTED);
             assert!(x.pose.validate().is_ok());
             sq += (0..3).map(|k| (x.pose.translation[k] - sample.pose.translation[k]).powi(2)).sum::<f64>();
         }
         let sigma = (sq / n as f64 / 3.0).sqrt();
         assert!((sigma - 0.02).abs() < 0.001, "{sigma}");
-        let invalid = HandInObject { flags: flags::STALE, ..sample };
+        let invalid = HandInObject { flags: SampleFlags::STALE, ..sample };
         assert_eq!(a.augment(&invalid), invalid, "untouched");
     }
 }

@@ -6,7 +6,7 @@
 //! The logic runs on capture time only (no wall clock): camera frames are taken on the mocap
 //! clock and released once a mocap frame shows the latency has passed.
 
-use bus_types::{flags, MocapFrame, ObjectPoseEstimate, Pose, TraceHeader, TrialAnnotation, TrialTimeline};
+use bus_types::{MocapFrame, ObjectPoseEstimate, Pose, SampleFlags, TraceHeader, TrialAnnotation, TrialTimeline};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, OptIn, Out};
 use seeded::Rng;
@@ -191,7 +191,7 @@ impl PoseEstimatorStub {
             let mut estimate = ObjectPoseEstimate {
                 trace: TraceHeader::new(self.camera_frames, now),
                 object_id,
-                flags: 0,
+                flags: SampleFlags::empty(),
                 available_ns: 0,
                 pose: Pose::IDENTITY,
             };
@@ -210,7 +210,7 @@ impl PoseEstimatorStub {
                     pose * self.bias * jitter
                 };
                 estimate.pose = Pose::from_isometry(&estimated);
-                estimate.flags = flags::VALID;
+                estimate.flags = SampleFlags::VALID;
             }
             let latency_ns = if passthrough { 0 } else { (self.config.latency_ms * 1e6) as u64 };
             self.pending.push_back((now + latency_ns, estimate));
@@ -235,7 +235,7 @@ mod tests {
         let mut f = MocapFrame { trace: TraceHeader::new(seq, capture_ns), n_bodies: 1, ..Default::default() };
         f.bodies[0] = RigidBody {
             id: 2,
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             name: FixedName::new("object"),
             pose: Pose { translation: [0.5, 0.2, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
             ..Default::default()
@@ -259,7 +259,7 @@ mod tests {
             let age = released_at - e.trace.capture_ns;
             assert!((33_000_000..33_000_000 + period + 1).contains(&age), "latency {age}");
             assert_eq!(e.available_ns, *released_at, "stamped with the releasing frame's capture time");
-            assert_eq!(e.flags, flags::VALID);
+            assert_eq!(e.flags, SampleFlags::VALID);
         }
         // The bias is constant within the trial: the mean error is the bias's 1-5 cm.
         let mean: Vec<f64> = (0..3)
@@ -275,11 +275,11 @@ mod tests {
             PoseEstimatorStub::new(Config { dropout_probability: 1.0, latency_ms: 0.0, ..Config::default() });
         let e = stub.on_frame(&frame(0, 0));
         assert_eq!(e.len(), 1);
-        assert_eq!(e[0].flags & flags::VALID, 0);
+        assert!(!e[0].flags.contains(SampleFlags::VALID));
         let mut stub = PoseEstimatorStub::new(Config { mode: StubMode::Passthrough, ..Config::default() });
         let mut untracked = frame(1, 10);
-        untracked.bodies[0].flags = 0;
-        assert_eq!(stub.on_frame(&untracked)[0].flags & flags::VALID, 0);
+        untracked.bodies[0].flags = SampleFlags::empty();
+        assert!(!stub.on_frame(&untracked)[0].flags.contains(SampleFlags::VALID));
         let exact = stub.on_frame(&frame(2, 20));
         assert_eq!(exact[0].pose.translation, [0.5, 0.2, 0.0], "passthrough is exact");
     }

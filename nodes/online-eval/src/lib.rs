@@ -4,7 +4,7 @@
 //! the reach (hand leaving rest to contact), plus end-to-end latency from the trace headers.
 //! At exit it writes a Markdown summary into the run directory, which `mpf run` prints.
 
-use bus_types::{flags, reach_flags, GraspPrediction, Pose, TrialAnnotation};
+use bus_types::{GraspPrediction, Pose, ReachFlags, SampleFlags, TrialAnnotation};
 use pipeline_spec::{validate_config_as, In, NodeKindDescriptor, NodeRole};
 use reach::score::{CommitScore, MethodScore, TrialCommit};
 use serde::{Deserialize, Serialize};
@@ -159,7 +159,7 @@ impl OnlineEvaluation {
         if let Some(first) = prediction.trace.stamps().first() {
             self.latencies_ns.record(recv_ns.saturating_sub(first.recv_ns));
         }
-        if prediction.flags & flags::VALID == 0 {
+        if !prediction.flags.contains(SampleFlags::VALID) {
             self.invalid += 1;
             return;
         }
@@ -202,7 +202,7 @@ impl OnlineEvaluation {
         self.frame_score.add(progress, right, m, rad, None);
         let reach = &prediction.reach;
         // A reach state of this trial's reach (not one recognised before the trial began).
-        if reach.flags & reach_flags::IN_REACH != 0 && reach.reach_start_ns >= trial.rest_start_ns {
+        if reach.flags.contains(ReachFlags::IN_REACH) && reach.reach_start_ns >= trial.rest_start_ns {
             let (m, rad) = pose_error(&reach.wrist_pose, &trial.grasp_in_object);
             self.fused_score.add(
                 progress,
@@ -211,12 +211,12 @@ impl OnlineEvaluation {
                 rad,
                 Some(f64::from(reach.preshape_confidence)),
             );
-            if reach.flags & reach_flags::HAS_TIME_TO_CONTACT != 0 {
+            if reach.flags.contains(ReachFlags::HAS_TIME_TO_CONTACT) {
                 let truth = trial.contact_ns.saturating_sub(prediction.trace.capture_ns) as f64 * 1e-9;
                 self.fused_score.add_time_to_contact(progress, f64::from(reach.time_to_contact_s) - truth);
             }
             let commit = &mut self.per_trial[index].commit;
-            if reach.flags & reach_flags::COMMITTED != 0 {
+            if reach.flags.contains(ReachFlags::COMMITTED) {
                 if commit.first_commit_at.is_none() {
                     commit.first_commit_at = Some(progress.clamp(0.0, 1.0));
                     commit.first_preshape = Some(reach.committed_preshape);
@@ -407,7 +407,7 @@ mod tests {
             trace.push_stamp(StageStamp { recv_ns: t, send_ns: t + 10, ..Default::default() });
             GraspPrediction {
                 trace,
-                flags: flags::VALID,
+                flags: SampleFlags::VALID,
                 best: GraspCandidate {
                     preshape,
                     wrist_pose: Pose { translation: [x, 0.0, 0.0], ..grasp },
@@ -456,7 +456,7 @@ mod tests {
                 trace.push_stamp(StageStamp { recv_ns: base + t, send_ns: base + t + 5, ..Default::default() });
                 let prediction = GraspPrediction {
                     trace,
-                    flags: flags::VALID,
+                    flags: SampleFlags::VALID,
                     best: GraspCandidate { preshape: 1, ..Default::default() },
                     ..Default::default()
                 };

@@ -9,7 +9,7 @@
 //! flicker. `act_on = "frame"` acts on each confident frame, as before. A prediction is joined
 //! only with a hand sample of the same object captured within `max_hand_age_ms` of it.
 
-use bus_types::{flags, reach_flags, ControllerCommand, GraspPrediction, HandInObject, Pose};
+use bus_types::{ControllerCommand, GraspPrediction, HandInObject, Pose, ReachFlags, SampleFlags};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use serde::{Deserialize, Serialize};
 
@@ -82,7 +82,7 @@ impl WristController {
 
     /// The latest hand pose in the object frame.
     pub fn on_hand(&mut self, hand: &HandInObject) {
-        if hand.flags & flags::VALID != 0 {
+        if hand.flags.contains(SampleFlags::VALID) {
             self.hand = Some(*hand);
         }
     }
@@ -90,12 +90,14 @@ impl WristController {
     /// A command for this prediction, if it is valid, committed (or confident, acting on
     /// frames), joined with a hand sample of its object, and the rate allows one.
     pub fn on_prediction(&mut self, prediction: &GraspPrediction) -> Option<ControllerCommand> {
-        if prediction.flags & flags::VALID == 0 {
+        if !prediction.flags.contains(SampleFlags::VALID) {
             return None;
         }
         let reach = &prediction.reach;
         let (preshape, wrist_pose) = match self.config.act_on {
-            ActOn::Commit if reach.flags & reach_flags::COMMITTED != 0 => (reach.committed_preshape, reach.wrist_pose),
+            ActOn::Commit if reach.flags.contains(ReachFlags::COMMITTED) => {
+                (reach.committed_preshape, reach.wrist_pose)
+            }
             ActOn::Commit => return None,
             ActOn::Frame if prediction.best.probability >= self.config.min_probability => {
                 (prediction.best.preshape, prediction.best.wrist_pose)
@@ -122,7 +124,7 @@ impl WristController {
             trace: prediction.trace,
             object_id: prediction.object_id,
             preshape,
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             reserved: 0,
             pronation_rad: yaw_z,
             flexion_rad: pitch_y,
@@ -140,7 +142,7 @@ mod tests {
     fn prediction(capture_ns: u64, target: Isometry3<f64>, probability: f32) -> GraspPrediction {
         GraspPrediction {
             trace: TraceHeader::new(0, capture_ns),
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             best: GraspCandidate {
                 preshape: 2,
                 cluster: 5,
@@ -162,7 +164,7 @@ mod tests {
         });
         let hand = Isometry3::new(Vector3::new(0.1, 0.0, 0.2), Vector3::zeros());
         controller.on_hand(&HandInObject {
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             pose: Pose::from_isometry(&hand),
             ..Default::default()
         });
@@ -191,7 +193,7 @@ mod tests {
         controller.on_hand(&HandInObject {
             trace: TraceHeader::new(0, t),
             object_id: 4,
-            flags: flags::VALID,
+            flags: SampleFlags::VALID,
             pose: Pose::from_isometry(&hand),
             ..Default::default()
         });
@@ -200,7 +202,7 @@ mod tests {
         p.object_id = 4;
         assert!(controller.on_prediction(&p).is_none(), "a confident frame is not a commit");
         p.reach = bus_types::ReachState {
-            flags: reach_flags::IN_REACH | reach_flags::COMMITTED,
+            flags: ReachFlags::IN_REACH | ReachFlags::COMMITTED,
             committed_preshape: 3,
             wrist_pose: Pose::from_isometry(&target),
             ..Default::default()
