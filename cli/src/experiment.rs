@@ -155,6 +155,15 @@ fn tracks_of<'a>(tracks: &[&'a ReachTrack], points: &[&FieldPoint]) -> Vec<&'a R
     tracks.iter().copied().filter(|t| trials.contains(&t.trial)).collect()
 }
 
+/// Why a model file cannot be scored on a recording.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ScoreModelError {
+    #[error("the model has no network for object {0}; train it on a recording with that object")]
+    NoNetwork(u32),
+    #[error(transparent)]
+    Unusable(#[from] grasp_model::sequence::UnusableModel),
+}
+
 /// A trained model file's answers along every reach of `tracks` of the objects `objects`, as
 /// the inference node gives them (kNN, which needs training points, is not scored). Objects the
 /// model has no network for are an error that names them.
@@ -164,17 +173,12 @@ pub fn score_model(
     tracks: &[ReachTrack],
     reach: &ReachConfig,
     score_every: usize,
-) -> Result<ReachEvaluation, String> {
+) -> Result<ReachEvaluation, ScoreModelError> {
     let sweep = commit_sweep();
     let mut total = ReachEvaluation::default();
     for object_id in objects {
-        let model = file.object(object_id).ok_or_else(|| {
-            format!("the model has no network for object {object_id}; train it on a recording with that object")
-        })?;
-        if let Some(head) = &model.sequence {
-            grasp_model::sequence::check_head(head, model.classes())
-                .map_err(|e| format!("object {object_id} ({}): {e}", model.object_name))?;
-        }
+        let model = file.object(object_id).ok_or(ScoreModelError::NoNetwork(object_id))?;
+        grasp_model::sequence::check_object(model)?;
         let table = motion_field::eval::ClassTable {
             classes: (0..model.classes())
                 .map(|c| motion_field::eval::GraspClass {

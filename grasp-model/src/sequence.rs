@@ -49,6 +49,27 @@ pub enum HeadError {
     Shape { inputs: usize, outputs: usize, needed: usize, classes: usize },
 }
 
+/// A model this build cannot run: an object's sequence head reads a window it does not compute.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("object {object_id} ({object_name}): {head}")]
+pub struct UnusableModel {
+    pub object_id: u32,
+    pub object_name: String,
+    pub head: HeadError,
+}
+
+/// Checks an object's sequence head, if it has one, naming the object when it cannot be used.
+pub fn check_object(object: &ObjectModel) -> Result<(), UnusableModel> {
+    match &object.sequence {
+        Some(head) => check_head(head, object.classes()).map_err(|head| UnusableModel {
+            object_id: object.object_id,
+            object_name: object.object_name.clone(),
+            head,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Whether this build can use `head` (its window and outputs).
 pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), HeadError> {
     if head.window != WINDOW {

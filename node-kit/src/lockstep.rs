@@ -177,22 +177,36 @@ pub(crate) struct LockstepReporter<S: Service> {
     last: Option<LockstepStatus>,
 }
 
-impl<S: Service> LockstepReporter<S> {
-    pub(crate) fn open(node: &Node<S>, node_id: &str) -> anyhow::Result<Self> {
+/// The run's lock-step status topic, as a node opens it: its samples and its events.
+struct StatusServices<S: Service> {
+    samples: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, LockstepStatus, ()>,
+    events: iceoryx2::service::port_factory::event::PortFactory<S>,
+}
+
+impl<S: Service> StatusServices<S> {
+    fn open(node: &Node<S>) -> anyhow::Result<Self> {
         let name = service_name(LOCKSTEP_TOPIC)?;
-        let pubsub = node
+        let samples = node
             .service_builder(&name)
             .publish_subscribe::<LockstepStatus>()
             .open()
             .map_err(|e| bus_error(format_args!("cannot open the lock-step status topic"), e))?;
-        let publisher = pubsub
+        let events =
+            node.service_builder(&name).event().open().map_err(|e| bus_error(format_args!("lock-step events"), e))?;
+        Ok(Self { samples, events })
+    }
+}
+
+impl<S: Service> LockstepReporter<S> {
+    pub(crate) fn open(node: &Node<S>, node_id: &str) -> anyhow::Result<Self> {
+        let status = StatusServices::open(node)?;
+        let publisher = status
+            .samples
             .publisher_builder()
             .create()
             .map_err(|e| bus_error(format_args!("cannot publish lock-step status"), e))?;
-        let event =
-            node.service_builder(&name).event().open().map_err(|e| bus_error(format_args!("lock-step events"), e))?;
         let notifier =
-            event.notifier_builder().create().map_err(|e| bus_error(format_args!("lock-step notifier"), e))?;
+            status.events.notifier_builder().create().map_err(|e| bus_error(format_args!("lock-step notifier"), e))?;
         Ok(Self { publisher, notifier, node: name_hash(node_id), last: None })
     }
 
@@ -322,21 +336,15 @@ pub struct LockstepGate<S: Service> {
 
 impl<S: Service> LockstepGate<S> {
     pub(crate) fn open(node: &Node<S>, spec: &LockstepSpec, own: PortCounters, own_id: &str) -> anyhow::Result<Self> {
-        let name = service_name(LOCKSTEP_TOPIC)?;
-        let pubsub = node
-            .service_builder(&name)
-            .publish_subscribe::<LockstepStatus>()
-            .open()
-            .map_err(|e| bus_error(format_args!("cannot open the lock-step status topic"), e))?;
-        let subscriber = pubsub
+        let status = StatusServices::open(node)?;
+        let subscriber = status
+            .samples
             .subscriber_builder()
             .buffer_size(4096)
             .create()
             .map_err(|e| bus_error(format_args!("cannot read lock-step status"), e))?;
-        let event =
-            node.service_builder(&name).event().open().map_err(|e| bus_error(format_args!("lock-step events"), e))?;
         let listener =
-            event.listener_builder().create().map_err(|e| bus_error(format_args!("lock-step listener"), e))?;
+            status.events.listener_builder().create().map_err(|e| bus_error(format_args!("lock-step listener"), e))?;
         Ok(Self {
             subscriber,
             listener,

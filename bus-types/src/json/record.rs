@@ -135,7 +135,7 @@ impl Keys {
 
     fn of<S: JsonRecord>() -> Keys {
         let mut keys = Keys { keys: [""; Keys::MAX], len: 0 };
-        S::fields(&mut keys);
+        S::fields(&mut ByKey(&mut keys));
         keys
     }
 
@@ -156,22 +156,8 @@ impl Keys {
     }
 }
 
-impl<S> FieldList<S> for Keys {
-    fn field_as<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.push(key);
-    }
-    fn optional<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.push(key);
-    }
-    fn filled<T: JsonField, const N: usize>(
-        &mut self,
-        key: &'static str,
-        _: &'static str,
-        _: fn(&mut S) -> (&mut [T; N], &mut u32),
-    ) {
-        self.push(key);
-    }
-    fn derived<T: JsonField>(&mut self, key: &'static str, _: fn(&S) -> T) {
+impl KeyVisit for Keys {
+    fn key(&mut self, key: &'static str, _: Reading) {
         self.push(key);
     }
 }
@@ -182,6 +168,35 @@ enum Reading {
     Required,
     Optional,
     Never,
+}
+
+/// A visit that needs only each field's key and how it is read (the keys to sort, the key to
+/// find, the required keys to check).
+trait KeyVisit {
+    fn key(&mut self, key: &'static str, reading: Reading);
+}
+
+/// A [`KeyVisit`] as a field list.
+struct ByKey<'v, V>(&'v mut V);
+
+impl<S, V: KeyVisit> FieldList<S> for ByKey<'_, V> {
+    fn field_as<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
+        self.0.key(key, Reading::Required);
+    }
+    fn optional<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
+        self.0.key(key, Reading::Optional);
+    }
+    fn filled<T: JsonField, const N: usize>(
+        &mut self,
+        key: &'static str,
+        _: &'static str,
+        _: fn(&mut S) -> (&mut [T; N], &mut u32),
+    ) {
+        self.0.key(key, Reading::Required);
+    }
+    fn derived<T: JsonField>(&mut self, key: &'static str, _: fn(&S) -> T) {
+        self.0.key(key, Reading::Never);
+    }
 }
 
 /// Writes the value of the field at list position `index`.
@@ -338,7 +353,7 @@ impl<'de, S: JsonRecord> Visitor<'de> for RecordVisitor<S> {
             }
         }
         let mut check = RequiredSeen { seen, at: 0, all: true };
-        S::fields(&mut check);
+        S::fields(&mut ByKey(&mut check));
         if !check.all {
             return Err(de::Error::custom("a required field is missing"));
         }
@@ -364,7 +379,7 @@ impl<S: JsonRecord> Visitor<'_> for KeyPosition<S> {
     }
     fn visit_str<E: de::Error>(self, key: &str) -> Result<Self::Value, E> {
         let mut find = FindKey { key, at: 0, found: None };
-        S::fields(&mut find);
+        S::fields(&mut ByKey(&mut find));
         Ok(find.found)
     }
 }
@@ -375,32 +390,12 @@ struct FindKey<'k> {
     found: Option<(usize, Reading)>,
 }
 
-impl FindKey<'_> {
-    fn visit(&mut self, key: &str, reading: Reading) {
+impl KeyVisit for FindKey<'_> {
+    fn key(&mut self, key: &'static str, reading: Reading) {
         if self.found.is_none() && key == self.key {
             self.found = Some((self.at, reading));
         }
         self.at += 1;
-    }
-}
-
-impl<S> FieldList<S> for FindKey<'_> {
-    fn field_as<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.visit(key, Reading::Required);
-    }
-    fn optional<T: JsonField>(&mut self, key: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.visit(key, Reading::Optional);
-    }
-    fn filled<T: JsonField, const N: usize>(
-        &mut self,
-        key: &'static str,
-        _: &'static str,
-        _: fn(&mut S) -> (&mut [T; N], &mut u32),
-    ) {
-        self.visit(key, Reading::Required);
-    }
-    fn derived<T: JsonField>(&mut self, key: &'static str, _: fn(&S) -> T) {
-        self.visit(key, Reading::Never);
     }
 }
 
@@ -411,30 +406,10 @@ struct RequiredSeen {
     all: bool,
 }
 
-impl RequiredSeen {
-    fn visit(&mut self, required: bool) {
-        self.all &= !required || self.seen & (1 << self.at) != 0;
+impl KeyVisit for RequiredSeen {
+    fn key(&mut self, _: &'static str, reading: Reading) {
+        self.all &= reading != Reading::Required || self.seen & (1 << self.at) != 0;
         self.at += 1;
-    }
-}
-
-impl<S> FieldList<S> for RequiredSeen {
-    fn field_as<T: JsonField>(&mut self, _: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.visit(true);
-    }
-    fn optional<T: JsonField>(&mut self, _: &'static str, _: fn(&mut S) -> &mut T, _: fn() -> Value) {
-        self.visit(false);
-    }
-    fn filled<T: JsonField, const N: usize>(
-        &mut self,
-        _: &'static str,
-        _: &'static str,
-        _: fn(&mut S) -> (&mut [T; N], &mut u32),
-    ) {
-        self.visit(true);
-    }
-    fn derived<T: JsonField>(&mut self, _: &'static str, _: fn(&S) -> T) {
-        self.visit(false);
     }
 }
 

@@ -14,7 +14,7 @@ use bus_types::{
     GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, ReachState, SampleFlags, MAX_RUNNER_UPS,
 };
 use grasp_model::end_pose::{self, EndPoseConfig};
-use grasp_model::sequence::{check_head, predict_sequence, window_features, SequenceOutput};
+use grasp_model::sequence::{check_object, predict_sequence, window_features, SequenceOutput};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use reach::commit::CommitEvent;
@@ -96,14 +96,7 @@ pub struct InferStats {
     pub in_reach: u64,
 }
 
-/// A model this build cannot run: an object's sequence head reads a window it does not compute.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("object {object_id} ({object_name}): {head}")]
-pub struct UnusableModel {
-    pub object_id: u32,
-    pub object_name: String,
-    pub head: grasp_model::sequence::HeadError,
-}
+pub use grasp_model::sequence::UnusableModel;
 
 /// The node's logic: a loaded model, its single-frame path and the reach state.
 pub struct GraspPredictor {
@@ -127,13 +120,7 @@ impl GraspPredictor {
     /// trained on a window this build does not compute.
     pub fn new(model: ModelFile, reach: ReachConfig) -> Result<Self, UnusableModel> {
         for object in &model.objects {
-            if let Some(head) = &object.sequence {
-                check_head(head, object.classes()).map_err(|head| UnusableModel {
-                    object_id: object.object_id,
-                    object_name: object.object_name.clone(),
-                    head,
-                })?;
-            }
+            check_object(object)?;
         }
         let preshapes = model.preshapes.len();
         Ok(Self {
