@@ -420,7 +420,6 @@ mod tests {
 #[cfg(test)]
 mod rig_tests {
     use super::*;
-    use crate::protocol::PlannedTrial;
     use object_catalogue::Catalogue;
     use synthetic_rig::{Session, SessionOptions, TrialRecording};
 
@@ -436,19 +435,7 @@ mod rig_tests {
                 track.object_valid.push(frame.bodies[1].is_valid());
             }
         }
-        let planned = trials
-            .iter()
-            .enumerate()
-            .map(|(i, t)| PlannedTrial {
-                index: i as u32,
-                subject: t.annotation.subject,
-                object_id: t.annotation.object_id,
-                preshape: t.annotation.preshape,
-            })
-            .collect();
-        let protocol =
-            Protocol { name: "rig".into(), rest_s: 1.0, hold_s: 0.5, catalogue: Catalogue::ycb(), trials: planned };
-        (track, protocol)
+        (track, crate::protocol::rig_protocol(trials))
     }
 
     fn flags_of(annotated: &Annotated, planned: u32) -> Vec<Flag> {

@@ -574,19 +574,7 @@ mod tests {
     use object_catalogue::Catalogue;
     use synthetic_rig::{Session, SessionOptions, TrialRecording};
 
-    fn protocol_of(trials: &[TrialRecording]) -> Protocol {
-        let planned = trials
-            .iter()
-            .enumerate()
-            .map(|(i, t)| PlannedTrial {
-                index: i as u32,
-                subject: t.annotation.subject,
-                object_id: t.annotation.object_id,
-                preshape: t.annotation.preshape,
-            })
-            .collect();
-        Protocol { name: "rig".into(), rest_s: 1.0, hold_s: 0.5, catalogue: Catalogue::ycb(), trials: planned }
-    }
+    use crate::protocol::rig_protocol as protocol_of;
 
     /// What a console run gives: per decision, the record; per accepted trial, its planned
     /// index and reach start / contact times; every frame once.

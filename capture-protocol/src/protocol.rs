@@ -303,6 +303,22 @@ impl Protocol {
     }
 }
 
+/// Tests' protocol of a synthetic session: its trials, in order, as planned.
+#[cfg(test)]
+pub(crate) fn rig_protocol(trials: &[synthetic_rig::TrialRecording]) -> Protocol {
+    let planned = trials
+        .iter()
+        .enumerate()
+        .map(|(i, t)| PlannedTrial {
+            index: i as u32,
+            subject: t.annotation.subject,
+            object_id: t.annotation.object_id,
+            preshape: t.annotation.preshape,
+        })
+        .collect();
+    Protocol { name: "rig".into(), rest_s: 1.0, hold_s: 0.5, catalogue: Catalogue::ycb(), trials: planned }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

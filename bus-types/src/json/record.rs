@@ -20,8 +20,10 @@ pub(crate) trait FieldList<S> {
     /// A field read and written as its type's view, with a schema of its own.
     fn field_as<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value);
     /// A field that may be absent (recordings made before it existed): absent, it keeps its
-    /// default; it is not required by the schema.
-    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value);
+    /// default; it is not required by the schema. Written as any field is.
+    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value) {
+        self.field_as(key, at, schema);
+    }
     /// A fixed array of which the first `count` entries are filled: only those are written,
     /// and reading fills a prefix of at most `N` and sets the count. `noun` names the entries
     /// in an error ("at most 8 bodies, found 9").
@@ -104,9 +106,6 @@ struct ToValue<S> {
 impl<S> FieldList<S> for ToValue<S> {
     fn field_as<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, _: fn() -> Value) {
         self.map.insert(key.into(), at(&mut self.sample).to_value());
-    }
-    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value) {
-        self.field_as(key, at, schema);
     }
     fn filled<T: JsonField, const N: usize>(
         &mut self,
@@ -220,9 +219,6 @@ impl<S> FieldList<S> for WriteNth<'_, S> {
         if self.here() {
             at(self.sample).write_bytes(self.out);
         }
-    }
-    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value) {
-        self.field_as(key, at, schema);
     }
     fn filled<T: JsonField, const N: usize>(
         &mut self,
@@ -439,9 +435,6 @@ impl<'de, S, M: MapAccess<'de>> FieldList<S> for ReadNth<'_, 'de, S, M> {
                 Err(e) => self.result = Err(e),
             }
         }
-    }
-    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value) {
-        self.field_as(key, at, schema);
     }
     fn filled<T: JsonField, const N: usize>(
         &mut self,
