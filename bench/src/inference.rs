@@ -51,7 +51,7 @@ fn sample_inputs(model: &ModelFile, object: &ObjectModel, samples: usize) -> any
 }
 
 /// mpf's single-sample p50 (us, `forward_one`, the online path, each call timed after a warm-up),
-/// its batch rate (points/s, faer matmuls over `batch` columns, median of 30) and its logits.
+/// its batch rate (points/s, faer matmuls over `batch` columns, at most one per input; median of 30) and its logits.
 fn time_mpf(object: &ObjectModel, inputs: &[Vec<f32>], batch: usize) -> (f64, f64, Vec<Vec<f32>>) {
     let mut scratch = (Vec::new(), Vec::new());
     let mut logits: Vec<Vec<f32>> = Vec::with_capacity(inputs.len());
@@ -65,7 +65,6 @@ fn time_mpf(object: &ObjectModel, inputs: &[Vec<f32>], batch: usize) -> (f64, f6
         single_us.push(started.elapsed().as_secs_f64() * 1e6);
         logits.push(out);
     }
-    let batch = batch.min(inputs.len());
     let dims = inputs.first().map(Vec::len).unwrap_or(0);
     let x = faer::Mat::<f32>::from_fn(dims, batch, |i, j| inputs[j][i]);
     let mut batch_rates = Vec::new();
@@ -85,8 +84,8 @@ pub fn run(args: InferenceArgs) -> anyhow::Result<()> {
     };
     let dims = model.input.dims();
     let inputs = sample_inputs(&model, object, args.samples)?;
-    let (mpf_single, mpf_batch, logits) = time_mpf(object, &inputs, args.batch);
     let batch = args.batch.min(inputs.len());
+    let (mpf_single, mpf_batch, logits) = time_mpf(object, &inputs, batch);
 
     std::fs::create_dir_all(&args.work_dir)?;
     let io = args.work_dir.join("io.bin");

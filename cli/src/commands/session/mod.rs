@@ -220,7 +220,7 @@ pub fn execute(args: SessionArgs, run_root: &Path) -> anyhow::Result<ExitCode> {
     let mut terminal = ratatui::try_init().context("cannot take over the terminal")?;
     let out_label = recorder.path().map(|p| p.display().to_string()).unwrap_or_default();
     let mut operator = Operator::new(if resume.decisions > 0 { "resumed" } else { "" });
-    let mut live = Live { context: &context, inbox: &inbox, rig: &mut rig, recorder: &mut recorder, args: &args };
+    let mut live = Live { context: &context, inbox: &inbox, rig: &rig, recorder: &mut recorder, args: &args };
     let result = operator.run(&mut live, &mut console, &protocol, &mut terminal, &out_label);
     ratatui::restore();
     let held = console.finish();
@@ -286,7 +286,7 @@ fn print_recording(path: &Path, recorder: &SessionRecorder, out: &Path) {
 struct Live<'a> {
     context: &'a NodeContext<IpcService>,
     inbox: &'a node_kit::Inbox<IpcService, MocapFrame>,
-    rig: &'a mut Rig,
+    rig: &'a Rig,
     recorder: &'a mut SessionRecorder,
     args: &'a SessionArgs,
 }
