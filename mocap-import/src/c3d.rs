@@ -1,0 +1,694 @@
+//! C3D, read as it streams: the header block and the parameter section are parsed once, then
+//! the 3D data one frame at a time (analog samples between frames are skipped), so memory stays
+//! flat with the file's length.
+//!
+//! What real exporters write, and how it is read:
+//! - processor types Intel (84), DEC (85: VAX floats, little-endian integers) and MIPS (86:
+//!   big-endian);
+//! - integer storage (scaled by `POINT:SCALE`) and float storage (a negative scale);
+//! - a negative fourth word (the residual) means the marker is invalid in that frame; so does the
+//!   all-zero point some exporters write for it;
+//! - `POINT:UNITS` into metres (mm when absent, and said so); labels from `POINT:LABELS` and
+//!   `LABELS2`, ... past 255 markers (Vicon's `Subject:Marker` names kept whole);
+//! - the frame count from the header, or from `POINT:FRAMES` / `TRAJECTORIES:ACTUAL_END_FIELD`
+//!   past 65535 frames; a file that holds fewer frames than it claims gives what it holds and
+//!   says so.
+//!
+//! A parameter record that runs outside the section ends the walk there (the parameters before
+//! it are kept, and a note says where); a parameter the import needs that is missing or
+//! malformed is an error naming it and its byte offset.
+
+use crate::take::{metres_per_unit, RawFrame, TakeFormat, TakeHeader, TakeReader, UpAxis};
+use crate::ImportError;
+use std::collections::BTreeMap;
+use std::io::{Read, Seek, SeekFrom};
+
+const BLOCK: u64 = 512;
+
+/// How the file's numbers are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Processor {
+    Intel,
+    Dec,
+    Mips,
+}
+
+impl Processor {
+    fn from_code(code: u8) -> Option<Self> {
+        match code {
+            84 => Some(Processor::Intel),
+            85 => Some(Processor::Dec),
+            86 => Some(Processor::Mips),
+            _ => None,
+        }
+    }
+
+    fn i16(self, b: &[u8]) -> i16 {
+        match self {
+            Processor::Mips => i16::from_be_bytes([b[0], b[1]]),
+            _ => i16::from_le_bytes([b[0], b[1]]),
+        }
+    }
+
+    fn u16(self, b: &[u8]) -> u16 {
+        self.i16(b) as u16
+    }
+
+    fn f32(self, b: &[u8]) -> f32 {
+        match self {
+            Processor::Intel => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            Processor::Mips => f32::from_be_bytes([b[0], b[1], b[2], b[3]]),
+            // VAX F: the 16-bit halves swapped, and an exponent bias two above IEEE's.
+            Processor::Dec => f32::from_le_bytes([b[2], b[3], b[0], b[1]]) / 4.0,
+        }
+    }
+}
+
+/// One parameter as the file holds it.
+#[derive(Debug, Clone)]
+pub struct Parameter {
+    /// -1 char, 1 byte, 2 integer, 4 float.
+    pub kind: i8,
+    pub dims: Vec<usize>,
+    pub data: Vec<u8>,
+    /// Byte offset of its record in the file.
+    pub offset: u64,
+}
+
+/// The parameter section: `GROUP:NAME` (upper case) to its parameter.
+#[derive(Debug, Clone, Default)]
+pub struct Parameters {
+    pub by_name: BTreeMap<String, Parameter>,
+    pub processor: Option<Processor>,
+    /// Where the walk stopped early, and why.
+    pub damage: Option<String>,
+}
+
+impl Parameters {
+    /// Walks the section's records (`section` starts at file offset `base`).
+    pub fn parse(section: &[u8], base: u64, processor: Processor) -> Self {
+        let mut out = Parameters { processor: Some(processor), ..Default::default() };
+        let mut groups: BTreeMap<i8, String> = BTreeMap::new();
+        let mut pending: Vec<(i8, String, Parameter)> = Vec::new();
+        let mut p = 4usize;
+        loop {
+            match record(section, p, processor) {
+                Ok(None) => break,
+                Ok(Some(r)) => {
+                    let offset = base + p as u64;
+                    match r.body {
+                        RecordBody::Group => {
+                            groups.insert(-r.id, r.name);
+                        }
+                        RecordBody::Parameter { kind, dims, data } => {
+                            pending.push((r.id, r.name, Parameter { kind, dims, data, offset }));
+                        }
+                    }
+                    match r.next {
+                        Some(next) if next > p => p = next,
+                        _ => break,
+                    }
+                }
+                Err(why) => {
+                    out.damage = Some(format!("byte {}: {why}", base + p as u64));
+                    break;
+                }
+            }
+        }
+        for (group, name, parameter) in pending {
+            let group = groups.get(&group).cloned().unwrap_or_else(|| format!("GROUP{group}"));
+            out.by_name.insert(format!("{group}:{name}"), parameter);
+        }
+        out
+    }
+
+    pub fn get(&self, name: &str) -> Option<&Parameter> {
+        self.by_name.get(name)
+    }
+
+    /// An integer parameter's first value, read unsigned (C3D counts past 32767 so).
+    fn count(&self, name: &str) -> Option<u64> {
+        let p = self.get(name)?;
+        let processor = self.processor?;
+        match p.kind {
+            2 if p.data.len() >= 2 => Some(u64::from(processor.u16(&p.data))),
+            4 if p.data.len() >= 4 => {
+                let v = processor.f32(&p.data);
+                (v.is_finite() && v >= 0.0).then_some(v as u64)
+            }
+            1 if !p.data.is_empty() => Some(u64::from(p.data[0])),
+            _ => None,
+        }
+    }
+
+    fn float(&self, name: &str) -> Option<f32> {
+        let p = self.get(name)?;
+        let processor = self.processor?;
+        match p.kind {
+            4 if p.data.len() >= 4 => Some(processor.f32(&p.data)),
+            2 if p.data.len() >= 2 => Some(f32::from(processor.i16(&p.data))),
+            _ => None,
+        }
+    }
+
+    /// A character parameter as its strings (one per column of its first dimension), trimmed.
+    pub fn strings(&self, name: &str) -> Result<Option<Vec<String>>, String> {
+        let Some(p) = self.get(name) else { return Ok(None) };
+        if p.kind != -1 {
+            return Err(format!("is of type {}, not characters", p.kind));
+        }
+        let width = p.dims.first().copied().unwrap_or(p.data.len()).max(1);
+        if p.dims.len() <= 1 {
+            return Ok(Some(vec![text(&p.data)]));
+        }
+        Ok(Some(p.data.chunks(width).map(text).collect()))
+    }
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).trim_matches(|c: char| c.is_whitespace() || c == '\0').to_string()
+}
+
+enum RecordBody {
+    Group,
+    Parameter { kind: i8, dims: Vec<usize>, data: Vec<u8> },
+}
+
+struct Record {
+    id: i8,
+    name: String,
+    /// The next record's start, `None` for the last.
+    next: Option<usize>,
+    body: RecordBody,
+}
+
+/// The record at `p`; `None` at the section's end marker.
+fn record(s: &[u8], p: usize, processor: Processor) -> Result<Option<Record>, String> {
+    let byte = |i: usize| s.get(i).copied().ok_or_else(|| "a record runs past the parameter section".to_string());
+    let length = usize::from((byte(p)? as i8).unsigned_abs());
+    let id = byte(p + 1)? as i8;
+    if length == 0 || id == 0 {
+        return Ok(None);
+    }
+    let name_end = p + 2 + length;
+    let name = text(s.get(p + 2..name_end).ok_or("a name runs past the parameter section")?).to_ascii_uppercase();
+    let q = name_end;
+    let offset = processor.i16(s.get(q..q + 2).ok_or("an offset runs past the parameter section")?);
+    let next = (offset > 0).then(|| q + offset as usize);
+    if id < 0 {
+        return Ok(Some(Record { id, name, next, body: RecordBody::Group }));
+    }
+    let kind = byte(q + 2)? as i8;
+    if ![-1, 1, 2, 4].contains(&kind) {
+        return Err(format!("parameter {name} has data type {kind}, not -1, 1, 2 or 4"));
+    }
+    let ndims = usize::from(byte(q + 3)?);
+    let dims: Vec<usize> = (0..ndims).map(|d| byte(q + 4 + d).map(usize::from)).collect::<Result<_, _>>()?;
+    let start = q + 4 + ndims;
+    let size = usize::from(kind.unsigned_abs()) * dims.iter().product::<usize>();
+    let data = s.get(start..start + size).ok_or_else(|| format!("parameter {name}'s data runs past the section"))?;
+    Ok(Some(Record { id, name, next, body: RecordBody::Parameter { kind, dims, data: data.to_vec() } }))
+}
+
+/// A C3D take, read frame by frame.
+pub struct C3dReader<R: Read + Seek> {
+    file: String,
+    input: std::io::BufReader<R>,
+    header: TakeHeader,
+    processor: Processor,
+    float: bool,
+    scale: f64,
+    metres: f64,
+    frame_bytes: usize,
+    point_count: usize,
+    first_frame: u64,
+    /// Frames the file holds whole (at most the claimed count).
+    held: u64,
+    next: u64,
+    buffer: Vec<u8>,
+    notes: Vec<String>,
+    pub parameters: Parameters,
+}
+
+impl C3dReader<std::fs::File> {
+    pub fn open(path: &std::path::Path, up: Option<UpAxis>) -> Result<Self, ImportError> {
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|e| ImportError::io(&name, &e))?;
+        Self::new(&name, file, up)
+    }
+}
+
+impl<R: Read + Seek> C3dReader<R> {
+    /// Reads the header and parameters of `input`; `file` names it in errors.
+    pub fn new(file: &str, input: R, up: Option<UpAxis>) -> Result<Self, ImportError> {
+        let mut input = std::io::BufReader::with_capacity(1 << 16, input);
+        let io = |e: std::io::Error| ImportError::io(file, &e);
+        let length = input.seek(SeekFrom::End(0)).map_err(io)?;
+        input.seek(SeekFrom::Start(0)).map_err(io)?;
+        let mut head = [0u8; BLOCK as usize];
+        read_exact_or(&mut input, &mut head, file, 0, "the file is shorter than a C3D header (512 bytes)")?;
+        if head[1] != 0x50 {
+            return Err(ImportError::byte(file, 1, None, format!("not a C3D file (byte 1 is {:#04x}, not 0x50)", head[1])));
+        }
+        let parameter_block = u64::from(head[0]).max(1);
+        let section_start = (parameter_block - 1) * BLOCK;
+        input.seek(SeekFrom::Start(section_start)).map_err(io)?;
+        let mut first = [0u8; 4];
+        read_exact_or(&mut input, &mut first, file, section_start, "the parameter section is missing")?;
+        let processor = Processor::from_code(first[3]).ok_or_else(|| {
+            ImportError::byte(file, section_start + 3, None, format!("unknown processor type {} (84, 85 or 86)", first[3]))
+        })?;
+        let blocks = u64::from(first[2]).max(1);
+        let section_length = (blocks * BLOCK).min(length.saturating_sub(section_start));
+        let mut section = vec![0u8; section_length as usize];
+        input.seek(SeekFrom::Start(section_start)).map_err(io)?;
+        read_exact_or(&mut input, &mut section, file, section_start, "the parameter section is cut short")?;
+        let parameters = Parameters::parse(&section, section_start, processor);
+        Self::from_parts(file, input, length, &head, parameters, processor, up)
+    }
+
+    fn from_parts(
+        file: &str,
+        mut input: std::io::BufReader<R>,
+        length: u64,
+        head: &[u8],
+        parameters: Parameters,
+        processor: Processor,
+        up: Option<UpAxis>,
+    ) -> Result<Self, ImportError> {
+        let mut notes = Vec::new();
+        if let Some(damage) = &parameters.damage {
+            notes.push(format!("the parameter section is damaged at {damage}; the parameters before it were read"));
+        }
+        let missing = |name: &str, what: &str| {
+            let offset = parameters.get(name).map_or(0, |p| p.offset);
+            ImportError::byte(file, offset, Some(name), what.to_string())
+        };
+        let header_word = |word: usize| processor.u16(&head[2 * (word - 1)..2 * word]);
+        let point_count = parameters.count("POINT:USED").unwrap_or(u64::from(header_word(2))) as usize;
+        let analog_words = usize::from(header_word(3));
+        let first_frame = u64::from(header_word(4));
+        let last_frame = u64::from(header_word(5));
+        let scale = parameters.float("POINT:SCALE").unwrap_or_else(|| processor.f32(&head[12..16]));
+        let rate = parameters.float("POINT:RATE").unwrap_or_else(|| processor.f32(&head[20..24]));
+        if !(rate.is_finite() && rate > 0.0 && rate <= 100_000.0) {
+            return Err(missing("POINT:RATE", &format!("the frame rate is {rate}; expected a rate in (0, 100000] Hz")));
+        }
+        if !scale.is_finite() || scale == 0.0 {
+            return Err(missing("POINT:SCALE", &format!("the scale is {scale}; expected a non-zero number")));
+        }
+        let data_block = parameters
+            .count("POINT:DATA_START")
+            .filter(|b| *b > 0)
+            .unwrap_or(u64::from(header_word(9)))
+            .max(1);
+        let labels = point_labels(&parameters, point_count).map_err(|(name, why)| missing(&name, &why))?;
+        let units = match parameters.strings("POINT:UNITS").map_err(|why| missing("POINT:UNITS", &why))? {
+            Some(u) if !u.is_empty() && !u[0].is_empty() => u[0].clone(),
+            _ => {
+                notes.push("no POINT:UNITS: read as millimetres".to_string());
+                "mm".to_string()
+            }
+        };
+        let metres = metres_per_unit(&units)
+            .ok_or_else(|| missing("POINT:UNITS", &format!("the unit is `{units}`; expected mm, cm or m")))?;
+        let claimed = claimed_frames(&parameters, first_frame, last_frame);
+        let float = scale < 0.0;
+        let word = if float { 4 } else { 2 };
+        let frame_bytes = (point_count * 4 + analog_words) * word;
+        let data_offset = (data_block - 1) * BLOCK;
+        let held = if frame_bytes == 0 { claimed } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
+        if held < claimed {
+            notes.push(format!(
+                "the header promises {claimed} frames, but the file holds {held}: imported the {held} it holds"
+            ));
+        }
+        input.seek(SeekFrom::Start(data_offset)).map_err(|e| ImportError::io(file, &e))?;
+        let header = TakeHeader {
+            format: TakeFormat::C3d,
+            rate_hz: f64::from(rate),
+            units,
+            bodies: vec![],
+            body_ids: vec![],
+            markers: labels,
+            claimed_frames: Some(claimed),
+            up: up.unwrap_or(UpAxis::Z),
+        };
+        Ok(Self {
+            file: file.to_string(),
+            input,
+            header,
+            processor,
+            float,
+            scale: f64::from(scale.abs()),
+            metres,
+            frame_bytes,
+            point_count,
+            first_frame,
+            held: held.min(claimed),
+            next: 0,
+            buffer: vec![0; frame_bytes],
+            notes,
+            parameters,
+        })
+    }
+
+    /// The point in slot `m` of the frame in the buffer (metres, Z-up), if valid.
+    fn point(&self, m: usize) -> Option<[f64; 3]> {
+        let p = self.processor;
+        let (v, residual) = if self.float {
+            let b = &self.buffer[m * 16..m * 16 + 16];
+            let v = [p.f32(&b[0..4]), p.f32(&b[4..8]), p.f32(&b[8..12])].map(f64::from);
+            (v, p.f32(&b[12..16]))
+        } else {
+            let b = &self.buffer[m * 8..m * 8 + 8];
+            let v = [p.i16(&b[0..2]), p.i16(&b[2..4]), p.i16(&b[4..6])].map(|x| f64::from(x) * self.scale);
+            (v, f32::from(p.i16(&b[6..8])))
+        };
+        let valid = residual >= 0.0 && !residual.is_nan() && v.iter().all(|x| x.is_finite()) && v != [0.0; 3];
+        valid.then(|| self.header.up.position(v.map(|x| x * self.metres)))
+    }
+}
+
+fn read_exact_or(input: &mut impl Read, buffer: &mut [u8], file: &str, offset: u64, what: &str) -> Result<(), ImportError> {
+    input.read_exact(buffer).map_err(|e| match e.kind() {
+        std::io::ErrorKind::UnexpectedEof => ImportError::byte(file, offset, None, what.to_string()),
+        _ => ImportError::io(file, &e),
+    })
+}
+
+/// The markers' labels (`POINT:LABELS`, then `LABELS2`, ...), one per point; unlabelled points
+/// are `M<n>`, and a repeated label gets `#<k>` so that every marker has its own name.
+fn point_labels(parameters: &Parameters, count: usize) -> Result<Vec<String>, (String, String)> {
+    let mut labels = Vec::with_capacity(count);
+    for k in 1.. {
+        let name = if k == 1 { "POINT:LABELS".to_string() } else { format!("POINT:LABELS{k}") };
+        match parameters.strings(&name).map_err(|why| (name.clone(), why))? {
+            Some(more) => labels.extend(more),
+            None => break,
+        }
+        if labels.len() >= count {
+            break;
+        }
+    }
+    labels.truncate(count);
+    while labels.len() < count {
+        labels.push(String::new());
+    }
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    for (i, label) in labels.iter_mut().enumerate() {
+        if label.is_empty() {
+            *label = format!("M{}", i + 1);
+        }
+        let n = seen.entry(label.clone()).or_insert(0);
+        *n += 1;
+        if *n > 1 {
+            *label = format!("{label}#{n}");
+        }
+    }
+    Ok(labels)
+}
+
+/// The frame count: the header's last - first + 1, or a parameter's where the header's 16 bits
+/// overflow (Vicon's `TRAJECTORIES:ACTUAL_END_FIELD`, `POINT:FRAMES`).
+fn claimed_frames(parameters: &Parameters, first: u64, last: u64) -> u64 {
+    let from_header = if last >= first { last - first + 1 } else { 0 };
+    let from_fields = parameters.get("TRAJECTORIES:ACTUAL_END_FIELD").filter(|p| p.kind == 2 && p.data.len() >= 4).and_then(|p| {
+        let processor = parameters.processor?;
+        let end = u64::from(processor.u16(&p.data[0..2])) + 65536 * u64::from(processor.u16(&p.data[2..4]));
+        let start = parameters
+            .get("TRAJECTORIES:ACTUAL_START_FIELD")
+            .filter(|s| s.kind == 2 && s.data.len() >= 4)
+            .map(|s| u64::from(processor.u16(&s.data[0..2])) + 65536 * u64::from(processor.u16(&s.data[2..4])))
+            .unwrap_or(first);
+        (end >= start).then(|| end - start + 1)
+    });
+    let from_point = parameters.count("POINT:FRAMES");
+    [Some(from_header), from_fields, from_point].into_iter().flatten().max().unwrap_or(0)
+}
+
+impl<R: Read + Seek> TakeReader for C3dReader<R> {
+    fn header(&self) -> &TakeHeader {
+        &self.header
+    }
+
+    fn next_frame(&mut self, frame: &mut RawFrame) -> Result<bool, ImportError> {
+        if self.next >= self.held {
+            return Ok(false);
+        }
+        let offset = self.input.stream_position().unwrap_or(0);
+        if let Err(e) = self.input.read_exact(&mut self.buffer) {
+            // The length said the frame is there: a file that shrank, or a device error.
+            self.held = self.next;
+            return Err(ImportError::byte(&self.file, offset, None, format!("cannot read frame {}: {e}", self.next)));
+        }
+        frame.frame_number = self.first_frame + self.next;
+        frame.time_s = self.next as f64 / self.header.rate_hz;
+        frame.bodies.clear();
+        frame.markers.clear();
+        for m in 0..self.point_count {
+            let point = self.point(m);
+            frame.markers.push(point);
+        }
+        self.next += 1;
+        Ok(true)
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.notes.clone()
+    }
+}
+
+impl<R: Read + Seek> C3dReader<R> {
+    /// Bytes per 3D frame (points and analog samples).
+    pub fn frame_bytes(&self) -> usize {
+        self.frame_bytes
+    }
+}
+
+/// How [`write_c3d`] stores the points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Storage {
+    /// 16-bit integers at 0.1 mm.
+    Integer,
+    Float,
+}
+
+/// Writes marker positions (metres, Z-up; `None` for a missing marker, written with a residual
+/// of -1) as an Intel C3D file in millimetres, with `analog_channels` zero analog channels at the
+/// frame rate: the tests' stand-in for a take exported by a vendor's software.
+pub fn write_c3d(
+    out: &mut impl std::io::Write,
+    labels: &[String],
+    frames: &[Vec<Option<[f64; 3]>>],
+    rate_hz: f64,
+    storage: Storage,
+    analog_channels: usize,
+) -> std::io::Result<()> {
+    let scale: f32 = if storage == Storage::Float { -0.1 } else { 0.1 };
+    let n = labels.len();
+    let width = labels.iter().map(String::len).max().unwrap_or(1).max(1);
+    let mut section = vec![0u8, 0x50, 0, 84];
+    let group = |s: &mut Vec<u8>, id: i8, name: &str| {
+        s.extend([name.len() as u8, id as u8]);
+        s.extend(name.as_bytes());
+        s.extend(3i16.to_le_bytes());
+        s.push(0);
+    };
+    let parameter = |s: &mut Vec<u8>, group: i8, name: &str, kind: i8, dims: &[usize], data: &[u8]| {
+        s.extend([name.len() as u8, group as u8]);
+        s.extend(name.as_bytes());
+        let next = 2 + 2 + dims.len() + data.len() + 1;
+        s.extend((next as i16).to_le_bytes());
+        s.extend([kind as u8, dims.len() as u8]);
+        s.extend(dims.iter().map(|&d| d as u8));
+        s.extend(data);
+        s.push(0);
+    };
+    let frames_n = frames.len();
+    group(&mut section, -1, "POINT");
+    group(&mut section, -2, "ANALOG");
+    parameter(&mut section, 1, "USED", 2, &[], &(n as i16).to_le_bytes());
+    parameter(&mut section, 1, "SCALE", 4, &[], &scale.to_le_bytes());
+    parameter(&mut section, 1, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
+    parameter(&mut section, 1, "FRAMES", 2, &[], &(frames_n.min(65535) as u16).to_le_bytes());
+    let mut label_bytes = Vec::with_capacity(width * n);
+    for label in labels {
+        label_bytes.extend(format!("{label:<width$}").as_bytes());
+    }
+    parameter(&mut section, 1, "LABELS", -1, &[width, n], &label_bytes);
+    parameter(&mut section, 1, "UNITS", -1, &[2], b"mm");
+    parameter(&mut section, 2, "USED", 2, &[], &(analog_channels as i16).to_le_bytes());
+    parameter(&mut section, 2, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
+    // DATA_START last, once the section's length is known: its value is fixed below.
+    let data_start_at = section.len() + 2 + "DATA_START".len() + 2 + 2;
+    parameter(&mut section, 1, "DATA_START", 2, &[], &0i16.to_le_bytes());
+    // The last record's offset is 0: the walk ends there.
+    let last = data_start_at - 4;
+    section[last..last + 2].copy_from_slice(&0i16.to_le_bytes());
+    let blocks = section.len().div_ceil(BLOCK as usize);
+    section[2] = blocks as u8;
+    let data_block = 2 + blocks as u16;
+    section[data_start_at..data_start_at + 2].copy_from_slice(&(data_block as i16).to_le_bytes());
+    section.resize(blocks * BLOCK as usize, 0);
+    let mut head = vec![0u8; BLOCK as usize];
+    head[0] = 2;
+    head[1] = 0x50;
+    head[2..4].copy_from_slice(&(n as u16).to_le_bytes());
+    head[4..6].copy_from_slice(&(analog_channels as u16).to_le_bytes());
+    head[6..8].copy_from_slice(&1u16.to_le_bytes());
+    head[8..10].copy_from_slice(&(frames_n.min(65535) as u16).to_le_bytes());
+    head[12..16].copy_from_slice(&scale.to_le_bytes());
+    head[16..18].copy_from_slice(&data_block.to_le_bytes());
+    head[18..20].copy_from_slice(&1u16.to_le_bytes());
+    head[20..24].copy_from_slice(&(rate_hz as f32).to_le_bytes());
+    out.write_all(&head)?;
+    out.write_all(&section)?;
+    let mut row = Vec::new();
+    for markers in frames {
+        row.clear();
+        for m in 0..n {
+            let point = markers.get(m).copied().flatten();
+            let mm = point.map(|p| p.map(|v| v * 1000.0));
+            match storage {
+                Storage::Float => {
+                    let v = mm.unwrap_or([0.0; 3]);
+                    for x in v {
+                        row.extend((x as f32).to_le_bytes());
+                    }
+                    row.extend((if point.is_some() { 0.0f32 } else { -1.0 }).to_le_bytes());
+                }
+                Storage::Integer => {
+                    let v = mm.unwrap_or([0.0; 3]);
+                    for x in v {
+                        row.extend((((x / 0.1).round()).clamp(-32768.0, 32767.0) as i16).to_le_bytes());
+                    }
+                    row.extend((if point.is_some() { 0i16 } else { -1 }).to_le_bytes());
+                }
+            }
+        }
+        let word = if storage == Storage::Float { 4 } else { 2 };
+        row.extend(std::iter::repeat_n(0u8, analog_channels * word));
+        out.write_all(&row)?;
+    }
+    let written = BLOCK as usize * (1 + blocks) + row.len() * frames_n;
+    let pad = written.div_ceil(BLOCK as usize) * BLOCK as usize - written;
+    out.write_all(&vec![0u8; pad])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn take() -> (Vec<String>, Vec<Vec<Option<[f64; 3]>>>) {
+        let labels: Vec<String> = ["Sub:RWRA", "Sub:RWRB", "Sub:RFIN", "Box1"].map(String::from).to_vec();
+        let frames = (0..50)
+            .map(|f| {
+                (0..4)
+                    .map(|m| (f % 7 != m).then(|| [0.1 * m as f64 + 0.001 * f as f64, -0.2, 0.9 + 0.01 * m as f64]))
+                    .collect()
+            })
+            .collect();
+        (labels, frames)
+    }
+
+    fn read_all<R: Read + Seek>(reader: &mut C3dReader<R>) -> Vec<Vec<Option<[f64; 3]>>> {
+        let mut frame = RawFrame::for_header(reader.header());
+        let mut out = Vec::new();
+        while reader.next_frame(&mut frame).unwrap() {
+            out.push(frame.markers.clone());
+        }
+        out
+    }
+
+    fn close(a: &[Vec<Option<[f64; 3]>>], b: &[Vec<Option<[f64; 3]>>], tolerance: f64) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            for (p, q) in x.iter().zip(y) {
+                match (p, q) {
+                    (Some(p), Some(q)) => assert!((0..3).all(|k| (p[k] - q[k]).abs() < tolerance), "{p:?} {q:?}"),
+                    (None, None) => {}
+                    _ => panic!("validity differs: {p:?} {q:?}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn both_storages_with_analog_channels_read_back_as_written() {
+        let (labels, frames) = take();
+        for (storage, tolerance) in [(Storage::Float, 1e-6), (Storage::Integer, 1e-4)] {
+            let mut bytes = Vec::new();
+            write_c3d(&mut bytes, &labels, &frames, 200.0, storage, 3).unwrap();
+            let mut reader = C3dReader::new("t.c3d", std::io::Cursor::new(bytes), None).unwrap();
+            assert_eq!(reader.header().markers, labels);
+            assert_eq!(reader.header().rate_hz, 200.0);
+            assert_eq!(reader.header().claimed_frames, Some(50));
+            close(&read_all(&mut reader), &frames, tolerance);
+            assert!(reader.notes().is_empty(), "{:?}", reader.notes());
+        }
+    }
+
+    #[test]
+    fn a_file_that_claims_more_frames_than_it_holds_gives_what_it_holds_and_says_so() {
+        let (labels, frames) = take();
+        let mut bytes = Vec::new();
+        write_c3d(&mut bytes, &labels, &frames, 30.0, Storage::Float, 0).unwrap();
+        let cut = 512 * 2 + 29 * 4 * 16 + 7;
+        bytes.truncate(cut);
+        let mut reader = C3dReader::new("cut.c3d", std::io::Cursor::new(bytes), None).unwrap();
+        assert_eq!(read_all(&mut reader).len(), 29);
+        assert_eq!(reader.notes(), ["the header promises 50 frames, but the file holds 29: imported the 29 it holds"]);
+    }
+
+    #[test]
+    fn a_file_c3dio_wrote_reads_as_c3dio_reads_it() {
+        // c3dio writes integer points; it is an independent writer of the same format.
+        let (labels, frames) = take();
+        let mut c3d = c3dio::C3d::new();
+        for group in ["POINT", "ANALOG", "FORCE_PLATFORM", "EVENT", "MANUFACTURER", "SEG", "TRIAL"] {
+            c3d.parameters.insert_group(group, String::new());
+        }
+        let mut points = grid::Grid::new(frames.len(), labels.len());
+        for (f, markers) in frames.iter().enumerate() {
+            for (m, marker) in markers.iter().enumerate() {
+                let point = marker.map(|p| p.map(|v| (v * 1000.0) as f32)).unwrap_or([0.0; 3]);
+                // c3dio marks a residual of 0 invalid: a seen marker gets a positive one.
+                let residual = if marker.is_some() { 0.5 } else { -1.0 };
+                points[f][m] = c3dio::data::MarkerPoint { point, residual, cameras: [marker.is_some(); 7] };
+            }
+        }
+        c3d.points.points = points;
+        c3d.points.labels = labels.clone();
+        c3d.points.descriptions = vec![String::new(); labels.len()];
+        c3d.points.units = ['m', 'm', ' ', ' '];
+        c3d.points.frame_rate = 240.0;
+        c3d.points.scale_factor = 0.1;
+        c3d.points.format = c3dio::data::DataFormat::Integer;
+        let path = std::env::temp_dir().join(format!("mpf-c3dio-{}.c3d", std::process::id()));
+        c3d.write_path(path.clone()).unwrap();
+        let mut reader = C3dReader::open(&path, None).unwrap();
+        assert_eq!(reader.header().markers, labels);
+        assert_eq!(reader.header().rate_hz, 240.0);
+        close(&read_all(&mut reader), &frames, 1e-4);
+        let _ = std::fs::remove_file(path);
+    }
+
+    #[test]
+    fn broken_headers_name_the_byte_and_the_parameter() {
+        let (labels, frames) = take();
+        let mut bytes = Vec::new();
+        write_c3d(&mut bytes, &labels, &frames, 100.0, Storage::Float, 0).unwrap();
+        let mut wrong = bytes.clone();
+        wrong[1] = 0x51;
+        let error = C3dReader::new("w.c3d", std::io::Cursor::new(wrong), None).err().unwrap().to_string();
+        assert_eq!(error, "w.c3d: byte 1: not a C3D file (byte 1 is 0x51, not 0x50)");
+        let units = bytes.windows(2).position(|w| w == b"mm").unwrap();
+        let mut inches = bytes.clone();
+        inches[units..units + 2].copy_from_slice(b"in");
+        let error = C3dReader::new("i.c3d", std::io::Cursor::new(inches), None).err().unwrap().to_string();
+        assert!(error.starts_with("i.c3d: byte ") && error.ends_with("(parameter POINT:UNITS): the unit is `in`; expected mm, cm or m"), "{error}");
+        let error = C3dReader::new("s.c3d", std::io::Cursor::new(bytes[..300].to_vec()), None).err().unwrap().to_string();
+        assert_eq!(error, "s.c3d: byte 0: the file is shorter than a C3D header (512 bytes)");
+    }
+}
