@@ -1,8 +1,10 @@
-//! `mpf-bench import`: `mpf import motive-csv` on a synthetic session written in Motive's CSV
-//! layout (Y-up, millimetres), or `mpf import c3d` on it as a C3D marker file (four markers per
-//! body): frames per second and the importer's peak memory, for a tenth of the take and all of it.
+//! `mpf-bench import`: `mpf import` on a synthetic session written as each lab format would
+//! export it (Motive CSV with bodies or markers only, C3D float or integer, QTM TSV of markers
+//! or 6DOF bodies): frames per second and the importer's peak memory, for a tenth of the take and
+//! all of it.
 
 use anyhow::{bail, Context};
+use mocap_import::export::{marker_set, write_session, Export};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -13,37 +15,31 @@ pub struct ImportArgs {
     pub trials: usize,
     #[arg(long, default_value = "/tmp/mpf-bench/import")]
     pub work_dir: PathBuf,
-    /// The take's format: `motive-csv` or `c3d`.
-    #[arg(long, default_value = "motive-csv", value_parser = ["motive-csv", "c3d"])]
-    pub format: String,
+    /// The exports to time (comma-separated; all by default).
+    #[arg(long, value_delimiter = ',', value_parser = ["motive-bodies", "motive-markers", "c3d-float", "c3d-integer", "qtm-markers", "qtm-bodies"])]
+    pub formats: Vec<String>,
 }
 
-/// Marker offsets in each body's frame (m): four markers, as a rigid-body marker cluster.
-const MARKERS: [[f64; 3]; 4] = [[0.03, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.05], [-0.02, -0.02, 0.01]];
-
-/// The take as a C3D file with its marker set beside it.
-fn write_c3d_take(frames: &[bus_types::MocapFrame], path: &std::path::Path) -> anyhow::Result<PathBuf> {
-    use nalgebra::{Point3, Vector3};
-    let labels: Vec<String> =
-        ["hand", "object"].iter().flat_map(|b| (1..=4).map(move |i| format!("{b}_{i}"))).collect();
-    let mut markers = Vec::with_capacity(frames.len());
-    for frame in frames {
-        let mut row = Vec::with_capacity(8);
-        for body in &frame.bodies()[..2] {
-            let pose = body.pose.to_isometry().map_err(|e| anyhow::anyhow!("{e}"))?;
-            for local in MARKERS {
-                row.push(body.is_valid().then(|| (pose * Point3::from(Vector3::from(local))).coords.into()));
-            }
-        }
-        markers.push(row);
+fn export_of(name: &str) -> Export {
+    match name {
+        "motive-bodies" => Export::MotiveBodies,
+        "motive-markers" => Export::MotiveMarkers,
+        "c3d-float" => Export::C3dFloat,
+        "c3d-integer" => Export::C3dInteger,
+        "qtm-markers" => Export::QtmMarkers,
+        _ => Export::QtmBodies,
     }
-    recording_io::c3d::write_c3d(path, &labels, &markers, 240.0)?;
-    let set = path.with_extension("markers.toml");
-    std::fs::write(
-        &set,
-        "[body.hand]\nmarkers = [\"hand_1\", \"hand_2\", \"hand_3\", \"hand_4\"]\n[body.object]\nmarkers = [\"object_1\", \"object_2\", \"object_3\", \"object_4\"]\n",
-    )?;
-    Ok(set)
+}
+
+fn name_of(export: Export) -> &'static str {
+    match export {
+        Export::MotiveBodies => "motive-bodies",
+        Export::MotiveMarkers => "motive-markers",
+        Export::C3dFloat => "c3d-float",
+        Export::C3dInteger => "c3d-integer",
+        Export::QtmMarkers => "qtm-markers",
+        Export::QtmBodies => "qtm-bodies",
+    }
 }
 
 fn run_import(
@@ -55,10 +51,9 @@ fn run_import(
     let _ = std::fs::remove_file(out);
     let mut command = Command::new("/usr/bin/time");
     command.arg("-v").arg(bin.join("mpf")).arg("import");
-    match markers {
-        Some(set) => command.arg("c3d").arg("--markers").arg(set),
-        None => command.arg("motive-csv"),
-    };
+    if let Some(set) = markers {
+        command.arg("--markers").arg(set);
+    }
     let output = command
         .arg("--no-views")
         .arg(take)
@@ -93,24 +88,26 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     let options = synthetic_rig::SessionOptions { seed: 11, max_trials: Some(args.trials), ..Default::default() };
     let session = synthetic_rig::Session::new(&catalogue, options)?;
     let frames: Vec<bus_types::MocapFrame> = session.flat_map(|t| t.frames).collect();
-    let mut sizes = Vec::new();
-    for (label, n) in [("a tenth", frames.len() / 10), ("the whole", frames.len())] {
-        let (take, markers) = if args.format == "c3d" {
-            let take = args.work_dir.join(format!("take-{n}.c3d"));
-            let set = write_c3d_take(&frames[..n], &take)?;
-            (take, Some(set))
-        } else {
-            let take = args.work_dir.join(format!("take-{n}.csv"));
-            let mut file = std::io::BufWriter::new(std::fs::File::create(&take)?);
-            recording_io::motive_csv::write_motive_csv(&mut file, &frames[..n], 240.0, "Millimeters")?;
-            (take, None)
-        };
-        let (rate, rss) = run_import(&bin, &take, markers.as_deref(), &args.work_dir.join("take.mcap"))?;
-        sizes.push((label, n, std::fs::metadata(&take)?.len(), rate, rss));
-    }
-    println!("| take ({}) | frames | file MB | import frames/s | peak RSS MiB |\n|---|---|---|---|---|", args.format);
-    for (label, n, bytes, rate, rss) in sizes {
-        println!("| {label} | {n} | {:.0} | {rate:.0} | {:.1} |", bytes as f64 / 1e6, rss as f64 / 1024.0);
+    let exports: Vec<Export> =
+        if args.formats.is_empty() { Export::ALL.to_vec() } else { args.formats.iter().map(|f| export_of(f)).collect() };
+    let set = args.work_dir.join("take.markers.toml");
+    std::fs::write(&set, marker_set(&mocap_import::export::body_names(&frames)).to_toml())?;
+    println!("| take | frames | file MB | import frames/s | peak RSS MiB |\n|---|---|---|---|---|");
+    for export in exports {
+        for (label, n) in [("a tenth", frames.len() / 10), ("whole", frames.len())] {
+            let take = args.work_dir.join(format!("take-{n}.{}", export.extension()));
+            write_session(&take, &frames[..n], 240.0, export).with_context(|| format!("cannot write {}", take.display()))?;
+            let markers = export.has_markers().then_some(set.as_path());
+            let (rate, rss) = run_import(&bin, &take, markers, &args.work_dir.join("take.mcap"))?;
+            let bytes = std::fs::metadata(&take)?.len();
+            println!(
+                "| {} ({label}) | {n} | {:.0} | {rate:.0} | {:.1} |",
+                name_of(export),
+                bytes as f64 / 1e6,
+                rss as f64 / 1024.0
+            );
+            let _ = std::fs::remove_file(&take);
+        }
     }
     Ok(())
 }

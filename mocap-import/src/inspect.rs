@@ -153,6 +153,8 @@ pub struct TakeReport {
     /// The axis (0, 1, 2 = x, y, z as imported) that looks up, if one does.
     pub suggested_up: Option<usize>,
     pub speeds: Vec<SpeedSeries>,
+    /// Each marker's speed, in header order.
+    pub marker_speeds: Vec<SpeedSeries>,
     /// Groups of markers (indices) moving rigidly together, three or more each.
     pub rigid_groups: Vec<Vec<usize>>,
     pub notes: Vec<String>,
@@ -160,84 +162,163 @@ pub struct TakeReport {
 
 /// Reads the whole take once.
 pub fn inspect(reader: &mut dyn TakeReader, options: &InspectOptions) -> Result<TakeReport, ImportError> {
-    let header = reader.header().clone();
-    let mut frame = RawFrame::for_header(&header);
-    let mut bodies: Vec<Track> = header.bodies.iter().map(|n| Track::new(n)).collect();
-    let mut markers: Vec<Track> = header.markers.iter().map(|n| Track::new(n)).collect();
-    let mut speeds: Vec<SpeedSeries> = header.bodies.iter().map(|n| SpeedSeries::new(n)).collect();
-    let m = header.markers.len();
-    let pairs_wanted = m <= 400;
-    let mut pairs = vec![PairStats::default(); if pairs_wanted { m * m.saturating_sub(1) / 2 } else { 0 }];
-    let stride = header.claimed_frames.map_or(1, |n| (n / options.pair_frames.max(1)).max(1));
-    let mut extent = [(f64::INFINITY, f64::NEG_INFINITY); 3];
-    let mut axis_positive = [0u64; 3];
-    let mut axis_samples = 0u64;
-    let mut intervals = Vec::new();
-    let mut previous_time: Option<f64> = None;
-    let (mut frames, mut first_time, mut last_time) = (0u64, 0.0, 0.0);
+    let mut inspector = Inspector::new(reader.header().clone(), options);
+    let mut frame = RawFrame::for_header(reader.header());
     while reader.next_frame(&mut frame)? {
-        if frames == 0 {
-            first_time = frame.time_s;
+        inspector.see(&frame);
+    }
+    Ok(inspector.finish(reader.notes()))
+}
+
+/// [`inspect`] one frame at a time, for takes that are pushed (a recording's messages) rather
+/// than pulled; bodies may be added as they first appear ([`Inspector::add_body`]).
+pub struct Inspector {
+    header: TakeHeader,
+    bodies: Vec<Track>,
+    markers: Vec<Track>,
+    speeds: Vec<SpeedSeries>,
+    marker_speeds: Vec<SpeedSeries>,
+    pairs: Option<Vec<PairStats>>,
+    stride: u64,
+    tolerance: f64,
+    extent: [(f64, f64); 3],
+    axis_positive: [u64; 3],
+    axis_samples: u64,
+    intervals: Vec<f64>,
+    previous_time: Option<f64>,
+    frames: u64,
+    first_time: f64,
+    last_time: f64,
+}
+
+impl Inspector {
+    pub fn new(header: TakeHeader, options: &InspectOptions) -> Self {
+        let m = header.markers.len();
+        let pairs = (m <= 400).then(|| vec![PairStats::default(); m * m.saturating_sub(1) / 2]);
+        let stride = header.claimed_frames.map_or(1, |n| (n / options.pair_frames.max(1)).max(1));
+        Inspector {
+            bodies: header.bodies.iter().map(|n| Track::new(n)).collect(),
+            markers: header.markers.iter().map(|n| Track::new(n)).collect(),
+            speeds: header.bodies.iter().map(|n| SpeedSeries::new(n)).collect(),
+            marker_speeds: header.markers.iter().map(|n| SpeedSeries::new(n)).collect(),
+            header,
+            pairs,
+            stride,
+            tolerance: options.rigid_tolerance_m,
+            extent: [(f64::INFINITY, f64::NEG_INFINITY); 3],
+            axis_positive: [0; 3],
+            axis_samples: 0,
+            intervals: Vec::new(),
+            previous_time: None,
+            frames: 0,
+            first_time: 0.0,
+            last_time: 0.0,
         }
-        last_time = frame.time_s;
-        if let Some(t) = previous_time {
-            intervals.push(frame.time_s - t);
+    }
+
+    /// A body first seen now: untracked in every frame before.
+    pub fn add_body(&mut self, name: &str) -> usize {
+        let mut track = Track::new(name);
+        if self.frames > 0 {
+            track.gaps = 1;
+            track.run = self.frames;
+            track.longest_gap_frames = self.frames;
         }
-        previous_time = Some(frame.time_s);
-        for (b, sample) in frame.bodies.iter().enumerate() {
-            bodies[b].see(sample.is_some());
-            speeds[b].see(frame.time_s, sample.map(|s| s.pose.translation));
+        self.bodies.push(track);
+        self.speeds.push(SpeedSeries::new(name));
+        self.header.bodies.push(name.to_string());
+        self.header.body_ids.push(self.header.bodies.len() as u32);
+        self.header.bodies.len() - 1
+    }
+
+    /// The next frame, shaped by the header (with the bodies added so far).
+    pub fn see(&mut self, frame: &RawFrame) {
+        if self.frames == 0 {
+            self.first_time = frame.time_s;
         }
-        let mut positions = frame.bodies.iter().flatten().map(|s| s.pose.translation).collect::<Vec<_>>();
-        for (k, marker) in frame.markers.iter().enumerate() {
-            markers[k].see(marker.is_some());
-            positions.extend(marker);
+        self.last_time = frame.time_s;
+        if let Some(t) = self.previous_time {
+            self.intervals.push(frame.time_s - t);
         }
-        for p in positions {
-            axis_samples += 1;
-            for a in 0..3 {
-                extent[a] = (extent[a].0.min(p[a]), extent[a].1.max(p[a]));
-                axis_positive[a] += u64::from(p[a] > 0.0);
+        self.previous_time = Some(frame.time_s);
+        for b in 0..self.bodies.len() {
+            let sample = frame.bodies.get(b).copied().flatten();
+            self.bodies[b].see(sample.is_some());
+            self.speeds[b].see(frame.time_s, sample.map(|s| s.pose.translation));
+            if let Some(s) = sample {
+                self.position(s.pose.translation);
             }
         }
-        if pairs_wanted && frames.is_multiple_of(stride) {
-            let mut k = 0;
-            for i in 0..m {
-                for j in i + 1..m {
-                    if let (Some(a), Some(b)) = (frame.markers[i], frame.markers[j]) {
-                        pairs[k].add(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+        for (k, marker) in frame.markers.iter().enumerate().take(self.markers.len()) {
+            self.markers[k].see(marker.is_some());
+            self.marker_speeds[k].see(frame.time_s, *marker);
+            if let Some(p) = marker {
+                self.position(*p);
+            }
+        }
+        if self.frames.is_multiple_of(self.stride) {
+            if let Some(pairs) = self.pairs.as_mut() {
+                let m = self.markers.len().min(frame.markers.len());
+                let mut k = 0;
+                for i in 0..m {
+                    for j in i + 1..m {
+                        if let (Some(a), Some(b)) = (frame.markers[i], frame.markers[j]) {
+                            pairs[k].add(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+                        }
+                        k += 1;
                     }
-                    k += 1;
                 }
             }
         }
-        frames += 1;
+        self.frames += 1;
     }
-    intervals.sort_by(f64::total_cmp);
-    let median = intervals.get(intervals.len() / 2).copied().unwrap_or(1.0 / header.rate_hz);
-    let jitter = intervals.first().map_or(0.0, |lo| (median - lo).max(intervals[intervals.len() - 1] - median));
-    let period = 1.0 / header.rate_hz;
-    let irregular = intervals.iter().filter(|d| (**d - period).abs() > 0.5 * period).count() as u64;
-    let suggested_up = suggest_up(&extent, &axis_positive, axis_samples);
-    let mut notes = reader.notes();
-    if !pairs_wanted {
-        notes.push(format!("{m} markers: too many to look for rigid groups"));
+
+    fn position(&mut self, p: [f64; 3]) {
+        self.axis_samples += 1;
+        for a in 0..3 {
+            self.extent[a] = (self.extent[a].0.min(p[a]), self.extent[a].1.max(p[a]));
+            self.axis_positive[a] += u64::from(p[a] > 0.0);
+        }
     }
-    Ok(TakeReport {
-        header,
-        frames,
-        duration_s: last_time - first_time,
-        median_interval_s: median,
-        jitter_s: jitter,
-        irregular_intervals: irregular,
-        bodies,
-        markers,
-        extent,
-        suggested_up,
-        speeds,
-        rigid_groups: if pairs_wanted { rigid_groups(m, &pairs, options.rigid_tolerance_m) } else { vec![] },
-        notes,
-    })
+
+    /// The report, with the reader's `notes`.
+    pub fn finish(mut self, mut notes: Vec<String>) -> TakeReport {
+        self.intervals.sort_by(f64::total_cmp);
+        let intervals = &self.intervals;
+        let median = intervals.get(intervals.len() / 2).copied().unwrap_or(1.0 / self.header.rate_hz.max(1e-9));
+        let jitter = intervals.first().map_or(0.0, |lo| (median - lo).max(intervals[intervals.len() - 1] - median));
+        // A recording has no header rate: its median interval stands in.
+        let period = if self.header.rate_hz > 0.0 { 1.0 / self.header.rate_hz } else { median };
+        if self.header.rate_hz <= 0.0 && median > 0.0 {
+            self.header.rate_hz = 1.0 / median;
+        }
+        let irregular = intervals.iter().filter(|d| (**d - period).abs() > 0.5 * period).count() as u64;
+        let suggested_up = suggest_up(&self.extent, &self.axis_positive, self.axis_samples);
+        let m = self.markers.len();
+        let rigid_groups = match &self.pairs {
+            Some(pairs) => rigid_groups(m, pairs, self.tolerance),
+            None => {
+                notes.push(format!("{m} markers: too many to look for rigid groups"));
+                vec![]
+            }
+        };
+        TakeReport {
+            header: self.header,
+            frames: self.frames,
+            duration_s: self.last_time - self.first_time,
+            median_interval_s: median,
+            jitter_s: jitter,
+            irregular_intervals: irregular,
+            bodies: self.bodies,
+            markers: self.markers,
+            extent: self.extent,
+            suggested_up,
+            speeds: self.speeds,
+            marker_speeds: self.marker_speeds,
+            rigid_groups,
+            notes,
+        }
+    }
 }
 
 /// The up axis: of the axes whose positions are positive in at least 99 % of samples (things

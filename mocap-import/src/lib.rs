@@ -10,6 +10,7 @@
 
 pub mod c3d;
 mod detect;
+pub mod export;
 mod error;
 mod import;
 pub mod inspect;
@@ -21,5 +22,6 @@ mod take;
 pub use detect::{detect, open_take};
 pub use error::{ImportError, Location};
 pub use import::{BodyChoice, Import, ImportSummary};
+pub use inspect::{inspect, InspectOptions, Inspector, TakeReport};
 pub use marker_set::{kabsch, BodySolver, MarkerSet};
 pub use take::{metres_per_unit, BodySample, RawFrame, TakeFormat, TakeHeader, TakeReader, UpAxis};

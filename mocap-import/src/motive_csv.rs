@@ -36,28 +36,89 @@ struct BodyColumns {
 }
 
 /// A Motive CSV take, read row by row.
-pub struct MotiveCsv<R: std::io::Read> {
+pub struct MotiveCsv<R: std::io::BufRead> {
     file: String,
-    reader: csv::Reader<R>,
-    record: csv::StringRecord,
+    input: R,
+    line: u64,
+    text: String,
+    record: Cells,
     header: TakeHeader,
     metres: f64,
     rotation: RotationType,
     bodies: Vec<BodyColumns>,
     markers: Vec<[usize; 3]>,
     previous: Option<(f64, u64)>,
+    /// The first row's frame number and time.
+    first_frame: Option<(u64, f64)>,
     rows: u64,
     /// Rows with a body's pose cells partly blank: untracked there, counted.
     partial_rows: u64,
     first_partial: Option<u64>,
+    /// Poses written as the identity at the origin: Motive's placeholder for untracked.
+    placeholders: u64,
     left_out: Vec<String>,
 }
 
-impl MotiveCsv<std::fs::File> {
+impl MotiveCsv<std::io::BufReader<std::fs::File>> {
     pub fn open(path: &std::path::Path, up: Option<UpAxis>) -> Result<Self, ImportError> {
         let name = path.display().to_string();
         let file = std::fs::File::open(path).map_err(|e| ImportError::io(&name, &e))?;
-        Self::new(&name, file, up)
+        Self::new(&name, std::io::BufReader::with_capacity(1 << 20, file), up)
+    }
+}
+
+/// One CSV line's cells, unquoted (`"a,b"` is one cell, `""` inside quotes is a quote); the
+/// strings are kept between lines so a row costs no allocation.
+#[derive(Debug, Default)]
+pub struct Cells {
+    cells: Vec<String>,
+    len: usize,
+}
+
+impl Cells {
+    /// Splits `line`; `Err(column)` (1-based) where a quoted cell is not closed.
+    pub fn split(&mut self, line: &str) -> Result<(), usize> {
+        self.len = 0;
+        let mut cell = self.next_cell();
+        let mut quoted = false;
+        let mut chars = line.char_indices().peekable();
+        let mut opened_at = 0;
+        while let Some((i, c)) = chars.next() {
+            match (quoted, c) {
+                (false, ',') => cell = self.next_cell(),
+                (false, '"') if self.cells[self.len - 1].is_empty() => {
+                    quoted = true;
+                    opened_at = i;
+                }
+                (true, '"') if chars.peek().map(|p| p.1) == Some('"') => {
+                    chars.next();
+                    self.cells[cell].push('"');
+                }
+                (true, '"') => quoted = false,
+                (_, c) => self.cells[cell].push(c),
+            }
+        }
+        if quoted {
+            return Err(line[..opened_at].chars().filter(|c| *c == ',').count() + 1);
+        }
+        Ok(())
+    }
+
+    fn next_cell(&mut self) -> usize {
+        if self.len == self.cells.len() {
+            self.cells.push(String::new());
+        }
+        self.cells[self.len].clear();
+        self.len += 1;
+        self.len - 1
+    }
+
+    pub fn get(&self, c: usize) -> Option<&str> {
+        (c < self.len).then(|| self.cells[c].as_str())
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &str> {
+        self.cells[..self.len].iter().map(String::as_str)
     }
 }
 
@@ -71,18 +132,15 @@ struct ColumnRows {
     axes: Vec<String>,
 }
 
-impl<R: std::io::Read> MotiveCsv<R> {
+impl<R: std::io::BufRead> MotiveCsv<R> {
     /// Reads the header; `file` names the input in errors.
     pub fn new(file: &str, input: R, up: Option<UpAxis>) -> Result<Self, ImportError> {
-        let reader = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .buffer_capacity(1 << 20)
-            .from_reader(input);
         let mut csv = MotiveCsv {
             file: file.to_string(),
-            reader,
-            record: csv::StringRecord::new(),
+            input,
+            line: 0,
+            text: String::new(),
+            record: Cells::default(),
             header: TakeHeader {
                 format: TakeFormat::MotiveCsv,
                 rate_hz: 0.0,
@@ -98,9 +156,11 @@ impl<R: std::io::Read> MotiveCsv<R> {
             bodies: vec![],
             markers: vec![],
             previous: None,
+            first_frame: None,
             rows: 0,
             partial_rows: 0,
             first_partial: None,
+            placeholders: 0,
             left_out: vec![],
         };
         csv.read_metadata_row()?;
@@ -110,23 +170,32 @@ impl<R: std::io::Read> MotiveCsv<R> {
     }
 
     fn line(&self) -> u64 {
-        self.record.position().map_or(1, |p| p.line())
+        self.line.max(1)
     }
 
     fn error(&self, column: Option<usize>, message: impl Into<String>) -> ImportError {
         ImportError::line(&self.file, self.line(), column.map(|c| c as u64 + 1), message)
     }
 
+    /// The next line's cells into `self.record`; `false` at the end.
     fn read(&mut self) -> Result<bool, ImportError> {
-        self.reader.read_record(&mut self.record).map_err(|e| {
-            let line = e.position().map_or(self.line(), |p| p.line());
-            let message = match e.kind() {
-                csv::ErrorKind::Utf8 { .. } => "not UTF-8 text: export the CSV from Motive again".to_string(),
-                csv::ErrorKind::Io(io) => format!("cannot read: {io}"),
-                _ => e.to_string(),
-            };
-            ImportError::line(&self.file, line, None, message)
-        })
+        self.text.clear();
+        match self.input.read_line(&mut self.text) {
+            Ok(0) => return Ok(false),
+            Ok(_) => self.line += 1,
+            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
+                return Err(ImportError::line(&self.file, self.line + 1, None, "not UTF-8 text: export the CSV from Motive again"))
+            }
+            Err(e) => return Err(ImportError::io(&self.file, &e)),
+        }
+        let mut text = self.text.trim_end_matches(['\n', '\r']);
+        if self.line == 1 {
+            text = text.trim_start_matches('\u{feff}');
+        }
+        if let Err(column) = self.record.split(text) {
+            return Err(ImportError::line(&self.file, self.line, Some(column as u64), "a quoted cell is not closed"));
+        }
+        Ok(true)
     }
 
     /// Row 1: the format, rotation type, frame rates and length units.
@@ -298,6 +367,11 @@ impl<R: std::io::Read> MotiveCsv<R> {
             self.first_partial.get_or_insert(self.line());
             return Ok(None);
         }
+        if position == [0.0; 3] && rotation[..3] == [0.0; 3] && (rotation[3] == 1.0 || self.rotation == RotationType::Xyz) {
+            // Motive writes an untracked body as the identity at the origin in some exports.
+            self.placeholders += 1;
+            return Ok(None);
+        }
         let q = match self.rotation {
             RotationType::Quaternion => unit_quaternion(rotation).ok_or_else(|| {
                 let norm = rotation.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -327,7 +401,7 @@ pub fn euler_xyz(x: f64, y: f64, z: f64) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), z.to_radians())
 }
 
-impl<R: std::io::Read> TakeReader for MotiveCsv<R> {
+impl<R: std::io::BufRead> TakeReader for MotiveCsv<R> {
     fn header(&self) -> &TakeHeader {
         &self.header
     }
@@ -362,7 +436,12 @@ impl<R: std::io::Read> TakeReader for MotiveCsv<R> {
             }
         }
         self.previous = Some((time, frame_number));
+        let first = *self.first_frame.get_or_insert((frame_number, time));
         self.rows += 1;
+        // Motive writes times to the microsecond: on the export rate's grid, the grid's time is
+        // the exact one (so every format of one take gives the same capture times).
+        let on_grid = first.1 + (frame_number - first.0) as f64 * period;
+        let time = if (time - on_grid).abs() <= 1e-6 { on_grid } else { time };
         frame.frame_number = frame_number;
         frame.time_s = time;
         frame.bodies.clear();
@@ -388,6 +467,12 @@ impl<R: std::io::Read> TakeReader for MotiveCsv<R> {
             notes.push(format!(
                 "{} body poses had some of their cells blank (first at line {line}): read as untracked",
                 self.partial_rows
+            ));
+        }
+        if self.placeholders > 0 {
+            notes.push(format!(
+                "{} body poses were the identity at the origin, Motive's placeholder for an untracked body: read as untracked",
+                self.placeholders
             ));
         }
         if !self.left_out.is_empty() {
@@ -588,8 +673,8 @@ mod tests {
                 if i < 2 {
                     return line.to_string();
                 }
-                let mut reader = csv::ReaderBuilder::new().has_headers(false).from_reader(line.as_bytes());
-                let record = reader.records().next().unwrap().unwrap();
+                let mut record = Cells::default();
+                record.split(line).unwrap();
                 let mut cells: Vec<String> = record.iter().map(quote).collect();
                 cells[2..].reverse();
                 cells.join(",")

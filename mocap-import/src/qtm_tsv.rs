@@ -313,6 +313,11 @@ impl<R: BufRead> TakeReader for QtmTsv<R> {
             }
         }
         self.previous_time = Some(frame.time_s);
+        // QTM writes times to 10 us: on the rate's grid, the grid's time is the exact one.
+        let on_grid = index as f64 * period;
+        if (frame.time_s - on_grid).abs() <= 1e-5 {
+            frame.time_s = on_grid;
+        }
         frame.markers.clear();
         for m in 0..self.marker_columns.len() {
             let [x, y, z] = self.marker_columns[m];

@@ -16,9 +16,7 @@
 //! `timestamp` = capture time on every view of one frame.
 
 mod bounded;
-pub mod c3d;
 mod mapped;
-pub mod motive_csv;
 mod reader;
 mod recover;
 mod segments;

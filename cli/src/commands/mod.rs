@@ -9,6 +9,7 @@ mod eval;
 mod eval_online;
 mod graph;
 mod import;
+mod inspect;
 mod kinds;
 mod plot;
 mod preflight;
@@ -54,6 +55,7 @@ pub enum Command {
     Recover(recover::RecoverArgs),
     Annotate(annotate::AnnotateArgs),
     Import(import::ImportArgs),
+    Inspect(inspect::InspectArgs),
     Session(session::SessionArgs),
 }
 
@@ -74,6 +76,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Recover(args) => recover::execute(args),
         Command::Annotate(args) => annotate::execute(args),
         Command::Import(args) => import::execute(args),
+        Command::Inspect(args) => inspect::execute(args),
         Command::Session(args) => session::execute(args, &cli.run_dir),
     }
 }
