@@ -192,8 +192,68 @@ fn real_takes_of_other_labs_import_inspect_and_replay_with_nothing_invalid_marke
         }
         // Real takes have real occlusions (the glider is mostly out of view).
         assert!(valid * 4 > frames.len(), "{file}: {valid} valid bodies in {} frames", frames.len());
+        let names: Vec<String> = frames[0].bodies().iter().map(|b| b.name.as_string()).collect();
+        replay(&dir, &out, &names[0], names.last().unwrap());
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The imported take through `pipelines/replay.toml` as fast as it goes, with its own body names:
+/// 0 errors, nothing invalid marked VALID, every view in a frame that `/tf` has.
+fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
+    use foxglove::Decode;
+    let out = take.with_extension("replay.mcap");
+    let id = format!("{}-{}", take.file_stem().unwrap().to_string_lossy().replace('.', "-"), std::process::id());
+    let sets = [
+        format!("source.config.file={}", take.display()),
+        "source.config.speed=0".to_string(),
+        format!("transformer.config.hand_body={hand}"),
+        format!("transformer.config.object_body={object}"),
+        format!("stub.config.object_body={object}"),
+        format!("logger.config.file={}", out.display()),
+    ];
+    let mut run = mpf();
+    run.current_dir("..").args(["run", "pipelines/replay.toml", "--run-id", &id]).env("MPF_RUN_DIR", dir.join("runs"));
+    for set in &sets {
+        run.arg("--set").arg(set);
+    }
+    ok(&mut run);
+    let recording = recording_io::read_recording(&out, |_| true).unwrap();
+    let mut tf: std::collections::BTreeSet<String> = ["world".to_string()].into();
+    let (mut valid, mut views) = (0, 0);
+    // In log-time order, as Foxglove plays it (a logger draining several queues writes out of it).
+    let mut messages: Vec<&recording_io::RecordedMessage> = recording.messages.iter().collect();
+    messages.sort_by_key(|m| m.log_time);
+    for m in messages {
+        match m.schema_name.as_str() {
+            "mpf.HandInObject.v1" | "mpf.GraspPrediction.v1" | "mpf.ObjectPoseEstimate.v1" => {
+                let json = m.json().unwrap();
+                if json["flags"].as_u64().unwrap() & 1 != 0 {
+                    valid += 1;
+                    let pose = json.get("pose").unwrap_or(&json["best"]["wrist_pose"]);
+                    let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+                    let t: Vec<f64> = pose["translation"].as_array().unwrap().iter().map(number).collect();
+                    let r: Vec<f64> = pose["rotation_xyzw"].as_array().unwrap().iter().map(number).collect();
+                    let pose = bus_types::Pose { translation: [t[0], t[1], t[2]], rotation_xyzw: [r[0], r[1], r[2], r[3]] };
+                    assert!(pose.to_isometry().is_ok(), "{}: VALID with {pose:?}", take.display());
+                }
+            }
+            "foxglove.FrameTransforms" => {
+                let t = foxglove::messages::FrameTransforms::decode(m.data.as_slice()).unwrap();
+                tf.extend(t.transforms.into_iter().map(|t| t.child_frame_id));
+            }
+            "foxglove.PoseInFrame" => {
+                let p = foxglove::messages::PoseInFrame::decode(m.data.as_slice()).unwrap();
+                views += 1;
+                assert!(tf.contains(&p.frame_id), "{}: {} in frame `{}`, not in /tf {tf:?}", take.display(), m.topic, p.frame_id);
+            }
+            _ => {}
+        }
+    }
+    // A five-frame take ends before the estimator's first estimate is due.
+    let frames = recording.messages.iter().filter(|m| m.schema_name == "mpf.MocapFrame.v1").count();
+    assert!(views > 0 && (valid > 0 || frames < 50), "{}: {valid} valid samples, {views} views", take.display());
+    assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }
 
 #[test]

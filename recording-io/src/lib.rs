@@ -32,7 +32,7 @@ pub use reader::{
 pub use recover::{recover, RecoverError, Recovered};
 pub use segments::{read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
 #[cfg(feature = "views")]
-pub use views::{views_of, View, ViewMessage};
+pub use views::{views_of, TfFrames, View, ViewMessage};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

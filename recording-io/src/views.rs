@@ -134,11 +134,28 @@ fn grasp_marker(topic: String, stamp: Timestamp, frame: &str, pose: Pose, sample
     View { topic, message: ViewMessage::Scene(SceneUpdate { deletions: vec![], entities: vec![entity] }) }
 }
 
+/// The frames the views have put in `/tf` so far, so that every view's frame is there whatever
+/// the tracked bodies are called: when no body carries the object frame's name (a lab's
+/// `Box` or `Mug`), the object-pose estimates place it (they are the frame the hand's pose in
+/// the object was computed in).
+#[derive(Debug, Clone, Default)]
+pub struct TfFrames {
+    bodies: std::collections::BTreeSet<String>,
+}
+
+impl TfFrames {
+    /// Whether a tracked body of that name has been in `/tf`.
+    pub fn has_body(&self, name: &str) -> bool {
+        self.bodies.contains(name)
+    }
+}
+
 /// The Foxglove views of one sample, given as its JSON view. `mcap_topic` is the sample's own
-/// channel topic and `object_frame` the frame name that object-frame poses are expressed in.
+/// channel topic and `object_frame` the frame name that object-frame poses are expressed in;
+/// `tf` is what earlier samples put in `/tf`.
 ///
 /// Invalid or non-finite poses produce no view: Foxglove is never shown an invented pose.
-pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &str) -> Vec<View> {
+pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &str, tf: &mut TfFrames) -> Vec<View> {
     let capture_ns = sample.pointer("/trace/capture_ns").and_then(Value::as_u64).unwrap_or(0);
     let stamp = time(capture_ns);
     let mut views = Vec::new();
@@ -151,6 +168,9 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
                 }
                 let name = body.get("name").and_then(Value::as_str).unwrap_or("body");
                 let Some(pose) = body.get("pose").and_then(foxglove_pose) else { continue };
+                if !tf.bodies.contains(name) {
+                    tf.bodies.insert(name.to_string());
+                }
                 transforms.push(FrameTransform {
                     timestamp: Some(stamp),
                     parent_frame_id: "world".into(),
@@ -168,6 +188,16 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
         TopicType::ObjectPoseEstimate | TopicType::HandInObject => {
             let frame = if ty == TopicType::ObjectPoseEstimate { "world" } else { object_frame };
             if let (true, Some(pose)) = (is_valid(sample), sample.get("pose").and_then(foxglove_pose)) {
+                if ty == TopicType::ObjectPoseEstimate && !tf.has_body(object_frame) {
+                    let transforms = vec![FrameTransform {
+                        timestamp: Some(stamp),
+                        parent_frame_id: "world".into(),
+                        child_frame_id: object_frame.into(),
+                        translation: pose.position,
+                        rotation: pose.orientation,
+                    }];
+                    views.push(View { topic: "/tf".into(), message: ViewMessage::Transforms(FrameTransforms { transforms }) });
+                }
                 views.push(pose_in_frame(format!("{mcap_topic}/pose"), stamp, frame, pose));
             }
         }
@@ -193,7 +223,7 @@ mod tests {
         let bodies = [(1, "hand", BusPose::IDENTITY), (2, "object", BusPose::IDENTITY)];
         let mut frame = MocapFrame::of_bodies(0, 1_500_000_000, &bodies);
         frame.bodies[1].flags = SampleFlags::empty();
-        let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object");
+        let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object", &mut TfFrames::default());
         assert_eq!(views.len(), 2);
         assert_eq!(views[0].topic, "/tf");
         let ViewMessage::Transforms(tf) = &views[0].message else { panic!("not transforms: {:?}", views[0]) };
@@ -207,7 +237,7 @@ mod tests {
     fn non_finite_pose_gives_no_view() {
         let mut frame = MocapFrame::of_bodies(0, 0, &[(1, "hand", BusPose::IDENTITY)]);
         frame.bodies[0].pose.translation[0] = f64::NAN;
-        assert!(views_of(TopicType::MocapFrame, "/m", &frame.to_json(), "object").is_empty());
+        assert!(views_of(TopicType::MocapFrame, "/m", &frame.to_json(), "object", &mut TfFrames::default()).is_empty());
     }
 
     #[test]
@@ -217,7 +247,7 @@ mod tests {
         prediction.best.preshape = 2;
         prediction.best.probability = 0.86;
         prediction.best.wrist_pose = BusPose { translation: [0.1, 0.0, 0.05], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
-        let views = views_of(TopicType::GraspPrediction, "/infer/prediction", &prediction.to_json(), "object");
+        let views = views_of(TopicType::GraspPrediction, "/infer/prediction", &prediction.to_json(), "object", &mut TfFrames::default());
         let topics: Vec<&str> = views.iter().map(|v| v.topic.as_str()).collect();
         assert_eq!(topics, ["/infer/prediction/wrist", "/infer/prediction/grasp"]);
         for view in &views {
@@ -237,6 +267,39 @@ mod tests {
             }
         }
         prediction.flags = SampleFlags::empty();
-        assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object").is_empty());
+        assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object", &mut TfFrames::default()).is_empty());
+    }
+
+    #[test]
+    fn the_object_frame_is_in_tf_whatever_the_bodies_are_called() {
+        use bus_types::ObjectPoseEstimate;
+        let at = BusPose { translation: [0.5, 0.1, 0.8], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+        let frame = MocapFrame::of_bodies(1, 10, &[(1, "Right", at), (2, "Box", at)]);
+        let mut tf = TfFrames::default();
+        let child_frames = |views: &[View]| -> Vec<String> {
+            views
+                .iter()
+                .filter_map(|v| match &v.message {
+                    ViewMessage::Transforms(t) => Some(t.transforms.iter().map(|t| t.child_frame_id.clone()).collect::<Vec<_>>()),
+                    _ => None,
+                })
+                .flatten()
+                .collect()
+        };
+        assert_eq!(child_frames(&views_of(TopicType::MocapFrame, "/rig/mocap", &frame.to_json(), "object", &mut tf)), ["Right", "Box"]);
+        let estimate = ObjectPoseEstimate {
+            trace: TraceHeader::new(1, 10),
+            flags: SampleFlags::VALID,
+            pose: at,
+            ..Default::default()
+        };
+        let views = views_of(TopicType::ObjectPoseEstimate, "/stub/object", &estimate.to_json(), "object", &mut tf);
+        assert_eq!(child_frames(&views), ["object"], "the estimate places the object frame");
+        // With a body called as the object frame, that body is the frame, as before.
+        let mut tf = TfFrames::default();
+        let named = MocapFrame::of_bodies(1, 10, &[(1, "hand", at), (2, "object", at)]);
+        views_of(TopicType::MocapFrame, "/rig/mocap", &named.to_json(), "object", &mut tf);
+        let views = views_of(TopicType::ObjectPoseEstimate, "/stub/object", &estimate.to_json(), "object", &mut tf);
+        assert!(child_frames(&views).is_empty());
     }
 }

@@ -66,6 +66,9 @@ pub struct RecordingWriter {
     messages_written: u64,
     /// A frame's JSON bytes, reused from frame to frame.
     scratch: Vec<u8>,
+    /// What the views have put in `/tf`.
+    #[cfg(feature = "views")]
+    tf_frames: crate::views::TfFrames,
 }
 
 impl RecordingWriter {
@@ -89,6 +92,8 @@ impl RecordingWriter {
             bus_channels: HashMap::new(),
             messages_written: 0,
             scratch: Vec::new(),
+            #[cfg(feature = "views")]
+            tf_frames: Default::default(),
         })
     }
 
@@ -219,7 +224,7 @@ impl RecordingWriter {
         self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
         #[cfg(feature = "views")]
         if self.options.foxglove_views {
-            for view in views_of(ty, &topic, sample, &self.options.object_frame) {
+            for view in views_of(ty, &topic, sample, &self.options.object_frame, &mut self.tf_frames) {
                 self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
             }
         }

@@ -84,6 +84,8 @@ pub struct LiveView {
     /// Bus topics whose views were built at least once.
     views_built_for: HashSet<String>,
     object_frame: String,
+    /// What the views have put in `/tf`.
+    tf_frames: recording_io::TfFrames,
     with_views: bool,
     scratch: Vec<u8>,
     /// Messages logged (own and views).
@@ -99,6 +101,7 @@ impl LiveView {
             views: HashMap::new(),
             views_built_for: HashSet::new(),
             object_frame: config.object_frame.clone(),
+            tf_frames: Default::default(),
             with_views: config.views,
             scratch: Vec::new(),
             logged: 0,
@@ -143,7 +146,7 @@ impl LiveView {
         }
         self.views_built_for.insert(sample.topic.clone());
         let topic = recording_io::mcap_topic(&sample.topic);
-        for view in recording_io::views_of(sample.ty, &topic, &sample.json(), &self.object_frame) {
+        for view in recording_io::views_of(sample.ty, &topic, &sample.json(), &self.object_frame, &mut self.tf_frames) {
             let channel = match self.views.get(&view.topic) {
                 Some(channel) => channel,
                 None => {
