@@ -83,28 +83,33 @@ pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), HeadError> 
     }
     Ok(())
 }
-/// A lagged sample must be this close (s) to its lag.
-const LAG_TOLERANCE_S: f64 = 0.015;
+/// The two samples a lag falls between may be at most this far apart (s): a stream of 20 Hz
+/// or faster is resampled on time, a tracking gap is not bridged.
+const MAX_BRACKET_S: f64 = 0.05;
 
 /// The window input at the last sample of `history` ((capture time s, pose), oldest first), or
-/// None while the history is too short or has a gap at a lag.
+/// None while the history is too short or has a gap at a lag. Each lag's position is resampled on
+/// time (linear between the samples around it), so the window means the same at any frame
+/// rate: 100 Hz and 360 Hz give the same input for the same motion.
 pub fn window_features(history: &[(f64, FieldPose)]) -> Option<Vec<f32>> {
     let (now_t, now) = history.last()?;
     let mut features = encode_field(now, InputKind::SevenD);
     for lag in LAGS_S {
         let want = now_t - lag;
-        // The sample nearest the lag (times ascend).
+        // The first sample at or after the lag (times ascend), and the one before it.
         let after = history.partition_point(|(t, _)| *t < want);
-        let nearest = [after.checked_sub(1), Some(after)]
-            .into_iter()
-            .flatten()
-            .filter_map(|i| history.get(i))
-            .min_by(|a, b| (a.0 - want).abs().total_cmp(&(b.0 - want).abs()));
-        let (t, past) = nearest?;
-        if (t - want).abs() > LAG_TOLERANCE_S {
-            return None;
-        }
-        features.extend((0..3).map(|k| (now.translation[k] - past.translation[k]) as f32));
+        let (t1, p1) = history.get(after)?;
+        let past = if (t1 - want).abs() < 1e-9 {
+            p1.translation
+        } else {
+            let (t0, p0) = history.get(after.checked_sub(1)?)?;
+            if t1 - t0 > MAX_BRACKET_S {
+                return None;
+            }
+            let w = (want - t0) / (t1 - t0);
+            [0, 1, 2].map(|k| p0.translation[k] + w * (p1.translation[k] - p0.translation[k]))
+        };
+        features.extend((0..3).map(|k| (now.translation[k] - past[k]) as f32));
     }
     Some(features)
 }
@@ -334,5 +339,26 @@ mod tests {
         // (to the nearest 240 Hz frame: within 1 mm)
         assert!((f[7] + 0.008).abs() < 1e-3 && (f[13] + 0.032).abs() < 1e-3, "{f:?}");
         assert!(window_features(&history[40..]).is_none(), "too short for the 160 ms lag");
+    }
+
+    #[test]
+    fn a_window_means_the_same_at_any_frame_rate() {
+        // A hand moving at a steady 0.3 m/s along x and 0.1 m/s along z, sampled at each rate
+        // up to the same moment (1 s).
+        let pose = |t: f64| FieldPose { translation: [0.5 - 0.3 * t, 0.1, 0.2 + 0.1 * t], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+        let at = |hz: f64| {
+            let history: Vec<(f64, FieldPose)> = (0..=hz as usize).map(|i| (i as f64 / hz, pose(i as f64 / hz))).collect();
+            window_features(&history).unwrap()
+        };
+        let reference = at(240.0);
+        for hz in [30.0, 60.0, 100.0, 120.0, 180.0, 360.0, 1000.0] {
+            let f = at(hz);
+            let off = f.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(off < 1e-6, "{hz} Hz: the window differs by {off}");
+        }
+        // A tracking gap at a lag is not bridged.
+        let mut history: Vec<(f64, FieldPose)> = (0..=240).map(|i| (i as f64 / 240.0, pose(i as f64 / 240.0))).collect();
+        history.retain(|(t, _)| !(0.80..0.90).contains(t));
+        assert!(window_features(&history).is_none());
     }
 }

@@ -317,7 +317,8 @@ impl<R: Read + Seek> C3dReader<R> {
         let word = if float { 4 } else { 2 };
         let frame_bytes = (point_count * 4 + analog_words) * word;
         let data_offset = (data_block - 1) * BLOCK;
-        let held = if frame_bytes == 0 { claimed } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
+        // A file with no points and no analog samples has nothing to read per frame.
+        let held = if frame_bytes == 0 { 0 } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
         if held < claimed {
             notes.push(format!(
                 "the header promises {claimed} frames, but the file holds {held}: imported the {held} it holds"
