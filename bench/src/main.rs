@@ -39,8 +39,8 @@ enum Command {
     /// Logger throughput into MCAP (lock-stepped: nothing lost; free-running: what it keeps up
     /// with) and replay read throughput.
     Recording(recording::RecordingArgs),
-    /// `mpf import motive-csv` (or `c3d`) on a synthetic session in Motive's CSV layout (or as a
-    /// C3D marker file): frames/s, memory.
+    /// `mpf import` on a synthetic session written in every lab format (Motive CSV with bodies or
+    /// markers only, C3D float or integer, QTM TSV of markers or bodies): frames/s, memory.
     Import(import::ImportArgs),
     /// A whole synthetic session replayed as fast as possible (speed 0, backpressure) through
     /// the prediction graph: frames/s, loss, every node's peak memory.
