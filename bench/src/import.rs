@@ -88,15 +88,19 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     let options = synthetic_rig::SessionOptions { seed: 11, max_trials: Some(args.trials), ..Default::default() };
     let session = synthetic_rig::Session::new(&catalogue, options)?;
     let frames: Vec<bus_types::MocapFrame> = session.flat_map(|t| t.frames).collect();
-    let exports: Vec<Export> =
-        if args.formats.is_empty() { Export::ALL.to_vec() } else { args.formats.iter().map(|f| export_of(f)).collect() };
+    let exports: Vec<Export> = if args.formats.is_empty() {
+        Export::ALL.to_vec()
+    } else {
+        args.formats.iter().map(|f| export_of(f)).collect()
+    };
     let set = args.work_dir.join("take.markers.toml");
     std::fs::write(&set, marker_set(&mocap_import::export::body_names(&frames)).to_toml())?;
     println!("| take | frames | file MB | import frames/s | peak RSS MiB |\n|---|---|---|---|---|");
     for export in exports {
         for (label, n) in [("a tenth", frames.len() / 10), ("whole", frames.len())] {
             let take = args.work_dir.join(format!("take-{n}.{}", export.extension()));
-            write_session(&take, &frames[..n], 240.0, export).with_context(|| format!("cannot write {}", take.display()))?;
+            write_session(&take, &frames[..n], 240.0, export)
+                .with_context(|| format!("cannot write {}", take.display()))?;
             let markers = export.has_markers().then_some(set.as_path());
             let (rate, rss) = run_import(&bin, &take, markers, &args.work_dir.join("take.mcap"))?;
             let bytes = std::fs::metadata(&take)?.len();

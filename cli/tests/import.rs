@@ -73,7 +73,12 @@ fn a_session_in_every_lab_format_imports_to_the_same_poses_annotations_and_score
         ok(mpf().arg("annotate").arg(recording).arg("--protocol").arg(&protocol).arg("--out").arg(out));
     };
     let score = |recording: &Path, out: &Path| {
-        ok(mpf().args(["eval", "--model", "../models/mpfnet-7d-k100.safetensors"]).arg("--data").arg(recording).arg("--out-dir").arg(out));
+        ok(mpf()
+            .args(["eval", "--model", "../models/mpfnet-7d-k100.safetensors"])
+            .arg("--data")
+            .arg(recording)
+            .arg("--out-dir")
+            .arg(out));
         std::fs::read_to_string(out.join("reach.csv")).unwrap()
     };
     // The original's own capture times are another epoch's: re-time it as an import would.
@@ -168,7 +173,10 @@ fn real_takes_of_other_labs_import_inspect_and_replay_with_nothing_invalid_marke
     for (file, set) in fixture_sets() {
         let take = Path::new(FIXTURES).join(file);
         let report = ok(mpf().current_dir(&dir).arg("inspect").arg(std::fs::canonicalize(&take).unwrap()));
-        assert!(report.contains("next:\n  mpf ") && report.contains("mpf import") && report.contains("speed over time"), "{file}: {report}");
+        assert!(
+            report.contains("next:\n  mpf ") && report.contains("mpf import") && report.contains("speed over time"),
+            "{file}: {report}"
+        );
         let out = dir.join(format!("{file}.mcap"));
         let mut import = mpf();
         import.arg("import").arg(&take).arg("--out").arg(&out);
@@ -234,7 +242,8 @@ fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
                     let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
                     let t: Vec<f64> = pose["translation"].as_array().unwrap().iter().map(number).collect();
                     let r: Vec<f64> = pose["rotation_xyzw"].as_array().unwrap().iter().map(number).collect();
-                    let pose = bus_types::Pose { translation: [t[0], t[1], t[2]], rotation_xyzw: [r[0], r[1], r[2], r[3]] };
+                    let pose =
+                        bus_types::Pose { translation: [t[0], t[1], t[2]], rotation_xyzw: [r[0], r[1], r[2], r[3]] };
                     assert!(pose.to_isometry().is_ok(), "{}: VALID with {pose:?}", take.display());
                 }
             }
@@ -245,7 +254,13 @@ fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
             "foxglove.PoseInFrame" => {
                 let p = foxglove::messages::PoseInFrame::decode(m.data.as_slice()).unwrap();
                 views += 1;
-                assert!(tf.contains(&p.frame_id), "{}: {} in frame `{}`, not in /tf {tf:?}", take.display(), m.topic, p.frame_id);
+                assert!(
+                    tf.contains(&p.frame_id),
+                    "{}: {} in frame `{}`, not in /tf {tf:?}",
+                    take.display(),
+                    m.topic,
+                    p.frame_id
+                );
             }
             _ => {}
         }

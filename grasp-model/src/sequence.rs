@@ -345,9 +345,13 @@ mod tests {
     fn a_window_means_the_same_at_any_frame_rate() {
         // A hand moving at a steady 0.3 m/s along x and 0.1 m/s along z, sampled at each rate
         // up to the same moment (1 s).
-        let pose = |t: f64| FieldPose { translation: [0.5 - 0.3 * t, 0.1, 0.2 + 0.1 * t], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
+        let pose = |t: f64| FieldPose {
+            translation: [0.5 - 0.3 * t, 0.1, 0.2 + 0.1 * t],
+            rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        };
         let at = |hz: f64| {
-            let history: Vec<(f64, FieldPose)> = (0..=hz as usize).map(|i| (i as f64 / hz, pose(i as f64 / hz))).collect();
+            let history: Vec<(f64, FieldPose)> =
+                (0..=hz as usize).map(|i| (i as f64 / hz, pose(i as f64 / hz))).collect();
             window_features(&history).unwrap()
         };
         let reference = at(240.0);
@@ -357,7 +361,8 @@ mod tests {
             assert!(off < 1e-6, "{hz} Hz: the window differs by {off}");
         }
         // A tracking gap at a lag is not bridged.
-        let mut history: Vec<(f64, FieldPose)> = (0..=240).map(|i| (i as f64 / 240.0, pose(i as f64 / 240.0))).collect();
+        let mut history: Vec<(f64, FieldPose)> =
+            (0..=240).map(|i| (i as f64 / 240.0, pose(i as f64 / 240.0))).collect();
         history.retain(|(t, _)| !(0.80..0.90).contains(t));
         assert!(window_features(&history).is_none());
     }

@@ -248,7 +248,12 @@ impl<R: Read + Seek> C3dReader<R> {
         let mut head = [0u8; BLOCK as usize];
         read_exact_or(&mut input, &mut head, file, 0, "the file is shorter than a C3D header (512 bytes)")?;
         if head[1] != 0x50 {
-            return Err(ImportError::byte(file, 1, None, format!("not a C3D file (byte 1 is {:#04x}, not 0x50)", head[1])));
+            return Err(ImportError::byte(
+                file,
+                1,
+                None,
+                format!("not a C3D file (byte 1 is {:#04x}, not 0x50)", head[1]),
+            ));
         }
         let parameter_block = u64::from(head[0]).max(1);
         let section_start = (parameter_block - 1) * BLOCK;
@@ -256,7 +261,12 @@ impl<R: Read + Seek> C3dReader<R> {
         let mut first = [0u8; 4];
         read_exact_or(&mut input, &mut first, file, section_start, "the parameter section is missing")?;
         let processor = Processor::from_code(first[3]).ok_or_else(|| {
-            ImportError::byte(file, section_start + 3, None, format!("unknown processor type {} (84, 85 or 86)", first[3]))
+            ImportError::byte(
+                file,
+                section_start + 3,
+                None,
+                format!("unknown processor type {} (84, 85 or 86)", first[3]),
+            )
         })?;
         let blocks = u64::from(first[2]).max(1);
         let section_length = (blocks * BLOCK).min(length.saturating_sub(section_start));
@@ -297,21 +307,10 @@ impl<R: Read + Seek> C3dReader<R> {
         if !scale.is_finite() || scale == 0.0 {
             return Err(missing("POINT:SCALE", &format!("the scale is {scale}; expected a non-zero number")));
         }
-        let data_block = parameters
-            .count("POINT:DATA_START")
-            .filter(|b| *b > 0)
-            .unwrap_or(u64::from(header_word(9)))
-            .max(1);
+        let data_block =
+            parameters.count("POINT:DATA_START").filter(|b| *b > 0).unwrap_or(u64::from(header_word(9))).max(1);
         let labels = point_labels(&parameters, point_count).map_err(|(name, why)| missing(&name, &why))?;
-        let units = match parameters.strings("POINT:UNITS").map_err(|why| missing("POINT:UNITS", &why))? {
-            Some(u) if !u.is_empty() && !u[0].is_empty() => u[0].clone(),
-            _ => {
-                notes.push("no POINT:UNITS: read as millimetres".to_string());
-                "mm".to_string()
-            }
-        };
-        let metres = metres_per_unit(&units)
-            .ok_or_else(|| missing("POINT:UNITS", &format!("the unit is `{units}`; expected mm, cm or m")))?;
+        let (units, metres) = point_units(&parameters, &mut notes).map_err(|why| missing("POINT:UNITS", &why))?;
         let claimed = claimed_frames(&parameters, first_frame, last_frame);
         let float = scale < 0.0;
         let word = if float { 4 } else { 2 };
@@ -371,11 +370,30 @@ impl<R: Read + Seek> C3dReader<R> {
     }
 }
 
-fn read_exact_or(input: &mut impl Read, buffer: &mut [u8], file: &str, offset: u64, what: &str) -> Result<(), ImportError> {
+fn read_exact_or(
+    input: &mut impl Read,
+    buffer: &mut [u8],
+    file: &str,
+    offset: u64,
+    what: &str,
+) -> Result<(), ImportError> {
     input.read_exact(buffer).map_err(|e| match e.kind() {
         std::io::ErrorKind::UnexpectedEof => ImportError::byte(file, offset, None, what.to_string()),
         _ => ImportError::io(file, &e),
     })
+}
+
+/// `POINT:UNITS` and metres per unit (millimetres, with a note, where the file gives none).
+fn point_units(parameters: &Parameters, notes: &mut Vec<String>) -> Result<(String, f64), String> {
+    let units = match parameters.strings("POINT:UNITS")? {
+        Some(u) if !u.is_empty() && !u[0].is_empty() => u[0].clone(),
+        _ => {
+            notes.push("no POINT:UNITS: read as millimetres".to_string());
+            "mm".to_string()
+        }
+    };
+    let metres = metres_per_unit(&units).ok_or_else(|| format!("the unit is `{units}`; expected mm, cm or m"))?;
+    Ok((units, metres))
 }
 
 /// The markers' labels (`POINT:LABELS`, then `LABELS2`, ...), one per point; unlabelled points
@@ -414,16 +432,17 @@ fn point_labels(parameters: &Parameters, count: usize) -> Result<Vec<String>, (S
 /// overflow (Vicon's `TRAJECTORIES:ACTUAL_END_FIELD`, `POINT:FRAMES`).
 fn claimed_frames(parameters: &Parameters, first: u64, last: u64) -> u64 {
     let from_header = if last >= first { last - first + 1 } else { 0 };
-    let from_fields = parameters.get("TRAJECTORIES:ACTUAL_END_FIELD").filter(|p| p.kind == 2 && p.data.len() >= 4).and_then(|p| {
-        let processor = parameters.processor?;
-        let end = u64::from(processor.u16(&p.data[0..2])) + 65536 * u64::from(processor.u16(&p.data[2..4]));
-        let start = parameters
-            .get("TRAJECTORIES:ACTUAL_START_FIELD")
-            .filter(|s| s.kind == 2 && s.data.len() >= 4)
-            .map(|s| u64::from(processor.u16(&s.data[0..2])) + 65536 * u64::from(processor.u16(&s.data[2..4])))
-            .unwrap_or(first);
-        (end >= start).then(|| end - start + 1)
-    });
+    let from_fields =
+        parameters.get("TRAJECTORIES:ACTUAL_END_FIELD").filter(|p| p.kind == 2 && p.data.len() >= 4).and_then(|p| {
+            let processor = parameters.processor?;
+            let end = u64::from(processor.u16(&p.data[0..2])) + 65536 * u64::from(processor.u16(&p.data[2..4]));
+            let start = parameters
+                .get("TRAJECTORIES:ACTUAL_START_FIELD")
+                .filter(|s| s.kind == 2 && s.data.len() >= 4)
+                .map(|s| u64::from(processor.u16(&s.data[0..2])) + 65536 * u64::from(processor.u16(&s.data[2..4])))
+                .unwrap_or(first);
+            (end >= start).then(|| end - start + 1)
+        });
     let from_point = parameters.count("POINT:FRAMES");
     [Some(from_header), from_fields, from_point].into_iter().flatten().max().unwrap_or(0)
 }
@@ -488,50 +507,9 @@ pub fn write_c3d(
 ) -> std::io::Result<()> {
     let scale: f32 = if storage == Storage::Float { -0.1 } else { 0.1 };
     let n = labels.len();
-    let width = labels.iter().map(String::len).max().unwrap_or(1).max(1);
-    let mut section = vec![0u8, 0x50, 0, 84];
-    let group = |s: &mut Vec<u8>, id: i8, name: &str| {
-        s.extend([name.len() as u8, id as u8]);
-        s.extend(name.as_bytes());
-        s.extend(3i16.to_le_bytes());
-        s.push(0);
-    };
-    let parameter = |s: &mut Vec<u8>, group: i8, name: &str, kind: i8, dims: &[usize], data: &[u8]| {
-        s.extend([name.len() as u8, group as u8]);
-        s.extend(name.as_bytes());
-        let next = 2 + 2 + dims.len() + data.len() + 1;
-        s.extend((next as i16).to_le_bytes());
-        s.extend([kind as u8, dims.len() as u8]);
-        s.extend(dims.iter().map(|&d| d as u8));
-        s.extend(data);
-        s.push(0);
-    };
     let frames_n = frames.len();
-    group(&mut section, -1, "POINT");
-    group(&mut section, -2, "ANALOG");
-    parameter(&mut section, 1, "USED", 2, &[], &(n as i16).to_le_bytes());
-    parameter(&mut section, 1, "SCALE", 4, &[], &scale.to_le_bytes());
-    parameter(&mut section, 1, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
-    parameter(&mut section, 1, "FRAMES", 2, &[], &(frames_n.min(65535) as u16).to_le_bytes());
-    let mut label_bytes = Vec::with_capacity(width * n);
-    for label in labels {
-        label_bytes.extend(format!("{label:<width$}").as_bytes());
-    }
-    parameter(&mut section, 1, "LABELS", -1, &[width, n], &label_bytes);
-    parameter(&mut section, 1, "UNITS", -1, &[2], b"mm");
-    parameter(&mut section, 2, "USED", 2, &[], &(analog_channels as i16).to_le_bytes());
-    parameter(&mut section, 2, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
-    // DATA_START last, once the section's length is known: its value is fixed below.
-    let data_start_at = section.len() + 2 + "DATA_START".len() + 2 + 2;
-    parameter(&mut section, 1, "DATA_START", 2, &[], &0i16.to_le_bytes());
-    // The last record's offset is 0: the walk ends there.
-    let last = data_start_at - 4;
-    section[last..last + 2].copy_from_slice(&0i16.to_le_bytes());
-    let blocks = section.len().div_ceil(BLOCK as usize);
-    section[2] = blocks as u8;
-    let data_block = 2 + blocks as u16;
-    section[data_start_at..data_start_at + 2].copy_from_slice(&(data_block as i16).to_le_bytes());
-    section.resize(blocks * BLOCK as usize, 0);
+    let (section, data_block) = parameter_section(labels, frames_n, rate_hz, scale, analog_channels);
+    let blocks = section.len() / BLOCK as usize;
     let mut head = vec![0u8; BLOCK as usize];
     head[0] = 2;
     head[1] = 0x50;
@@ -575,6 +553,61 @@ pub fn write_c3d(
     let written = BLOCK as usize * (1 + blocks) + row.len() * frames_n;
     let pad = written.div_ceil(BLOCK as usize) * BLOCK as usize - written;
     out.write_all(&vec![0u8; pad])
+}
+
+/// The parameter section [`write_c3d`] writes (whole blocks), and the data's first block.
+fn parameter_section(
+    labels: &[String],
+    frames_n: usize,
+    rate_hz: f64,
+    scale: f32,
+    analog_channels: usize,
+) -> (Vec<u8>, u16) {
+    let n = labels.len();
+    let width = labels.iter().map(String::len).max().unwrap_or(1).max(1);
+    let mut section = vec![0u8, 0x50, 0, 84];
+    let group = |s: &mut Vec<u8>, id: i8, name: &str| {
+        s.extend([name.len() as u8, id as u8]);
+        s.extend(name.as_bytes());
+        s.extend(3i16.to_le_bytes());
+        s.push(0);
+    };
+    let parameter = |s: &mut Vec<u8>, group: i8, name: &str, kind: i8, dims: &[usize], data: &[u8]| {
+        s.extend([name.len() as u8, group as u8]);
+        s.extend(name.as_bytes());
+        let next = 2 + 2 + dims.len() + data.len() + 1;
+        s.extend((next as i16).to_le_bytes());
+        s.extend([kind as u8, dims.len() as u8]);
+        s.extend(dims.iter().map(|&d| d as u8));
+        s.extend(data);
+        s.push(0);
+    };
+    group(&mut section, -1, "POINT");
+    group(&mut section, -2, "ANALOG");
+    parameter(&mut section, 1, "USED", 2, &[], &(n as i16).to_le_bytes());
+    parameter(&mut section, 1, "SCALE", 4, &[], &scale.to_le_bytes());
+    parameter(&mut section, 1, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
+    parameter(&mut section, 1, "FRAMES", 2, &[], &(frames_n.min(65535) as u16).to_le_bytes());
+    let mut label_bytes = Vec::with_capacity(width * n);
+    for label in labels {
+        label_bytes.extend(format!("{label:<width$}").as_bytes());
+    }
+    parameter(&mut section, 1, "LABELS", -1, &[width, n], &label_bytes);
+    parameter(&mut section, 1, "UNITS", -1, &[2], b"mm");
+    parameter(&mut section, 2, "USED", 2, &[], &(analog_channels as i16).to_le_bytes());
+    parameter(&mut section, 2, "RATE", 4, &[], &(rate_hz as f32).to_le_bytes());
+    // DATA_START last, once the section's length is known: its value is fixed below.
+    let data_start_at = section.len() + 2 + "DATA_START".len() + 2 + 2;
+    parameter(&mut section, 1, "DATA_START", 2, &[], &0i16.to_le_bytes());
+    // The last record's offset is 0: the walk ends there.
+    let last = data_start_at - 4;
+    section[last..last + 2].copy_from_slice(&0i16.to_le_bytes());
+    let blocks = section.len().div_ceil(BLOCK as usize);
+    section[2] = blocks as u8;
+    let data_block = 2 + blocks as u16;
+    section[data_start_at..data_start_at + 2].copy_from_slice(&(data_block as i16).to_le_bytes());
+    section.resize(blocks * BLOCK as usize, 0);
+    (section, data_block)
 }
 
 #[cfg(test)]
@@ -688,8 +721,13 @@ mod tests {
         let mut inches = bytes.clone();
         inches[units..units + 2].copy_from_slice(b"in");
         let error = C3dReader::new("i.c3d", std::io::Cursor::new(inches), None).err().unwrap().to_string();
-        assert!(error.starts_with("i.c3d: byte ") && error.ends_with("(parameter POINT:UNITS): the unit is `in`; expected mm, cm or m"), "{error}");
-        let error = C3dReader::new("s.c3d", std::io::Cursor::new(bytes[..300].to_vec()), None).err().unwrap().to_string();
+        assert!(
+            error.starts_with("i.c3d: byte ")
+                && error.ends_with("(parameter POINT:UNITS): the unit is `in`; expected mm, cm or m"),
+            "{error}"
+        );
+        let error =
+            C3dReader::new("s.c3d", std::io::Cursor::new(bytes[..300].to_vec()), None).err().unwrap().to_string();
         assert_eq!(error, "s.c3d: byte 0: the file is shorter than a C3D header (512 bytes)");
     }
 }

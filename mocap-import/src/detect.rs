@@ -40,7 +40,11 @@ pub fn detect(path: &Path) -> Result<TakeFormat, ImportError> {
 
 /// Opens the take at `path` as `format` (found from the content when `None`), with its usual
 /// up axis unless `up` is given.
-pub fn open_take(path: &Path, format: Option<TakeFormat>, up: Option<UpAxis>) -> Result<Box<dyn TakeReader>, ImportError> {
+pub fn open_take(
+    path: &Path,
+    format: Option<TakeFormat>,
+    up: Option<UpAxis>,
+) -> Result<Box<dyn TakeReader>, ImportError> {
     let format = match format {
         Some(f) => f,
         None => detect(path)?,

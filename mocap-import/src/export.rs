@@ -33,8 +33,14 @@ pub enum Export {
 }
 
 impl Export {
-    pub const ALL: [Export; 6] =
-        [Export::MotiveBodies, Export::MotiveMarkers, Export::C3dFloat, Export::C3dInteger, Export::QtmMarkers, Export::QtmBodies];
+    pub const ALL: [Export; 6] = [
+        Export::MotiveBodies,
+        Export::MotiveMarkers,
+        Export::C3dFloat,
+        Export::C3dInteger,
+        Export::QtmMarkers,
+        Export::QtmBodies,
+    ];
 
     /// Whether the export carries markers (and needs [`marker_set`] to import).
     pub fn has_markers(self) -> bool {
@@ -88,7 +94,12 @@ pub fn markers_of(frames: &[MocapFrame]) -> (Vec<String>, Vec<Vec<Option<[f64; 3
     (labels, markers)
 }
 
-fn raw_frames(frames: &[MocapFrame], rate_hz: f64, with_bodies: bool, markers: Option<&[Vec<Option<[f64; 3]>>]>) -> Vec<RawFrame> {
+fn raw_frames(
+    frames: &[MocapFrame],
+    rate_hz: f64,
+    with_bodies: bool,
+    markers: Option<&[Vec<Option<[f64; 3]>>]>,
+) -> Vec<RawFrame> {
     frames
         .iter()
         .enumerate()

@@ -85,7 +85,10 @@ impl Import {
         if let Some(solver) = &solver {
             for name in solver.names() {
                 if names.contains(&name) {
-                    return Err(ImportError::file(&file, format!("the marker set's body `{name}` has the name of a body the take carries; rename it")));
+                    return Err(ImportError::file(
+                        &file,
+                        format!("the marker set's body `{name}` has the name of a body the take carries; rename it"),
+                    ));
                 }
                 ids.push(ids.iter().copied().max().unwrap_or(0) + 1);
                 names.push(name);
@@ -133,7 +136,8 @@ impl Import {
         };
         let samples = self.kept.iter().map(|&b| raw.bodies.get(b).copied().flatten()).chain(solved);
         for (slot, sample) in samples.enumerate() {
-            let mut body = RigidBody { id: self.ids[slot], name: FixedName::new(&self.names[slot]), ..Default::default() };
+            let mut body =
+                RigidBody { id: self.ids[slot], name: FixedName::new(&self.names[slot]), ..Default::default() };
             // The readers give unit quaternions and finite lengths; this is the last guard.
             match sample.filter(|s| s.pose.to_isometry().is_ok()) {
                 Some(s) => {
@@ -166,7 +170,8 @@ fn choose_bodies(header: &TakeHeader, choice: &BodyChoice, file: &str) -> Result
             let mut kept = Vec::new();
             for glob in globs {
                 let pattern = wildmatch::WildMatch::new(glob);
-                let matched: Vec<usize> = (0..header.bodies.len()).filter(|&b| pattern.matches(&header.bodies[b])).collect();
+                let matched: Vec<usize> =
+                    (0..header.bodies.len()).filter(|&b| pattern.matches(&header.bodies[b])).collect();
                 if matched.is_empty() {
                     return Err(ImportError::file(
                         file,

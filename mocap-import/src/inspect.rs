@@ -86,7 +86,8 @@ impl SpeedSeries {
                     self.pending = Some(pending);
                 }
                 if self.points.len() >= SPEED_POINTS {
-                    self.points = self.points.chunks(2).map(|c| (c[0].0, c.iter().map(|p| p.1).fold(0.0, f64::max))).collect();
+                    self.points =
+                        self.points.chunks(2).map(|c| (c[0].0, c.iter().map(|p| p.1).fold(0.0, f64::max))).collect();
                     self.span *= 2;
                 }
             }
@@ -263,7 +264,8 @@ impl Inspector {
                 for i in 0..m {
                     for j in i + 1..m {
                         if let (Some(a), Some(b)) = (frame.markers[i], frame.markers[j]) {
-                            pairs[k].add(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+                            pairs[k]
+                                .add(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
                         }
                         k += 1;
                     }

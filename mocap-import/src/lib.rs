@@ -10,8 +10,8 @@
 
 pub mod c3d;
 mod detect;
-pub mod export;
 mod error;
+pub mod export;
 mod import;
 pub mod inspect;
 pub mod marker_set;

@@ -155,9 +155,8 @@ impl BodySolver {
         for (body, spec) in &set.body {
             let mut columns = Vec::new();
             for pattern in &spec.markers {
-                let column = choose_marker(pattern, markers).map_err(|m| {
-                    ImportError::file(file, format!("the marker set's body `{body}`: {m}"))
-                })?;
+                let column = choose_marker(pattern, markers)
+                    .map_err(|m| ImportError::file(file, format!("the marker set's body `{body}`: {m}")))?;
                 if columns.contains(&column) {
                     return Err(ImportError::file(
                         file,
@@ -176,7 +175,11 @@ impl BodySolver {
             if !spec.local_mm.is_empty() && spec.local_mm.len() != columns.len() {
                 return Err(ImportError::file(
                     file,
-                    format!("the marker set's body `{body}`: {} `local_mm` positions for {} markers", spec.local_mm.len(), columns.len()),
+                    format!(
+                        "the marker set's body `{body}`: {} `local_mm` positions for {} markers",
+                        spec.local_mm.len(),
+                        columns.len()
+                    ),
                 ));
             }
             let template = spec.local_mm.iter().map(|p| Point3::from(Vector3::from(*p) * 0.001)).collect();

@@ -184,7 +184,12 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
             Ok(0) => return Ok(false),
             Ok(_) => self.line += 1,
             Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
-                return Err(ImportError::line(&self.file, self.line + 1, None, "not UTF-8 text: export the CSV from Motive again"))
+                return Err(ImportError::line(
+                    &self.file,
+                    self.line + 1,
+                    None,
+                    "not UTF-8 text: export the CSV from Motive again",
+                ))
             }
             Err(e) => return Err(ImportError::io(&self.file, &e)),
         }
@@ -294,18 +299,32 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
                 "Rigid Body" | "Bone" => {
                     let need = |quantity: &str, axis: &str| {
                         find(ty, name, quantity, axis).ok_or_else(|| {
-                            self.error(None, format!("{} `{name}` has no `{quantity} {axis}` column; export its rotation and position", ty.to_lowercase()))
+                            self.error(
+                                None,
+                                format!(
+                                    "{} `{name}` has no `{quantity} {axis}` column; export its rotation and position",
+                                    ty.to_lowercase()
+                                ),
+                            )
                         })
                     };
                     let rotation = match self.rotation {
                         RotationType::Quaternion => {
-                            vec![need("Rotation", "X")?, need("Rotation", "Y")?, need("Rotation", "Z")?, need("Rotation", "W")?]
+                            vec![
+                                need("Rotation", "X")?,
+                                need("Rotation", "Y")?,
+                                need("Rotation", "Z")?,
+                                need("Rotation", "W")?,
+                            ]
                         }
-                        RotationType::Xyz => vec![need("Rotation", "X")?, need("Rotation", "Y")?, need("Rotation", "Z")?],
+                        RotationType::Xyz => {
+                            vec![need("Rotation", "X")?, need("Rotation", "Y")?, need("Rotation", "Z")?]
+                        }
                     };
                     let position = [need("Position", "X")?, need("Position", "Y")?, need("Position", "Z")?];
                     let error = find(ty, name, "Mean Marker Error", "");
-                    let id = rows.ids.get(position[0]).and_then(|v| v.parse().ok()).unwrap_or(self.bodies.len() as u32 + 1);
+                    let id =
+                        rows.ids.get(position[0]).and_then(|v| v.parse().ok()).unwrap_or(self.bodies.len() as u32 + 1);
                     self.bodies.push(BodyColumns { rotation, position, error });
                     self.header.bodies.push(name.clone());
                     self.header.body_ids.push(id);
@@ -326,7 +345,9 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
             }
         }
         if self.bodies.is_empty() && self.markers.is_empty() {
-            return Err(self.error(None, "no rigid body, bone or marker columns: export with Rigid Bodies or Markers enabled"));
+            return Err(
+                self.error(None, "no rigid body, bone or marker columns: export with Rigid Bodies or Markers enabled")
+            );
         }
         Ok(())
     }
@@ -367,7 +388,10 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
             self.first_partial.get_or_insert(self.line());
             return Ok(None);
         }
-        if position == [0.0; 3] && rotation[..3] == [0.0; 3] && (rotation[3] == 1.0 || self.rotation == RotationType::Xyz) {
+        if position == [0.0; 3]
+            && rotation[..3] == [0.0; 3]
+            && (rotation[3] == 1.0 || self.rotation == RotationType::Xyz)
+        {
             // Motive writes an untracked body as the identity at the origin in some exports.
             self.placeholders += 1;
             return Ok(None);
@@ -375,7 +399,10 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
         let q = match self.rotation {
             RotationType::Quaternion => unit_quaternion(rotation).ok_or_else(|| {
                 let norm = rotation.iter().map(|x| x * x).sum::<f64>().sqrt();
-                self.error(Some(body.rotation[0]), format!("{}: its quaternion has norm {norm:.4}, not 1", self.header.bodies[b]))
+                self.error(
+                    Some(body.rotation[0]),
+                    format!("{}: its quaternion has norm {norm:.4}, not 1", self.header.bodies[b]),
+                )
             })?,
             RotationType::Xyz => {
                 let q = euler_xyz(rotation[0], rotation[1], rotation[2]);
@@ -415,10 +442,10 @@ impl<R: std::io::BufRead> TakeReader for MotiveCsv<R> {
                 break;
             }
         }
-        let frame_number = self
-            .number(0)?
-            .filter(|v| *v >= 0.0 && v.fract() == 0.0)
-            .ok_or_else(|| self.error(Some(0), "no frame number in the first column"))? as u64;
+        let frame_number =
+            self.number(0)?
+                .filter(|v| *v >= 0.0 && v.fract() == 0.0)
+                .ok_or_else(|| self.error(Some(0), "no frame number in the first column"))? as u64;
         let time = self
             .number(1)?
             .filter(|t| *t >= 0.0)
@@ -476,7 +503,10 @@ impl<R: std::io::BufRead> TakeReader for MotiveCsv<R> {
             ));
         }
         if !self.left_out.is_empty() {
-            notes.push(format!("left out: {} columns (where the solved asset puts its markers)", self.left_out.join(", ")));
+            notes.push(format!(
+                "left out: {} columns (where the solved asset puts its markers)",
+                self.left_out.join(", ")
+            ));
         }
         if let Some(claimed) = self.header.claimed_frames.filter(|c| *c > self.rows) {
             notes.push(format!(
@@ -512,10 +542,15 @@ pub fn write_motive_csv(out: &mut impl std::io::Write, layout: &CsvLayout, frame
         u = layout.units
     )?;
     writeln!(out)?;
-    let mut rows: [String; 5] = [",Type".into(), ",Name".into(), ",ID".into(), ",".into(), "Frame,Time (Seconds)".into()];
+    let mut rows: [String; 5] =
+        [",Type".into(), ",Name".into(), ",ID".into(), ",".into(), "Frame,Time (Seconds)".into()];
     let axes: &[&str] = if layout.rotation == RotationType::Xyz { &["X", "Y", "Z"] } else { &["X", "Y", "Z", "W"] };
     for (name, id) in &layout.bodies {
-        let columns = axes.iter().map(|a| ("Rotation", *a)).chain(["X", "Y", "Z"].map(|a| ("Position", a))).chain([("Mean Marker Error", "")]);
+        let columns = axes
+            .iter()
+            .map(|a| ("Rotation", *a))
+            .chain(["X", "Y", "Z"].map(|a| ("Position", a)))
+            .chain([("Mean Marker Error", "")]);
         for (quantity, axis) in columns {
             for (row, value) in rows.iter_mut().zip(["Rigid Body", name.as_str(), &id.to_string(), quantity, axis]) {
                 row.push(',');
@@ -525,7 +560,9 @@ pub fn write_motive_csv(out: &mut impl std::io::Write, layout: &CsvLayout, frame
     }
     for (m, name) in layout.markers.iter().enumerate() {
         for axis in ["X", "Y", "Z"] {
-            for (row, value) in rows.iter_mut().zip(["Marker", name.as_str(), &format!("1:{}", m + 1), "Position", axis]) {
+            for (row, value) in
+                rows.iter_mut().zip(["Marker", name.as_str(), &format!("1:{}", m + 1), "Position", axis])
+            {
                 row.push(',');
                 row.push_str(&quote(value));
             }
@@ -547,7 +584,8 @@ pub fn write_motive_csv(out: &mut impl std::io::Write, layout: &CsvLayout, frame
                     match layout.rotation {
                         RotationType::Quaternion => write!(out, ",{qx:.9},{qy:.9},{qz:.9},{qw:.9}")?,
                         RotationType::Xyz => {
-                            let (ex, ey, ez) = xyz_angles(UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz)));
+                            let (ex, ey, ez) =
+                                xyz_angles(UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz)));
                             write!(out, ",{ex:.9},{ey:.9},{ez:.9}")?;
                         }
                     }
@@ -605,8 +643,13 @@ mod tests {
                 RawFrame {
                     frame_number: i,
                     time_s: i as f64 / 120.0,
-                    bodies: vec![Some(BodySample { pose, mean_error_m: 0.0001 }), (i != 3).then_some(BodySample { pose, mean_error_m: 0.0 })],
-                    markers: (0..markers).map(|m| (i as usize != m).then_some([0.01 * m as f64, 0.5, 0.02 * i as f64])).collect(),
+                    bodies: vec![
+                        Some(BodySample { pose, mean_error_m: 0.0001 }),
+                        (i != 3).then_some(BodySample { pose, mean_error_m: 0.0 }),
+                    ],
+                    markers: (0..markers)
+                        .map(|m| (i as usize != m).then_some([0.01 * m as f64, 0.5, 0.02 * i as f64]))
+                        .collect(),
                 }
             })
             .collect();
@@ -664,7 +707,8 @@ mod tests {
         let (layout, written) = frames(2);
         let mut text = Vec::new();
         write_motive_csv(&mut text, &layout, &written).unwrap();
-        let text = String::from_utf8(text).unwrap().replace("2026-12-16 10.00.00.000 AM", "2026-12-16 10.00.00.000 下午");
+        let text =
+            String::from_utf8(text).unwrap().replace("2026-12-16 10.00.00.000 AM", "2026-12-16 10.00.00.000 下午");
         // Reverse the columns after Frame and Time, in every row but the first.
         let lines: Vec<String> = text
             .lines()
@@ -698,7 +742,10 @@ mod tests {
         let text = String::from_utf8(text).unwrap();
         let euler = text.replace("Rotation Type,Quaternion", "Rotation Type,ZYX");
         let error = MotiveCsv::new("t.csv", euler.as_bytes(), None).err().unwrap().to_string();
-        assert_eq!(error, "t.csv:1:20: rotations are `ZYX` Euler angles; export with Rotation Type = Quaternion (or XYZ)");
+        assert_eq!(
+            error,
+            "t.csv:1:20: rotations are `ZYX` Euler angles; export with Rotation Type = Quaternion (or XYZ)"
+        );
         let edited = text.replacen("\n1,0.008333,", "\n1,0.008333,0.x", 1);
         let mut csv = MotiveCsv::new("t.csv", edited.as_bytes(), None).unwrap();
         let mut frame = RawFrame::for_header(csv.header());

@@ -139,7 +139,8 @@ impl<R: BufRead> QtmTsv<R> {
                     self.resolve_named_columns(&cells)?;
                     break;
                 }
-                k if k.chars().next().is_some_and(|c| c.is_ascii_uppercase()) && k.chars().all(|c| c.is_ascii_uppercase() || c == '_' || c.is_ascii_digit()) => {}
+                k if k.chars().next().is_some_and(|c| c.is_ascii_uppercase())
+                    && k.chars().all(|c| c.is_ascii_uppercase() || c == '_' || c.is_ascii_digit()) => {}
                 _ => {
                     // A data row straight after the header: the export has no column names.
                     self.pending = Some(self.text.clone());
@@ -178,7 +179,10 @@ impl<R: BufRead> QtmTsv<R> {
             for (k, body) in self.header.bodies.clone().iter().enumerate() {
                 let find = |name: &str| {
                     nth(name, k, body).ok_or_else(|| {
-                        self.error(None, format!("body `{body}` has no `{name}` column; export 6DOF with the rotation matrix"))
+                        self.error(
+                            None,
+                            format!("body `{body}` has no `{name}` column; export 6DOF with the rotation matrix"),
+                        )
                     })
                 };
                 let position = [find("X")?, find("Y")?, find("Z")?];
@@ -195,9 +199,10 @@ impl<R: BufRead> QtmTsv<R> {
         }
         for marker in self.header.markers.clone() {
             let find = |axis: &str| {
-                cells.iter().position(|c| *c == format!("{marker} {axis}")).ok_or_else(|| {
-                    self.error(None, format!("marker `{marker}` has no `{marker} {axis}` column"))
-                })
+                cells
+                    .iter()
+                    .position(|c| *c == format!("{marker} {axis}"))
+                    .ok_or_else(|| self.error(None, format!("marker `{marker}` has no `{marker} {axis}` column")))
             };
             self.marker_columns.push([find("X")?, find("Y")?, find("Z")?]);
         }
@@ -305,7 +310,8 @@ impl<R: BufRead> TakeReader for QtmTsv<R> {
         };
         let period = 1.0 / self.header.rate_hz;
         if let Some(previous) = self.previous_time {
-            if frame.time_s <= previous || frame.time_s - previous > 1.5 * period + 1e-9 && self.frame_column.is_none() {
+            if frame.time_s <= previous || frame.time_s - previous > 1.5 * period + 1e-9 && self.frame_column.is_none()
+            {
                 return Err(self.error(
                     self.time_column.map(|c| c as u64 + 1),
                     format!("time {} s does not follow {previous} s at {} Hz", frame.time_s, self.header.rate_hz),
@@ -341,7 +347,10 @@ impl<R: BufRead> TakeReader for QtmTsv<R> {
     fn notes(&self) -> Vec<String> {
         match self.header.claimed_frames {
             Some(claimed) if claimed > self.rows => {
-                vec![format!("the header promises {claimed} frames, but the file holds {}: imported the {} it holds", self.rows, self.rows)]
+                vec![format!(
+                    "the header promises {claimed} frames, but the file holds {}: imported the {} it holds",
+                    self.rows, self.rows
+                )]
             }
             _ => vec![],
         }
@@ -390,7 +399,8 @@ pub fn write_bodies_tsv(
     writeln!(out, "FREQUENCY\t{rate_hz}\nNO_OF_ANALOG\t0\nANALOG_FREQUENCY\t0\nDESCRIPTION\t--")?;
     writeln!(out, "TIME_STAMP\t2026-12-19, 10:00:00.000\t0.0\nDATA_INCLUDED\t6D")?;
     writeln!(out, "BODY_NAMES\t{}", names.join("\t"))?;
-    let per_body = "X\tY\tZ\tRoll\tPitch\tYaw\tResidual\tRot[0]\tRot[1]\tRot[2]\tRot[3]\tRot[4]\tRot[5]\tRot[6]\tRot[7]\tRot[8]";
+    let per_body =
+        "X\tY\tZ\tRoll\tPitch\tYaw\tResidual\tRot[0]\tRot[1]\tRot[2]\tRot[3]\tRot[4]\tRot[5]\tRot[6]\tRot[7]\tRot[8]";
     writeln!(out, "Frame\tTime\t{}", vec![per_body; names.len()].join("\t"))?;
     for (f, bodies) in frames.iter().enumerate() {
         write!(out, "{}\t{:.5}", f + 1, f as f64 / rate_hz)?;
@@ -431,8 +441,9 @@ mod tests {
     #[test]
     fn marker_and_body_exports_read_back_as_written() {
         let labels: Vec<String> = ["hand1", "hand2", "mug 1"].map(String::from).to_vec();
-        let frames: Vec<Vec<Option<[f64; 3]>>> =
-            (0..20).map(|f| (0..3).map(|m| (f != m * 5).then(|| [0.1 * m as f64, 0.002 * f as f64, 0.8])).collect()).collect();
+        let frames: Vec<Vec<Option<[f64; 3]>>> = (0..20)
+            .map(|f| (0..3).map(|m| (f != m * 5).then(|| [0.1 * m as f64, 0.002 * f as f64, 0.8])).collect())
+            .collect();
         let mut text = Vec::new();
         write_markers_tsv(&mut text, &labels, &frames, 100.0).unwrap();
         let mut tsv = QtmTsv::new("t.tsv", &text[..], None).unwrap();

@@ -196,7 +196,10 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
                         translation: pose.position,
                         rotation: pose.orientation,
                     }];
-                    views.push(View { topic: "/tf".into(), message: ViewMessage::Transforms(FrameTransforms { transforms }) });
+                    views.push(View {
+                        topic: "/tf".into(),
+                        message: ViewMessage::Transforms(FrameTransforms { transforms }),
+                    });
                 }
                 views.push(pose_in_frame(format!("{mcap_topic}/pose"), stamp, frame, pose));
             }
@@ -223,7 +226,8 @@ mod tests {
         let bodies = [(1, "hand", BusPose::IDENTITY), (2, "object", BusPose::IDENTITY)];
         let mut frame = MocapFrame::of_bodies(0, 1_500_000_000, &bodies);
         frame.bodies[1].flags = SampleFlags::empty();
-        let views = views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object", &mut TfFrames::default());
+        let views =
+            views_of(TopicType::MocapFrame, "/source/mocap", &frame.to_json(), "object", &mut TfFrames::default());
         assert_eq!(views.len(), 2);
         assert_eq!(views[0].topic, "/tf");
         let ViewMessage::Transforms(tf) = &views[0].message else { panic!("not transforms: {:?}", views[0]) };
@@ -247,7 +251,13 @@ mod tests {
         prediction.best.preshape = 2;
         prediction.best.probability = 0.86;
         prediction.best.wrist_pose = BusPose { translation: [0.1, 0.0, 0.05], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
-        let views = views_of(TopicType::GraspPrediction, "/infer/prediction", &prediction.to_json(), "object", &mut TfFrames::default());
+        let views = views_of(
+            TopicType::GraspPrediction,
+            "/infer/prediction",
+            &prediction.to_json(),
+            "object",
+            &mut TfFrames::default(),
+        );
         let topics: Vec<&str> = views.iter().map(|v| v.topic.as_str()).collect();
         assert_eq!(topics, ["/infer/prediction/wrist", "/infer/prediction/grasp"]);
         for view in &views {
@@ -267,7 +277,8 @@ mod tests {
             }
         }
         prediction.flags = SampleFlags::empty();
-        assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object", &mut TfFrames::default()).is_empty());
+        assert!(views_of(TopicType::GraspPrediction, "/p", &prediction.to_json(), "object", &mut TfFrames::default())
+            .is_empty());
     }
 
     #[test]
@@ -280,13 +291,18 @@ mod tests {
             views
                 .iter()
                 .filter_map(|v| match &v.message {
-                    ViewMessage::Transforms(t) => Some(t.transforms.iter().map(|t| t.child_frame_id.clone()).collect::<Vec<_>>()),
+                    ViewMessage::Transforms(t) => {
+                        Some(t.transforms.iter().map(|t| t.child_frame_id.clone()).collect::<Vec<_>>())
+                    }
                     _ => None,
                 })
                 .flatten()
                 .collect()
         };
-        assert_eq!(child_frames(&views_of(TopicType::MocapFrame, "/rig/mocap", &frame.to_json(), "object", &mut tf)), ["Right", "Box"]);
+        assert_eq!(
+            child_frames(&views_of(TopicType::MocapFrame, "/rig/mocap", &frame.to_json(), "object", &mut tf)),
+            ["Right", "Box"]
+        );
         let estimate = ObjectPoseEstimate {
             trace: TraceHeader::new(1, 10),
             flags: SampleFlags::VALID,

@@ -7,8 +7,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Import a take into the MCAP a live capture gives: mocap frames on `/rig/mocap`, Foxglove
-/// views, and an `mpf.import` record saying what was converted.
+/// Import a lab's take (Motive CSV, C3D, QTM TSV) as the recording a live capture gives.
+///
+/// Writes mocap frames on `/rig/mocap`, Foxglove views, and an `mpf.import` record saying what
+/// was converted.
 ///
 /// The format is found from the file's content (`--format` to name it):
 ///   motive-csv  OptiTrack Motive's CSV export (1.1x to 3.x): rigid bodies, bones and markers,
@@ -104,7 +106,8 @@ pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
     let partial = args.out.with_extension("mcap.partial");
     let mut writer =
         RecordingWriter::create(&partial, WriterOptions { foxglove_views: !args.no_views, ..Default::default() })?;
-    let progress = indicatif::ProgressBar::new(header.claimed_frames.unwrap_or(0)).with_message(format!("importing {name}"));
+    let progress =
+        indicatif::ProgressBar::new(header.claimed_frames.unwrap_or(0)).with_message(format!("importing {name}"));
     let started = std::time::Instant::now();
     let written = (|| -> anyhow::Result<()> {
         while let Some(frame) = take.next_frame()? {
@@ -166,7 +169,10 @@ fn print_summary(
     if let Some(solved) = &summary.solved {
         let residuals: Vec<String> =
             solved.worst_residual_m.iter().map(|(b, r)| format!("{b} {:.2} mm", r * 1000.0)).collect();
-        println!("worst residual: {}", if residuals.is_empty() { "none tracked".to_string() } else { residuals.join(", ") });
+        println!(
+            "worst residual: {}",
+            if residuals.is_empty() { "none tracked".to_string() } else { residuals.join(", ") }
+        );
     }
     let untracked: Vec<String> = summary.untracked.iter().map(|(b, n)| format!("{b}: {n}")).collect();
     println!("untracked frames: {}", if untracked.is_empty() { "none".to_string() } else { untracked.join(", ") });

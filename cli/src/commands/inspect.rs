@@ -8,8 +8,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// Look at a take (Motive CSV, C3D, QTM TSV) or an mpf recording (MCAP) before it is imported
-/// or trained on: bodies and markers with their tracked share and gaps, the rate and its
+/// Look at a take or a recording before it is imported or trained on.
+///
+/// A take (Motive CSV, C3D, QTM TSV) or an mpf recording (MCAP): bodies and markers with their tracked share and gaps, the rate and its
 /// jitter, the duration, the units, the extent and the up axis as the data suggest it, the
 /// groups of markers that move rigidly together, each body's speed over time as an SVG, and
 /// the `mpf import` / `mpf annotate` commands to run next.
@@ -67,7 +68,8 @@ pub fn execute(args: InspectArgs) -> anyhow::Result<ExitCode> {
     print!("{}", describe(&args.input, &report, recording));
     let stem = args.input.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "take".into());
     let svg = args.svg.clone().unwrap_or_else(|| PathBuf::from(format!("{stem}.speed.svg")));
-    std::fs::write(&svg, speed_chart(&args.input, &report)).with_context(|| format!("cannot write {}", svg.display()))?;
+    std::fs::write(&svg, speed_chart(&args.input, &report))
+        .with_context(|| format!("cannot write {}", svg.display()))?;
     println!("speed over time: {}", svg.display());
     if let Some(out) = &args.propose_markers {
         let set = report.proposed_marker_set();
@@ -109,7 +111,8 @@ fn inspect_recording(path: &Path, options: &InspectOptions) -> anyhow::Result<Ta
         let frame = match MocapFrame::from_json_bytes(message.data) {
             Ok(frame) => frame,
             Err(e) => {
-                failure = Some(anyhow::anyhow!("{}: a mocap frame on {} is not valid: {e}", path.display(), message.topic));
+                failure =
+                    Some(anyhow::anyhow!("{}: a mocap frame on {} is not valid: {e}", path.display(), message.topic));
                 return;
             }
         };
@@ -125,7 +128,8 @@ fn inspect_recording(path: &Path, options: &InspectOptions) -> anyhow::Result<Ta
         raw.bodies = vec![None; slots.len()];
         for body in frame.bodies() {
             if body.is_valid() {
-                raw.bodies[slots[&body.name.as_string()]] = Some(BodySample { pose: body.pose, mean_error_m: body.mean_error_m });
+                raw.bodies[slots[&body.name.as_string()]] =
+                    Some(BodySample { pose: body.pose, mean_error_m: body.mean_error_m });
             }
         }
         inspector.see(&raw);
@@ -199,7 +203,14 @@ fn tracks_table(what: &str, tracks: &[mocap_import::inspect::Track], report: &Ta
     if tracks.is_empty() {
         return format!("{what}: none\n");
     }
-    let mut out = format!("{what} ({}):\n  {:<28} {:>8} {:>6} {:>14}\n", tracks.len(), "name", "tracked", "gaps", "longest gap s");
+    let mut out = format!(
+        "{what} ({}):\n  {:<28} {:>8} {:>6} {:>14}\n",
+        tracks.len(),
+        "name",
+        "tracked",
+        "gaps",
+        "longest gap s"
+    );
     let mut order: Vec<&mocap_import::inspect::Track> = tracks.iter().collect();
     let shown = if tracks.len() > 30 {
         order.sort_by(|a, b| a.tracked.cmp(&b.tracked));
@@ -218,7 +229,11 @@ fn tracks_table(what: &str, tracks: &[mocap_import::inspect::Track], report: &Ta
     }
     if shown < tracks.len() {
         let least = order[shown].share(report.frames);
-        out.push_str(&format!("  ... {} more, each tracked in at least {:.1}% of frames\n", tracks.len() - shown, 100.0 * least));
+        out.push_str(&format!(
+            "  ... {} more, each tracked in at least {:.1}% of frames\n",
+            tracks.len() - shown,
+            100.0 * least
+        ));
     }
     out
 }
