@@ -27,7 +27,7 @@ pub struct SessionTrack {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AnnotateOptions {
     /// The segmenter's (defaults: rest 0.03 m/s, move 0.15 m/s for 0.15 s, contact at 5 % of
-    /// the peak speed, 9-frame smoothing; chosen on the synthetic rig, see `motion_field`).
+    /// the peak speed, 37.5 ms (9 frames at 240 Hz) of smoothing; chosen on the synthetic rig, see `motion_field`).
     pub segmenter: SegmenterOptions,
     /// A reach shorter or longer than this (s) is flagged.
     pub min_reach_s: f64,
@@ -224,7 +224,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
     let object = bridge_dropouts(&track.object, &track.object_valid);
     let to_object: Vec<f64> = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
     let segments = if n > 1 { kinematic_segments(&hand, &to_object, rate_hz, &options.segmenter) } else { vec![] };
-    let v = if n > 1 { speeds(&hand, rate_hz, options.segmenter.smoothing) } else { vec![] };
+    let v = if n > 1 { speeds(&hand, rate_hz, options.segmenter.smoothing_s) } else { vec![] };
 
     // Trial boundaries: where the hand came back to rest after each contact.
     let mut rest_starts = vec![0usize];

@@ -376,7 +376,7 @@ impl<F> Console<F> {
         }
         let seg = self.options.annotate.segmenter;
         let (hand, to_object) = self.bridged();
-        let v = speeds(&hand, rate, seg.smoothing);
+        let v = speeds(&hand, rate, seg.smoothing_s);
         // The window starts at rest after the last trial's return, so its first movement is
         // the reach: no need for the offline rule that a reach ends near the object and closer
         // than it started (which misses a wrist that ends beside a large object's far side);

@@ -16,8 +16,9 @@ pub struct SegmenterOptions {
     pub near_object: f64,
     /// ...and this much (m) closer to it than where it started.
     pub min_approach: f64,
-    /// Frames of the centred moving average applied to positions before differentiating.
-    pub smoothing: usize,
+    /// Seconds of the centred moving average applied to positions before differentiating
+    /// (37.5 ms: 9 frames at 240 Hz, 3 at 100 Hz), so the speed means the same at any rate.
+    pub smoothing_s: f64,
     /// A movement must stay above `move_speed` this long (s); shorter spikes (a tracker
     /// glitch, a subject change between trials) are not reaches.
     pub min_movement_s: f64,
@@ -31,7 +32,7 @@ impl Default for SegmenterOptions {
             contact_fraction: 0.05,
             near_object: 0.45,
             min_approach: 0.05,
-            smoothing: 9,
+            smoothing_s: 0.0375,
             min_movement_s: 0.15,
         }
     }
@@ -75,10 +76,11 @@ pub fn bridge_dropouts(positions: &[[f64; 3]], valid: &[bool]) -> Vec<[f64; 3]> 
     out
 }
 
-/// Speeds (m/s) of a position track sampled at `rate_hz`, after a centred moving average.
-pub fn speeds(positions: &[[f64; 3]], rate_hz: f64, smoothing: usize) -> Vec<f64> {
+/// Speeds (m/s) of a position track sampled at `rate_hz`, after a centred moving average over
+/// `smoothing_s` seconds.
+pub fn speeds(positions: &[[f64; 3]], rate_hz: f64, smoothing_s: f64) -> Vec<f64> {
     let n = positions.len();
-    let half = smoothing / 2;
+    let half = (smoothing_s * rate_hz / 2.0).max(0.0) as usize;
     let smooth: Vec<[f64; 3]> = (0..n)
         .map(|i| {
             let (lo, hi) = (i.saturating_sub(half), (i + half).min(n.saturating_sub(1)));
@@ -122,7 +124,7 @@ pub fn kinematic_segments(
     rate_hz: f64,
     options: &SegmenterOptions,
 ) -> Vec<Segment> {
-    let v = speeds(positions, rate_hz, options.smoothing);
+    let v = speeds(positions, rate_hz, options.smoothing_s);
     let mut segments = Vec::new();
     let mut i = 0;
     while i < v.len() {

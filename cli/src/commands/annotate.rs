@@ -329,7 +329,7 @@ fn write_report(
     let speeds = motion_field::segment::speeds(
         &motion_field::segment::bridge_dropouts(&loaded.track.hand, &loaded.track.hand_valid),
         annotated.rate_hz.max(1.0),
-        AnnotateOptions::default().segmenter.smoothing,
+        AnnotateOptions::default().segmenter.smoothing_s,
     );
     for (number, trial) in annotated.trials.iter().enumerate().filter(|(_, t)| !t.flags.is_empty()) {
         let label = trial.planned.map(|p| {
