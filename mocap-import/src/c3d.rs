@@ -309,8 +309,6 @@ impl<R: Read + Seek> C3dReader<R> {
         }
         let data_block =
             parameters.count("POINT:DATA_START").filter(|b| *b > 0).unwrap_or(u64::from(header_word(9))).max(1);
-        let labels = point_labels(&parameters, point_count).map_err(|(name, why)| missing(&name, &why))?;
-        let (units, metres) = point_units(&parameters, &mut notes).map_err(|why| missing("POINT:UNITS", &why))?;
         let claimed = claimed_frames(&parameters, first_frame, last_frame);
         let float = scale < 0.0;
         let word = if float { 4 } else { 2 };
@@ -318,6 +316,16 @@ impl<R: Read + Seek> C3dReader<R> {
         let data_offset = (data_block - 1) * BLOCK;
         // A file with no points and no analog samples has nothing to read per frame.
         let held = if frame_bytes == 0 { 0 } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
+        if held == 0 || claimed == 0 {
+            return Err(ImportError::byte(
+                file,
+                data_offset,
+                None,
+                format!("no complete frame of {point_count} points in the file (its header claims {claimed} frames)"),
+            ));
+        }
+        let labels = point_labels(&parameters, point_count).map_err(|(name, why)| missing(&name, &why))?;
+        let (units, metres) = point_units(&parameters, &mut notes).map_err(|why| missing("POINT:UNITS", &why))?;
         if held < claimed {
             notes.push(format!(
                 "the header promises {claimed} frames, but the file holds {held}: imported the {held} it holds"

@@ -33,8 +33,10 @@ pub fn check(reader: &mut dyn TakeReader) {
         BodySolver::resolve(&set, &header.markers, "fuzz").expect("names taken from the take resolve")
     });
     let mut frame = RawFrame::for_header(&header);
-    // Fuzz inputs are small: 200 frames reach every branch a longer take would.
-    for _ in 0..200 {
+    // Fuzz inputs are small: 200 frames (fewer of a wide take) reach every branch a longer
+    // take would, and keep an execution cheap.
+    let width = header.markers.len() + header.bodies.len() + 1;
+    for _ in 0..(200.min(200_000 / width)).max(1) {
         match reader.next_frame(&mut frame) {
             Ok(true) => {}
             Ok(false) | Err(_) => break,
