@@ -205,8 +205,13 @@ fn record(s: &[u8], p: usize, processor: Processor) -> Result<Option<Record>, St
     let ndims = usize::from(byte(q + 3)?);
     let dims: Vec<usize> = (0..ndims).map(|d| byte(q + 4 + d).map(usize::from)).collect::<Result<_, _>>()?;
     let start = q + 4 + ndims;
-    let size = usize::from(kind.unsigned_abs()) * dims.iter().product::<usize>();
-    let data = s.get(start..start + size).ok_or_else(|| format!("parameter {name}'s data runs past the section"))?;
+    // 255 dimensions of 255 overflow any integer: the product is checked, then bounded by the section.
+    let size = dims
+        .iter()
+        .try_fold(usize::from(kind.unsigned_abs()), |n, &d| n.checked_mul(d))
+        .filter(|&n| start.checked_add(n).is_some_and(|end| end <= s.len()))
+        .ok_or_else(|| format!("parameter {name}'s data runs past the section"))?;
+    let data = &s[start..start + size];
     Ok(Some(Record { id, name, next, body: RecordBody::Parameter { kind, dims, data: data.to_vec() } }))
 }
 
@@ -714,6 +719,19 @@ mod tests {
         assert_eq!(reader.header().rate_hz, 240.0);
         close(&read_all(&mut reader), &frames, 1e-4);
         let _ = std::fs::remove_file(path);
+    }
+
+    #[test]
+    fn a_parameter_whose_dimensions_overflow_ends_the_walk_with_a_note() {
+        // Found by the fuzzer: a record of 40 dimensions of 255 (255^40 overflows usize).
+        let mut section = vec![0u8, 0x50, 1, 84];
+        section.extend([5, 0xff, b'P', b'O', b'I', b'N', b'T', 3, 0, 0]);
+        section.extend([4, 1, b'U', b'S', b'E', b'D', 0, 0, 2, 40]);
+        section.extend(std::iter::repeat_n(255u8, 40));
+        section.resize(512, 0);
+        let parameters = Parameters::parse(&section, 512, Processor::Intel);
+        assert!(parameters.damage.as_deref().is_some_and(|d| d.contains("runs past the section")), "{:?}", parameters.damage);
+        assert!(parameters.get("POINT:USED").is_none());
     }
 
     #[test]
