@@ -36,16 +36,6 @@ fn annotations(path: &Path) -> Vec<serde_json::Value> {
     recording.messages.iter().filter(|m| m.schema_name == "mpf.TrialAnnotation.v1").map(|m| m.json().unwrap()).collect()
 }
 
-/// Every mocap frame of a recording.
-fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
-    let recording = recording_io::read_recording(path, |_| true).unwrap();
-    recording
-        .messages
-        .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect()
-}
 
 /// The truth (annotated), the same session without annotations, and its protocol.
 fn sessions(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {

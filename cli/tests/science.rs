@@ -191,7 +191,7 @@ fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
         let mut window = Vec::new();
         for (t, pose) in &track.samples {
             let Some(pose) = pose else { continue };
-            window.push((*t as f64 * 1e-9, *pose));
+            window.push((*t, *pose));
             let progress = track.progress(*t);
             if !(0.3..=1.0).contains(&progress) {
                 continue;

@@ -77,7 +77,7 @@ fn bench(c: &mut Criterion) {
     let head = seq_model.sequence.clone().unwrap();
     let end_pose = grasp_model::end_pose::EndPoseConfig::default();
     let mut seq_reach = ReachPredictor::new(ReachConfig::default(), 3);
-    let mut window: Vec<(f64, motion_field::FieldPose)> = Vec::new();
+    let mut window: Vec<(u64, motion_field::FieldPose)> = Vec::new();
     let mut scratch = (Vec::new(), Vec::new());
     group.bench_function("fused_sequence", |b| {
         let mut i = 0u64;
@@ -87,9 +87,9 @@ fn bench(c: &mut Criterion) {
             let x = encode(t, q, grasp_model::InputKind::SevenD).unwrap();
             let frame_out = frame.predict(&seq_model, black_box(&x));
             let now = motion_field::FieldPose { translation: t, rotation_xyzw: q };
-            let t_s = i as f64 / 240.0;
-            window.push((t_s, now));
-            let old = window.partition_point(|(w, _)| *w < t_s - 0.25);
+            let t_ns = i * 4_166_667;
+            window.push((t_ns, now));
+            let old = window.partition_point(|(w, _)| *w + grasp_model::sequence::WINDOW_KEPT_NS < t_ns);
             window.drain(..old);
             let sequence = grasp_model::sequence::window_features(&window)
                 .map(|f| grasp_model::sequence::predict_sequence(&seq_model, &head, &f, &now, &end_pose, &mut scratch));

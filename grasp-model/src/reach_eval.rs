@@ -207,7 +207,7 @@ struct TrackRun<'s, 'a> {
     /// The reach so far, from the recognised start on (the baselines' history).
     history: Vec<(u64, FieldPose)>,
     /// The last 0.25 s (the sequence head's window).
-    window: Vec<(f64, FieldPose)>,
+    window: Vec<(u64, FieldPose)>,
     /// Whether the onset detector recognised the reach.
     recognised: bool,
     scratch: (Vec<f32>, Vec<f32>),
@@ -244,8 +244,8 @@ impl<'s, 'a> TrackRun<'s, 'a> {
         }
         if let Some(p) = pose {
             self.history.push((t_ns, *p));
-            self.window.push((t_ns as f64 * 1e-9, *p));
-            let old = self.window.partition_point(|(t, _)| *t < t_ns as f64 * 1e-9 - 0.25);
+            self.window.push((t_ns, *p));
+            let old = self.window.partition_point(|(t, _)| *t + crate::sequence::WINDOW_KEPT_NS < t_ns);
             self.window.drain(..old);
         }
         let sequence = setup.sequence.and_then(|head| {

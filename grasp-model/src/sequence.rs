@@ -83,30 +83,35 @@ pub fn check_head(head: &SequenceHead, classes: usize) -> Result<(), HeadError> 
     }
     Ok(())
 }
+/// How much history a window needs kept (ns): a little over its longest lag.
+pub const WINDOW_KEPT_NS: u64 = 250_000_000;
+
 /// The two samples a lag falls between may be at most this far apart (s): a stream of 20 Hz
 /// or faster is resampled on time, a tracking gap is not bridged.
 const MAX_BRACKET_S: f64 = 0.05;
 
-/// The window input at the last sample of `history` ((capture time s, pose), oldest first), or
+/// The window input at the last sample of `history` ((capture time ns, pose), oldest first), or
 /// None while the history is too short or has a gap at a lag. Each lag's position is resampled on
 /// time (linear between the samples around it), so the window means the same at any frame
-/// rate: 100 Hz and 360 Hz give the same input for the same motion.
-pub fn window_features(history: &[(f64, FieldPose)]) -> Option<Vec<f32>> {
+/// rate: 100 Hz and 360 Hz give the same input for the same motion. Times stay integer
+/// nanoseconds until they are differences, so the same stream shifted in time (a lock-stepped
+/// replay starts its clock at the wall clock) gives the same bits.
+pub fn window_features(history: &[(u64, FieldPose)]) -> Option<Vec<f32>> {
     let (now_t, now) = history.last()?;
     let mut features = encode_field(now, InputKind::SevenD);
     for lag in LAGS_S {
-        let want = now_t - lag;
+        let want = now_t.checked_sub((lag * 1e9).round() as u64)?;
         // The first sample at or after the lag (times ascend), and the one before it.
         let after = history.partition_point(|(t, _)| *t < want);
         let (t1, p1) = history.get(after)?;
-        let past = if (t1 - want).abs() < 1e-9 {
+        let past = if *t1 == want {
             p1.translation
         } else {
             let (t0, p0) = history.get(after.checked_sub(1)?)?;
-            if t1 - t0 > MAX_BRACKET_S {
+            if (t1 - t0) as f64 * 1e-9 > MAX_BRACKET_S {
                 return None;
             }
-            let w = (want - t0) / (t1 - t0);
+            let w = (want - t0) as f64 / (t1 - t0) as f64;
             [0, 1, 2].map(|k| p0.translation[k] + w * (p1.translation[k] - p0.translation[k]))
         };
         features.extend((0..3).map(|k| (now.translation[k] - past[k]) as f32));
@@ -215,16 +220,16 @@ pub fn predict_sequence(
 /// Training samples of a track: every `every`-th frame from 0.1 of the reach before its start
 /// to contact whose window is complete, with its present pose and capture time.
 fn track_samples(track: &ReachTrack, every: usize) -> Vec<(Vec<f32>, FieldPose, u64)> {
-    let mut history: Vec<(f64, FieldPose)> = Vec::new();
+    let mut history: Vec<(u64, FieldPose)> = Vec::new();
     let mut out = Vec::new();
     for (i, (t, pose)) in track.samples.iter().enumerate() {
         let Some(pose) = pose else { continue };
-        history.push((*t as f64 * 1e-9, *pose));
+        history.push((*t, *pose));
         let progress = track.progress(*t);
         if i % every.max(1) != 0 || !(-0.1..=1.0).contains(&progress) {
             continue;
         }
-        let keep_from = history.partition_point(|(ht, _)| *ht < *t as f64 * 1e-9 - 0.25);
+        let keep_from = history.partition_point(|(ht, _)| *ht + WINDOW_KEPT_NS < *t);
         history.drain(..keep_from);
         if let Some(f) = window_features(&history) {
             out.push((f, *pose, *t));
@@ -331,14 +336,18 @@ mod tests {
         let (m, rad) = back.distance_to(&grasp);
         assert!(m < 1e-6 && rad < 1e-5, "{m} m {rad} rad");
         let pose = |x: f64| FieldPose { translation: [x, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] };
-        let history: Vec<(f64, FieldPose)> =
-            (0..=48).map(|i| (i as f64 / 240.0, pose(0.5 - 0.2 * i as f64 / 240.0))).collect();
+        let history: Vec<(u64, FieldPose)> =
+            (0..=48).map(|i| ((i as f64 / 240.0 * 1e9).round() as u64, pose(0.5 - 0.2 * i as f64 / 240.0))).collect();
         let f = window_features(&history).unwrap();
         assert_eq!(f.len(), WINDOW_INPUTS);
         // Moving at -0.2 m/s: 8 mm in 40 ms, 32 mm in 160 ms.
         // (to the nearest 240 Hz frame: within 1 mm)
         assert!((f[7] + 0.008).abs() < 1e-3 && (f[13] + 0.032).abs() < 1e-3, "{f:?}");
         assert!(window_features(&history[40..]).is_none(), "too short for the 160 ms lag");
+    }
+
+    fn ns(seconds: f64) -> u64 {
+        (seconds * 1e9).round() as u64
     }
 
     #[test]
@@ -349,21 +358,21 @@ mod tests {
             translation: [0.5 - 0.3 * t, 0.1, 0.2 + 0.1 * t],
             rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
         };
-        let at = |hz: f64| {
-            let history: Vec<(f64, FieldPose)> =
-                (0..=hz as usize).map(|i| (i as f64 / hz, pose(i as f64 / hz))).collect();
-            window_features(&history).unwrap()
+        let stream = |hz: f64| -> Vec<(u64, FieldPose)> {
+            (0..=hz as usize).map(|i| (ns(i as f64 / hz), pose(i as f64 / hz))).collect()
         };
-        let reference = at(240.0);
+        let reference = window_features(&stream(240.0)).unwrap();
         for hz in [30.0, 60.0, 100.0, 120.0, 180.0, 360.0, 1000.0] {
-            let f = at(hz);
+            let f = window_features(&stream(hz)).unwrap();
             let off = f.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
             assert!(off < 1e-6, "{hz} Hz: the window differs by {off}");
         }
+        // The same stream a day later gives the same bits (a lock-stepped replay's clock).
+        let later: Vec<(u64, FieldPose)> = stream(240.0).iter().map(|(t, p)| (t + 86_400_123_456_789, *p)).collect();
+        assert_eq!(window_features(&later).unwrap(), reference);
         // A tracking gap at a lag is not bridged.
-        let mut history: Vec<(f64, FieldPose)> =
-            (0..=240).map(|i| (i as f64 / 240.0, pose(i as f64 / 240.0))).collect();
-        history.retain(|(t, _)| !(0.80..0.90).contains(t));
+        let mut history = stream(240.0);
+        history.retain(|(t, _)| !(800_000_000..900_000_000).contains(t));
         assert!(window_features(&history).is_none());
     }
 }

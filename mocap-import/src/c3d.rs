@@ -88,7 +88,7 @@ impl Parameters {
     /// Walks the section's records (`section` starts at file offset `base`).
     pub fn parse(section: &[u8], base: u64, processor: Processor) -> Self {
         let mut out = Parameters { processor: Some(processor), ..Default::default() };
-        let mut groups: BTreeMap<i8, String> = BTreeMap::new();
+        let mut groups: BTreeMap<u8, String> = BTreeMap::new();
         let mut pending: Vec<(i8, String, Parameter)> = Vec::new();
         let mut p = 4usize;
         loop {
@@ -98,7 +98,8 @@ impl Parameters {
                     let offset = base + p as u64;
                     match r.body {
                         RecordBody::Group => {
-                            groups.insert(-r.id, r.name);
+                            // A group's id is negative; -128 has no positive twin, and no parameter names it.
+                            groups.insert(r.id.unsigned_abs(), r.name);
                         }
                         RecordBody::Parameter { kind, dims, data } => {
                             pending.push((r.id, r.name, Parameter { kind, dims, data, offset }));
@@ -116,7 +117,7 @@ impl Parameters {
             }
         }
         for (group, name, parameter) in pending {
-            let group = groups.get(&group).cloned().unwrap_or_else(|| format!("GROUP{group}"));
+            let group = groups.get(&group.unsigned_abs()).cloned().unwrap_or_else(|| format!("GROUP{group}"));
             out.by_name.insert(format!("{group}:{name}"), parameter);
         }
         out
@@ -730,8 +731,18 @@ mod tests {
         section.extend(std::iter::repeat_n(255u8, 40));
         section.resize(512, 0);
         let parameters = Parameters::parse(&section, 512, Processor::Intel);
-        assert!(parameters.damage.as_deref().is_some_and(|d| d.contains("runs past the section")), "{:?}", parameters.damage);
+        assert!(
+            parameters.damage.as_deref().is_some_and(|d| d.contains("runs past the section")),
+            "{:?}",
+            parameters.damage
+        );
         assert!(parameters.get("POINT:USED").is_none());
+        // Also found by the fuzzer: a group of id -128 (its negation overflows an i8).
+        let mut section = vec![0u8, 0x50, 1, 84];
+        section.extend([5, 0x80, b'P', b'O', b'I', b'N', b'T', 3, 0, 0]);
+        section.resize(512, 0);
+        let parameters = Parameters::parse(&section, 512, Processor::Intel);
+        assert!(parameters.damage.is_none() && parameters.by_name.is_empty());
     }
 
     #[test]

@@ -14,7 +14,7 @@ use bus_types::{
     GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, ReachState, SampleFlags, MAX_RUNNER_UPS,
 };
 use grasp_model::end_pose::{self, EndPoseConfig};
-use grasp_model::sequence::{check_object, predict_sequence, window_features, SequenceOutput};
+use grasp_model::sequence::{check_object, predict_sequence, window_features, SequenceOutput, WINDOW_KEPT_NS};
 use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use reach::commit::CommitEvent;
@@ -104,16 +104,13 @@ pub struct GraspPredictor {
     frame: FramePredictor,
     reach: ReachPredictor,
     end_pose: EndPoseConfig,
-    /// The recent hand poses of the current object (capture time s, pose), for the sequence
-    /// head's window; bounded to the last `WINDOW_KEPT_S`.
-    window: Vec<(f64, motion_field::FieldPose)>,
+    /// The recent hand poses of the current object (capture time ns, pose), for the sequence
+    /// head's window; bounded to the last `WINDOW_KEPT_NS`.
+    window: Vec<(u64, motion_field::FieldPose)>,
     window_object: Option<u32>,
     scratch: (Vec<f32>, Vec<f32>),
     pub stats: InferStats,
 }
-
-/// How much hand history the sequence window keeps (s): a little over its longest lag.
-const WINDOW_KEPT_S: f64 = 0.25;
 
 impl GraspPredictor {
     /// The predictor for `model`; refused (with the object named) when a sequence head was
@@ -196,12 +193,11 @@ impl GraspPredictor {
                     self.window.clear();
                     self.window_object = Some(object.object_id);
                 }
-                let t_s = t_ns as f64 * 1e-9;
-                if self.window.last().is_some_and(|(t, _)| *t >= t_s) {
+                if self.window.last().is_some_and(|(t, _)| *t >= t_ns) {
                     self.window.clear(); // time went back: a new stream
                 }
-                self.window.push((t_s, now));
-                let old = self.window.partition_point(|(t, _)| *t < t_s - WINDOW_KEPT_S);
+                self.window.push((t_ns, now));
+                let old = self.window.partition_point(|(t, _)| *t + WINDOW_KEPT_NS < t_ns);
                 self.window.drain(..old);
                 let sequence = window_features(&self.window)
                     .map(|features| predict_sequence(object, head, &features, &now, &self.end_pose, &mut self.scratch))
