@@ -36,7 +36,6 @@ fn annotations(path: &Path) -> Vec<serde_json::Value> {
     recording.messages.iter().filter(|m| m.schema_name == "mpf.TrialAnnotation.v1").map(|m| m.json().unwrap()).collect()
 }
 
-
 /// The truth (annotated), the same session without annotations, and its protocol.
 fn sessions(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     let (truth, raw, protocol) = (dir.join("truth.mcap"), dir.join("raw.mcap"), dir.join("raw.protocol.toml"));

@@ -79,6 +79,14 @@ impl Cells {
     /// Splits `line`; `Err(column)` (1-based) where a quoted cell is not closed.
     pub fn split(&mut self, line: &str) -> Result<(), usize> {
         self.len = 0;
+        if !line.contains('"') {
+            // Most rows: no quotes, each cell a slice.
+            for cell in line.split(',') {
+                let c = self.next_cell();
+                self.cells[c].push_str(cell);
+            }
+            return Ok(());
+        }
         let mut cell = self.next_cell();
         let mut quoted = false;
         let mut chars = line.char_indices().peekable();

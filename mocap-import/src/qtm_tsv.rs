@@ -294,6 +294,28 @@ impl<R: BufRead> TakeReader for QtmTsv<R> {
                 }
             },
         };
+        let parsed = self.parse_row(&row, frame);
+        // The row's buffer is the next line's: a row costs no allocation.
+        self.text = row;
+        parsed
+    }
+
+    fn notes(&self) -> Vec<String> {
+        match self.header.claimed_frames {
+            Some(claimed) if claimed > self.rows => {
+                vec![format!(
+                    "the header promises {claimed} frames, but the file holds {}: imported the {} it holds",
+                    self.rows, self.rows
+                )]
+            }
+            _ => vec![],
+        }
+    }
+}
+
+impl<R: BufRead> QtmTsv<R> {
+    /// One data row into `frame`.
+    fn parse_row(&mut self, row: &str, frame: &mut RawFrame) -> Result<bool, ImportError> {
         let cells: Vec<&str> = row.split('\t').collect();
         let index = self.rows;
         self.rows += 1;
@@ -342,18 +364,6 @@ impl<R: BufRead> TakeReader for QtmTsv<R> {
             frame.bodies.push(sample);
         }
         Ok(true)
-    }
-
-    fn notes(&self) -> Vec<String> {
-        match self.header.claimed_frames {
-            Some(claimed) if claimed > self.rows => {
-                vec![format!(
-                    "the header promises {claimed} frames, but the file holds {}: imported the {} it holds",
-                    self.rows, self.rows
-                )]
-            }
-            _ => vec![],
-        }
     }
 }
 
