@@ -320,16 +320,7 @@ impl<R: Read + Seek> C3dReader<R> {
         let word = if float { 4 } else { 2 };
         let frame_bytes = (point_count * 4 + analog_words) * word;
         let data_offset = (data_block - 1) * BLOCK;
-        // A file with no points and no analog samples has nothing to read per frame.
-        let held = if frame_bytes == 0 { 0 } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
-        if held == 0 || claimed == 0 {
-            return Err(ImportError::byte(
-                file,
-                data_offset,
-                None,
-                format!("no complete frame of {point_count} points in the file (its header claims {claimed} frames)"),
-            ));
-        }
+        let held = frames_held(file, length, data_offset, frame_bytes, point_count, claimed)?;
         let labels = point_labels(&parameters, point_count).map_err(|(name, why)| missing(&name, &why))?;
         let (units, metres) = point_units(&parameters, &mut notes).map_err(|why| missing("POINT:UNITS", &why))?;
         if held < claimed {
@@ -395,6 +386,29 @@ fn read_exact_or(
         std::io::ErrorKind::UnexpectedEof => ImportError::byte(file, offset, None, what.to_string()),
         _ => ImportError::io(file, &e),
     })
+}
+
+/// The whole frames the data holds; a file holding none is refused (before its labels are built:
+/// a header may claim 65535 points).
+fn frames_held(
+    file: &str,
+    length: u64,
+    data_offset: u64,
+    frame_bytes: usize,
+    point_count: usize,
+    claimed: u64,
+) -> Result<u64, ImportError> {
+    // A file with no points and no analog samples has nothing to read per frame.
+    let held = if frame_bytes == 0 { 0 } else { length.saturating_sub(data_offset) / frame_bytes as u64 };
+    if held == 0 || claimed == 0 {
+        return Err(ImportError::byte(
+            file,
+            data_offset,
+            None,
+            format!("no complete frame of {point_count} points in the file (its header claims {claimed} frames)"),
+        ));
+    }
+    Ok(held)
 }
 
 /// `POINT:UNITS` and metres per unit (millimetres, with a note, where the file gives none).
@@ -628,7 +642,7 @@ fn parameter_section(
 mod tests {
     use super::*;
 
-    fn take() -> (Vec<String>, Vec<Vec<Option<[f64; 3]>>>) {
+    fn take() -> (Vec<String>, crate::export::MarkerFrames) {
         let labels: Vec<String> = ["Sub:RWRA", "Sub:RWRB", "Sub:RFIN", "Box1"].map(String::from).to_vec();
         let frames = (0..50)
             .map(|f| {

@@ -74,8 +74,11 @@ pub fn marker_set(bodies: &[String]) -> MarkerSet {
     MarkerSet { body, max_residual_mm: 5.0 }
 }
 
+/// Per frame, every marker's position (metres; `None` where it is not seen).
+pub type MarkerFrames = Vec<Vec<Option<[f64; 3]>>>;
+
 /// Each body's cluster markers in every frame (`None` where the body is untracked).
-pub fn markers_of(frames: &[MocapFrame]) -> (Vec<String>, Vec<Vec<Option<[f64; 3]>>>) {
+pub fn markers_of(frames: &[MocapFrame]) -> (Vec<String>, MarkerFrames) {
     let names = body_names(frames);
     let labels = names.iter().flat_map(|b| (1..=CLUSTER_M.len()).map(move |i| format!("{b}:M{i}"))).collect();
     let markers = frames

@@ -277,9 +277,9 @@ impl Inspector {
 
     fn position(&mut self, p: [f64; 3]) {
         self.axis_samples += 1;
-        for a in 0..3 {
-            self.extent[a] = (self.extent[a].0.min(p[a]), self.extent[a].1.max(p[a]));
-            self.axis_positive[a] += u64::from(p[a] > 0.0);
+        for ((extent, positive), v) in self.extent.iter_mut().zip(&mut self.axis_positive).zip(p) {
+            *extent = (extent.0.min(v), extent.1.max(v));
+            *positive += u64::from(v > 0.0);
         }
     }
 
@@ -422,7 +422,7 @@ mod tests {
             frame.markers = vec![
                 Some([x, 0.0, 0.8]),
                 Some([x + 0.05, 0.0, 0.8]),
-                (i % 50 != 0).then_some([x, 0.04, 0.82]),
+                (!i.is_multiple_of(50)).then_some([x, 0.04, 0.82]),
                 Some([0.0, 0.1 * t, 0.9]),
                 Some([0.0, -0.1 * t, 0.9]),
             ];

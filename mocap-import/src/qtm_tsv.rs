@@ -452,7 +452,7 @@ mod tests {
     fn marker_and_body_exports_read_back_as_written() {
         let labels: Vec<String> = ["hand1", "hand2", "mug 1"].map(String::from).to_vec();
         let frames: Vec<Vec<Option<[f64; 3]>>> = (0..20)
-            .map(|f| (0..3).map(|m| (f != m * 5).then(|| [0.1 * m as f64, 0.002 * f as f64, 0.8])).collect())
+            .map(|f| (0..3).map(|m| (f != m * 5).then_some([0.1 * m as f64, 0.002 * f as f64, 0.8])).collect())
             .collect();
         let mut text = Vec::new();
         write_markers_tsv(&mut text, &labels, &frames, 100.0).unwrap();

@@ -213,7 +213,7 @@ fn tracks_table(what: &str, tracks: &[mocap_import::inspect::Track], report: &Ta
     );
     let mut order: Vec<&mocap_import::inspect::Track> = tracks.iter().collect();
     let shown = if tracks.len() > 30 {
-        order.sort_by(|a, b| a.tracked.cmp(&b.tracked));
+        order.sort_by_key(|t| t.tracked);
         15
     } else {
         tracks.len()
