@@ -8,8 +8,10 @@
 //! speed, the last calm one);
 //! it reaches contact when its speed falls under `contact_fraction` of its peak (or under
 //! `rest_speed`). A reach that has not reached contact after `max_reach_s` has timed out: what
-//! it predicts is no longer a reach's prediction. Speeds are finite differences over a trailing
-//! window of `window` samples. Defaults are the segmenter's thresholds (motion-field
+//! it predicts is no longer a reach's prediction. Speeds are finite differences over the shortest
+//! trailing run of samples that spans `window_s`, so the detector lags the hand by the same time
+//! at any frame rate (a count of samples lagged 40 ms at 100 Hz, and a contact found that late
+//! fell after the true one). Defaults are the segmenter's thresholds (motion-field
 //! `SegmenterOptions`), except the approach, which the causal rule must see within
 //! `min_movement_s`.
 
@@ -29,7 +31,10 @@ pub struct OnsetConfig {
     pub min_travel: f64,
     pub contact_fraction: f64,
     pub max_reach_s: f64,
-    pub window: usize,
+    /// The speed's trailing window (s): the shortest run of recent samples spanning at least
+    /// this long (8 intervals at 240 Hz). After a dropout it still spans this long, with fewer
+    /// samples, never a few milliseconds of jitter.
+    pub window_s: f64,
     /// A tracking gap longer than this (s) restarts the speed estimate.
     pub max_gap_s: f64,
 }
@@ -44,7 +49,7 @@ impl Default for OnsetConfig {
             min_travel: 0.05,
             contact_fraction: 0.05,
             max_reach_s: 3.0,
-            window: 9,
+            window_s: 8.0 / 240.0,
             max_gap_s: 0.2,
         }
     }
@@ -122,7 +127,10 @@ impl OnsetDetector {
             self.recent.clear();
         }
         self.recent.push_back((t_ns, position));
-        while self.recent.len() > self.config.window.max(2) {
+        // Drop the oldest sample while the rest still spans the window (1 us of slack for
+        // capture stamps rounded to the nanosecond).
+        let span_ns = (self.config.window_s * 1e9) as u64;
+        while self.recent.len() > 2 && self.recent.get(1).is_some_and(|(t, _)| t_ns - t + 1_000 >= span_ns) {
             self.recent.pop_front();
         }
         let Some(speed) = self.speed() else { return OnsetEvent::None };
@@ -205,9 +213,13 @@ mod tests {
     /// Rest 0.5 s at 0.5 m from the object, a min-jerk reach of `duration` s to 0.05 m, hold
     /// 0.5 s, a return, rest: positions in the object frame.
     fn trial(duration: f64) -> (Vec<(u64, [f64; 3])>, u64, u64) {
+        trial_at(duration, HZ)
+    }
+
+    fn trial_at(duration: f64, hz: f64) -> (Vec<(u64, [f64; 3])>, u64, u64) {
         let mut out = Vec::new();
         let mut t = 0.0;
-        let step = 1.0 / HZ;
+        let step = 1.0 / hz;
         let ns = |t: f64| (t * 1e9) as u64;
         let min_jerk = |s: f64| 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
         let at = |x: f64| [x, 0.1, 0.0];
@@ -289,7 +301,37 @@ mod tests {
         assert!(events.iter().any(|e| matches!(e, OnsetEvent::ReachStarted { .. })));
         assert!(events.contains(&OnsetEvent::TimedOut));
         assert!(matches!(detector.phase(), Phase::TimedOut { .. }));
-        assert!(detector.recent.len() <= OnsetConfig::default().window);
+        // Bounded: the window's span at this rate (8 intervals at 240 Hz), plus the sample past it.
+        assert!(detector.recent.len() <= 9, "{} samples kept", detector.recent.len());
+    }
+
+    #[test]
+    fn start_and_contact_are_found_at_the_same_time_at_any_frame_rate() {
+        // The speed window is a time: at 100 Hz a 9-sample window lagged 40 ms behind 240 Hz's,
+        // and its contact came after the true one.
+        let found = |hz: f64| {
+            let (samples, start, contact) = trial_at(1.0, hz);
+            let mut detector = OnsetDetector::new(OnsetConfig::default());
+            let (mut found_start, mut found_contact) = (None, None);
+            for (t, p) in &samples {
+                match detector.update(*t, Some(*p)) {
+                    OnsetEvent::ReachStarted { start_ns } => found_start = found_start.or(Some(start_ns)),
+                    OnsetEvent::Contact { contact_ns } => found_contact = found_contact.or(Some(contact_ns)),
+                    _ => {}
+                }
+            }
+            let ms = |a: u64, b: u64| (a as f64 - b as f64) * 1e-6;
+            (ms(found_start.expect("a start"), start), ms(found_contact.expect("a contact"), contact))
+        };
+        let (start_240, contact_240) = found(240.0);
+        for hz in [100.0, 120.0, 180.0, 360.0, 1000.0] {
+            let (start, contact) = found(hz);
+            // Both are found on their own frame grid: one interval of each, and 2 ms for the
+            // window's span, which is rounded up to whole intervals (40 ms at 100 Hz).
+            let tolerance_ms = 1e3 / hz + 1e3 / 240.0 + 2.0;
+            assert!((start - start_240).abs() <= tolerance_ms, "{hz} Hz: start {start} ms vs {start_240} ms");
+            assert!((contact - contact_240).abs() <= tolerance_ms, "{hz} Hz: contact {contact} ms vs {contact_240} ms");
+        }
     }
 
     #[test]

@@ -57,7 +57,7 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.onset.min_travel", o.min_travel, 0.0, 10.0)?;
         check_range("reach.onset.contact_fraction", o.contact_fraction, 0.0, 1.0)?;
         check_range("reach.onset.max_reach_s", o.max_reach_s, 0.01, 600.0)?;
-        check_range("reach.onset.window", o.window as f64, 2.0, 1000.0)?;
+        check_range("reach.onset.window_s", o.window_s, 1e-3, 1.0)?;
         check_range("reach.onset.max_gap_s", o.max_gap_s, 0.0, 60.0)?;
         check_range("reach.replay_s", self.reach.replay_s, 0.0, 10.0)?;
         let e = &self.reach.end_pose;
