@@ -18,6 +18,14 @@ pub struct ImportArgs {
     /// The exports to time (comma-separated; all by default).
     #[arg(long, value_delimiter = ',', value_parser = ["motive-bodies", "motive-markers", "c3d-float", "c3d-integer", "qtm-markers", "qtm-bodies"])]
     pub formats: Vec<String>,
+    /// Another `mpf` binary (a build of the previous commit) to time side by side on the same
+    /// takes: both import each take in turn, `--repeats` times, and the table gives medians and
+    /// the ratio.
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
+    /// Imports of each take per binary; the table gives the median.
+    #[arg(long, default_value_t = 1)]
+    pub repeats: usize,
 }
 
 fn export_of(name: &str) -> Export {
@@ -43,14 +51,14 @@ fn name_of(export: Export) -> &'static str {
 }
 
 fn run_import(
-    bin: &std::path::Path,
+    mpf: &std::path::Path,
     take: &std::path::Path,
     markers: Option<&std::path::Path>,
     out: &std::path::Path,
-) -> anyhow::Result<(f64, u64)> {
+) -> anyhow::Result<(f64, u64, f64)> {
     let _ = std::fs::remove_file(out);
     let mut command = Command::new("/usr/bin/time");
-    command.arg("-v").arg(bin.join("mpf")).arg("import");
+    command.arg("-v").arg(mpf).arg("import");
     if let Some(set) = markers {
         command.arg("--markers").arg(set);
     }
@@ -78,7 +86,8 @@ fn run_import(
         .find_map(|l| l.trim().strip_prefix("Maximum resident set size (kbytes): "))
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    Ok((rate, rss))
+    let recording_mb = std::fs::metadata(out)?.len() as f64 / 1e6;
+    Ok((rate, rss, recording_mb))
 }
 
 pub fn run(args: ImportArgs) -> anyhow::Result<()> {
@@ -95,21 +104,51 @@ pub fn run(args: ImportArgs) -> anyhow::Result<()> {
     };
     let set = args.work_dir.join("take.markers.toml");
     std::fs::write(&set, marker_set(&mocap_import::export::body_names(&frames)).to_toml())?;
-    println!("| take | frames | file MB | import frames/s | peak RSS MiB |\n|---|---|---|---|---|");
+    let mpf = bin.join("mpf");
+    match &args.baseline {
+        None => println!("| take | frames | file MB | import frames/s | peak RSS MiB |\n|---|---|---|---|---|"),
+        Some(_) => println!(
+            "| take | frames | file MB | baseline frames/s | import frames/s | ratio | baseline RSS MiB | peak RSS MiB | baseline recording MB | recording MB |\n|---|---|---|---|---|---|---|---|---|---|"
+        ),
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     for export in exports {
         for (label, n) in [("a tenth", frames.len() / 10), ("whole", frames.len())] {
             let take = args.work_dir.join(format!("take-{n}.{}", export.extension()));
             write_session(&take, &frames[..n], 240.0, export)
                 .with_context(|| format!("cannot write {}", take.display()))?;
             let markers = export.has_markers().then_some(set.as_path());
-            let (rate, rss) = run_import(&bin, &take, markers, &args.work_dir.join("take.mcap"))?;
-            let bytes = std::fs::metadata(&take)?.len();
-            println!(
-                "| {} ({label}) | {n} | {:.0} | {rate:.0} | {:.1} |",
-                name_of(export),
-                bytes as f64 / 1e6,
-                rss as f64 / 1024.0
-            );
+            let out = args.work_dir.join("take.mcap");
+            let (mut rates, mut rss, mut base_rates, mut base_rss) = (vec![], 0, vec![], 0);
+            let (mut recording_mb, mut base_recording_mb) = (0.0, 0.0);
+            for _ in 0..args.repeats.max(1) {
+                if let Some(baseline) = &args.baseline {
+                    let (rate, kb, mb) = run_import(baseline, &take, markers, &out)?;
+                    base_recording_mb = mb;
+                    base_rates.push(rate);
+                    base_rss = base_rss.max(kb);
+                }
+                let (rate, kb, mb) = run_import(&mpf, &take, markers, &out)?;
+                recording_mb = mb;
+                rates.push(rate);
+                rss = rss.max(kb);
+            }
+            let mb = std::fs::metadata(&take)?.len() as f64 / 1e6;
+            let (rate, mib) = (median(rates), rss as f64 / 1024.0);
+            if args.baseline.is_some() {
+                let base = median(base_rates);
+                println!(
+                    "| {} ({label}) | {n} | {mb:.0} | {base:.0} | {rate:.0} | {:.2}x | {:.1} | {mib:.1} | {base_recording_mb:.1} | {recording_mb:.1} |",
+                    name_of(export),
+                    rate / base,
+                    base_rss as f64 / 1024.0
+                );
+            } else {
+                println!("| {} ({label}) | {n} | {mb:.0} | {rate:.0} | {mib:.1} |", name_of(export));
+            }
             let _ = std::fs::remove_file(&take);
         }
     }

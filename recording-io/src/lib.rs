@@ -4,6 +4,7 @@
 //!   views (`/tf` transforms, `PoseInFrame` poses, the predicted grasp as a marker; the Foxglove
 //!   SDK's types, protobuf-encoded) so a file opens in Foxglove's 3D panel.
 //!   Chunks are closed by [`RecordingWriter::flush`] so a killed writer loses only the tail.
+//!   [`BackgroundFrameWriter`] runs one on its own thread for bulk writes (imports).
 //! - [`read_recording`]: every message of a file in order; a truncated file yields its intact
 //!   part together with a [`ReadError`] saying where it broke.
 //! - [`read_session`] / [`stream_session`]: the same over every segment of a recording a
@@ -15,6 +16,7 @@
 //! `publish_time` = capture time, `sequence` = the source frame's sequence number, message
 //! `timestamp` = capture time on every view of one frame.
 
+mod background;
 mod bounded;
 mod mapped;
 mod reader;
@@ -24,6 +26,7 @@ mod segments;
 mod views;
 mod writer;
 
+pub use background::BackgroundFrameWriter;
 pub use mapped::resident_kb;
 pub use reader::{
     file_hash, read_recording, read_recording_bytes, stream_message_bytes, stream_messages, stream_messages_hashed,

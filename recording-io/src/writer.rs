@@ -26,6 +26,9 @@ pub enum WriteError {
 pub struct WriterOptions {
     /// zstd by default; `None` writes uncompressed chunks.
     pub compression: Option<mcap::Compression>,
+    /// The compressor's level: 0 is its default (zstd 3). A bulk import uses zstd 1, which
+    /// compresses our JSON channels about twice as fast for a slightly larger file.
+    pub compression_level: u32,
     /// Chunk size in bytes before a chunk is closed on its own (flushes close it earlier).
     pub chunk_size: u64,
     /// Add Foxglove views (`/tf`, poses) beside our own channels (with the `views` feature,
@@ -39,6 +42,7 @@ impl Default for WriterOptions {
     fn default() -> Self {
         Self {
             compression: Some(mcap::Compression::Zstd),
+            compression_level: 0,
             chunk_size: 256 * 1024,
             foxglove_views: true,
             object_frame: "object".into(),
@@ -77,6 +81,7 @@ impl RecordingWriter {
         let file = File::create(path).map_err(|source| WriteError::Create { path: path.to_path_buf(), source })?;
         let writer = mcap::WriteOptions::new()
             .compression(options.compression)
+            .compression_level(options.compression_level)
             .chunk_size(Some(options.chunk_size))
             .compression_threads(0)
             .profile("")

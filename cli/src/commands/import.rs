@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context};
 use mocap_import::{BodyChoice, Import, MarkerSet, TakeFormat, UpAxis};
-use recording_io::{RecordingWriter, WriterOptions};
+use recording_io::{BackgroundFrameWriter, RecordingWriter, WriterOptions};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -104,27 +104,35 @@ pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let partial = args.out.with_extension("mcap.partial");
-    let mut writer =
-        RecordingWriter::create(&partial, WriterOptions { foxglove_views: !args.no_views, ..Default::default() })?;
+    let writer = RecordingWriter::create(
+        &partial,
+        WriterOptions { foxglove_views: !args.no_views, compression_level: 1, ..Default::default() },
+    )?;
     let progress =
         indicatif::ProgressBar::new(header.claimed_frames.unwrap_or(0)).with_message(format!("importing {name}"));
     let started = std::time::Instant::now();
+    // The take is parsed here while the recording is encoded and compressed on the other core.
+    let mut background = BackgroundFrameWriter::spawn(writer, "rig.mocap");
     let written = (|| -> anyhow::Result<()> {
         while let Some(frame) = take.next_frame()? {
-            writer.write_frame("rig.mocap", &frame, frame.trace.capture_ns)?;
-            if frame.frame_number.is_multiple_of(10_000) {
+            let frame_number = frame.frame_number;
+            background.write(frame)?;
+            if frame_number.is_multiple_of(10_000) {
                 progress.set_position(take.summary().frames);
             }
         }
         Ok(())
     })();
     progress.finish_and_clear();
-    if let Err(e) = written {
-        // Nothing partial is presented as complete: the half-written file goes.
-        drop(writer);
-        let _ = std::fs::remove_file(&partial);
-        return Err(e);
-    }
+    let finished = written.and_then(|()| Ok(background.finish()?));
+    let mut writer = match finished {
+        Ok(writer) => writer,
+        Err(e) => {
+            // Nothing partial is presented as complete: the half-written file goes.
+            let _ = std::fs::remove_file(&partial);
+            return Err(e);
+        }
+    };
     let summary = take.summary();
     let untracked: Vec<String> = summary.untracked.iter().map(|(b, n)| format!("{b}: {n}")).collect();
     let mut record = BTreeMap::from([
