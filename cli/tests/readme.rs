@@ -127,6 +127,23 @@ fn every_readme_command_parses() {
 }
 
 #[test]
+fn every_command_is_one_line_of_mpf_help() {
+    // As cargo and git do: the detail belongs in `mpf <command> --help`.
+    let mut command = mpf::Cli::command();
+    command.build();
+    for sub in command.get_subcommands() {
+        let about = sub.get_about().map(|a| a.to_string()).unwrap_or_default();
+        assert!(!about.is_empty(), "`mpf {}` has no summary", sub.get_name());
+        assert!(
+            !about.contains('\n') && about.len() <= 90,
+            "`mpf {}`'s summary in `mpf --help` is {} characters; keep it to one line: {about}",
+            sub.get_name(),
+            about.len()
+        );
+    }
+}
+
+#[test]
 fn every_help_example_parses() {
     let mut command = mpf::Cli::command();
     command.build();

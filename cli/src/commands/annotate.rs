@@ -9,8 +9,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// Find and label the trials of a recording made without the capture console (a Motive take,
-/// a logger's file, `mpf synth --no-annotations`), writing a copy with a trial annotation for
+/// Find and label the trials of a recording made without the capture console.
+///
+/// For a recording made without the console (a Motive take,
+/// a logger's file, `mpf synth --no-annotations`), writes a copy with a trial annotation for
 /// every labelled reach, which `mpf train` and `mpf eval` read.
 ///
 /// Reaches are found from the hand's speed (the kinematic segmenter's rules: rest under

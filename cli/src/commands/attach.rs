@@ -5,7 +5,9 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::time::Duration;
 
-/// Start extra nodes (another logger, a controller) inside a running pipeline's bus domain,
+/// Start extra nodes (a logger, a controller) inside a running pipeline.
+///
+/// The nodes join the running pipeline's bus domain,
 /// without restarting it. FILE's inputs may read any topic of the run (`node.output`, or `*`).
 /// They get the latest sample at once (topic history) and run until Ctrl-C or the run ends.
 ///

@@ -3,7 +3,9 @@
 use super::PipelineArgs;
 use std::process::ExitCode;
 
-/// Validate a pipeline: unknown fields and kinds, dangling, duplicate or mistyped inputs, and
+/// Validate a pipeline file without running it.
+///
+/// Finds unknown fields and kinds, dangling, duplicate or mistyped inputs, and
 /// each node's config, every problem with file:line:column and the node id.
 ///
 /// Example: mpf check pipelines/demo.toml --set source.config.speed=2

@@ -3,8 +3,10 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-/// List shared-memory files and bus directories left by runs whose launcher died (kill -9,
-/// power loss), and clean dead nodes in live runs. --fix removes the stale files; files of
+/// Find what dead runs left behind (shared memory, bus directories); --fix cleans it.
+///
+/// Lists shared-memory files and bus directories left by runs whose launcher died (kill -9,
+/// power loss), and cleans dead nodes in live runs. --fix removes the stale files; files of
 /// running pipelines are never touched.
 #[derive(Debug, clap::Args)]
 pub struct DoctorArgs {

@@ -13,7 +13,9 @@ use std::fmt::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Evaluate MPFNet and the kNN baseline on a recording: for every combination of protocol,
+/// Score MPFNet and its baselines on a recording (protocols, a trained model, or online).
+///
+/// Evaluates MPFNet and the kNN baseline on a recording: for every combination of protocol,
 /// input, K and noise, train on the protocol's training part and score the held-out part.
 /// Writes `results.md`, `results.csv` and SVG plots into --out-dir.
 ///

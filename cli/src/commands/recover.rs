@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Rewrite the intact part of a damaged recording (a killed logger's file: an unfinished chunk,
+/// Rewrite the intact part of a damaged recording as a complete MCAP file.
+///
+/// Rewrites the intact part of a damaged recording (a killed logger's file: an unfinished chunk,
 /// no summary or footer, which Python `mcap`'s default reader refuses) as a complete MCAP file:
 /// every intact message with its channel and schema, the metadata and attachments, and an
 /// `mpf.recovered` record saying from where. The damaged file is only read.

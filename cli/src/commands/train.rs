@@ -11,7 +11,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Train MPFNet on a recording's motion prior field: one network per object, saved with its
+/// Train MPFNet on a recording and save the model file.
+///
+/// Trains on the recording's motion prior field: one network per object, saved with its
 /// classes, normalisation and training config in one safetensors file.
 ///
 /// Example (the default model):

@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-/// Run a capture session: PIPELINE streams the rig (a live OptiTrack source, or natnet-sim),
+/// Run a capture session: the console asks for each trial and records the reach.
+///
+/// PIPELINE streams the rig (a live OptiTrack source, or natnet-sim),
 /// the console asks for each trial of PROTOCOL in turn ("trial 3 of 40: subject 2, mug, power
 /// grasp"), shows whether the hand and the object are tracked and where the reach is (at
 /// rest, reaching, contact, returning, back at rest), and, once the hand is back at rest,
