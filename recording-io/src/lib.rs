@@ -19,6 +19,7 @@
 mod background;
 mod bounded;
 mod mapped;
+mod prefix_file;
 mod reader;
 mod recover;
 mod segments;

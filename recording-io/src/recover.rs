@@ -1,5 +1,7 @@
-//! `recover`: the intact part of a damaged recording (a killed logger's file: an unfinished
-//! chunk, no summary, no footer) rewritten as a complete MCAP that every reader opens.
+//! `recover`: the intact part of a damaged recording (cut off in the middle of a write, a copy
+//! that stopped short, a killed writer of mpf before 2026-12-20 with its unfinished chunk and no
+//! footer) rewritten as a complete MCAP, with its summary, that every reader opens. A writer
+//! killed today leaves a complete file (`prefix_file`) that needs none of this.
 
 use crate::reader::ReadError;
 use std::collections::{BTreeMap, HashMap};
@@ -193,7 +195,14 @@ mod tests {
                 writer.flush().unwrap(); // what a killed logger's last flush left
             }
         }
-        std::mem::forget(writer); // killed: the open chunk, the summary and the footer are lost
+        std::mem::forget(writer); // killed: the open chunk and the summary are lost
+                                  // A killed writer's file is complete up to its last flush; what it cannot survive is a
+                                  // kill in the middle of writing (here: the last 100 bytes never reached the disk).
+        let complete = read_recording(&damaged, |_| true).unwrap();
+        assert!(complete.damage.is_none(), "{:?}", complete.damage);
+        let cut = std::fs::OpenOptions::new().write(true).open(&damaged).unwrap();
+        cut.set_len(std::fs::metadata(&damaged).unwrap().len() - 100).unwrap();
+        drop(cut);
         let before = read_recording(&damaged, |_| true).unwrap();
         assert!(before.damage.is_some());
         let out = dir.join("recovered.mcap");

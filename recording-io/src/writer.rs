@@ -1,13 +1,13 @@
 //! Writing recordings: our channels, Foxglove views, metadata, bounded loss on a crash.
 
 use crate::mcap_topic;
+use crate::prefix_file::PrefixFile;
 #[cfg(feature = "views")]
 use crate::views::views_of;
 use bus_types::{BusJson, MocapFrame, TopicType, TraceHeader};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// A recording could not be written.
@@ -20,6 +20,9 @@ pub enum WriteError {
     #[error("recording {path} was already finished")]
     Finished { path: PathBuf },
 }
+
+/// Closed chunks kept in memory before they are written out, when nothing flushes.
+const COMMIT_BYTES: usize = 1 << 20;
 
 /// How a recording is written.
 #[derive(Debug, Clone)]
@@ -60,7 +63,9 @@ struct Encoding<'a> {
 
 /// An MCAP file being written.
 pub struct RecordingWriter {
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    writer: Option<mcap::Writer<PrefixFile>>,
+    /// The file's end that commits whole records: the file is a valid MCAP at every moment.
+    file: PrefixFile,
     path: PathBuf,
     options: WriterOptions,
     schemas: HashMap<String, u16>,
@@ -79,17 +84,23 @@ impl RecordingWriter {
     /// Creates (or truncates) `path`.
     pub fn create(path: &Path, options: WriterOptions) -> Result<Self, WriteError> {
         let file = File::create(path).map_err(|source| WriteError::Create { path: path.to_path_buf(), source })?;
+        let file = PrefixFile::new(file);
+        // Seeking off: the mcap crate builds each chunk in memory and writes it whole.
         let writer = mcap::WriteOptions::new()
+            .disable_seeking(true)
             .compression(options.compression)
             .compression_level(options.compression_level)
             .chunk_size(Some(options.chunk_size))
             .compression_threads(0)
             .profile("")
             .library(concat!("mpf ", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
+            .create(file.clone())
             .map_err(|source| WriteError::Mcap { path: path.to_path_buf(), source })?;
+        // From the start the file is a complete (empty) recording.
+        file.commit().map_err(|e| WriteError::Mcap { path: path.to_path_buf(), source: mcap::McapError::Io(e) })?;
         Ok(Self {
             writer: Some(writer),
+            file,
             path: path.to_path_buf(),
             options,
             schemas: HashMap::new(),
@@ -106,8 +117,18 @@ impl RecordingWriter {
         WriteError::Mcap { path: self.path.clone(), source }
     }
 
-    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, WriteError> {
+    fn writer(&mut self) -> Result<&mut mcap::Writer<PrefixFile>, WriteError> {
         self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })
+    }
+
+    /// After a record: chunks the mcap writer closed on its own reach the file once they add up
+    /// to `COMMIT_BYTES` (a bulk writer that never flushes still writes as it goes, in bounded
+    /// memory).
+    fn commit_if_large(&mut self) -> Result<(), WriteError> {
+        if self.file.pending_len() >= COMMIT_BYTES {
+            self.file.commit().map_err(|e| self.mcap_err(mcap::McapError::Io(e)))?;
+        }
+        Ok(())
     }
 
     /// A JSON channel (ours) with its JSON schema.
@@ -169,7 +190,7 @@ impl RecordingWriter {
         let written = writer.write_to_known_channel(&header, &self.scratch);
         written.map_err(|e| self.mcap_err(e))?;
         self.messages_written += 1;
-        Ok(())
+        self.commit_if_large()
     }
 
     /// Writes one JSON message on `topic`, registering the channel and schema on first use.
@@ -194,7 +215,7 @@ impl RecordingWriter {
         };
         self.writer()?.write_to_known_channel(&header, &data).map_err(|e| self.mcap_err(e))?;
         self.messages_written += 1;
-        Ok(())
+        self.commit_if_large()
     }
 
     /// Writes a bus sample on its own channel, then its Foxglove views.
@@ -300,7 +321,8 @@ impl RecordingWriter {
     /// Writes a metadata record (name -> string map).
     pub fn write_metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), WriteError> {
         let metadata = Metadata { name: name.to_string(), metadata: entries };
-        self.writer()?.write_metadata(&metadata).map_err(|e| self.mcap_err(e))
+        self.writer()?.write_metadata(&metadata).map_err(|e| self.mcap_err(e))?;
+        self.commit_if_large()
     }
 
     /// Writes an attachment (a file carried inside the recording: a run's summary, a plot).
@@ -312,13 +334,16 @@ impl RecordingWriter {
             media_type: media_type.to_string(),
             data: std::borrow::Cow::Borrowed(data),
         };
-        self.writer()?.attach(&attachment).map_err(|e| self.mcap_err(e))
+        self.writer()?.attach(&attachment).map_err(|e| self.mcap_err(e))?;
+        self.commit_if_large()
     }
 
-    /// Closes the open chunk and flushes it to disk, so a crash after this loses nothing
-    /// written before it.
+    /// Closes the open chunk and writes it to the file, which is then a complete recording of
+    /// everything written so far: a crash after this loses nothing written before it, and the
+    /// file opens as it is.
     pub fn flush(&mut self) -> Result<(), WriteError> {
-        self.writer()?.flush().map_err(|e| self.mcap_err(e))
+        self.writer()?.flush().map_err(|e| self.mcap_err(e))?;
+        self.file.commit().map_err(|e| self.mcap_err(mcap::McapError::Io(e)))
     }
 
     /// How many messages (own channels and views) were written.
@@ -336,8 +361,69 @@ impl RecordingWriter {
         let path = self.path.clone();
         let mut writer = self.writer.take().ok_or(WriteError::Finished { path: path.clone() })?;
         writer.finish().map_err(|source| WriteError::Mcap { path: path.clone(), source })?;
-        let mut inner = writer.into_inner();
-        std::io::Write::flush(&mut inner).map_err(|e| WriteError::Mcap { path, source: mcap::McapError::Io(e) })?;
+        drop(writer.into_inner());
+        self.file.commit_final().map_err(|e| WriteError::Mcap { path, source: mcap::McapError::Io(e) })?;
         Ok(self.messages_written)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::read_recording;
+    use bus_types::{BusJson, TraceHeader};
+
+    fn frame_json(seq: u64) -> serde_json::Value {
+        MocapFrame { trace: TraceHeader::new(seq, 1000 + seq), ..Default::default() }.to_json()
+    }
+
+    #[test]
+    fn a_killed_writers_file_is_a_complete_recording_up_to_its_last_flush() {
+        let dir = std::env::temp_dir().join(format!("mpf-prefix-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("killed.mcap");
+        let mut writer = RecordingWriter::create(&path, WriterOptions::default()).unwrap();
+        let empty = read_recording(&path, |_| true).unwrap();
+        assert!(empty.damage.is_none() && empty.messages.is_empty(), "complete from the start");
+        writer.write_metadata("mpf.run", BTreeMap::from([("run_id".into(), "k".into())])).unwrap();
+        for seq in 0..100u64 {
+            writer.write_sample("source.mocap", TopicType::MocapFrame, &frame_json(seq), 2000 + seq).unwrap();
+            if seq == 59 {
+                writer.flush().unwrap();
+            }
+        }
+        std::mem::forget(writer); // killed: nothing after the flush reaches the file
+        let killed = read_recording(&path, |_| true).unwrap();
+        assert!(killed.damage.is_none(), "{:?}", killed.damage);
+        assert_eq!(killed.messages.iter().filter(|m| m.topic == "/source/mocap").count(), 60);
+        assert_eq!(killed.metadata["mpf.run"]["run_id"], "k");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_writer_that_never_flushes_writes_as_it_goes_and_finishes_with_a_summary() {
+        let dir = std::env::temp_dir().join(format!("mpf-prefix-bulk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bulk.mcap");
+        let options = WriterOptions { foxglove_views: false, compression: None, ..Default::default() };
+        let mut writer = RecordingWriter::create(&path, options).unwrap();
+        let mut seq = 0;
+        // Past COMMIT_BYTES of closed chunks, without a flush: they are on disk already.
+        while std::fs::metadata(&path).unwrap().len() < COMMIT_BYTES as u64 {
+            writer.write_sample("source.mocap", TopicType::MocapFrame, &frame_json(seq), 2000 + seq).unwrap();
+            seq += 1;
+            assert!(seq < 100_000, "nothing was written out");
+        }
+        assert!(writer.file.pending_len() < COMMIT_BYTES);
+        let midway = read_recording(&path, |_| true).unwrap();
+        assert!(midway.damage.is_none() && !midway.messages.is_empty());
+        writer.finish().unwrap();
+        let done = read_recording(&path, |_| true).unwrap();
+        assert!(done.damage.is_none());
+        assert_eq!(done.messages.len() as u64, seq);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::read::Summary::read(&bytes).unwrap().expect("a finished file has its summary");
+        assert_eq!(summary.stats.map(|s| s.message_count), Some(seq));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -4,7 +4,10 @@ Checks: the summary is present, message counts per topic, every mpf message vali
 the JSON schema embedded in its channel, and every Foxglove view decodes with the protobuf schema
 its channel carries (the Foxglove SDK's own), as the Foxglove app reads it.
 
-Usage: check_mcap.py FILE [--expect-topic TOPIC --expect-count N]
+With --no-summary the file may have none (a writer killed with SIGKILL leaves a complete file
+without one): its messages are read with the same default reader, from the data section.
+
+Usage: check_mcap.py FILE [--no-summary] [--expect-topic TOPIC --expect-count N]
 """
 
 import argparse
@@ -22,13 +25,17 @@ def main() -> int:
     parser.add_argument("file")
     parser.add_argument("--expect-topic")
     parser.add_argument("--expect-count", type=int)
+    parser.add_argument("--no-summary", action="store_true")
     args = parser.parse_args()
 
     with open(args.file, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        if summary is None:
+        if summary is None and not args.no_summary:
             print(f"{args.file}: no summary section", file=sys.stderr)
+            return 1
+        if summary is not None and args.no_summary:
+            print(f"{args.file}: a summary section where none was expected", file=sys.stderr)
             return 1
         counts = {}
         validators = {}
@@ -55,9 +62,12 @@ def main() -> int:
             if errors:
                 print(f"{channel.topic} ({schema.name}): {errors[0].message}", file=sys.stderr)
                 return 1
-    stats = summary.statistics
-    print(f"{args.file}: {stats.message_count} messages, {len(summary.channels)} channels; per topic: {counts}")
-    if stats.message_count != sum(counts.values()):
+    if summary is None:
+        print(f"{args.file}: no summary, {sum(counts.values())} messages; per topic: {counts}")
+    stats = summary.statistics if summary is not None else None
+    if stats is not None:
+        print(f"{args.file}: {stats.message_count} messages, {len(summary.channels)} channels; per topic: {counts}")
+    if stats is not None and stats.message_count != sum(counts.values()):
         print("summary message count disagrees with the messages read", file=sys.stderr)
         return 1
     if args.expect_topic is not None:

@@ -221,3 +221,16 @@ pub fn processes_with(needle: &str) -> Vec<u32> {
     }
     pids
 }
+
+/// Runs `tests/python/check_mcap.py` on a file; fails with set-up advice if Python lacks the
+/// packages (`pip install -r tests/python/requirements.txt`).
+pub fn python_check(file: &std::path::Path, args: &[&str]) {
+    let script = workspace_root().join("tests/python/check_mcap.py");
+    let out = std::process::Command::new("python3").arg(&script).arg(file).args(args).output().expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "python check failed (install its packages with `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -173,7 +173,7 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
     }
     let out = run.wait(Duration::from_secs(60));
     assert!(out.status.success(), "{}\n{}", stdout_of(&out), String::from_utf8_lossy(&out.stderr));
-    // The first segment is kept (its intact part: flushed every 200 ms), the restart wrote the next.
+    // The first segment is kept (everything to its last flush, every 200 ms), the restart wrote the next.
     let second = scratch.path.join("out-1.mcap");
     let first = recording_io::read_recording(&output, |_| true).unwrap();
     let later = recording_io::read_recording(&second, |_| true).expect("the restarted logger's segment");
@@ -192,7 +192,10 @@ fn kill_9_of_the_logger_keeps_what_it_wrote_and_counts_what_it_missed() {
         lost,
         "the restarted logger counts exactly the frames no segment holds"
     );
-    // The killed segment, recovered into a complete file the standard readers open.
+    // The killed segment opens as it is (no summary: the logger never finished it), in our
+    // reader and in Python's `mcap`; `mpf recover` still rewrites it with a summary.
+    assert!(first.damage.is_none(), "{:?}", first.damage);
+    python_check(&output, &["--no-summary", "--expect-topic", "/source/mocap", "--expect-count", &a.len().to_string()]);
     let recovered = scratch.path.join("out.recovered.mcap");
     let out = mpf(&scratch.path.join("runs")).args(["recover"]).arg(&output).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -364,19 +367,6 @@ fn sigint_drains_in_order_and_leaves_a_complete_mcap() {
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
     // The Python `mcap` package reads it, summary included (and the views validate).
     python_check(&output, &["--expect-topic", "/source/mocap", "--expect-count", &source.len().to_string()]);
-}
-
-/// Runs `tests/python/check_mcap.py` on a file; fails with set-up advice if Python lacks the
-/// packages (`pip install -r tests/python/requirements.txt`).
-fn python_check(file: &std::path::Path, args: &[&str]) {
-    let script = workspace_root().join("tests/python/check_mcap.py");
-    let out = std::process::Command::new("python3").arg(&script).arg(file).args(args).output().expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python check failed (install its packages with `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Fault injection: the demo graph with every node kind killed in turn (SIGKILL), the logger
 //! included. From the recording alone: every sample lost is counted, exactly, and nothing the
-//! logger had flushed before its own crash is gone.
+//! logger had flushed before its own crash is gone, and the killed logger's file opens as it
+//! is, in our reader and in Python's `mcap`.
 
 use mpf_integration_tests::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -67,8 +68,12 @@ fn every_node_kind_killed_in_turn_loses_nothing_uncounted() {
         assert_eq!(line.split_whitespace().nth(1), Some("1"), "`{node}` restarted once: {stdout}");
     }
 
-    // The killed logger's segment: its intact part reaches to within a flush of the kill.
+    // The killed logger's segment: a complete file, as it is, holding everything to within a
+    // flush of the kill. Python's `mcap` default reader opens it without `mpf recover`.
     let first = recording_io::read_recording(&output, |_| true).unwrap();
+    assert!(first.damage.is_none(), "the killed segment is complete: {:?}", first.damage);
+    let mocap = count_on(&first, "/source/mocap").to_string();
+    python_check(&output, &["--no-summary", "--expect-topic", "/source/mocap", "--expect-count", &mocap]);
     let second = recording_io::read_recording(&scratch.path.join("out-1.mcap"), |_| true)
         .expect("the restarted logger wrote the next segment");
     assert!(second.damage.is_none(), "the last segment is complete");

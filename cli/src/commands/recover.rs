@@ -5,8 +5,9 @@ use std::process::ExitCode;
 
 /// Rewrite the intact part of a damaged recording as a complete MCAP file.
 ///
-/// Rewrites the intact part of a damaged recording (a killed logger's file: an unfinished chunk,
-/// no summary or footer, which Python `mcap`'s default reader refuses) as a complete MCAP file:
+/// Rewrites the intact part of a damaged recording (cut off mid-write, a copy that stopped
+/// short, or a killed logger's file from mpf before 2026-12-20: an unfinished chunk and no
+/// footer, which Python `mcap`'s default reader refuses) as a complete MCAP file with a summary:
 /// every intact message with its channel and schema, the metadata and attachments, and an
 /// `mpf.recovered` record saying from where. The damaged file is only read.
 ///
