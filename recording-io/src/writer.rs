@@ -367,6 +367,18 @@ impl RecordingWriter {
     }
 }
 
+impl Drop for RecordingWriter {
+    /// Dropped without `finish` (an error on the way out): the file still gets everything
+    /// written and its summary, as a finished one would; errors here have no one to go to.
+    fn drop(&mut self) {
+        if let Some(mut writer) = self.writer.take() {
+            let _ = writer.finish();
+            drop(writer.into_inner());
+            let _ = self.file.commit_final();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -398,6 +410,20 @@ mod tests {
         assert_eq!(killed.messages.iter().filter(|m| m.topic == "/source/mocap").count(), 60);
         assert_eq!(killed.metadata["mpf.run"]["run_id"], "k");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_writer_dropped_without_finish_still_leaves_every_message_and_the_summary() {
+        let path = std::env::temp_dir().join(format!("mpf-prefix-drop-{}.mcap", std::process::id()));
+        let mut writer = RecordingWriter::create(&path, WriterOptions::default()).unwrap();
+        for seq in 0..50u64 {
+            writer.write_sample("source.mocap", TopicType::MocapFrame, &frame_json(seq), 2000 + seq).unwrap();
+        }
+        drop(writer);
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(mcap::read::Summary::read(&bytes).unwrap().is_some());
+        assert_eq!(read_recording(&path, |t| t == "/source/mocap").unwrap().messages.len(), 50);
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]
