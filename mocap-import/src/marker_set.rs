@@ -243,8 +243,18 @@ impl BodySolver {
 
 /// The one marker `pattern` names: itself, or the one marker its glob matches.
 fn choose_marker(pattern: &str, markers: &[String]) -> Result<usize, String> {
-    if let Some(exact) = markers.iter().position(|m| m == pattern) {
-        return Ok(exact);
+    let exact: Vec<usize> = (0..markers.len()).filter(|&i| markers[i] == pattern).collect();
+    match exact.as_slice() {
+        [one] => return Ok(*one),
+        [] => {}
+        // Two columns of one name: either could be the body's; choosing one would be a guess.
+        several => {
+            return Err(format!(
+                "the take has {} markers named `{pattern}` (marker columns {}); rename them in the export",
+                several.len(),
+                several.iter().map(|i| (i + 1).to_string()).collect::<Vec<_>>().join(", ")
+            ))
+        }
     }
     let glob = wildmatch::WildMatch::new(pattern);
     let matches: Vec<usize> = (0..markers.len()).filter(|&i| glob.matches(&markers[i])).collect();
@@ -265,6 +275,15 @@ fn choose_marker(pattern: &str, markers: &[String]) -> Result<usize, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_name_two_markers_of_the_take_share_is_refused_not_guessed() {
+        // Found by the QTM TSV fuzz target: a header naming `hand:M2` twice.
+        let markers: Vec<String> = ["hand:M1", "hand:M2", "hand:M2", "hand:M3"].map(String::from).to_vec();
+        let err = choose_marker("hand:M2", &markers).unwrap_err();
+        assert!(err.contains("2 markers named `hand:M2`") && err.contains("columns 2, 3"), "{err}");
+        assert_eq!(choose_marker("hand:M3", &markers), Ok(3));
+    }
 
     #[test]
     fn kabsch_recovers_a_pose_and_refuses_too_few_markers() {

@@ -25,9 +25,25 @@ pub fn take_bytes(data: &[u8], seed: &[u8]) -> Vec<u8> {
 
 pub fn check(reader: &mut dyn TakeReader) {
     let header = reader.header().clone();
-    let mut solver = (header.markers.len() >= 3).then(|| {
+    // A body of the take's first three names that no other marker shares (a name two markers
+    // share is refused by the solver, as it must be: that refusal is checked, not skipped).
+    let unique: Vec<String> = header
+        .markers
+        .iter()
+        .filter(|m| header.markers.iter().filter(|n| n == m).count() == 1)
+        .take(3)
+        .cloned()
+        .collect();
+    if let Some(shared) = header.markers.iter().find(|m| header.markers.iter().filter(|n| n == m).count() > 1) {
         let set = MarkerSet {
-            body: [("b".to_string(), BodyMarkers { markers: header.markers[..3].to_vec(), local_mm: vec![] })].into(),
+            body: [("b".to_string(), BodyMarkers { markers: vec![shared.clone(); 3], local_mm: vec![] })].into(),
+            max_residual_mm: 5.0,
+        };
+        assert!(BodySolver::resolve(&set, &header.markers, "fuzz").is_err(), "a shared name is refused");
+    }
+    let mut solver = (unique.len() == 3).then(|| {
+        let set = MarkerSet {
+            body: [("b".to_string(), BodyMarkers { markers: unique, local_mm: vec![] })].into(),
             max_residual_mm: 5.0,
         };
         BodySolver::resolve(&set, &header.markers, "fuzz").expect("names taken from the take resolve")
