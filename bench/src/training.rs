@@ -214,9 +214,9 @@ fn print_header(args: &TrainingArgs, objects: usize) {
 pub fn run(args: TrainingArgs) -> anyhow::Result<()> {
     let catalogue = object_catalogue::Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", args.data.display()));
-    let dataset = mpf::dataset::load_field(&args.data, &FieldOptions::default(), &bar)?;
+    let dataset = evaluation::dataset::load_field(&args.data, &FieldOptions::default(), &bar)?;
     bar.finish_and_clear();
-    let groups = mpf::dataset::by_object(&dataset.points, &catalogue, &args.objects)?;
+    let groups = evaluation::dataset::by_object(&dataset.points, &catalogue, &args.objects)?;
     let config = TrainConfig {
         hidden: args.hidden.clone(),
         batch_size: args.batch_size,

@@ -2,8 +2,6 @@
 //! of a library crate.
 
 pub mod commands;
-pub mod dataset;
-pub mod experiment;
 mod kinds;
 
 pub use commands::{execute, Cli};

@@ -52,7 +52,8 @@ fn a_model_trained_on_a_tiny_field_classifies_its_own_training_points() {
     assert_eq!(mug.classes(), 12, "3 pre-shapes x 4 grasps, one class each at K = 100");
     assert!(model.dataset_hash.starts_with("fnv1a64:"));
     // Rebuild the same field and classify every training point.
-    let dataset = mpf::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
+    let dataset =
+        evaluation::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
     let points: Vec<&motion_field::FieldPoint> = dataset.points.iter().collect();
     let predicted = grasp_model::predict_classes(mug, &points, model.input);
     let correct_preshape = points.iter().zip(&predicted).filter(|(p, c)| mug.class_preshape[**c] == p.preshape).count();
@@ -183,7 +184,8 @@ fn a_sequence_head_trained_on_a_tiny_session_predicts_its_own_reaches() {
     let model = ModelFile::load(&model_path).unwrap();
     let mug = model.object(13).unwrap();
     let head = mug.sequence.as_ref().expect("the file holds the sequence head");
-    let dataset = mpf::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
+    let dataset =
+        evaluation::dataset::load_field(&data, &FieldOptions::default(), &indicatif::ProgressBar::hidden()).unwrap();
     let (mut right, mut scored, mut late_error_m, mut late) = (0, 0, 0.0, 0);
     let mut ttc_error_s = 0.0;
     let mut scratch = (Vec::new(), Vec::new());

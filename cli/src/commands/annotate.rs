@@ -1,9 +1,9 @@
 //! `mpf annotate`: a recording's trials found from kinematics and labelled from its protocol.
 
-use super::plot::{line_chart, Series};
 use anyhow::{bail, Context};
 use bus_types::{BusJson, MocapFrame, Pose, TopicType, TrialAnnotation};
 use capture_protocol::{annotate, AnnotateOptions, Annotated, Frames, Protocol, SessionTrack};
+use evaluation::plot::{line_chart, Series};
 use recording_io::{RecordingWriter, WriterOptions};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,10 +1,10 @@
 //! `mpf eval`: MPFNet beside kNN under the point, trial and subject protocols.
 
-use super::plot::{line_chart, Series};
 use super::train::{InputChoice, ModelArgs, NoiseChoice};
-use crate::dataset::{by_object, data_label, load_fields};
-use crate::experiment::{combine, run_object, ExperimentConfig};
 use anyhow::Context;
+use evaluation::dataset::{by_object, data_label, load_fields};
+use evaluation::experiment::{combine, run_object, ExperimentConfig};
+use evaluation::plot::{line_chart, Series};
 use motion_field::eval::{Evaluation, Protocol};
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::InputKind;
@@ -207,7 +207,7 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
 
 /// The folds of each protocol asked for: one for `point` and `trial`, one per subject (left
 /// out in turn) for `subject`.
-fn protocol_folds(choices: &[ProtocolChoice], dataset: &crate::dataset::Dataset) -> Vec<Vec<Protocol>> {
+fn protocol_folds(choices: &[ProtocolChoice], dataset: &evaluation::dataset::Dataset) -> Vec<Vec<Protocol>> {
     let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
     choices
         .iter()
@@ -230,7 +230,7 @@ struct Configuration<'a> {
 /// Trains and scores every object of every fold of one configuration: its row.
 fn run_configuration(
     args: &EvalArgs,
-    dataset: &crate::dataset::Dataset,
+    dataset: &evaluation::dataset::Dataset,
     groups: &std::collections::BTreeMap<u32, Vec<&motion_field::FieldPoint>>,
     configuration: &Configuration,
     progress: &indicatif::ProgressBar,
@@ -293,13 +293,13 @@ fn run_configuration(
 /// `mpf eval --model`: the model file's answers along every reach of the recording.
 fn score_model_file(
     args: &EvalArgs,
-    dataset: &crate::dataset::Dataset,
+    dataset: &evaluation::dataset::Dataset,
     groups: &std::collections::BTreeMap<u32, Vec<&motion_field::FieldPoint>>,
     model_file: &std::path::Path,
 ) -> anyhow::Result<ExitCode> {
     let model = mpfnet::checkpoint::ModelFile::load(model_file)
         .with_context(|| format!("mpf eval cannot use {}; train one with `mpf train`", model_file.display()))?;
-    let reach = crate::experiment::score_model(
+    let reach = evaluation::experiment::score_model(
         &model,
         groups.keys().copied(),
         &dataset.tracks,
@@ -308,7 +308,7 @@ fn score_model_file(
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", model_file.display()))?;
     std::fs::create_dir_all(&args.out_dir)?;
-    let row = super::reach_report::ReachRow {
+    let row = evaluation::reach_report::ReachRow {
         label: format!("model {} on {}", model_file.display(), data_label(&args.data)),
         stem: "reach_model".into(),
         eval: &reach,
@@ -322,7 +322,7 @@ fn score_model_file(
         dataset.trials,
         args.score_every
     );
-    md.push_str(&super::reach_report::write(&args.out_dir, &[row], args.score_every as usize)?);
+    md.push_str(&evaluation::reach_report::write(&args.out_dir, &[row], args.score_every as usize)?);
     std::fs::write(args.out_dir.join("reach.md"), &md)?;
     print!("{md}");
     println!("written to {}", args.out_dir.display());
@@ -341,7 +341,7 @@ struct ReportHeader {
 }
 
 impl ReportHeader {
-    fn new(args: &EvalArgs, dataset: &crate::dataset::Dataset, objects: usize) -> Self {
+    fn new(args: &EvalArgs, dataset: &evaluation::dataset::Dataset, objects: usize) -> Self {
         Self {
             out_dir: args.out_dir.clone(),
             intro: format!(
@@ -368,16 +368,16 @@ fn write_report(header: &ReportHeader, rows: &[Row], partial: bool) -> anyhow::R
     std::fs::create_dir_all(&header.out_dir)?;
     let md = results_markdown(header, rows, partial);
     write_plots(&header.out_dir, rows, header.several_ks)?;
-    let reach_rows: Vec<super::reach_report::ReachRow> = rows
+    let reach_rows: Vec<evaluation::reach_report::ReachRow> = rows
         .iter()
-        .map(|r| super::reach_report::ReachRow {
+        .map(|r| evaluation::reach_report::ReachRow {
             label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
             stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
             sequence_seconds: r.sequence_seconds,
             eval: &r.reach,
         })
         .collect();
-    super::reach_report::write(&header.out_dir, &reach_rows, header.score_every)?;
+    evaluation::reach_report::write(&header.out_dir, &reach_rows, header.score_every)?;
     std::fs::write(header.out_dir.join("results.md"), &md)?;
     std::fs::write(header.out_dir.join("results.csv"), results_csv(rows))?;
     Ok(md)

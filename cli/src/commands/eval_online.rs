@@ -5,10 +5,10 @@
 //! differently, an estimator's noise.
 
 use super::eval::EvalArgs;
-use super::plot::{line_chart, Series};
 use super::PipelineArgs;
-use crate::dataset::{by_object, load_fields};
 use anyhow::{bail, Context};
+use evaluation::dataset::{by_object, load_fields};
+use evaluation::plot::{line_chart, Series};
 use mpf_online_eval::OnlineScores;
 use object_catalogue::Catalogue;
 use reach::score::{CommitScore, MethodScore};
@@ -345,13 +345,13 @@ pub fn execute(args: &EvalArgs, session: &Path, run_root: &Path) -> anyhow::Resu
         offline: &offline.scores,
     };
     let (md, agree) = report.markdown();
-    let row = super::reach_report::ReachRow {
+    let row = evaluation::reach_report::ReachRow {
         label: format!("model {} on {}, offline", infer_config.model.display(), session.display()),
         stem: "reach_offline".into(),
         eval: &offline.scores,
         sequence_seconds: 0.0,
     };
-    super::reach_report::write(&args.out_dir, &[row], 1)?;
+    evaluation::reach_report::write(&args.out_dir, &[row], 1)?;
     std::fs::write(args.out_dir.join("online.md"), &md)?;
     std::fs::write(args.out_dir.join(PLOT_FILE), report.plot())?;
     std::fs::write(args.out_dir.join("online.json"), serde_json::to_vec_pretty(&online)?)?;
@@ -387,7 +387,7 @@ fn replay_pipeline(
 
 /// The session's reaches scored offline by the model the graph runs.
 struct Offline {
-    dataset: crate::dataset::Dataset,
+    dataset: evaluation::dataset::Dataset,
     sequence_head: bool,
     scores: grasp_model::ReachEvaluation,
 }
@@ -405,7 +405,7 @@ fn score_offline(args: &EvalArgs, session: &Path, infer_config: &mpf_mpfnet_infe
         indicatif::ProgressBar::new_spinner().with_message("scoring the model offline, every frame of every reach");
     bar.enable_steady_tick(Duration::from_millis(200));
     let scores =
-        crate::experiment::score_model(&model, groups.keys().copied(), &dataset.tracks, &infer_config.reach, 1)
+        evaluation::experiment::score_model(&model, groups.keys().copied(), &dataset.tracks, &infer_config.reach, 1)
             .map_err(|e| anyhow::anyhow!("{}: {e}", infer_config.model.display()))?;
     bar.finish_and_clear();
     Ok(Offline { dataset, sequence_head, scores })

@@ -1,8 +1,8 @@
 //! `mpf inspect`: what a take or a recording holds, before anything is imported or trained.
 
-use super::plot::{line_chart, Series};
 use anyhow::Context;
 use bus_types::{BusJson, MocapFrame, TopicType};
+use evaluation::plot::{line_chart, Series};
 use mocap_import::{BodySample, InspectOptions, Inspector, RawFrame, TakeFormat, TakeHeader, TakeReport, UpAxis};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
-use crate::dataset::{by_object, data_label, load_fields};
+use evaluation::dataset::{by_object, data_label, load_fields};
 use grasp_model::fit_object;
 use motion_field::augment::NoiseOptions;
 use motion_field::{FieldOptions, PoseMetric};
@@ -136,7 +136,7 @@ struct ObjectToTrain<'a> {
 /// Fits one object's MPFNet (and, with `--sequence`, its sequence head on the object's reaches).
 fn train_object(
     args: &TrainArgs,
-    dataset: &crate::dataset::Dataset,
+    dataset: &evaluation::dataset::Dataset,
     object: &ObjectToTrain,
     noise: Option<&NoiseOptions>,
     config: &TrainConfig,
@@ -180,7 +180,7 @@ fn model_file(
     catalogue: &Catalogue,
     objects: Vec<mpfnet::checkpoint::ObjectModel>,
     config: TrainConfig,
-    dataset: &crate::dataset::Dataset,
+    dataset: &evaluation::dataset::Dataset,
 ) -> ModelFile {
     let mut file = ModelFile {
         input: args.input.kind(),

@@ -1,7 +1,7 @@
 //! The along-the-reach part of `mpf eval`: every method scored frame by frame on the held-out
 //! reaches (`reach.md`, `reach.csv`, plots), as the live graph would predict.
 
-use super::plot::{line_chart, Series};
+use crate::plot::{line_chart, Series};
 use grasp_model::{ReachEvaluation, METHODS};
 use reach::score::CommitScore;
 use std::fmt::Write;
