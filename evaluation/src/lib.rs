@@ -4,10 +4,15 @@
 //! - [`dataset`]: a recording (or several) as a motion prior field and reach tracks.
 //! - [`experiment`]: one object's experiment per protocol fold (train, score, kNN), and a
 //!   trained model scored along every reach.
+//! - [`protocols`]: the folds of each protocol, and one configuration trained and scored on
+//!   every object of every fold (a row of `mpf eval`'s results).
+//! - [`results`]: `results.md`, `results.csv` and the plots, from pure writers.
 //! - [`reach_report`]: the "along the reach" tables and charts of `mpf eval`.
 //! - [`plot`]: the SVG line charts the reports (and `mpf annotate`, `mpf inspect`) draw.
 
 pub mod dataset;
 pub mod experiment;
 pub mod plot;
+pub mod protocols;
 pub mod reach_report;
+pub mod results;

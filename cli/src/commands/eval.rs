@@ -3,13 +3,13 @@
 use super::train::{InputChoice, ModelArgs, NoiseChoice};
 use anyhow::Context;
 use evaluation::dataset::{by_object, data_label, load_fields};
-use evaluation::experiment::{combine, run_object, ExperimentConfig};
-use evaluation::plot::{line_chart, Series};
-use motion_field::eval::{Evaluation, Protocol};
+use evaluation::experiment::ExperimentConfig;
+use evaluation::protocols::{protocol_folds, run_configuration, Configuration, ProtocolKind};
+use evaluation::results::{write_report, ReportHeader};
+use motion_field::eval::Protocol;
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::InputKind;
 use object_catalogue::Catalogue;
-use std::fmt::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -106,6 +106,16 @@ pub enum ProtocolChoice {
     Subject,
 }
 
+impl ProtocolChoice {
+    pub fn kind(self) -> ProtocolKind {
+        match self {
+            ProtocolChoice::Point => ProtocolKind::Point,
+            ProtocolChoice::Trial => ProtocolKind::Trial,
+            ProtocolChoice::Subject => ProtocolKind::Subject,
+        }
+    }
+}
+
 /// Settings of the reach so far (fusion, commit rule), for scoring along held-out reaches. The
 /// defaults are the inference node's (`[nodes.infer.config.reach]`).
 #[derive(Debug, Clone, clap::Args)]
@@ -147,22 +157,6 @@ impl ReachArgs {
     }
 }
 
-struct Row {
-    protocol: String,
-    input: InputKind,
-    k: usize,
-    noise: String,
-    mpfnet: Evaluation,
-    knn: Evaluation,
-    reach: grasp_model::ReachEvaluation,
-    train_seconds: f64,
-    sequence_seconds: f64,
-}
-
-fn pct(v: f64) -> String {
-    format!("{:.1}", 100.0 * v)
-}
-
 pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<ExitCode> {
     if let Some(session) = &args.online {
         return super::eval_online::execute(&args, session, run_root);
@@ -175,9 +169,25 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     if let Some(model_file) = &args.model_file {
         return score_model_file(&args, &dataset, &groups, model_file);
     }
-    let protocols = protocol_folds(&args.protocol, &dataset);
+    let kinds: Vec<ProtocolKind> = args.protocol.iter().map(|p| p.kind()).collect();
+    let protocols = protocol_folds(&kinds, &dataset);
     let inputs: Vec<InputKind> = args.inputs.iter().map(|i| i.kind()).collect();
-    let header = ReportHeader::new(&args, &dataset, groups.len());
+    let header = report_header(&args, &dataset, groups.len());
+    // What every configuration shares; each replaces k, input, noise and protocol.
+    let template = ExperimentConfig {
+        k: 0,
+        input: InputKind::SevenD,
+        noise: None,
+        protocol: Protocol::Trial,
+        test_fraction: args.test_fraction,
+        train: args.model.train_config(),
+        knn_neighbours: args.knn,
+        metric: PoseMetric::default(),
+        seed: args.model.seed,
+        reach: args.reach.config(),
+        sequence_hidden: args.sequence_hidden.clone(),
+        score_every: args.score_every as usize,
+    };
     let runs: usize =
         protocols.iter().map(Vec::len).sum::<usize>() * inputs.len() * args.ks.len() * args.noises.len() * groups.len();
     let progress = indicatif::ProgressBar::new(runs as u64).with_style(
@@ -189,8 +199,14 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
         for &input in &inputs {
             for &k in &args.ks {
                 for &noise in &args.noises {
-                    let configuration = Configuration { folds, input, k, noise };
-                    rows.push(run_configuration(&args, &dataset, &groups, &configuration, &progress));
+                    let configuration = Configuration {
+                        folds,
+                        input,
+                        k,
+                        noise: noise.options(args.model.seed),
+                        noise_name: noise.name(),
+                    };
+                    rows.push(run_configuration(&template, &dataset, &groups, &configuration, &progress));
                     // A long table is written after every configuration, so an interrupted run keeps
                     // what it finished.
                     write_report(&header, &rows, progress.position() < progress.length().unwrap_or(0))?;
@@ -203,91 +219,6 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     print!("{md}");
     println!("written to {}", args.out_dir.display());
     Ok(ExitCode::SUCCESS)
-}
-
-/// The folds of each protocol asked for: one for `point` and `trial`, one per subject (left
-/// out in turn) for `subject`.
-fn protocol_folds(choices: &[ProtocolChoice], dataset: &evaluation::dataset::Dataset) -> Vec<Vec<Protocol>> {
-    let subjects: std::collections::BTreeSet<u32> = dataset.points.iter().map(|p| p.subject).collect();
-    choices
-        .iter()
-        .map(|p| match p {
-            ProtocolChoice::Point => vec![Protocol::Point],
-            ProtocolChoice::Trial => vec![Protocol::Trial],
-            ProtocolChoice::Subject => subjects.iter().map(|s| Protocol::Subject(*s)).collect(),
-        })
-        .collect()
-}
-
-/// One row of the table: a protocol's folds, an input encoding, a K and a noise.
-struct Configuration<'a> {
-    folds: &'a [Protocol],
-    input: InputKind,
-    k: usize,
-    noise: NoiseChoice,
-}
-
-/// Trains and scores every object of every fold of one configuration: its row.
-fn run_configuration(
-    args: &EvalArgs,
-    dataset: &evaluation::dataset::Dataset,
-    groups: &std::collections::BTreeMap<u32, Vec<&motion_field::FieldPoint>>,
-    configuration: &Configuration,
-    progress: &indicatif::ProgressBar,
-) -> Row {
-    let Configuration { folds, input, k, noise: noise_choice } = *configuration;
-    let noise = noise_choice.options(args.model.seed);
-    let noise_name = noise_choice.name();
-    let (mut mpfnet, mut knn, mut seconds, mut sequence_seconds) = (Vec::new(), Vec::new(), 0.0, 0.0);
-    let mut reach = grasp_model::ReachEvaluation::default();
-    for &protocol in folds {
-        let config = ExperimentConfig {
-            k,
-            input,
-            noise,
-            protocol,
-            test_fraction: args.test_fraction,
-            train: args.model.train_config(),
-            knn_neighbours: args.knn,
-            metric: PoseMetric::default(),
-            seed: args.model.seed,
-            reach: args.reach.config(),
-            sequence_hidden: args.sequence_hidden.clone(),
-            score_every: args.score_every as usize,
-        };
-        for (object_id, points) in groups {
-            progress.set_message(format!(
-                "{} {} K={k} noise={noise_name} object {object_id}",
-                protocol.name(),
-                input.name()
-            ));
-            let owned: Vec<_> = points.iter().map(|p| (*p).clone()).collect();
-            let tracks: Vec<&motion_field::ReachTrack> =
-                dataset.tracks.iter().filter(|t| t.object_id == *object_id).collect();
-            let result = run_object(&owned, &tracks, *object_id, &config);
-            seconds += result.train_seconds;
-            sequence_seconds += result.sequence_seconds;
-            reach.merge(&result.reach);
-            mpfnet.push(result.mpfnet);
-            knn.push(result.knn);
-            progress.inc(1);
-        }
-    }
-    let protocol = match folds[0] {
-        Protocol::Subject(_) => "subject".to_string(),
-        p => p.name(),
-    };
-    Row {
-        protocol,
-        input,
-        k,
-        noise: noise_name.to_string(),
-        mpfnet: combine(&mpfnet),
-        knn: combine(&knn),
-        reach,
-        train_seconds: seconds,
-        sequence_seconds,
-    }
 }
 
 /// `mpf eval --model`: the model file's answers along every reach of the recording.
@@ -331,261 +262,22 @@ fn score_model_file(
 
 /// What the report says of the whole run, fixed before the first configuration (the command
 /// line is read here, at the edge, not by the writers).
-struct ReportHeader {
-    out_dir: PathBuf,
-    intro: String,
-    command: String,
-    /// Whether K is compared (the plots against K are drawn).
-    several_ks: bool,
-    score_every: usize,
-}
-
-impl ReportHeader {
-    fn new(args: &EvalArgs, dataset: &evaluation::dataset::Dataset, objects: usize) -> Self {
-        Self {
-            out_dir: args.out_dir.clone(),
-            intro: format!(
-                "Data: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.",
-                data_label(&args.data),
-                dataset.hash,
-                dataset.trials,
-                dataset.points.len(),
-                objects,
-                args.model.hidden,
-                args.model.epochs,
-                args.model.seed
-            ),
-            command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
-            several_ks: args.ks.len() > 1,
-            score_every: args.score_every as usize,
-        }
-    }
-}
-
-/// Writes results.md, results.csv, the plots and reach.md for the rows finished so far;
-/// returns the Markdown.
-fn write_report(header: &ReportHeader, rows: &[Row], partial: bool) -> anyhow::Result<String> {
-    std::fs::create_dir_all(&header.out_dir)?;
-    let md = results_markdown(header, rows, partial);
-    write_plots(&header.out_dir, rows, header.several_ks)?;
-    let reach_rows: Vec<evaluation::reach_report::ReachRow> = rows
-        .iter()
-        .map(|r| evaluation::reach_report::ReachRow {
-            label: format!("{} {} K={} noise {}", r.protocol, r.input.name(), r.k, r.noise),
-            stem: format!("reach_{}_{}_k{}_{}", r.protocol, r.input.name(), r.k, r.noise),
-            sequence_seconds: r.sequence_seconds,
-            eval: &r.reach,
-        })
-        .collect();
-    evaluation::reach_report::write(&header.out_dir, &reach_rows, header.score_every)?;
-    std::fs::write(header.out_dir.join("results.md"), &md)?;
-    std::fs::write(header.out_dir.join("results.csv"), results_csv(rows))?;
-    Ok(md)
-}
-
-/// results.md: the table of every configuration and method, the training times, accuracy by
-/// tenth of the approach, and the plots' links.
-fn results_markdown(header: &ReportHeader, rows: &[Row], partial: bool) -> String {
-    let mut md = String::new();
-    if partial {
-        let _ = writeln!(
-            md,
-            "> **Partial**: the run is still going (or was interrupted); {} configurations finished.\n",
-            rows.len()
-        );
-    }
-    let _ = writeln!(md, "# mpf eval\n\n{}\n", header.intro);
-    let _ = writeln!(md, "Command: `mpf {}`\n", header.command);
-    let _ = writeln!(md, "| protocol | input | K | noise | method | accuracy % | pre-shape % | error cm | rotation deg | stays right from (median) | test points |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    for row in rows {
-        for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
-            let stays = e.median_stays_right_from().map(|v| format!("{:.0} %", 100.0 * v)).unwrap_or("-".into());
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} | {method} | {} | {} | {:.2} | {:.1} | {stays} | {} |",
-                row.protocol,
-                row.input.name(),
-                row.k,
-                row.noise,
-                pct(e.overall.accuracy()),
-                pct(e.overall.preshape_accuracy()),
-                e.overall.error_cm(),
-                e.overall.rotation_deg(),
-                e.overall.points
-            );
-        }
-    }
-    let _ = writeln!(
-        md,
-        "\nMPFNet training time, all objects: {}\n",
-        rows.iter()
-            .map(|r| format!("{} {} K={} {}: {:.0} s", r.protocol, r.input.name(), r.k, r.noise, r.train_seconds))
-            .collect::<Vec<_>>()
-            .join("; ")
-    );
-    let _ = writeln!(md, "## Accuracy by tenth of the retained approach window (MPFNet)\n");
-    let _ = writeln!(
-        md,
-        "| protocol | input | K | noise | {} |",
-        (0..10).map(|t| format!("{}-{} %", t * 10, t * 10 + 10)).collect::<Vec<_>>().join(" | ")
-    );
-    let _ = writeln!(md, "|---|---|---|---|{}", "---|".repeat(10));
-    for row in rows {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} |",
-            row.protocol,
-            row.input.name(),
-            row.k,
-            row.noise,
-            row.mpfnet.by_tenth.iter().map(|m| pct(m.accuracy())).collect::<Vec<_>>().join(" | ")
-        );
-    }
-    let _ = writeln!(md, "\n![accuracy vs progress](accuracy_vs_progress.svg)\n");
-    if header.several_ks {
-        let _ = writeln!(md, "![accuracy vs K](accuracy_vs_k.svg) ![error vs K](error_vs_k.svg)\n");
-    }
-    let _ = writeln!(md, "Along the reach, every method frame by frame (fused MPFNet, the commit rule, baselines): [reach.md](reach.md)\n");
-    md
-}
-
-/// results.csv: every configuration and method, overall and by tenth of the approach.
-fn results_csv(rows: &[Row]) -> String {
-    let mut csv =
-        String::from("protocol,input,k,noise,method,tenth,points,accuracy,preshape_accuracy,error_cm,rotation_deg\n");
-    for row in rows {
-        for (method, e) in [("MPFNet", &row.mpfnet), ("kNN", &row.knn)] {
-            let tenths = e.by_tenth.iter().enumerate().map(|(t, m)| (t.to_string(), m));
-            for (tenth, m) in std::iter::once(("all".to_string(), &e.overall)).chain(tenths) {
-                let _ = writeln!(
-                    csv,
-                    "{},{},{},{},{method},{tenth},{},{:.4},{:.4},{:.3},{:.2}",
-                    row.protocol,
-                    row.input.name(),
-                    row.k,
-                    row.noise,
-                    m.points,
-                    m.accuracy(),
-                    m.preshape_accuracy(),
-                    m.error_cm(),
-                    m.rotation_deg()
-                );
-            }
-        }
-    }
-    csv
-}
-
-/// accuracy_vs_progress.svg, and with several K accuracy_vs_k.svg and error_vs_k.svg.
-fn write_plots(out_dir: &std::path::Path, rows: &[Row], several_ks: bool) -> anyhow::Result<()> {
-    let series: Vec<Series> = rows
-        .iter()
-        .map(|r| Series {
-            label: format!("{} {} K={} {}", r.protocol, r.input.name(), r.k, r.noise),
-            points: r.mpfnet.by_tenth.iter().enumerate().map(|(t, m)| (t as f64 * 10.0 + 5.0, m.accuracy())).collect(),
-        })
-        .collect();
-    std::fs::write(
-        out_dir.join("accuracy_vs_progress.svg"),
-        line_chart(
-            "MPFNet accuracy along the approach",
-            "progress through the retained window (%)",
-            "accuracy",
-            &series,
-            (0.0, 1.0),
-            false,
+fn report_header(args: &EvalArgs, dataset: &evaluation::dataset::Dataset, objects: usize) -> ReportHeader {
+    ReportHeader {
+        out_dir: args.out_dir.clone(),
+        intro: format!(
+            "Data: `{}` ({}; {} trials, {} field points). Objects: {}. Hidden widths {:?}, up to {} epochs, seed {}.",
+            data_label(&args.data),
+            dataset.hash,
+            dataset.trials,
+            dataset.points.len(),
+            objects,
+            args.model.hidden,
+            args.model.epochs,
+            args.model.seed
         ),
-    )?;
-    if !several_ks {
-        return Ok(());
-    }
-    // Per configuration: (k, accuracy) and (k, error) of MPFNet.
-    type Curves = (Vec<(f64, f64)>, Vec<(f64, f64)>);
-    let mut by_config: std::collections::BTreeMap<String, Curves> = Default::default();
-    for r in rows {
-        let entry = by_config.entry(format!("{} {} {}", r.protocol, r.input.name(), r.noise)).or_default();
-        entry.0.push((r.k as f64, r.mpfnet.overall.accuracy()));
-        entry.1.push((r.k as f64, r.mpfnet.overall.error_cm()));
-    }
-    let acc: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.0.clone() }).collect();
-    let err: Vec<Series> = by_config.iter().map(|(l, v)| Series { label: l.clone(), points: v.1.clone() }).collect();
-    let max_err = err.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(1.0, f64::max);
-    std::fs::write(
-        out_dir.join("accuracy_vs_k.svg"),
-        line_chart("MPFNet accuracy vs K", "K (clusters per pre-shape)", "accuracy", &acc, (0.0, 1.0), true),
-    )?;
-    std::fs::write(
-        out_dir.join("error_vs_k.svg"),
-        line_chart(
-            "MPFNet error distance vs K",
-            "K (clusters per pre-shape)",
-            "error (cm)",
-            &err,
-            (0.0, max_err * 1.1),
-            true,
-        ),
-    )?;
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn header(several_ks: bool) -> ReportHeader {
-        ReportHeader {
-            out_dir: PathBuf::from("unused"),
-            intro: "Data: `d.mcap`.".into(),
-            command: "eval --data d.mcap".into(),
-            several_ks,
-            score_every: 4,
-        }
-    }
-
-    fn row(k: usize) -> Row {
-        let mut mpfnet = Evaluation::default();
-        mpfnet.overall.points = 10;
-        mpfnet.overall.correct = 7;
-        mpfnet.overall.preshape_correct = 9;
-        mpfnet.by_tenth[0].points = 2;
-        mpfnet.by_tenth[0].correct = 1;
-        Row {
-            protocol: "trial".into(),
-            input: InputKind::SevenD,
-            k,
-            noise: "none".into(),
-            mpfnet,
-            knn: Evaluation::default(),
-            reach: Default::default(),
-            train_seconds: 12.4,
-            sequence_seconds: 0.0,
-        }
-    }
-
-    #[test]
-    fn the_results_table_reads_one_line_per_configuration_and_method() {
-        let md = results_markdown(&header(false), &[row(100)], true);
-        let lines: Vec<&str> = md.lines().collect();
-        assert_eq!(lines[0], "> **Partial**: the run is still going (or was interrupted); 1 configurations finished.");
-        assert_eq!(&lines[2..7], ["# mpf eval", "", "Data: `d.mcap`.", "", "Command: `mpf eval --data d.mcap`"]);
-        assert!(md.contains("| trial | 7d | 100 | none | MPFNet | 70.0 | 90.0 | 0.00 | 0.0 | - | 10 |\n"), "{md}");
-        assert!(md.contains("| trial | 7d | 100 | none | kNN | 0.0 | 0.0 | 0.00 | 0.0 | - | 0 |\n"), "{md}");
-        assert!(md.contains("MPFNet training time, all objects: trial 7d K=100 none: 12 s\n"), "{md}");
-        assert!(md.contains("| trial | 7d | 100 | none | 50.0 | 0.0 |"), "{md}");
-        assert!(!md.contains("accuracy_vs_k.svg"), "one K: no plots against K");
-        assert!(
-            results_markdown(&header(true), &[row(1), row(5)], false).contains("![accuracy vs K](accuracy_vs_k.svg)")
-        );
-    }
-
-    #[test]
-    fn the_csv_has_the_overall_line_then_ten_tenths_per_method() {
-        let csv = results_csv(&[row(100)]);
-        let lines: Vec<&str> = csv.lines().collect();
-        assert_eq!(lines.len(), 1 + 2 * 11);
-        assert_eq!(lines[1], "trial,7d,100,none,MPFNet,all,10,0.7000,0.9000,0.000,0.00");
-        assert_eq!(lines[2], "trial,7d,100,none,MPFNet,0,2,0.5000,0.0000,0.000,0.00");
-        assert!(lines[12].starts_with("trial,7d,100,none,kNN,all,0,"));
+        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        several_ks: args.ks.len() > 1,
+        score_every: args.score_every as usize,
     }
 }
