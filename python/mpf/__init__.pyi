@@ -1,0 +1,47 @@
+from typing import Dict, List, Optional, Tuple, Union
+import os
+
+import numpy as np
+import numpy.typing as npt
+
+class Model:
+    """A trained model file (`mpf train` writes one): one network per object."""
+
+    @staticmethod
+    def load(path: Union[str, os.PathLike]) -> "Model":
+        """Loads a model file. Raises OSError if it cannot be read, ValueError if it is not a
+        usable mpf model; both name the file."""
+    @property
+    def preshapes(self) -> List[str]:
+        """The pre-shape names, in the order pre-shape indices refer to."""
+    @property
+    def objects(self) -> List[Tuple[int, str]]:
+        """(object_id, object_name) of every object the model has a network for."""
+    @property
+    def input(self) -> str:
+        """The input encoding the model was trained on."""
+    def predict(self, poses: npt.NDArray[np.float64], object_id: int) -> Dict[str, np.ndarray]:
+        """Each row of `poses` (N x 7: x, y, z, qx, qy, qz, qw; the hand in the object frame)
+        answered as the inference node answers a frame. Keys: valid (N,), preshape (N,),
+        cls (N,), probability (N,), wrist (N, 7), runner_up_preshape (N, 2), runner_up_cls
+        (N, 2), runner_up_probability (N, 2), runner_up_wrist (N, 2, 7). Raises ValueError
+        for a wrong shape or an object the model does not know."""
+
+class ReachPredictor:
+    """The reach so far, sample by sample, with the inference node's rules."""
+
+    def __init__(self, model: Model, reach: Optional[str] = None) -> None:
+        """`reach`: the node's `[nodes.<id>.config.reach]` table as TOML text (defaults:
+        the node's). Raises ValueError for an unknown field."""
+    def push(
+        self,
+        t_ns: int,
+        pose: Tuple[float, float, float, float, float, float, float],
+        object_id: int,
+        flags: Optional[int] = None,
+    ) -> Dict[str, Union[bool, int, float, List[float], None]]:
+        """One hand pose captured at `t_ns` (ns, increasing); `flags` as the frame
+        transformer set them (default: VALID for a sound pose). Returns valid, in_reach,
+        at_contact, committed, flipped, preshape, confidence, committed_preshape, cls, flips,
+        wrist (7 values), time_to_contact_s (None when unknown), reach_start_ns,
+        frame_preshape, frame_cls and frame_probability."""

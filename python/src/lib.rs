@@ -1,0 +1,241 @@
+//! `mpf._mpf`: the inference node's own code, called from Python.
+//!
+//! `Model.predict` and `ReachPredictor.push` run `mpf_mpfnet_infer::GraspPredictor`, the very
+//! type the `mpfnet-infer` node runs on every sample, so a notebook gets what the node would
+//! have published for the same inputs. Nothing here re-implements the model: it converts arrays
+//! to hand samples and predictions to arrays. Bad input raises a Python exception naming the
+//! file, the field or the row; it never crashes the interpreter.
+
+use bus_types::{GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, SampleFlags, TraceHeader};
+use grasp_model::ReachConfig;
+use mpf_mpfnet_infer::GraspPredictor;
+use mpfnet::checkpoint::ModelFile;
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A trained model file (`mpf train` writes one): one network per object, with its classes.
+#[pyclass(module = "mpf", frozen)]
+struct Model {
+    file: ModelFile,
+    path: String,
+}
+
+#[pymethods]
+impl Model {
+    /// Loads a model file; raises OSError (unreadable) or ValueError (not an mpf model, or one
+    /// this build cannot use), with the file named.
+    #[staticmethod]
+    fn load(path: std::path::PathBuf) -> PyResult<Self> {
+        let shown = path.display().to_string();
+        let file = ModelFile::load(&path).map_err(|e| match e {
+            mpfnet::checkpoint::CheckpointError::Io { .. } => PyOSError::new_err(e.to_string()),
+            other => PyValueError::new_err(other.to_string()),
+        })?;
+        GraspPredictor::new(file.clone(), ReachConfig::default())
+            .map_err(|e| PyValueError::new_err(format!("{shown}: {e}")))?;
+        Ok(Self { file, path: shown })
+    }
+
+    /// The pre-shape names, in the order pre-shape indices refer to.
+    #[getter]
+    fn preshapes(&self) -> Vec<String> {
+        self.file.preshapes.clone()
+    }
+
+    /// `(object_id, object_name)` of every object the model has a network for.
+    #[getter]
+    fn objects(&self) -> Vec<(u32, String)> {
+        self.file.objects.iter().map(|o| (o.object_id, o.object_name.clone())).collect()
+    }
+
+    /// The input encoding the model was trained on (`7d`: position and quaternion).
+    #[getter]
+    fn input(&self) -> &'static str {
+        self.file.input.name()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Model({:?}: {} objects, pre-shapes {:?})", self.path, self.file.objects.len(), self.file.preshapes)
+    }
+
+    /// Every row of `poses` (N x 7: x, y, z in metres and qx, qy, qz, qw, the hand in the
+    /// object's frame) through the model's network for `object_id`, as the inference node
+    /// answers each frame. Returns a dict of arrays: `valid` (N,), `preshape`, `cls`,
+    /// `probability` (N,), `wrist` (N, 7), and the runner-ups `runner_up_preshape`,
+    /// `runner_up_cls`, `runner_up_probability` (N, 2) and `runner_up_wrist` (N, 2, 7).
+    /// A row that is not a finite pose with a unit quaternion gives `valid = False`.
+    #[pyo3(signature = (poses, object_id))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        poses: PyReadonlyArray2<'py, f64>,
+        object_id: u32,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let poses = poses.as_array();
+        if poses.ncols() != 7 {
+            return Err(PyValueError::new_err(format!(
+                "poses: {} columns; give N x 7 (x, y, z, qx, qy, qz, qw)",
+                poses.ncols()
+            )));
+        }
+        self.check_object(object_id)?;
+        let mut predictor = self.predictor(ReachConfig::default())?;
+        let rows: Vec<[f64; 7]> =
+            poses.rows().into_iter().map(|r| [r[0], r[1], r[2], r[3], r[4], r[5], r[6]]).collect();
+        // Frames at 240 Hz: a frame's own answer does not depend on the time, the reach state does.
+        let predictions: Vec<GraspPrediction> = py.detach(|| {
+            rows.iter()
+                .enumerate()
+                .map(|(i, row)| predictor.predict(&hand_sample(i as u64, i as u64 * 4_166_667, row, object_id)))
+                .collect()
+        });
+        frame_arrays(py, &predictions)
+    }
+}
+
+impl Model {
+    fn check_object(&self, object_id: u32) -> PyResult<()> {
+        if self.file.objects.iter().any(|o| o.object_id == object_id) {
+            return Ok(());
+        }
+        let known: Vec<String> =
+            self.file.objects.iter().map(|o| format!("{} ({})", o.object_id, o.object_name)).collect();
+        Err(PyValueError::new_err(format!(
+            "{}: no network for object {object_id}; it has {}",
+            self.path,
+            known.join(", ")
+        )))
+    }
+
+    fn predictor(&self, reach: ReachConfig) -> PyResult<GraspPredictor> {
+        GraspPredictor::new(self.file.clone(), reach).map_err(|e| PyValueError::new_err(format!("{}: {e}", self.path)))
+    }
+}
+
+/// A hand sample as the frame transformer publishes it: VALID when the pose is a finite pose
+/// with a unit quaternion (else REJECTED_INPUT, which the predictor answers without VALID).
+fn hand_sample(sequence: u64, capture_ns: u64, row: &[f64; 7], object_id: u32) -> HandInObject {
+    let pose = Pose { translation: [row[0], row[1], row[2]], rotation_xyzw: [row[3], row[4], row[5], row[6]] };
+    let flags = if pose.validate().is_ok() { SampleFlags::VALID } else { SampleFlags::REJECTED_INPUT };
+    HandInObject { trace: TraceHeader::new(sequence, capture_ns), object_id, flags, object_pose_age_ns: 0, pose }
+}
+
+fn pose_values(pose: &Pose) -> [f64; 7] {
+    let [x, y, z] = pose.translation;
+    let [qx, qy, qz, qw] = pose.rotation_xyzw;
+    [x, y, z, qx, qy, qz, qw]
+}
+
+/// The frames' own answers as arrays (see `Model.predict`).
+fn frame_arrays<'py>(py: Python<'py>, predictions: &[GraspPrediction]) -> PyResult<Bound<'py, PyDict>> {
+    let valid: Vec<bool> = predictions.iter().map(|p| p.flags.contains(SampleFlags::VALID)).collect();
+    let column = |f: &dyn Fn(&GraspCandidate) -> u32| predictions.iter().map(|p| f(&p.best)).collect::<Vec<u32>>();
+    let runner = |f: &dyn Fn(&GraspCandidate) -> u32| -> Vec<Vec<u32>> {
+        predictions.iter().map(|p| p.runner_ups.iter().map(f).collect()).collect()
+    };
+    let out = PyDict::new(py);
+    out.set_item("valid", PyArray1::from_vec(py, valid))?;
+    out.set_item("preshape", PyArray1::from_vec(py, column(&|c| c.preshape)))?;
+    out.set_item("cls", PyArray1::from_vec(py, column(&|c| c.cluster)))?;
+    out.set_item(
+        "probability",
+        PyArray1::from_vec(py, predictions.iter().map(|p| p.best.probability).collect::<Vec<f32>>()),
+    )?;
+    let wrist: Vec<Vec<f64>> = predictions.iter().map(|p| pose_values(&p.best.wrist_pose).to_vec()).collect();
+    out.set_item("wrist", PyArray2::from_vec2(py, &wrist).map_err(|e| PyValueError::new_err(e.to_string()))?)?;
+    let to_2d = |v: Vec<Vec<u32>>| PyArray2::from_vec2(py, &v).map_err(|e| PyValueError::new_err(e.to_string()));
+    out.set_item("runner_up_preshape", to_2d(runner(&|c| c.preshape))?)?;
+    out.set_item("runner_up_cls", to_2d(runner(&|c| c.cluster))?)?;
+    let probabilities: Vec<Vec<f32>> =
+        predictions.iter().map(|p| p.runner_ups.iter().map(|c| c.probability).collect()).collect();
+    out.set_item(
+        "runner_up_probability",
+        PyArray2::from_vec2(py, &probabilities).map_err(|e| PyValueError::new_err(e.to_string()))?,
+    )?;
+    let wrists: Vec<Vec<Vec<f64>>> = predictions
+        .iter()
+        .map(|p| p.runner_ups.iter().map(|c| pose_values(&c.wrist_pose).to_vec()).collect())
+        .collect();
+    out.set_item(
+        "runner_up_wrist",
+        PyArray3::from_vec3(py, &wrists).map_err(|e| PyValueError::new_err(e.to_string()))?,
+    )?;
+    Ok(out)
+}
+
+/// The reach so far, streaming: push timed hand poses of one object, read what the inference
+/// node would publish after each (the onset, the fused pre-shape, the commit, the wrist pose,
+/// the time to contact). `reach` is the node's `[nodes.<id>.config.reach]` table as TOML
+/// text; left out, the node's defaults.
+#[pyclass(module = "mpf")]
+struct ReachPredictor {
+    predictor: GraspPredictor,
+    pushed: u64,
+}
+
+#[pymethods]
+impl ReachPredictor {
+    #[new]
+    #[pyo3(signature = (model, reach = None))]
+    fn new(model: &Model, reach: Option<&str>) -> PyResult<Self> {
+        let config: ReachConfig = match reach {
+            None => ReachConfig::default(),
+            Some(text) => toml::from_str(text).map_err(|e| PyValueError::new_err(format!("reach: {e}")))?,
+        };
+        Ok(Self { predictor: model.predictor(config)?, pushed: 0 })
+    }
+
+    /// One hand pose (x, y, z, qx, qy, qz, qw in the object's frame) of `object_id`, captured
+    /// at `t_ns` (nanoseconds, increasing). `flags`: the sample's flags as the frame
+    /// transformer set them (`/transformer/hand_in_object`'s `flags`: 1 = VALID, 2 = STALE,
+    /// 4 = REJECTED_INPUT); left out, VALID when the pose is a finite pose with a unit
+    /// quaternion. Returns a dict: `valid`, `in_reach`, `at_contact`,
+    /// `committed`, `flipped`, `preshape`, `confidence`, `committed_preshape`, `cls`, `flips`,
+    /// `wrist` (7 values), `time_to_contact_s` (None when unknown), `reach_start_ns`, and the
+    /// frame's own `frame_preshape`, `frame_cls` and `frame_probability`.
+    #[pyo3(signature = (t_ns, pose, object_id, flags = None))]
+    fn push<'py>(
+        &mut self,
+        py: Python<'py>,
+        t_ns: u64,
+        pose: [f64; 7],
+        object_id: u32,
+        flags: Option<u32>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mut sample = hand_sample(self.pushed, t_ns, &pose, object_id);
+        if let Some(flags) = flags {
+            sample.flags = SampleFlags::from_bits_retain(flags);
+        }
+        let p = self.predictor.predict(&sample);
+        self.pushed += 1;
+        let state = &p.reach;
+        let has = |flag: ReachFlags| state.flags.contains(flag);
+        let out = PyDict::new(py);
+        out.set_item("valid", p.flags.contains(SampleFlags::VALID))?;
+        out.set_item("in_reach", has(ReachFlags::IN_REACH))?;
+        out.set_item("at_contact", has(ReachFlags::AT_CONTACT))?;
+        out.set_item("committed", has(ReachFlags::COMMITTED))?;
+        out.set_item("flipped", has(ReachFlags::FLIPPED))?;
+        out.set_item("preshape", state.preshape)?;
+        out.set_item("confidence", state.preshape_confidence)?;
+        out.set_item("committed_preshape", state.committed_preshape)?;
+        out.set_item("cls", state.cluster)?;
+        out.set_item("flips", state.flips)?;
+        out.set_item("wrist", pose_values(&state.wrist_pose).to_vec())?;
+        out.set_item("time_to_contact_s", has(ReachFlags::HAS_TIME_TO_CONTACT).then_some(state.time_to_contact_s))?;
+        out.set_item("reach_start_ns", state.reach_start_ns)?;
+        out.set_item("frame_preshape", p.best.preshape)?;
+        out.set_item("frame_cls", p.best.cluster)?;
+        out.set_item("frame_probability", p.best.probability)?;
+        Ok(out)
+    }
+}
+
+#[pymodule]
+fn _mpf(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Model>()?;
+    m.add_class::<ReachPredictor>()?;
+    Ok(())
+}

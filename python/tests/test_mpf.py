@@ -1,0 +1,173 @@
+"""The `mpf` package against the shipped model: the node's answers, streaming reaches, and
+errors raised as Python exceptions (never a crash). Run: python3 python/tests/test_mpf.py
+(from the workspace root, with the package installed).
+
+With MPF_PREDICTIONS_MCAP set to a recording of the prediction graph (`mpf run
+pipelines/replay.toml --set logger.config.file=...`), every hand sample the inference node
+received is pushed through `mpf` in order, and every answer must equal what the node
+published, bit for bit (`.ci/run` does this)."""
+
+import math
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+import mpf
+
+ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
+MODEL = os.path.join(ROOT, "models", "mpfnet-7d-k100.safetensors")
+
+
+def reach_poses(n=240, start=0.45, end=0.06):
+    """A straight min-jerk approach along x, hand upright, then a hold at the end point."""
+    out = []
+    for i in range(n):
+        s = min(1.0, i / (0.75 * n))
+        m = 10 * s**3 - 15 * s**4 + 6 * s**5
+        out.append([start + (end - start) * m, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0])
+    return np.array(out)
+
+
+def test_predict_gives_the_frame_answers_as_arrays():
+    model = mpf.Model.load(MODEL)
+    assert model.preshapes and model.objects and model.input == "7d"
+    object_id = model.objects[0][0]
+    poses = reach_poses(50)
+    poses[7] = [math.nan, 0, 0, 0, 0, 0, 1]
+    poses[8] = [0.2, 0, 0, 0, 0, 0, 2.0]  # not a unit quaternion
+    out = model.predict(poses, object_id)
+    assert out["valid"].shape == (50,) and out["wrist"].shape == (50, 7)
+    assert out["runner_up_wrist"].shape == (50, 2, 7)
+    assert not out["valid"][7] and not out["valid"][8]
+    valid = out["valid"]
+    assert valid.sum() == 48
+    p = out["probability"][valid]
+    assert np.all((p > 0) & (p <= 1))
+    assert np.all(out["runner_up_probability"][valid][:, 0] <= p)
+    assert np.all(out["preshape"][valid] < len(model.preshapes))
+    q = out["wrist"][valid][:, 3:]
+    assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-5)
+    # A frame's answer is its own: the same pose alone gives the same bits.
+    again = model.predict(poses[20:21], object_id)
+    assert again["cls"][0] == out["cls"][20]
+    assert again["probability"][0].tobytes() == out["probability"][20].tobytes()
+
+
+def test_a_streamed_reach_is_found_and_committed():
+    model = mpf.Model.load(MODEL)
+    object_id = model.objects[0][0]
+    predictor = mpf.ReachPredictor(model)
+    states = []
+    for i, pose in enumerate(np.vstack([np.tile(reach_poses()[0], (120, 1)), reach_poses()])):
+        states.append(predictor.push(i * 4_166_667, tuple(pose), object_id))
+    assert all(s["valid"] for s in states)
+    assert not states[50]["in_reach"], "at rest"
+    assert any(s["in_reach"] for s in states), "the approach is a reach"
+    assert any(s["at_contact"] for s in states), "it ends at contact"
+    last = states[-1]
+    assert last["committed"] and last["committed_preshape"] < len(model.preshapes)
+    assert len(last["wrist"]) == 7
+    started = [s["reach_start_ns"] for s in states if s["in_reach"]]
+    # Dated back to the last rest: the approach leaves rest at frame 120 and min-jerk starts slowly.
+    assert 115 * 4_166_667 <= started[0] <= 140 * 4_166_667, started[0]
+    # A configuration is the node's TOML table; an unknown field is an error, not ignored.
+    strict = mpf.ReachPredictor(model, "[commit]\nconfidence = 0.9\n")
+    assert strict.push(0, tuple(reach_poses()[0]), object_id)["valid"]
+    try:
+        mpf.ReachPredictor(model, "[commit]\nconfidense = 0.9\n")
+    except ValueError as e:
+        assert "confidense" in str(e), e
+    else:
+        raise AssertionError("an unknown field was accepted")
+
+
+def test_bad_input_raises_with_the_file_and_the_reason():
+    try:
+        mpf.Model.load("/nonexistent/model.safetensors")
+    except OSError as e:
+        assert "/nonexistent/model.safetensors" in str(e), e
+    else:
+        raise AssertionError("a missing file loaded")
+    with tempfile.NamedTemporaryFile(suffix=".safetensors", delete=False) as f:
+        f.write(b"not a model at all")
+    try:
+        mpf.Model.load(f.name)
+    except ValueError as e:
+        assert f.name in str(e), e
+    else:
+        raise AssertionError("garbage loaded")
+    finally:
+        os.unlink(f.name)
+    model = mpf.Model.load(MODEL)
+    for bad, words in [(np.zeros((3, 6)), "columns"), (np.zeros((3, 7)), "object 999")]:
+        try:
+            model.predict(bad, 999 if bad.shape[1] == 7 else model.objects[0][0])
+        except ValueError as e:
+            assert words in str(e), e
+        else:
+            raise AssertionError(f"{words}: accepted")
+
+
+def test_the_node_s_recorded_answers_are_reproduced_bit_for_bit():
+    recording = os.environ.get("MPF_PREDICTIONS_MCAP")
+    if not recording:
+        print("     (MPF_PREDICTIONS_MCAP not set: the comparison with a recorded run is skipped)")
+        return
+    import json
+
+    import numpy as np
+    from mcap.reader import make_reader
+
+    hands, predictions = {}, {}
+    with open(recording, "rb") as f:
+        topics = ["/transformer/hand_in_object", "/infer/prediction"]
+        for _, channel, message in make_reader(f).iter_messages(topics=topics, log_time_order=True):
+            sample = json.loads(message.data)
+            target = hands if channel.topic == topics[0] else predictions
+            target[sample["trace"]["origin_seq"]] = sample
+    model = mpf.Model.load(MODEL)
+    stream = mpf.ReachPredictor(model)
+    f32 = lambda v: np.float32(v).tobytes()  # noqa: E731 - the bits of a published f32
+    compared = in_reach = 0
+    for seq in sorted(hands):
+        hand, published = hands[seq], predictions.get(seq)
+        assert published is not None, f"no prediction for hand sample {seq}"
+        t = hand["pose"]["translation"]
+        q = hand["pose"]["rotation_xyzw"]
+        got = stream.push(hand["trace"]["capture_ns"], tuple(t + q), hand["object_id"], hand["flags"])
+        assert got["valid"] == bool(published["flags"] & 1), seq
+        if not got["valid"]:
+            continue
+        compared += 1
+        best = published["best"]
+        assert (got["frame_cls"], got["frame_preshape"]) == (best["cluster"], best["preshape"]), seq
+        assert f32(got["frame_probability"]) == f32(best["probability"]), seq
+        reach = published["reach"]
+        assert got["in_reach"] == bool(reach["flags"] & 1), seq
+        assert got["committed"] == bool(reach["flags"] & 4), seq
+        if got["in_reach"]:
+            in_reach += 1
+            assert (got["preshape"], got["cls"], got["flips"]) == (reach["preshape"], reach["cluster"], reach["flips"]), seq
+            assert f32(got["confidence"]) == f32(reach["preshape_confidence"]), seq
+            assert got["reach_start_ns"] == reach["reach_start_ns"], seq
+            wrist = reach["wrist_pose"]["translation"] + reach["wrist_pose"]["rotation_xyzw"]
+            assert got["wrist"] == wrist, (seq, got["wrist"], wrist)
+        frame = model.predict(np.array([t + q]), hand["object_id"])
+        assert frame["cls"][0] == best["cluster"] and f32(frame["probability"][0]) == f32(best["probability"]), seq
+    assert compared > 1000 and in_reach > 100, (compared, in_reach)
+    print(f"     {compared} valid samples ({in_reach} in a reach) equal to the node's, of {len(hands)}")
+
+
+if __name__ == "__main__":
+    failed = 0
+    for name, test in sorted(globals().items()):
+        if name.startswith("test_") and callable(test):
+            try:
+                test()
+                print(f"ok   {name}")
+            except Exception as e:  # noqa: BLE001 - report every failing test
+                failed += 1
+                print(f"FAIL {name}: {e!r}")
+    sys.exit(1 if failed else 0)
