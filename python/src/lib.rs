@@ -20,6 +20,9 @@ use pyo3::types::PyDict;
 struct Model {
     file: ModelFile,
     path: String,
+    /// The node's predictor, kept for `predict`: a frame's answer does not depend on the
+    /// reach state it carries, and building one copies every network of the file.
+    frames: std::sync::Mutex<GraspPredictor>,
 }
 
 #[pymethods]
@@ -33,9 +36,9 @@ impl Model {
             mpfnet::checkpoint::CheckpointError::Io { .. } => PyOSError::new_err(e.to_string()),
             other => PyValueError::new_err(other.to_string()),
         })?;
-        GraspPredictor::new(file.clone(), ReachConfig::default())
+        let frames = GraspPredictor::new(file.clone(), ReachConfig::default())
             .map_err(|e| PyValueError::new_err(format!("{shown}: {e}")))?;
-        Ok(Self { file, path: shown })
+        Ok(Self { file, path: shown, frames: std::sync::Mutex::new(frames) })
     }
 
     /// The pre-shape names, in the order pre-shape indices refer to.
@@ -81,11 +84,12 @@ impl Model {
             )));
         }
         self.check_object(object_id)?;
-        let mut predictor = self.predictor(ReachConfig::default())?;
         let rows: Vec<[f64; 7]> =
             poses.rows().into_iter().map(|r| [r[0], r[1], r[2], r[3], r[4], r[5], r[6]]).collect();
-        // Frames at 240 Hz: a frame's own answer does not depend on the time, the reach state does.
+        // Frames at 240 Hz from 0: a frame's own answer does not depend on the time or on what
+        // earlier calls left in the reach state (time going back starts a new stream anyway).
         let predictions: Vec<GraspPrediction> = py.detach(|| {
+            let mut predictor = self.frames.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
             rows.iter()
                 .enumerate()
                 .map(|(i, row)| predictor.predict(&hand_sample(i as u64, i as u64 * 4_166_667, row, object_id)))

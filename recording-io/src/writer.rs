@@ -358,12 +358,16 @@ impl RecordingWriter {
 
     /// Writes the summary and closes the file; the result is checked, unlike a drop.
     pub fn finish(mut self) -> Result<u64, WriteError> {
-        let path = self.path.clone();
-        let mut writer = self.writer.take().ok_or(WriteError::Finished { path: path.clone() })?;
-        writer.finish().map_err(|source| WriteError::Mcap { path: path.clone(), source })?;
-        drop(writer.into_inner());
-        self.file.commit_final().map_err(|e| WriteError::Mcap { path, source: mcap::McapError::Io(e) })?;
+        self.close()?;
         Ok(self.messages_written)
+    }
+
+    /// The mcap writer's summary and footer, written to the file as its last bytes.
+    fn close(&mut self) -> Result<(), WriteError> {
+        let mut writer = self.writer.take().ok_or_else(|| WriteError::Finished { path: self.path.clone() })?;
+        writer.finish().map_err(|e| self.mcap_err(e))?;
+        drop(writer.into_inner());
+        self.file.commit_final().map_err(|e| self.mcap_err(mcap::McapError::Io(e)))
     }
 }
 
@@ -371,10 +375,8 @@ impl Drop for RecordingWriter {
     /// Dropped without `finish` (an error on the way out): the file still gets everything
     /// written and its summary, as a finished one would; errors here have no one to go to.
     fn drop(&mut self) {
-        if let Some(mut writer) = self.writer.take() {
-            let _ = writer.finish();
-            drop(writer.into_inner());
-            let _ = self.file.commit_final();
+        if self.writer.is_some() {
+            let _ = self.close();
         }
     }
 }
