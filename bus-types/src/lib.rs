@@ -11,6 +11,7 @@
 
 mod flags;
 mod json;
+pub mod layout;
 mod pose;
 mod samples;
 mod timeline;

@@ -89,6 +89,11 @@ impl TopicType {
         self.visit(SchemaOf)
     }
 
+    /// Where each field sits in this type's bytes, named as its JSON view names it.
+    pub fn layout(self) -> crate::layout::RecordLayout {
+        self.visit(LayoutOf)
+    }
+
     /// Size in bytes of the `#[repr(C)]` layout.
     pub fn size(self) -> usize {
         self.visit(SizeOf)
@@ -133,6 +138,14 @@ impl TopicTypeVisitor for SchemaOf {
     type Output = serde_json::Value;
     fn visit<T: BusSample>(self) -> serde_json::Value {
         T::json_schema()
+    }
+}
+
+struct LayoutOf;
+impl TopicTypeVisitor for LayoutOf {
+    type Output = crate::layout::RecordLayout;
+    fn visit<T: BusSample>(self) -> crate::layout::RecordLayout {
+        T::layout()
     }
 }
 

@@ -2,7 +2,8 @@
 
 The inference node's own code, in Python: `Model.predict` answers each hand pose as the
 `mpfnet-infer` node does, and `ReachPredictor` follows a reach sample by sample (onset, fused
-pre-shape, commit, wrist pose, time to contact) with the node's rules.
+pre-shape, commit, wrist pose, time to contact) with the node's rules. `read_recording` gives
+every mpf channel of a recording as NumPy structured arrays (or pandas DataFrames).
 
 Example::
 
@@ -17,5 +18,6 @@ Example::
 """
 
 from ._mpf import Model, ReachPredictor
+from .recording import Recording, as_dataframe, read_recording
 
-__all__ = ["Model", "ReachPredictor"]
+__all__ = ["Model", "ReachPredictor", "Recording", "as_dataframe", "read_recording"]

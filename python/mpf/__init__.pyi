@@ -1,4 +1,4 @@
-from typing import Dict, List, Optional, Tuple, Union
+from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple, Union
 import os
 
 import numpy as np
@@ -45,3 +45,28 @@ class ReachPredictor:
         at_contact, committed, flipped, preshape, confidence, committed_preshape, cls, flips,
         wrist (7 values), time_to_contact_s (None when unknown), reach_start_ns,
         frame_preshape, frame_cls and frame_probability."""
+
+class Recording(Mapping[str, np.ndarray]):
+    """MCAP topic -> that channel's samples (a structured array, or a DataFrame when read
+    with as_pandas=True)."""
+
+    types: Dict[str, str]
+    log_time: Dict[str, npt.NDArray[np.uint64]]
+    segments: List[str]
+    metadata: Dict[str, str]
+    other_channels: Dict[str, str]
+    damage: Optional[str]
+    def __getitem__(self, topic: str) -> np.ndarray: ...
+    def __iter__(self) -> Iterator[str]: ...
+    def __len__(self) -> int: ...
+
+def read_recording(
+    path: Union[str, os.PathLike], topics: Optional[Iterable[str]] = None, as_pandas: bool = False
+) -> Recording:
+    """Every mpf channel of every segment of the recording at `path`, as structured arrays
+    whose fields are named as the JSON view names them. Raises OSError (unreadable),
+    ValueError (not MCAP, or a message that is not its channel's sample) or KeyError (a topic
+    asked for and not found)."""
+
+def as_dataframe(array: np.ndarray) -> "pandas.DataFrame":  # type: ignore[name-defined]
+    """A structured array of samples as a DataFrame, one column per leaf field."""

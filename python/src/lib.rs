@@ -6,6 +6,7 @@
 //! to hand samples and predictions to arrays. Bad input raises a Python exception naming the
 //! file, the field or the row; it never crashes the interpreter.
 
+use bus_types::layout::{FieldKind, Scalar};
 use bus_types::{GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, SampleFlags, TraceHeader};
 use grasp_model::ReachConfig;
 use mpf_mpfnet_infer::GraspPredictor;
@@ -237,9 +238,67 @@ impl ReachPredictor {
     }
 }
 
+/// The layout of a field as plain Python values, for `mpf._dtype`: a NumPy format string, or
+/// `("array", kind, len)`, or `("record", size, [(name, offset, kind), ...])`.
+fn layout_value<'py>(py: Python<'py>, kind: &FieldKind) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match kind {
+        FieldKind::Scalar(Scalar::U32) => "u4".into_pyobject(py)?.into_any(),
+        FieldKind::Scalar(Scalar::U64) => "u8".into_pyobject(py)?.into_any(),
+        FieldKind::Scalar(Scalar::F32) => "f4".into_pyobject(py)?.into_any(),
+        FieldKind::Scalar(Scalar::F64) => "f8".into_pyobject(py)?.into_any(),
+        FieldKind::Scalar(Scalar::Bool) => "?".into_pyobject(py)?.into_any(),
+        FieldKind::Name { bytes } => format!("S{bytes}").into_pyobject(py)?.into_any(),
+        FieldKind::Array { of, len } => ("array", layout_value(py, of)?, *len).into_pyobject(py)?.into_any(),
+        FieldKind::Record(record) => {
+            let fields = record
+                .fields
+                .iter()
+                .map(|f| Ok((f.name, f.offset, layout_value(py, &f.kind)?)))
+                .collect::<PyResult<Vec<_>>>()?;
+            ("record", record.size, fields).into_pyobject(py)?.into_any()
+        }
+    })
+}
+
+/// Every mpf channel of the recording starting at `path` (all its segments) whose MCAP topic
+/// is in `topics` (all when None), as raw sample bytes with their layout. `mpf.read_recording`
+/// turns them into structured arrays.
+#[pyfunction]
+#[pyo3(signature = (path, topics = None))]
+fn read_sample_tables<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    topics: Option<Vec<String>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let keep = |topic: &str| topics.as_ref().is_none_or(|t| t.iter().any(|k| k == topic));
+    let read = py.detach(|| recording_io::read_sample_tables(&path, keep)).map_err(|e| match e {
+        recording_io::TablesError::Read(recording_io::ReadError::Io { .. }) => PyOSError::new_err(e.to_string()),
+        other => PyValueError::new_err(other.to_string()),
+    })?;
+    let tables = PyDict::new(py);
+    for (topic, table) in read.tables {
+        let layout = layout_value(py, &FieldKind::Record(table.layout))?;
+        let entry = (
+            table.topic_type.type_name(),
+            PyArray1::from_vec(py, table.bytes),
+            PyArray1::from_vec(py, table.log_time),
+            layout,
+        );
+        tables.set_item(topic, entry)?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("tables", tables)?;
+    out.set_item("other_channels", read.other_channels)?;
+    out.set_item("segments", read.segments.iter().map(|p| p.display().to_string()).collect::<Vec<_>>())?;
+    out.set_item("damage", read.damage.map(|d| d.to_string()))?;
+    out.set_item("metadata", recording_io::run_metadata(&path))?;
+    Ok(out)
+}
+
 #[pymodule]
 fn _mpf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Model>()?;
     m.add_class::<ReachPredictor>()?;
+    m.add_function(wrap_pyfunction!(read_sample_tables, m)?)?;
     Ok(())
 }

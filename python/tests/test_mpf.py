@@ -7,6 +7,7 @@ pipelines/replay.toml --set logger.config.file=...`), every hand sample the infe
 received is pushed through `mpf` in order, and every answer must equal what the node
 published, bit for bit (`.ci/run` does this)."""
 
+import json
 import math
 import os
 import sys
@@ -18,6 +19,7 @@ import mpf
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 MODEL = os.path.join(ROOT, "models", "mpfnet-7d-k100.safetensors")
+SMALL = os.path.join(ROOT, "recordings", "small.mcap")
 
 
 def reach_poses(n=240, start=0.45, end=0.06):
@@ -159,6 +161,104 @@ def test_the_node_s_recorded_answers_are_reproduced_bit_for_bit():
     assert compared > 1000 and in_reach > 100, (compared, in_reach)
     print(f"     {compared} valid samples ({in_reach} in a reach) equal to the node's, of {len(hands)}")
 
+
+def same_as_json(record, doc, where):
+    """Every field of a structured-array record equals its JSON view's value (NaN as null; a
+    filled array as its filled prefix, its count as the prefix's length)."""
+    for name in record.dtype.names:
+        value = record[name]
+        if name.startswith("n_") and name[2:] in doc:
+            assert int(value) == len(doc[name[2:]]), (where, name)
+            continue
+        expected = doc[name]
+        if record.dtype[name].names is not None:
+            same_as_json(value, expected, f"{where}.{name}")
+        elif record.dtype[name].base.names is not None:
+            for i, item in enumerate(expected):
+                same_as_json(value[i], item, f"{where}.{name}[{i}]")
+        elif isinstance(expected, str):
+            assert value.decode() == expected, (where, name, value, expected)
+        else:
+            got = np.asarray(value, dtype=np.float64).ravel().tolist()
+            want = np.asarray(expected if isinstance(expected, list) else [expected], dtype=np.float64)
+            want = [math.nan if v is None else v for v in want.ravel().tolist()]
+            assert all(g == w or (math.isnan(g) and math.isnan(w)) for g, w in zip(got, want)), (where, name)
+
+
+def json_messages(path):
+    """Python's own `mcap` reader with json.loads: (topic, schema, document) of every JSON
+    message of the mpf channels."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema is not None and schema.name.startswith("mpf."):
+                yield channel.topic, schema.name, json.loads(message.data)
+
+
+def check_recording_against_json(path):
+    rec = mpf.read_recording(path)
+    seen = {}
+    for topic, schema, doc in json_messages(path):
+        i = seen.get(topic, 0)
+        seen[topic] = i + 1
+        assert rec.types[topic] == schema
+        same_as_json(rec[topic][i], doc, f"{topic}[{i}]")
+    assert seen == {t: len(rec[t]) for t in rec}, (seen, {t: len(rec[t]) for t in rec})
+    return rec
+
+
+def test_read_recording_equals_python_s_mcap_reader_message_for_message():
+    rec = check_recording_against_json(SMALL)
+    frames = rec["rig.mocap"]
+    assert len(frames) > 1000 and rec.segments == [SMALL] and rec.damage is None
+    assert frames["bodies"]["name"][0, 0] == b"hand"
+    assert "/tf" in rec.other_channels and len(rec.log_time["/rig/mocap"]) == len(frames)
+    only = mpf.read_recording(SMALL, topics=["/rig/trials"])
+    assert list(only) == ["/rig/trials"]
+
+
+def test_read_recording_as_pandas_has_a_column_per_field():
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        print("     (pandas not installed: skipped)")
+        return
+    rec = mpf.read_recording(SMALL, as_pandas=True)
+    trials = rec["/rig/trials"]
+    assert len(trials) == 12
+    assert {"trace.capture_ns", "preshape", "grasp_in_object.translation[2]"} <= set(trials.columns)
+    frames = rec["/rig/mocap"]
+    assert (frames["bodies[0].name"] == b"hand").all()
+
+
+def test_read_recording_errors_name_the_file():
+    with tempfile.TemporaryDirectory() as d:
+        bad = os.path.join(d, "notes.mcap")
+        with open(bad, "w") as f:
+            f.write("not a recording")
+        for path, error in [(bad, ValueError), (os.path.join(d, "missing.mcap"), OSError)]:
+            try:
+                mpf.read_recording(path)
+            except error as e:
+                assert os.path.basename(path) in str(e), e
+            else:
+                raise AssertionError(f"{path}: no {error.__name__}")
+    try:
+        mpf.read_recording(SMALL, topics=["infer.grasp"])
+    except KeyError as e:
+        assert "/infer/grasp" in str(e), e
+    else:
+        raise AssertionError("an absent topic raised nothing")
+
+
+def test_a_recorded_prediction_run_reads_as_its_json():
+    path = os.environ.get("MPF_PREDICTIONS_MCAP")
+    if not path:
+        print("     (MPF_PREDICTIONS_MCAP not set: skipped)")
+        return
+    rec = check_recording_against_json(path)
+    assert len(rec["/infer/grasp"]) > 1000
 
 if __name__ == "__main__":
     failed = 0

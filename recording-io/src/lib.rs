@@ -9,6 +9,8 @@
 //!   part together with a [`ReadError`] saying where it broke.
 //! - [`read_session`] / [`stream_session`]: the same over every segment of a recording a
 //!   logger rolled over or restarted (`segments`).
+//! - [`read_sample_tables`]: every mpf channel as the raw bytes of its samples, with their
+//!   layout (what `mpf.read_recording` in Python maps as NumPy structured arrays).
 //! - Files are mapped, not read into memory (`mapped`): a streaming pass gives back the pages
 //!   behind it, so its resident memory is flat whatever the file's size.
 //!
@@ -23,6 +25,7 @@ mod prefix_file;
 mod reader;
 mod recover;
 mod segments;
+mod tables;
 #[cfg(feature = "views")]
 mod views;
 mod writer;
@@ -35,6 +38,7 @@ pub use reader::{
 };
 pub use recover::{recover, RecoverError, Recovered};
 pub use segments::{read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
+pub use tables::{read_sample_tables, BadSample, SampleTable, SampleTables, TablesError};
 #[cfg(feature = "views")]
 pub use views::{views_of, TfFrames, View, ViewMessage};
 pub use writer::{RecordingWriter, WriteError, WriterOptions};

@@ -2,6 +2,7 @@
 //! foreign document went wrong.
 
 use super::JsonError;
+use crate::layout::{FieldKind, Scalar};
 use crate::FixedName;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde_json::{json, Value};
@@ -50,6 +51,8 @@ pub(crate) trait JsonField: Copy + Default {
     /// and gives the same value; its errors are not shown (the `Value` path names the field).
     fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error>;
     fn schema() -> Value;
+    /// How the value is stored in the sample's bytes (`crate::layout`).
+    fn layout() -> FieldKind;
 }
 
 /// A [`JsonField`] as a serde seed.
@@ -82,6 +85,9 @@ impl JsonField for u64 {
     fn schema() -> Value {
         json!({"type": "integer", "minimum": 0})
     }
+    fn layout() -> FieldKind {
+        FieldKind::Scalar(Scalar::U64)
+    }
 }
 
 impl JsonField for u32 {
@@ -100,6 +106,9 @@ impl JsonField for u32 {
     }
     fn schema() -> Value {
         json!({"type": "integer", "minimum": 0, "maximum": u32::MAX})
+    }
+    fn layout() -> FieldKind {
+        FieldKind::Scalar(Scalar::U32)
     }
 }
 
@@ -125,6 +134,9 @@ impl JsonField for f64 {
     fn schema() -> Value {
         json!({"type": "number"})
     }
+    fn layout() -> FieldKind {
+        FieldKind::Scalar(Scalar::F64)
+    }
 }
 
 /// Written widened to f64 (as serde_json writes an f32 inside a `Value`), read as an f64 and
@@ -146,6 +158,9 @@ impl JsonField for f32 {
     fn schema() -> Value {
         json!({"type": "number"})
     }
+    fn layout() -> FieldKind {
+        FieldKind::Scalar(Scalar::F32)
+    }
 }
 
 /// Only ever written (a body's `valid`, derived from its flags).
@@ -164,6 +179,9 @@ impl JsonField for bool {
     }
     fn schema() -> Value {
         json!({"type": "boolean"})
+    }
+    fn layout() -> FieldKind {
+        FieldKind::Scalar(Scalar::Bool)
     }
 }
 
@@ -193,6 +211,9 @@ impl JsonField for FixedName {
     }
     fn schema() -> Value {
         json!({"type": "string"})
+    }
+    fn layout() -> FieldKind {
+        FieldKind::Name { bytes: core::mem::size_of::<FixedName>() }
     }
 }
 
@@ -228,6 +249,9 @@ where
     }
     fn schema() -> Value {
         json!({"type": "array", "items": T::schema(), "minItems": N, "maxItems": N})
+    }
+    fn layout() -> FieldKind {
+        FieldKind::Array { of: Box::new(T::layout()), len: N }
     }
 }
 
@@ -284,6 +308,9 @@ macro_rules! flags_as_bits {
             }
             fn schema() -> Value {
                 u32::schema()
+            }
+            fn layout() -> FieldKind {
+                u32::layout()
             }
         }
     )*};

@@ -49,6 +49,8 @@ pub trait BusJson: Sized {
     /// errors. The bytes are parsed straight into the sample (a replay reads millions); only a
     /// document that does not fit takes the `Value` path, to name what is wrong.
     fn from_json_bytes(bytes: &[u8]) -> Result<Self, JsonError>;
+    /// Where each field of the view sits in the sample's `#[repr(C)]` bytes.
+    fn layout() -> crate::layout::RecordLayout;
 }
 
 /// A top-level view: the record's object plus the schema's header. Its `required` lists every
@@ -96,6 +98,9 @@ macro_rules! impl_bus_json {
             }
             fn from_json_bytes(bytes: &[u8]) -> Result<Self, JsonError> {
                 from_json_bytes(bytes)
+            }
+            fn layout() -> crate::layout::RecordLayout {
+                record::record_layout::<Self>()
             }
         }
     )*};

@@ -4,6 +4,7 @@
 
 use super::field::{err, field, write_array, write_serde, JsonField, Path, PrefixVisitor, Seed};
 use super::JsonError;
+use crate::layout::{FieldKind, FieldLayout, RecordLayout};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, Visitor};
 use serde_json::{json, Map, Value};
 use std::marker::PhantomData;
@@ -89,7 +90,62 @@ impl<S: JsonRecord> JsonField for S {
         S::fields(&mut schema);
         json!({"type": "object", "required": schema.required, "properties": schema.properties})
     }
+
+    fn layout() -> FieldKind {
+        FieldKind::Record(record_layout::<S>())
+    }
 }
+
+/// Where each field of `S` sits in its bytes ([`crate::layout`]).
+pub(crate) fn record_layout<S: JsonRecord>() -> RecordLayout {
+    let mut visit = LayoutOf { sample: S::default(), fields: Vec::new() };
+    S::fields(&mut visit);
+    RecordLayout { size: core::mem::size_of::<S>(), fields: visit.fields }
+}
+
+/// Finds each field's offset from where its accessor points in a default record.
+struct LayoutOf<S> {
+    sample: S,
+    fields: Vec<FieldLayout>,
+}
+
+impl<S> LayoutOf<S> {
+    fn base(&self) -> usize {
+        &self.sample as *const S as usize
+    }
+}
+
+impl<S> FieldList<S> for LayoutOf<S> {
+    fn field_as<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, _: fn() -> Value) {
+        let base = self.base();
+        let offset = at(&mut self.sample) as *const T as usize - base;
+        self.fields.push(FieldLayout { name: key, offset, kind: T::layout() });
+    }
+    fn filled<T: JsonField, const N: usize>(
+        &mut self,
+        key: &'static str,
+        _: &'static str,
+        at: fn(&mut S) -> (&mut [T; N], &mut u32),
+    ) {
+        let base = self.base();
+        let (items, count) = at(&mut self.sample);
+        let (items, count) = (items as *const [T; N] as usize - base, count as *const u32 as usize - base);
+        let kind = FieldKind::Array { of: Box::new(T::layout()), len: N };
+        self.fields.push(FieldLayout { name: key, offset: items, kind });
+        let offset = count;
+        // The struct's own name for the count: `n_bodies` beside `bodies`.
+        let name: &'static str = COUNT_NAMES
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, n)| *n)
+            .unwrap_or_else(|| panic!("filled array `{key}` has no count name in COUNT_NAMES"));
+        self.fields.push(FieldLayout { name, offset, kind: u32::layout() });
+    }
+    fn derived<T: JsonField>(&mut self, _: &'static str, _: fn(&S) -> T) {}
+}
+
+/// The count field of every filled array, by the array's key (names must be `'static`).
+const COUNT_NAMES: [(&str, &str); 2] = [("stamps", "n_stamps"), ("bodies", "n_bodies")];
 
 /// The properties of a record's schema, for the bus types' top-level schemas.
 pub(crate) fn schema_properties<S: JsonRecord>() -> Map<String, Value> {

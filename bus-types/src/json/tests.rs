@@ -247,3 +247,18 @@ fn a_null_reach_confidence_reads_as_nan_as_every_other_number_does() {
     value["reach"].as_object_mut().unwrap().remove("time_to_contact_s");
     assert_eq!(GraspPrediction::from_json(&value).unwrap().reach.time_to_contact_s, 0.0);
 }
+
+#[test]
+fn every_number_reads_back_as_the_exact_value_it_was_written_from() {
+    // serde_json's default parser reads 0.10260604299770061 one ulp off (it came from a
+    // recorded take); a replay must give the bits the logger saw.
+    let mut frame = sample_frame();
+    frame.bodies[0].pose.translation = [0.2819077862357725, 0.10260604299770061, -8.958638773e-5];
+    let mut bytes = Vec::new();
+    frame.write_json(&mut bytes);
+    let back = MocapFrame::from_json_bytes(&bytes).unwrap();
+    let bits = |p: &Pose| p.translation.map(f64::to_bits);
+    assert_eq!(bits(&back.bodies[0].pose), bits(&frame.bodies[0].pose));
+    let via_value = MocapFrame::from_json(&serde_json::from_slice(&bytes).unwrap()).unwrap();
+    assert_eq!(bits(&via_value.bodies[0].pose), bits(&frame.bodies[0].pose));
+}

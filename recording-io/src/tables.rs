@@ -1,0 +1,166 @@
+//! Every mpf channel of a recording as a table of raw samples: the `#[repr(C)]` bytes of each
+//! sample, one after another, with the layout that names their fields
+//! ([`bus_types::layout`]). A reader maps them as it likes (NumPy's structured arrays do, with
+//! no copy per field), so no one writes a second decoder of our channels.
+
+use crate::{segment_chain, stream_messages, ReadError};
+use bus_types::layout::RecordLayout;
+use bus_types::{BusSample, JsonError, TopicType, TopicTypeVisitor};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One channel's samples.
+#[derive(Debug)]
+pub struct SampleTable {
+    pub topic_type: TopicType,
+    /// Each sample's bytes, `layout.size` apiece, in recording order.
+    pub bytes: Vec<u8>,
+    /// When each sample was recorded (the message's `log_time`, ns).
+    pub log_time: Vec<u64>,
+    pub layout: RecordLayout,
+}
+
+impl SampleTable {
+    /// How many samples it holds.
+    pub fn rows(&self) -> usize {
+        self.log_time.len()
+    }
+}
+
+/// What [`read_sample_tables`] read.
+#[derive(Debug)]
+pub struct SampleTables {
+    /// By MCAP topic (`/transformer/hand_in_object`).
+    pub tables: BTreeMap<String, SampleTable>,
+    /// Channels that are not mpf samples (the Foxglove views), by topic: their schema name.
+    pub other_channels: BTreeMap<String, String>,
+    /// The segments read, in order.
+    pub segments: Vec<PathBuf>,
+    /// Set when a segment broke off; the tables hold everything before the break.
+    pub damage: Option<ReadError>,
+}
+
+/// A message that is not the sample its channel says it is.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: message {index} on `{topic}` is not a {type_name}: {error}")]
+pub struct BadSample {
+    pub path: PathBuf,
+    /// The message's index in its file, from 0.
+    pub index: usize,
+    pub topic: String,
+    pub type_name: &'static str,
+    pub error: JsonError,
+}
+
+/// Why [`read_sample_tables`] gave nothing.
+#[derive(Debug, thiserror::Error)]
+pub enum TablesError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    BadSample(#[from] Box<BadSample>),
+}
+
+/// Reads every segment of the recording starting at `first` into one table per mpf channel
+/// whose MCAP topic passes `keep`.
+pub fn read_sample_tables(first: &Path, keep: impl Fn(&str) -> bool) -> Result<SampleTables, TablesError> {
+    let mut tables: BTreeMap<String, SampleTable> = BTreeMap::new();
+    let mut other_channels = BTreeMap::new();
+    let mut damage = None;
+    let segments = segment_chain(first);
+    for segment in &segments {
+        let mut bad: Option<Box<BadSample>> = None;
+        let mut index = 0usize;
+        let found = stream_messages(segment, |m| {
+            index += 1;
+            if bad.is_some() || !keep(m.topic) {
+                return;
+            }
+            let Some(topic_type) = TopicType::from_name(m.schema_name) else {
+                other_channels.entry(m.topic.to_string()).or_insert_with(|| m.schema_name.to_string());
+                return;
+            };
+            let table = tables.entry(m.topic.to_string()).or_insert_with(|| SampleTable {
+                topic_type,
+                bytes: Vec::new(),
+                log_time: Vec::new(),
+                layout: topic_type.layout(),
+            });
+            match topic_type.visit(AppendSample { data: m.data, out: &mut table.bytes }) {
+                Ok(()) => table.log_time.push(m.log_time),
+                Err(error) => {
+                    bad = Some(Box::new(BadSample {
+                        path: segment.clone(),
+                        index: index - 1,
+                        topic: m.topic.to_string(),
+                        type_name: topic_type.type_name(),
+                        error,
+                    }))
+                }
+            }
+        })?;
+        if let Some(bad) = bad {
+            return Err(bad.into());
+        }
+        damage = damage.or(found);
+    }
+    Ok(SampleTables { tables, other_channels, segments, damage })
+}
+
+/// Decodes one message as the sample type visited and appends its bytes.
+struct AppendSample<'a> {
+    data: &'a [u8],
+    out: &'a mut Vec<u8>,
+}
+
+impl TopicTypeVisitor for AppendSample<'_> {
+    type Output = Result<(), JsonError>;
+    fn visit<T: BusSample>(self) -> Result<(), JsonError> {
+        let sample = T::from_json_bytes(self.data)?;
+        self.out.extend_from_slice(bytemuck::bytes_of(&sample));
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{RecordingWriter, WriterOptions};
+    use bus_types::{BusJson, HandInObject, Pose, SampleFlags, TraceHeader};
+
+    fn hand(sequence: u64) -> HandInObject {
+        HandInObject {
+            trace: TraceHeader::new(sequence, 1_000 + sequence),
+            object_id: 3,
+            flags: SampleFlags::VALID,
+            object_pose_age_ns: 7,
+            pose: Pose { translation: [0.1 * sequence as f64, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+        }
+    }
+
+    #[test]
+    fn a_channel_reads_back_as_the_bytes_of_its_samples() {
+        let dir = std::env::temp_dir().join(format!("mpf-tables-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("hands.mcap");
+        let mut writer = RecordingWriter::create(&path, WriterOptions::default()).unwrap();
+        let samples: Vec<HandInObject> = (0..5).map(hand).collect();
+        for (i, s) in samples.iter().enumerate() {
+            let mut json = Vec::new();
+            s.write_json(&mut json);
+            let ty = TopicType::HandInObject;
+            writer.write_sample_json("transformer.hand_in_object", ty, &s.trace, &json, 10 + i as u64, 0).unwrap();
+        }
+        writer.finish().unwrap();
+        let read = read_sample_tables(&path, |_| true).unwrap();
+        let table = &read.tables["/transformer/hand_in_object"];
+        assert_eq!(table.rows(), 5);
+        assert_eq!(table.log_time, vec![10, 11, 12, 13, 14]);
+        let back: &[HandInObject] = bytemuck::cast_slice(&table.bytes);
+        assert_eq!(back, samples.as_slice());
+        assert!(read.damage.is_none());
+        let none = read_sample_tables(&path, |topic| topic == "/other").unwrap();
+        assert!(none.tables.is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
