@@ -15,6 +15,8 @@ pub fn node_kinds() -> Vec<NodeKindDescriptor> {
         mpf_natnet_sim::DESCRIPTOR,
         mpf_logger::DESCRIPTOR,
         mpf_foxglove_view::DESCRIPTOR,
+        mpf_lsl::OUTLET_DESCRIPTOR,
+        mpf_lsl::INLET_DESCRIPTOR,
         pipeline_spec::hosts::LINK_DESCRIPTOR,
     ]
 }

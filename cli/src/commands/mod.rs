@@ -120,7 +120,12 @@ impl PipelineArgs {
             }
         }
         let kinds = crate::node_kinds();
-        let recorders: Vec<&str> = kinds.iter().filter(|k| k.accepts_any_input).map(|k| k.kind).collect();
+        // Kinds whose `file` is what they write: loggers, and the LSL recorder.
+        let recorders: Vec<&str> = kinds
+            .iter()
+            .filter(|k| k.accepts_any_input || k.kind == mpf_lsl::INLET_DESCRIPTOR.kind)
+            .map(|k| k.kind)
+            .collect();
         let problems = preflight::problems(&pipeline, &recorders);
         if !problems.is_empty() {
             anyhow::bail!(
