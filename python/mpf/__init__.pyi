@@ -52,6 +52,7 @@ class Recording(Mapping[str, np.ndarray]):
 
     types: Dict[str, str]
     log_time: Dict[str, npt.NDArray[np.uint64]]
+    lsl: Dict[str, dict]
     segments: List[str]
     metadata: Dict[str, str]
     other_channels: Dict[str, str]

@@ -66,7 +66,10 @@ class Recording(Mapping):
     channel's samples, a NumPy structured array (or a DataFrame with `as_pandas=True`).
 
     Attributes: `types` (topic -> sample type, `mpf.GraspPrediction.v1`), `log_time`
-    (topic -> when each sample was recorded, ns), `segments` (the files read, in order),
+    (topic -> when each sample was recorded, ns), `lsl` (the Lab Streaming Layer streams an
+    lsl-inlet recorded, topic -> dict of `lsl_time` (s, time-corrected), `remote_time` (the
+    outlet's stamp), `time_ns` (mpf's clock) and `values` ((N, channels) floats, or lists of
+    strings for a marker stream)), `segments` (the files read, in order),
     `metadata` (the run's `mpf.run` metadata), `other_channels` (topics that are not mpf samples,
     such as the Foxglove views, -> schema name), and `damage` (None, or what broke off a
     segment; the samples before the break are kept).
@@ -81,6 +84,7 @@ class Recording(Mapping):
             self._tables[topic] = as_dataframe(samples) if as_pandas else samples
             self.types[topic] = type_name
             self.log_time[topic] = log_time
+        self.lsl: Dict[str, dict] = raw["lsl"]
         self.segments: List[str] = raw["segments"]
         self.metadata: Dict[str, str] = raw["metadata"]
         self.other_channels: Dict[str, str] = raw["other_channels"]

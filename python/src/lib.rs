@@ -11,7 +11,7 @@ use bus_types::{GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags,
 use grasp_model::ReachConfig;
 use mpf_mpfnet_infer::GraspPredictor;
 use mpfnet::checkpoint::ModelFile;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -286,8 +286,26 @@ fn read_sample_tables<'py>(
         );
         tables.set_item(topic, entry)?;
     }
+    let lsl = PyDict::new(py);
+    for (topic, table) in read.lsl {
+        let stream = PyDict::new(py);
+        let rows = table.time_ns.len();
+        stream.set_item("lsl_time", PyArray1::from_vec(py, table.lsl_time))?;
+        stream.set_item("remote_time", PyArray1::from_vec(py, table.remote_time))?;
+        stream.set_item("time_ns", PyArray1::from_vec(py, table.time_ns))?;
+        stream.set_item("channels", table.channels)?;
+        if table.text.is_empty() {
+            let values = PyArray1::from_vec(py, table.values).reshape([rows, table.channels])?;
+            stream.set_item("values", values)?;
+        } else {
+            let rows: Vec<Vec<String>> = table.text.chunks(table.channels.max(1)).map(<[String]>::to_vec).collect();
+            stream.set_item("values", rows)?;
+        }
+        lsl.set_item(topic, stream)?;
+    }
     let out = PyDict::new(py);
     out.set_item("tables", tables)?;
+    out.set_item("lsl", lsl)?;
     out.set_item("other_channels", read.other_channels)?;
     out.set_item("segments", read.segments.iter().map(|p| p.display().to_string()).collect::<Vec<_>>())?;
     out.set_item("damage", read.damage.map(|d| d.to_string()))?;

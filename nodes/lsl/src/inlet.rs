@@ -88,8 +88,9 @@ pub const INLET_DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     validate_config: pipeline_spec::validate_checked_config_as::<InletConfig>,
 };
 
-/// The schema name of a recorded LSL sample's channel.
-pub const SAMPLE_SCHEMA: &str = "mpf.LslSample.v1";
+/// The schema name of a recorded LSL sample's channel: recording-io owns the format, as it
+/// reads it back (`read_sample_tables`).
+pub use recording_io::LSL_SAMPLE_SCHEMA as SAMPLE_SCHEMA;
 
 fn sample_schema() -> Vec<u8> {
     let schema = json!({
