@@ -90,7 +90,8 @@ fn commands_in(text: &str, prefixes: &[&str]) -> Vec<Vec<String>> {
             pending = Some(head.trim().to_string());
             continue;
         }
-        let command = joined.split(" #").next().unwrap_or_default();
+        // A trailing `&` runs it in the background: the shell's, not mpf's.
+        let command = joined.split(" #").next().unwrap_or_default().trim().trim_end_matches('&');
         if command.contains('<') || command.contains('[') || command.contains("...") {
             continue; // a pattern with placeholders, not a command
         }

@@ -34,7 +34,7 @@ def _dtype(kind) -> np.dtype:
 
 
 def _mcap_topic(topic: str) -> str:
-    """`infer.grasp` (a bus topic) or `/infer/grasp` (an MCAP topic) as the MCAP topic."""
+    """`infer.prediction` (a bus topic) or `/infer/prediction` (an MCAP topic) as the MCAP topic."""
     return topic if topic.startswith("/") else "/" + topic.replace(".", "/")
 
 
@@ -62,7 +62,7 @@ def as_dataframe(array: np.ndarray):
 
 
 class Recording(Mapping):
-    """What `read_recording` read: a mapping from MCAP topic (`/infer/grasp`) to that
+    """What `read_recording` read: a mapping from MCAP topic (`/infer/prediction`) to that
     channel's samples, a NumPy structured array (or a DataFrame with `as_pandas=True`).
 
     Attributes: `types` (topic -> sample type, `mpf.GraspPrediction.v1`), `log_time`
@@ -115,15 +115,15 @@ def read_recording(
     """Every mpf channel of the recording at `path`, all its segments (a logger's rolled-over
     `-001.mcap`, `-002.mcap` ... are read after it).
 
-    `topics`: the channels to read, as MCAP topics (`/infer/grasp`) or bus topics
-    (`infer.grasp`); all when None. A topic asked for and not found raises KeyError.
+    `topics`: the channels to read, as MCAP topics (`/infer/prediction`) or bus topics
+    (`infer.prediction`); all when None. A topic asked for and not found raises KeyError.
 
     Example::
 
-        rec = mpf.read_recording("recordings/runs/demo.mcap", topics=["/infer/grasp"])
-        grasp = rec["/infer/grasp"]
-        committed = grasp["reach"]["flags"] & 4 != 0
-        print(grasp["trace"]["capture_ns"][committed][:5])
+        rec = mpf.read_recording("recordings/runs/demo.mcap", topics=["/infer/prediction"])
+        pred = rec["/infer/prediction"]
+        committed = pred["reach"]["flags"] & 4 != 0
+        print(pred["trace"]["capture_ns"][committed][:5])
 
     Raises OSError when the file cannot be read, ValueError when it is not an MCAP file or
     a message is not the sample its channel says (the file, the message and the field named).

@@ -200,6 +200,10 @@ def check_recording_against_json(path):
     rec = mpf.read_recording(path)
     seen = {}
     for topic, schema, doc in json_messages(path):
+        if topic not in rec.types:
+            # Not a sample channel (the logger's own counts): listed, not dropped silently.
+            assert rec.other_channels.get(topic) == schema, (topic, schema)
+            continue
         i = seen.get(topic, 0)
         seen[topic] = i + 1
         assert rec.types[topic] == schema
@@ -245,9 +249,9 @@ def test_read_recording_errors_name_the_file():
             else:
                 raise AssertionError(f"{path}: no {error.__name__}")
     try:
-        mpf.read_recording(SMALL, topics=["infer.grasp"])
+        mpf.read_recording(SMALL, topics=["infer.nothing"])
     except KeyError as e:
-        assert "/infer/grasp" in str(e), e
+        assert "/infer/nothing" in str(e), e
     else:
         raise AssertionError("an absent topic raised nothing")
 
@@ -258,7 +262,7 @@ def test_a_recorded_prediction_run_reads_as_its_json():
         print("     (MPF_PREDICTIONS_MCAP not set: skipped)")
         return
     rec = check_recording_against_json(path)
-    assert len(rec["/infer/grasp"]) > 1000
+    assert len(rec["/infer/prediction"]) > 1000
 
 if __name__ == "__main__":
     failed = 0

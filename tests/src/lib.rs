@@ -31,20 +31,7 @@ pub fn bin_dir() -> &'static Path {
         // Without it every dependency whose features differ (zenoh's stack among them) is
         // compiled a second time, about six minutes on a 2-core machine.
         build.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--tests"]);
-        // Nor the variables cargo sets for this test binary: build scripts that watch them
-        // (ring's watches CARGO_MANIFEST_DIR and CARGO_PKG_*) would see them changed and
-        // rebuild, with everything above them.
-        for (name, _) in std::env::vars_os() {
-            let name = name.to_string_lossy();
-            let set_for_this_test = ["CARGO_PKG_", "CARGO_MANIFEST_", "CARGO_BIN_", "CARGO_CRATE_"]
-                .iter()
-                .any(|prefix| name.starts_with(prefix))
-                || ["CARGO_PRIMARY_PACKAGE", "CARGO_TARGET_TMPDIR", "CARGO_RUSTC_CURRENT_DIR", "OUT_DIR"]
-                    .contains(&name.as_ref());
-            if set_for_this_test {
-                build.env_remove(name.as_ref());
-            }
-        }
+        without_this_tests_cargo_env(&mut build);
         if release {
             build.arg("--release");
         }
@@ -52,6 +39,23 @@ pub fn bin_dir() -> &'static Path {
         assert!(status.success(), "building the node binaries failed");
         dir
     })
+}
+
+/// Removes from a command the variables cargo set for this test binary: build scripts that
+/// watch them (ring's watches CARGO_MANIFEST_DIR and CARGO_PKG_*) would see them changed and
+/// rebuild, with everything above them.
+pub fn without_this_tests_cargo_env(command: &mut Command) {
+    for (name, _) in std::env::vars_os() {
+        let name = name.to_string_lossy();
+        let set_for_this_test = ["CARGO_PKG_", "CARGO_MANIFEST_", "CARGO_BIN_", "CARGO_CRATE_"]
+            .iter()
+            .any(|prefix| name.starts_with(prefix))
+            || ["CARGO_PRIMARY_PACKAGE", "CARGO_TARGET_TMPDIR", "CARGO_RUSTC_CURRENT_DIR", "OUT_DIR"]
+                .contains(&name.as_ref());
+        if set_for_this_test {
+            command.env_remove(name.as_ref());
+        }
+    }
 }
 
 /// A scratch directory removed on drop.
