@@ -18,6 +18,6 @@ Example::
 """
 
 from ._mpf import Model, ReachPredictor
-from .recording import Recording, as_dataframe, read_recording
+from .recording import Recording, as_dataframe, read_recording, synth
 
-__all__ = ["Model", "ReachPredictor", "Recording", "as_dataframe", "read_recording"]
+__all__ = ["Model", "ReachPredictor", "Recording", "as_dataframe", "read_recording", "synth"]

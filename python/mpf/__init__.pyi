@@ -71,3 +71,15 @@ def read_recording(
 
 def as_dataframe(array: np.ndarray) -> "pandas.DataFrame":  # type: ignore[name-defined]
     """A structured array of samples as a DataFrame, one column per leaf field."""
+
+def synth(
+    seed: int = 1,
+    trials: Optional[int] = None,
+    objects: Optional[Iterable[str]] = None,
+    subjects: int = 8,
+    rate_hz: float = 240.0,
+    grasps_per_pair: int = 100,
+    as_pandas: bool = False,
+) -> Recording:
+    """A synthetic session in memory, as `mpf synth` records it: `/rig/mocap` and
+    `/rig/trials`. Raises ValueError for an unknown object or a rate out of range."""

@@ -93,7 +93,8 @@ class Recording(Mapping):
     def __getitem__(self, topic: str):
         key = _mcap_topic(topic)
         if key not in self._tables:
-            raise KeyError(f"no mpf channel {topic!r} in {self.segments[0]}; it has {sorted(self._tables)}")
+            source = self.segments[0] if self.segments else "this session"
+            raise KeyError(f"no mpf channel {topic!r} in {source}; it has {sorted(self._tables)}")
         return self._tables[key]
 
     def __iter__(self):
@@ -104,7 +105,8 @@ class Recording(Mapping):
 
     def __repr__(self) -> str:
         rows = ", ".join(f"{t}: {len(self.log_time[t])}" for t in self._tables)
-        return f"Recording({self.segments[0]!r}, {len(self.segments)} segment(s); {rows})"
+        source = repr(self.segments[0]) if self.segments else "in memory"
+        return f"Recording({source}, {len(self.segments)} segment(s); {rows})"
 
 
 def read_recording(
@@ -134,3 +136,36 @@ def read_recording(
         if topic not in recording:
             raise KeyError(f"no mpf channel {topic!r} in {os.fspath(path)}")
     return recording
+
+
+def synth(
+    seed: int = 1,
+    trials: Optional[int] = None,
+    objects: Optional[Iterable[str]] = None,
+    subjects: int = 8,
+    rate_hz: float = 240.0,
+    grasps_per_pair: int = 100,
+    as_pandas: bool = False,
+) -> Recording:
+    """A synthetic capture session, in memory: the trials `mpf synth` would record with the
+    same options (the same seed gives the same frames), as a `Recording` with `/rig/mocap`
+    (mocap frames, the hand and the object as rigid bodies) and `/rig/trials` (one annotation
+    per trial: subject, object, pre-shape, grasp, reach start and contact times).
+
+    Example::
+
+        session = mpf.synth(seed=3, trials=12, objects=["mug", "banana"])
+        trials = session["/rig/trials"]
+        print(trials["preshape"], (trials["contact_ns"] - trials["reach_start_ns"]) / 1e9)
+
+    Raises ValueError for an unknown object or a rate outside 30-2000 Hz.
+    """
+    raw = _mpf.synth_session(
+        seed=seed,
+        trials=trials,
+        objects=None if objects is None else list(objects),
+        subjects=subjects,
+        rate_hz=rate_hz,
+        grasps_per_pair=grasps_per_pair,
+    )
+    return Recording(raw, as_pandas)

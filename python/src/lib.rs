@@ -7,7 +7,7 @@
 //! file, the field or the row; it never crashes the interpreter.
 
 use bus_types::layout::{FieldKind, Scalar};
-use bus_types::{GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, SampleFlags, TraceHeader};
+use bus_types::{GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, SampleFlags, TopicType, TraceHeader};
 use grasp_model::ReachConfig;
 use mpf_mpfnet_infer::GraspPredictor;
 use mpfnet::checkpoint::ModelFile;
@@ -313,10 +313,73 @@ fn read_sample_tables<'py>(
     Ok(out)
 }
 
+/// One table as `read_sample_tables` gives it: (type name, bytes, log times, layout).
+fn table_entry<'py>(py: Python<'py>, ty: TopicType, bytes: Vec<u8>, log_time: Vec<u64>) -> PyResult<Bound<'py, PyAny>> {
+    let layout = layout_value(py, &FieldKind::Record(ty.layout()))?;
+    Ok((ty.type_name(), PyArray1::from_vec(py, bytes), PyArray1::from_vec(py, log_time), layout)
+        .into_pyobject(py)?
+        .into_any())
+}
+
+/// A synthetic capture session, as `mpf synth` records it (the same options give the same
+/// frames), in memory: `/rig/mocap` frames and `/rig/trials` annotations as raw tables, for
+/// `mpf.synth` to view as structured arrays.
+#[pyfunction]
+#[pyo3(signature = (seed = 1, trials = None, objects = None, subjects = 8, rate_hz = 240.0, grasps_per_pair = 100))]
+fn synth_session<'py>(
+    py: Python<'py>,
+    seed: u64,
+    trials: Option<usize>,
+    objects: Option<Vec<String>>,
+    subjects: u32,
+    rate_hz: f64,
+    grasps_per_pair: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let options = synthetic_rig::SessionOptions {
+        seed,
+        subjects,
+        objects: objects.unwrap_or_default(),
+        grasps_per_pair,
+        max_trials: trials,
+        rate_hz,
+    };
+    let catalogue = object_catalogue::Catalogue::ycb();
+    let session = synthetic_rig::Session::new(&catalogue, options).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let (frames, frame_times, annotations, annotation_times) = py.detach(|| {
+        let (mut frames, mut frame_times, mut annotations, mut annotation_times) = (vec![], vec![], vec![], vec![]);
+        for trial in session {
+            annotations.extend_from_slice(bytemuck::bytes_of(&trial.annotation));
+            annotation_times.push(trial.annotation.rest_start_ns);
+            for frame in &trial.frames {
+                frames.extend_from_slice(bytemuck::bytes_of(frame));
+                frame_times.push(frame.trace.capture_ns);
+            }
+        }
+        (frames, frame_times, annotations, annotation_times)
+    });
+    let tables = PyDict::new(py);
+    tables.set_item("/rig/mocap", table_entry(py, TopicType::MocapFrame, frames, frame_times)?)?;
+    tables.set_item("/rig/trials", table_entry(py, TopicType::TrialAnnotation, annotations, annotation_times)?)?;
+    let out = PyDict::new(py);
+    out.set_item("tables", tables)?;
+    out.set_item("lsl", PyDict::new(py))?;
+    out.set_item("other_channels", PyDict::new(py))?;
+    out.set_item("segments", Vec::<String>::new())?;
+    out.set_item("damage", None::<String>)?;
+    let metadata = std::collections::BTreeMap::from([
+        ("seed".to_string(), seed.to_string()),
+        ("preshapes".to_string(), catalogue.preshapes.join(",")),
+        ("object_names".to_string(), catalogue.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(",")),
+    ]);
+    out.set_item("metadata", metadata)?;
+    Ok(out)
+}
+
 #[pymodule]
 fn _mpf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Model>()?;
     m.add_class::<ReachPredictor>()?;
     m.add_function(wrap_pyfunction!(read_sample_tables, m)?)?;
+    m.add_function(wrap_pyfunction!(synth_session, m)?)?;
     Ok(())
 }

@@ -264,6 +264,20 @@ def test_a_recorded_prediction_run_reads_as_its_json():
     rec = check_recording_against_json(path)
     assert len(rec["/infer/prediction"]) > 1000
 
+def test_synth_gives_the_session_mpf_synth_recorded_bit_for_bit():
+    # recordings/small.mcap is `mpf synth --objects mug,tomato_soup_can,bowl --trials 12 --seed 1`.
+    session = mpf.synth(seed=1, trials=12, objects=["mug", "tomato_soup_can", "bowl"])
+    recorded = mpf.read_recording(SMALL)
+    for topic in ["/rig/mocap", "/rig/trials"]:
+        assert session[topic].tobytes() == recorded[topic].tobytes(), topic
+    assert session.metadata["seed"] == "1"
+    try:
+        mpf.synth(objects=["teapot"])
+    except ValueError as e:
+        assert "teapot" in str(e), e
+    else:
+        raise AssertionError("an unknown object raised nothing")
+
 if __name__ == "__main__":
     failed = 0
     for name, test in sorted(globals().items()):
