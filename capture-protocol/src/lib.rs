@@ -12,6 +12,7 @@
 
 mod annotate;
 mod console;
+mod labels;
 mod protocol;
 
 pub use annotate::{annotate, AnnotateOptions, Annotated, Flag, FoundTrial, Frames, SessionTrack};
@@ -19,4 +20,5 @@ pub use console::{
     scripted_decision, Console, ConsoleOptions, Decided, Decision, DecisionRecord, PendingReach, Phase, Refusal,
     ResumePoint, Tally,
 };
+pub use labels::{trial_annotation, BodyTrack};
 pub use protocol::{Order, PlannedTrial, Protocol, ProtocolError};

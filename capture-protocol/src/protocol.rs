@@ -255,6 +255,26 @@ impl Names<'_> {
 
 impl Protocol {
     /// Parses `text` (named `file` in errors); `lab_catalogue` is the text of the file the
+    /// Reads a protocol file and the lab catalogue it names (beside it): its text and the plan.
+    pub fn load(path: &std::path::Path) -> Result<(String, Protocol), ProtocolError> {
+        let shown = path.display().to_string();
+        let read = |p: &std::path::Path, what: &str| {
+            std::fs::read_to_string(p).map_err(|e| ProtocolError::File {
+                file: p.display().to_string(),
+                message: format!("cannot read {what}: {e}"),
+            })
+        };
+        let text = read(path, "the protocol")?;
+        let lab = match Protocol::catalogue_file(&text) {
+            Some(name) => {
+                Some(read(&path.parent().unwrap_or(std::path::Path::new(".")).join(&name), "the lab catalogue")?)
+            }
+            None => None,
+        };
+        let protocol = Protocol::parse(&shown, &text, lab.as_deref())?;
+        Ok((text, protocol))
+    }
+
     /// protocol's `catalogue` names, when it names one (see [`Protocol::catalogue_file`]).
     pub fn parse(file: &str, text: &str, lab_catalogue: Option<&str>) -> Result<Protocol, ProtocolError> {
         let source = Source { file, text };

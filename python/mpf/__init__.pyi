@@ -83,3 +83,23 @@ def synth(
 ) -> Recording:
     """A synthetic session in memory, as `mpf synth` records it: `/rig/mocap` and
     `/rig/trials`. Raises ValueError for an unknown object or a rate out of range."""
+
+def evaluate(
+    model: Model,
+    data: Union[str, os.PathLike, Iterable[Union[str, os.PathLike]]],
+    reach: Optional[str] = None,
+    score_every: int = 1,
+) -> Dict[str, object]:
+    """`model` on every annotated reach of `data`, as `mpf eval --model` scores it: `trials`,
+    `onset_missed`, `data_hash`, `commit` (committed, committed_right, first_commit_right,
+    median_first_commit, flips_per_reach, first_commit_at) and `methods` (by tenth)."""
+
+def annotate(
+    frames: Union[Recording, np.ndarray],
+    protocol: Union[str, os.PathLike],
+    hand_body: str = "hand",
+    object_body: str = "object",
+) -> Dict[str, object]:
+    """The trials of a session found from the hand's speed and labelled with the protocol, as
+    `mpf annotate` does: `trials` (structured annotations), `found` (every trial, with flags),
+    `flags`, `rate_hz`. Raises ValueError naming the file or the body."""

@@ -169,3 +169,33 @@ def synth(
         grasps_per_pair=grasps_per_pair,
     )
     return Recording(raw, as_pandas)
+
+
+def annotate(frames, protocol, hand_body: str = "hand", object_body: str = "object") -> dict:
+    """The trials of a session recorded without the capture console, found from the hand's
+    speed and labelled with the capture protocol's trials in order, as `mpf annotate` does.
+
+    `frames`: a `Recording` (its `/rig/mocap`, or its one mocap channel) or a structured array
+    of mocap frames; `protocol`: the protocol file (TOML) the session followed.
+
+    Returns a dict: `trials` (the labelled reaches' annotations, a structured array like
+    `/rig/trials`), `found` (every trial in session order: `planned` index or None,
+    `reach_start_ns`, `contact_ns`, `flags` codes and `why` in words), `flags` (the session's)
+    and `rate_hz`. A flagged trial wants a person's look before training on it.
+
+    Example::
+
+        session = mpf.read_recording("raw.mcap")              # no /rig/trials yet
+        labels = mpf.annotate(session, "raw.protocol.toml")
+        print(len(labels["trials"]), [t for t in labels["found"] if t["flags"]])
+    """
+    if isinstance(frames, Recording):
+        mocap = [t for t, ty in frames.types.items() if ty.startswith("mpf.MocapFrame.")]
+        if not mocap:
+            raise ValueError("the recording has no mocap frames")
+        frames = frames["/rig/mocap"] if "/rig/mocap" in mocap else frames[mocap[0]]
+    raw_frames = np.ascontiguousarray(frames).view(np.uint8).ravel()
+    out = _mpf.annotate_frames(raw_frames, os.fspath(protocol), hand_body, object_body)
+    type_name, data, log_time, layout = out["trials"]
+    out["trials"] = data.view(_dtype(layout))
+    return out

@@ -375,11 +375,127 @@ fn synth_session<'py>(
     Ok(out)
 }
 
+/// A model's answers along every annotated reach of the recordings at `data`, scored as
+/// `mpf eval --model` scores them: the commit rule's figures and each method's by tenth of the
+/// reach. `reach` is the node's reach table as TOML text (default: the node's).
+#[pyfunction]
+#[pyo3(signature = (model, data, reach = None, score_every = 1))]
+fn evaluate<'py>(
+    py: Python<'py>,
+    model: &Model,
+    data: Vec<std::path::PathBuf>,
+    reach: Option<&str>,
+    score_every: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let config: ReachConfig = match reach {
+        None => ReachConfig::default(),
+        Some(text) => toml::from_str(text).map_err(|e| PyValueError::new_err(format!("reach: {e}")))?,
+    };
+    let hidden = indicatif::ProgressBar::hidden();
+    let (dataset, scored) = py
+        .detach(|| {
+            let dataset = evaluation::dataset::load_fields(&data, &motion_field::FieldOptions::default(), &hidden)?;
+            let objects: std::collections::BTreeSet<u32> = dataset.tracks.iter().map(|t| t.object_id).collect();
+            let scored =
+                evaluation::experiment::score_model(&model.file, objects, &dataset.tracks, &config, score_every.max(1))
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", model.path))?;
+            Ok::<_, anyhow::Error>((dataset, scored))
+        })
+        .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
+    let out = PyDict::new(py);
+    out.set_item("trials", scored.trials)?;
+    out.set_item("onset_missed", scored.onset_missed)?;
+    out.set_item("data_hash", &dataset.hash)?;
+    out.set_item("damage", dataset.damage.clone())?;
+    let commit = PyDict::new(py);
+    commit.set_item("committed", scored.commit.committed_share())?;
+    commit.set_item("committed_right", scored.commit.committed_accuracy())?;
+    commit.set_item("first_commit_right", scored.commit.first_right as f64 / scored.commit.trials.max(1) as f64)?;
+    commit.set_item("median_first_commit", scored.commit.median_commit_at())?;
+    commit.set_item("flips_per_reach", scored.commit.flips_per_trial())?;
+    commit.set_item("first_commit_at", PyArray1::from_vec(py, scored.commit.commit_at.clone()))?;
+    out.set_item("commit", commit)?;
+    let methods = PyDict::new(py);
+    for (name, method) in grasp_model::METHODS.iter().zip(&scored.methods) {
+        if method.overall().samples == 0 {
+            continue;
+        }
+        let by_tenth = PyDict::new(py);
+        let tenths = &method.by_tenth;
+        by_tenth.set_item("samples", PyArray1::from_vec(py, tenths.iter().map(|t| t.samples).collect::<Vec<_>>()))?;
+        let accuracy: Vec<f64> = tenths.iter().map(|t| t.preshape_accuracy()).collect();
+        by_tenth.set_item("preshape_accuracy", PyArray1::from_vec(py, accuracy))?;
+        by_tenth
+            .set_item("error_cm", PyArray1::from_vec(py, tenths.iter().map(|t| t.error_cm()).collect::<Vec<_>>()))?;
+        by_tenth.set_item("from_half_accuracy", method.from_tenth(5).preshape_accuracy())?;
+        methods.set_item(*name, by_tenth)?;
+    }
+    out.set_item("methods", methods)?;
+    Ok(out)
+}
+
+/// The trials of a session's mocap frames (the raw bytes of `mpf.MocapFrame.v1` samples, as
+/// `read_recording` or `synth` give them), found and labelled with the protocol at `protocol`
+/// as `mpf annotate` finds them. Returns the labelled reaches' annotations as a raw table, every
+/// trial found (with its flags), the session's flags and the frame rate.
+#[pyfunction]
+#[pyo3(signature = (frames, protocol, hand_body = "hand", object_body = "object"))]
+fn annotate_frames<'py>(
+    py: Python<'py>,
+    frames: numpy::PyReadonlyArray1<'py, u8>,
+    protocol: std::path::PathBuf,
+    hand_body: &str,
+    object_body: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let bytes = frames.as_slice().map_err(|e| PyValueError::new_err(format!("frames: {e}")))?;
+    let size = std::mem::size_of::<bus_types::MocapFrame>();
+    if bytes.len() % size != 0 {
+        return Err(PyValueError::new_err(format!(
+            "frames: {} bytes is not a whole number of {} mocap frames ({size} bytes each); give the /rig/mocap array",
+            bytes.len(),
+            TopicType::MocapFrame.type_name()
+        )));
+    }
+    let (_, plan) = capture_protocol::Protocol::load(&protocol).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let frames: Vec<bus_types::MocapFrame> = bytes.chunks_exact(size).map(bytemuck::pod_read_unaligned).collect();
+    let mut bodies = capture_protocol::BodyTrack::default();
+    for frame in &frames {
+        bodies.push(frame, hand_body, object_body);
+    }
+    bodies.check(hand_body, object_body).map_err(PyValueError::new_err)?;
+    let annotated = py.detach(|| capture_protocol::annotate(&bodies.track, &plan, &Default::default()));
+    let (mut table, mut times) = (Vec::new(), Vec::new());
+    for (planned, found, _) in annotated.labelled() {
+        let a = bodies.annotation(planned, found);
+        table.extend_from_slice(bytemuck::bytes_of(&a));
+        times.push(a.rest_start_ns);
+    }
+    let found = pyo3::types::PyList::empty(py);
+    let t = &bodies.track.capture_ns;
+    for trial in &annotated.trials {
+        let entry = PyDict::new(py);
+        entry.set_item("planned", trial.planned.as_ref().map(|p| p.index))?;
+        entry.set_item("reach_start_ns", trial.frames.map(|f| t[f.reach_start]))?;
+        entry.set_item("contact_ns", trial.frames.map(|f| t[f.contact]))?;
+        entry.set_item("flags", trial.flags.iter().map(|f| f.code()).collect::<Vec<_>>())?;
+        entry.set_item("why", trial.flags.iter().map(|f| f.to_string()).collect::<Vec<_>>())?;
+        found.append(entry)?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("trials", table_entry(py, TopicType::TrialAnnotation, table, times)?)?;
+    out.set_item("found", found)?;
+    out.set_item("flags", annotated.flags.iter().map(|f| f.to_string()).collect::<Vec<_>>())?;
+    out.set_item("rate_hz", annotated.rate_hz)?;
+    Ok(out)
+}
+
 #[pymodule]
 fn _mpf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Model>()?;
     m.add_class::<ReachPredictor>()?;
     m.add_function(wrap_pyfunction!(read_sample_tables, m)?)?;
     m.add_function(wrap_pyfunction!(synth_session, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(annotate_frames, m)?)?;
     Ok(())
 }

@@ -278,6 +278,40 @@ def test_synth_gives_the_session_mpf_synth_recorded_bit_for_bit():
     else:
         raise AssertionError("an unknown object raised nothing")
 
+def test_annotate_labels_a_session_as_mpf_annotate_does():
+    raw, protocol, annotated = (os.environ.get(k) for k in ["MPF_RAW_SESSION", "MPF_RAW_PROTOCOL", "MPF_ANNOTATED"])
+    if not raw:
+        print("     (MPF_RAW_SESSION not set: skipped)")
+        return
+    labels = mpf.annotate(mpf.read_recording(raw), protocol)
+    by_cli = mpf.read_recording(annotated)["/annotate/trials"]
+    assert len(labels["trials"]) == len(by_cli) > 0
+    assert labels["trials"].tobytes() == by_cli.tobytes(), "the same annotations, bit for bit"
+    assert len(labels["found"]) >= len(by_cli) and labels["rate_hz"] > 200
+    try:
+        mpf.annotate(mpf.read_recording(raw), protocol, hand_body="wrist")
+    except ValueError as e:
+        assert "wrist" in str(e), e
+    else:
+        raise AssertionError("an absent body raised nothing")
+
+
+def test_evaluate_scores_every_reach_of_a_recording():
+    model = mpf.Model.load(MODEL)
+    scores = mpf.evaluate(model, SMALL, score_every=4)
+    commit = scores["commit"]
+    assert scores["trials"] == 12 and len(commit["first_commit_at"]) == 12
+    assert 0.0 <= commit["committed_right"] <= commit["committed"] <= 1.0
+    assert commit["median_first_commit"] == np.sort(commit["first_commit_at"])[6]
+    fused = scores["methods"]["mpfnet-fused"]
+    assert fused["samples"].sum() > 0 and np.all((fused["preshape_accuracy"] >= 0) & (fused["preshape_accuracy"] <= 1))
+    try:
+        mpf.evaluate(model, "no-such.mcap")
+    except ValueError as e:
+        assert "no-such.mcap" in str(e), e
+    else:
+        raise AssertionError("a missing file raised nothing")
+
 if __name__ == "__main__":
     failed = 0
     for name, test in sorted(globals().items()):

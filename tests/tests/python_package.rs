@@ -55,6 +55,18 @@ fn the_python_package_installs_from_a_wheel_and_from_the_checkout_and_its_tests_
     run.arg("--set").arg(format!("logger.config.file={}", predictions.display()));
     ok(Running::spawn(run).wait(Duration::from_secs(300)), "the replay");
 
+    // A session without annotations and its protocol, labelled by `mpf annotate`: the package's
+    // `annotate` must label it the same.
+    let (raw, protocol, annotated) =
+        (scratch.path.join("raw.mcap"), scratch.path.join("raw.protocol.toml"), scratch.path.join("annotated.mcap"));
+    let mut synth = mpf(&scratch.path.join("runs"));
+    synth.args(["synth", "--seed", "4", "--trials", "16", "--objects", "mug,banana", "--no-annotations", "--out"]);
+    synth.arg(&raw).arg("--protocol-out").arg(&protocol);
+    ok(synth.output().unwrap(), "mpf synth");
+    let mut annotate = mpf(&scratch.path.join("runs"));
+    annotate.arg("annotate").arg(&raw).arg("--protocol").arg(&protocol).arg("--out").arg(&annotated);
+    ok(annotate.output().unwrap(), "mpf annotate");
+
     let wheels = scratch.path.join("wheels");
     let mut build = building(Path::new("python3"));
     build.args(["-m", "maturin", "build", "--profile", "dev", "-m", "python/Cargo.toml", "-o"]).arg(&wheels);
@@ -71,6 +83,7 @@ fn the_python_package_installs_from_a_wheel_and_from_the_checkout_and_its_tests_
     let mut pytest = Command::new(&python);
     pytest.current_dir(workspace_root()).args(["-m", "pytest", "-q", "python/tests"]);
     pytest.env("MPF_PREDICTIONS_MCAP", &predictions);
+    pytest.env("MPF_RAW_SESSION", &raw).env("MPF_RAW_PROTOCOL", &protocol).env("MPF_ANNOTATED", &annotated);
     let out = ok(pytest.output().unwrap(), "pytest python/tests");
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(said.contains("passed") && !said.contains("skipped"), "{said}");

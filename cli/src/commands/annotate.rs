@@ -1,8 +1,8 @@
 //! `mpf annotate`: a recording's trials found from kinematics and labelled from its protocol.
 
 use anyhow::{bail, Context};
-use bus_types::{BusJson, MocapFrame, Pose, TopicType, TrialAnnotation};
-use capture_protocol::{annotate, AnnotateOptions, Annotated, Frames, Protocol, SessionTrack};
+use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
+use capture_protocol::{annotate, AnnotateOptions, Annotated, BodyTrack, Protocol};
 use evaluation::plot::{line_chart, Series};
 use recording_io::{RecordingWriter, WriterOptions};
 use std::collections::BTreeMap;
@@ -56,9 +56,7 @@ pub struct AnnotateArgs {
 
 /// The frames of a recording, with the poses annotations need.
 struct Loaded {
-    track: SessionTrack,
-    hand: Vec<Pose>,
-    object: Vec<Pose>,
+    bodies: BodyTrack,
     /// Annotations the file already carries (compared with the protocol).
     existing: Vec<TrialAnnotation>,
     frames_topic: String,
@@ -68,14 +66,8 @@ struct Loaded {
 
 fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loaded> {
     let frame_schema = TopicType::MocapFrame.type_name();
-    let mut loaded = Loaded {
-        track: SessionTrack::default(),
-        hand: Vec::new(),
-        object: Vec::new(),
-        existing: Vec::new(),
-        frames_topic: String::new(),
-        views: false,
-    };
+    let mut loaded =
+        Loaded { bodies: BodyTrack::default(), existing: Vec::new(), frames_topic: String::new(), views: false };
     let mut failure = None;
     let (_, damage) = recording_io::stream_session(path, |m| {
         if failure.is_some() {
@@ -105,16 +97,7 @@ fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loade
                 return;
             }
         };
-        let body = |name: &str| frame.bodies().iter().find(|b| b.name.as_string() == name).copied();
-        let (hand, object) = (body(hand_body), body(object_body));
-        let t = &mut loaded.track;
-        t.capture_ns.push(frame.trace.capture_ns);
-        t.hand.push(hand.map(|b| b.pose.translation).unwrap_or_default());
-        t.hand_valid.push(hand.is_some_and(|b| b.is_valid()));
-        t.object.push(object.map(|b| b.pose.translation).unwrap_or_default());
-        t.object_valid.push(object.is_some_and(|b| b.is_valid()));
-        loaded.hand.push(hand.map(|b| b.pose).unwrap_or(Pose::IDENTITY));
-        loaded.object.push(object.map(|b| b.pose).unwrap_or(Pose::IDENTITY));
+        loaded.bodies.push(&frame, hand_body, object_body);
     })
     .with_context(|| format!("cannot read {}", path.display()))?;
     if let Some(e) = failure {
@@ -123,17 +106,8 @@ fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loade
     if let Some(damage) = damage {
         tracing::warn!("{damage}");
     }
-    let t = &loaded.track;
-    if t.capture_ns.is_empty() {
-        bail!("{} has no mocap frames (schema {frame_schema}); record the hand and the object first", path.display());
-    }
-    for (name, valid) in [(hand_body, &t.hand_valid), (object_body, &t.object_valid)] {
-        if !valid.iter().any(|v| *v) {
-            bail!(
-                "{}: no frame tracks a rigid body named `{name}`; name the bodies with --hand-body / --object-body",
-                path.display()
-            );
-        }
+    if let Err(e) = loaded.bodies.check(hand_body, object_body) {
+        bail!("{}: {e} (schema {frame_schema})", path.display());
     }
     Ok(loaded)
 }
@@ -185,59 +159,9 @@ fn apply_fixes(annotated: &mut Annotated, protocol: &Protocol, path: &Path) -> a
     Ok(fixes.fix.len())
 }
 
-/// The annotation of one labelled reach, in the recording's times.
-fn annotation(loaded: &Loaded, planned: &capture_protocol::PlannedTrial, f: &Frames) -> TrialAnnotation {
-    let t = &loaded.track.capture_ns;
-    let times = [t[f.rest_start], t[f.reach_start], t[f.contact], t[f.end]];
-    trial_annotation(planned, times, loaded.hand[f.contact], loaded.object[f.contact])
-}
-
-/// The annotation of a reach labelled `planned`: `times` are the capture times of its first
-/// frame, reach start, contact and last frame; `hand` and `object` their world poses at contact.
-pub(crate) fn trial_annotation(
-    planned: &capture_protocol::PlannedTrial,
-    times: [u64; 4],
-    hand: Pose,
-    object: Pose,
-) -> TrialAnnotation {
-    let grasp_in_object = match (hand.to_isometry(), object.to_isometry()) {
-        (Ok(h), Ok(o)) => Pose::from_isometry(&(o.inverse() * h)),
-        _ => Pose::IDENTITY,
-    };
-    let [rest_start_ns, reach_start_ns, contact_ns, end_ns] = times;
-    TrialAnnotation {
-        trace: bus_types::TraceHeader::new(u64::from(planned.index), rest_start_ns),
-        trial: planned.index,
-        subject: planned.subject,
-        object_id: planned.object_id,
-        preshape: planned.preshape,
-        grasp_id: 0,
-        placement: 0,
-        rest_start_ns,
-        reach_start_ns,
-        contact_ns,
-        end_ns,
-        object_yaw_rad: 0.0,
-        grasp_in_object,
-        object_in_world: object,
-    }
-}
-
 /// A protocol file, with the lab catalogue it names (beside it): the text and the parsed plan.
 pub(crate) fn load_protocol(path: &Path) -> anyhow::Result<(String, Protocol)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let lab = match Protocol::catalogue_file(&text) {
-        Some(name) => {
-            let lab_path = path.parent().unwrap_or(Path::new(".")).join(&name);
-            Some(
-                std::fs::read_to_string(&lab_path)
-                    .with_context(|| format!("cannot read the lab catalogue {}", lab_path.display()))?,
-            )
-        }
-        None => None,
-    };
-    let protocol = Protocol::parse(&path.display().to_string(), &text, lab.as_deref())?;
-    Ok((text, protocol))
+    Ok(Protocol::load(path)?)
 }
 
 /// The annotated copy: every mpf-schema message of IN, with each annotation just before the
@@ -326,10 +250,10 @@ fn write_report(
         md.push_str("\nCorrect with `--fix FILE`: `[[fix]]` tables with `trial = <number below>` and `drop = true`, `accept = true` or `label = <planned trial>`.\n\n| trial | planned | subject | object | pre-shape | reach start s | contact s | flags | plot |\n|---|---|---|---|---|---|---|---|---|\n");
         std::fs::create_dir_all(&svg_dir).with_context(|| format!("cannot create {}", svg_dir.display()))?;
     }
-    let t0 = loaded.track.capture_ns[0];
-    let seconds = |frame: usize| (loaded.track.capture_ns[frame] - t0) as f64 / 1e9;
+    let t0 = loaded.bodies.track.capture_ns[0];
+    let seconds = |frame: usize| (loaded.bodies.track.capture_ns[frame] - t0) as f64 / 1e9;
     let speeds = motion_field::segment::speeds(
-        &motion_field::segment::bridge_dropouts(&loaded.track.hand, &loaded.track.hand_valid),
+        &motion_field::segment::bridge_dropouts(&loaded.bodies.track.hand, &loaded.bodies.track.hand_valid),
         annotated.rate_hz.max(1.0),
         AnnotateOptions::default().segmenter.smoothing_s,
     );
@@ -421,13 +345,13 @@ pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
     let (text, protocol) = load_protocol(&args.protocol)?;
     let loaded = load(&args.input, &args.hand_body, &args.object_body)?;
     check_existing(&loaded, &protocol, &args)?;
-    let mut annotated = annotate(&loaded.track, &protocol, &AnnotateOptions::default());
+    let mut annotated = annotate(&loaded.bodies.track, &protocol, &AnnotateOptions::default());
     if let Some(fix) = &args.fix {
         let n = apply_fixes(&mut annotated, &protocol, fix)?;
         println!("{}: {n} corrections applied", fix.display());
     }
     let annotations: Vec<TrialAnnotation> =
-        annotated.labelled().map(|(planned, frames, _)| annotation(&loaded, planned, frames)).collect();
+        annotated.labelled().map(|(planned, frames, _)| loaded.bodies.annotation(planned, frames)).collect();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
@@ -438,7 +362,7 @@ pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
         args.out.display(),
         annotations.len(),
         protocol.trials.len(),
-        loaded.track.capture_ns.len(),
+        loaded.bodies.track.capture_ns.len(),
         annotated.rate_hz,
         annotated.flagged(),
         annotated.flags.iter().map(|f| format!(", {f}")).collect::<String>(),

@@ -2,9 +2,9 @@
 //! frames, every decision, and the protocol. Flushed after each decision, so a crash keeps
 //! every decided trial; a resumed session writes the next segment of the same recording.
 
-use crate::commands::annotate::trial_annotation;
 use anyhow::{bail, Context};
 use bus_types::{BusJson, MocapFrame, Pose, TopicType};
+use capture_protocol::trial_annotation;
 use capture_protocol::{Decision, DecisionRecord, PlannedTrial, Protocol, ResumePoint, Tally};
 use recording_io::{RecordingWriter, WriterOptions};
 use serde_json::json;
