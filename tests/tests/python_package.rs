@@ -78,6 +78,12 @@ fn the_python_package_installs_from_a_wheel_and_from_the_checkout_and_its_tests_
         .find(|p| p.extension().is_some_and(|e| e == "whl"));
     let wheel = wheel.expect("maturin wrote a wheel").display().to_string();
     assert!(wheel.contains("abi3"), "{wheel}: an abi3 wheel, for every CPython >= 3.9");
+    // The licence travels with the wheel: its expression and both texts.
+    let script = "import sys, zipfile; z = zipfile.ZipFile(sys.argv[1]); n = z.namelist(); \
+                  m = z.read([x for x in n if x.endswith('METADATA')][0]).decode(); \
+                  assert 'License-Expression: MIT OR Apache-2.0' in m, m; \
+                  assert any(x.endswith('licenses/LICENSE-MIT') for x in n) and any(x.endswith('licenses/LICENSE-APACHE') for x in n), n";
+    ok(Command::new("python3").args(["-c", script, &wheel]).output().unwrap(), "the wheel's licence");
 
     let python = venv(&scratch.path.join("venv"), &[&wheel, "pytest", "mcap==1.6.0", "pandas"]);
     let mut pytest = Command::new(&python);
