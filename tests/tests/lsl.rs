@@ -134,3 +134,42 @@ fn a_pylsl_inlet_receives_every_prediction_in_order_as_the_logger_recorded_it() 
         assert!((stamped - since).abs() < 1e-5, "sequence {}: {stamped} vs {since}", p.trace.origin_seq);
     }
 }
+
+#[test]
+fn a_stream_that_vanishes_changes_format_or_floods_is_reported_and_the_graph_goes_on() {
+    let scratch = Scratch::new("lslbad");
+    let name = format!("test-bad-{}", std::process::id());
+    let file = scratch.path.join("bad.mcap");
+    let run_file = scratch.path.join("run.mcap");
+    let streams = Running::spawn({
+        let mut c = python("lsl_bad_streams.py");
+        c.arg(&name);
+        c
+    });
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["run", "pipelines/record-with-emg.toml", "--run-id", &run_id("lslbad"), "--duration", "14s"]);
+    command.arg("--set").arg(format!("emg.config.file={}", file.display()));
+    command.arg("--set").arg(format!("emg.config.query=starts-with(name,'{name}')"));
+    command.args(["--set", "emg.config.resolve_every_s=0.2", "--set", "emg.config.max_chunk=256"]);
+    command.arg("--set").arg(format!("logger.config.file={}", run_file.display()));
+    let graph = Running::spawn(command);
+    stdout_lines(&streams.wait(Duration::from_secs(90)), "the pylsl streams");
+    let out = graph.wait(Duration::from_secs(90));
+    assert!(out.status.success(), "the graph ran on: {}", String::from_utf8_lossy(&out.stderr));
+
+    let recording = recording_io::read_recording(&file, |_| true).unwrap();
+    let count = |topic: &str| recording.messages.iter().filter(|m| m.topic == topic).count();
+    assert_eq!(count(&format!("/lsl/{name}")), 200, "the first stream, whole");
+    assert_eq!(count(&format!("/lsl/{name}~2")), 200, "back in another format: a topic of its own");
+    let flood = count(&format!("/lsl/{name}-flood"));
+    assert!(flood > 1000, "the flood is recorded as fast as it is read: {flood}");
+    let summary = &recording.metadata["lsl.summary"];
+    assert!(summary["streams_lost"].parse::<u32>().unwrap() >= 2, "{summary:?}");
+    let second = &recording.metadata[&format!("lsl:/lsl/{name}~2")];
+    assert_eq!((second["channel_count"].as_str(), second["channel_format"].as_str()), ("3", "Int32"));
+    // The prediction graph beside it lost nothing.
+    let run = recording_io::read_recording(&run_file, |t| t == "/infer/prediction").unwrap();
+    assert!(run.messages.len() > 1000, "{} predictions", run.messages.len());
+    let stats = &run.metadata["mpf.logger"];
+    assert!(stats.iter().filter(|(k, _)| k.ends_with("gaps")).all(|(_, v)| v == "0"), "{stats:?}");
+}
