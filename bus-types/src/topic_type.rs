@@ -12,7 +12,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// `bytemuck::Pod` makes "plain data without padding" a compile-time fact: the socket baseline
 /// sends a sample's bytes as they are, and a padded or `bool` field fails to derive.
 pub trait BusSample:
-    ZeroCopySend + bytemuck::Pod + BusJson + Copy + Default + core::fmt::Debug + Send + 'static
+    ZeroCopySend + bytemuck::Pod + BusJson + crate::BusProto + Copy + Default + core::fmt::Debug + Send + 'static
 {
     /// The run-time tag of this type.
     const TOPIC_TYPE: TopicType;
@@ -69,7 +69,9 @@ impl TopicType {
 
     /// Parses either the short or the versioned name.
     pub fn from_name(name: &str) -> Option<TopicType> {
-        TopicType::ALL.into_iter().find(|t| t.name() == name || t.type_name() == name)
+        TopicType::ALL
+            .into_iter()
+            .find(|t| t.name() == name || t.type_name() == name || crate::proto_message_name(t.type_name()) == name)
     }
 
     /// Runs `visitor` with this type as a generic parameter.
@@ -87,6 +89,17 @@ impl TopicType {
     /// The JSON schema (draft 2020-12) of this type's JSON view.
     pub fn json_schema(self) -> serde_json::Value {
         self.visit(SchemaOf)
+    }
+
+    /// The protobuf message name of this type (`mpf.v1.MocapFrame`): a protobuf channel's
+    /// schema name.
+    pub fn proto_name(self) -> String {
+        crate::proto_message_name(self.type_name())
+    }
+
+    /// The protobuf schema of this type: a serialised `FileDescriptorSet`.
+    pub fn proto_schema(self) -> Vec<u8> {
+        self.visit(ProtoSchemaOf)
     }
 
     /// Where each field sits in this type's bytes, named as its JSON view names it.
@@ -138,6 +151,14 @@ impl TopicTypeVisitor for SchemaOf {
     type Output = serde_json::Value;
     fn visit<T: BusSample>(self) -> serde_json::Value {
         T::json_schema()
+    }
+}
+
+struct ProtoSchemaOf;
+impl TopicTypeVisitor for ProtoSchemaOf {
+    type Output = Vec<u8>;
+    fn visit<T: BusSample>(self) -> Vec<u8> {
+        T::proto_schema()
     }
 }
 

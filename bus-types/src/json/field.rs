@@ -2,7 +2,9 @@
 //! foreign document went wrong.
 
 use super::JsonError;
+use super::proto::{expect_wire, get_len, get_varint, put_key, put_varint, read_fixed, take, write_repeated, ProtoError, ProtoKind, Wire};
 use crate::layout::{FieldKind, Scalar};
+use prost_types::field_descriptor_proto::Type;
 use crate::FixedName;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde_json::{json, Value};
@@ -53,6 +55,34 @@ pub(crate) trait JsonField: Copy + Default {
     fn schema() -> Value;
     /// How the value is stored in the sample's bytes (`crate::layout`).
     fn layout() -> FieldKind;
+
+    // The protobuf view (`proto.rs`).
+    /// Numbers are packed in a repeated field.
+    const PACKED: bool = false;
+    /// The wire type of one value.
+    const WIRE: Wire;
+    /// How the value is declared.
+    fn proto_kind() -> ProtoKind;
+    /// One value, without its key.
+    fn write_proto_value(&self, out: &mut Vec<u8>);
+    /// One value of wire type `wire`.
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError>;
+    /// Proto3 leaves this value out (zero, bit for bit; an empty name).
+    fn proto_is_default(&self) -> bool {
+        false
+    }
+    /// The field numbered `number`, key and value, unless it is left out.
+    fn write_proto_field(&self, number: u32, out: &mut Vec<u8>) {
+        if !self.proto_is_default() {
+            put_key(number, Self::WIRE, out);
+            self.write_proto_value(out);
+        }
+    }
+    /// One occurrence of the field (`seen`: entries of it read so far, for arrays).
+    fn read_proto_field(&mut self, wire: Wire, buf: &mut &[u8], _seen: &mut usize) -> Result<(), ProtoError> {
+        *self = Self::read_proto_value(wire, buf)?;
+        Ok(())
+    }
 }
 
 /// A [`JsonField`] as a serde seed.
@@ -88,6 +118,21 @@ impl JsonField for u64 {
     fn layout() -> FieldKind {
         FieldKind::Scalar(Scalar::U64)
     }
+    const PACKED: bool = true;
+    const WIRE: Wire = Wire::Fixed64;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::Fixed64)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Fixed64)?;
+        Ok(u64::from_le_bytes(take(buf, 8)?.try_into().expect("8 bytes")))
+    }
+    fn proto_is_default(&self) -> bool {
+        *self == 0
+    }
 }
 
 impl JsonField for u32 {
@@ -109,6 +154,22 @@ impl JsonField for u32 {
     }
     fn layout() -> FieldKind {
         FieldKind::Scalar(Scalar::U32)
+    }
+    const PACKED: bool = true;
+    const WIRE: Wire = Wire::Varint;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::Uint32)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        put_varint(u64::from(*self), out);
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Varint)?;
+        let v = get_varint(buf)?;
+        u32::try_from(v).map_err(|_| ProtoError { path: String::new(), message: format!("{v} is past a uint32") })
+    }
+    fn proto_is_default(&self) -> bool {
+        *self == 0
     }
 }
 
@@ -137,6 +198,21 @@ impl JsonField for f64 {
     fn layout() -> FieldKind {
         FieldKind::Scalar(Scalar::F64)
     }
+    const PACKED: bool = true;
+    const WIRE: Wire = Wire::Fixed64;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::Double)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Fixed64)?;
+        Ok(f64::from_le_bytes(take(buf, 8)?.try_into().expect("8 bytes")))
+    }
+    fn proto_is_default(&self) -> bool {
+        self.to_bits() == 0
+    }
 }
 
 /// Written widened to f64 (as serde_json writes an f32 inside a `Value`), read as an f64 and
@@ -161,6 +237,21 @@ impl JsonField for f32 {
     fn layout() -> FieldKind {
         FieldKind::Scalar(Scalar::F32)
     }
+    const PACKED: bool = true;
+    const WIRE: Wire = Wire::Fixed32;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::Float)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Fixed32)?;
+        Ok(f32::from_le_bytes(take(buf, 4)?.try_into().expect("4 bytes")))
+    }
+    fn proto_is_default(&self) -> bool {
+        self.to_bits() == 0
+    }
 }
 
 /// Only ever written (a body's `valid`, derived from its flags).
@@ -182,6 +273,21 @@ impl JsonField for bool {
     }
     fn layout() -> FieldKind {
         FieldKind::Scalar(Scalar::Bool)
+    }
+    const PACKED: bool = true;
+    const WIRE: Wire = Wire::Varint;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::Bool)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        out.push(u8::from(*self));
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Varint)?;
+        Ok(get_varint(buf)? != 0)
+    }
+    fn proto_is_default(&self) -> bool {
+        !*self
     }
 }
 
@@ -214,6 +320,25 @@ impl JsonField for FixedName {
     }
     fn layout() -> FieldKind {
         FieldKind::Name { bytes: core::mem::size_of::<FixedName>() }
+    }
+    const WIRE: Wire = Wire::Len;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Scalar(Type::String)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        let name = self.as_string();
+        put_varint(name.len() as u64, out);
+        out.extend_from_slice(name.as_bytes());
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Len)?;
+        let bytes = get_len(buf)?;
+        let text = core::str::from_utf8(bytes)
+            .map_err(|e| ProtoError { path: String::new(), message: format!("a name that is not UTF-8: {e}") })?;
+        Ok(FixedName::new(text))
+    }
+    fn proto_is_default(&self) -> bool {
+        self.bytes[0] == 0
     }
 }
 
@@ -252,6 +377,22 @@ where
     }
     fn layout() -> FieldKind {
         FieldKind::Array { of: Box::new(T::layout()), len: N }
+    }
+    const WIRE: Wire = Wire::Len;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Repeated(Box::new(T::proto_kind()))
+    }
+    fn write_proto_value(&self, _: &mut Vec<u8>) {
+        unreachable!("a sample holds no array of arrays: an array is only ever a field")
+    }
+    fn read_proto_value(_: Wire, _: &mut &[u8]) -> Result<Self, ProtoError> {
+        Err(ProtoError { path: String::new(), message: "an array inside an array".into() })
+    }
+    fn write_proto_field(&self, number: u32, out: &mut Vec<u8>) {
+        write_repeated(self, number, out);
+    }
+    fn read_proto_field(&mut self, wire: Wire, buf: &mut &[u8], seen: &mut usize) -> Result<(), ProtoError> {
+        read_fixed(self, wire, buf, seen)
     }
 }
 
@@ -311,6 +452,20 @@ macro_rules! flags_as_bits {
             }
             fn layout() -> FieldKind {
                 u32::layout()
+            }
+            const PACKED: bool = true;
+            const WIRE: Wire = Wire::Varint;
+            fn proto_kind() -> ProtoKind {
+                u32::proto_kind()
+            }
+            fn write_proto_value(&self, out: &mut Vec<u8>) {
+                self.bits().write_proto_value(out);
+            }
+            fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+                u32::read_proto_value(wire, buf).map(<$flags>::from_bits_retain)
+            }
+            fn proto_is_default(&self) -> bool {
+                self.bits() == 0
             }
         }
     )*};

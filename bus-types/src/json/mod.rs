@@ -7,8 +7,11 @@
 //! schema are all visits of that list (`record.rs`).
 
 mod field;
+mod proto;
 mod record;
 mod views;
+
+pub use proto::{proto_message_name, ProtoError};
 
 use crate::{
     BusSample, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, TrialAnnotation,
@@ -51,6 +54,16 @@ pub trait BusJson: Sized {
     fn from_json_bytes(bytes: &[u8]) -> Result<Self, JsonError>;
     /// Where each field of the view sits in the sample's `#[repr(C)]` bytes.
     fn layout() -> crate::layout::RecordLayout;
+}
+
+/// The protobuf view of a sample type (`proto.rs`): the same fields as the JSON view.
+pub trait BusProto: Sized {
+    /// Appends the sample's protobuf message.
+    fn write_proto(&self, out: &mut Vec<u8>);
+    /// The sample of a protobuf message, naming the field of what is wrong.
+    fn from_proto(bytes: &[u8]) -> Result<Self, ProtoError>;
+    /// The message's schema: a serialised `FileDescriptorSet`.
+    fn proto_schema() -> Vec<u8>;
 }
 
 /// A top-level view: the record's object plus the schema's header. Its `required` lists every
@@ -106,6 +119,23 @@ macro_rules! impl_bus_json {
     )*};
 }
 impl_bus_json!(MocapFrame, ObjectPoseEstimate, HandInObject, GraspPrediction, ControllerCommand, TrialAnnotation);
+
+macro_rules! impl_bus_proto {
+    ($($ty:ident),*) => {$(
+        impl BusProto for $ty {
+            fn write_proto(&self, out: &mut Vec<u8>) {
+                proto::write_record(self, out);
+            }
+            fn from_proto(bytes: &[u8]) -> Result<Self, ProtoError> {
+                proto::read_record(bytes)
+            }
+            fn proto_schema() -> Vec<u8> {
+                proto::file_descriptor_set::<Self>(<Self as BusSample>::TOPIC_TYPE.type_name())
+            }
+        }
+    )*};
+}
+impl_bus_proto!(MocapFrame, ObjectPoseEstimate, HandInObject, GraspPrediction, ControllerCommand, TrialAnnotation);
 
 #[cfg(test)]
 mod tests;

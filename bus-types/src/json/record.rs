@@ -3,6 +3,7 @@
 //! read under another and left out of the schema.
 
 use super::field::{err, field, write_array, write_serde, JsonField, Path, PrefixVisitor, Seed};
+use super::proto::{describe_record, expect_wire, get_len, message_name, put_len_delimited, read_record, write_record, ProtoError, ProtoKind, Wire};
 use super::JsonError;
 use crate::layout::{FieldKind, FieldLayout, RecordLayout};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, Visitor};
@@ -93,6 +94,18 @@ impl<S: JsonRecord> JsonField for S {
 
     fn layout() -> FieldKind {
         FieldKind::Record(record_layout::<S>())
+    }
+
+    const WIRE: Wire = Wire::Len;
+    fn proto_kind() -> ProtoKind {
+        ProtoKind::Message(message_name::<S>(), describe_record::<S>)
+    }
+    fn write_proto_value(&self, out: &mut Vec<u8>) {
+        put_len_delimited(out, |out| write_record(self, out));
+    }
+    fn read_proto_value(wire: Wire, buf: &mut &[u8]) -> Result<Self, ProtoError> {
+        expect_wire(wire, Wire::Len)?;
+        read_record(get_len(buf)?)
     }
 }
 

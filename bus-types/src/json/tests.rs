@@ -262,3 +262,125 @@ fn every_number_reads_back_as_the_exact_value_it_was_written_from() {
     let via_value = MocapFrame::from_json(&serde_json::from_slice(&bytes).unwrap()).unwrap();
     assert_eq!(bits(&via_value.bodies[0].pose), bits(&frame.bodies[0].pose));
 }
+
+mod protobuf {
+    use super::*;
+    use crate::{BusProto, ProtoError};
+
+    /// A sample of every type with every field set, NaN and -0.0 among them.
+    struct RoundTrip;
+    impl TopicTypeVisitor for RoundTrip {
+        type Output = ();
+        fn visit<T: BusSample>(self) {
+            // The JSON view of counting bytes, made valid, as the layout test builds it.
+            let mut bytes = vec![0u8; core::mem::size_of::<T>()];
+            for (i, b) in bytes.iter_mut().enumerate() {
+                *b = (i % 251) as u8 + 1;
+            }
+            let raw: T = *bytemuck::from_bytes(&bytes);
+            let mut json = raw.to_json();
+            tidy(&mut json);
+            let sample = T::from_json(&json).unwrap_or_else(|e| panic!("{}: {e}", T::TOPIC_TYPE));
+            let mut encoded = Vec::new();
+            sample.write_proto(&mut encoded);
+            let back = T::from_proto(&encoded).unwrap_or_else(|e| panic!("{}: {e}", T::TOPIC_TYPE));
+            assert_eq!(bytemuck::bytes_of(&back), bytemuck::bytes_of(&sample), "{}: bit for bit", T::TOPIC_TYPE);
+            // Smaller than its JSON view.
+            let mut text = Vec::new();
+            sample.write_json(&mut text);
+            assert!(encoded.len() < text.len(), "{}: {} bytes against JSON's {}", T::TOPIC_TYPE, encoded.len(), text.len());
+            // A default sample is an empty message.
+            let mut empty = Vec::new();
+            T::default().write_proto(&mut empty);
+            assert_eq!(bytemuck::bytes_of(&T::from_proto(&empty).unwrap()), bytemuck::bytes_of(&T::default()));
+            // Cut anywhere inside, it is an error, never a panic.
+            for cut in 1..encoded.len() {
+                let _ = T::from_proto(&encoded[..cut]);
+            }
+        }
+    }
+
+    fn tidy(value: &mut serde_json::Value) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for key in ["name", "node"] {
+                    if let Some(serde_json::Value::String(s)) = map.get_mut(key) {
+                        *s = "hand".into();
+                    }
+                }
+                for key in ["bodies", "stamps"] {
+                    if let Some(serde_json::Value::Array(items)) = map.get_mut(key) {
+                        items.truncate(3);
+                    }
+                }
+                map.values_mut().for_each(tidy);
+            }
+            serde_json::Value::Array(items) => items.iter_mut().for_each(tidy),
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn every_type_round_trips_bit_for_bit() {
+        for ty in TopicType::ALL {
+            ty.visit(RoundTrip);
+        }
+    }
+
+    #[test]
+    fn nan_and_negative_zero_keep_their_bits() {
+        let mut frame = sample_frame();
+        frame.bodies[0].pose.translation = [f64::NAN, -0.0, 0.0];
+        let mut encoded = Vec::new();
+        frame.write_proto(&mut encoded);
+        let back = MocapFrame::from_proto(&encoded).unwrap();
+        let bits = back.bodies[0].pose.translation.map(f64::to_bits);
+        assert_eq!(bits, frame.bodies[0].pose.translation.map(f64::to_bits));
+    }
+
+    #[test]
+    fn a_wrong_message_names_the_field_and_unknown_fields_are_skipped() {
+        // Field 3 (bodies) carries a body whose field 1 (id) has the wrong wire type.
+        let bad = [0x1a, 0x02, 0x0d, 0x00];
+        let e: ProtoError = MocapFrame::from_proto(&bad).unwrap_err();
+        assert!(e.path == "bodies.id" && e.to_string().contains("wire type"), "{e}");
+        // Nine bodies where a frame holds eight.
+        let mut nine = Vec::new();
+        for _ in 0..9 {
+            nine.extend_from_slice(&[0x1a, 0x02, 0x08, 0x01]);
+        }
+        let e = MocapFrame::from_proto(&nine).unwrap_err();
+        assert!(e.to_string().contains("more than 8 bodies"), "{e}");
+        // A field a newer writer added (number 15, a varint) is skipped.
+        let mut newer = Vec::new();
+        sample_frame().write_proto(&mut newer);
+        newer.extend_from_slice(&[0x78, 0x05]);
+        assert_eq!(MocapFrame::from_proto(&newer).unwrap(), sample_frame());
+    }
+
+    #[test]
+    fn the_schema_is_a_descriptor_set_naming_every_field() {
+        use prost::Message;
+        for ty in TopicType::ALL {
+            let set = prost_types::FileDescriptorSet::decode(ty.proto_schema().as_slice()).unwrap();
+            let file = &set.file[0];
+            let (package, message) = ty.proto_name().rsplit_once('.').map(|(p, m)| (p.to_string(), m.to_string())).unwrap();
+            assert_eq!(file.package.as_deref(), Some(package.as_str()));
+            let top = file.message_type.iter().find(|m| m.name.as_deref() == Some(message.as_str())).unwrap();
+            let schema = ty.json_schema();
+            for key in schema["properties"].as_object().unwrap().keys() {
+                assert!(top.field.iter().any(|f| f.name.as_deref() == Some(key.as_str())), "{ty}: `{key}` in the schema");
+            }
+            // Every message a field names is in the file.
+            for m in &file.message_type {
+                for f in &m.field {
+                    if let Some(name) = &f.type_name {
+                        let short = name.rsplit('.').next().unwrap();
+                        assert!(file.message_type.iter().any(|m| m.name.as_deref() == Some(short)), "{name}");
+                    }
+                }
+            }
+            assert_eq!(TopicType::from_name(&ty.proto_name()), Some(ty));
+        }
+    }
+}
