@@ -39,3 +39,21 @@ fn ctypes_mirror_matches_sizes_alignments_and_offsets() {
         assert_eq!(layouts[type_name]["offsets"][field], offset, "{type_name}.{field}");
     }
 }
+
+/// Google's protobuf (Python), an implementation independent of ours, decodes the pinned
+/// protobuf samples of every type with their pinned schemas to the values of the JSON views.
+#[test]
+fn googles_protobuf_decodes_our_messages_to_the_json_views_values() {
+    let root = mpf_integration_tests::workspace_root();
+    let out = std::process::Command::new("python3")
+        .arg(root.join("tests/python/check_proto.py"))
+        .arg(root.join("bus-types/tests/views"))
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "check_proto.py failed (its packages: `python3 -m pip install -r tests/python/requirements.txt`):\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -239,6 +239,40 @@ fn schemas_and_sample_json_are_pinned() {
     }
 }
 
+/// The protobuf view is pinned beside it: `<type>.pb.hex` holds the schema (a
+/// `FileDescriptorSet`) and the same three samples, each line hex. `tests/python/check_proto.py`
+/// decodes them with Google's protobuf and compares them with the JSON view's lines.
+#[test]
+fn protobuf_schemas_and_samples_are_pinned() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/views");
+    for t in TopicType::ALL {
+        let path = dir.join(format!("{}.pb.hex", t.type_name()));
+        let now = t.visit(PinnedProto);
+        if std::env::var_os("MPF_BLESS").is_some() {
+            std::fs::write(&path, &now).unwrap();
+        }
+        let pinned = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(pinned == now, "{t}'s protobuf view changed from {}", path.display());
+    }
+}
+
+struct PinnedProto;
+impl TopicTypeVisitor for PinnedProto {
+    type Output = String;
+    fn visit<T: BusSample>(self) -> String {
+        let hex = |bytes: &[u8]| bytes.iter().map(|b| format!("{b:02x}")).collect::<String>();
+        let mut text = hex(&T::proto_schema());
+        let mut rng = seeded::Rng::derive(16, T::TOPIC_TYPE.name(), 1);
+        for index in 0..3 {
+            let mut message = Vec::new();
+            crate::BusProto::write_proto(&random_sample::<T>(&mut rng, index), &mut message);
+            text.push('\n');
+            text.push_str(&hex(&message));
+        }
+        text + "\n"
+    }
+}
+
 #[test]
 fn a_null_reach_confidence_reads_as_nan_as_every_other_number_does() {
     let mut value = GraspPrediction::default().to_json();
