@@ -2,7 +2,7 @@
 //! full session never sits in memory as frames.
 
 use anyhow::{bail, Context};
-use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
+use bus_types::{MocapFrame, TopicType, TrialAnnotation};
 use motion_field::field::{hand_in_object, trial_points, FieldSkip};
 use motion_field::{FieldOptions, FieldPoint, ReachTrack, TrialData};
 use std::path::Path;
@@ -73,7 +73,6 @@ pub fn data_label(paths: &[std::path::PathBuf]) -> String {
 }
 
 pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::ProgressBar) -> anyhow::Result<Dataset> {
-    let frame_schema = TopicType::MocapFrame.type_name();
     let trial_schema = TopicType::TrialAnnotation.type_name();
     let mut field = FieldBuilder::new(options);
     let mut failure: Option<anyhow::Error> = None;
@@ -82,8 +81,9 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
         if failure.is_some() {
             return;
         }
-        let taken = if message.schema_name == trial_schema {
-            TrialAnnotation::from_json_bytes(message.data)
+        let ty = recording_io::topic_type_of(&message);
+        let taken = if ty == Some(TopicType::TrialAnnotation) {
+            recording_io::decode_as::<TrialAnnotation>(message.message_encoding, message.data)
                 .map(|a| {
                     field.on_annotation(a);
                     progress.inc(1);
@@ -91,8 +91,8 @@ pub fn load_field(path: &Path, options: &FieldOptions, progress: &indicatif::Pro
                 .map_err(|e| {
                     anyhow::Error::from(e).context(format!("{}: a trial annotation is not valid", path.display()))
                 })
-        } else if message.schema_name == frame_schema {
-            MocapFrame::from_json_bytes(message.data)
+        } else if ty == Some(TopicType::MocapFrame) {
+            recording_io::decode_as::<MocapFrame>(message.message_encoding, message.data)
                 .map(|frame| field.on_frame(&frame))
                 .map_err(|e| anyhow::Error::from(e).context(format!("{}: a mocap frame is not valid", path.display())))
         } else {

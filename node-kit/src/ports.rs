@@ -347,6 +347,11 @@ impl AnySample {
     pub fn write_json(&self, out: &mut Vec<u8>) {
         self.sample.write_json(out);
     }
+
+    /// Appends the sample's protobuf message (`bus_types::BusProto`).
+    pub fn write_proto(&self, out: &mut Vec<u8>) {
+        self.sample.write_proto(out);
+    }
 }
 
 impl std::fmt::Debug for AnySample {
@@ -364,6 +369,7 @@ impl std::fmt::Debug for AnySample {
 pub trait ErasedSample: Send {
     fn to_json(&self) -> serde_json::Value;
     fn write_json(&self, out: &mut Vec<u8>);
+    fn write_proto(&self, out: &mut Vec<u8>);
 }
 
 impl<T: BusSample> ErasedSample for T {
@@ -372,6 +378,9 @@ impl<T: BusSample> ErasedSample for T {
     }
     fn write_json(&self, out: &mut Vec<u8>) {
         bus_types::BusJson::write_json(self, out);
+    }
+    fn write_proto(&self, out: &mut Vec<u8>) {
+        bus_types::BusProto::write_proto(self, out);
     }
 }
 

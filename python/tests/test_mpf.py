@@ -117,18 +117,11 @@ def test_the_node_s_recorded_answers_are_reproduced_bit_for_bit():
     if not recording:
         print("     (MPF_PREDICTIONS_MCAP not set: the comparison with a recorded run is skipped)")
         return
-    import json
-
-    import numpy as np
-    from mcap.reader import make_reader
-
     hands, predictions = {}, {}
-    with open(recording, "rb") as f:
-        topics = ["/transformer/hand_in_object", "/infer/prediction"]
-        for _, channel, message in make_reader(f).iter_messages(topics=topics, log_time_order=True):
-            sample = json.loads(message.data)
-            target = hands if channel.topic == topics[0] else predictions
-            target[sample["trace"]["origin_seq"]] = sample
+    topics = ["/transformer/hand_in_object", "/infer/prediction"]
+    for topic, _, sample in json_messages(recording, topics):
+        target = hands if topic == topics[0] else predictions
+        target[sample["trace"]["origin_seq"]] = sample
     model = mpf.Model.load(MODEL)
     stream = mpf.ReachPredictor(model)
     f32 = lambda v: np.float32(v).tobytes()  # noqa: E731 - the bits of a published f32
@@ -185,15 +178,49 @@ def same_as_json(record, doc, where):
             assert all(g == w or (math.isnan(g) and math.isnan(w)) for g, w in zip(got, want)), (where, name)
 
 
-def json_messages(path):
-    """Python's own `mcap` reader with json.loads: (topic, schema, document) of every JSON
-    message of the mpf channels."""
+def proto_view(message):
+    """A decoded protobuf message as mpf's JSON view of the same sample: every field (proto3
+    leaves zeros out), NaN as null."""
+    from google.protobuf.descriptor import FieldDescriptor
+
+    def value(field, v):
+        if field.message_type is not None:
+            return proto_view(v)
+        if isinstance(v, float) and math.isnan(v):
+            return None
+        return v
+
+    out = {}
+    for field in message.DESCRIPTOR.fields:
+        v = getattr(message, field.name)
+        # `is_repeated` where this protobuf has it (`label` is deprecated there).
+        repeated = field.is_repeated if hasattr(field, "is_repeated") else field.label == FieldDescriptor.LABEL_REPEATED
+        out[field.name] = [value(field, x) for x in v] if repeated else value(field, v)
+    return out
+
+
+def json_messages(path, topics=None):
+    """Python's own `mcap` reader: (topic, bus type name, JSON view) of every message of the
+    mpf sample channels, json.loads for JSON ones, Google's protobuf with the channel's own
+    schema for protobuf ones (`mpf.v1.MocapFrame` is `mpf.MocapFrame.v1`)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
     from mcap.reader import make_reader
 
+    classes = {}
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
-            if schema is not None and schema.name.startswith("mpf."):
+        for schema, channel, message in make_reader(f).iter_messages(topics=topics, log_time_order=True):
+            if schema is None or not schema.name.startswith("mpf."):
+                continue
+            if channel.message_encoding == "json":
                 yield channel.topic, schema.name, json.loads(message.data)
+                continue
+            if schema.id not in classes:
+                pool = descriptor_pool.DescriptorPool()
+                for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                    pool.Add(file)
+                classes[schema.id] = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            _, version, name = schema.name.split(".")
+            yield channel.topic, f"mpf.{name}.{version}", proto_view(classes[schema.id].FromString(message.data))
 
 
 def check_recording_against_json(path):

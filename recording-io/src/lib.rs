@@ -1,6 +1,7 @@
 //! MCAP recordings: what the logger writes, what replay and evaluation read.
 //!
-//! - [`RecordingWriter`]: one JSON + jsonschema channel per bus topic, plus Foxglove well-known
+//! - [`RecordingWriter`]: one channel per bus topic (protobuf by default, JSON per writer:
+//!   [`SampleEncoding`]; every reader reads both through [`decode_sample`]), plus Foxglove well-known
 //!   views (`/tf` transforms, `PoseInFrame` poses, the predicted grasp as a marker; the Foxglove
 //!   SDK's types, protobuf-encoded) so a file opens in Foxglove's 3D panel.
 //!   Chunks are closed by [`RecordingWriter::flush`] so a killed writer loses only the tail.
@@ -20,6 +21,7 @@
 
 mod background;
 mod bounded;
+mod encoding;
 mod mapped;
 mod prefix_file;
 mod reader;
@@ -31,6 +33,7 @@ mod views;
 mod writer;
 
 pub use background::BackgroundFrameWriter;
+pub use encoding::{decode_as, decode_json_view, decode_sample, topic_type_of, SampleEncoding, SampleError};
 pub use mapped::resident_kb;
 pub use reader::{
     file_hash, read_recording, read_recording_bytes, stream_message_bytes, stream_messages, stream_messages_hashed,

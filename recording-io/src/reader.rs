@@ -33,9 +33,16 @@ pub struct RecordedMessage {
 }
 
 impl RecordedMessage {
-    /// Parses the payload as JSON.
+    /// The payload as JSON: a bus sample's JSON view whatever its encoding (protobuf or JSON),
+    /// any other JSON message as it is.
     pub fn json(&self) -> Result<serde_json::Value, serde_json::Error> {
-        serde_json::from_slice(&self.data)
+        match bus_types::TopicType::from_name(&self.schema_name) {
+            Some(ty) if self.message_encoding != "json" => {
+                crate::decode_json_view(ty, &self.message_encoding, &self.data)
+                    .map_err(|e| <serde_json::Error as serde::de::Error>::custom(e.to_string()))
+            }
+            _ => serde_json::from_slice(&self.data),
+        }
     }
 }
 
@@ -265,14 +272,21 @@ mod tests {
                 let hand = bus_types::HandInObject { trace: frame.trace, ..Default::default() };
                 if from_bytes {
                     let mut json = Vec::new();
-                    frame.write_json(&mut json);
+                    writer.sample_encoding().encode(&frame, &mut json);
                     writer
-                        .write_sample_json("source.mocap", TopicType::MocapFrame, &frame.trace, &json, 5 + i, 1_000 + i)
+                        .write_sample_encoded(
+                            "source.mocap",
+                            TopicType::MocapFrame,
+                            &frame.trace,
+                            &json,
+                            5 + i,
+                            1_000 + i,
+                        )
                         .unwrap();
                     json.clear();
-                    hand.write_json(&mut json);
+                    writer.sample_encoding().encode(&hand, &mut json);
                     writer
-                        .write_sample_json("t.hand", TopicType::HandInObject, &hand.trace, &json, 6 + i, 1_000 + i)
+                        .write_sample_encoded("t.hand", TopicType::HandInObject, &hand.trace, &json, 6 + i, 1_000 + i)
                         .unwrap();
                 } else {
                     writer

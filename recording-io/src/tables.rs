@@ -5,7 +5,7 @@
 
 use crate::{segment_chain, stream_messages, ReadError};
 use bus_types::layout::RecordLayout;
-use bus_types::{BusSample, JsonError, TopicType, TopicTypeVisitor};
+use bus_types::{BusSample, TopicType, TopicTypeVisitor};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -161,7 +161,7 @@ pub fn read_sample_tables(first: &Path, keep: impl Fn(&str) -> bool) -> Result<S
                 log_time: Vec::new(),
                 layout: topic_type.layout(),
             });
-            match topic_type.visit(AppendSample { data: m.data, out: &mut table.bytes }) {
+            match topic_type.visit(AppendSample { encoding: m.message_encoding, data: m.data, out: &mut table.bytes }) {
                 Ok(()) => table.log_time.push(m.log_time),
                 Err(error) => bad = bad_sample(topic_type.type_name(), error.to_string()),
             }
@@ -176,14 +176,15 @@ pub fn read_sample_tables(first: &Path, keep: impl Fn(&str) -> bool) -> Result<S
 
 /// Decodes one message as the sample type visited and appends its bytes.
 struct AppendSample<'a> {
+    encoding: &'a str,
     data: &'a [u8],
     out: &'a mut Vec<u8>,
 }
 
 impl TopicTypeVisitor for AppendSample<'_> {
-    type Output = Result<(), JsonError>;
-    fn visit<T: BusSample>(self) -> Result<(), JsonError> {
-        let sample = T::from_json_bytes(self.data)?;
+    type Output = Result<(), crate::SampleError>;
+    fn visit<T: BusSample>(self) -> Self::Output {
+        let sample = crate::decode_as::<T>(self.encoding, self.data)?;
         self.out.extend_from_slice(bytemuck::bytes_of(&sample));
         Ok(())
     }
@@ -193,7 +194,7 @@ impl TopicTypeVisitor for AppendSample<'_> {
 mod tests {
     use super::*;
     use crate::{RecordingWriter, WriterOptions};
-    use bus_types::{BusJson, HandInObject, Pose, SampleFlags, TraceHeader};
+    use bus_types::{HandInObject, Pose, SampleFlags, TraceHeader};
 
     fn hand(sequence: u64) -> HandInObject {
         HandInObject {
@@ -213,10 +214,12 @@ mod tests {
         let mut writer = RecordingWriter::create(&path, WriterOptions::default()).unwrap();
         let samples: Vec<HandInObject> = (0..5).map(hand).collect();
         for (i, s) in samples.iter().enumerate() {
-            let mut json = Vec::new();
-            s.write_json(&mut json);
+            let mut encoded = Vec::new();
+            writer.sample_encoding().encode(s, &mut encoded);
             let ty = TopicType::HandInObject;
-            writer.write_sample_json("transformer.hand_in_object", ty, &s.trace, &json, 10 + i as u64, 0).unwrap();
+            writer
+                .write_sample_encoded("transformer.hand_in_object", ty, &s.trace, &encoded, 10 + i as u64, 0)
+                .unwrap();
         }
         writer.finish().unwrap();
         let read = read_sample_tables(&path, |_| true).unwrap();

@@ -19,6 +19,8 @@ pub enum WriteError {
     Mcap { path: PathBuf, source: mcap::McapError },
     #[error("recording {path} was already finished")]
     Finished { path: PathBuf },
+    #[error("{path}: the sample for `{topic}` is not one: {error}")]
+    NotASample { path: PathBuf, topic: String, error: bus_types::JsonError },
 }
 
 /// Closed chunks kept in memory before they are written out, when nothing flushes.
@@ -39,6 +41,8 @@ pub struct WriterOptions {
     pub foxglove_views: bool,
     /// The frame name object-frame poses are expressed in (the object's `/tf` child frame).
     pub object_frame: String,
+    /// How our sample channels are encoded (protobuf by default).
+    pub sample_encoding: crate::SampleEncoding,
 }
 
 impl Default for WriterOptions {
@@ -49,6 +53,7 @@ impl Default for WriterOptions {
             chunk_size: 256 * 1024,
             foxglove_views: true,
             object_frame: "object".into(),
+            sample_encoding: crate::SampleEncoding::default(),
         }
     }
 }
@@ -134,6 +139,22 @@ impl RecordingWriter {
     /// A JSON channel (ours) with its JSON schema.
     fn channel(&mut self, topic: &str, schema_name: &str, schema: &[u8]) -> Result<u16, WriteError> {
         self.channel_encoded(topic, Encoding { schema_name, schema_encoding: "jsonschema", schema, message: "json" })
+    }
+
+    /// A bus type's channel in this writer's sample encoding.
+    fn sample_channel(&mut self, topic: &str, ty: TopicType) -> Result<u16, WriteError> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let encoding = self.options.sample_encoding;
+        let (schema_name, schema_encoding, schema) = crate::encoding::channel_schema(ty, encoding);
+        let message = encoding.message_encoding();
+        self.channel_encoded(topic, Encoding { schema_name: &schema_name, schema_encoding, schema: &schema, message })
+    }
+
+    /// The encoding of this writer's sample channels: what [`Self::write_sample_encoded`] takes.
+    pub fn sample_encoding(&self) -> crate::SampleEncoding {
+        self.options.sample_encoding
     }
 
     fn channel_encoded(&mut self, topic: &str, encoding: Encoding<'_>) -> Result<u16, WriteError> {
@@ -242,12 +263,22 @@ impl RecordingWriter {
     ) -> Result<(), WriteError> {
         let topic = mcap_topic(bus_topic);
         let sequence = sample.pointer("/trace/origin_seq").and_then(|v| v.as_u64()).unwrap_or(0);
-        // The schema is written once, with the channel: not built again for every message.
-        let schema = match self.channels.contains_key(&topic) {
-            true => Vec::new(),
-            false => serde_json::to_vec(&ty.json_schema()).expect("schemas serialise"),
-        };
-        self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
+        match self.options.sample_encoding {
+            crate::SampleEncoding::Json => {
+                // The schema is written once, with the channel: not built again for every message.
+                let schema = match self.channels.contains_key(&topic) {
+                    true => Vec::new(),
+                    false => serde_json::to_vec(&ty.json_schema()).expect("schemas serialise"),
+                };
+                self.write_json(&topic, ty.type_name(), &schema, sample, sequence, log_time_ns, publish_time_ns)?;
+            }
+            encoding => {
+                let data = crate::encoding::encode_json_view(ty, sample, encoding)
+                    .map_err(|error| WriteError::NotASample { path: self.path.clone(), topic: topic.clone(), error })?;
+                let channel_id = self.sample_channel(&topic, ty)?;
+                self.write_on(channel_id, sequence, log_time_ns, publish_time_ns, &data)?;
+            }
+        }
         #[cfg(feature = "views")]
         if self.options.foxglove_views {
             for view in views_of(ty, &topic, sample, &self.options.object_frame, &mut self.tf_frames) {
@@ -264,18 +295,18 @@ impl RecordingWriter {
         if self.options.foxglove_views {
             return self.write_sample(bus_topic, TopicType::MocapFrame, &frame.to_json(), log_time_ns);
         }
-        let mut json = std::mem::take(&mut self.scratch);
-        json.clear();
-        frame.write_json(&mut json);
-        let written = self.write_sample_json(
+        let mut encoded = std::mem::take(&mut self.scratch);
+        encoded.clear();
+        self.options.sample_encoding.encode(frame, &mut encoded);
+        let written = self.write_sample_encoded(
             bus_topic,
             TopicType::MocapFrame,
             &frame.trace,
-            &json,
+            &encoded,
             log_time_ns,
             frame.trace.capture_ns,
         );
-        self.scratch = json;
+        self.scratch = encoded;
         written
     }
 
@@ -284,14 +315,15 @@ impl RecordingWriter {
         cfg!(feature = "views") && self.options.foxglove_views
     }
 
-    /// Writes a bus sample given as the bytes of its JSON view (`BusJson::write_json`), on its
-    /// own channel only: views are built from the JSON view ([`Self::write_sample_at`]).
-    pub fn write_sample_json(
+    /// Writes a bus sample given as its bytes in this writer's [`Self::sample_encoding`]
+    /// (`SampleEncoding::encode`), on its own channel only: views are built from the JSON view
+    /// ([`Self::write_sample_at`]).
+    pub fn write_sample_encoded(
         &mut self,
         bus_topic: &str,
         ty: TopicType,
         trace: &TraceHeader,
-        json: &[u8],
+        encoded: &[u8],
         log_time_ns: u64,
         publish_time_ns: u64,
     ) -> Result<(), WriteError> {
@@ -299,23 +331,28 @@ impl RecordingWriter {
         let channel_id = match self.bus_channels.get(bus_topic) {
             Some(id) => *id,
             None => {
-                let schema = serde_json::to_vec(&ty.json_schema()).expect("schemas serialise");
-                let id = self.channel(&mcap_topic(bus_topic), ty.type_name(), &schema)?;
+                let id = self.sample_channel(&mcap_topic(bus_topic), ty)?;
                 self.bus_channels.insert(bus_topic.to_string(), id);
                 id
             }
         };
-        let header = MessageHeader {
-            channel_id,
-            sequence: trace.origin_seq as u32,
-            log_time: log_time_ns,
-            publish_time: publish_time_ns,
-        };
+        self.write_on(channel_id, trace.origin_seq, log_time_ns, publish_time_ns, encoded)
+    }
+
+    fn write_on(
+        &mut self,
+        channel_id: u16,
+        sequence: u64,
+        log: u64,
+        publish: u64,
+        data: &[u8],
+    ) -> Result<(), WriteError> {
+        let header = MessageHeader { channel_id, sequence: sequence as u32, log_time: log, publish_time: publish };
         let writer = self.writer.as_mut().ok_or_else(|| WriteError::Finished { path: self.path.clone() })?;
-        let written = writer.write_to_known_channel(&header, json);
+        let written = writer.write_to_known_channel(&header, data);
         written.map_err(|e| self.mcap_err(e))?;
         self.messages_written += 1;
-        Ok(())
+        self.commit_if_large()
     }
 
     /// Writes a metadata record (name -> string map).

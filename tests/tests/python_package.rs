@@ -85,7 +85,7 @@ fn the_python_package_installs_from_a_wheel_and_from_the_checkout_and_its_tests_
                   assert any(x.endswith('licenses/LICENSE-MIT') for x in n) and any(x.endswith('licenses/LICENSE-APACHE') for x in n), n";
     ok(Command::new("python3").args(["-c", script, &wheel]).output().unwrap(), "the wheel's licence");
 
-    let python = venv(&scratch.path.join("venv"), &[&wheel, "pytest", "mcap==1.6.0", "pandas"]);
+    let python = venv(&scratch.path.join("venv"), &[&wheel, "pytest", "mcap==1.6.0", "pandas", "protobuf>=5.26,<7"]);
     let mut pytest = Command::new(&python);
     pytest.current_dir(workspace_root()).args(["-m", "pytest", "-q", "python/tests"]);
     pytest.env("MPF_PREDICTIONS_MCAP", &predictions);

@@ -1,11 +1,14 @@
 //! The leaves of the JSON views: numbers, names, fixed arrays, and the path that names where a
 //! foreign document went wrong.
 
+use super::proto::{
+    expect_wire, get_len, get_varint, put_key, put_varint, read_fixed, take, write_repeated, ProtoError, ProtoKind,
+    Wire,
+};
 use super::JsonError;
-use super::proto::{expect_wire, get_len, get_varint, put_key, put_varint, read_fixed, take, write_repeated, ProtoError, ProtoKind, Wire};
 use crate::layout::{FieldKind, Scalar};
-use prost_types::field_descriptor_proto::Type;
 use crate::FixedName;
+use prost_types::field_descriptor_proto::Type;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde_json::{json, Value};
 use std::marker::PhantomData;

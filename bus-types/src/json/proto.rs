@@ -290,8 +290,15 @@ pub(crate) fn read_record<S: JsonRecord>(mut buf: &[u8]) -> Result<S, ProtoError
     while !buf.is_empty() {
         let key = get_varint(&mut buf)?;
         let (number, wire) = ((key >> 3) as usize, Wire::of(key & 7)?);
-        let mut visit =
-            ReadNth { index: number.wrapping_sub(1), at: 0, wire, buf: &mut buf, sample: &mut sample, seen: &mut seen, result: None };
+        let mut visit = ReadNth {
+            index: number.wrapping_sub(1),
+            at: 0,
+            wire,
+            buf: &mut buf,
+            sample: &mut sample,
+            seen: &mut seen,
+            result: None,
+        };
         S::fields(&mut visit);
         match visit.result {
             Some(Err((key, mut e))) => {

@@ -3,7 +3,10 @@
 //! read under another and left out of the schema.
 
 use super::field::{err, field, write_array, write_serde, JsonField, Path, PrefixVisitor, Seed};
-use super::proto::{describe_record, expect_wire, get_len, message_name, put_len_delimited, read_record, write_record, ProtoError, ProtoKind, Wire};
+use super::proto::{
+    describe_record, expect_wire, get_len, message_name, put_len_delimited, read_record, write_record, ProtoError,
+    ProtoKind, Wire,
+};
 use super::JsonError;
 use crate::layout::{FieldKind, FieldLayout, RecordLayout};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, Visitor};

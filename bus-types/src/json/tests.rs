@@ -322,7 +322,13 @@ mod protobuf {
             // Smaller than its JSON view.
             let mut text = Vec::new();
             sample.write_json(&mut text);
-            assert!(encoded.len() < text.len(), "{}: {} bytes against JSON's {}", T::TOPIC_TYPE, encoded.len(), text.len());
+            assert!(
+                encoded.len() < text.len(),
+                "{}: {} bytes against JSON's {}",
+                T::TOPIC_TYPE,
+                encoded.len(),
+                text.len()
+            );
             // A default sample is an empty message.
             let mut empty = Vec::new();
             T::default().write_proto(&mut empty);
@@ -398,12 +404,16 @@ mod protobuf {
         for ty in TopicType::ALL {
             let set = prost_types::FileDescriptorSet::decode(ty.proto_schema().as_slice()).unwrap();
             let file = &set.file[0];
-            let (package, message) = ty.proto_name().rsplit_once('.').map(|(p, m)| (p.to_string(), m.to_string())).unwrap();
+            let (package, message) =
+                ty.proto_name().rsplit_once('.').map(|(p, m)| (p.to_string(), m.to_string())).unwrap();
             assert_eq!(file.package.as_deref(), Some(package.as_str()));
             let top = file.message_type.iter().find(|m| m.name.as_deref() == Some(message.as_str())).unwrap();
             let schema = ty.json_schema();
             for key in schema["properties"].as_object().unwrap().keys() {
-                assert!(top.field.iter().any(|f| f.name.as_deref() == Some(key.as_str())), "{ty}: `{key}` in the schema");
+                assert!(
+                    top.field.iter().any(|f| f.name.as_deref() == Some(key.as_str())),
+                    "{ty}: `{key}` in the schema"
+                );
             }
             // Every message a field names is in the file.
             for m in &file.message_type {

@@ -74,22 +74,18 @@ fn load(path: &Path, hand_body: &str, object_body: &str) -> anyhow::Result<Loade
             return;
         }
         loaded.views |= m.topic == "/tf";
-        if m.schema_name == TopicType::TrialAnnotation.type_name() {
-            if let Ok(a) = serde_json::from_slice(m.data)
-                .map_err(anyhow::Error::from)
-                .and_then(|j| Ok(TrialAnnotation::from_json(&j)?))
-            {
+        if let Some(annotation) = recording_io::decode_sample::<TrialAnnotation>(&m) {
+            if let Ok(a) = annotation {
                 loaded.existing.push(a);
             }
             return;
         }
-        if m.schema_name != frame_schema || (!loaded.frames_topic.is_empty() && loaded.frames_topic != m.topic) {
+        let is_frames = recording_io::topic_type_of(&m) == Some(TopicType::MocapFrame);
+        if !is_frames || (!loaded.frames_topic.is_empty() && loaded.frames_topic != m.topic) {
             return;
         }
         loaded.frames_topic = m.topic.to_string();
-        let frame = match serde_json::from_slice(m.data)
-            .map_err(anyhow::Error::from)
-            .and_then(|j| Ok(MocapFrame::from_json(&j)?))
+        let frame = match recording_io::decode_as::<MocapFrame>(m.message_encoding, m.data).map_err(anyhow::Error::from)
         {
             Ok(f) => f,
             Err(e) => {
@@ -182,11 +178,11 @@ fn write_copy(
         if failure.is_some() {
             return;
         }
-        let Some(ty) = TopicType::ALL.into_iter().find(|t| t.type_name() == m.schema_name) else { return };
+        let Some(ty) = recording_io::topic_type_of(&m) else { return };
         if ty == TopicType::TrialAnnotation {
             return; // replaced by ours
         }
-        let Ok(json) = serde_json::from_slice::<serde_json::Value>(m.data) else { return };
+        let Ok(json) = recording_io::decode_json_view(ty, m.message_encoding, m.data) else { return };
         if ty == TopicType::MocapFrame {
             let capture = json["trace"]["capture_ns"].as_u64().unwrap_or(0);
             while next < annotations.len() && annotations[next].rest_start_ns <= capture {

@@ -50,6 +50,10 @@ pub struct ImportArgs {
     /// Leave out the Foxglove views.
     #[arg(long)]
     pub no_views: bool,
+    /// How the sample channels are encoded: protobuf (default; Foxglove and Python's
+    /// mcap-protobuf-support decode it) or json.
+    #[arg(long, default_value = "protobuf", value_parser = |s: &str| s.parse::<recording_io::SampleEncoding>())]
+    pub encoding: recording_io::SampleEncoding,
     /// A marker set (TOML): which markers form each rigid body.
     #[arg(long)]
     pub markers: Option<PathBuf>,
@@ -106,7 +110,12 @@ pub fn execute(args: ImportArgs) -> anyhow::Result<ExitCode> {
     let partial = args.out.with_extension("mcap.partial");
     let writer = RecordingWriter::create(
         &partial,
-        WriterOptions { foxglove_views: !args.no_views, compression_level: 1, ..Default::default() },
+        WriterOptions {
+            foxglove_views: !args.no_views,
+            compression_level: 1,
+            sample_encoding: args.encoding,
+            ..Default::default()
+        },
     )?;
     let progress =
         indicatif::ProgressBar::new(header.claimed_frames.unwrap_or(0)).with_message(format!("importing {name}"));

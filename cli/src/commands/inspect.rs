@@ -1,7 +1,7 @@
 //! `mpf inspect`: what a take or a recording holds, before anything is imported or trained.
 
 use anyhow::Context;
-use bus_types::{BusJson, MocapFrame, TopicType};
+use bus_types::{MocapFrame, TopicType};
 use evaluation::plot::{line_chart, Series};
 use mocap_import::{BodySample, InspectOptions, Inspector, RawFrame, TakeFormat, TakeHeader, TakeReport, UpAxis};
 use std::collections::BTreeMap;
@@ -104,11 +104,12 @@ fn inspect_recording(path: &Path, options: &InspectOptions) -> anyhow::Result<Ta
     let mut raw = RawFrame::default();
     let mut first_ns = None;
     let damage = recording_io::stream_session(path, |message| {
-        if failure.is_some() || message.schema_name != schema || topic.as_deref().is_some_and(|t| t != message.topic) {
+        let is_frames = recording_io::topic_type_of(&message) == Some(TopicType::MocapFrame);
+        if failure.is_some() || !is_frames || topic.as_deref().is_some_and(|t| t != message.topic) {
             return;
         }
         topic.get_or_insert_with(|| message.topic.to_string());
-        let frame = match MocapFrame::from_json_bytes(message.data) {
+        let frame = match recording_io::decode_as::<MocapFrame>(message.message_encoding, message.data) {
             Ok(frame) => frame,
             Err(e) => {
                 failure =

@@ -51,6 +51,10 @@ pub struct SynthArgs {
     /// for `mpf annotate` to find the trials (the frames are the same as with them).
     #[arg(long)]
     pub no_annotations: bool,
+    /// How the sample channels are encoded: protobuf (default; Foxglove and Python's
+    /// mcap-protobuf-support decode it) or json.
+    #[arg(long, default_value = "protobuf", value_parser = |s: &str| s.parse::<recording_io::SampleEncoding>())]
+    pub encoding: recording_io::SampleEncoding,
     /// Also write the capture protocol the session followed (every trial in order: subject,
     /// object, pre-shape), for `mpf annotate --protocol`.
     #[arg(long, value_name = "P.toml")]
@@ -81,7 +85,8 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let options = WriterOptions { foxglove_views: !args.no_views, ..Default::default() };
+    let options =
+        WriterOptions { foxglove_views: !args.no_views, sample_encoding: args.encoding, ..Default::default() };
     let mut writer = RecordingWriter::create(&args.out, options)?;
     let mut metadata = BTreeMap::from([
         ("seed".to_string(), args.seed.to_string()),

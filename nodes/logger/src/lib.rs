@@ -49,6 +49,9 @@ pub struct Config {
     pub segment_s: f64,
     /// Start the next segment once the file reaches this many MiB (0: never; default 1024).
     pub segment_mb: u64,
+    /// How our sample channels are encoded: `protobuf` (default; the schema a
+    /// FileDescriptorSet, which Foxglove and `mcap-protobuf-support` decode) or `json`.
+    pub encoding: recording_io::SampleEncoding,
 }
 
 impl Default for Config {
@@ -61,6 +64,7 @@ impl Default for Config {
             object_frame: "object".into(),
             segment_s: 900.0,
             segment_mb: 1024,
+            encoding: recording_io::SampleEncoding::default(),
         }
     }
 }
@@ -88,6 +92,7 @@ impl Config {
             compression,
             foxglove_views: self.foxglove_views,
             object_frame: self.object_frame.clone(),
+            sample_encoding: self.encoding,
             ..Default::default()
         })
     }
@@ -411,8 +416,18 @@ impl Logger {
             writer.write_sample_at(&sample.topic, sample.ty, &sample.json(), log_time, publish_time)?;
         } else {
             self.scratch.clear();
-            sample.write_json(&mut self.scratch);
-            writer.write_sample_json(&sample.topic, sample.ty, &sample.trace, &self.scratch, log_time, publish_time)?;
+            match writer.sample_encoding() {
+                recording_io::SampleEncoding::Protobuf => sample.write_proto(&mut self.scratch),
+                recording_io::SampleEncoding::Json => sample.write_json(&mut self.scratch),
+            }
+            writer.write_sample_encoded(
+                &sample.topic,
+                sample.ty,
+                &sample.trace,
+                &self.scratch,
+                log_time,
+                publish_time,
+            )?;
         }
         Ok(())
     }

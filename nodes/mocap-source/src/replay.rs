@@ -2,7 +2,7 @@
 
 use crate::schedule::{Schedule, SourceItem};
 use anyhow::{anyhow, bail, Context};
-use bus_types::{BusJson, MocapFrame, TopicType, TrialAnnotation};
+use bus_types::{MocapFrame, TopicType, TrialAnnotation};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -229,8 +229,6 @@ fn read_pass(
 ) -> anyhow::Result<PassSummary> {
     let mut pass = Pass {
         path,
-        frame_schema: TopicType::MocapFrame.type_name(),
-        trial_schema: TopicType::TrialAnnotation.type_name(),
         offset_ns: (start_offset_s.max(0.0) * 1e9) as u64,
         chosen: topic.map(str::to_string),
         failure: None,
@@ -263,8 +261,6 @@ fn read_pass(
 struct Pass<'a> {
     path: &'a Path,
     /// The schema names looked for, once per pass (not once per message).
-    frame_schema: &'static str,
-    trial_schema: &'static str,
     offset_ns: u64,
     /// The frames' channel: the one named, or the first with the frame schema.
     chosen: Option<String>,
@@ -289,11 +285,12 @@ impl Pass<'_> {
         if self.failure.is_some() || self.receiver_gone {
             return;
         }
-        if self.chosen.is_none() && m.schema_name == self.frame_schema {
+        let ty = recording_io::topic_type_of(&m);
+        if self.chosen.is_none() && ty == Some(TopicType::MocapFrame) {
             self.chosen = Some(m.topic.to_string());
         }
         let is_frames = self.chosen.as_deref() == Some(m.topic);
-        if !is_frames && m.schema_name != self.trial_schema {
+        if !is_frames && ty != Some(TopicType::TrialAnnotation) {
             return; // views and other channels: not decoded
         }
         let item = match self.decode(&m, is_frames) {
@@ -327,15 +324,15 @@ impl Pass<'_> {
     fn decode(&self, m: &recording_io::MessageRef<'_>, is_frames: bool) -> anyhow::Result<SourceItem> {
         let (path, index) = (self.path.display(), self.messages - 1);
         if !is_frames {
-            let trial = TrialAnnotation::from_json_bytes(m.data)
+            let trial = recording_io::decode_as::<TrialAnnotation>(m.message_encoding, m.data)
                 .with_context(|| format!("{path}: message {index} on `{}` is not a trial annotation", m.topic))?;
             return Ok(SourceItem::Trial(trial));
         }
-        if m.schema_name != self.frame_schema {
-            let expected = self.frame_schema;
+        if recording_io::topic_type_of(m) != Some(TopicType::MocapFrame) {
+            let expected = TopicType::MocapFrame.type_name();
             bail!("{path}: channel `{}` has schema `{}`, expected {expected}", m.topic, m.schema_name);
         }
-        let frame = MocapFrame::from_json_bytes(m.data)
+        let frame = recording_io::decode_as::<MocapFrame>(m.message_encoding, m.data)
             .with_context(|| format!("{path}: message {index} on `{}` is not a mocap frame", m.topic))?;
         Ok(SourceItem::Frame(frame))
     }
@@ -350,7 +347,7 @@ impl Pass<'_> {
             );
         }
         let Some(chosen) = &self.chosen else {
-            let frame_schema = self.frame_schema;
+            let frame_schema = TopicType::MocapFrame.type_name();
             bail!("{path} has no channel with schema {frame_schema}; record mocap frames first, or name the channel with `topic`");
         };
         if self.frames == 0 {
