@@ -1,8 +1,9 @@
 """Reads an mpf recording with the official Python `mcap` package, as a user's tools would.
 
-Checks: the summary is present, message counts per topic, every mpf message validates against
-the JSON schema embedded in its channel, and every Foxglove view decodes with the protobuf schema
-its channel carries (the Foxglove SDK's own), as the Foxglove app reads it.
+Checks: the summary is present, message counts per topic, every mpf JSON message validates
+against the JSON schema embedded in its channel, every protobuf message (our channels and the
+Foxglove views) decodes with the schema its channel carries, as the Foxglove app reads it, and our
+protobuf channels decode with `mcap-protobuf-support`'s decoder too, as a Python user reads them.
 
 With --no-summary the file may have none (a writer killed with SIGKILL leaves a complete file
 without one): its messages are read with the same default reader, from the data section.
@@ -39,9 +40,11 @@ def main() -> int:
             return 1
         counts = {}
         validators = {}
+        proto_topics = {}
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if schema is not None and schema.encoding == "protobuf":
+                proto_topics[channel.topic] = schema.name.startswith("mpf.")
                 if schema.id not in validators:
                     validators[schema.id] = message_class(schema.name, schema.data)
                 try:
@@ -62,6 +65,21 @@ def main() -> int:
             if errors:
                 print(f"{channel.topic} ({schema.name}): {errors[0].message}", file=sys.stderr)
                 return 1
+    ours = sorted(t for t, encoding in proto_topics.items() if encoding)
+    if ours:
+        from mcap_protobuf.decoder import DecoderFactory
+
+        decoded = 0
+        with open(args.file, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, channel, _, message in reader.iter_decoded_messages(topics=ours):
+                if not hasattr(message, "trace"):
+                    print(f"{channel.topic}: mcap-protobuf-support gave a message without its trace", file=sys.stderr)
+                    return 1
+                decoded += 1
+        if decoded != sum(counts[t] for t in ours):
+            print(f"mcap-protobuf-support decoded {decoded} messages of {ours}", file=sys.stderr)
+            return 1
     if summary is None:
         print(f"{args.file}: no summary, {sum(counts.values())} messages; per topic: {counts}")
     stats = summary.statistics if summary is not None else None
