@@ -4,6 +4,7 @@
 
 use crate::transport::percentile;
 use anyhow::{bail, Context};
+use bus_types::TopicType;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -138,13 +139,14 @@ pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u
         }
         predictions += 1;
         let logger_recv = if on_capture_clock { message.publish_time } else { message.log_time };
-        let json: serde_json::Value = match serde_json::from_slice(message.data) {
-            Ok(json) => json,
-            Err(e) => {
-                failure = Some(e);
-                return;
-            }
-        };
+        let json =
+            match recording_io::decode_json_view(TopicType::GraspPrediction, message.message_encoding, message.data) {
+                Ok(json) => json,
+                Err(e) => {
+                    failure = Some(e);
+                    return;
+                }
+            };
         let Some(stamps) = json["trace"]["stamps"].as_array().filter(|s| s.len() == 3) else { return };
         let get = |i: usize, k: &str| stamps[i][k].as_u64().unwrap_or(0);
         stages[0].push(get(1, "recv_ns").saturating_sub(get(0, "send_ns")));

@@ -21,19 +21,23 @@ pub struct RecordingArgs {
 
 struct Row {
     name: &'static str,
+    encoding: String,
     samples: u64,
     gaps: String,
     seconds: f64,
+    bytes: u64,
 }
 
 /// Replays `input` through source -> logger and returns the logged samples per second of
 /// logging (first to last MCAP log time of the source's frames).
+#[allow(clippy::too_many_arguments)]
 fn log_run(
     name: &'static str,
     short: &str,
     input: &Path,
     bus: &str,
     views: bool,
+    encoding: &str,
     args: &RecordingArgs,
     bin: &Path,
 ) -> anyhow::Result<Row> {
@@ -47,7 +51,7 @@ fn log_run(
         &pipeline,
         format!(
             "[bus]\nbuffer_size = 4096\n{bus}\n[nodes.source]\nkind = \"mocap-source\"\nconfig = {{ backend = \"replay\", file = \"{}\", speed = 0.0 }}\n\
-             [nodes.logger]\nkind = \"logger\"\ninputs = {{ all = \"*\" }}\nconfig = {{ file = \"{}\", foxglove_views = {views} }}\n",
+             [nodes.logger]\nkind = \"logger\"\ninputs = {{ all = \"*\" }}\nconfig = {{ file = \"{}\", foxglove_views = {views}, encoding = \"{encoding}\" }}\n",
             input.display(),
             output.display()
         ),
@@ -71,56 +75,61 @@ fn log_run(
         recording.messages.iter().map(|m| if on_capture_clock { m.publish_time } else { m.log_time }).collect();
     let seconds = (times.iter().max().unwrap_or(&0) - times.iter().min().unwrap_or(&0)) as f64 * 1e-9;
     let gaps = recording.metadata.get("mpf.logger").and_then(|m| m.get("total.gaps").cloned()).unwrap_or("?".into());
-    Ok(Row { name, samples: times.len() as u64, gaps, seconds })
+    let bytes = std::fs::metadata(&output)?.len();
+    Ok(Row { name, encoding: encoding.to_string(), samples: times.len() as u64, gaps, seconds, bytes })
 }
 
 pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
     let bin = crate::release_bin_dir()?;
     std::fs::create_dir_all(&args.work_dir)?;
-    let input = args.work_dir.join("in.mcap");
-    let frames = crate::transport::write_recording(&input, 240.0, args.seconds)?;
-    let bytes = std::fs::metadata(&input)?.len();
-    let started = Instant::now();
-    let loaded = mpf_mocap_source::load_recording(&input, None, 0.0)?;
-    let load_s = started.elapsed().as_secs_f64();
-    let rows = [
-        log_run("lock-step", "ls", &input, "lockstep = true", false, &args, &bin)?,
-        log_run("lock-step, Foxglove views", "lv", &input, "lockstep = true", true, &args, &bin)?,
-        log_run("free-running (speed 0)", "fr", &input, "", false, &args, &bin)?,
-    ];
-    println!("A recording of {frames} mocap frames (two bodies) replayed as fast as possible through mocap-source -> logger.\n");
-    println!("| run | frames logged | gaps | logging time (s) | samples/s into MCAP |");
-    println!("|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    let mut reads = Vec::new();
+    let mut frames = 0;
+    // Protobuf (the default) and JSON side by side, in the same run: the same frames, the same
+    // graph, the logger's `encoding` the only difference.
+    for encoding in [recording_io::SampleEncoding::Protobuf, recording_io::SampleEncoding::Json] {
+        let name = encoding.message_encoding();
+        let input = args.work_dir.join(format!("in-{name}.mcap"));
+        frames = crate::transport::write_recording_as(&input, 240.0, args.seconds, encoding)?;
+        let bytes = std::fs::metadata(&input)?.len();
+        let started = Instant::now();
+        let loaded = mpf_mocap_source::load_recording(&input, None, 0.0)?;
+        reads.push((name, loaded.frames, bytes, started.elapsed().as_secs_f64()));
+        let short = &name[..1];
+        rows.push(log_run("lock-step", &format!("l{short}"), &input, "lockstep = true", false, name, &args, &bin)?);
+        rows.push(log_run(
+            "lock-step, Foxglove views",
+            &format!("v{short}"),
+            &input,
+            "lockstep = true",
+            true,
+            name,
+            &args,
+            &bin,
+        )?);
+        rows.push(log_run("free-running (speed 0)", &format!("f{short}"), &input, "", false, name, &args, &bin)?);
+        decode_rates(&input, encoding)?;
+    }
+    println!("\nA recording of {frames} mocap frames (two bodies) replayed as fast as possible through mocap-source -> logger.\n");
+    println!("| run | encoding | frames logged | gaps | logging time (s) | samples/s into MCAP | file MB |");
+    println!("|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {:.2} | {:.0} |",
+            "| {} | {} | {} | {} | {:.2} | {:.0} | {:.2} |",
             r.name,
+            r.encoding,
             r.samples,
             r.gaps,
             r.seconds,
-            r.samples as f64 / r.seconds.max(1e-9)
+            r.samples as f64 / r.seconds.max(1e-9),
+            r.bytes as f64 / 1e6
         );
     }
-    println!(
-        "\nReplay read (`load_recording`, streamed, decode every frame): {} frames, {:.1} MB in {load_s:.2} s = {:.0} frames/s, {:.0} MB/s.",
-        loaded.frames,
-        bytes as f64 / 1e6,
-        loaded.frames as f64 / load_s,
-        bytes as f64 / 1e6 / load_s
-    );
-    // The logger's recording with views: the replay skips every view channel undecoded.
-    let with_views = args.work_dir.join("lv").join("out.mcap");
-    let view_bytes = std::fs::metadata(&with_views)?.len();
-    let started = Instant::now();
-    let replayed = mpf_mocap_source::load_recording(&with_views, None, 0.0)?;
-    let views_s = started.elapsed().as_secs_f64();
-    println!(
-        "Replay read of the logger's recording with Foxglove views (views skipped): {} frames, {:.1} MB in {views_s:.2} s = {:.0} frames/s.",
-        replayed.frames,
-        view_bytes as f64 / 1e6,
-        replayed.frames as f64 / views_s,
-    );
-    decode_rates(&input)?;
+    println!("\n| replay read (`load_recording`, streamed, every frame decoded) | frames | MB | s | frames/s |");
+    println!("|---|---|---|---|---|");
+    for (name, n, bytes, s) in &reads {
+        println!("| {name} | {n} | {:.2} | {s:.3} | {:.0} |", *bytes as f64 / 1e6, *n as f64 / s);
+    }
     if let Some(session) = &args.session {
         let bytes = std::fs::metadata(session)?.len();
         let started = Instant::now();
@@ -138,68 +147,57 @@ pub fn run(args: RecordingArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Decoding alone: a frame's JSON bytes into a `MocapFrame`, typed (`from_json_bytes`) beside
-/// the `Value` tree (`from_json` of the parsed document), over the recording's frames.
-fn decode_rates(input: &std::path::Path) -> anyhow::Result<()> {
+/// Decoding alone: a frame's payload into a `MocapFrame` (`decode_as`, what every reader does),
+/// and for JSON also through the `Value` tree; then encoding.
+fn decode_rates(input: &std::path::Path, encoding: recording_io::SampleEncoding) -> anyhow::Result<()> {
     use bus_types::{BusJson, MocapFrame};
     let mut payloads: Vec<Vec<u8>> = Vec::new();
     recording_io::stream_messages(input, |m| {
-        if m.schema_name == bus_types::TopicType::MocapFrame.type_name() {
+        if recording_io::topic_type_of(&m) == Some(bus_types::TopicType::MocapFrame) {
             payloads.push(m.data.to_vec());
         }
     })?;
+    let name = encoding.message_encoding();
     let rounds = (1_000_000 / payloads.len().max(1)).max(1);
     let started = Instant::now();
     let mut checksum = 0u64;
     for _ in 0..rounds {
         for p in &payloads {
-            checksum = checksum.wrapping_add(MocapFrame::from_json_bytes(p)?.frame_number);
+            checksum = checksum.wrapping_add(recording_io::decode_as::<MocapFrame>(name, p)?.frame_number);
         }
     }
     let typed = (rounds * payloads.len()) as f64 / started.elapsed().as_secs_f64();
-    let started = Instant::now();
-    for p in &payloads {
-        let value: serde_json::Value = serde_json::from_slice(p)?;
-        checksum = checksum.wrapping_add(MocapFrame::from_json(&value)?.frame_number);
-    }
-    let by_value = payloads.len() as f64 / started.elapsed().as_secs_f64();
-    println!(
-        "Decoding a frame's JSON ({} bytes): typed {typed:.0} frames/s ({:.2} us), through the Value tree {by_value:.0} frames/s ({:.2} us): {:.2}x (checksum {checksum}).",
+    let mut line = format!(
+        "Decoding a frame's {name} ({} bytes): {typed:.0} frames/s ({:.3} us)",
         payloads.first().map(Vec::len).unwrap_or(0),
-        1e6 / typed,
-        1e6 / by_value,
-        typed / by_value
+        1e6 / typed
     );
-    encode_rates(&payloads)
-}
-
-/// Encoding alone: a `MocapFrame` into its JSON bytes, straight from the sample
-/// (`write_json`, what the logger does) beside `serde_json::to_vec` of its `Value` tree.
-fn encode_rates(payloads: &[Vec<u8>]) -> anyhow::Result<()> {
-    use bus_types::{BusJson, MocapFrame};
-    let frames = payloads.iter().map(|p| MocapFrame::from_json_bytes(p)).collect::<Result<Vec<_>, _>>()?;
-    let rounds = (1_000_000 / frames.len().max(1)).max(1);
+    if encoding == recording_io::SampleEncoding::Json {
+        let started = Instant::now();
+        for p in &payloads {
+            let value: serde_json::Value = serde_json::from_slice(p)?;
+            checksum = checksum.wrapping_add(MocapFrame::from_json(&value)?.frame_number);
+        }
+        let by_value = payloads.len() as f64 / started.elapsed().as_secs_f64();
+        line += &format!("; through the Value tree {by_value:.0} frames/s ({:.2} us)", 1e6 / by_value);
+    }
+    println!("{line} (checksum {checksum}).");
+    let frames =
+        payloads.iter().map(|p| recording_io::decode_as::<MocapFrame>(name, p)).collect::<Result<Vec<_>, _>>()?;
     let mut out = Vec::with_capacity(1024);
     let mut bytes = 0usize;
     let started = Instant::now();
     for _ in 0..rounds {
         for frame in &frames {
             out.clear();
-            frame.write_json(&mut out);
+            encoding.encode(frame, &mut out);
             bytes += out.len();
         }
     }
     let direct = (rounds * frames.len()) as f64 / started.elapsed().as_secs_f64();
-    let started = Instant::now();
-    for frame in &frames {
-        bytes += serde_json::to_vec(&frame.to_json())?.len();
-    }
-    let by_value = frames.len() as f64 / started.elapsed().as_secs_f64();
     println!(
-        "Encoding a frame's JSON: straight from the sample {direct:.0} frames/s ({:.2} us), through the Value tree {by_value:.0} frames/s ({:.2} us): {:.2}x (bytes {bytes}).",
-        1e6 / direct,
-        1e6 / by_value,
-        direct / by_value
+        "Encoding a frame's {name} straight from the sample: {direct:.0} frames/s ({:.3} us; bytes {bytes}).",
+        1e6 / direct
     );
     Ok(())
 }

@@ -49,8 +49,19 @@ pub(crate) fn cpu_seconds(pid: u32) -> Option<f64> {
 }
 
 pub(crate) fn write_recording(path: &Path, rate_hz: f64, seconds: f64) -> anyhow::Result<u64> {
+    write_recording_as(path, rate_hz, seconds, recording_io::SampleEncoding::default())
+}
+
+/// [`write_recording`] with the sample channels in `encoding`.
+pub(crate) fn write_recording_as(
+    path: &Path,
+    rate_hz: f64,
+    seconds: f64,
+    encoding: recording_io::SampleEncoding,
+) -> anyhow::Result<u64> {
     let n = (rate_hz * seconds) as u64;
-    let mut writer = recording_io::RecordingWriter::create(path, recording_io::WriterOptions::default())?;
+    let options = recording_io::WriterOptions { sample_encoding: encoding, ..Default::default() };
+    let mut writer = recording_io::RecordingWriter::create(path, options)?;
     let period = 1e9 / rate_hz;
     let object = Pose::from_isometry(&Isometry3::new(Vector3::new(0.5, 0.3, 0.0), Vector3::new(0.0, 0.0, 0.7)));
     for i in 0..n {

@@ -33,7 +33,12 @@ fn ok(command: &mut Command) -> String {
 
 fn annotations(path: &Path) -> Vec<serde_json::Value> {
     let recording = recording_io::read_recording(path, |_| true).unwrap();
-    recording.messages.iter().filter(|m| m.schema_name == "mpf.TrialAnnotation.v1").map(|m| m.json().unwrap()).collect()
+    recording
+        .messages
+        .iter()
+        .filter(|m| m.topic_type() == Some(bus_types::TopicType::TrialAnnotation))
+        .map(|m| m.json().unwrap())
+        .collect()
 }
 
 /// The truth (annotated), the same session without annotations, and its protocol.

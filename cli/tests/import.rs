@@ -40,7 +40,7 @@ fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
     recording
         .messages
         .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .filter(|m| m.topic_type() == Some(bus_types::TopicType::MocapFrame))
         .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
         .collect()
 }
@@ -50,7 +50,7 @@ fn annotations(path: &Path) -> Vec<(String, String, i64, i64)> {
     let recording = recording_io::read_recording(path, |_| true).unwrap();
     let first = mocap_frames(path)[0].trace.capture_ns as i64;
     let mut out = Vec::new();
-    for m in recording.messages.iter().filter(|m| m.schema_name == "mpf.TrialAnnotation.v1") {
+    for m in recording.messages.iter().filter(|m| m.topic_type() == Some(bus_types::TopicType::TrialAnnotation)) {
         let a: bus_types::TrialAnnotation = bus_types::BusJson::from_json(&m.json().unwrap()).unwrap();
         let ms = |ns: u64| ((ns as i64 - first) as f64 / 1e6).round() as i64;
         out.push((format!("{}", a.object_id), format!("{}", a.preshape), ms(a.reach_start_ns), ms(a.contact_ns)));

@@ -33,6 +33,11 @@ pub struct RecordedMessage {
 }
 
 impl RecordedMessage {
+    /// The bus type its channel carries (by the schema name of either encoding).
+    pub fn topic_type(&self) -> Option<bus_types::TopicType> {
+        bus_types::TopicType::from_name(&self.schema_name)
+    }
+
     /// The payload as JSON: a bus sample's JSON view whatever its encoding (protobuf or JSON),
     /// any other JSON message as it is.
     pub fn json(&self) -> Result<serde_json::Value, serde_json::Error> {

@@ -116,7 +116,7 @@ fn a_pylsl_inlet_receives_every_prediction_in_order_as_the_logger_recorded_it() 
     let predictions: Vec<bus_types::GraspPrediction> = recording
         .messages
         .iter()
-        .map(|m| <bus_types::GraspPrediction as bus_types::BusJson>::from_json_bytes(&m.data).unwrap())
+        .map(|m| recording_io::decode_as::<bus_types::GraspPrediction>(&m.message_encoding, &m.data).unwrap())
         .collect();
     let received = &lines[1..];
     assert!(predictions.len() > 1000, "{} predictions", predictions.len());

@@ -23,7 +23,7 @@ fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
     recording
         .messages
         .iter()
-        .filter(|m| m.schema_name == "mpf.MocapFrame.v1")
+        .filter(|m| m.topic_type() == Some(bus_types::TopicType::MocapFrame))
         .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
         .collect()
 }
@@ -130,8 +130,9 @@ fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
     let mut messages: Vec<&recording_io::RecordedMessage> = recording.messages.iter().collect();
     messages.sort_by_key(|m| m.log_time);
     for m in messages {
-        match m.schema_name.as_str() {
-            "mpf.HandInObject.v1" | "mpf.GraspPrediction.v1" | "mpf.ObjectPoseEstimate.v1" => {
+        use bus_types::TopicType as T;
+        match m.topic_type() {
+            Some(T::HandInObject | T::GraspPrediction | T::ObjectPoseEstimate) => {
                 let json = m.json().unwrap();
                 if json["flags"].as_u64().unwrap() & 1 != 0 {
                     valid += 1;
@@ -144,11 +145,11 @@ fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
                     assert!(pose.to_isometry().is_ok(), "{}: VALID with {pose:?}", take.display());
                 }
             }
-            "foxglove.FrameTransforms" => {
+            _ if m.schema_name == "foxglove.FrameTransforms" => {
                 let t = foxglove::messages::FrameTransforms::decode(m.data.as_slice()).unwrap();
                 tf.extend(t.transforms.into_iter().map(|t| t.child_frame_id));
             }
-            "foxglove.PoseInFrame" => {
+            _ if m.schema_name == "foxglove.PoseInFrame" => {
                 let p = foxglove::messages::PoseInFrame::decode(m.data.as_slice()).unwrap();
                 views += 1;
                 assert!(
@@ -163,7 +164,7 @@ fn replay(dir: &Path, take: &Path, hand: &str, object: &str) {
         }
     }
     // A five-frame take ends before the estimator's first estimate is due.
-    let frames = recording.messages.iter().filter(|m| m.schema_name == "mpf.MocapFrame.v1").count();
+    let frames = recording.messages.iter().filter(|m| m.topic_type() == Some(bus_types::TopicType::MocapFrame)).count();
     assert!(views > 0 && (valid > 0 || frames < 50), "{}: {valid} valid samples, {views} views", take.display());
     assert_eq!(recording.metadata["mpf.logger"]["total.gaps"], "0");
 }

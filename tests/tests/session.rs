@@ -91,13 +91,13 @@ fn an_operator_captures_a_session_with_keys_survives_a_crash_and_resumes() {
     let truths: Vec<serde_json::Value> = truth_recording
         .messages
         .iter()
-        .filter(|m| m.schema_name == TopicType::TrialAnnotation.type_name())
+        .filter(|m| m.topic_type() == Some(TopicType::TrialAnnotation))
         .map(|m| m.json().unwrap())
         .collect();
     let first_frame = truth_recording
         .messages
         .iter()
-        .find(|m| m.schema_name == TopicType::MocapFrame.type_name())
+        .find(|m| m.topic_type() == Some(TopicType::MocapFrame))
         .map(|m| m.json().unwrap()["trace"]["capture_ns"].as_u64().unwrap())
         .unwrap();
     let offset_s = (truths[3]["rest_start_ns"].as_u64().unwrap() - first_frame) as f64 / 1e9;
@@ -124,7 +124,7 @@ fn an_operator_captures_a_session_with_keys_survives_a_crash_and_resumes() {
     let annotations: Vec<serde_json::Value> = capture
         .messages
         .iter()
-        .filter(|m| m.schema_name == TopicType::TrialAnnotation.type_name())
+        .filter(|m| m.topic_type() == Some(TopicType::TrialAnnotation))
         .map(|m| m.json().unwrap())
         .collect();
     let planned: Vec<u64> = annotations.iter().map(|a| a["trial"].as_u64().unwrap()).collect();
@@ -211,7 +211,7 @@ fn live_capture_through_natnet_sim_against_the_truth() {
             .unwrap()
             .messages
             .iter()
-            .filter(|m| m.schema_name == TopicType::TrialAnnotation.type_name())
+            .filter(|m| m.topic_type() == Some(TopicType::TrialAnnotation))
             .map(|m| m.json().unwrap())
             .collect()
     };

@@ -605,13 +605,18 @@ mod tests {
             logger.expect_topic(topic, ty, true);
         }
         // Frame 2 never made it: mocap, hand and prediction all miss it; the hand also lost 4.
+        // A default sample of the topic's type: only the numbering matters here.
+        struct Numbered<'t>(&'t str, u64);
+        impl bus_types::TopicTypeVisitor for Numbered<'_> {
+            type Output = node_kit::AnySample;
+            fn visit<T: bus_types::BusSample>(self) -> node_kit::AnySample {
+                let mut sample = T::default();
+                *sample.trace_mut() = TraceHeader::new(self.1, 1_000 + self.1);
+                node_kit::AnySample::new(self.0, sample, 0)
+            }
+        }
         let mut sample = |topic: &str, ty: TopicType, seq: u64| {
-            let frame = MocapFrame { trace: TraceHeader::new(seq, 1_000 + seq), ..Default::default() };
-            // Shaped as a frame whatever `ty` says: only the numbering matters here.
-            let sample = Box::new(frame);
-            logger
-                .record(&node_kit::AnySample { topic: topic.into(), ty, trace: frame.trace, sample, recv_ns: 0 })
-                .unwrap();
+            logger.record(&ty.visit(Numbered(topic, seq))).unwrap();
         };
         for seq in [0, 1, 3, 4, 5] {
             sample("source.mocap", TopicType::MocapFrame, seq);

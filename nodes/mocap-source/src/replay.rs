@@ -389,7 +389,7 @@ pub fn load_recording(path: &Path, topic: Option<&str>, start_offset_s: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bus_types::TraceHeader;
+    use bus_types::{BusJson, TraceHeader};
 
     /// `n` frames at 240 Hz with a trial annotation every 1000 frames, logged just after its
     /// trial's first frame (as a logger draining two ports may).
