@@ -36,8 +36,9 @@ struct Stages {
     peak_rss_kb: Vec<(String, u64)>,
     /// CPU seconds per node over the run (the last reading before it exited).
     cpu_s: Vec<(String, f64)>,
-    /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end.
-    stages: [Vec<u64>; 5],
+    /// source -> transformer, transformer -> infer, inside infer, infer -> logger, end to end,
+    /// and capture -> prediction (the source's receive stamp to infer's send).
+    stages: [Vec<u64>; 6],
     /// What a Foxglove client subscribed to every channel of the live view saw.
     live: Option<crate::live::LiveClient>,
 }
@@ -115,13 +116,13 @@ fn run_graph(
 /// to end (source receive -> logger receive), from its trace stamps.
 /// The stage columns of a latency table row: p50 / p99 of the four hops (source->transformer,
 /// transformer->infer, infer compute, infer->logger), then end to end p50 / p99 / p99.9, in us.
-pub fn stage_cells(stages: &[Vec<u64>; 5]) -> String {
+pub fn stage_cells(stages: &[Vec<u64>; 6]) -> String {
     let p = |i: usize, q: f64| percentile(&stages[i], q);
     let hops: Vec<String> = (0..4).map(|i| format!("{:.0} / {:.0}", p(i, 0.5), p(i, 0.99))).collect();
     format!("{} | {:.0} / {:.0} / {:.0}", hops.join(" | "), p(4, 0.5), p(4, 0.99), p(4, 0.999))
 }
 
-pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u64>; 5])> {
+pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u64>; 6])> {
     // Every segment (a whole session rolls the logger over), streamed: the predictions of a
     // long run do not fit in memory as messages.
     let segments = recording_io::segment_chain(output);
@@ -131,7 +132,7 @@ pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u
     // A lock-stepped recording logs on the capture clock and keeps the receive time in
     // `publish_time`.
     let on_capture_clock = logger.and_then(|m| m.get("log_time")).is_some_and(|c| c == "capture");
-    let mut stages: [Vec<u64>; 5] = Default::default();
+    let mut stages: [Vec<u64>; 6] = Default::default();
     let (mut predictions, mut failure) = (0usize, None);
     recording_io::stream_session(output, |message| {
         if message.topic != "/infer/prediction" || failure.is_some() {
@@ -154,6 +155,7 @@ pub fn prediction_stages(output: &Path) -> anyhow::Result<(usize, String, [Vec<u
         stages[2].push(get(2, "send_ns").saturating_sub(get(2, "recv_ns")));
         stages[3].push(logger_recv.saturating_sub(get(2, "send_ns")));
         stages[4].push(logger_recv.saturating_sub(get(0, "recv_ns")));
+        stages[5].push(get(2, "send_ns").saturating_sub(get(0, "recv_ns")));
     })?;
     if let Some(e) = failure {
         anyhow::bail!("{}: a prediction is not JSON: {e}", output.display());
@@ -221,6 +223,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         )?);
     }
     print_tables(&runs, args.seconds);
+    eprintln!("the same computation in one process, no IPC, for {} s (the floor) ...", args.seconds);
+    let floor = crate::floor::capture_to_prediction(args.seconds, Path::new("models/mpfnet-7d-k100.safetensors"))?;
+    print_floor(&floor, &runs);
     if let Some(live) = runs.iter().find(|r| r.name == "live") {
         print_live(live, &runs[1], args.seconds);
     }
@@ -268,6 +273,18 @@ fn print_tables(runs: &[Stages], seconds: f64) {
             cpu(sockets),
             *kb as f64 / 1024.0
         );
+    }
+}
+
+/// Capture to prediction: the graph's runs beside the same computation in one thread.
+fn print_floor(floor: &[u64], runs: &[Stages]) {
+    let cells =
+        |v: &[u64]| format!("{:.0} / {:.0} / {:.0}", percentile(v, 0.5), percentile(v, 0.99), percentile(v, 0.999));
+    println!("\n| capture -> prediction (us) | samples | p50 / p99 / p99.9 | p50 over the floor |\n|---|---|---|---|");
+    println!("| one process, one thread, no IPC (floor) | {} | {} | 1.00x |", floor.len(), cells(floor));
+    for r in runs.iter().filter(|r| r.name != "lockstep") {
+        let ratio = percentile(&r.stages[5], 0.5) / percentile(floor, 0.5);
+        println!("| graph: {} | {} | {} | {ratio:.2}x |", r.name, r.stages[5].len(), cells(&r.stages[5]));
     }
 }
 

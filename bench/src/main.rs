@@ -2,6 +2,7 @@
 //! `cargo build --release --workspace`, then `target/release/mpf-bench transport`.
 
 mod demo;
+mod floor;
 mod hosts;
 mod import;
 mod inference;
