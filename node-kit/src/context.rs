@@ -373,6 +373,15 @@ where
             };
             // `wait = "spin"`: poll the inputs for a while first; a sample seen here costs no
             // wake-up (the scheduler's latency is most of a hop's).
+            // A wait shorter than the wait set's millisecond-grained timeout (a link polling
+            // the carrier that brings other hosts' samples) is kept: slept in short slices,
+            // looking at the inputs between them, instead of rounded up to a millisecond.
+            if matches!(*next, Next::WaitFor(d) if d < PRECISE_SLEEP_BELOW) {
+                let notified = sleep_watching(&listeners, timeout);
+                *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
+                self.report_lockstep()?;
+                continue;
+            }
             let timeout = if let pipeline_spec::WaitStrategy::Spin { spin_us } = self.spec.realtime.wait {
                 let spin = Duration::from_micros(spin_us).min(timeout);
                 if spin_for_input(&listeners, spin) {
@@ -404,6 +413,24 @@ where
             *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
             self.report_lockstep()?;
         }
+    }
+}
+
+/// Sleeps `wait` in slices of at most 50 us, looking at `listeners` between them; true as soon
+/// as one was notified (its notifications consumed, as `spin_for_input` does).
+fn sleep_watching<S: Service>(listeners: &[&iceoryx2::port::listener::Listener<S>], wait: Duration) -> bool {
+    const SLICE: Duration = Duration::from_micros(50);
+    let deadline = std::time::Instant::now() + wait;
+    loop {
+        let mut notified = false;
+        for listener in listeners {
+            notified |= listener.try_wait(|_| {}).is_ok_and(|n| n > 0);
+        }
+        let now = std::time::Instant::now();
+        if notified || now >= deadline {
+            return notified;
+        }
+        std::thread::sleep(SLICE.min(deadline - now));
     }
 }
 

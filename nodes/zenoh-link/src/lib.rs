@@ -27,6 +27,15 @@ pub struct Config {
     pub incoming: Vec<String>,
     /// Topic -> type name, for every crossing topic.
     pub types: BTreeMap<String, String>,
+    /// How often (us) the carrier's inbox is looked at for other hosts' samples: what a
+    /// crossing sample waits at most on this side (MPF_LINK_POLL_US overrides it, for
+    /// benchmarks).
+    #[serde(default = "default_poll_us")]
+    pub poll_us: u64,
+}
+
+fn default_poll_us() -> u64 {
+    std::env::var("MPF_LINK_POLL_US").ok().and_then(|v| v.parse().ok()).unwrap_or(100)
 }
 
 impl Config {

@@ -43,7 +43,9 @@ fn main() -> std::process::ExitCode {
                     ctx.alert(&silence_alert(&config, &what));
                 }
             }
-            Ok(if wake == Wake::Shutdown { Next::Stop } else { Next::WaitFor(Duration::from_micros(500)) })
+            // The carrier's inbox (samples from other hosts) is looked at this often: it wakes
+            // nothing here, so this interval is what a crossing sample waits at most.
+            Ok(if wake == Wake::Shutdown { Next::Stop } else { Next::WaitFor(Duration::from_micros(config.poll_us)) })
         })?;
         // What was sent last is still on its way.
         for _ in 0..20 {
