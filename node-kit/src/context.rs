@@ -371,27 +371,19 @@ where
                 Next::Wait => INPUT_WATCHDOG,
                 Next::WaitFor(d) => d.min(INPUT_WATCHDOG),
             };
-            // `wait = "spin"`: poll the inputs for a while first; a sample seen here costs no
-            // wake-up (the scheduler's latency is most of a hop's).
-            // A wait shorter than the wait set's millisecond-grained timeout (a link polling
-            // the carrier that brings other hosts' samples) is kept: slept in short slices,
-            // looking at the inputs between them, instead of rounded up to a millisecond.
+            // A wait under the wait set's millisecond grain (a link polling its carrier) is
+            // slept in slices watching the inputs, not rounded up to a millisecond.
             if matches!(*next, Next::WaitFor(d) if d < PRECISE_SLEEP_BELOW) {
-                let notified = sleep_watching(&listeners, timeout);
-                *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
+                *next = step(if sleep_watching(&listeners, timeout) { Wake::Input } else { Wake::Timeout })?;
                 self.report_lockstep()?;
                 continue;
             }
-            let timeout = if let pipeline_spec::WaitStrategy::Spin { spin_us } = self.spec.realtime.wait {
-                let spin = Duration::from_micros(spin_us).min(timeout);
-                if spin_for_input(&listeners, spin) {
-                    *next = step(Wake::Input)?;
-                    self.report_lockstep()?;
-                    continue;
-                }
-                timeout - spin
-            } else {
-                timeout
+            // `wait = "spin"`: poll the inputs for a while first; a sample seen here costs no
+            // wake-up (the scheduler's latency is most of a hop's).
+            let Some(timeout) = self.spin_first(&listeners, timeout) else {
+                *next = step(Wake::Input)?;
+                self.report_lockstep()?;
+                continue;
             };
             let mut notified = false;
             let result = waitset
@@ -413,6 +405,22 @@ where
             *next = step(if notified { Wake::Input } else { Wake::Timeout })?;
             self.report_lockstep()?;
         }
+    }
+}
+
+impl<S: Service + 'static> NodeContext<S>
+where
+    iceoryx2::port::listener::Listener<S>: SynchronousMultiplexing,
+{
+    /// With `wait = "spin"`, polls the inputs for up to the spin time: None when one arrived,
+    /// else what is left of `timeout` to wait.
+    fn spin_first(&self, listeners: &[&iceoryx2::port::listener::Listener<S>], timeout: Duration) -> Option<Duration> {
+        let pipeline_spec::WaitStrategy::Spin { spin_us } = self.spec.realtime.wait else { return Some(timeout) };
+        let spin = Duration::from_micros(spin_us).min(timeout);
+        if spin_for_input(listeners, spin) {
+            return None;
+        }
+        Some(timeout - spin)
     }
 }
 
