@@ -30,8 +30,10 @@ fn building(program: &Path) -> Command {
 
 fn venv(dir: &Path, packages: &[&str]) -> std::path::PathBuf {
     ok(Command::new("python3").args(["-m", "venv"]).arg(dir).output().unwrap(), "python3 -m venv");
-    let pip = dir.join("bin/pip");
-    ok(Command::new(&pip).args(["install", "-q"]).args(packages).output().unwrap(), "pip install");
+    if !packages.is_empty() {
+        let pip = dir.join("bin/pip");
+        ok(Command::new(&pip).args(["install", "-q"]).args(packages).output().unwrap(), "pip install");
+    }
     dir.join("bin/python")
 }
 
@@ -103,7 +105,7 @@ fn the_python_package_installs_from_a_wheel_and_from_the_checkout_and_its_tests_
 
     // From the checkout, as the README says (a dev profile, to reuse this run's build).
     let from_checkout = scratch.path.join("venv-checkout");
-    let python = venv(&from_checkout, &["pytest"]);
+    let python = venv(&from_checkout, &[]);
     let mut install = building(&from_checkout.join("bin/pip"));
     install.args(["install", "-q", "./python"]).env("MATURIN_PEP517_ARGS", "--profile dev");
     ok(install.output().unwrap(), "pip install ./python");
