@@ -326,6 +326,10 @@ pub struct SessionArgs {
     pub seed: u64,
     #[arg(long, default_value = "/tmp/mpf-bench/session")]
     pub work_dir: PathBuf,
+    /// The session file's and the logger's sample encoding (`protobuf`, the default, or
+    /// `json`: the previous default, to run side by side).
+    #[arg(long, default_value = "protobuf")]
+    pub encoding: String,
 }
 
 /// `mpf-bench session`: a whole synthetic session replayed at `speed = 0` through the
@@ -334,11 +338,12 @@ pub struct SessionArgs {
 pub fn run_session(args: SessionArgs) -> anyhow::Result<()> {
     let bin_dir = crate::release_bin_dir()?;
     std::fs::create_dir_all(&args.work_dir)?;
-    let session = args.work_dir.join(format!("session-{}-seed{}.mcap", args.trials, args.seed));
+    let session = args.work_dir.join(format!("session-{}-seed{}-{}.mcap", args.trials, args.seed, args.encoding));
     if !session.exists() {
         eprintln!("synthesising a {}-trial session (seed {}) ...", args.trials, args.seed);
         let status = Command::new(bin_dir.join("mpf"))
-            .args(["synth", "--trials", &args.trials.to_string(), "--seed", &args.seed.to_string(), "--out"])
+            .args(["synth", "--trials", &args.trials.to_string(), "--seed", &args.seed.to_string()])
+            .args(["--encoding", &args.encoding, "--out"])
             .arg(&session)
             .status()
             .context("cannot run mpf synth")?;
@@ -368,20 +373,29 @@ pub fn run_session(args: SessionArgs) -> anyhow::Result<()> {
             format!("source.config.file={}", session.display()),
             "--set".into(),
             "source.config.speed=0".into(),
+            "--set".into(),
+            format!("logger.config.encoding={}", args.encoding),
         ],
         &demo_args,
         &bin_dir,
     )?;
-    println!("| session | frames | file MB | predictions | gaps | wall s (start-up included) | frames/s |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| session | encoding | frames | file MB | predictions | gaps | wall s (start-up included) | frames/s |");
+    println!("|---|---|---|---|---|---|---|---|");
     println!(
-        "| {} trials | {frames} | {file_mb:.0} | {} | {} | {:.1} | {:.0} |",
+        "| {} trials | {} | {frames} | {file_mb:.0} | {} | {} | {:.1} | {:.0} |",
         args.trials,
+        args.encoding,
         run.predictions,
         run.gaps,
         run.wall_s,
         frames as f64 / run.wall_s
     );
+    let logged: u64 = recording_io::segment_chain(&args.work_dir.join("session").join("out.mcap"))
+        .iter()
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .sum();
+    println!("\nThe logger's recording of the run (every topic, no views): {:.0} MB.", logged as f64 / 1e6);
     println!("\n| node | peak RSS (MiB) | CPU s |\n|---|---|---|");
     for (node, kb) in &run.peak_rss_kb {
         let cpu = run.cpu_s.iter().find(|(n, _)| n == node).map(|(_, s)| *s).unwrap_or(f64::NAN);

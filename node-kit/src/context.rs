@@ -374,7 +374,8 @@ where
             // A wait under the wait set's millisecond grain (a link polling its carrier) is
             // slept in slices watching the inputs, not rounded up to a millisecond.
             if matches!(*next, Next::WaitFor(d) if d < PRECISE_SLEEP_BELOW) {
-                *next = step(if sleep_watching(&listeners, timeout) { Wake::Input } else { Wake::Timeout })?;
+                let Some(wake) = self.sleep_watching(&listeners, timeout) else { return Ok(()) };
+                *next = step(wake)?;
                 self.report_lockstep()?;
                 continue;
             }
@@ -422,23 +423,27 @@ where
         }
         Some(timeout - spin)
     }
-}
 
-/// Sleeps `wait` in slices of at most 50 us, looking at `listeners` between them; true as soon
-/// as one was notified (its notifications consumed, as `spin_for_input` does).
-fn sleep_watching<S: Service>(listeners: &[&iceoryx2::port::listener::Listener<S>], wait: Duration) -> bool {
-    const SLICE: Duration = Duration::from_micros(50);
-    let deadline = std::time::Instant::now() + wait;
-    loop {
-        let mut notified = false;
-        for listener in listeners {
-            notified |= listener.try_wait(|_| {}).is_ok_and(|n| n > 0);
+    /// Sleeps `wait` in slices of at most 50 us, looking at `listeners` between them: the wake
+    /// (an input as soon as one is notified, its notifications consumed as `spin_for_input`
+    /// does), or None on a termination request.
+    fn sleep_watching(&self, listeners: &[&iceoryx2::port::listener::Listener<S>], wait: Duration) -> Option<Wake> {
+        const SLICE: Duration = Duration::from_micros(50);
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            let mut notified = false;
+            for listener in listeners {
+                notified |= listener.try_wait(|_| {}).is_ok_and(|n| n > 0);
+            }
+            if self.node.wait(Duration::ZERO).is_err() {
+                return None;
+            }
+            let now = std::time::Instant::now();
+            if notified || now >= deadline {
+                return Some(if notified { Wake::Input } else { Wake::Timeout });
+            }
+            std::thread::sleep(SLICE.min(deadline - now));
         }
-        let now = std::time::Instant::now();
-        if notified || now >= deadline {
-            return notified;
-        }
-        std::thread::sleep(SLICE.min(deadline - now));
     }
 }
 
