@@ -157,6 +157,7 @@ mod tests {
                 ("transformer.hand_in_object".into(), "HandInObject".into()),
                 ("infer.prediction".into(), "GraspPrediction".into()),
             ]),
+            poll_us: 100,
         };
         let topics = config.topics().unwrap();
         assert_eq!(topics[0], ("transformer.hand_in_object".into(), TopicType::HandInObject, true));
