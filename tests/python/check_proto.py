@@ -12,15 +12,9 @@ import math
 import os
 import sys
 
-from google.protobuf import descriptor_pb2, descriptor_pool, json_format, message_factory
+from google.protobuf import json_format
 
-
-def message_class(schema: bytes, full_name: str):
-    files = descriptor_pb2.FileDescriptorSet.FromString(schema)
-    pool = descriptor_pool.DescriptorPool()
-    for f in files.file:
-        pool.Add(f)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(full_name))
+from foxglove_proto import message_class
 
 
 def same(decoded, expected, path):
@@ -56,7 +50,7 @@ def main():
         prefix, version = type_name.rsplit(".", 1)
         package, message = prefix.rsplit(".", 1)
         lines = open(pb).read().split()
-        cls = message_class(bytes.fromhex(lines[0]), f"{package}.{version}.{message}")
+        cls = message_class(f"{package}.{version}.{message}", bytes.fromhex(lines[0]))
         views = open(os.path.join(folder, f"{type_name}.json")).read().split("\n")[1:]
         views = [json.loads(v) for v in views if v.strip()]
         assert len(views) == len(lines) - 1, type_name

@@ -105,10 +105,15 @@ pub(crate) fn get_len<'a>(buf: &mut &'a [u8]) -> Result<&'a [u8], ProtoError> {
 pub(crate) fn put_len_delimited(out: &mut Vec<u8>, body: impl FnOnce(&mut Vec<u8>)) {
     let start = out.len();
     body(out);
-    let len = out.len() - start;
-    let mut prefix = Vec::with_capacity(2);
-    put_varint(len as u64, &mut prefix);
-    out.splice(start..start, prefix);
+    // The length's varint, built on the stack (no allocation per nested message).
+    let (mut prefix, mut n, mut len) = ([0u8; 10], 0, (out.len() - start) as u64);
+    while len >= 0x80 {
+        prefix[n] = (len as u8) | 0x80;
+        len >>= 7;
+        n += 1;
+    }
+    prefix[n] = len as u8;
+    out.splice(start..start, prefix[..=n].iter().copied());
 }
 
 fn skip(wire: Wire, buf: &mut &[u8]) -> Result<(), ProtoError> {
