@@ -60,7 +60,7 @@ impl EndPoseConfig {
         // runs over every class for every sample.
         let Some(q) = Vector4::from(end.rotation_xyzw).try_normalize(1e-12) else { return };
         let t = Vector3::from(end.translation);
-        let logs: Vec<f64> = (0..output.frame.probabilities.len())
+        let mut weights: Vec<f64> = (0..output.frame.probabilities.len())
             .map(|c| {
                 let dt2 = (Vector3::from(object.class_translation[c].map(f64::from)) - t).norm_squared();
                 let dot = Vector4::from(object.class_rotation[c].map(f64::from)).dot(&q).abs().min(1.0);
@@ -69,11 +69,13 @@ impl EndPoseConfig {
                 f64::from(output.frame.probabilities[c]).max(1e-30).ln() - d2 / (2.0 * sigma * sigma)
             })
             .collect();
-        let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let top = weights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         if !top.is_finite() {
             return;
         }
-        let weights: Vec<f64> = logs.iter().map(|l| (l - top).exp()).collect();
+        for w in &mut weights {
+            *w = (*w - top).exp(); // the log weight becomes the weight
+        }
         let total: f64 = weights.iter().sum();
         for (p, w) in output.frame.probabilities.iter_mut().zip(&weights) {
             *p = (w / total) as f32;

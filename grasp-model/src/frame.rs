@@ -16,6 +16,25 @@ impl FrameOutput {
         order
     }
 
+    /// The first `n` of [`ranked`](Self::ranked), without sorting them all (the online path
+    /// needs the best and two runner-ups of hundreds of classes).
+    pub fn leading(&self, n: usize) -> Vec<usize> {
+        let p = &self.probabilities;
+        let mut top: Vec<usize> = Vec::with_capacity(n + 1);
+        for c in 0..p.len() {
+            if top.len() == n && top.last().is_none_or(|&last| p[last].total_cmp(&p[c]).is_ge()) {
+                continue; // not above the last kept: most classes stop here
+            }
+            // After every class at least as probable (ties keep class order, as the stable sort).
+            let at = top.partition_point(|&t| p[t].total_cmp(&p[c]).is_ge());
+            if at < n {
+                top.insert(at, c);
+                top.truncate(n);
+            }
+        }
+        top
+    }
+
     /// The most probable class (the first of equal ones, as in [`ranked`](Self::ranked)), without
     /// sorting them all.
     pub fn best(&self) -> Option<usize> {
@@ -52,10 +71,46 @@ impl FramePredictor {
         FrameOutput { probabilities: mpfnet::softmax(&self.logits(model, encoded)) }
     }
 
+    /// Class probabilities of `samples` normalised inputs stored one after another: bit for bit
+    /// [`predict`](Self::predict) on each, with the network run once for them all.
+    pub fn predict_normalised(&mut self, model: &ObjectModel, normalised: &[f32], samples: usize) -> Vec<FrameOutput> {
+        let logits = model.network.forward_samples(normalised, samples, &mut self.scratch);
+        logits
+            .chunks_exact(model.network.outputs().max(1))
+            .map(|l| FrameOutput { probabilities: mpfnet::softmax(l) })
+            .collect()
+    }
+
     /// The most probable class by logit (the same as by probability, without the softmax; the
     /// last of equal ones).
     pub fn best_class(&mut self, model: &ObjectModel, encoded: &[f32]) -> usize {
         let logits = self.logits(model, encoded);
         logits.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_leading_classes_are_the_first_of_the_ranking_ties_and_nans_included() {
+        let mut rng = seeded::Rng::from_state(3);
+        for round in 0..200 {
+            let classes = 1 + round % 40;
+            // Few distinct values, so ties are common; now and then a NaN of either sign.
+            let probabilities = (0..classes)
+                .map(|_| match rng.uniform(0.0, 12.0) as u32 {
+                    0 => f32::NAN,
+                    1 => -f32::NAN,
+                    v => v as f32 / 10.0,
+                })
+                .collect();
+            let frame = FrameOutput { probabilities };
+            for n in [0, 1, 3, classes, classes + 2] {
+                let ranked = frame.ranked();
+                assert_eq!(frame.leading(n), ranked[..n.min(classes)], "{:?}, n = {n}", frame.probabilities);
+            }
+        }
     }
 }

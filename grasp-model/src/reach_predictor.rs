@@ -211,8 +211,8 @@ impl ReachPredictor {
             return;
         }
         let posterior = filter.posterior();
-        let (class, class_probability) = argmax(&posterior);
-        let preshapes = reach::fusion::marginal(&posterior, &model.class_preshape, self.preshapes);
+        let (class, class_probability) = argmax(posterior);
+        let preshapes = reach::fusion::marginal(posterior, &model.class_preshape, self.preshapes);
         let (preshape, preshape_confidence) = argmax(&preshapes);
         let event = self.commit.update(&preshapes, dt);
         if let Some(steps) = &mut self.recorded_steps {

@@ -193,6 +193,34 @@ pub fn predict_sequence(
     scratch: &mut (Vec<f32>, Vec<f32>),
 ) -> SequenceOutput {
     let out = head.network.forward_one(&head.normalise(features), scratch);
+    sequence_output(object, head, &out, now, end_pose)
+}
+
+/// The head's answers for `samples` normalised window inputs stored one after another, at their
+/// present poses `now`: bit for bit [`predict_sequence`] on each, the network run once for all.
+pub fn predict_sequence_normalised(
+    object: &ObjectModel,
+    head: &SequenceHead,
+    normalised: &[f32],
+    now: &[FieldPose],
+    end_pose: &EndPoseConfig,
+    scratch: &mut (Vec<f32>, Vec<f32>),
+) -> Vec<SequenceOutput> {
+    let out = head.network.forward_samples(normalised, now.len(), scratch);
+    out.chunks_exact(head.network.outputs().max(1))
+        .zip(now)
+        .map(|(logits, now)| sequence_output(object, head, logits, now, end_pose))
+        .collect()
+}
+
+/// The answer from the head's raw outputs `out` (class logits, then the normalised regression).
+fn sequence_output(
+    object: &ObjectModel,
+    head: &SequenceHead,
+    out: &[f32],
+    now: &FieldPose,
+    end_pose: &EndPoseConfig,
+) -> SequenceOutput {
     let classes = object.classes().min(out.len());
     let probabilities = mpfnet::softmax(&out[..classes]);
     let regressed: Vec<f32> =

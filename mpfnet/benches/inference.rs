@@ -1,5 +1,5 @@
 //! MPFNet inference: single-sample latency (the online path) and batched throughput, for the
-//! shipped widths (128) beside the paper's (256). Run: `cargo bench -p mpfnet --bench inference`.
+//! shipped widths (128) beside the paper's (256), and a queue of 32 through the online kernel. Run: `cargo bench -p mpfnet --bench inference`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::Mat;
@@ -17,6 +17,18 @@ fn bench(c: &mut Criterion) {
         });
     }
     single.finish();
+    // A queue of 32 samples through the online kernel (bit for bit `forward_one` on each).
+    let mut queued = c.benchmark_group("queued_32");
+    for width in [128usize, 256] {
+        let net = Network::new(&[7, width, width, width, width, 300], 1);
+        let x: Vec<f32> = (0..7 * 32).map(|i| ((i * 31) % 17) as f32 / 17.0 - 0.5).collect();
+        let mut scratch = (Vec::new(), Vec::new());
+        queued.throughput(Throughput::Elements(32));
+        queued.bench_with_input(BenchmarkId::new("forward_samples", width), &width, |b, _| {
+            b.iter(|| black_box(net.forward_samples(black_box(&x), 32, &mut scratch)))
+        });
+    }
+    queued.finish();
     let mut batch = c.benchmark_group("batch_1024");
     for width in [128usize, 256] {
         let net = Network::new(&[7, width, width, width, width, 300], 1);

@@ -12,6 +12,7 @@
 
 pub mod checkpoint;
 mod network;
+mod online;
 mod train;
 
 pub use checkpoint::SequenceHead;

@@ -53,7 +53,10 @@ fn exp_or_zero(d: f64) -> f64 {
         return 0.0;
     }
     let t = d * std::f64::consts::LOG2_E;
-    let k = t.floor();
+    // `floor` without libm: the baseline x86-64 target has no rounding instruction, and the
+    // call cost as much as the polynomial. t is in [-87, 0], so the cast truncates exactly.
+    let truncated = t as i64 as f64;
+    let k = if truncated > t { truncated - 1.0 } else { truncated };
     let r = t - k;
     // ln(2)^n / n!, n = 1..7 (written out: the first is ln 2 itself, to these digits).
     #[allow(clippy::approx_constant)]
@@ -201,43 +204,21 @@ impl Network {
         ((loss / batch as f64) as f32, Gradients { weight, bias })
     }
 
-    /// Logits of one sample, with plain loops (no allocation beyond two buffers): the online
-    /// path. `scratch` is reused between calls.
+    /// Logits of one sample (the online path; no allocation beyond the two `scratch` buffers,
+    /// reused between calls).
     pub fn forward_one(&self, x: &[f32], scratch: &mut (Vec<f32>, Vec<f32>)) -> Vec<f32> {
+        self.forward_samples(x, 1, scratch)
+    }
+
+    /// Logits of `samples` inputs stored one after another in `x`, one sample's logits after
+    /// another: bit for bit what [`forward_one`](Self::forward_one) gives each (see
+    /// `online.rs`), several times faster per sample when a few are queued together.
+    pub fn forward_samples(&self, x: &[f32], samples: usize, scratch: &mut (Vec<f32>, Vec<f32>)) -> Vec<f32> {
         let (a, b) = scratch;
         a.clear();
         a.extend_from_slice(x);
         for (l, layer) in self.layers.iter().enumerate() {
-            b.clear();
-            b.extend_from_slice(&layer.bias);
-            let w = layer.weight.as_ref();
-            for (i, &xi) in a.iter().enumerate() {
-                if xi == 0.0 {
-                    continue;
-                }
-                // Column i is contiguous in the column-major weight: as a slice, the loop has no
-                // bounds checks and vectorises (indexing the faer column did neither: 3x slower).
-                match w.col(i).try_as_col_major() {
-                    Some(column) => {
-                        for (out, &wv) in b.iter_mut().zip(column.as_slice()) {
-                            *out += wv * xi;
-                        }
-                    }
-                    None => {
-                        let column = w.col(i);
-                        for (o, out) in b.iter_mut().enumerate() {
-                            *out += column[o] * xi;
-                        }
-                    }
-                }
-            }
-            if l + 1 < self.layers.len() {
-                for v in b.iter_mut() {
-                    if *v < 0.0 {
-                        *v = 0.0;
-                    }
-                }
-            }
+            crate::online::layer(layer.weight.as_ref(), &layer.bias, a, samples, l + 1 < self.layers.len(), b);
             std::mem::swap(a, b);
         }
         a.clone()

@@ -31,6 +31,9 @@ impl Default for FusionConfig {
 pub struct PosteriorFilter {
     config: FusionConfig,
     log_posterior: Vec<f64>,
+    /// `exp` of each `log_posterior`, kept: the next update and every reader need it, and it
+    /// was a third of the filter's cost to recompute.
+    posterior: Vec<f64>,
     observations: usize,
 }
 
@@ -38,13 +41,14 @@ impl PosteriorFilter {
     /// A filter over `classes` classes, starting uniform.
     pub fn new(classes: usize, config: FusionConfig) -> Self {
         let uniform = -(classes.max(1) as f64).ln();
-        Self { config, log_posterior: vec![uniform; classes], observations: 0 }
+        Self { config, log_posterior: vec![uniform; classes], posterior: vec![uniform.exp(); classes], observations: 0 }
     }
 
     /// Back to the uniform prior (a new reach).
     pub fn reset(&mut self) {
         let uniform = -(self.log_posterior.len().max(1) as f64).ln();
         self.log_posterior.iter_mut().for_each(|v| *v = uniform);
+        self.posterior.iter_mut().for_each(|p| *p = uniform.exp());
         self.observations = 0;
     }
 
@@ -72,30 +76,35 @@ impl PosteriorFilter {
         let stay = if self.observations == 0 { 1.0 } else { (-dt_s / self.config.switch_s).exp() };
         let switch = (1.0 - stay) / n as f64;
         let floor = self.config.probability_floor;
-        for (log_p, observed) in self.log_posterior.iter_mut().zip(probabilities) {
-            let predicted = (stay * log_p.exp() + switch).max(f64::MIN_POSITIVE).ln();
-            *log_p = predicted + weight * (f64::from(*observed)).max(floor).ln();
+        let log_floor = floor.ln(); // most of hundreds of classes are below the floor
+        for ((log_p, p), observed) in self.log_posterior.iter_mut().zip(&self.posterior).zip(probabilities) {
+            let predicted = (stay * p + switch).max(f64::MIN_POSITIVE).ln();
+            let observed = f64::from(*observed);
+            *log_p = predicted + weight * if observed > floor { observed.ln() } else { log_floor };
         }
         let max = self.log_posterior.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let log_sum = max + self.log_posterior.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
-        self.log_posterior.iter_mut().for_each(|v| *v -= log_sum);
+        for (v, p) in self.log_posterior.iter_mut().zip(&mut self.posterior) {
+            *v -= log_sum;
+            *p = v.exp();
+        }
         self.observations += 1;
         Ok(())
     }
 
     /// The fused class probabilities.
-    pub fn posterior(&self) -> Vec<f64> {
-        self.log_posterior.iter().map(|v| v.exp()).collect()
+    pub fn posterior(&self) -> &[f64] {
+        &self.posterior
     }
 
     /// The most probable class and its probability.
     pub fn best(&self) -> (usize, f64) {
-        argmax(&self.posterior())
+        argmax(self.posterior())
     }
 
     /// The fused posterior summed per pre-shape (`class_preshape[c]` names class c's).
     pub fn preshape_posterior(&self, class_preshape: &[u32], preshapes: usize) -> Vec<f64> {
-        marginal(&self.posterior(), class_preshape, preshapes)
+        marginal(self.posterior(), class_preshape, preshapes)
     }
 }
 

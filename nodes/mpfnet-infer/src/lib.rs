@@ -14,8 +14,12 @@ use bus_types::{
     GraspCandidate, GraspPrediction, HandInObject, Pose, ReachFlags, ReachState, SampleFlags, MAX_RUNNER_UPS,
 };
 use grasp_model::end_pose::{self, EndPoseConfig};
-use grasp_model::sequence::{check_object, predict_sequence, window_features, SequenceOutput, WINDOW_KEPT_NS};
-use grasp_model::{encode, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor};
+use grasp_model::sequence::{
+    check_object, predict_sequence_normalised, window_features, SequenceOutput, WINDOW_KEPT_NS,
+};
+use grasp_model::{
+    encode, FrameOutput, FramePredictor, ModelFile, ObjectModel, ReachConfig, ReachOutput, ReachPredictor,
+};
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use reach::commit::CommitEvent;
 use serde::{Deserialize, Serialize};
@@ -70,6 +74,10 @@ impl pipeline_spec::CheckRanges for Config {
 /// The ports, declared once: the descriptor lists them and `main` opens them.
 pub const HAND: In<HandInObject> = In::new("hand");
 pub const PREDICTION: Out<GraspPrediction> = Out::new("prediction");
+
+/// At most this many queued samples go through the networks together (more gain little: the
+/// weights stay in cache from 8 on, and the first answer of a batch waits for the last).
+pub const MAX_QUEUED: usize = 32;
 
 /// What the pipeline validator knows of this kind.
 pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
@@ -139,34 +147,129 @@ impl GraspPredictor {
 
     /// The prediction for one sample (its trace copied).
     pub fn predict(&mut self, hand: &HandInObject) -> GraspPrediction {
+        let mut out = Vec::with_capacity(1);
+        self.predict_queued(std::slice::from_ref(hand), &mut out);
+        out.pop().expect("one prediction per sample")
+    }
+
+    /// The predictions of samples queued together, in order, appended to `out`: bit for bit
+    /// what [`predict`](Self::predict) gives each in turn, with each object's networks run once
+    /// for the whole queue (the node's catch-up under backpressure).
+    pub fn predict_queued(&mut self, hands: &[HandInObject], out: &mut Vec<GraspPrediction>) {
+        let first = out.len();
+        out.extend(hands.iter().map(|hand| self.unpredicted(hand)));
+        let out = &mut out[first..];
+        // The single frame of every usable sample, one network pass per object.
+        let mut frames = self.frame_outputs(hands, out);
+        // In order, as one by one: the candidates, the output check and the sequence window.
+        let mut windows = Batches::default();
+        for (s, hand) in hands.iter().enumerate() {
+            let Some((object, frame)) = frames[s].take() else { continue };
+            let Some(features) = self.candidates_and_window(object, hand, &frame, &mut out[s]) else {
+                continue;
+            };
+            frames[s] = Some((object, frame));
+            if let Some(features) = features {
+                let head = self.model.objects[object].sequence.as_ref().expect("a window only with a head");
+                windows.add(object, s, &head.normalise(&features));
+            }
+        }
+        // The sequence heads, one pass per object.
+        let mut sequences: Vec<Option<SequenceOutput>> = vec![None; hands.len()];
+        for (object, batch) in windows.by_object {
+            let model = &self.model.objects[object];
+            let head = model.sequence.as_ref().expect("a window only with a head");
+            let now: Vec<_> = batch.members.iter().map(|&s| field_pose(&hands[s].pose)).collect();
+            let answers =
+                predict_sequence_normalised(model, head, &batch.inputs, &now, &self.end_pose, &mut self.scratch);
+            for (s, answer) in batch.members.into_iter().zip(answers) {
+                sequences[s] = Some(answer).filter(|a| a.frame.is_finite());
+            }
+        }
+        // The reach so far, in order: the sequence head's answer where the model has one (its
+        // regressed wrist pose is the continuous answer), else the single frame's.
+        for (s, hand) in hands.iter().enumerate() {
+            let Some((object, frame)) = &frames[s] else { continue };
+            let object = &self.model.objects[*object];
+            let (t_ns, at) = (hand.trace.capture_ns, Some(hand.pose.translation));
+            let sequence = sequences[s].take();
+            let fused = match object.sequence {
+                Some(_) => self.reach.observe(object, t_ns, at, sequence.as_ref().map(|s| &s.frame)),
+                None => self.reach.observe(object, t_ns, at, Some(frame)),
+            };
+            if let Some(fused) = fused {
+                out[s].reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
+                self.stats.in_reach += 1;
+            }
+            out[s].flags |= SampleFlags::VALID;
+            self.stats.predicted += 1;
+        }
+    }
+
+    /// A sample's prediction before any network: its trace and object, not VALID.
+    fn unpredicted(&mut self, hand: &HandInObject) -> GraspPrediction {
         self.stats.samples += 1;
-        let mut out = GraspPrediction {
+        GraspPrediction {
             trace: hand.trace,
             object_id: hand.object_id,
             flags: hand.flags & !SampleFlags::VALID,
             ..Default::default()
-        };
-        let usable = hand.flags.contains(SampleFlags::VALID)
-            && !hand.flags.intersects(SampleFlags::STALE | SampleFlags::REJECTED_INPUT);
-        let encoded = encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input);
-        let encoded = match (usable, encoded) {
-            (true, Ok(encoded)) => encoded,
-            (_, encoded) => {
-                if encoded.is_err() {
-                    out.flags |= SampleFlags::REJECTED_INPUT;
+        }
+    }
+
+    /// The single-frame answer (object index, probabilities) of every sample that has one: a
+    /// VALID, fresh, well-formed pose of an object the model knows. The others are counted and
+    /// flagged in `out`.
+    fn frame_outputs(
+        &mut self,
+        hands: &[HandInObject],
+        out: &mut [GraspPrediction],
+    ) -> Vec<Option<(usize, FrameOutput)>> {
+        let mut inputs = Batches::default();
+        for (s, hand) in hands.iter().enumerate() {
+            let usable = hand.flags.contains(SampleFlags::VALID)
+                && !hand.flags.intersects(SampleFlags::STALE | SampleFlags::REJECTED_INPUT);
+            let encoded = match (usable, encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input)) {
+                (true, Ok(encoded)) => encoded,
+                (_, encoded) => {
+                    if encoded.is_err() {
+                        out[s].flags |= SampleFlags::REJECTED_INPUT;
+                    }
+                    self.stats.invalid_input += 1;
+                    continue;
                 }
-                self.stats.invalid_input += 1;
-                return out;
+            };
+            let Some(object) = self.model.objects.iter().position(|o| o.object_id == hand.object_id) else {
+                self.stats.unknown_object += 1;
+                continue;
+            };
+            inputs.add(object, s, &self.model.objects[object].normalise(&encoded));
+        }
+        let mut frames = vec![None; hands.len()];
+        for (object, batch) in inputs.by_object {
+            let answers =
+                self.frame.predict_normalised(&self.model.objects[object], &batch.inputs, batch.members.len());
+            for (s, frame) in batch.members.into_iter().zip(answers) {
+                frames[s] = Some((object, frame));
             }
-        };
-        let Some(object) = self.model.objects.iter().find(|o| o.object_id == hand.object_id) else {
-            self.stats.unknown_object += 1;
-            return out;
-        };
-        let frame = self.frame.predict(object, &encoded);
-        let order = frame.ranked();
+        }
+        frames
+    }
+
+    /// Fills the best class and runner-ups; None when an output is not finite (counted, the
+    /// prediction left without VALID). Else, for a model with a sequence head, the window input
+    /// at this sample (None while the window is short), the window updated.
+    fn candidates_and_window(
+        &mut self,
+        object: usize,
+        hand: &HandInObject,
+        frame: &FrameOutput,
+        out: &mut GraspPrediction,
+    ) -> Option<Option<Vec<f32>>> {
+        let object = &self.model.objects[object];
+        let order = frame.leading(1 + MAX_RUNNER_UPS);
         out.best = candidate(object, &frame.probabilities, order[0]);
-        for (slot, class) in out.runner_ups.iter_mut().zip(order.iter().skip(1).take(MAX_RUNNER_UPS)) {
+        for (slot, class) in out.runner_ups.iter_mut().zip(order.iter().skip(1)) {
             *slot = candidate(object, &frame.probabilities, *class);
         }
         // The last check before a controller may act on it: every number sent is finite.
@@ -178,44 +281,48 @@ impl GraspPredictor {
                 tracing::warn!(object = hand.object_id, "the network gave a non-finite output; sent without VALID");
             }
             self.stats.bad_output += 1;
-            return out;
+            return None;
         }
-        // The reach so far: the sequence head's window answer where the model has one (its
-        // regressed wrist pose is the continuous answer), else the single frame's.
+        if object.sequence.is_none() {
+            return Some(None);
+        }
         let t_ns = hand.trace.capture_ns;
-        let (fused, sequence) = match &object.sequence {
-            Some(head) => {
-                let now = motion_field::FieldPose {
-                    translation: hand.pose.translation,
-                    rotation_xyzw: hand.pose.rotation_xyzw,
-                };
-                if self.window_object != Some(object.object_id) {
-                    self.window.clear();
-                    self.window_object = Some(object.object_id);
-                }
-                if self.window.last().is_some_and(|(t, _)| *t >= t_ns) {
-                    self.window.clear(); // time went back: a new stream
-                }
-                self.window.push((t_ns, now));
-                let old = self.window.partition_point(|(t, _)| *t + WINDOW_KEPT_NS < t_ns);
-                self.window.drain(..old);
-                let sequence = window_features(&self.window)
-                    .map(|features| predict_sequence(object, head, &features, &now, &self.end_pose, &mut self.scratch))
-                    .filter(|s| s.frame.is_finite());
-                let fused =
-                    self.reach.observe(object, t_ns, Some(hand.pose.translation), sequence.as_ref().map(|s| &s.frame));
-                (fused, sequence)
-            }
-            None => (self.reach.observe(object, t_ns, Some(hand.pose.translation), Some(&frame)), None),
-        };
-        if let Some(fused) = fused {
-            out.reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
-            self.stats.in_reach += 1;
+        if self.window_object != Some(object.object_id) {
+            self.window.clear();
+            self.window_object = Some(object.object_id);
         }
-        out.flags |= SampleFlags::VALID;
-        self.stats.predicted += 1;
-        out
+        if self.window.last().is_some_and(|(t, _)| *t >= t_ns) {
+            self.window.clear(); // time went back: a new stream
+        }
+        self.window.push((t_ns, field_pose(&hand.pose)));
+        let old = self.window.partition_point(|(t, _)| *t + WINDOW_KEPT_NS < t_ns);
+        self.window.drain(..old);
+        Some(window_features(&self.window))
     }
+}
+
+/// Network inputs gathered per object (index in the model), with the samples they came from.
+#[derive(Default)]
+struct Batches {
+    by_object: std::collections::BTreeMap<usize, Batch>,
+}
+
+#[derive(Default)]
+struct Batch {
+    members: Vec<usize>,
+    inputs: Vec<f32>,
+}
+
+impl Batches {
+    fn add(&mut self, object: usize, sample: usize, normalised: &[f32]) {
+        let batch = self.by_object.entry(object).or_default();
+        batch.members.push(sample);
+        batch.inputs.extend_from_slice(normalised);
+    }
+}
+
+fn field_pose(pose: &Pose) -> motion_field::FieldPose {
+    motion_field::FieldPose { translation: pose.translation, rotation_xyzw: pose.rotation_xyzw }
 }
 
 fn candidate(object: &ObjectModel, probabilities: &[f32], class: usize) -> GraspCandidate {

@@ -18,11 +18,25 @@ fn main() -> std::process::ExitCode {
             .map_err(|e| anyhow::anyhow!("mpfnet-infer cannot use {}: {e}", config.model.display()))?;
         let hand = ctx.input(&mpf_mpfnet_infer::HAND)?;
         let prediction = ctx.output(&mpf_mpfnet_infer::PREDICTION)?;
-        ctx.run(&[&hand], |_wake| {
-            while let Some(sample) = hand.receive()? {
-                prediction.send(predictor.predict(&sample.sample), sample.recv_ns)?;
+        // What is queued (a replay at full speed, a stall) goes through the networks together:
+        // the same bits as one by one, at a fraction of the cost per sample.
+        let (mut queued, mut received_at, mut predictions) = (Vec::new(), Vec::new(), Vec::new());
+        ctx.run(&[&hand], |_wake| loop {
+            queued.clear();
+            received_at.clear();
+            while queued.len() < mpf_mpfnet_infer::MAX_QUEUED {
+                let Some(sample) = hand.receive()? else { break };
+                queued.push(sample.sample);
+                received_at.push(sample.recv_ns);
             }
-            Ok(Next::Wait)
+            if queued.is_empty() {
+                return Ok(Next::Wait);
+            }
+            predictions.clear();
+            predictor.predict_queued(&queued, &mut predictions);
+            for (p, recv_ns) in predictions.drain(..).zip(&received_at) {
+                prediction.send(p, *recv_ns)?;
+            }
         })?;
         tracing::info!(?predictor.stats, "inference done");
         Ok(())
