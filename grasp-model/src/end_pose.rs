@@ -35,6 +35,11 @@ impl Default for EndPoseConfig {
     }
 }
 
+/// Probabilities below this count as this in the weighing (a class the network rules out
+/// keeps a finite log), and its logarithm, taken once.
+const PROBABILITY_FLOOR: f64 = 1e-30;
+const LOG_PROBABILITY_FLOOR: f64 = -69.077_552_789_821_37;
+
 /// A class centroid of `object` as a pose.
 pub fn centroid(object: &ObjectModel, class: usize) -> FieldPose {
     FieldPose {
@@ -66,7 +71,9 @@ impl EndPoseConfig {
                 let dot = Vector4::from(object.class_rotation[c].map(f64::from)).dot(&q).abs().min(1.0);
                 let angle = 2.0 * dot.acos();
                 let d2 = dt2 + (weight * angle).powi(2);
-                f64::from(output.frame.probabilities[c]).max(1e-30).ln() - d2 / (2.0 * sigma * sigma)
+                let p = f64::from(output.frame.probabilities[c]);
+                let log_p = if p > PROBABILITY_FLOOR { p.ln() } else { LOG_PROBABILITY_FLOOR };
+                log_p - d2 / (2.0 * sigma * sigma)
             })
             .collect();
         let top = weights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -74,7 +81,9 @@ impl EndPoseConfig {
             return;
         }
         for w in &mut weights {
-            *w = (*w - top).exp(); // the log weight becomes the weight
+            // The log weight becomes the weight (`exp` is exactly 0 below -745.2: skipped).
+            let d = *w - top;
+            *w = if d < -746.0 { 0.0 } else { d.exp() };
         }
         let total: f64 = weights.iter().sum();
         for (p, w) in output.frame.probabilities.iter_mut().zip(&weights) {
@@ -135,6 +144,11 @@ mod tests {
             time_to_contact_s: Some(0.1),
             to_go_m: Some(to_go_m),
         }
+    }
+
+    #[test]
+    fn the_floor_s_logarithm_is_the_one_libm_gives() {
+        assert_eq!(LOG_PROBABILITY_FLOOR.to_bits(), PROBABILITY_FLOOR.ln().to_bits());
     }
 
     #[test]

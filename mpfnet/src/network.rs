@@ -48,15 +48,15 @@ const NEGLIGIBLE_EXPONENT: f64 = -60.0;
 /// `expf`) right after faer's AVX-512 kernels cost about 130 ns a call here (70-80 % of a
 /// training step); this inlined form is `2^k * 2^r` with a degree-7 polynomial for `2^r`,
 /// relative error about 1e-6, plenty for probabilities whose sum is taken in f64.
+#[inline(always)]
 fn exp_or_zero(d: f64) -> f64 {
-    if d < NEGLIGIBLE_EXPONENT {
-        return 0.0;
-    }
     let t = d * std::f64::consts::LOG2_E;
-    // `floor` without libm: the baseline x86-64 target has no rounding instruction, and the
-    // call cost as much as the polynomial. t is in [-87, 0], so the cast truncates exactly.
-    let truncated = t as i64 as f64;
-    let k = if truncated > t { truncated - 1.0 } else { truncated };
+    // `floor` without libm (the baseline x86-64 target has no rounding instruction, and the
+    // call cost as much as the polynomial), and without a branch, so a loop over many classes
+    // vectorises: t is in [-87, 0] wherever the value is kept, and there the cast truncates
+    // exactly. Elsewhere the value is garbage and the select below drops it.
+    let truncated = t as i32;
+    let k = f64::from(truncated) - if f64::from(truncated) > t { 1.0 } else { 0.0 };
     let r = t - k;
     // ln(2)^n / n!, n = 1..7 (written out: the first is ln 2 itself, to these digits).
     #[allow(clippy::approx_constant)]
@@ -66,7 +66,13 @@ fn exp_or_zero(d: f64) -> f64 {
                 + r * (0.055_504_108_664_822
                     + r * (0.009_618_129_107_628
                         + r * (0.001_333_355_814_643 + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
-    f64::from_bits(((k as i64 + 1023) as u64) << 52) * p
+    let value = f64::from_bits(((k as i64).wrapping_add(1023) as u64).wrapping_shl(52)) * p;
+    // A NaN is kept, as `d < NEGLIGIBLE_EXPONENT` leaves it.
+    if d < NEGLIGIBLE_EXPONENT {
+        0.0
+    } else {
+        value
+    }
 }
 
 fn add_bias_and_activate(z: &mut Mat<f32>, bias: &[f32], relu: bool) {
@@ -236,6 +242,40 @@ pub fn softmax(logits: &[f32]) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_branch_free_exp_gives_the_bits_of_the_floor_based_form() {
+        // The form before the branch went (libm's floor, an early return).
+        let reference = |d: f64| -> f64 {
+            if d < NEGLIGIBLE_EXPONENT {
+                return 0.0;
+            }
+            let t = d * std::f64::consts::LOG2_E;
+            let k = t.floor();
+            let r = t - k;
+            #[allow(clippy::approx_constant)]
+            let p = 1.0
+                + r * (0.693_147_180_559_945
+                    + r * (0.240_226_506_959_101
+                        + r * (0.055_504_108_664_822
+                            + r * (0.009_618_129_107_628
+                                + r * (0.001_333_355_814_643
+                                    + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
+            f64::from_bits(((k as i64 + 1023) as u64) << 52) * p
+        };
+        let mut rng = training_rng(1);
+        for i in 0..200_000 {
+            let d = match i % 4 {
+                0 => -(i as f64) * 3e-4,               // a dense sweep of [-60, 0]
+                1 => -(i as f64) * 1.443e-3 / 4.0,     // near integer multiples of ln 2
+                2 => rng.normal() * 30.0 - 30.0,       // both sides of the cut
+                _ => -(rng.uniform(0.0, 1.0) * 1e-12), // just below 0
+            };
+            assert_eq!(exp_or_zero(d).to_bits(), reference(d).to_bits(), "d = {d}");
+        }
+        assert!(exp_or_zero(f64::NAN).is_nan());
+        assert_eq!(exp_or_zero(f64::NEG_INFINITY), 0.0);
+    }
 
     #[test]
     fn the_inlined_exp_matches_libm_where_softmax_uses_it() {
