@@ -75,11 +75,22 @@ fn exp_or_zero(d: f64) -> f64 {
     }
 }
 
+/// Column j of an owned (column-major, contiguous) matrix as a slice: loops over it have no
+/// bounds checks and vectorise, where indexing `m[(i, j)]` did neither.
+pub(crate) fn column(m: &Mat<f32>, j: usize) -> &[f32] {
+    m.col(j).try_as_col_major().expect("an owned matrix is column-major").as_slice()
+}
+
+/// Column j of an owned matrix as a mutable slice (see [`column`]).
+pub(crate) fn column_mut(m: &mut Mat<f32>, j: usize) -> &mut [f32] {
+    m.col_mut(j).try_as_col_major_mut().expect("an owned matrix is column-major").as_slice_mut()
+}
+
 fn add_bias_and_activate(z: &mut Mat<f32>, bias: &[f32], relu: bool) {
     for j in 0..z.ncols() {
-        for (i, b) in bias.iter().enumerate() {
-            let v = z[(i, j)] + b;
-            z[(i, j)] = if relu && v < 0.0 { 0.0 } else { v };
+        for (v, b) in column_mut(z, j).iter_mut().zip(bias) {
+            let sum = *v + b;
+            *v = if relu && sum < 0.0 { 0.0 } else { sum };
         }
     }
 }
@@ -146,6 +157,28 @@ impl Network {
     /// `labels`, plus, with `regression` targets (R, batch) for the last R outputs, their mean
     /// squared error times its weight.
     pub fn loss_and_gradients_with(&self, x: MatRef<'_, f32>, targets: &BatchTargets<'_>) -> (f32, Gradients) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512dq") {
+            // SAFETY: the CPU has both features (checked just above).
+            return unsafe { self.loss_and_gradients_avx512(x, targets) };
+        }
+        self.loss_and_gradients_portable(x, targets)
+    }
+
+    /// [`loss_and_gradients_portable`](Self::loss_and_gradients_portable) compiled for
+    /// AVX-512: the same IEEE operations in the same order (the same bits), the loops around
+    /// the matrix products 16 lanes wide.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F and AVX-512DQ.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn loss_and_gradients_avx512(&self, x: MatRef<'_, f32>, targets: &BatchTargets<'_>) -> (f32, Gradients) {
+        self.loss_and_gradients_portable(x, targets)
+    }
+
+    #[inline(always)]
+    fn loss_and_gradients_portable(&self, x: MatRef<'_, f32>, targets: &BatchTargets<'_>) -> (f32, Gradients) {
         let labels = targets.labels;
         let outputs = self.forward_all(x);
         let batch = x.ncols();
@@ -156,16 +189,15 @@ impl Network {
         let mut loss = 0.0f64;
         let mut exps = vec![0.0f64; classes];
         for j in 0..batch {
-            let max = (0..classes).map(|i| logits[(i, j)]).fold(f32::MIN, f32::max);
-            for (i, e) in exps.iter_mut().enumerate() {
-                *e = exp_or_zero((logits[(i, j)] - max) as f64);
-            }
+            let column_logits = &column(logits, j)[..classes];
+            let max = column_logits.iter().copied().fold(f32::MIN, f32::max);
+            exps_into(column_logits, max, &mut exps, |e| e);
             let sum: f64 = exps.iter().sum();
-            for (i, e) in exps.iter().enumerate() {
+            for (i, (d, e)) in column_mut(&mut delta, j).iter_mut().zip(&exps).enumerate() {
                 let p = e / sum;
-                delta[(i, j)] = ((p - if i == labels[j] { 1.0 } else { 0.0 }) / batch as f64) as f32;
+                *d = ((p - if i == labels[j] { 1.0 } else { 0.0 }) / batch as f64) as f32;
             }
-            loss -= ((logits[(labels[j], j)] - max) as f64) - sum.ln();
+            loss -= ((column_logits[labels[j]] - max) as f64) - sum.ln();
         }
         if let Some((target, weight)) = targets.regression {
             let scale = f64::from(weight) / regressed.max(1) as f64;
@@ -183,7 +215,13 @@ impl Network {
             let input = if l == 0 { x } else { outputs[l - 1].as_ref() };
             let mut dw = Mat::<f32>::zeros(self.layers[l].outputs(), self.layers[l].inputs());
             matmul(dw.as_mut(), Accum::Replace, delta.as_ref(), input.transpose(), 1.0f32, Par::Seq);
-            bias[l] = (0..delta.nrows()).map(|i| (0..batch).map(|j| delta[(i, j)]).sum()).collect();
+            let mut bias_gradient = vec![0.0f32; delta.nrows()];
+            for j in 0..batch {
+                for (g, d) in bias_gradient.iter_mut().zip(column(&delta, j)) {
+                    *g += d;
+                }
+            }
+            bias[l] = bias_gradient;
             weight[l] = dw;
             if l > 0 {
                 let mut d_input = Mat::<f32>::zeros(self.layers[l].inputs(), batch);
@@ -198,10 +236,8 @@ impl Network {
                 // Through the ReLU of layer l-1: zero where its output was clamped.
                 let activated = &outputs[l - 1];
                 for j in 0..batch {
-                    for i in 0..d_input.nrows() {
-                        if activated[(i, j)] <= 0.0 {
-                            d_input[(i, j)] = 0.0;
-                        }
+                    for (d, a) in column_mut(&mut d_input, j).iter_mut().zip(column(activated, j)) {
+                        *d = if *a <= 0.0 { 0.0 } else { *d }; // a select, not a branch: it vectorises
                     }
                 }
                 delta = d_input;
@@ -234,9 +270,41 @@ impl Network {
 /// Softmax of logits.
 pub fn softmax(logits: &[f32]) -> Vec<f32> {
     let max = logits.iter().copied().fold(f32::MIN, f32::max);
-    let exp: Vec<f32> = logits.iter().map(|v| exp_or_zero((v - max) as f64) as f32).collect();
+    let mut exp = vec![0.0f32; logits.len()];
+    exps_into(logits, max, &mut exp, |e| e as f32);
     let sum: f32 = exp.iter().sum();
     exp.into_iter().map(|v| v / sum).collect()
+}
+
+/// `convert(exp_or_zero(l - max))` of every logit `l`, into `out`. The same arithmetic on any
+/// CPU (IEEE operations, in the same order); where AVX-512 is there, compiled for it, 8 lanes
+/// wide with a rounding instruction: the softmax of hundreds of classes was a third of a
+/// training step and a tenth of a prediction.
+fn exps_into<T>(logits: &[f32], max: f32, out: &mut [T], convert: impl Fn(f64) -> T) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512dq") {
+        // SAFETY: the CPU has both features (checked just above).
+        unsafe { exps_avx512(logits, max, out, convert) };
+        return;
+    }
+    exps_portable(logits, max, out, convert);
+}
+
+#[inline(always)]
+fn exps_portable<T>(logits: &[f32], max: f32, out: &mut [T], convert: impl Fn(f64) -> T) {
+    for (o, l) in out.iter_mut().zip(logits) {
+        *o = convert(exp_or_zero((l - max) as f64));
+    }
+}
+
+/// [`exps_portable`] compiled for AVX-512.
+///
+/// # Safety
+/// The CPU must have AVX-512F and AVX-512DQ.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq")]
+unsafe fn exps_avx512<T>(logits: &[f32], max: f32, out: &mut [T], convert: impl Fn(f64) -> T) {
+    exps_portable(logits, max, out, convert);
 }
 
 #[cfg(test)]
@@ -274,6 +342,16 @@ mod tests {
             assert_eq!(exp_or_zero(d).to_bits(), reference(d).to_bits(), "d = {d}");
         }
         assert!(exp_or_zero(f64::NAN).is_nan());
+        // The vector path gives the scalar bits.
+        let logits: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 40.0 - (i % 7) as f32).collect();
+        let max = logits.iter().copied().fold(f32::MIN, f32::max);
+        let (mut vector, mut scalar) = (vec![0.0f64; 1000], vec![0.0f64; 1000]);
+        exps_into(&logits, max, &mut vector, |e| e);
+        exps_portable(&logits, max, &mut scalar, |e| e);
+        assert_eq!(
+            vector.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            scalar.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         assert_eq!(exp_or_zero(f64::NEG_INFINITY), 0.0);
     }
 

@@ -1,6 +1,6 @@
 //! The training loop: softmax cross-entropy, Adam, mini-batches, early stopping.
 
-use crate::network::{BatchTargets, Gradients, Network};
+use crate::network::{column, column_mut, BatchTargets, Gradients, Network};
 use crate::training_rng;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -68,6 +68,26 @@ impl Adam {
 
     /// One update of `net` along `grads`.
     pub fn update(&mut self, net: &mut Network, grads: &Gradients) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has the feature (checked just above).
+            return unsafe { self.update_avx512(net, grads) };
+        }
+        self.update_portable(net, grads)
+    }
+
+    /// [`update_portable`](Self::update_portable) compiled for AVX-512 (the same bits).
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn update_avx512(&mut self, net: &mut Network, grads: &Gradients) {
+        self.update_portable(net, grads)
+    }
+
+    #[inline(always)]
+    fn update_portable(&mut self, net: &mut Network, grads: &Gradients) {
         const B1: f32 = 0.9;
         const B2: f32 = 0.999;
         const EPS: f32 = 1e-8;
@@ -82,11 +102,10 @@ impl Adam {
         };
         for (l, layer) in net.layers.iter_mut().enumerate() {
             for j in 0..layer.weight.ncols() {
-                for i in 0..layer.weight.nrows() {
-                    let (mut m, mut v) = (self.m.weight[l][(i, j)], self.v.weight[l][(i, j)]);
-                    apply(&mut layer.weight[(i, j)], grads.weight[l][(i, j)], &mut m, &mut v);
-                    self.m.weight[l][(i, j)] = m;
-                    self.v.weight[l][(i, j)] = v;
+                let (m, v) = (column_mut(&mut self.m.weight[l], j), column_mut(&mut self.v.weight[l], j));
+                let params = column_mut(&mut layer.weight, j).iter_mut().zip(column(&grads.weight[l], j));
+                for ((p, g), (m, v)) in params.zip(m.iter_mut().zip(v.iter_mut())) {
+                    apply(p, *g, m, v);
                 }
             }
             for i in 0..layer.bias.len() {
