@@ -1,5 +1,6 @@
 //! `mpf-bench hosts`: the prediction graph split over two hosts (two network namespaces joined
-//! by a veth pair, made here; needs root) beside the same graph on one host.
+//! by a veth pair, made here; needs root) beside the same graph on one host, and raw Zenoh
+//! between the same namespaces as the crossing hop's floor.
 
 use crate::demo::{prediction_stages, stage_cells};
 use crate::transport::percentile;
@@ -123,6 +124,8 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
                 args.work_dir.display()
             );
         }
+        eprintln!("raw Zenoh between the same namespaces (the hop's floor), {} s ...", args.seconds);
+        raw_zenoh(&bin_dir, &args.work_dir, args.seconds)?;
     }
     eprintln!("one host: the same graph, {} s ...", args.seconds);
     let single_out = args.work_dir.join("single.mcap");
@@ -137,6 +140,11 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
     if !status.success() {
         bail!("the one-host run failed");
     }
+    let mut floor: Vec<u64> = std::fs::read_to_string(args.work_dir.join("zenoh-floor.txt"))?
+        .lines()
+        .filter_map(|l| l.parse().ok())
+        .collect();
+    floor.sort_unstable();
     let one = prediction_stages(&single_out)?;
     let two = prediction_stages(&split_out)?;
     println!("| run | predictions | gaps | source->transformer p50/p99 (us) | transformer->infer p50/p99 | infer compute p50/p99 | infer->logger p50/p99 | end-to-end p50 / p99 / p99.9 (us) | e2e p50 / p99 vs one host |");
@@ -148,6 +156,48 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.5) / percentile(&one.2[4], 0.5),
             percentile(&s[4], 0.99) / percentile(&one.2[4], 0.99),
         );
+    }
+    println!("\n| the crossing hop (us) | samples | p50 / p99 / p99.9 | p50 / p99 over raw Zenoh |");
+    println!("|---|---|---|---|");
+    let cross = &two.2[1];
+    for (name, hop) in
+        [("raw Zenoh, publisher -> subscriber (the floor)", &floor), ("the graph: transformer -> infer", cross)]
+    {
+        println!(
+            "| {name} | {} | {:.0} / {:.0} / {:.0} | {:.2}x / {:.2}x |",
+            hop.len(),
+            percentile(hop, 0.5),
+            percentile(hop, 0.99),
+            percentile(hop, 0.999),
+            percentile(hop, 0.5) / percentile(&floor, 0.5),
+            percentile(hop, 0.99) / percentile(&floor, 0.99),
+        );
+    }
+    Ok(())
+}
+
+/// Raw Zenoh from the capture namespace to the inference one, at the graph's rate and sample
+/// size, with the link's session settings: the latencies go to `zenoh-floor.txt`.
+fn raw_zenoh(bin_dir: &Path, work: &Path, seconds: f64) -> anyhow::Result<()> {
+    let endpoint = |host: usize| format!("tcp/{}:7448", ADDRESSES[host]);
+    let probe = |host: usize, role: &str| {
+        let mut command = Command::new("ip");
+        command
+            .args(["netns", "exec", NAMESPACES[host]])
+            .arg(bin_dir.join("mpf-bench"))
+            .args(["zenoh-probe", "--role", role, "--listen", &endpoint(host), "--connect", &endpoint(1 - host)])
+            .args(["--samples", &format!("{}", (seconds * 240.0) as usize)]);
+        command
+    };
+    let mut subscriber = probe(1, "subscriber")
+        .arg("--out")
+        .arg(work.join("zenoh-floor.txt"))
+        .spawn()
+        .context("cannot start the Zenoh subscriber")?;
+    let publisher = probe(0, "publisher").status().context("cannot start the Zenoh publisher")?;
+    let subscriber = subscriber.wait()?;
+    if !publisher.success() || !subscriber.success() {
+        bail!("raw Zenoh failed (publisher {publisher}, subscriber {subscriber})");
     }
     Ok(())
 }

@@ -12,6 +12,7 @@ mod recording;
 mod soak;
 mod training;
 mod transport;
+mod zenoh_floor;
 
 use clap::{Parser, Subcommand};
 
@@ -54,6 +55,10 @@ enum Command {
     /// dora-rs beside mpf: the same three-process shape, 1 KB samples, paced; latency, loss,
     /// CPU (set up by bench/run-all.sh: the dora CLI from PyPI, bench/dora's nodes).
     Peer(peer::PeerArgs),
+    /// Raw Zenoh, one side of it (the floor `hosts` runs in each namespace): a publisher or a
+    /// subscriber with the link's session settings and sample size.
+    #[command(hide = true)]
+    ZenohProbe(zenoh_floor::ProbeArgs),
 }
 
 /// Where the release binaries are: beside `mpf-bench`, with `mpf` among them.
@@ -85,5 +90,6 @@ fn main() -> anyhow::Result<()> {
         Command::Soak(args) => soak::run(args),
         Command::Peer(args) => peer::run(args),
         Command::Import(args) => import::run(args),
+        Command::ZenohProbe(args) => zenoh_floor::run(args),
     }
 }

@@ -87,6 +87,52 @@ impl TopicTypeVisitor for ServiceHashes<'_> {
     }
 }
 
+/// Wakes the link's node when the carrier holds something for it. The carrier signals a
+/// process-local event on every arrival, which only a thread can wait on; this thread forwards
+/// each wake to a bus event the node's wait set watches, so a sample from another host is
+/// moved on as soon as it lands instead of at the next look, and an idle link sleeps.
+pub struct CarrierWake {
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    _service: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+}
+
+impl crate::Waitable<ipc::Service> for CarrierWake {
+    fn wait_source(&self) -> crate::ports::WaitSource<'_, ipc::Service> {
+        crate::ports::WaitSource::Listener(&self.listener)
+    }
+}
+
+impl CarrierWake {
+    /// Takes the wakes that arrived (the link's next turn serves them all).
+    pub fn drain(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+}
+
+impl Drop for CarrierWake {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// How often a link looks for new services while a bridge is missing, and once all are up.
+const DISCOVERY: Duration = Duration::from_millis(100);
+const SETTLED_DISCOVERY: Duration = Duration::from_secs(2);
+
+/// Where a link's turns go (ns): a crossing sample waits behind whichever runs.
+#[derive(Debug, Clone, Default)]
+pub struct LinkTimings {
+    /// Looking for new services (every 100 ms).
+    pub discovery: crate::LatencyHistogram,
+    /// Moving what is pending across, every turn.
+    pub propagation: crate::LatencyHistogram,
+}
+
 /// The link of one host.
 pub struct ZenohLink {
     link: Link<ipc::Service, Tunnel<ZenohCarrier>>,
@@ -99,6 +145,7 @@ pub struct ZenohLink {
     last_manifest: Option<Instant>,
     last_discovery: Option<Instant>,
     peer_manifests: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    timings: LinkTimings,
 }
 
 impl ZenohLink {
@@ -166,6 +213,7 @@ impl ZenohLink {
             last_manifest: None,
             last_discovery: None,
             peer_manifests: subscriber,
+            timings: LinkTimings::default(),
         })
     }
 
@@ -175,19 +223,29 @@ impl ZenohLink {
         self.hashes.iter().all(|[pubsub, event]| bridges.contains(pubsub) && bridges.contains(event))
     }
 
-    /// One turn: discovers services (every 100 ms), moves what is pending across, publishes the
+    /// One turn: discovers services (every 100 ms, every 2 s once all is bridged), moves what is
+    /// pending across, publishes the
     /// manifest (every 250 ms) and reads the peers'. An error on a manifest that disagrees.
     pub fn step(&mut self) -> anyhow::Result<()> {
         let now = Instant::now();
-        if self.last_discovery.is_none_or(|t| now - t >= Duration::from_millis(100)) {
+        // A discovery takes 4-5 ms here (70 ms at worst), and a sample arriving meanwhile waits
+        // for it: every 100 ms that was the hop's p99. So it runs that often only while a
+        // bridge is missing on either side, then every 2 s (new services are rare once a graph
+        // runs; a peer that restarts reports itself unbridged and brings the fast pace back).
+        let settled = self.mine.bridged && !self.peers.is_empty() && self.peers.values().all(|(m, _)| m.bridged);
+        let interval = if settled { SETTLED_DISCOVERY } else { DISCOVERY };
+        if self.last_discovery.is_none_or(|t| now - t >= interval) {
             if let Err(e) = self.link.discover() {
                 tracing::warn!("link discovery: {e}");
             }
             self.last_discovery = Some(now);
+            self.timings.discovery.record(now.elapsed().as_nanos() as u64);
         }
+        let propagating = Instant::now();
         if let Err(e) = self.link.propagate() {
             tracing::warn!("link propagation: {e}");
         }
+        self.timings.propagation.record(propagating.elapsed().as_nanos() as u64);
         if self.last_manifest.is_none_or(|t| now - t >= Duration::from_millis(250)) {
             self.mine.bridged = self.bridged();
             let bytes = serde_json::to_vec(&self.mine)?;
@@ -214,6 +272,62 @@ impl ZenohLink {
             self.peers.insert(theirs.host.clone(), (theirs, now));
         }
         Ok(())
+    }
+
+    /// The wake of this link's carrier (see [`CarrierWake`]), for the node's wait set; made once.
+    pub fn carrier_wake(&mut self, domain: &BusDomain, host: &str) -> anyhow::Result<CarrierWake> {
+        let arrivals = self.link.listener().map_err(|e| anyhow!("cannot listen to the zenoh carrier: {e}"))?;
+        let node = domain.node::<ipc::Service>(&format!("link-wake-{host}"))?;
+        let name = ServiceName::new(&format!("mpf/link-wake/{host}"))
+            .map_err(|e| bus_error(format_args!("the link's wake service name"), e))?;
+        let service = node
+            .service_builder(&name)
+            .event()
+            .open_or_create()
+            .map_err(|e| bus_error(format_args!("cannot make the link's wake service"), e))?;
+        let listener = service
+            .listener_builder()
+            .create()
+            .map_err(|e| bus_error(format_args!("cannot listen to the link's wake service"), e))?;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (thread_domain, thread_stop) = (domain.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("carrier-wake".into())
+            .spawn(move || {
+                // Bus ports stay on the thread that made them: this thread has its own node.
+                let notifier = thread_domain.node::<ipc::Service>("link-wake-thread").and_then(|node| {
+                    let service = node
+                        .service_builder(&name)
+                        .event()
+                        .open_or_create()
+                        .map_err(|e| bus_error(format_args!("the link's wake service"), e))?;
+                    let notifier = service
+                        .notifier_builder()
+                        .create()
+                        .map_err(|e| bus_error(format_args!("the link's wake notifier"), e))?;
+                    Ok((node, service, notifier))
+                });
+                let (_node, _service, notifier) = match notifier {
+                    Ok(made) => made,
+                    Err(e) => return tracing::error!("the carrier's wake cannot reach the link: {e:#}"),
+                };
+                while !thread_stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    match arrivals.timed_wait(|_| {}, Duration::from_millis(100)) {
+                        Ok(0) => {}
+                        Ok(_) => {
+                            let _ = notifier.notify();
+                        }
+                        Err(e) => return tracing::error!("waiting on the zenoh carrier: {e:?}"),
+                    }
+                }
+            })
+            .context("cannot start the carrier's wake thread")?;
+        Ok(CarrierWake { listener, stop, thread: Some(thread), _service: service })
+    }
+
+    /// How long the link's discovery and propagation took, per turn.
+    pub fn timings(&self) -> &LinkTimings {
+        &self.timings
     }
 
     /// Closes the link's bridges, then the zenoh session (its peers see this host leave).

@@ -27,15 +27,16 @@ pub struct Config {
     pub incoming: Vec<String>,
     /// Topic -> type name, for every crossing topic.
     pub types: BTreeMap<String, String>,
-    /// How often (us) the carrier's inbox is looked at for other hosts' samples: what a
-    /// crossing sample waits at most on this side (MPF_LINK_POLL_US overrides it, for
-    /// benchmarks).
+    /// The longest (us) the link sleeps without a wake (a sample from this host's nodes or from
+    /// another host wakes it at once): the pace of its housekeeping, discovery, manifests and
+    /// the silence watch, and the fallback should a wake be missed (MPF_LINK_POLL_US overrides
+    /// it, for benchmarks).
     #[serde(default = "default_poll_us")]
     pub poll_us: u64,
 }
 
 fn default_poll_us() -> u64 {
-    std::env::var("MPF_LINK_POLL_US").ok().and_then(|v| v.parse().ok()).unwrap_or(100)
+    std::env::var("MPF_LINK_POLL_US").ok().and_then(|v| v.parse().ok()).unwrap_or(5_000)
 }
 
 impl Config {

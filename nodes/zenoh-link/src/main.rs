@@ -19,11 +19,15 @@ fn main() -> std::process::ExitCode {
         let inboxes = ctx.subscribe_all()?;
         let incoming: Vec<usize> =
             (0..inboxes.len()).filter(|i| config.incoming.iter().any(|t| t == inboxes[*i].topic())).collect();
-        let waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
+        // Woken by what this host's nodes send, and by what arrives from the others.
+        let carrier = link.carrier_wake(&ctx.domain(), &config.host)?;
+        let mut waitables: Vec<&dyn Waitable<_>> = inboxes.iter().map(|i| i.as_ref() as &dyn Waitable<_>).collect();
+        waitables.push(&carrier);
         let streamed = streamed_topics(&topics);
         let mut silence = Silence::default();
         let mut last_tick = Instant::now();
         ctx.run(&waitables, |wake| {
+            carrier.drain();
             link.step()?;
             for (i, inbox) in inboxes.iter().enumerate() {
                 let mut arrived = false;
@@ -43,8 +47,7 @@ fn main() -> std::process::ExitCode {
                     ctx.alert(&silence_alert(&config, &what));
                 }
             }
-            // The carrier's inbox (samples from other hosts) is looked at this often: it wakes
-            // nothing here, so this interval is what a crossing sample waits at most.
+            // Without a wake: the turn that runs discovery, the manifests and the silence watch.
             Ok(if wake == Wake::Shutdown { Next::Stop } else { Next::WaitFor(Duration::from_micros(config.poll_us)) })
         })?;
         // What was sent last is still on its way.
@@ -52,6 +55,18 @@ fn main() -> std::process::ExitCode {
             link.step()?;
             std::thread::sleep(Duration::from_millis(5));
         }
+        let (discovery, propagation) = (&link.timings().discovery, &link.timings().propagation);
+        let us = |h: &node_kit::LatencyHistogram, p: f64| h.percentile(p).unwrap_or(0) / 1000;
+        tracing::info!(
+            discovery_p50_us = us(discovery, 0.5),
+            discovery_max_us = us(discovery, 1.0),
+            discoveries = discovery.len(),
+            propagation_p50_us = us(propagation, 0.5),
+            propagation_p99_us = us(propagation, 0.99),
+            propagation_max_us = us(propagation, 1.0),
+            turns = propagation.len(),
+            "link turns"
+        );
         link.close();
         Ok(())
     })
