@@ -25,6 +25,13 @@ pub struct DemoArgs {
     /// Only the paced 240 Hz runs (bus default, bus real-time, sockets), for quick comparisons.
     #[arg(long)]
     pub paced_only: bool,
+    /// The dora CLI: with it, the floor table also has dora-rs's source -> relay -> sink at
+    /// 240 Hz in the same run (bench/run-all.sh installs it and builds bench/dora).
+    #[arg(long, env = "MPF_BENCH_DORA")]
+    pub dora: Option<PathBuf>,
+    /// Where bench/dora's nodes are built.
+    #[arg(long, default_value = "bench/dora/target/release")]
+    pub dora_nodes: PathBuf,
 }
 
 struct Stages {
@@ -225,7 +232,23 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     print_tables(&runs, args.seconds);
     eprintln!("the same computation in one process, no IPC, for {} s (the floor) ...", args.seconds);
     let floor = crate::floor::capture_to_prediction(args.seconds, Path::new("models/mpfnet-7d-k100.safetensors"))?;
-    print_floor(&floor, &runs);
+    let dora = match &args.dora {
+        Some(cli) => {
+            eprintln!("dora-rs: source -> relay -> sink at 240 Hz for {} s ...", args.seconds);
+            let peer = crate::peer::PeerArgs::dora_only(
+                cli.clone(),
+                args.dora_nodes.clone(),
+                args.seconds,
+                args.work_dir.join("dora"),
+            );
+            let run = crate::peer::run_dora(240.0, &peer)?;
+            let mut e2e: Vec<u64> = run.stamps.iter().map(|s| s[3].saturating_sub(s[0])).collect();
+            e2e.sort_unstable();
+            Some((run.sent, e2e))
+        }
+        None => None,
+    };
+    print_floor(&floor, &runs, dora.as_ref());
     if let Some(live) = runs.iter().find(|r| r.name == "live") {
         print_live(live, &runs[1], args.seconds);
     }
@@ -276,8 +299,9 @@ fn print_tables(runs: &[Stages], seconds: f64) {
     }
 }
 
-/// Capture to prediction: the graph's runs beside the same computation in one thread.
-fn print_floor(floor: &[u64], runs: &[Stages]) {
+/// Capture to prediction: the graph's runs beside the same computation in one thread, and
+/// (given) dora-rs's two hops with no computation: (samples sent, sorted latencies).
+fn print_floor(floor: &[u64], runs: &[Stages], dora: Option<&(u64, Vec<u64>)>) {
     let cells =
         |v: &[u64]| format!("{:.0} / {:.0} / {:.0}", percentile(v, 0.5), percentile(v, 0.99), percentile(v, 0.999));
     println!("\n| capture -> prediction (us) | samples | p50 / p99 / p99.9 | p50 over the floor |\n|---|---|---|---|");
@@ -285,6 +309,16 @@ fn print_floor(floor: &[u64], runs: &[Stages]) {
     for r in runs.iter().filter(|r| r.name != "lockstep") {
         let ratio = percentile(&r.stages[5], 0.5) / percentile(floor, 0.5);
         println!("| graph: {} | {} | {} | {ratio:.2}x |", r.name, r.stages[5].len(), cells(&r.stages[5]));
+    }
+    if let Some((sent, e2e)) = dora {
+        // No network and no transform: what dora adds is its transport alone, to set beside
+        // what the graph adds over the floor.
+        println!(
+            "| dora-rs 1.1.0: source -> relay -> sink, 1 KB, no computation ({} of {sent} received) | {} | {} | - |",
+            e2e.len(),
+            e2e.len(),
+            cells(e2e)
+        );
     }
 }
 

@@ -28,10 +28,17 @@ pub struct PeerArgs {
     work_dir: PathBuf,
 }
 
+impl PeerArgs {
+    /// The dora side alone, at one rate, for another benchmark's table.
+    pub(crate) fn dora_only(dora: PathBuf, nodes: PathBuf, seconds: f64, work_dir: PathBuf) -> Self {
+        Self { rates: Vec::new(), seconds, dora, nodes, work_dir }
+    }
+}
+
 /// One dora run's stamps, per sample: source send, relay receive, relay send, sink receive.
-struct DoraRun {
-    sent: u64,
-    stamps: Vec<[u64; 4]>,
+pub(crate) struct DoraRun {
+    pub sent: u64,
+    pub stamps: Vec<[u64; 4]>,
     cpu: Vec<(String, f64)>,
 }
 
@@ -69,7 +76,7 @@ fn dora_processes() -> Vec<(String, u32)> {
         .collect()
 }
 
-fn run_dora(rate: f64, args: &PeerArgs) -> anyhow::Result<DoraRun> {
+pub(crate) fn run_dora(rate: f64, args: &PeerArgs) -> anyhow::Result<DoraRun> {
     let dir = args.work_dir.join(format!("dora-{rate}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;

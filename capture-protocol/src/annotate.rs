@@ -100,6 +100,20 @@ pub enum Flag {
         seconds: f64,
         typical_s: f64,
     },
+    /// The hand moved (faster than the segmenter's move speed, for its minimum movement time)
+    /// `seconds` before this reach's start, since it last came to rest: the true reach may
+    /// have started then, and this one be a later movement of the same trial.
+    MovedBeforeStart {
+        seconds: f64,
+    },
+    /// The reaches' count matches the protocol's, but an unusually short pause (an extra
+    /// reach) and an unusually long one (a missed reach) lie between `from` and `to` (planned
+    /// trial numbers): the labels in between would be one off. Realigned, this reach keeps the
+    /// label the pauses give it.
+    Realigned {
+        from: u32,
+        to: u32,
+    },
     /// Live: the protocol asks for another object than the last trial's, but the tracked object
     /// has not moved (`moved_m`) since: a repeat of the last trial, or the old object left out.
     ObjectUnchanged {
@@ -121,6 +135,8 @@ impl Flag {
             Flag::LongPause { .. } => "long-pause",
             Flag::SoonAfter { .. } => "soon-after",
             Flag::ObjectUnchanged { .. } => "object-unchanged",
+            Flag::MovedBeforeStart { .. } => "moved-before-start",
+            Flag::Realigned { .. } => "realigned",
         }
     }
 }
@@ -149,6 +165,14 @@ impl std::fmt::Display for Flag {
             Flag::SoonAfter { seconds, typical_s } => write!(
                 f,
                 "only {seconds:.1} s since the last reach (typically {typical_s:.1} s): a repeat or a stray movement? [r] discards it"
+            ),
+            Flag::MovedBeforeStart { seconds } => write!(
+                f,
+                "the hand already moved {seconds:.2} s before this reach's start: was the reach missed, and this a later movement?"
+            ),
+            Flag::Realigned { from, to } => write!(
+                f,
+                "an extra reach and a missed one between trials {from} and {to}: labels realigned by the pauses, check them"
             ),
             Flag::ObjectUnchanged { moved_m } => write!(
                 f,
@@ -246,7 +270,22 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
         .collect();
 
     let planned = &protocol.trials;
-    let slots = align(&reaches, &track.capture_ns, planned.len(), options);
+    let (slots, realigned) = align(&reaches, &track.capture_ns, planned.len(), options);
+    // The planned trials of the reaches each realignment moved (first and last), for its flag.
+    let realigned_trials: Vec<(usize, usize, u32, u32)> = realigned
+        .iter()
+        .map(|&(lo, hi)| {
+            let trial_of = |r: usize, last: bool| {
+                let labelled = slots.iter().filter_map(|s| match s {
+                    Slot::Both(p, reach) if (lo..=hi).contains(reach) => Some((*reach, planned[*p].index)),
+                    _ => None,
+                });
+                let found = if last { labelled.max_by_key(|(r, _)| *r) } else { labelled.min_by_key(|(r, _)| *r) };
+                found.map(|(_, t)| t).unwrap_or(r as u32)
+            };
+            (lo, hi, trial_of(lo, false), trial_of(hi, true))
+        })
+        .collect();
     let mut trials = Vec::new();
     for slot in slots {
         let (planned_trial, frames) = match slot {
@@ -262,6 +301,16 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
         }
         if let Some(f) = frames {
             flags.extend(reach_flags(track, &to_object, &f, planned_trial.as_ref(), protocol, options, rate_hz));
+            flags.extend(moved_before_start(&v, &track.capture_ns, &f, options, rate_hz));
+        }
+        let reach = match slot {
+            Slot::Both(_, r) | Slot::Extra(r) => Some(r),
+            Slot::Skipped(_) => None,
+        };
+        if let Some(&(_, _, from, to)) =
+            realigned_trials.iter().find(|(lo, hi, _, _)| reach.is_some_and(|r| (*lo..=*hi).contains(&r)))
+        {
+            flags.push(Flag::Realigned { from, to });
         }
         trials.push(FoundTrial { planned: planned_trial, frames, flags });
     }
@@ -310,6 +359,28 @@ pub(crate) fn reach_flags(
     flags
 }
 
+/// A sustained movement (over `move_speed` for `min_movement_s`) between the reach's rest
+/// start and its start, which the reach's own start excludes: the hand set off earlier.
+fn moved_before_start(
+    v: &[f64],
+    capture_ns: &[u64],
+    f: &Frames,
+    options: &AnnotateOptions,
+    rate_hz: f64,
+) -> Option<Flag> {
+    let sustained = ((options.segmenter.min_movement_s * rate_hz).round() as usize).max(1);
+    let mut run = 0;
+    for k in f.rest_start..f.reach_start.min(v.len()) {
+        run = if v[k] > options.segmenter.move_speed { run + 1 } else { 0 };
+        if run >= sustained {
+            let moved_at = k + 1 - sustained;
+            let seconds = (capture_ns[f.reach_start] - capture_ns[moved_at]) as f64 / 1e9;
+            return Some(Flag::MovedBeforeStart { seconds });
+        }
+    }
+    None
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Slot {
     Both(usize, usize),
@@ -320,8 +391,17 @@ enum Slot {
 /// Pairs `reaches` with `planned` trials in order. With fewer reaches, the longest pauses
 /// between reach starts (beyond `skip_factor` x the median) each hide a skipped trial; with
 /// more, the reaches after the shortest pauses (under `extra_factor` x the median) are extra.
-/// What the pauses cannot explain is left at the end (skipped or extra there).
-fn align(reaches: &[Frames], capture_ns: &[u64], planned: usize, options: &AnnotateOptions) -> Vec<Slot> {
+/// What the pauses cannot explain is left at the end (skipped or extra there). With as many
+/// reaches as trials, a short pause and a long one together are an extra reach and a missed
+/// one: each long pause with the reach beside a short pause whose removal leaves a typical
+/// pause, each pair is realigned, and the reaches between them (first and last
+/// reach index) are returned to be flagged.
+fn align(
+    reaches: &[Frames],
+    capture_ns: &[u64],
+    planned: usize,
+    options: &AnnotateOptions,
+) -> (Vec<Slot>, Vec<(usize, usize)>) {
     // On the capture clock: a recording with frames missing still shows the pause.
     let start = |i: usize| capture_ns[reaches[i].reach_start] as f64;
     let pauses: Vec<f64> = (1..reaches.len()).map(|i| start(i) - start(i - 1)).collect();
@@ -329,7 +409,31 @@ fn align(reaches: &[Frames], capture_ns: &[u64], planned: usize, options: &Annot
     // Reach index i is preceded by pause i - 1.
     let mut skipped_before = vec![0usize; reaches.len() + 1];
     let mut extra = vec![false; reaches.len()];
-    if reaches.len() < planned && typical > 0.0 {
+    let mut realigned = Vec::new();
+    if reaches.len() == planned && typical > 0.0 {
+        let after = |keep: &dyn Fn(f64) -> bool| -> Vec<usize> {
+            pauses.iter().enumerate().filter(|(_, p)| keep(**p)).map(|(i, _)| i + 1).collect()
+        };
+        let short = after(&|p| p < options.extra_factor * typical);
+        let long = after(&|p| p > options.skip_factor * typical);
+        // The extra reach is one beside a short pause whose removal leaves a typical pause
+        // (within a third): a reach found late also makes a short pause, but removing it
+        // leaves a long one.
+        let mut candidates: Vec<usize> =
+            short.iter().flat_map(|&i| [i - 1, i]).filter(|&r| r >= 1 && r + 1 < reaches.len()).collect();
+        candidates.dedup();
+        for l in long {
+            let merged = |r: usize| ((start(r + 1) - start(r - 1)) - typical).abs() / typical;
+            let best = (0..candidates.len())
+                .filter(|&c| merged(candidates[c]) < 1.0 / 3.0)
+                .min_by(|&a, &b| merged(candidates[a]).total_cmp(&merged(candidates[b])));
+            let Some(best) = best else { break };
+            let r = candidates.remove(best);
+            extra[r] = true;
+            skipped_before[l] += 1;
+            realigned.push((r.min(l), r.max(l)));
+        }
+    } else if reaches.len() < planned && typical > 0.0 {
         let mut long: Vec<(usize, f64)> = pauses
             .iter()
             .enumerate()
@@ -379,7 +483,7 @@ fn align(reaches: &[Frames], capture_ns: &[u64], planned: usize, options: &Annot
     for p in next_planned..planned {
         slots.push(Slot::Skipped(p));
     }
-    slots
+    (slots, realigned)
 }
 
 #[cfg(test)]
@@ -396,7 +500,7 @@ mod tests {
         let clock: Vec<u64> = (0..1000).map(|i| i * 1000).collect();
         // Reaches every 100 frames; the one at 400 follows a pause of two trials.
         let skipped: Vec<Frames> = [0, 100, 200, 400, 500].map(reach).to_vec();
-        let slots = align(&skipped, &clock, 6, &options);
+        let (slots, _) = align(&skipped, &clock, 6, &options);
         assert_eq!(
             slots,
             [
@@ -410,10 +514,10 @@ mod tests {
         );
         // A redo 30 frames after a reach is the extra one.
         let extra: Vec<Frames> = [0, 100, 130, 230, 330].map(reach).to_vec();
-        let slots = align(&extra, &clock, 4, &options);
+        let (slots, _) = align(&extra, &clock, 4, &options);
         assert_eq!(slots, [Slot::Both(0, 0), Slot::Both(1, 1), Slot::Extra(2), Slot::Both(2, 3), Slot::Both(3, 4)]);
         // Counts that match pair in order.
-        assert_eq!(align(&skipped, &clock, 5, &options).len(), 5);
+        assert_eq!(align(&skipped, &clock, 5, &options).0.len(), 5);
     }
 }
 
