@@ -114,6 +114,12 @@ pub enum Flag {
         from: u32,
         to: u32,
     },
+    /// As [`Flag::Realigned`], but no reach beside the short pause leaves a typical pause when
+    /// removed: the labels between `from` and `to` are kept, and may be one off.
+    MaybeShifted {
+        from: u32,
+        to: u32,
+    },
     /// Live: the protocol asks for another object than the last trial's, but the tracked object
     /// has not moved (`moved_m`) since: a repeat of the last trial, or the old object left out.
     ObjectUnchanged {
@@ -137,6 +143,7 @@ impl Flag {
             Flag::ObjectUnchanged { .. } => "object-unchanged",
             Flag::MovedBeforeStart { .. } => "moved-before-start",
             Flag::Realigned { .. } => "realigned",
+            Flag::MaybeShifted { .. } => "maybe-shifted",
         }
     }
 }
@@ -173,6 +180,10 @@ impl std::fmt::Display for Flag {
             Flag::Realigned { from, to } => write!(
                 f,
                 "an extra reach and a missed one between trials {from} and {to}: labels realigned by the pauses, check them"
+            ),
+            Flag::MaybeShifted { from, to } => write!(
+                f,
+                "an unusually short and an unusually long pause between trials {from} and {to}: a reach may be extra and another missed, so these labels may be one off; check them"
             ),
             Flag::ObjectUnchanged { moved_m } => write!(
                 f,
@@ -272,9 +283,9 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
     let planned = &protocol.trials;
     let (slots, realigned) = align(&reaches, &track.capture_ns, planned.len(), options);
     // The planned trials of the reaches each realignment moved (first and last), for its flag.
-    let realigned_trials: Vec<(usize, usize, u32, u32)> = realigned
+    let realigned_trials: Vec<(usize, usize, u32, u32, bool)> = realigned
         .iter()
-        .map(|&(lo, hi)| {
+        .map(|&Realignment { first: lo, last: hi, moved }| {
             let trial_of = |r: usize, last: bool| {
                 let labelled = slots.iter().filter_map(|s| match s {
                     Slot::Both(p, reach) if (lo..=hi).contains(reach) => Some((*reach, planned[*p].index)),
@@ -283,7 +294,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
                 let found = if last { labelled.max_by_key(|(r, _)| *r) } else { labelled.min_by_key(|(r, _)| *r) };
                 found.map(|(_, t)| t).unwrap_or(r as u32)
             };
-            (lo, hi, trial_of(lo, false), trial_of(hi, true))
+            (lo, hi, trial_of(lo, false), trial_of(hi, true), moved)
         })
         .collect();
     let mut trials = Vec::new();
@@ -307,10 +318,10 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
             Slot::Both(_, r) | Slot::Extra(r) => Some(r),
             Slot::Skipped(_) => None,
         };
-        if let Some(&(_, _, from, to)) =
-            realigned_trials.iter().find(|(lo, hi, _, _)| reach.is_some_and(|r| (*lo..=*hi).contains(&r)))
+        if let Some(&(_, _, from, to, moved)) =
+            realigned_trials.iter().find(|(lo, hi, ..)| reach.is_some_and(|r| (*lo..=*hi).contains(&r)))
         {
-            flags.push(Flag::Realigned { from, to });
+            flags.push(if moved { Flag::Realigned { from, to } } else { Flag::MaybeShifted { from, to } });
         }
         trials.push(FoundTrial { planned: planned_trial, frames, flags });
     }
@@ -381,6 +392,15 @@ fn moved_before_start(
     None
 }
 
+/// Reaches (first and last index) that a short and a long pause put in doubt, and whether
+/// their labels were moved by one to explain the pauses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Realignment {
+    first: usize,
+    last: usize,
+    moved: bool,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Slot {
     Both(usize, usize),
@@ -401,7 +421,7 @@ fn align(
     capture_ns: &[u64],
     planned: usize,
     options: &AnnotateOptions,
-) -> (Vec<Slot>, Vec<(usize, usize)>) {
+) -> (Vec<Slot>, Vec<Realignment>) {
     // On the capture clock: a recording with frames missing still shows the pause.
     let start = |i: usize| capture_ns[reaches[i].reach_start] as f64;
     let pauses: Vec<f64> = (1..reaches.len()).map(|i| start(i) - start(i - 1)).collect();
@@ -414,24 +434,28 @@ fn align(
         let after = |keep: &dyn Fn(f64) -> bool| -> Vec<usize> {
             pauses.iter().enumerate().filter(|(_, p)| keep(**p)).map(|(i, _)| i + 1).collect()
         };
-        let short = after(&|p| p < options.extra_factor * typical);
+        let mut short = after(&|p| p < options.extra_factor * typical);
         let long = after(&|p| p > options.skip_factor * typical);
-        // The extra reach is one beside a short pause whose removal leaves a typical pause
-        // (within a third): a reach found late also makes a short pause, but removing it
-        // leaves a long one.
-        let mut candidates: Vec<usize> =
-            short.iter().flat_map(|&i| [i - 1, i]).filter(|&r| r >= 1 && r + 1 < reaches.len()).collect();
-        candidates.dedup();
         for l in long {
+            // The short pause nearest the long one; the extra reach is one beside it whose
+            // removal leaves a typical pause (within a third). A reach found late also makes a
+            // short pause, but removing it leaves a long one: then nothing is moved, and the
+            // trials between are flagged as possibly one off.
+            let Some(nearest) = (0..short.len()).min_by_key(|&i| short[i].abs_diff(l)) else { break };
+            let s = short.remove(nearest);
             let merged = |r: usize| ((start(r + 1) - start(r - 1)) - typical).abs() / typical;
-            let best = (0..candidates.len())
-                .filter(|&c| merged(candidates[c]) < 1.0 / 3.0)
-                .min_by(|&a, &b| merged(candidates[a]).total_cmp(&merged(candidates[b])));
-            let Some(best) = best else { break };
-            let r = candidates.remove(best);
-            extra[r] = true;
-            skipped_before[l] += 1;
-            realigned.push((r.min(l), r.max(l)));
+            let extra_reach = [s - 1, s]
+                .into_iter()
+                .filter(|&r| r >= 1 && r + 1 < reaches.len() && merged(r) < 1.0 / 3.0)
+                .min_by(|&a, &b| merged(a).total_cmp(&merged(b)));
+            match extra_reach {
+                Some(r) => {
+                    extra[r] = true;
+                    skipped_before[l] += 1;
+                    realigned.push(Realignment { first: r.min(l), last: r.max(l), moved: true });
+                }
+                None => realigned.push(Realignment { first: s.min(l), last: s.max(l), moved: false }),
+            }
         }
     } else if reaches.len() < planned && typical > 0.0 {
         let mut long: Vec<(usize, f64)> = pauses
@@ -549,6 +573,44 @@ mod rig_tests {
             .find(|t| t.planned.is_some_and(|p| p.index == planned))
             .map(|t| t.flags.clone())
             .unwrap_or_default()
+    }
+
+    /// The reaches labelled more than 100 ms from the rig's truth (start or contact), with
+    /// whether each is flagged, and the planned trials of those.
+    fn off_by_over_100_ms(trials: &[TrialRecording], annotated: &Annotated, track: &SessionTrack) -> Vec<(u32, bool)> {
+        annotated
+            .trials
+            .iter()
+            .filter_map(|t| {
+                let (p, f) = (t.planned?, t.frames?);
+                let truth = &trials[p.index as usize].annotation;
+                let off = |found: usize, truth_ns: u64| track.capture_ns[found].abs_diff(truth_ns) > 100_000_000;
+                (off(f.reach_start, truth.reach_start_ns) || off(f.contact, truth.contact_ns))
+                    .then_some((p.index, !t.flags.is_empty()))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_reach_labelled_far_from_where_the_rig_put_it_is_flagged_and_a_shift_is_realigned() {
+        // Seeds where the segmenter takes a later movement for a missed reach (4: trial 0; 5:
+        // trials 18 and 34), and where an extra reach and a missed one leave the count right
+        // but put trials 31-35 one off (4): every such reach flagged, the shift undone.
+        for seed in [4, 5] {
+            let options = SessionOptions { seed, max_trials: Some(60), ..Default::default() };
+            let trials: Vec<TrialRecording> = Session::new(&Catalogue::ycb(), options).unwrap().collect();
+            let (track, protocol) = session(&trials);
+            let annotated = annotate(&track, &protocol, &AnnotateOptions::default());
+            let off = off_by_over_100_ms(&trials, &annotated, &track);
+            assert!(!off.is_empty(), "seed {seed}: the case this test is about");
+            assert!(off.iter().all(|(_, flagged)| *flagged), "seed {seed}: unflagged reaches off by > 100 ms: {off:?}");
+            if seed == 4 {
+                let shifted: Vec<u32> = off.iter().map(|(t, _)| *t).filter(|t| (31..=35).contains(t)).collect();
+                assert!(shifted.is_empty(), "trials {shifted:?} still one off");
+                assert!(flags_of(&annotated, 33).iter().any(|f| matches!(f, Flag::Realigned { .. })));
+                assert!(flags_of(&annotated, 0).iter().any(|f| matches!(f, Flag::MovedBeforeStart { .. })));
+            }
+        }
     }
 
     #[test]
