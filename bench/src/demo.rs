@@ -398,6 +398,8 @@ pub fn run_session(args: SessionArgs) -> anyhow::Result<()> {
         work_dir: args.work_dir.clone(),
         overrides: vec![],
         paced_only: true,
+        dora: None,
+        dora_nodes: PathBuf::new(),
     };
     let run = run_graph(
         "session",
