@@ -35,8 +35,16 @@ pub fn watch(run_dir: &Path, node: &str, stop_after: Duration) -> anyhow::Result
         anyhow::ensure!(Instant::now() < deadline, "the live view in {} never announced its URL", run_dir.display());
         std::thread::sleep(Duration::from_millis(50));
     };
-    let request = ClientRequestBuilder::new(url.parse()?).with_sub_protocol("foxglove.sdk.v1");
-    let (mut socket, _) = tungstenite::connect(request)?;
+    // The announcement can be a previous run's (the run directory is reused): the server may
+    // not listen yet, so keep trying until the deadline.
+    let mut socket = loop {
+        let request = ClientRequestBuilder::new(url.parse()?).with_sub_protocol("foxglove.sdk.v1");
+        match tungstenite::connect(request) {
+            Ok((socket, _)) => break socket,
+            Err(e) if Instant::now() >= deadline => return Err(e.into()),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    };
     if let tungstenite::stream::MaybeTlsStream::Plain(stream) = socket.get_ref() {
         stream.set_read_timeout(Some(Duration::from_millis(200)))?;
     }
