@@ -157,11 +157,16 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
             percentile(&s[4], 0.99) / percentile(&one.2[4], 0.99),
         );
     }
+    print_crossing(&floor, &two.2[1]);
+    Ok(())
+}
+
+/// The crossing hop beside raw Zenoh between the same namespaces (both sorted, ns).
+fn print_crossing(floor: &[u64], cross: &[u64]) {
     println!("\n| the crossing hop (us) | samples | p50 / p99 / p99.9 | p50 / p99 over raw Zenoh |");
     println!("|---|---|---|---|");
-    let cross = &two.2[1];
     for (name, hop) in
-        [("raw Zenoh, publisher -> subscriber (the floor)", &floor), ("the graph: transformer -> infer", cross)]
+        [("raw Zenoh, publisher -> subscriber (the floor)", floor), ("the graph: transformer -> infer", cross)]
     {
         println!(
             "| {name} | {} | {:.0} / {:.0} / {:.0} | {:.2}x / {:.2}x |",
@@ -169,11 +174,10 @@ pub fn run(args: HostsArgs) -> anyhow::Result<()> {
             percentile(hop, 0.5),
             percentile(hop, 0.99),
             percentile(hop, 0.999),
-            percentile(hop, 0.5) / percentile(&floor, 0.5),
-            percentile(hop, 0.99) / percentile(&floor, 0.99),
+            percentile(hop, 0.5) / percentile(floor, 0.5),
+            percentile(hop, 0.99) / percentile(floor, 0.99),
         );
     }
-    Ok(())
 }
 
 /// Raw Zenoh from the capture namespace to the inference one, at the graph's rate and sample

@@ -282,21 +282,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
 
     let planned = &protocol.trials;
     let (slots, realigned) = align(&reaches, &track.capture_ns, planned.len(), options);
-    // The planned trials of the reaches each realignment moved (first and last), for its flag.
-    let realigned_trials: Vec<(usize, usize, u32, u32, bool)> = realigned
-        .iter()
-        .map(|&Realignment { first: lo, last: hi, moved }| {
-            let trial_of = |r: usize, last: bool| {
-                let labelled = slots.iter().filter_map(|s| match s {
-                    Slot::Both(p, reach) if (lo..=hi).contains(reach) => Some((*reach, planned[*p].index)),
-                    _ => None,
-                });
-                let found = if last { labelled.max_by_key(|(r, _)| *r) } else { labelled.min_by_key(|(r, _)| *r) };
-                found.map(|(_, t)| t).unwrap_or(r as u32)
-            };
-            (lo, hi, trial_of(lo, false), trial_of(hi, true), moved)
-        })
-        .collect();
+    let realigned_trials = realigned_trials(&realigned, &slots, planned);
     let mut trials = Vec::new();
     for slot in slots {
         let (planned_trial, frames) = match slot {
@@ -381,8 +367,9 @@ fn moved_before_start(
 ) -> Option<Flag> {
     let sustained = ((options.segmenter.min_movement_s * rate_hz).round() as usize).max(1);
     let mut run = 0;
-    for k in f.rest_start..f.reach_start.min(v.len()) {
-        run = if v[k] > options.segmenter.move_speed { run + 1 } else { 0 };
+    let before = v.get(f.rest_start..f.reach_start.min(v.len())).unwrap_or_default();
+    for (k, speed) in (f.rest_start..).zip(before) {
+        run = if *speed > options.segmenter.move_speed { run + 1 } else { 0 };
         if run >= sustained {
             let moved_at = k + 1 - sustained;
             let seconds = (capture_ns[f.reach_start] - capture_ns[moved_at]) as f64 / 1e9;
@@ -390,6 +377,73 @@ fn moved_before_start(
         }
     }
     None
+}
+
+/// Each realignment's reach range with the planned trials of its first and last labelled reach
+/// (what its flag names), and whether labels were moved.
+fn realigned_trials(
+    realigned: &[Realignment],
+    slots: &[Slot],
+    planned: &[PlannedTrial],
+) -> Vec<(usize, usize, u32, u32, bool)> {
+    realigned
+        .iter()
+        .map(|&Realignment { first: lo, last: hi, moved }| {
+            let trial_of = |r: usize, last: bool| {
+                let labelled = slots.iter().filter_map(|s| match s {
+                    Slot::Both(p, reach) if (lo..=hi).contains(reach) => Some((*reach, planned[*p].index)),
+                    _ => None,
+                });
+                let found = if last { labelled.max_by_key(|(r, _)| *r) } else { labelled.min_by_key(|(r, _)| *r) };
+                found.map(|(_, t)| t).unwrap_or(r as u32)
+            };
+            (lo, hi, trial_of(lo, false), trial_of(hi, true), moved)
+        })
+        .collect()
+}
+
+/// With as many reaches as trials: each long pause with the short pause nearest it (reach i
+/// is preceded by pause i - 1). The extra reach is one beside the short pause whose removal
+/// leaves a typical pause (within a third); a reach found late also makes a short pause, but
+/// removing it leaves a long one: then nothing is moved and the trials between are returned
+/// as doubtful.
+fn explain_pauses(
+    pauses: &[f64],
+    typical: f64,
+    start: &dyn Fn(usize) -> f64,
+    extra: &mut [bool],
+    skipped_before: &mut [usize],
+    options: &AnnotateOptions,
+) -> Vec<Realignment> {
+    let reaches = extra.len();
+    let mut realigned = Vec::new();
+    let after = |keep: &dyn Fn(f64) -> bool| -> Vec<usize> {
+        pauses.iter().enumerate().filter(|(_, p)| keep(**p)).map(|(i, _)| i + 1).collect()
+    };
+    let mut short = after(&|p| p < options.extra_factor * typical);
+    let long = after(&|p| p > options.skip_factor * typical);
+    for l in long {
+        // The short pause nearest the long one; the extra reach is one beside it whose
+        // removal leaves a typical pause (within a third). A reach found late also makes a
+        // short pause, but removing it leaves a long one: then nothing is moved, and the
+        // trials between are flagged as possibly one off.
+        let Some(nearest) = (0..short.len()).min_by_key(|&i| short[i].abs_diff(l)) else { break };
+        let s = short.remove(nearest);
+        let merged = |r: usize| ((start(r + 1) - start(r - 1)) - typical).abs() / typical;
+        let extra_reach = [s - 1, s]
+            .into_iter()
+            .filter(|&r| r >= 1 && r + 1 < reaches && merged(r) < 1.0 / 3.0)
+            .min_by(|&a, &b| merged(a).total_cmp(&merged(b)));
+        match extra_reach {
+            Some(r) => {
+                extra[r] = true;
+                skipped_before[l] += 1;
+                realigned.push(Realignment { first: r.min(l), last: r.max(l), moved: true });
+            }
+            None => realigned.push(Realignment { first: s.min(l), last: s.max(l), moved: false }),
+        }
+    }
+    realigned
 }
 
 /// Reaches (first and last index) that a short and a long pause put in doubt, and whether
@@ -431,32 +485,7 @@ fn align(
     let mut extra = vec![false; reaches.len()];
     let mut realigned = Vec::new();
     if reaches.len() == planned && typical > 0.0 {
-        let after = |keep: &dyn Fn(f64) -> bool| -> Vec<usize> {
-            pauses.iter().enumerate().filter(|(_, p)| keep(**p)).map(|(i, _)| i + 1).collect()
-        };
-        let mut short = after(&|p| p < options.extra_factor * typical);
-        let long = after(&|p| p > options.skip_factor * typical);
-        for l in long {
-            // The short pause nearest the long one; the extra reach is one beside it whose
-            // removal leaves a typical pause (within a third). A reach found late also makes a
-            // short pause, but removing it leaves a long one: then nothing is moved, and the
-            // trials between are flagged as possibly one off.
-            let Some(nearest) = (0..short.len()).min_by_key(|&i| short[i].abs_diff(l)) else { break };
-            let s = short.remove(nearest);
-            let merged = |r: usize| ((start(r + 1) - start(r - 1)) - typical).abs() / typical;
-            let extra_reach = [s - 1, s]
-                .into_iter()
-                .filter(|&r| r >= 1 && r + 1 < reaches.len() && merged(r) < 1.0 / 3.0)
-                .min_by(|&a, &b| merged(a).total_cmp(&merged(b)));
-            match extra_reach {
-                Some(r) => {
-                    extra[r] = true;
-                    skipped_before[l] += 1;
-                    realigned.push(Realignment { first: r.min(l), last: r.max(l), moved: true });
-                }
-                None => realigned.push(Realignment { first: s.min(l), last: s.max(l), moved: false }),
-            }
-        }
+        realigned = explain_pauses(&pauses, typical, &start, &mut extra, &mut skipped_before, options);
     } else if reaches.len() < planned && typical > 0.0 {
         let mut long: Vec<(usize, f64)> = pauses
             .iter()

@@ -158,7 +158,7 @@ mod avx512 {
             }
             let x = &self.x[self.first_sample * inputs..(self.first_sample + J) * inputs];
             for i in 0..inputs {
-                let column = w.wrapping_offset((i * col_stride) as isize);
+                let column = w.wrapping_add(i * col_stride);
                 // SAFETY: the mask selects rows of column i, which has `outputs` contiguous values.
                 let wv: [__m512; 4] =
                     std::array::from_fn(|k| unsafe { _mm512_maskz_loadu_ps(masks[k], lane_ptr(column, k)) });
