@@ -89,12 +89,19 @@ impl Model {
             poses.rows().into_iter().map(|r| [r[0], r[1], r[2], r[3], r[4], r[5], r[6]]).collect();
         // Frames at 240 Hz from 0: a frame's own answer does not depend on the time or on what
         // earlier calls left in the reach state (time going back starts a new stream anyway).
+        // Through the networks in queues, as the node catches up: the same bytes as one by one.
         let predictions: Vec<GraspPrediction> = py.detach(|| {
             let mut predictor = self.frames.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            rows.iter()
+            let hands: Vec<_> = rows
+                .iter()
                 .enumerate()
-                .map(|(i, row)| predictor.predict(&hand_sample(i as u64, i as u64 * 4_166_667, row, object_id)))
-                .collect()
+                .map(|(i, row)| hand_sample(i as u64, i as u64 * 4_166_667, row, object_id))
+                .collect();
+            let mut predictions = Vec::with_capacity(hands.len());
+            for queue in hands.chunks(mpf_mpfnet_infer::MAX_QUEUED) {
+                predictor.predict_queued(queue, &mut predictions);
+            }
+            predictions
         });
         frame_arrays(py, &predictions)
     }
