@@ -19,9 +19,11 @@ use std::process::ExitCode;
 /// 0.03 m/s, a movement over 0.15 m/s for 0.15 s, contact at the first speed minimum under 5 %
 /// of the peak, ending near the object and closer to it than it started) and labelled with the
 /// protocol's trials in order. A count mismatch, a reach too short or too long, a wrist that
-/// ends farther from the object than its size allows, and tracking lost at contact are flagged
-/// in a review report (Markdown, plus an SVG of the speed profile of each flagged trial); a
-/// skipped trial or an extra reach is placed where the pauses between reaches say it was.
+/// ends farther from the object than its size allows, tracking lost at contact, and a hand
+/// that already moved before the reach's start (the reach missed, a later movement taken) are
+/// flagged in a review report (Markdown, plus an SVG of the speed profile of each flagged
+/// trial); a skipped trial or an extra reach is placed where the pauses between reaches say it
+/// was, even when the counts match (labels realigned, or flagged as possibly one off).
 /// `--fix` applies a person's corrections. IN is never modified.
 ///
 /// Examples:
