@@ -48,6 +48,20 @@ const NEGLIGIBLE_EXPONENT: f64 = -60.0;
 /// `expf`) right after faer's AVX-512 kernels cost about 130 ns a call here (70-80 % of a
 /// training step); this inlined form is `2^k * 2^r` with a degree-7 polynomial for `2^r`,
 /// relative error about 1e-6, plenty for probabilities whose sum is taken in f64.
+/// `2^r` for r in [0, 1): a degree-7 polynomial.
+#[inline(always)]
+fn exp2_fraction(r: f64) -> f64 {
+    // ln(2)^n / n!, n = 1..7 (written out: the first is ln 2 itself, to these digits).
+    #[allow(clippy::approx_constant)]
+    let two_to_the_r = 1.0
+        + r * (0.693_147_180_559_945
+            + r * (0.240_226_506_959_101
+                + r * (0.055_504_108_664_822
+                    + r * (0.009_618_129_107_628
+                        + r * (0.001_333_355_814_643 + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
+    two_to_the_r
+}
+
 #[inline(always)]
 fn exp_or_zero(d: f64) -> f64 {
     let t = d * std::f64::consts::LOG2_E;
@@ -57,16 +71,7 @@ fn exp_or_zero(d: f64) -> f64 {
     // exactly. Elsewhere the value is garbage and the select below drops it.
     let truncated = t as i32;
     let k = f64::from(truncated) - if f64::from(truncated) > t { 1.0 } else { 0.0 };
-    let r = t - k;
-    // ln(2)^n / n!, n = 1..7 (written out: the first is ln 2 itself, to these digits).
-    #[allow(clippy::approx_constant)]
-    let p = 1.0
-        + r * (0.693_147_180_559_945
-            + r * (0.240_226_506_959_101
-                + r * (0.055_504_108_664_822
-                    + r * (0.009_618_129_107_628
-                        + r * (0.001_333_355_814_643 + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
-    let value = f64::from_bits(((k as i64).wrapping_add(1023) as u64).wrapping_shl(52)) * p;
+    let value = f64::from_bits(((k as i64).wrapping_add(1023) as u64).wrapping_shl(52)) * exp2_fraction(t - k);
     // A NaN is kept, as `d < NEGLIGIBLE_EXPONENT` leaves it.
     if d < NEGLIGIBLE_EXPONENT {
         0.0
@@ -158,7 +163,7 @@ impl Network {
     /// squared error times its weight.
     pub fn loss_and_gradients_with(&self, x: MatRef<'_, f32>, targets: &BatchTargets<'_>) -> (f32, Gradients) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512dq") {
+        if crate::online::avx512() {
             // SAFETY: the CPU has both features (checked just above).
             return unsafe { self.loss_and_gradients_avx512(x, targets) };
         }
@@ -191,7 +196,8 @@ impl Network {
         for j in 0..batch {
             let column_logits = &column(logits, j)[..classes];
             let max = column_logits.iter().copied().fold(f32::MIN, f32::max);
-            exps_into(column_logits, max, &mut exps, |e| e);
+            // The portable form: inlined here, it is compiled for AVX-512 with the rest.
+            exps_portable(column_logits, max, &mut exps, |e| e);
             let sum: f64 = exps.iter().sum();
             for (i, (d, e)) in column_mut(&mut delta, j).iter_mut().zip(&exps).enumerate() {
                 let p = e / sum;
@@ -273,16 +279,19 @@ pub fn softmax(logits: &[f32]) -> Vec<f32> {
     let mut exp = vec![0.0f32; logits.len()];
     exps_into(logits, max, &mut exp, |e| e as f32);
     let sum: f32 = exp.iter().sum();
-    exp.into_iter().map(|v| v / sum).collect()
+    for v in &mut exp {
+        *v /= sum;
+    }
+    exp
 }
 
 /// `convert(exp_or_zero(l - max))` of every logit `l`, into `out`. The same arithmetic on any
 /// CPU (IEEE operations, in the same order); where AVX-512 is there, compiled for it, 8 lanes
-/// wide with a rounding instruction: the softmax of hundreds of classes was a third of a
-/// training step and a tenth of a prediction.
+/// wide with its 64-bit integer conversions: the softmax of hundreds of classes was a third of
+/// a training step and a tenth of a prediction.
 fn exps_into<T>(logits: &[f32], max: f32, out: &mut [T], convert: impl Fn(f64) -> T) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512dq") {
+    if crate::online::avx512() {
         // SAFETY: the CPU has both features (checked just above).
         unsafe { exps_avx512(logits, max, out, convert) };
         return;
@@ -313,23 +322,14 @@ mod tests {
 
     #[test]
     fn the_branch_free_exp_gives_the_bits_of_the_floor_based_form() {
-        // The form before the branch went (libm's floor, an early return).
+        // The form before the branch went (libm's floor, an early return; the same polynomial).
         let reference = |d: f64| -> f64 {
             if d < NEGLIGIBLE_EXPONENT {
                 return 0.0;
             }
             let t = d * std::f64::consts::LOG2_E;
             let k = t.floor();
-            let r = t - k;
-            #[allow(clippy::approx_constant)]
-            let p = 1.0
-                + r * (0.693_147_180_559_945
-                    + r * (0.240_226_506_959_101
-                        + r * (0.055_504_108_664_822
-                            + r * (0.009_618_129_107_628
-                                + r * (0.001_333_355_814_643
-                                    + r * (1.540_353_039_338e-4 + r * 1.525_273_380_405e-5))))));
-            f64::from_bits(((k as i64 + 1023) as u64) << 52) * p
+            f64::from_bits(((k as i64 + 1023) as u64) << 52) * exp2_fraction(t - k)
         };
         let mut rng = training_rng(1);
         for i in 0..200_000 {

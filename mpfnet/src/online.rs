@@ -14,6 +14,13 @@ use faer::MatRef;
 #[cfg(target_arch = "x86_64")]
 const TILE_SAMPLES: usize = 6;
 
+/// Whether this CPU runs the crate's AVX-512 code (F and DQ; detected once, then a load): the
+/// one place that decides, for the online kernel, the softmax's exps, the loss and Adam.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512dq")
+}
+
 /// `out = relu?(W x + b)` for `samples` inputs stored one after another in `x` (each
 /// `W.ncols()` long); `out` gets the samples' outputs one after another (each `W.nrows()` long).
 /// `relu` clamps negatives to 0 (a NaN or a -0.0 stays as it is).
@@ -23,7 +30,7 @@ pub(crate) fn layer(weight: MatRef<'_, f32>, bias: &[f32], x: &[f32], samples: u
     out.clear();
     out.resize(outputs * samples, 0.0);
     #[cfg(target_arch = "x86_64")]
-    if weight.row_stride() == 1 && std::arch::is_x86_feature_detected!("avx512f") {
+    if weight.row_stride() == 1 && avx512() {
         // SAFETY: the CPU has AVX-512F (checked just above); the weight is column-major with
         // `outputs` values from each column's start (row stride 1), and the sizes are checked.
         unsafe { avx512::layer(weight, bias, x, samples, relu, out) };

@@ -69,7 +69,7 @@ impl Adam {
     /// One update of `net` along `grads`.
     pub fn update(&mut self, net: &mut Network, grads: &Gradients) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if crate::online::avx512() {
             // SAFETY: the CPU has the feature (checked just above).
             return unsafe { self.update_avx512(net, grads) };
         }

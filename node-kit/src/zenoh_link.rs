@@ -120,6 +120,17 @@ impl Drop for CarrierWake {
     }
 }
 
+/// The bus event service a link's carrier wake goes through (each thread opens its own).
+fn wake_service(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+) -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
+    node.service_builder(name)
+        .event()
+        .open_or_create()
+        .map_err(|e| bus_error(format_args!("cannot make the link's wake service"), e))
+}
+
 /// How often a link looks for new services while a bridge is missing, and once all are up.
 const DISCOVERY: Duration = Duration::from_millis(100);
 const SETTLED_DISCOVERY: Duration = Duration::from_secs(2);
@@ -224,8 +235,8 @@ impl ZenohLink {
     }
 
     /// One turn: discovers services (every 100 ms, every 2 s once all is bridged), moves what is
-    /// pending across, publishes the
-    /// manifest (every 250 ms) and reads the peers'. An error on a manifest that disagrees.
+    /// pending across, publishes the manifest (every 250 ms) and reads the peers'. An error on a
+    /// manifest that disagrees.
     pub fn step(&mut self) -> anyhow::Result<()> {
         let now = Instant::now();
         // A discovery takes 4-5 ms here (70 ms at worst), and a sample arriving meanwhile waits
@@ -280,11 +291,7 @@ impl ZenohLink {
         let node = domain.node::<ipc::Service>(&format!("link-wake-{host}"))?;
         let name = ServiceName::new(&format!("mpf/link-wake/{host}"))
             .map_err(|e| bus_error(format_args!("the link's wake service name"), e))?;
-        let service = node
-            .service_builder(&name)
-            .event()
-            .open_or_create()
-            .map_err(|e| bus_error(format_args!("cannot make the link's wake service"), e))?;
+        let service = wake_service(&node, &name)?;
         let listener = service
             .listener_builder()
             .create()
@@ -296,11 +303,7 @@ impl ZenohLink {
             .spawn(move || {
                 // Bus ports stay on the thread that made them: this thread has its own node.
                 let notifier = thread_domain.node::<ipc::Service>("link-wake-thread").and_then(|node| {
-                    let service = node
-                        .service_builder(&name)
-                        .event()
-                        .open_or_create()
-                        .map_err(|e| bus_error(format_args!("the link's wake service"), e))?;
+                    let service = wake_service(&node, &name)?;
                     let notifier = service
                         .notifier_builder()
                         .create()
