@@ -5,7 +5,7 @@
 use grasp_model::{
     evaluate_reaches, fit_object, predict_classes, FittedObject, ReachConfig, ReachEvalSetup, ReachEvaluation,
 };
-use motion_field::augment::NoiseOptions;
+use motion_field::augment::TrainingNoise;
 use motion_field::eval::{split, Evaluation, Metrics, Protocol};
 use motion_field::knn::{knn_classify, KnnPoint};
 use motion_field::{FieldPoint, PoseMetric, ReachTrack};
@@ -18,7 +18,7 @@ use reach::commit::CommitConfig;
 pub struct ExperimentConfig {
     pub k: usize,
     pub input: InputKind,
-    pub noise: Option<NoiseOptions>,
+    pub noise: Option<TrainingNoise>,
     pub protocol: Protocol,
     pub test_fraction: f64,
     pub train: TrainConfig,
@@ -103,6 +103,12 @@ pub fn run_object(
     // The sequence model on the training reaches, with the single-frame model's classes.
     let train_tracks = tracks_of(tracks, &train_points);
     let started = std::time::Instant::now();
+    // The same noise as the single-frame model's (the paper's leaves the tracks clean).
+    let train_tracks: Vec<ReachTrack> = match &config.noise {
+        Some(noise) => noise.augment_tracks(&train_tracks),
+        None => train_tracks.into_iter().cloned().collect(),
+    };
+    let train_tracks: Vec<&ReachTrack> = train_tracks.iter().collect();
     let sequence = grasp_model::sequence::fit_sequence(
         &train_tracks,
         &table,

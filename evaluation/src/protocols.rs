@@ -3,7 +3,7 @@
 
 use crate::dataset::Dataset;
 use crate::experiment::{combine, run_object, ExperimentConfig};
-use motion_field::augment::NoiseOptions;
+use motion_field::augment::TrainingNoise;
 use motion_field::eval::{Evaluation, Protocol};
 use motion_field::FieldPoint;
 use mpfnet::checkpoint::InputKind;
@@ -52,7 +52,7 @@ pub struct Configuration<'a> {
     pub folds: &'a [Protocol],
     pub input: InputKind,
     pub k: usize,
-    pub noise: Option<NoiseOptions>,
+    pub noise: Option<TrainingNoise>,
     pub noise_name: &'a str,
 }
 

@@ -2,7 +2,7 @@
 
 use crate::encoding::encode_field;
 use crate::frame::FramePredictor;
-use motion_field::augment::{augment, NoiseOptions};
+use motion_field::augment::TrainingNoise;
 use motion_field::eval::ClassTable;
 use motion_field::{FieldPoint, PoseMetric};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
@@ -38,7 +38,7 @@ pub fn fit_object(
     object_name: &str,
     k: usize,
     input: InputKind,
-    noise: Option<&NoiseOptions>,
+    noise: Option<&TrainingNoise>,
     config: &TrainConfig,
     metric: &PoseMetric,
     progress: impl FnMut(usize, f32, f32),
@@ -46,7 +46,7 @@ pub fn fit_object(
     let (table, class_of_trial) = ClassTable::from_training(points, k, metric, config.seed);
     let owned: Vec<FieldPoint> = points.iter().map(|p| (*p).clone()).collect();
     let training = match noise {
-        Some(n) => augment(&owned, n),
+        Some(n) => n.augment_points(&owned),
         None => owned,
     };
     let raw: Vec<Vec<f32>> = training.iter().map(|p| encode_field(&p.pose, input)).collect();

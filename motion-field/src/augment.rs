@@ -1,6 +1,7 @@
 //! Gaussian noise on field points, for robustness to pose-estimation error.
 
-use crate::field::FieldPoint;
+use crate::estimator_error::EstimatorError;
+use crate::field::{FieldPoint, ReachTrack};
 use crate::pose::FieldPose;
 use nalgebra::{UnitQuaternion, Vector3};
 use synthetic_rig::random::Rng;
@@ -46,6 +47,34 @@ pub fn augment(points: &[FieldPoint], options: &NoiseOptions) -> Vec<FieldPoint>
         }
     }
     out
+}
+
+/// What a model is trained to withstand.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrainingNoise {
+    /// The paper's: independent Gaussian noise on each point.
+    Gaussian(NoiseOptions),
+    /// An object-pose estimator's: a rigid bias per trial and a jitter per camera frame.
+    Estimator(EstimatorError),
+}
+
+impl TrainingNoise {
+    /// The field points with their noisy copies.
+    pub fn augment_points(&self, points: &[FieldPoint]) -> Vec<FieldPoint> {
+        match self {
+            TrainingNoise::Gaussian(options) => augment(points, options),
+            TrainingNoise::Estimator(error) => error.augment_points(points),
+        }
+    }
+
+    /// The reach tracks a sequence head trains on, with their noisy copies. The paper's noise
+    /// is on points only, so it leaves the tracks as they are.
+    pub fn augment_tracks(&self, tracks: &[&ReachTrack]) -> Vec<ReachTrack> {
+        match self {
+            TrainingNoise::Gaussian(_) => tracks.iter().map(|t| (*t).clone()).collect(),
+            TrainingNoise::Estimator(error) => error.augment_tracks(tracks),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@
 
 pub mod augment;
 pub mod cluster;
+pub mod estimator_error;
 pub mod eval;
 pub mod field;
 pub mod knn;

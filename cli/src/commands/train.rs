@@ -2,7 +2,8 @@
 
 use evaluation::dataset::{by_object, data_label, load_fields};
 use grasp_model::fit_object;
-use motion_field::augment::NoiseOptions;
+use motion_field::augment::{NoiseOptions, TrainingNoise};
+use motion_field::estimator_error::EstimatorError;
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::{InputKind, ModelFile};
 use mpfnet::TrainConfig;
@@ -35,7 +36,11 @@ pub struct TrainArgs {
     /// Cluster manifolds per pre-shape (100 = one class per grasp).
     #[arg(long, default_value_t = 100)]
     pub k: usize,
-    /// Training noise: `none` or `default` (2 cm, 5 degrees, two noisy copies per point).
+    /// Training noise: `none`; `default`, the paper's (2 cm, 5 degrees on each point, two noisy
+    /// copies per point); or `estimator`, for a model fed by an object-pose estimator: two copies
+    /// of every trial, each seen through one constant estimator bias and a jitter per camera
+    /// frame, with the error model of the object-pose-stub (1-5 cm, 1-5 degrees, 3 mm and 0.5
+    /// degrees at 30 Hz). The sequence head trains on the same copies.
     #[arg(long, value_enum, default_value = "none")]
     pub noise: NoiseChoice,
     #[command(flatten)]
@@ -94,6 +99,8 @@ pub enum NoiseChoice {
     None,
     /// 2 cm, 5 degrees, two noisy copies per point.
     Default,
+    /// The object-pose estimator's error: a rigid bias per trial, jitter per camera frame.
+    Estimator,
 }
 
 impl NoiseChoice {
@@ -102,15 +109,32 @@ impl NoiseChoice {
         match self {
             NoiseChoice::None => "none",
             NoiseChoice::Default => "default",
+            NoiseChoice::Estimator => "estimator",
         }
     }
 
     /// The noise options, seeded with the training seed.
-    pub fn options(self, seed: u64) -> Option<NoiseOptions> {
+    pub fn options(self, seed: u64) -> Option<TrainingNoise> {
         match self {
             NoiseChoice::None => None,
-            NoiseChoice::Default => Some(NoiseOptions { seed, ..Default::default() }),
+            NoiseChoice::Default => Some(TrainingNoise::Gaussian(NoiseOptions { seed, ..Default::default() })),
+            NoiseChoice::Estimator => Some(TrainingNoise::Estimator(stub_error_model(seed))),
         }
+    }
+}
+
+/// The error model the object-pose-stub node draws from: its config's defaults are the one
+/// owner of the numbers.
+pub fn stub_error_model(seed: u64) -> EstimatorError {
+    let stub = mpf_object_pose_stub::Config::default();
+    EstimatorError {
+        bias_translation_m: stub.bias_translation_m,
+        bias_rotation_rad: stub.bias_rotation_deg.map(f64::to_radians),
+        jitter_translation_m: stub.jitter_translation_m,
+        jitter_rotation_rad: stub.jitter_rotation_deg.to_radians(),
+        camera_rate_hz: stub.rate_hz,
+        copies: 2,
+        seed,
     }
 }
 
@@ -138,7 +162,7 @@ fn train_object(
     args: &TrainArgs,
     dataset: &evaluation::dataset::Dataset,
     object: &ObjectToTrain,
-    noise: Option<&NoiseOptions>,
+    noise: Option<&TrainingNoise>,
     config: &TrainConfig,
     progress: &indicatif::ProgressBar,
 ) -> mpfnet::checkpoint::ObjectModel {
@@ -161,6 +185,11 @@ fn train_object(
         progress.set_message(format!("{name}: sequence head"));
         let tracks: Vec<&motion_field::ReachTrack> =
             dataset.tracks.iter().filter(|t| t.object_id == object.object_id).collect();
+        let augmented = noise.map(|n| n.augment_tracks(&tracks));
+        let tracks: Vec<&motion_field::ReachTrack> = match &augmented {
+            Some(augmented) => augmented.iter().collect(),
+            None => tracks,
+        };
         let sequence_config = grasp_model::sequence::training_config(config, &args.sequence_hidden);
         match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
             Some((head, report)) => {

@@ -32,6 +32,14 @@ pub struct Config {
     /// behind the frames' direct path; `mpf run` sets it for them. Live, frames are joined at
     /// once (wall-clock order is the capture order there).
     pub wait_for_estimates: bool,
+    /// With the `object` input wired: the object's pose is the mean of the estimates since it
+    /// came to rest (the newest and every older one of this trial back to the first that differs
+    /// from it by more than `rest_gate_m` or `rest_gate_deg`: there the object moved). An
+    /// estimator's per-image jitter then averages out (its bias cannot). Off, each frame takes
+    /// the newest estimate alone.
+    pub refine_static_object: bool,
+    pub rest_gate_m: f64,
+    pub rest_gate_deg: f64,
 }
 
 impl Default for Config {
@@ -42,13 +50,20 @@ impl Default for Config {
             object_id: 0,
             max_object_age_ms: 100.0,
             wait_for_estimates: false,
+            refine_static_object: true,
+            // Two estimates of a still object with the stub's 3 mm / 0.5 degree jitter per axis
+            // differ by up to about 1.3 cm / 2.5 degrees (3 sigma).
+            rest_gate_m: 0.02,
+            rest_gate_deg: 4.0,
         }
     }
 }
 
 impl CheckRanges for Config {
     fn check_ranges(&self) -> Result<(), ConfigIssue> {
-        check_range("max_object_age_ms", self.max_object_age_ms, 0.0, 60_000.0)
+        check_range("max_object_age_ms", self.max_object_age_ms, 0.0, 60_000.0)?;
+        check_range("rest_gate_m", self.rest_gate_m, 0.0, 1.0)?;
+        check_range("rest_gate_deg", self.rest_gate_deg, 0.0, 180.0)
     }
 }
 
@@ -99,6 +114,9 @@ struct EstimateJoin {
     arrived: VecDeque<ObjectPoseEstimate>,
     /// Released by an earlier frame, in release order.
     held: VecDeque<ObjectPoseEstimate>,
+    /// The last refined pose and what it was computed from (the newest estimate's capture time,
+    /// the object, the trial's start): frames between two estimates reuse it.
+    refined_cache: Option<((u64, u32, u64), ObjectPoseEstimate)>,
 }
 
 impl EstimateJoin {
@@ -123,6 +141,81 @@ impl EstimateJoin {
                 && e.object_id == object_id
                 && (not_before_ns..=capture_ns).contains(&e.trace.capture_ns)
         })
+    }
+}
+
+/// How far an estimate may be from the newest and still be of the same resting object.
+#[derive(Debug, Clone, Copy)]
+struct RestGate {
+    translation_m: f64,
+    rotation_rad: f64,
+}
+
+impl RestGate {
+    fn admits(&self, newest: &nalgebra::Isometry3<f64>, other: &nalgebra::Isometry3<f64>) -> bool {
+        (newest.translation.vector - other.translation.vector).norm() <= self.translation_m
+            && newest.rotation.angle_to(&other.rotation) <= self.rotation_rad
+    }
+}
+
+impl EstimateJoin {
+    /// The newest usable estimate (as [`EstimateJoin::newest`]) with its pose replaced by the
+    /// mean of the estimates of the object at rest: the newest and the older ones of this trial,
+    /// back to the first outside `gate`. Rotations are averaged as sign-aligned quaternions
+    /// (exact for the small spreads the gate admits). One estimate, or identical ones (mocap
+    /// passed through), keep their pose to the bit.
+    fn refined(
+        &mut self,
+        object_id: u32,
+        not_before_ns: u64,
+        capture_ns: u64,
+        gate: RestGate,
+    ) -> Option<ObjectPoseEstimate> {
+        let newest = *self.newest(object_id, not_before_ns, capture_ns)?;
+        let key = (newest.trace.capture_ns, object_id, not_before_ns);
+        if let Some((cached, refined)) = &self.refined_cache {
+            if *cached == key && refined.trace == newest.trace {
+                return Some(*refined);
+            }
+        }
+        let refined = self.mean_at_rest(newest, object_id, not_before_ns, gate);
+        self.refined_cache = Some((key, refined));
+        Some(refined)
+    }
+
+    fn mean_at_rest(
+        &self,
+        newest: ObjectPoseEstimate,
+        object_id: u32,
+        not_before_ns: u64,
+        gate: RestGate,
+    ) -> ObjectPoseEstimate {
+        let Ok(anchor) = newest.pose.to_isometry() else { return newest };
+        let q0 = anchor.rotation.into_inner();
+        let (mut t, mut q, mut n, mut all_equal) = (anchor.translation.vector, q0.coords, 1.0, true);
+        let older = self.held.iter().rev().filter(|e| {
+            e.flags.contains(SampleFlags::VALID)
+                && e.object_id == object_id
+                && (not_before_ns..newest.trace.capture_ns).contains(&e.trace.capture_ns)
+        });
+        for estimate in older {
+            let Ok(pose) = estimate.pose.to_isometry() else { break };
+            if !gate.admits(&anchor, &pose) {
+                break;
+            }
+            all_equal &= estimate.pose == newest.pose;
+            let qi = pose.rotation.into_inner().coords;
+            let aligned = if qi.dot(&q0.coords) < 0.0 { -qi } else { qi };
+            n += 1.0;
+            t += (pose.translation.vector - t) / n;
+            q += (aligned - q) / n;
+        }
+        if n == 1.0 || all_equal {
+            return newest;
+        }
+        let rotation = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(q));
+        let mean = nalgebra::Isometry3::from_parts(t.into(), rotation);
+        ObjectPoseEstimate { pose: Pose::from_isometry(&mean), ..newest }
     }
 }
 
@@ -240,10 +333,19 @@ impl FrameTransformer {
             self.stats.untracked += 1;
             return out;
         };
-        let object_pose = if let Some(join) = &self.estimates {
+        let object_pose = if let Some(join) = &mut self.estimates {
             // Only an estimate of this trial's object, taken during this trial: the estimate of
             // the previous object (or placement) is never joined with the new trial's frames.
-            let Some(estimate) = join.newest(object_id, trial_start_ns, capture_ns) else {
+            let estimate = if self.config.refine_static_object {
+                let gate = RestGate {
+                    translation_m: self.config.rest_gate_m,
+                    rotation_rad: self.config.rest_gate_deg.to_radians(),
+                };
+                join.refined(object_id, trial_start_ns, capture_ns, gate)
+            } else {
+                join.newest(object_id, trial_start_ns, capture_ns).copied()
+            };
+            let Some(estimate) = estimate else {
                 self.stats.no_estimate += 1;
                 out.flags = SampleFlags::STALE;
                 out.object_pose_age_ns = u64::MAX;
@@ -463,6 +565,67 @@ mod tests {
         frame.trace.capture_ns = 1_090_000_000; // 130 ms after the usable estimate
         let out = transformer.on_frame(&frame);
         assert_eq!(out.flags, SampleFlags::STALE, "too old: flagged, not silently wrong");
+    }
+
+    #[test]
+    fn a_resting_objects_estimates_are_averaged_and_a_moved_object_starts_afresh() {
+        // A 30 Hz estimator with per-image jitter (a deterministic pattern of +-3 mm and
+        // +-0.5 degrees) of an object at x = 0.5 m that jumps to x = 0.8 m at 2 s.
+        let truth = |capture_ns: u64| if capture_ns < 2_000 * MS { 0.5 } else { 0.8 };
+        let jittered = |i: u64| {
+            let capture_ns = i * 33 * MS;
+            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let rotation = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::z() * sign * 0.5f64.to_radians());
+            let pose = Isometry3::from_parts(Vector3::new(truth(capture_ns) + sign * 0.003, 0.0, 0.0).into(), rotation);
+            ObjectPoseEstimate { pose: Pose::from_isometry(&pose), ..estimate_of(0, capture_ns, capture_ns, 0.0) }
+        };
+        let run = |refine: bool| {
+            let mut transformer = FrameTransformer::new(Config { refine_static_object: refine, ..Config::default() });
+            transformer.use_estimates();
+            let mut errors = Vec::new();
+            for i in 0..120u64 {
+                transformer.on_estimate(&jittered(i));
+                let capture_ns = i * 33 * MS + 1;
+                let out = transformer.on_frame(&frame_at(capture_ns));
+                assert_eq!(out.flags, SampleFlags::VALID);
+                // The hand is at the world origin: in the object frame it is at -x.
+                let object = out.pose.to_isometry().unwrap().inverse();
+                let off = (object.translation.x - truth(capture_ns)).abs();
+                errors.push((capture_ns, off, object.rotation.angle()));
+            }
+            errors
+        };
+        let (raw, refined) = (run(false), run(true));
+        let at_rest = |errors: &[(u64, f64, f64)], from_ms: u64, to_ms: u64| {
+            errors
+                .iter()
+                .filter(|(t, _, _)| (from_ms * MS..to_ms * MS).contains(t))
+                .fold((0.0f64, 0.0f64), |(m, r), e| (m.max(e.1), r.max(e.2)))
+        };
+        let (raw_m, raw_rad) = at_rest(&raw, 1_000, 2_000);
+        let (refined_m, refined_rad) = at_rest(&refined, 1_000, 2_000);
+        assert!((raw_m - 0.003).abs() < 1e-9, "each raw estimate is 3 mm off: {raw_m}");
+        assert!(refined_m < 0.0002 && refined_rad < 0.0005, "averaged at rest: {refined_m} m, {refined_rad} rad");
+        assert!(raw_rad > 0.008);
+        // The jump: the first estimate at the new place is used alone, not averaged with the old.
+        let first_after = refined.iter().find(|(t, _, _)| *t >= 2_000 * MS).unwrap();
+        assert!(first_after.1 <= 0.003 + 1e-9, "the moved object is not dragged back: {} m", first_after.1);
+        let (late_m, _) = at_rest(&refined, 3_000, 4_000);
+        assert!(late_m < 0.0002, "and averaged again at its new rest: {late_m}");
+    }
+
+    #[test]
+    fn identical_estimates_keep_their_pose_to_the_bit() {
+        let mut transformer = FrameTransformer::new(Config::default());
+        transformer.use_estimates();
+        let pose = Pose::from_isometry(&Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.3, -0.2, 0.7)));
+        for i in 0..10 {
+            transformer.on_estimate(&ObjectPoseEstimate { pose, ..estimate_of(0, i * 4 * MS, i * 4 * MS, 0.0) });
+        }
+        let mut plain = FrameTransformer::new(Config { refine_static_object: false, ..Config::default() });
+        plain.use_estimates();
+        plain.on_estimate(&ObjectPoseEstimate { pose, ..estimate_of(0, 36 * MS, 36 * MS, 0.0) });
+        assert_eq!(transformer.on_frame(&frame_at(40 * MS)).pose, plain.on_frame(&frame_at(40 * MS)).pose);
     }
 
     fn estimate_of(object_id: u32, capture_ns: u64, available_ns: u64, x: f64) -> ObjectPoseEstimate {
