@@ -81,7 +81,7 @@ impl MocapFrame {
 
 /// An object's pose as an estimator (camera, mocap) reports it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("mpf.ObjectPoseEstimate.v2")]
+#[type_name("mpf.ObjectPoseEstimate.v3")]
 #[repr(C)]
 pub struct ObjectPoseEstimate {
     /// `capture_ns` is when the camera took the image the estimate comes from.
@@ -96,11 +96,16 @@ pub struct ObjectPoseEstimate {
     pub available_ns: u64,
     /// The object's pose in the world frame.
     pub pose: Pose,
+    /// The estimator's own uncertainty of this pose, as one standard deviation: of the position
+    /// (m) and of the rotation (rad). Real estimators report a score or a covariance; 0 means
+    /// mocap-grade (no uncertainty reported).
+    pub translation_sigma_m: f32,
+    pub rotation_sigma_rad: f32,
 }
 
 /// The hand's pose expressed in the object's frame: `inv(T_world_obj) * T_world_hand`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("mpf.HandInObject.v1")]
+#[type_name("mpf.HandInObject.v2")]
 #[repr(C)]
 pub struct HandInObject {
     pub trace: TraceHeader,
@@ -111,6 +116,22 @@ pub struct HandInObject {
     pub object_pose_age_ns: u64,
     /// `T_obj_hand`.
     pub pose: Pose,
+    /// The uncertainty of the object pose the hand is expressed in (the estimate's own, as
+    /// [`ObjectPoseEstimate`] reports it; 0 for a mocap-tracked object).
+    pub object_translation_sigma_m: f32,
+    pub object_rotation_sigma_rad: f32,
+}
+
+impl HandInObject {
+    /// One standard deviation (m) of the hand's position in the object frame that the object
+    /// pose's uncertainty causes: the position's own, plus the rotation's lever over the hand's
+    /// distance from the object's origin. 0 for a mocap-tracked object.
+    pub fn position_uncertainty_m(&self) -> f64 {
+        let [x, y, z] = self.pose.translation;
+        let distance = (x * x + y * y + z * z).sqrt();
+        let sigma = f64::from(self.object_translation_sigma_m) + distance * f64::from(self.object_rotation_sigma_rad);
+        if sigma.is_finite() { sigma.max(0.0) } else { f64::INFINITY }
+    }
 }
 
 /// One candidate grasp: a pre-shape, a cluster manifold and its mean wrist pose.
@@ -240,11 +261,13 @@ mod tests {
         assert_eq!(offset_of!(MocapFrame, n_bodies), 288);
         assert_eq!(offset_of!(MocapFrame, bodies), 296);
 
-        assert_eq!(size_of::<ObjectPoseEstimate>(), 280 + 16 + 56);
+        assert_eq!(size_of::<ObjectPoseEstimate>(), 280 + 16 + 56 + 8);
+        assert_eq!(offset_of!(ObjectPoseEstimate, translation_sigma_m), 352);
         assert_eq!(offset_of!(ObjectPoseEstimate, available_ns), 288);
         assert_eq!(offset_of!(ObjectPoseEstimate, pose), 296);
 
-        assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56);
+        assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56 + 8);
+        assert_eq!(offset_of!(HandInObject, object_translation_sigma_m), 352);
         assert_eq!(offset_of!(HandInObject, object_pose_age_ns), 288);
         assert_eq!(offset_of!(HandInObject, pose), 296);
 
@@ -284,8 +307,8 @@ mod tests {
         // SAFETY: type_name only reads a constant string.
         unsafe {
             assert_eq!(<MocapFrame as ZeroCopySend>::type_name(), "mpf.MocapFrame.v1");
-            assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v2");
-            assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v1");
+            assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v3");
+            assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v2");
             assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v2");
             assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");
             assert_eq!(<TrialAnnotation as ZeroCopySend>::type_name(), "mpf.TrialAnnotation.v1");

@@ -103,6 +103,7 @@ fn the_online_path_answers_exactly_as_the_offline_one(
                 translation: point.pose.translation,
                 rotation_xyzw: point.pose.rotation_xyzw.map(|v| sign * v),
             },
+            ..Default::default()
         };
         let prediction = online.predict(&hand);
         assert_eq!(prediction.flags & bus_types::SampleFlags::VALID, bus_types::SampleFlags::VALID);

@@ -71,8 +71,9 @@ pub struct ReachPredictor {
     onset: OnsetDetector,
     filter: Option<PosteriorFilter>,
     commit: CommitRule,
-    /// Recent (capture time, posterior) pairs, for replay at a late-recognised onset.
-    recent: VecDeque<(u64, Vec<f32>)>,
+    /// Recent (capture time, posterior, object-pose uncertainty at the hand) of usable frames,
+    /// for replay at a late-recognised onset.
+    recent: VecDeque<(u64, Vec<f32>, f64)>,
     last: Option<ReachOutput>,
     /// When on, every fusion step's (capture time, dt, pre-shape posterior), for an evaluation
     /// that replays other commit thresholds over the same posteriors; drained by `take_steps`.
@@ -121,7 +122,8 @@ impl ReachPredictor {
     /// One hand sample of `model`'s object, captured at `t_ns`: its position in the object
     /// frame (None if not usable) and the network's answer for it (None if the sample was not
     /// usable or the output not finite). Returns the fused state while a reach is under way or
-    /// at contact; None at rest, between reaches, or after a reach that timed out.
+    /// at contact; None at rest, between reaches, or after a reach that timed out. The object
+    /// pose is taken as certain (mocap-tracked); see [`observe_uncertain`](Self::observe_uncertain).
     pub fn observe(
         &mut self,
         model: &ObjectModel,
@@ -129,18 +131,32 @@ impl ReachPredictor {
         position: Option<[f64; 3]>,
         frame: Option<&FrameOutput>,
     ) -> Option<ReachOutput> {
+        self.observe_uncertain(model, t_ns, position, frame, 0.0)
+    }
+
+    /// As [`observe`](Self::observe), the object pose uncertain by `object_sigma_m` at the hand
+    /// (`HandInObject::position_uncertainty_m`): the frame's evidence counts for less
+    /// (`FusionConfig::uncertainty_scale_m`), so an uncertain object frame delays the commit.
+    pub fn observe_uncertain(
+        &mut self,
+        model: &ObjectModel,
+        t_ns: u64,
+        position: Option<[f64; 3]>,
+        frame: Option<&FrameOutput>,
+        object_sigma_m: f64,
+    ) -> Option<ReachOutput> {
         if self.object_id != Some(model.object_id) {
             self.reset();
             self.object_id = Some(model.object_id);
         }
         let frame = frame.filter(|f| f.is_finite() && f.probabilities.len() == model.classes());
         // The interval since the previous usable frame: what this frame's evidence is worth.
-        let frame_dt_s = self.recent.back().map(|(t, _)| t_ns.saturating_sub(*t) as f64 * 1e-9);
+        let frame_dt_s = self.recent.back().map(|(t, _, _)| t_ns.saturating_sub(*t) as f64 * 1e-9);
         if let Some(f) = frame {
-            self.recent.push_back((t_ns, f.probabilities.clone()));
+            self.recent.push_back((t_ns, f.probabilities.clone(), object_sigma_m));
         }
         let horizon = (self.config.replay_s * 1e9) as u64;
-        while self.recent.front().is_some_and(|(t, _)| t_ns.saturating_sub(*t) > horizon) {
+        while self.recent.front().is_some_and(|(t, _, _)| t_ns.saturating_sub(*t) > horizon) {
             self.recent.pop_front();
         }
         match self.onset.update(t_ns, position) {
@@ -149,17 +165,17 @@ impl ReachPredictor {
                 self.commit.reset();
                 // Replay what was seen since the start, then carry on live.
                 // Each frame's evidence is worth the interval since the frame before it.
-                let replay: Vec<(u64, u64, Vec<f32>)> = self
+                let replay: Vec<(u64, u64, Vec<f32>, f64)> = self
                     .recent
                     .iter()
                     .zip(self.recent.iter().skip(1))
-                    .filter(|(_, (t, _))| *t >= start_ns)
-                    .map(|((before, _), (t, p))| (*t, t - before, p.clone()))
+                    .filter(|(_, (t, _, _))| *t >= start_ns)
+                    .map(|((before, _, _), (t, p, sigma))| (*t, t - before, p.clone(), *sigma))
                     .collect();
                 self.filter = None;
                 self.last = None;
-                for (t, dt_ns, p) in &replay {
-                    self.fuse(&mut filter, model, *t, *dt_ns as f64 * 1e-9, p, start_ns);
+                for (t, dt_ns, p, sigma) in &replay {
+                    self.fuse(&mut filter, model, *t, (*dt_ns as f64 * 1e-9, *sigma), p, start_ns);
                 }
                 self.filter = Some(filter);
                 return self.last.clone();
@@ -184,7 +200,7 @@ impl ReachPredictor {
         match self.onset.phase() {
             Phase::Reaching { start_ns } => {
                 if let (Some(mut filter), Some(f), Some(dt)) = (self.filter.take(), frame, frame_dt_s) {
-                    self.fuse(&mut filter, model, t_ns, dt, &f.probabilities, start_ns);
+                    self.fuse(&mut filter, model, t_ns, (dt, object_sigma_m), &f.probabilities, start_ns);
                     self.filter = Some(filter);
                 }
                 self.last.clone()
@@ -203,11 +219,12 @@ impl ReachPredictor {
         filter: &mut PosteriorFilter,
         model: &ObjectModel,
         t_ns: u64,
-        dt: f64,
+        (dt, object_sigma_m): (f64, f64),
         probabilities: &[f32],
         start_ns: u64,
     ) {
-        if filter.update(probabilities, dt).is_err() {
+        let reliability = filter.reliability(object_sigma_m);
+        if filter.update_weighted(probabilities, dt, reliability).is_err() {
             return;
         }
         let posterior = filter.posterior();

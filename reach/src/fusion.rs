@@ -18,11 +18,17 @@ pub struct FusionConfig {
     pub evidence_s: f64,
     /// Floor on a per-frame probability, so one confident wrong frame cannot zero a class.
     pub probability_floor: f64,
+    /// The object-pose uncertainty (m, one sigma at the hand: see
+    /// `HandInObject::position_uncertainty_m`) at which a frame's evidence counts half. A frame
+    /// seen through an uncertain object frame is an unreliable look: its evidence is scaled by
+    /// `1 / (1 + (sigma / uncertainty_scale_m)^2)`, so the posterior firms up, and the commit
+    /// comes, later. 0 ignores the uncertainty.
+    pub uncertainty_scale_m: f64,
 }
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4 }
+        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4, uncertainty_scale_m: 0.03 }
     }
 }
 
@@ -62,6 +68,23 @@ impl PosteriorFilter {
     /// worth `1/240 / evidence_s` of an independent look, whenever it comes). Non-finite or
     /// mis-sized input is refused and leaves the state as it was.
     pub fn update(&mut self, probabilities: &[f32], dt_s: f64) -> Result<(), FusionError> {
+        self.update_weighted(probabilities, dt_s, 1.0)
+    }
+
+    /// How much a frame seen with object-pose uncertainty `sigma_m` (at the hand) counts: 1 for
+    /// a certain (mocap-tracked) object, falling towards 0 as the uncertainty grows.
+    pub fn reliability(&self, sigma_m: f64) -> f64 {
+        let scale = self.config.uncertainty_scale_m;
+        if scale <= 0.0 || sigma_m <= 0.0 {
+            return 1.0;
+        }
+        let ratio = sigma_m / scale;
+        if ratio.is_finite() { 1.0 / (1.0 + ratio * ratio) } else { 0.0 }
+    }
+
+    /// As [`update`](Self::update), the frame's evidence scaled by `reliability` (in [0, 1]; see
+    /// [`reliability`](Self::reliability)).
+    pub fn update_weighted(&mut self, probabilities: &[f32], dt_s: f64, reliability: f64) -> Result<(), FusionError> {
         let n = self.log_posterior.len();
         if probabilities.len() != n {
             return Err(FusionError::Classes { expected: n, got: probabilities.len() });
@@ -72,7 +95,10 @@ impl PosteriorFilter {
         if let Some(i) = probabilities.iter().position(|p| !p.is_finite() || *p < 0.0) {
             return Err(FusionError::Probability { class: i, value: probabilities[i] });
         }
-        let weight = (dt_s / self.config.evidence_s).min(1.0);
+        if !(0.0..=1.0).contains(&reliability) {
+            return Err(FusionError::Reliability(reliability));
+        }
+        let weight = (dt_s / self.config.evidence_s).min(1.0) * reliability;
         let stay = if self.observations == 0 { 1.0 } else { (-dt_s / self.config.switch_s).exp() };
         let switch = (1.0 - stay) / n as f64;
         let floor = self.config.probability_floor;
@@ -139,6 +165,8 @@ pub enum FusionError {
     Interval(f64),
     #[error("class {class} has probability {value}")]
     Probability { class: usize, value: f32 },
+    #[error("a frame's reliability is {0}, not in [0, 1]")]
+    Reliability(f64),
 }
 
 #[cfg(test)]

@@ -203,6 +203,8 @@ mod tests {
             flags: SampleFlags::VALID,
             object_pose_age_ns: 7,
             pose: Pose { translation: [0.1 * sequence as f64, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            object_translation_sigma_m: 0.02,
+            object_rotation_sigma_rad: 0.05,
         }
     }
 

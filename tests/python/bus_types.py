@@ -72,11 +72,13 @@ class ObjectPoseEstimate(ctypes.Structure):
         ("flags", ctypes.c_uint32),
         ("available_ns", ctypes.c_uint64),
         ("pose", Pose),
+        ("translation_sigma_m", ctypes.c_float),
+        ("rotation_sigma_rad", ctypes.c_float),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "mpf.ObjectPoseEstimate.v2"
+        return "mpf.ObjectPoseEstimate.v3"
 
 
 class HandInObject(ctypes.Structure):
@@ -86,11 +88,13 @@ class HandInObject(ctypes.Structure):
         ("flags", ctypes.c_uint32),
         ("object_pose_age_ns", ctypes.c_uint64),
         ("pose", Pose),
+        ("object_translation_sigma_m", ctypes.c_float),
+        ("object_rotation_sigma_rad", ctypes.c_float),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "mpf.HandInObject.v1"
+        return "mpf.HandInObject.v2"
 
 
 class GraspCandidate(ctypes.Structure):

@@ -67,6 +67,8 @@ impl JsonRecord for ObjectPoseEstimate {
         list.field("flags", |e| &mut e.flags);
         list.field("available_ns", |e| &mut e.available_ns);
         list.field("pose", |e| &mut e.pose);
+        list.field("translation_sigma_m", |e| &mut e.translation_sigma_m);
+        list.field("rotation_sigma_rad", |e| &mut e.rotation_sigma_rad);
     }
 }
 
@@ -77,6 +79,8 @@ impl JsonRecord for HandInObject {
         list.field("flags", |h| &mut h.flags);
         list.field("object_pose_age_ns", |h| &mut h.object_pose_age_ns);
         list.field("pose", |h| &mut h.pose);
+        list.field("object_translation_sigma_m", |h| &mut h.object_translation_sigma_m);
+        list.field("object_rotation_sigma_rad", |h| &mut h.object_rotation_sigma_rad);
     }
 }
 

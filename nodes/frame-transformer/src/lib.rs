@@ -352,6 +352,8 @@ impl FrameTransformer {
                 return out;
             };
             out.object_pose_age_ns = capture_ns - estimate.trace.capture_ns;
+            out.object_translation_sigma_m = estimate.translation_sigma_m;
+            out.object_rotation_sigma_rad = estimate.rotation_sigma_rad;
             estimate.pose
         } else {
             match by_name(&self.config.object_body).filter(|o| o.is_valid()) {
@@ -457,6 +459,7 @@ mod tests {
                     flags: SampleFlags::VALID,
                     available_ns: released_by.trace.capture_ns,
                     pose: f.bodies[1].pose,
+                    ..Default::default()
                 })
             })
             .collect();
@@ -555,6 +558,7 @@ mod tests {
             flags: SampleFlags::VALID,
             available_ns: capture_ns,
             pose: Pose { translation: [0.5, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            ..Default::default()
         };
         transformer.on_estimate(&estimate(960_000_000));
         transformer.on_estimate(&estimate(1_100_000_000)); // newer than the hand sample: not used
@@ -635,6 +639,7 @@ mod tests {
             flags: SampleFlags::VALID,
             available_ns,
             pose: Pose { translation: [x, 0.0, 0.0], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            ..Default::default()
         }
     }
 

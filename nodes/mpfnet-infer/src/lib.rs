@@ -49,6 +49,7 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.fusion.switch_s", f.switch_s, 1e-3, 3600.0)?;
         check_range("reach.fusion.evidence_s", f.evidence_s, 1e-4, 60.0)?;
         check_range("reach.fusion.probability_floor", f.probability_floor, 1e-12, 0.5)?;
+        check_range("reach.fusion.uncertainty_scale_m", f.uncertainty_scale_m, 0.0, 10.0)?;
         check_range("reach.commit.confidence", c.confidence, 0.0, 1.0)?;
         check_range("reach.commit.margin", c.margin, 0.0, 1.0)?;
         check_range("reach.commit.hold_s", c.hold_s, 0.0, 60.0)?;
@@ -192,10 +193,11 @@ impl GraspPredictor {
             let Some((object, frame)) = &frames[s] else { continue };
             let object = &self.model.objects[*object];
             let (t_ns, at) = (hand.trace.capture_ns, Some(hand.pose.translation));
+            let sigma = hand.position_uncertainty_m();
             let sequence = sequences[s].take();
             let fused = match object.sequence {
-                Some(_) => self.reach.observe(object, t_ns, at, sequence.as_ref().map(|s| &s.frame)),
-                None => self.reach.observe(object, t_ns, at, Some(frame)),
+                Some(_) => self.reach.observe_uncertain(object, t_ns, at, sequence.as_ref().map(|s| &s.frame), sigma),
+                None => self.reach.observe_uncertain(object, t_ns, at, Some(frame), sigma),
             };
             if let Some(fused) = fused {
                 out[s].reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
@@ -423,6 +425,7 @@ mod tests {
             flags,
             object_pose_age_ns: 0,
             pose: Pose { translation: [0.1, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
+            ..Default::default()
         }
     }
 

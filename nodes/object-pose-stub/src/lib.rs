@@ -40,6 +40,12 @@ pub struct Config {
     pub jitter_rotation_deg: f64,
     /// Share of camera frames with no estimate.
     pub dropout_probability: f64,
+    /// How well the estimator knows its own error. Each estimate reports an uncertainty (one
+    /// sigma of position and of rotation): the trial's bias size times a factor drawn per trial,
+    /// log-normal with this sigma, plus the jitter's sigma. 0 reports the bias exactly; large
+    /// values make the report carry little of the truth (a real estimator's score correlates
+    /// with its error, not perfectly).
+    pub uncertainty_spread: f64,
     pub seed: u64,
     /// Catalogue index of the object the estimator looks at, until a trial annotation
     /// (optional `trials` input) names the object of the current trial. A live rig without
@@ -60,6 +66,7 @@ impl Default for Config {
             jitter_translation_m: 0.003,
             jitter_rotation_deg: 0.5,
             dropout_probability: 0.03,
+            uncertainty_spread: 0.5,
             seed: 1,
             object_id: 0,
         }
@@ -81,7 +88,8 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("bias_rotation_deg.1", self.bias_rotation_deg[1], self.bias_rotation_deg[0], 180.0)?;
         check_range("jitter_translation_m", self.jitter_translation_m, 0.0, 1.0)?;
         check_range("jitter_rotation_deg", self.jitter_rotation_deg, 0.0, 180.0)?;
-        check_range("dropout_probability", self.dropout_probability, 0.0, 1.0)
+        check_range("dropout_probability", self.dropout_probability, 0.0, 1.0)?;
+        check_range("uncertainty_spread", self.uncertainty_spread, 0.0, 10.0)
     }
 }
 
@@ -107,6 +115,9 @@ pub struct PoseEstimatorStub {
     config: Config,
     rng: Rng,
     bias: Isometry3<f64>,
+    /// What the estimator reports of its own error this trial: sigmas of position (m) and
+    /// rotation (rad).
+    reported_sigma: (f32, f32),
     /// The trials announced; a camera frame belongs to the one its capture time falls in.
     timeline: TrialTimeline,
     /// The trial whose bias is drawn (a new trial draws a new one).
@@ -116,6 +127,8 @@ pub struct PoseEstimatorStub {
     /// samples are numbered by camera frame and a consumer can count lost estimates.
     camera_frames: u64,
     pending: VecDeque<(u64, ObjectPoseEstimate)>,
+    /// Biases drawn so far (each one's reported uncertainty has its own random stream).
+    biases_drawn: u64,
 }
 
 impl PoseEstimatorStub {
@@ -124,11 +137,13 @@ impl PoseEstimatorStub {
             rng: Rng::derive(config.seed, "object-pose-stub", 0),
             config,
             bias: Isometry3::identity(),
+            reported_sigma: (0.0, 0.0),
             timeline: TrialTimeline::default(),
             bias_trial: None,
             next_camera_ns: None,
             camera_frames: 0,
             pending: VecDeque::new(),
+            biases_drawn: 0,
         };
         stub.draw_bias();
         stub
@@ -140,6 +155,14 @@ impl PoseEstimatorStub {
         let translation = self.rng.unit_vector() * self.rng.uniform(t0, t1);
         let rotation = UnitQuaternion::from_scaled_axis(self.rng.unit_vector() * self.rng.uniform(r0, r1).to_radians());
         self.bias = Isometry3::from_parts(translation.into(), rotation);
+        // Its own random stream (per bias drawn), so the estimates are what they were before
+        // the stub reported an uncertainty.
+        let mut score = Rng::derive(self.config.seed, "object-pose-stub-uncertainty", self.biases_drawn);
+        self.biases_drawn += 1;
+        let factor = (self.config.uncertainty_spread * score.normal()).exp();
+        let translation_sigma = translation.norm() * factor + self.config.jitter_translation_m;
+        let rotation_sigma = rotation.angle() * factor + self.config.jitter_rotation_deg.to_radians();
+        self.reported_sigma = (translation_sigma as f32, rotation_sigma as f32);
     }
 
     /// Continues the camera-frame numbering of an earlier start of this node (a restart), so a
@@ -194,6 +217,8 @@ impl PoseEstimatorStub {
                 flags: SampleFlags::empty(),
                 available_ns: 0,
                 pose: Pose::IDENTITY,
+                translation_sigma_m: 0.0,
+                rotation_sigma_rad: 0.0,
             };
             self.camera_frames += 1;
             let measured = body.filter(|b| b.is_valid()).and_then(|b| b.pose.to_isometry().ok());
@@ -211,6 +236,9 @@ impl PoseEstimatorStub {
                 };
                 estimate.pose = Pose::from_isometry(&estimated);
                 estimate.flags = SampleFlags::VALID;
+                if !passthrough {
+                    (estimate.translation_sigma_m, estimate.rotation_sigma_rad) = self.reported_sigma;
+                }
             }
             let latency_ns = if passthrough { 0 } else { (self.config.latency_ms * 1e6) as u64 };
             self.pending.push_back((now + latency_ns, estimate));
@@ -267,6 +295,24 @@ mod tests {
             .collect();
         let error = ((mean[0] - 0.5).powi(2) + (mean[1] - 0.2).powi(2) + mean[2].powi(2)).sqrt();
         assert!((0.009..=0.051).contains(&error), "bias {error}");
+    }
+
+    #[test]
+    fn each_estimate_reports_its_uncertainty_and_passthrough_reports_none() {
+        let exact = Config { uncertainty_spread: 0.0, latency_ms: 0.0, dropout_probability: 0.0, ..Config::default() };
+        let mut stub = PoseEstimatorStub::new(exact.clone());
+        let e = stub.on_frame(&frame(0, 0))[0];
+        let bias = *stub.bias();
+        assert!((f64::from(e.translation_sigma_m) - (bias.translation.vector.norm() + 0.003)).abs() < 1e-6);
+        assert!((f64::from(e.rotation_sigma_rad) - (bias.rotation.angle() + 0.5f64.to_radians())).abs() < 1e-6);
+        // Reporting costs the estimates nothing: the same poses as without the report.
+        let mut spread = PoseEstimatorStub::new(Config { uncertainty_spread: 2.0, ..exact });
+        let f = spread.on_frame(&frame(0, 0))[0];
+        assert_eq!(f.pose, e.pose);
+        assert_ne!(f.translation_sigma_m, e.translation_sigma_m);
+        let mut passthrough = PoseEstimatorStub::new(Config { mode: StubMode::Passthrough, ..Config::default() });
+        let p = passthrough.on_frame(&frame(0, 0))[0];
+        assert_eq!((p.translation_sigma_m, p.rotation_sigma_rad), (0.0, 0.0), "mocap-grade");
     }
 
     #[test]

@@ -36,6 +36,7 @@ pub fn reaches(model: &ModelFile, reaches: usize) -> Vec<HandInObject> {
                 flags: SampleFlags::VALID,
                 object_pose_age_ns: 0,
                 pose: Pose { translation: translation.into(), rotation_xyzw: [q.x, q.y, q.z, q.w] },
+                ..Default::default()
             };
             match seq % 400 {
                 97 => sample.flags = SampleFlags::empty(),
