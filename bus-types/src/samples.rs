@@ -130,7 +130,11 @@ impl HandInObject {
         let [x, y, z] = self.pose.translation;
         let distance = (x * x + y * y + z * z).sqrt();
         let sigma = f64::from(self.object_translation_sigma_m) + distance * f64::from(self.object_rotation_sigma_rad);
-        if sigma.is_finite() { sigma.max(0.0) } else { f64::INFINITY }
+        if sigma.is_finite() {
+            sigma.max(0.0)
+        } else {
+            f64::INFINITY
+        }
     }
 }
 

@@ -131,7 +131,14 @@ impl Model {
 fn hand_sample(sequence: u64, capture_ns: u64, row: &[f64; 7], object_id: u32) -> HandInObject {
     let pose = Pose { translation: [row[0], row[1], row[2]], rotation_xyzw: [row[3], row[4], row[5], row[6]] };
     let flags = if pose.validate().is_ok() { SampleFlags::VALID } else { SampleFlags::REJECTED_INPUT };
-    HandInObject { trace: TraceHeader::new(sequence, capture_ns), object_id, flags, object_pose_age_ns: 0, pose, ..Default::default() }
+    HandInObject {
+        trace: TraceHeader::new(sequence, capture_ns),
+        object_id,
+        flags,
+        object_pose_age_ns: 0,
+        pose,
+        ..Default::default()
+    }
 }
 
 fn pose_values(pose: &Pose) -> [f64; 7] {

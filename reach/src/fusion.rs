@@ -28,7 +28,7 @@ pub struct FusionConfig {
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4, uncertainty_scale_m: 0.03 }
+        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4, uncertainty_scale_m: 0.15 }
     }
 }
 
@@ -79,7 +79,11 @@ impl PosteriorFilter {
             return 1.0;
         }
         let ratio = sigma_m / scale;
-        if ratio.is_finite() { 1.0 / (1.0 + ratio * ratio) } else { 0.0 }
+        if ratio.is_finite() {
+            1.0 / (1.0 + ratio * ratio)
+        } else {
+            0.0
+        }
     }
 
     /// As [`update`](Self::update), the frame's evidence scaled by `reliability` (in [0, 1]; see
@@ -224,5 +228,36 @@ mod tests {
         assert_eq!(filter, before);
         let m = marginal(&[0.1, 0.2, 0.7], &[1, 0, 1], 2);
         assert!((m[0] - 0.2).abs() < 1e-12 && (m[1] - 0.8).abs() < 1e-12, "{m:?}");
+    }
+
+    #[test]
+    fn an_unreliable_frame_counts_less_and_a_certain_one_as_before() {
+        let filter = PosteriorFilter::new(2, FusionConfig::default());
+        let scale = FusionConfig::default().uncertainty_scale_m;
+        assert_eq!(filter.reliability(0.0), 1.0, "a mocap-tracked object");
+        assert!((filter.reliability(scale) - 0.5).abs() < 1e-12);
+        assert_eq!(filter.reliability(f64::INFINITY), 0.0);
+        let off = PosteriorFilter::new(2, FusionConfig { uncertainty_scale_m: 0.0, ..FusionConfig::default() });
+        assert_eq!(off.reliability(0.3), 1.0, "0 ignores the uncertainty");
+        let run = |reliability: f64| {
+            let mut filter = PosteriorFilter::new(2, FusionConfig::default());
+            for _ in 0..48 {
+                filter.update_weighted(&[0.8, 0.2], 1.0 / 240.0, reliability).unwrap();
+            }
+            filter
+        };
+        let mut plain = PosteriorFilter::new(2, FusionConfig::default());
+        for _ in 0..48 {
+            plain.update(&[0.8, 0.2], 1.0 / 240.0).unwrap();
+        }
+        assert_eq!(run(1.0), plain, "full reliability is the plain update, to the bit");
+        let (certain, half, none) = (run(1.0).best().1, run(0.5).best().1, run(0.0).best().1);
+        assert!(certain > half && half > none, "{certain} {half} {none}");
+        assert!((none - 0.5).abs() < 1e-12, "no evidence leaves the prior");
+        let mut filter = run(1.0);
+        let before = filter.clone();
+        assert_eq!(filter.update_weighted(&[0.5, 0.5], 0.01, 1.5), Err(FusionError::Reliability(1.5)));
+        assert!(filter.update_weighted(&[0.5, 0.5], 0.01, f64::NAN).is_err());
+        assert_eq!(filter, before);
     }
 }

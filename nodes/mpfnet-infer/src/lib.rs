@@ -231,7 +231,14 @@ impl GraspPredictor {
         for (s, hand) in hands.iter().enumerate() {
             let usable = hand.flags.contains(SampleFlags::VALID)
                 && !hand.flags.intersects(SampleFlags::STALE | SampleFlags::REJECTED_INPUT);
-            let encoded = match (usable, encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input)) {
+            // An uncertainty that is not a size (NaN, negative: a foreign writer's) is bad input
+            // like a NaN pose, not a certain object.
+            let sigmas = [hand.object_translation_sigma_m, hand.object_rotation_sigma_rad];
+            let encoded = match sigmas.iter().all(|s| s.is_finite() && *s >= 0.0) {
+                true => encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input).map_err(|_| ()),
+                false => Err(()),
+            };
+            let encoded = match (usable, encoded) {
                 (true, Ok(encoded)) => encoded,
                 (_, encoded) => {
                     if encoded.is_err() {
