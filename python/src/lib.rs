@@ -356,6 +356,7 @@ fn synth_session<'py>(
         grasps_per_pair,
         max_trials: trials,
         rate_hz,
+        ..Default::default()
     };
     let catalogue = object_catalogue::Catalogue::ycb();
     let session = synthetic_rig::Session::new(&catalogue, options).map_err(|e| PyValueError::new_err(e.to_string()))?;

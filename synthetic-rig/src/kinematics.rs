@@ -11,6 +11,7 @@
 
 use crate::protocol::Subject;
 use crate::random::Rng;
+use crate::speed_profile::HumanProfile;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
@@ -71,6 +72,8 @@ pub struct TrialMotion {
     wobble_frequency: f64,
     wobble_phase: f64,
     return_lift: f64,
+    /// A human speed profile in place of the via-point profile (the `human` family).
+    human: Option<HumanProfile>,
 }
 
 const PATH_SAMPLES: usize = 400;
@@ -136,7 +139,19 @@ impl TrialMotion {
             wobble_frequency: rng.uniform(0.8, 1.6),
             wobble_phase: rng.uniform(0.0, 2.0 * PI),
             return_lift: rng.uniform(0.03, 0.06),
+            human: None,
         }
+    }
+
+    /// The same motion, its progress along the path timed by a human speed profile.
+    pub fn with_human_profile(mut self, profile: HumanProfile) -> Self {
+        self.human = Some(profile);
+        self
+    }
+
+    /// The human speed profile, if the reach follows one.
+    pub fn human_profile(&self) -> Option<&HumanProfile> {
+        self.human.as_ref()
     }
 
     /// Length of the reach path (m): the `D` of the published statistics.
@@ -156,6 +171,9 @@ impl TrialMotion {
 
     /// Progress along the path (fraction of its length) at reach-time fraction `tau`.
     fn progress(&self, tau: f64) -> f64 {
+        if let Some(human) = &self.human {
+            return human.progress(tau);
+        }
         let (tv, fv) = (self.via_time, self.via_fraction);
         // Speed at the via-point: that of the decelerating half of a minimum-jerk movement
         // over the remaining distance (1.875 times its mean), so the approach slows smoothly.

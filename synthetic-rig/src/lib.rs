@@ -9,6 +9,8 @@
 //! - [`protocol`]: subjects, placements, the trial plan.
 //! - [`kinematics`]: rest, reach (minimum-jerk transport through a pre-grasp via-point,
 //!   rotation leading translation, wobble), contact hold, return.
+//! - [`speed_profile`]: the kinematic families: the original minimum-jerk profile, and human
+//!   profiles (asymmetric by the grasp's precision, corrective sub-movements, hesitations).
 //! - [`session`]: the measurement model (noise, dropouts) and the frames of each trial.
 
 pub mod grasps;
@@ -16,6 +18,8 @@ pub mod kinematics;
 pub mod protocol;
 pub mod random;
 pub mod session;
+pub mod speed_profile;
 
 pub use protocol::{SessionError, SessionOptions, TrialPlan};
 pub use session::{Session, TrialRecording};
+pub use speed_profile::KinematicFamily;

@@ -93,11 +93,21 @@ pub struct SessionOptions {
     pub max_trials: Option<usize>,
     /// Frame rate (120, 240 or 360 Hz).
     pub rate_hz: f64,
+    /// The reaches' speed profiles.
+    pub kinematics: crate::KinematicFamily,
 }
 
 impl Default for SessionOptions {
     fn default() -> Self {
-        Self { seed: 1, subjects: 8, objects: Vec::new(), grasps_per_pair: 100, max_trials: None, rate_hz: 240.0 }
+        Self {
+            seed: 1,
+            subjects: 8,
+            objects: Vec::new(),
+            grasps_per_pair: 100,
+            max_trials: None,
+            rate_hz: 240.0,
+            kinematics: crate::KinematicFamily::MinimumJerk,
+        }
     }
 }
 
@@ -157,6 +167,8 @@ pub enum SessionError {
     NoSubjects,
     #[error("frame rate {0} Hz is out of range; use 120, 240 or 360")]
     RateOutOfRange(f64),
+    #[error("unknown kinematic family `{0}`; use minimum-jerk, human or mixture")]
+    UnknownKinematics(String),
 }
 
 pub fn plan_session(catalogue: &Catalogue, options: &SessionOptions) -> Result<Vec<TrialPlan>, SessionError> {

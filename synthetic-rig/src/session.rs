@@ -8,6 +8,7 @@
 use crate::kinematics::TrialMotion;
 use crate::protocol::{plan_session, subjects, SessionOptions, Subject, TrialPlan};
 use crate::random::Rng;
+use crate::speed_profile::{HumanProfile, KinematicFamily, ReachDemand};
 use bus_types::{FixedName, MocapFrame, Pose, RigidBody, SampleFlags, TraceHeader, TrialAnnotation};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use object_catalogue::Catalogue;
@@ -43,6 +44,8 @@ pub struct TrialRecording {
 /// Generates a session's trials one by one, in order; the same options give the same frames.
 pub struct Session {
     plan: Vec<TrialPlan>,
+    /// Each (object, pre-shape)'s reach demand, for human speed profiles.
+    demands: std::collections::BTreeMap<(u32, u32), ReachDemand>,
     subjects: Vec<Subject>,
     options: SessionOptions,
     next_trial: usize,
@@ -55,7 +58,24 @@ impl Session {
             return Err(crate::protocol::SessionError::RateOutOfRange(options.rate_hz));
         }
         let plan = plan_session(catalogue, &options)?;
-        Ok(Session { subjects: subjects(options.seed, options.subjects), plan, options, next_trial: 0, next_frame: 0 })
+        let mut demands = std::collections::BTreeMap::new();
+        for object in &catalogue.objects {
+            // The smallest size across which a hand can close on it.
+            let [x, y, z] = object.shape.half_extents();
+            let smallest = 2.0 * x.min(y).min(z);
+            for &preshape in &object.preshapes {
+                let name = catalogue.preshapes.get(preshape as usize).map(String::as_str).unwrap_or("");
+                demands.insert((object.id, preshape), ReachDemand::of_grasp(name, smallest));
+            }
+        }
+        Ok(Session {
+            subjects: subjects(options.seed, options.subjects),
+            plan,
+            demands,
+            options,
+            next_trial: 0,
+            next_frame: 0,
+        })
     }
 
     /// Number of trials the session holds.
@@ -151,6 +171,25 @@ impl Session {
     }
 }
 
+impl Session {
+    /// The motion timed by the session's kinematic family. The human profile draws from its own
+    /// random stream, so a trial's path, noise and dropouts are those of the minimum-jerk session.
+    fn timed(&self, motion: TrialMotion, plan: &TrialPlan) -> TrialMotion {
+        let mut rng = Rng::derive(self.options.seed, "speed-profile", plan.index as u64);
+        let human = match self.options.kinematics {
+            KinematicFamily::MinimumJerk => false,
+            KinematicFamily::Human => true,
+            KinematicFamily::Mixture => rng.unit() < 0.5,
+        };
+        if !human {
+            return motion;
+        }
+        let demand = self.demands.get(&(plan.grasp.object_id, plan.grasp.preshape)).copied();
+        let demand = demand.unwrap_or(ReachDemand { precision: 0.5 });
+        motion.with_human_profile(HumanProfile::draw(demand, &mut rng))
+    }
+}
+
 impl Iterator for Session {
     type Item = TrialRecording;
 
@@ -162,6 +201,7 @@ impl Iterator for Session {
         let object_pose = plan.object_pose();
         let grasp_world = plan.grasp_world();
         let motion = TrialMotion::new(subject.start, grasp_world, subject, &mut rng);
+        let motion = self.timed(motion, &plan);
         let period = 1.0 / self.options.rate_hz;
         let n_frames = (motion.phases.total() / period).ceil() as usize + 1;
         let reach_start_frame = (motion.phases.rest / period).ceil() as usize;

@@ -44,6 +44,11 @@ pub struct SynthArgs {
     /// Frame rate in Hz (120, 240 or 360).
     #[arg(long, default_value_t = 240.0)]
     pub rate: f64,
+    /// The reaches' speed profiles: minimum-jerk (the rig's original, symmetric), human
+    /// (asymmetric by the grasp's precision: the peak at 25-50 % of the reach, corrective
+    /// sub-movements, hesitations; synthetic-rig/KINEMATICS.md) or mixture (half each).
+    #[arg(long, default_value = "minimum-jerk", value_parser = ["minimum-jerk", "human", "mixture"])]
+    pub kinematics: String,
     /// Leave out the Foxglove views (smaller files for training data).
     #[arg(long)]
     pub no_views: bool,
@@ -73,6 +78,7 @@ impl SynthArgs {
             rate_hz: self.rate,
             speed: 1.0,
             loop_playback: false,
+            kinematics: self.kinematics.clone(),
         }
         .session_options()
     }
@@ -98,6 +104,10 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
         ("generator".to_string(), concat!("mpf synth ", env!("CARGO_PKG_VERSION")).to_string()),
     ]);
     metadata.insert("preshapes".into(), catalogue.preshapes.join(","));
+    if args.kinematics != "minimum-jerk" {
+        // Only then, so a minimum-jerk session stays byte-identical to earlier ones.
+        metadata.insert("kinematics".into(), args.kinematics.clone());
+    }
     if args.no_annotations {
         // Only then, so an annotated session stays byte-identical to earlier ones.
         metadata.insert("annotations".into(), "none".into());

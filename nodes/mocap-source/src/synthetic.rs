@@ -2,7 +2,7 @@
 
 use crate::schedule::SourceItem;
 use serde::{Deserialize, Serialize};
-use synthetic_rig::{Session, SessionOptions};
+use synthetic_rig::{KinematicFamily, Session, SessionOptions};
 
 /// `backend = "synthetic"`: the same trials `mpf synth` writes for the same options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,6 +22,9 @@ pub struct SyntheticConfig {
     /// Start the session again when it ends.
     #[serde(rename = "loop")]
     pub loop_playback: bool,
+    /// The reaches' speed profiles: `minimum-jerk` (the rig's original), `human` (asymmetric by
+    /// the grasp's precision, corrective sub-movements, hesitations) or `mixture`.
+    pub kinematics: String,
 }
 
 impl Default for SyntheticConfig {
@@ -35,6 +38,7 @@ impl Default for SyntheticConfig {
             rate_hz: 240.0,
             speed: 1.0,
             loop_playback: false,
+            kinematics: KinematicFamily::MinimumJerk.name().to_string(),
         }
     }
 }
@@ -48,11 +52,17 @@ impl SyntheticConfig {
             grasps_per_pair: self.grasps_per_pair,
             max_trials: self.trials,
             rate_hz: self.rate_hz,
+            // An unknown name is refused by `check`.
+            kinematics: KinematicFamily::from_name(&self.kinematics).unwrap_or_default(),
         }
     }
 
-    /// Checks the options by planning the session (unknown objects, bad rates).
+    /// Checks the options by planning the session (unknown objects, bad rates, unknown
+    /// kinematics).
     pub fn check(&self) -> Result<(), synthetic_rig::SessionError> {
+        if KinematicFamily::from_name(&self.kinematics).is_none() {
+            return Err(synthetic_rig::SessionError::UnknownKinematics(self.kinematics.clone()));
+        }
         Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ())
     }
 }
