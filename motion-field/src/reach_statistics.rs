@@ -16,6 +16,9 @@ pub struct ReachStatistics {
     pub peak_over_mean: f64,
     pub index_of_curvature: f64,
     pub peak_speed_m_s: f64,
+    /// Speed peaks after the main one, before the end (each at least 10 % of the main peak and
+    /// rising from a dip to under 80 % of itself): corrective sub-movements.
+    pub secondary_peaks: usize,
 }
 
 /// The measuring rule's settings.
@@ -31,6 +34,10 @@ impl Default for MeasureRule {
         Self { cutoff_hz: 8.0, threshold: 0.05 }
     }
 }
+
+/// How far before the annotated start and after the annotated contact (ns) the movement may
+/// begin and end.
+const LEAD_NS: u64 = 200_000_000;
 
 /// Gaps longer than this (s) are not bridged: the reach is not measured.
 const MAX_GAP_S: f64 = 0.1;
@@ -73,9 +80,15 @@ pub fn measure_reach(
     if !(peak.is_finite() && peak > 0.0) {
         return None;
     }
+    // The movement: from the first rise above the threshold to the last fall below it, so a
+    // hesitation or a corrective sub-movement is part of the reach it belongs to.
     let cut = rule.threshold * peak;
-    let onset = (0..peak_index).rev().find(|&i| speed[i] < cut)?;
-    let end = (peak_index + 1..speed.len()).find(|&i| speed[i] < cut)?;
+    let first_above =
+        (0..=peak_index).rev().take_while(|&i| times[i] + LEAD_NS >= from_ns).filter(|&i| speed[i] >= cut).last()?;
+    let last_above =
+        (peak_index..speed.len()).take_while(|&i| times[i] <= to_ns + LEAD_NS).filter(|&i| speed[i] >= cut).last()?;
+    let onset = first_above.checked_sub(1)?;
+    let end = (last_above + 1 < speed.len()).then_some(last_above + 1)?;
     let movement_time_s = (times[end] - times[onset]) as f64 * 1e-9;
     let path: f64 = (onset..end).map(|i| distance(&filtered[i], &filtered[i + 1])).sum();
     let straight = distance(&filtered[onset], &filtered[end]);
@@ -83,12 +96,28 @@ pub fn measure_reach(
         return None;
     }
     Some(ReachStatistics {
+        secondary_peaks: secondary_peaks(&speed[peak_index..=end], peak),
         movement_time_s,
         peak_time_fraction: (times[peak_index] - times[onset]) as f64 * 1e-9 / movement_time_s,
         peak_over_mean: peak / (path / movement_time_s),
         index_of_curvature: path / straight,
         peak_speed_m_s: peak,
     })
+}
+
+/// Local speed maxima after the main peak that rise from a real dip (see
+/// [`ReachStatistics::secondary_peaks`]).
+fn secondary_peaks(after_peak: &[f64], peak: f64) -> usize {
+    let mut count = 0;
+    let mut dip = f64::INFINITY;
+    for w in after_peak.windows(3) {
+        dip = dip.min(w[1]);
+        if w[1] > w[0] && w[1] >= w[2] && w[1] >= 0.1 * peak && dip < 0.8 * w[1] {
+            count += 1;
+            dip = f64::INFINITY;
+        }
+    }
+    count
 }
 
 fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -189,6 +218,7 @@ mod tests {
         // Over the trimmed movement the mean speed is higher: 1.67, not the full profile's 1.875.
         assert!((1.62..1.72).contains(&stats.peak_over_mean), "{stats:?}");
         assert!((stats.index_of_curvature - 1.0).abs() < 1e-3, "{stats:?}");
+        assert_eq!(stats.secondary_peaks, 0);
         // The same at another rate, and with a short gap bridged.
         let at_100 = measure_reach(&min_jerk_reach(100.0), (0, 2_000_000_000), &MeasureRule::default()).unwrap();
         assert!((at_100.peak_time_fraction - stats.peak_time_fraction).abs() < 0.02);

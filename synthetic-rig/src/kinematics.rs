@@ -143,8 +143,10 @@ impl TrialMotion {
         }
     }
 
-    /// The same motion, its progress along the path timed by a human speed profile.
-    pub fn with_human_profile(mut self, profile: HumanProfile) -> Self {
+    /// The same path, its progress timed by a human speed profile over a reach `duration_scale`
+    /// times as long (precision grips take longer).
+    pub fn with_human_profile(mut self, profile: HumanProfile, duration_scale: f64) -> Self {
+        self.phases.reach *= duration_scale;
         self.human = Some(profile);
         self
     }

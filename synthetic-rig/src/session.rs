@@ -186,7 +186,8 @@ impl Session {
         }
         let demand = self.demands.get(&(plan.grasp.object_id, plan.grasp.preshape)).copied();
         let demand = demand.unwrap_or(ReachDemand { precision: 0.5 });
-        motion.with_human_profile(HumanProfile::draw(demand, &mut rng))
+        let profile = HumanProfile::draw(demand, &mut rng);
+        motion.with_human_profile(profile, demand.duration_scale())
     }
 }
 

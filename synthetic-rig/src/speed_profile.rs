@@ -59,6 +59,13 @@ impl ReachDemand {
         let smallness = ((0.09 - smallest_m) / 0.07).clamp(0.0, 1.0);
         Self { precision: 0.65 * grip + 0.35 * smallness }
     }
+
+    /// How much longer than the rig's nominal duration the reach takes: precision lengthens a
+    /// reach (Marteniuk et al. 1987), and the long, slow end of a human profile is mostly under
+    /// the measuring threshold.
+    pub fn duration_scale(&self) -> f64 {
+        1.1 + 0.35 * self.precision.clamp(0.0, 1.0)
+    }
 }
 
 /// What sets a human reach's timing: how much precision the grasp needs, in [0, 1] (0 a power
@@ -69,7 +76,7 @@ pub struct ReachDemand {
 }
 
 /// Share of human reaches with a corrective sub-movement, at no and at full precision.
-const CORRECTION_SHARE: [f64; 2] = [0.15, 0.45];
+const CORRECTION_SHARE: [f64; 2] = [0.15, 0.35];
 /// Share of human reaches with a hesitation early on.
 const HESITATION_SHARE: f64 = 0.08;
 
@@ -144,12 +151,13 @@ impl HumanProfile {
     /// Draws a profile for a reach of this demand.
     pub fn draw(demand: ReachDemand, rng: &mut Rng) -> Self {
         let precision = demand.precision.clamp(0.0, 1.0);
-        // Peak of the primary movement: 46 % for a power grasp of a large object down to 30 %
-        // for a precision grip on a small one, +-3 % from reach to reach.
-        let peak_time = (0.46 - 0.16 * precision + 0.03 * rng.normal()).clamp(0.25, 0.50);
-        // a = 3 keeps the start as smooth as minimum-jerk; b sets the peak: (a-1)/(a+b-2).
-        let a = 3.0 + 0.3 * rng.normal().clamp(-1.5, 1.5);
-        let b = (a - 1.0) / peak_time - a + 2.0;
+        // The primary movement's shape: Beta(3, 3.3) (peak at 47 % of its span) for a power
+        // grasp of a large object, towards Beta(2.5, 8) (18 %) for a precision grip on a small
+        // one; measured as the literature measures (onset and end at 5 % of the peak, which
+        // trims the long tail), that is about 48 % and 28 % of the movement.
+        let a = 3.0 - 0.5 * precision;
+        let b = (3.3 + 4.7 * precision) * (0.1 * rng.normal().clamp(-2.0, 2.0)).exp();
+        let peak_time = (a - 1.0) / (a + b - 2.0);
         let correction_share = CORRECTION_SHARE[0] + (CORRECTION_SHARE[1] - CORRECTION_SHARE[0]) * precision;
         let corrective = rng.unit() < correction_share;
         let hesitant = rng.unit() < HESITATION_SHARE;
@@ -168,7 +176,7 @@ impl HumanProfile {
             movements.push(SubMovement::new(0.0, primary_end, 1.0 - corrected, a, b));
         }
         if corrective {
-            let start = primary_end - rng.uniform(0.04, 0.1);
+            let start = primary_end - rng.uniform(0.0, 0.03);
             movements.push(SubMovement::new(start, 1.0 - start, corrected, 3.0, 3.0));
         }
         Self { movements, peak_time, corrective, hesitant }
@@ -228,8 +236,10 @@ mod tests {
             peaks.sort_by(f64::total_cmp);
             by_demand.push(peaks[peaks.len() / 2]);
         }
+        // The raw speed peak; measured by the literature's rule (5 % of the peak trims the long
+        // tail) these are about 48 % and 28 % (motion-field's tests measure them so).
         let (power, precision) = (by_demand[0], by_demand[1]);
-        assert!((0.40..=0.50).contains(&power), "power grasps peak at {power}");
-        assert!((0.25..=0.36).contains(&precision), "precision grips peak at {precision}");
+        assert!((0.42..=0.52).contains(&power), "power grasps peak at {power}");
+        assert!((0.12..=0.22).contains(&precision), "precision grips peak at {precision}");
     }
 }

@@ -11,6 +11,7 @@ mod graph;
 mod import;
 mod inspect;
 mod kinds;
+mod kinematics;
 mod preflight;
 mod ps;
 mod recover;
@@ -54,6 +55,7 @@ pub enum Command {
     Annotate(annotate::AnnotateArgs),
     Import(import::ImportArgs),
     Inspect(inspect::InspectArgs),
+    Kinematics(kinematics::KinematicsArgs),
     Session(session::SessionArgs),
 }
 
@@ -75,6 +77,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Annotate(args) => annotate::execute(args),
         Command::Import(args) => import::execute(args),
         Command::Inspect(args) => inspect::execute(args),
+        Command::Kinematics(args) => kinematics::execute(args),
         Command::Session(args) => session::execute(args, &cli.run_dir),
     }
 }
