@@ -67,6 +67,23 @@ pub fn load_fields(
     merged.ok_or_else(|| anyhow::anyhow!("no recording given; name one or more with --data"))
 }
 
+/// A synthetic session's trials as a dataset, in memory (what `mpf synth` then `load_fields`
+/// gives, without the file): the shift protocol's sessions.
+pub fn dataset_of_trials(
+    trials: impl IntoIterator<Item = synthetic_rig::TrialRecording>,
+    options: &FieldOptions,
+    label: &str,
+) -> Dataset {
+    let mut field = FieldBuilder::new(options);
+    for trial in trials {
+        field.on_annotation(trial.annotation);
+        for frame in &trial.frames {
+            field.on_frame(frame);
+        }
+    }
+    field.into_dataset(label.to_string(), None)
+}
+
 /// Names of the recordings, for messages and model notes.
 pub fn data_label(paths: &[std::path::PathBuf]) -> String {
     paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(",")

@@ -8,6 +8,8 @@
 //!   every object of every fold (a row of `mpf eval`'s results).
 //! - [`results`]: `results.md`, `results.csv` and the plots, from pure writers.
 //! - [`reach_report`]: the "along the reach" tables and charts of `mpf eval`.
+//! - [`training`]: a model file's objects trained (MPFNet and the sequence head, one noise).
+//! - [`shift`]: the domain-shift protocol: trained on one kinematic family, scored on others.
 //! - [`plot`]: the SVG line charts the reports (and `mpf annotate`, `mpf inspect`) draw.
 
 pub mod dataset;
@@ -16,3 +18,5 @@ pub mod plot;
 pub mod protocols;
 pub mod reach_report;
 pub mod results;
+pub mod shift;
+pub mod training;

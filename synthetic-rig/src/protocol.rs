@@ -95,6 +95,12 @@ pub struct SessionOptions {
     pub rate_hz: f64,
     /// The reaches' speed profiles.
     pub kinematics: crate::KinematicFamily,
+    /// Scales every reach's duration (1: the rig's; under 1 faster reaches).
+    pub duration_scale: f64,
+    /// Scales the marker-level measurement noise (1: the rig's 0.15 mm, 0.2 degrees).
+    pub noise_scale: f64,
+    /// Share of trials with a tracking dropout near the object (None: the rig's 35 %).
+    pub dropout_share: Option<f64>,
 }
 
 impl Default for SessionOptions {
@@ -107,6 +113,9 @@ impl Default for SessionOptions {
             max_trials: None,
             rate_hz: 240.0,
             kinematics: crate::KinematicFamily::MinimumJerk,
+            duration_scale: 1.0,
+            noise_scale: 1.0,
+            dropout_share: None,
         }
     }
 }
@@ -169,6 +178,8 @@ pub enum SessionError {
     RateOutOfRange(f64),
     #[error("unknown kinematic family `{0}`; use minimum-jerk, human or mixture")]
     UnknownKinematics(String),
+    #[error("{name} = {value} is out of range ({range})")]
+    OutOfRange { name: &'static str, value: f64, range: &'static str },
 }
 
 pub fn plan_session(catalogue: &Catalogue, options: &SessionOptions) -> Result<Vec<TrialPlan>, SessionError> {

@@ -57,6 +57,19 @@ impl Session {
         if !(options.rate_hz.is_finite() && options.rate_hz >= 30.0 && options.rate_hz <= 2000.0) {
             return Err(crate::protocol::SessionError::RateOutOfRange(options.rate_hz));
         }
+        let out_of_range =
+            |name, value: f64, lo, hi, range| {
+                (!(value.is_finite() && (lo..=hi).contains(&value)))
+                    .then_some(crate::protocol::SessionError::OutOfRange { name, value, range })
+            };
+        let checks = [
+            out_of_range("duration_scale", options.duration_scale, 0.3, 3.0, "0.3-3"),
+            out_of_range("noise_scale", options.noise_scale, 0.0, 100.0, "0-100"),
+            out_of_range("dropout_share", options.dropout_share.unwrap_or(0.0), 0.0, 1.0, "0-1"),
+        ];
+        if let Some(error) = checks.into_iter().flatten().next() {
+            return Err(error);
+        }
         let plan = plan_session(catalogue, &options)?;
         let mut demands = std::collections::BTreeMap::new();
         for object in &catalogue.objects {
@@ -93,9 +106,10 @@ impl Session {
         SESSION_EPOCH_NS + (index as f64 * 1e9 / self.options.rate_hz).round() as u64
     }
 
-    fn measure(pose: &Isometry3<f64>, rng: &mut Rng) -> Pose {
-        let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * POSITION_NOISE_M;
-        let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * ORIENTATION_NOISE_RAD;
+    fn measure(&self, pose: &Isometry3<f64>, rng: &mut Rng) -> Pose {
+        let scale = self.options.noise_scale;
+        let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * POSITION_NOISE_M * scale;
+        let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * ORIENTATION_NOISE_RAD * scale;
         let noisy = Isometry3::from_parts(
             Translation3::from(pose.translation.vector + dp),
             UnitQuaternion::from_scaled_axis(dr) * pose.rotation,
@@ -110,9 +124,10 @@ fn dropout_window(
     reach_start_frame: usize,
     grasp_world: &Isometry3<f64>,
     period: f64,
+    probability: f64,
     rng: &mut Rng,
 ) -> Option<std::ops::Range<usize>> {
-    if rng.unit() >= DROPOUT_PROBABILITY {
+    if rng.unit() >= probability {
         return None;
     }
     let near: Vec<usize> = (reach_start_frame..truth.len())
@@ -147,7 +162,7 @@ impl Session {
             };
             let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
             if hand_tracked {
-                last_hand = Self::measure(true_hand, rng);
+                last_hand = self.measure(true_hand, rng);
             }
             frame.bodies[0] = RigidBody {
                 id: HAND_BODY.0,
@@ -163,7 +178,7 @@ impl Session {
                 mean_error_m: 0.000_15,
                 reserved: 0,
                 name: FixedName::new(OBJECT_BODY.1),
-                pose: Self::measure(object_pose, rng),
+                pose: self.measure(object_pose, rng),
             };
             frames.push(frame);
         }
@@ -202,7 +217,8 @@ impl Iterator for Session {
         let object_pose = plan.object_pose();
         let grasp_world = plan.grasp_world();
         let motion = TrialMotion::new(subject.start, grasp_world, subject, &mut rng);
-        let motion = self.timed(motion, &plan);
+        let mut motion = self.timed(motion, &plan);
+        motion.phases.reach *= self.options.duration_scale;
         let period = 1.0 / self.options.rate_hz;
         let n_frames = (motion.phases.total() / period).ceil() as usize + 1;
         let reach_start_frame = (motion.phases.rest / period).ceil() as usize;
@@ -213,7 +229,8 @@ impl Iterator for Session {
         for i in 0..n_frames {
             truth.push(motion.pose_at(i as f64 * period));
         }
-        let dropout = dropout_window(&truth, reach_start_frame, &grasp_world, period, &mut rng);
+        let dropout_share = self.options.dropout_share.unwrap_or(DROPOUT_PROBABILITY);
+        let dropout = dropout_window(&truth, reach_start_frame, &grasp_world, period, dropout_share, &mut rng);
 
         let first_frame = self.next_frame;
         let frames = self.measured_frames(&truth, dropout, &object_pose, &mut rng);

@@ -37,7 +37,7 @@ use std::process::ExitCode;
 pub struct EvalArgs {
     /// Recordings with mocap frames and trial annotations; several at once (one per subject or
     /// day): `--data a.mcap,b.mcap`.
-    #[arg(long, required_unless_present = "online", num_args = 1.., value_delimiter = ',')]
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
     pub data: Vec<PathBuf>,
     /// Replay this whole annotated session through a prediction pipeline (--pipeline), as fast
     /// as the graph goes without losing a sample, score what the graph predicted and write it
@@ -64,6 +64,18 @@ pub struct EvalArgs {
     /// Protocols to run.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "point,trial")]
     pub protocol: Vec<ProtocolChoice>,
+    /// --protocol shift: the kinematic families to train a model on, one model each
+    /// (minimum-jerk, human, mixture); with --model that file is scored too.
+    #[arg(long, value_delimiter = ',', default_value = "minimum-jerk,mixture", value_parser = ["minimum-jerk", "human", "mixture"])]
+    pub train_on: Vec<String>,
+    /// --protocol shift: trials of each training session (default: every grasp once, 4200).
+    #[arg(long)]
+    pub train_trials: Option<usize>,
+    /// --protocol shift: trials of each test family's session, and its seed (unseen by training).
+    #[arg(long, default_value_t = 600)]
+    pub test_trials: usize,
+    #[arg(long, default_value_t = 21)]
+    pub test_seed: u64,
     /// Inputs to compare.
     #[arg(long = "inputs", value_enum, value_delimiter = ',', default_value = "7d")]
     pub inputs: Vec<InputChoice>,
@@ -104,6 +116,9 @@ pub enum ProtocolChoice {
     Trial,
     /// Leave one subject out, every subject in turn.
     Subject,
+    /// Domain shift: train on one kinematic family of the synthetic rig, score on sessions of
+    /// others (speed-profile shape, speed, frame rate, marker noise, estimator error); no --data.
+    Shift,
 }
 
 impl ProtocolChoice {
@@ -112,6 +127,7 @@ impl ProtocolChoice {
             ProtocolChoice::Point => ProtocolKind::Point,
             ProtocolChoice::Trial => ProtocolKind::Trial,
             ProtocolChoice::Subject => ProtocolKind::Subject,
+            ProtocolChoice::Shift => unreachable!("the shift protocol is run on its own (shift::execute)"),
         }
     }
 }
@@ -161,6 +177,14 @@ pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<Exi
     if let Some(session) = &args.online {
         return super::eval_online::execute(&args, session, run_root);
     }
+    if args.protocol.contains(&ProtocolChoice::Shift) {
+        anyhow::ensure!(args.protocol.len() == 1, "--protocol shift runs on its own: give it alone");
+        return super::eval_shift::execute(&args);
+    }
+    anyhow::ensure!(
+        !args.data.is_empty(),
+        "name the recordings to evaluate with --data a.mcap[,b.mcap] (or --online, or --protocol shift)"
+    );
     let catalogue = Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
     let dataset = load_fields(&args.data, &FieldOptions::default(), &bar)?;

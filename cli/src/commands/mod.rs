@@ -7,6 +7,7 @@ mod doctor;
 mod echo;
 mod eval;
 mod eval_online;
+mod eval_shift;
 mod graph;
 mod import;
 mod inspect;

@@ -1,10 +1,9 @@
 //! `mpf train`: one MPFNet per object, all in one model file.
 
 use evaluation::dataset::{by_object, data_label, load_fields};
-use grasp_model::fit_object;
 use motion_field::augment::{NoiseOptions, TrainingNoise};
 use motion_field::estimator_error::EstimatorError;
-use motion_field::{FieldOptions, PoseMetric};
+use motion_field::FieldOptions;
 use mpfnet::checkpoint::{InputKind, ModelFile};
 use mpfnet::TrainConfig;
 use object_catalogue::Catalogue;
@@ -150,56 +149,19 @@ impl ModelArgs {
     }
 }
 
-/// One object's points, to be fitted.
-struct ObjectToTrain<'a> {
-    object_id: u32,
-    name: &'a str,
-    points: &'a [&'a motion_field::FieldPoint],
-}
-
-/// Fits one object's MPFNet (and, with `--sequence`, its sequence head on the object's reaches).
-fn train_object(
+/// The settings every object is trained with.
+fn train_settings(
     args: &TrainArgs,
-    dataset: &evaluation::dataset::Dataset,
-    object: &ObjectToTrain,
-    noise: Option<&TrainingNoise>,
+    noise: Option<TrainingNoise>,
     config: &TrainConfig,
-    progress: &indicatif::ProgressBar,
-) -> mpfnet::checkpoint::ObjectModel {
-    let name = object.name;
-    let grasp_model::FittedObject { mut model, report, table, class_of_trial } = fit_object(
-        object.points,
-        object.object_id,
-        name,
-        args.k,
-        args.input.kind(),
+) -> evaluation::training::TrainSettings {
+    evaluation::training::TrainSettings {
+        k: args.k,
+        input: args.input.kind(),
         noise,
-        config,
-        &PoseMetric::default(),
-        |epoch, train, val| {
-            progress.set_message(format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"));
-        },
-    );
-    tracing::info!(object = %name, classes = model.classes(), epochs = report.epochs_run, val_loss = report.best_validation_loss, "trained");
-    if args.sequence {
-        progress.set_message(format!("{name}: sequence head"));
-        let tracks: Vec<&motion_field::ReachTrack> =
-            dataset.tracks.iter().filter(|t| t.object_id == object.object_id).collect();
-        let augmented = noise.map(|n| n.augment_tracks(&tracks));
-        let tracks: Vec<&motion_field::ReachTrack> = match &augmented {
-            Some(augmented) => augmented.iter().collect(),
-            None => tracks,
-        };
-        let sequence_config = grasp_model::sequence::training_config(config, &args.sequence_hidden);
-        match grasp_model::sequence::fit_sequence(&tracks, &table, &class_of_trial, &sequence_config, 4) {
-            Some((head, report)) => {
-                tracing::info!(object = %name, epochs = report.epochs_run, val_loss = report.best_validation_loss, "sequence head trained");
-                model.sequence = Some(head);
-            }
-            None => tracing::warn!(object = %name, "no reach tracks: no sequence head"),
-        }
+        config: config.clone(),
+        sequence_hidden: args.sequence.then(|| args.sequence_hidden.clone()),
     }
-    model
 }
 
 /// The model file of the trained objects, noting what it was trained on (and a damaged
@@ -251,11 +213,17 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} objects {elapsed} {msg}")
             .expect("valid template"),
     );
+    let settings = train_settings(&args, noise, &config);
     let mut objects = Vec::new();
     for (object_id, points) in &groups {
         let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let object = ObjectToTrain { object_id: *object_id, name: &name, points };
-        objects.push(train_object(&args, &dataset, &object, noise.as_ref(), &config, &progress));
+        let model = evaluation::training::fit_object_model(&dataset, (*object_id, &name), points, &settings, |step| {
+            progress.set_message(match step {
+                Some((epoch, train, val)) => format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"),
+                None => format!("{name}: sequence head"),
+            })
+        });
+        objects.push(model);
         progress.inc(1);
     }
     progress.finish_and_clear();

@@ -54,6 +54,7 @@ impl SyntheticConfig {
             rate_hz: self.rate_hz,
             // An unknown name is refused by `check`.
             kinematics: KinematicFamily::from_name(&self.kinematics).unwrap_or_default(),
+            ..Default::default()
         }
     }
 
