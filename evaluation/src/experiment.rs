@@ -101,21 +101,8 @@ pub fn run_object(
     let knn_predictions = knn_classes(&knn_train, &test_points, config);
     let test_tracks = tracks_of(tracks, &test_points);
     // The sequence model on the training reaches, with the single-frame model's classes.
-    let train_tracks = tracks_of(tracks, &train_points);
     let started = std::time::Instant::now();
-    // The same noise as the single-frame model's (the paper's leaves the tracks clean).
-    let train_tracks: Vec<ReachTrack> = match &config.noise {
-        Some(noise) => noise.augment_tracks(&train_tracks),
-        None => train_tracks.into_iter().cloned().collect(),
-    };
-    let train_tracks: Vec<&ReachTrack> = train_tracks.iter().collect();
-    let sequence = grasp_model::sequence::fit_sequence(
-        &train_tracks,
-        &table,
-        &class_of_trial,
-        &grasp_model::sequence::training_config(&config.train, &config.sequence_hidden),
-        4,
-    );
+    let sequence = fit_sequence_on(&tracks_of(tracks, &train_points), &table, &class_of_trial, config);
     let sequence_seconds = started.elapsed().as_secs_f64();
     let sweep = commit_sweep();
     let setup = ReachEvalSetup {
@@ -156,6 +143,23 @@ fn knn_classes(knn_train: &[KnnPoint], test_points: &[&FieldPoint], config: &Exp
 }
 
 /// The reaches of the trials the points come from.
+/// The sequence head on the training reaches, with the same noise as the single-frame model's
+/// (the paper's leaves the tracks clean).
+fn fit_sequence_on(
+    train_tracks: &[&ReachTrack],
+    table: &motion_field::eval::ClassTable,
+    class_of_trial: &std::collections::BTreeMap<u32, usize>,
+    config: &ExperimentConfig,
+) -> Option<(mpfnet::SequenceHead, TrainReport)> {
+    let augmented: Vec<ReachTrack> = match &config.noise {
+        Some(noise) => noise.augment_tracks(train_tracks),
+        None => train_tracks.iter().map(|t| (*t).clone()).collect(),
+    };
+    let train_tracks: Vec<&ReachTrack> = augmented.iter().collect();
+    let sequence_config = grasp_model::sequence::training_config(&config.train, &config.sequence_hidden);
+    grasp_model::sequence::fit_sequence(&train_tracks, table, class_of_trial, &sequence_config, 4)
+}
+
 fn tracks_of<'a>(tracks: &[&'a ReachTrack], points: &[&FieldPoint]) -> Vec<&'a ReachTrack> {
     let trials: std::collections::BTreeSet<u32> = points.iter().map(|p| p.trial).collect();
     tracks.iter().copied().filter(|t| trials.contains(&t.trial)).collect()

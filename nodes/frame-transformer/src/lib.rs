@@ -578,7 +578,7 @@ mod tests {
         let truth = |capture_ns: u64| if capture_ns < 2_000 * MS { 0.5 } else { 0.8 };
         let jittered = |i: u64| {
             let capture_ns = i * 33 * MS;
-            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
             let rotation = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::z() * sign * 0.5f64.to_radians());
             let pose = Isometry3::from_parts(Vector3::new(truth(capture_ns) + sign * 0.003, 0.0, 0.0).into(), rotation);
             ObjectPoseEstimate { pose: Pose::from_isometry(&pose), ..estimate_of(0, capture_ns, capture_ns, 0.0) }

@@ -17,7 +17,7 @@ pub enum FeedConfig {
 /// An open feed.
 pub enum Feed {
     Recording { stream: Box<ReplayStream>, looping: bool },
-    Rig { session: synthetic_rig::Session, options: synthetic_rig::SessionOptions, looping: bool },
+    Rig { session: Box<synthetic_rig::Session>, options: synthetic_rig::SessionOptions, looping: bool },
 }
 
 /// A feed with its pacing: what a source node releases, and when.
@@ -61,7 +61,7 @@ impl FeedConfig {
                     "streaming the synthetic rig"
                 );
                 OpenFeed::new(
-                    Feed::Rig { session, options, looping: c.loop_playback },
+                    Feed::Rig { session: Box::new(session), options, looping: c.loop_playback },
                     Schedule::new(Pacing::from_speed(c.speed)),
                     None,
                 )
@@ -193,7 +193,7 @@ impl Feed {
                     Some(trial) => Some(trial),
                     None if *looping => {
                         let span = session.capture_ns(session.plan().len() as u64) - session.capture_ns(0);
-                        *session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())?;
+                        **session = synthetic_rig::Session::new(&object_catalogue::Catalogue::ycb(), options.clone())?;
                         schedule.next_pass(span);
                         session.next()
                     }
