@@ -80,9 +80,11 @@ def synth(
     rate_hz: float = 240.0,
     grasps_per_pair: int = 100,
     as_pandas: bool = False,
+    kinematics: str = "minimum-jerk",
 ) -> Recording:
     """A synthetic session in memory, as `mpf synth` records it: `/rig/mocap` and
-    `/rig/trials`. Raises ValueError for an unknown object or a rate out of range."""
+    `/rig/trials`; `kinematics` is "minimum-jerk", "human" or "mixture". Raises ValueError for an
+    unknown object or kinematics, or a rate out of range."""
 
 def evaluate(
     model: Model,

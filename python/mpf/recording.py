@@ -146,6 +146,7 @@ def synth(
     rate_hz: float = 240.0,
     grasps_per_pair: int = 100,
     as_pandas: bool = False,
+    kinematics: str = "minimum-jerk",
 ) -> Recording:
     """A synthetic capture session, in memory: the trials `mpf synth` would record with the
     same options (the same seed gives the same frames), as a `Recording` with `/rig/mocap`
@@ -158,7 +159,11 @@ def synth(
         trials = session["/rig/trials"]
         print(trials["preshape"], (trials["contact_ns"] - trials["reach_start_ns"]) / 1e9)
 
-    Raises ValueError for an unknown object or a rate outside 30-2000 Hz.
+    `kinematics` times the reaches: "minimum-jerk" (the rig's original), "human" (asymmetric
+    speed profiles by the grasp's precision, corrective sub-movements, hesitations) or
+    "mixture".
+
+    Raises ValueError for an unknown object or kinematics, or a rate outside 30-2000 Hz.
     """
     raw = _mpf.synth_session(
         seed=seed,
@@ -167,6 +172,7 @@ def synth(
         subjects=subjects,
         rate_hz=rate_hz,
         grasps_per_pair=grasps_per_pair,
+        kinematics=kinematics,
     )
     return Recording(raw, as_pandas)
 

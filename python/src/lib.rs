@@ -339,7 +339,7 @@ fn table_entry<'py>(py: Python<'py>, ty: TopicType, bytes: Vec<u8>, log_time: Ve
 /// frames), in memory: `/rig/mocap` frames and `/rig/trials` annotations as raw tables, for
 /// `mpf.synth` to view as structured arrays.
 #[pyfunction]
-#[pyo3(signature = (seed = 1, trials = None, objects = None, subjects = 8, rate_hz = 240.0, grasps_per_pair = 100))]
+#[pyo3(signature = (seed = 1, trials = None, objects = None, subjects = 8, rate_hz = 240.0, grasps_per_pair = 100, kinematics = "minimum-jerk"))]
 fn synth_session<'py>(
     py: Python<'py>,
     seed: u64,
@@ -348,6 +348,7 @@ fn synth_session<'py>(
     subjects: u32,
     rate_hz: f64,
     grasps_per_pair: usize,
+    kinematics: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let options = synthetic_rig::SessionOptions {
         seed,
@@ -356,6 +357,9 @@ fn synth_session<'py>(
         grasps_per_pair,
         max_trials: trials,
         rate_hz,
+        kinematics: synthetic_rig::KinematicFamily::from_name(kinematics).ok_or_else(|| {
+            PyValueError::new_err(format!("unknown kinematics `{kinematics}`; use minimum-jerk, human or mixture"))
+        })?,
         ..Default::default()
     };
     let catalogue = object_catalogue::Catalogue::ycb();

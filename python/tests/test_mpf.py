@@ -305,6 +305,21 @@ def test_synth_gives_the_session_mpf_synth_recorded_bit_for_bit():
     else:
         raise AssertionError("an unknown object raised nothing")
 
+
+def test_synth_times_the_same_trials_by_another_kinematic_family():
+    plain = mpf.synth(seed=3, trials=6, objects=["mug"])
+    human = mpf.synth(seed=3, trials=6, objects=["mug"], kinematics="human")
+    # The same trials (who reached for which grasp), timed differently.
+    for field in ["subject", "object_id", "preshape", "grasp_id"]:
+        assert (plain["/rig/trials"][field] == human["/rig/trials"][field]).all(), field
+    assert plain["/rig/mocap"].tobytes() != human["/rig/mocap"].tobytes()
+    try:
+        mpf.synth(trials=2, kinematics="robotic")
+    except ValueError as e:
+        assert "robotic" in str(e), e
+    else:
+        raise AssertionError("an unknown family raised nothing")
+
 def test_annotate_labels_a_session_as_mpf_annotate_does():
     raw, protocol, annotated = (os.environ.get(k) for k in ["MPF_RAW_SESSION", "MPF_RAW_PROTOCOL", "MPF_ANNOTATED"])
     if not raw:
