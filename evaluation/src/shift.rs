@@ -39,10 +39,8 @@ pub fn families() -> Vec<Family> {
         family("slow", "every reach 40 % longer", |o| o.duration_scale = 1.4, false),
         family("120-hz", "captured at 120 Hz", |o| o.rate_hz = 120.0, false),
         family("360-hz", "captured at 360 Hz", |o| o.rate_hz = 360.0, false),
-        family("noisy-markers", "marker noise x10 (1.5 mm, 2 degrees) and a tracking dropout near the object in every trial", |o| {
-            o.noise_scale = 10.0;
-            o.dropout_share = Some(1.0);
-        }, false),
+        family("noisy-markers", "marker noise x10 (1.5 mm, 2 degrees)", |o| o.noise_scale = 10.0, false),
+        family("dropouts", "a tracking dropout of 10-80 ms near the object in every trial (35 % in the rig)", |o| o.dropout_share = Some(1.0), false),
         family("estimator", "the object pose through the estimator stub's bias (1-5 cm, 1-5 degrees per trial), its jitter averaged out", |_| {}, true),
     ]
 }

@@ -65,8 +65,9 @@ pub struct EvalArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "point,trial")]
     pub protocol: Vec<ProtocolChoice>,
     /// --protocol shift: the kinematic families to train a model on, one model each
-    /// (minimum-jerk, human, mixture); with --model that file is scored too.
-    #[arg(long, value_delimiter = ',', default_value = "minimum-jerk,mixture", value_parser = ["minimum-jerk", "human", "mixture"])]
+    /// (minimum-jerk, human, mixture; `none` to score --model alone); with --model that file is
+    /// scored too.
+    #[arg(long, value_delimiter = ',', default_value = "minimum-jerk,mixture", value_parser = ["minimum-jerk", "human", "mixture", "none"])]
     pub train_on: Vec<String>,
     /// --protocol shift: trials of each training session (default: every grasp once, 4200).
     #[arg(long)]
