@@ -9,13 +9,15 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Measure the reaches of a recording: time of peak speed, peak/mean speed, movement time,
-/// index of curvature, corrective sub-movements.
+/// Measure a recording's reaches as the reach literature does (peak speed, curvature).
 ///
-/// The rule of the reach-to-grasp literature: the wrist path low-pass filtered at 8 Hz, onset
-/// and end where the speed crosses 5 % of its peak (the peak taken between the annotated start
-/// and contact). Prints median and interquartile range per pre-shape; set the rig's reaches
-/// beside published values (synthetic-rig/KINEMATICS.md) or check a lab's own takes.
+/// Time of peak speed, peak/mean speed, movement time, index of curvature and the share of
+/// reaches with a corrective sub-movement (a second speed peak), by the rule of the
+/// reach-to-grasp literature: the wrist path low-pass filtered at 8 Hz, the movement from the
+/// first rise of the speed above 5 % of its peak to its last fall below it (the peak taken
+/// between the annotated start and contact). Prints the median and interquartile range per
+/// pre-shape: the rig's reaches beside published values (synthetic-rig/KINEMATICS.md), or a
+/// lab's own takes checked.
 ///
 /// Examples:
 ///   mpf synth --out human.mcap --kinematics human --trials 600 --no-views
