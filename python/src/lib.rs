@@ -340,6 +340,7 @@ fn table_entry<'py>(py: Python<'py>, ty: TopicType, bytes: Vec<u8>, log_time: Ve
 /// `mpf.synth` to view as structured arrays.
 #[pyfunction]
 #[pyo3(signature = (seed = 1, trials = None, objects = None, subjects = 8, rate_hz = 240.0, grasps_per_pair = 100, kinematics = "minimum-jerk"))]
+#[allow(clippy::too_many_arguments)] // Python's keyword arguments, one each
 fn synth_session<'py>(
     py: Python<'py>,
     seed: u64,
