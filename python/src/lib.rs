@@ -210,11 +210,14 @@ impl ReachPredictor {
     /// at `t_ns` (nanoseconds, increasing). `flags`: the sample's flags as the frame
     /// transformer set them (`/transformer/hand_in_object`'s `flags`: 1 = VALID, 2 = STALE,
     /// 4 = REJECTED_INPUT); left out, VALID when the pose is a finite pose with a unit
-    /// quaternion. Returns a dict: `valid`, `in_reach`, `at_contact`,
+    /// quaternion. `object_sigma`: the uncertainty of the object pose the hand is expressed in,
+    /// as (position sigma in m, rotation sigma in rad) — `/transformer/hand_in_object`'s
+    /// `object_translation_sigma_m` and `object_rotation_sigma_rad` with an estimator on the
+    /// object; left out, a mocap-tracked object (0, 0). Returns a dict: `valid`, `in_reach`, `at_contact`,
     /// `committed`, `flipped`, `preshape`, `confidence`, `committed_preshape`, `cls`, `flips`,
     /// `wrist` (7 values), `time_to_contact_s` (None when unknown), `reach_start_ns`, and the
     /// frame's own `frame_preshape`, `frame_cls` and `frame_probability`.
-    #[pyo3(signature = (t_ns, pose, object_id, flags = None))]
+    #[pyo3(signature = (t_ns, pose, object_id, flags = None, object_sigma = None))]
     fn push<'py>(
         &mut self,
         py: Python<'py>,
@@ -222,10 +225,15 @@ impl ReachPredictor {
         pose: [f64; 7],
         object_id: u32,
         flags: Option<u32>,
+        object_sigma: Option<(f32, f32)>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut sample = hand_sample(self.pushed, t_ns, &pose, object_id);
         if let Some(flags) = flags {
             sample.flags = SampleFlags::from_bits_retain(flags);
+        }
+        if let Some((translation_sigma_m, rotation_sigma_rad)) = object_sigma {
+            sample.object_translation_sigma_m = translation_sigma_m;
+            sample.object_rotation_sigma_rad = rotation_sigma_rad;
         }
         let p = self.predictor.predict(&sample);
         self.pushed += 1;

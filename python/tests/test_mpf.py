@@ -131,7 +131,8 @@ def test_the_node_s_recorded_answers_are_reproduced_bit_for_bit():
         assert published is not None, f"no prediction for hand sample {seq}"
         t = hand["pose"]["translation"]
         q = hand["pose"]["rotation_xyzw"]
-        got = stream.push(hand["trace"]["capture_ns"], tuple(t + q), hand["object_id"], hand["flags"])
+        sigma = (hand["object_translation_sigma_m"], hand["object_rotation_sigma_rad"])
+        got = stream.push(hand["trace"]["capture_ns"], tuple(t + q), hand["object_id"], hand["flags"], sigma)
         assert got["valid"] == bool(published["flags"] & 1), seq
         if not got["valid"]:
             continue
