@@ -7,9 +7,10 @@
 //! sequence head fused, the commit rule), with mocap-grade object poses except in the
 //! `estimator` family.
 
+use crate::dataset::by_object;
 use crate::dataset::{dataset_of_trials, Dataset};
 use crate::experiment::{score_model, ScoreModelError};
-use crate::training::{fit_object_model, TrainSettings};
+use crate::training::{fit_objects, model_file, TrainSettings};
 use grasp_model::ReachConfig;
 use motion_field::estimator_error::EstimatorError;
 use motion_field::FieldOptions;
@@ -82,33 +83,12 @@ fn session(options: SessionOptions, label: &str) -> Result<Dataset, synthetic_ri
     Ok(dataset_of_trials(session, &FieldOptions::default(), label))
 }
 
-/// A model of every object of `dataset` (the objects of the settings, or all).
-pub fn train_on(
-    dataset: &Dataset,
-    settings: &TrainSettings,
-    mut progress: impl FnMut(&str),
-) -> Vec<mpfnet::checkpoint::ObjectModel> {
-    let catalogue = Catalogue::ycb();
-    let mut by_object: BTreeMap<u32, Vec<&motion_field::FieldPoint>> = BTreeMap::new();
-    for p in &dataset.points {
-        by_object.entry(p.object_id).or_default().push(p);
-    }
-    by_object
-        .iter()
-        .map(|(object_id, points)| {
-            let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-            progress(&name);
-            fit_object_model(dataset, (*object_id, &name), points, settings, |_| {})
-        })
-        .collect()
-}
-
 /// The models: `given` (a trained file, labelled) and one trained per family of `train_on`.
 fn models(
     settings: &ShiftSettings,
     given: Option<(String, ModelFile)>,
     progress: &mut impl FnMut(&str),
-) -> Result<Vec<(String, ModelFile)>, synthetic_rig::SessionError> {
+) -> Result<Vec<(String, ModelFile)>, ShiftError> {
     let mut models: Vec<(String, ModelFile)> = given.into_iter().collect();
     for family in &settings.train_on {
         progress(&format!("synthesising the {} training session", family.name()));
@@ -120,18 +100,14 @@ fn models(
             ..Default::default()
         };
         let dataset = session(options, family.name())?;
-        let objects =
-            train_on(&dataset, &settings.train, |object| progress(&format!("training on {}: {object}", family.name())));
-        let catalogue = Catalogue::ycb();
-        let file = ModelFile {
-            input: settings.train.input,
-            k: settings.train.k,
-            preshapes: catalogue.preshapes.clone(),
-            objects,
-            train_config: settings.train.config.clone(),
-            dataset_hash: dataset.hash.clone(),
-            notes: BTreeMap::from([("kinematics".to_string(), family.name().to_string())]),
-        };
+        // The session holds only the settings' objects.
+        let groups =
+            by_object(&dataset.points, &Catalogue::ycb(), &[]).map_err(|e| ShiftError::Empty(e.to_string()))?;
+        let objects = fit_objects(&dataset, &groups, &settings.train, |_, object, _| {
+            progress(&format!("training on {}: {object}", family.name()))
+        });
+        let notes = BTreeMap::from([("kinematics".to_string(), family.name().to_string())]);
+        let file = model_file(&settings.train, objects, &dataset, notes);
         models.push((format!("trained on {}", family.name()), file));
     }
     Ok(models)
@@ -142,6 +118,8 @@ fn models(
 pub enum ShiftError {
     #[error(transparent)]
     Session(#[from] synthetic_rig::SessionError),
+    #[error("the training session has no usable reach: {0}")]
+    Empty(String),
     #[error("{model}: {error}")]
     Model { model: String, error: ScoreModelError },
 }

@@ -6,8 +6,9 @@ use crate::dataset::Dataset;
 use grasp_model::{fit_object, FittedObject};
 use motion_field::augment::TrainingNoise;
 use motion_field::{FieldPoint, PoseMetric, ReachTrack};
-use mpfnet::checkpoint::{InputKind, ObjectModel};
+use mpfnet::checkpoint::{InputKind, ModelFile, ObjectModel};
 use mpfnet::TrainConfig;
+use std::collections::BTreeMap;
 
 /// What every object is trained with.
 #[derive(Debug, Clone)]
@@ -59,4 +60,46 @@ pub fn fit_object_model(
         None => tracing::warn!(object = %name, "no reach tracks: no sequence head"),
     }
     model
+}
+
+/// Every object of `groups` (object id -> its points, as `dataset::by_object` gives them), in
+/// order. `progress` hears the object's index and name with each step of `fit_object_model`.
+pub fn fit_objects(
+    dataset: &Dataset,
+    groups: &BTreeMap<u32, Vec<&FieldPoint>>,
+    settings: &TrainSettings,
+    mut progress: impl FnMut(usize, &str, Option<(usize, f32, f32)>),
+) -> Vec<ObjectModel> {
+    let catalogue = object_catalogue::Catalogue::ycb();
+    groups
+        .iter()
+        .enumerate()
+        .map(|(index, (object_id, points))| {
+            let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
+            fit_object_model(dataset, (*object_id, &name), points, settings, |step| progress(index, &name, step))
+        })
+        .collect()
+}
+
+/// The model file of objects trained on `dataset` with `settings`; `notes` say what it was
+/// trained on, and a damaged recording's damage is noted beside them.
+pub fn model_file(
+    settings: &TrainSettings,
+    objects: Vec<ObjectModel>,
+    dataset: &Dataset,
+    mut notes: BTreeMap<String, String>,
+) -> ModelFile {
+    if let Some(damage) = &dataset.damage {
+        // The model says it was trained on part of a file.
+        notes.insert("data_damaged".to_string(), damage.to_string());
+    }
+    ModelFile {
+        input: settings.input,
+        k: settings.k,
+        preshapes: object_catalogue::Catalogue::ycb().preshapes,
+        objects,
+        train_config: settings.config.clone(),
+        dataset_hash: dataset.hash.clone(),
+        notes,
+    }
 }

@@ -4,7 +4,7 @@ use evaluation::dataset::{by_object, data_label, load_fields};
 use motion_field::augment::{NoiseOptions, TrainingNoise};
 use motion_field::estimator_error::EstimatorError;
 use motion_field::FieldOptions;
-use mpfnet::checkpoint::{InputKind, ModelFile};
+use mpfnet::checkpoint::InputKind;
 use mpfnet::TrainConfig;
 use object_catalogue::Catalogue;
 use std::collections::BTreeMap;
@@ -164,34 +164,6 @@ fn train_settings(
     }
 }
 
-/// The model file of the trained objects, noting what it was trained on (and a damaged
-/// recording's damage).
-fn model_file(
-    args: &TrainArgs,
-    catalogue: &Catalogue,
-    objects: Vec<mpfnet::checkpoint::ObjectModel>,
-    config: TrainConfig,
-    dataset: &evaluation::dataset::Dataset,
-) -> ModelFile {
-    let mut file = ModelFile {
-        input: args.input.kind(),
-        k: args.k,
-        preshapes: catalogue.preshapes.clone(),
-        objects,
-        train_config: config,
-        dataset_hash: dataset.hash.clone(),
-        notes: BTreeMap::from([
-            ("noise".to_string(), args.noise.name().to_string()),
-            ("data".to_string(), data_label(&args.data)),
-        ]),
-    };
-    if let Some(damage) = &dataset.damage {
-        // The model says it was trained on part of a file.
-        file.notes.insert("data_damaged".to_string(), damage.to_string());
-    }
-    file
-}
-
 pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let catalogue = Catalogue::ycb();
     let bar = indicatif::ProgressBar::new_spinner().with_message(format!("reading {}", data_label(&args.data)));
@@ -214,20 +186,19 @@ pub fn execute(args: TrainArgs) -> anyhow::Result<ExitCode> {
             .expect("valid template"),
     );
     let settings = train_settings(&args, noise, &config);
-    let mut objects = Vec::new();
-    for (object_id, points) in &groups {
-        let name = catalogue.objects.get(*object_id as usize).map(|o| o.name.clone()).unwrap_or_default();
-        let model = evaluation::training::fit_object_model(&dataset, (*object_id, &name), points, &settings, |step| {
-            progress.set_message(match step {
-                Some((epoch, train, val)) => format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"),
-                None => format!("{name}: sequence head"),
-            })
-        });
-        objects.push(model);
-        progress.inc(1);
-    }
+    let objects = evaluation::training::fit_objects(&dataset, &groups, &settings, |index, name, step| {
+        progress.set_position(index as u64);
+        progress.set_message(match step {
+            Some((epoch, train, val)) => format!("{name}: epoch {epoch} loss {train:.3} / val {val:.3}"),
+            None => format!("{name}: sequence head"),
+        })
+    });
     progress.finish_and_clear();
-    let file = model_file(&args, &catalogue, objects, config, &dataset);
+    let notes = BTreeMap::from([
+        ("noise".to_string(), args.noise.name().to_string()),
+        ("data".to_string(), data_label(&args.data)),
+    ]);
+    let file = evaluation::training::model_file(&settings, objects, &dataset, notes);
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }

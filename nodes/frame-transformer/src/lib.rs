@@ -199,11 +199,17 @@ impl EstimateJoin {
                 && (not_before_ns..newest.trace.capture_ns).contains(&e.trace.capture_ns)
         });
         for estimate in older {
+            // A run of estimates identical to the newest (mocap passed through at its rate)
+            // leaves the mean where it is: counted, not converted.
+            if all_equal && estimate.pose == newest.pose {
+                n += 1.0;
+                continue;
+            }
             let Ok(pose) = estimate.pose.to_isometry() else { break };
             if !gate.admits(&anchor, &pose) {
                 break;
             }
-            all_equal &= estimate.pose == newest.pose;
+            all_equal = false;
             let qi = pose.rotation.into_inner().coords;
             let aligned = if qi.dot(&q0.coords) < 0.0 { -qi } else { qi };
             n += 1.0;
