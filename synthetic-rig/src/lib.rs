@@ -11,15 +11,18 @@
 //!   rotation leading translation, wobble), contact hold, return.
 //! - [`speed_profile`]: the kinematic families: the original minimum-jerk profile, and human
 //!   profiles (asymmetric by the grasp's precision, corrective sub-movements, hesitations).
+//! - [`handover`]: hand-over trials, the object carried by a giver until the receiver grasps it.
 //! - [`session`]: the measurement model (noise, dropouts) and the frames of each trial.
 
 pub mod grasps;
+pub mod handover;
 pub mod kinematics;
 pub mod protocol;
 pub mod random;
 pub mod session;
 pub mod speed_profile;
 
+pub use handover::Scene;
 pub use protocol::{SessionError, SessionOptions, TrialPlan};
 pub use session::{Session, TrialRecording};
 pub use speed_profile::KinematicFamily;

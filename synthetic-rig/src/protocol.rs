@@ -101,6 +101,9 @@ pub struct SessionOptions {
     pub noise_scale: f64,
     /// Share of trials with a tracking dropout near the object (None: the rig's 35 %).
     pub dropout_share: Option<f64>,
+    /// On the table, or handed over (a hand-over's timing is the giver's: `duration_scale` does
+    /// not apply to it).
+    pub scene: crate::Scene,
 }
 
 impl Default for SessionOptions {
@@ -116,6 +119,7 @@ impl Default for SessionOptions {
             duration_scale: 1.0,
             noise_scale: 1.0,
             dropout_share: None,
+            scene: crate::Scene::Table,
         }
     }
 }

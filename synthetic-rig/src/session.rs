@@ -5,6 +5,7 @@
 //! while the hand is near the object, flagged invalid (the body keeps its last measured pose,
 //! as Motive streams it) and never invented.
 
+use crate::handover::{Handover, Scene};
 use crate::kinematics::TrialMotion;
 use crate::protocol::{plan_session, subjects, SessionOptions, Subject, TrialPlan};
 use crate::random::Rng;
@@ -19,6 +20,8 @@ pub const SESSION_EPOCH_NS: u64 = 1_767_225_600_000_000_000;
 /// Rigid-body ids and names of the rig.
 pub const HAND_BODY: (u32, &str) = (1, "hand");
 pub const OBJECT_BODY: (u32, &str) = (2, "object");
+/// The giver's hand in a hand-over (tracked too, as a lab would track it).
+pub const GIVER_BODY: (u32, &str) = (3, "giver");
 
 const POSITION_NOISE_M: f64 = 0.000_15;
 const ORIENTATION_NOISE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0 / 1.732_050_8;
@@ -38,6 +41,10 @@ pub struct TrialRecording {
     pub contact_frame: usize,
     /// The noise-free wrist pose at every frame (for checks).
     pub truth: Vec<Isometry3<f64>>,
+    /// The noise-free object pose at every frame (constant on the table; it moves in a hand-over).
+    pub object_truth: Vec<Isometry3<f64>>,
+    /// The hand-over, for a hand-over trial.
+    pub handover: Option<Handover>,
     pub motion: TrialMotion,
 }
 
@@ -146,7 +153,8 @@ impl Session {
         &self,
         truth: &[Isometry3<f64>],
         dropout: Option<std::ops::Range<usize>>,
-        object_pose: &Isometry3<f64>,
+        object_truth: &[Isometry3<f64>],
+        giver_truth: Option<&[Isometry3<f64>]>,
         rng: &mut Rng,
     ) -> Vec<MocapFrame> {
         let first_frame = self.next_frame;
@@ -157,7 +165,7 @@ impl Session {
             let mut frame = MocapFrame {
                 trace: TraceHeader::new(seq, self.capture_ns(seq)),
                 frame_number: seq,
-                n_bodies: 2,
+                n_bodies: if giver_truth.is_some() { 3 } else { 2 },
                 ..Default::default()
             };
             let hand_tracked = !dropout.as_ref().is_some_and(|d| d.contains(&i));
@@ -178,8 +186,18 @@ impl Session {
                 mean_error_m: 0.000_15,
                 reserved: 0,
                 name: FixedName::new(OBJECT_BODY.1),
-                pose: self.measure(object_pose, rng),
+                pose: self.measure(&object_truth[i], rng),
             };
+            if let Some(giver) = giver_truth {
+                frame.bodies[2] = RigidBody {
+                    id: GIVER_BODY.0,
+                    flags: SampleFlags::VALID,
+                    mean_error_m: 0.000_2,
+                    reserved: 0,
+                    name: FixedName::new(GIVER_BODY.1),
+                    pose: self.measure(&giver[i], rng),
+                };
+            }
             frames.push(frame);
         }
         frames
@@ -214,26 +232,44 @@ impl Iterator for Session {
         self.next_trial += 1;
         let subject = &self.subjects[plan.subject as usize];
         let mut rng = Rng::derive(self.options.seed, "trial", plan.index as u64);
-        let object_pose = plan.object_pose();
-        let grasp_world = plan.grasp_world();
-        let motion = TrialMotion::new(subject.start, grasp_world, subject, &mut rng);
-        let mut motion = self.timed(motion, &plan);
-        motion.phases.reach *= self.options.duration_scale;
+        let handover = (self.options.scene == Scene::Handover).then(|| {
+            // The giver and the timing from a stream of their own, the reach's path from the
+            // trial's, as on the table.
+            let mut giver_rng = Rng::derive(self.options.seed, "handover", plan.index as u64);
+            Handover::draw(&plan, &subject.start, &mut giver_rng, |grasp| {
+                self.timed(TrialMotion::new(subject.start, grasp, subject, &mut rng), &plan)
+            })
+        });
+        let (motion, object_pose, grasp_world) = match &handover {
+            Some(h) => (h.receiver.clone(), h.object_at_contact, h.object_at_contact * plan.grasp.pose),
+            None => {
+                let motion = TrialMotion::new(subject.start, plan.grasp_world(), subject, &mut rng);
+                let mut motion = self.timed(motion, &plan);
+                motion.phases.reach *= self.options.duration_scale;
+                (motion, plan.object_pose(), plan.grasp_world())
+            }
+        };
         let period = 1.0 / self.options.rate_hz;
         let n_frames = (motion.phases.total() / period).ceil() as usize + 1;
         let reach_start_frame = (motion.phases.rest / period).ceil() as usize;
         let contact_frame = ((motion.phases.contact() / period).round() as usize).min(n_frames - 1);
 
+        let times = (0..n_frames).map(|i| i as f64 * period);
+        let truth: Vec<Isometry3<f64>> = match &handover {
+            Some(h) => times.clone().map(|t| h.hand_at(t)).collect(),
+            None => times.clone().map(|t| motion.pose_at(t)).collect(),
+        };
+        let object_truth: Vec<Isometry3<f64>> = match &handover {
+            Some(h) => times.clone().map(|t| h.object_at(t)).collect(),
+            None => vec![object_pose; n_frames],
+        };
+        let giver_truth: Option<Vec<Isometry3<f64>>> = handover.as_ref().map(|h| times.map(|t| h.giver_at(t)).collect());
         // A dropout window (frames) while the hand is near the object, in some trials.
-        let mut truth = Vec::with_capacity(n_frames);
-        for i in 0..n_frames {
-            truth.push(motion.pose_at(i as f64 * period));
-        }
         let dropout_share = self.options.dropout_share.unwrap_or(DROPOUT_PROBABILITY);
         let dropout = dropout_window(&truth, reach_start_frame, &grasp_world, period, dropout_share, &mut rng);
 
         let first_frame = self.next_frame;
-        let frames = self.measured_frames(&truth, dropout, &object_pose, &mut rng);
+        let frames = self.measured_frames(&truth, dropout, &object_truth, giver_truth.as_deref(), &mut rng);
         self.next_frame += n_frames as u64;
 
         let capture = |i: usize| self.capture_ns(first_frame + i as u64);
@@ -253,7 +289,17 @@ impl Iterator for Session {
             grasp_in_object: Pose::from_isometry(&plan.grasp.pose),
             object_in_world: Pose::from_isometry(&object_pose),
         };
-        Some(TrialRecording { plan, annotation, frames, reach_start_frame, contact_frame, truth, motion })
+        Some(TrialRecording {
+            plan,
+            annotation,
+            frames,
+            reach_start_frame,
+            contact_frame,
+            truth,
+            object_truth,
+            handover,
+            motion,
+        })
     }
 }
 
