@@ -258,7 +258,7 @@ pub fn annotate(track: &SessionTrack, protocol: &Protocol, options: &AnnotateOpt
     let hand = bridge_dropouts(&track.hand, &track.hand_valid);
     let object = bridge_dropouts(&track.object, &track.object_valid);
     let to_object: Vec<f64> = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
-    let segments = if n > 1 { kinematic_segments(&hand, &to_object, rate_hz, &options.segmenter) } else { vec![] };
+    let segments = if n > 1 { kinematic_segments(&hand, &object, rate_hz, &options.segmenter) } else { vec![] };
     let v = if n > 1 { speeds(&hand, rate_hz, options.segmenter.smoothing_s) } else { vec![] };
 
     // Trial boundaries: where the hand came back to rest after each contact.
@@ -640,6 +640,21 @@ mod rig_tests {
                 assert!(flags_of(&annotated, 0).iter().any(|f| matches!(f, Flag::MovedBeforeStart { .. })));
             }
         }
+    }
+
+    #[test]
+    fn hand_overs_are_found_where_the_hand_comes_to_rest_on_the_moving_object() {
+        // The object moves while the receiver rests and while it reaches: a reach starts when
+        // the hand itself moves, and ends where it stops relative to the object.
+        let options =
+            SessionOptions { seed: 31, max_trials: Some(80), scene: synthetic_rig::Scene::Handover, ..Default::default() };
+        let trials: Vec<TrialRecording> = Session::new(&Catalogue::ycb(), options).unwrap().collect();
+        let (track, protocol) = session(&trials);
+        let annotated = annotate(&track, &protocol, &AnnotateOptions::default());
+        let off = off_by_over_100_ms(&trials, &annotated, &track);
+        let found = annotated.labelled().count() - off.len();
+        assert!(found >= 79, "{found} of 80 hand-overs found within 100 ms; off: {off:?}, {:?}", annotated.flags);
+        assert!(off.iter().all(|(_, flagged)| *flagged), "unflagged reaches off by > 100 ms: {off:?}");
     }
 
     #[test]

@@ -375,14 +375,14 @@ impl<F> Console<F> {
             return;
         }
         let seg = self.options.annotate.segmenter;
-        let (hand, to_object) = self.bridged();
+        let (hand, object, to_object) = self.bridged();
         let v = speeds(&hand, rate, seg.smoothing_s);
         // The window starts at rest after the last trial's return, so its first movement is
         // the reach: no need for the offline rule that a reach ends near the object and closer
         // than it started (which misses a wrist that ends beside a large object's far side);
         // where it ended is checked, and flagged, instead.
         let every_movement = SegmenterOptions { near_object: f64::INFINITY, min_approach: f64::NEG_INFINITY, ..seg };
-        let segments = kinematic_segments(&hand, &to_object, rate, &every_movement);
+        let segments = kinematic_segments(&hand, &object, rate, &every_movement);
         let Some(reach) = segments.first() else {
             let recent = ((0.3 * rate) as usize).max(1);
             let moving = v[n.saturating_sub(recent)..].iter().any(|s| *s > seg.move_speed);
@@ -408,11 +408,12 @@ impl<F> Console<F> {
 
     /// The held hand positions with tracking dropouts bridged, and the hand's distance to the
     /// (bridged) object, frame by frame.
-    fn bridged(&self) -> (Vec<[f64; 3]>, Vec<f64>) {
+    /// The hand's and the object's positions with dropouts bridged, and their distances.
+    fn bridged(&self) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>) {
         let hand = bridge_dropouts(&self.window.hand, &self.window.hand_valid);
         let object = bridge_dropouts(&self.window.object, &self.window.object_valid);
         let to_object = hand.iter().zip(&object).map(|(h, o)| distance(*h, *o)).collect();
-        (hand, to_object)
+        (hand, object, to_object)
     }
 
     /// The reach at `frames`, labelled with the current trial, and what is doubtful about it.
@@ -499,7 +500,7 @@ impl<F> Console<F> {
                 match reach {
                     // The waiting reach is the next trial's: labelled and checked again.
                     Some(r) if self.next < self.protocol.trials.len() => {
-                        let (_, to_object) = self.bridged();
+                        let (_, _, to_object) = self.bridged();
                         self.pending = Some(self.pending_reach(r.frames, &to_object, self.rate_hz(), false));
                     }
                     Some(r) => frames = self.release_front(r.frames.end + 1),

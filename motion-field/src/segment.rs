@@ -116,14 +116,30 @@ pub fn movement_start(speeds: &[f64], start: usize) -> usize {
     k
 }
 
-/// Reach segments found from kinematics alone. `object_distance[i]` is the hand's distance to
-/// the object at frame `i`.
+/// The object counts as moving during a movement when its smoothed speed passes this (m/s):
+/// far above a tracked object's jitter (under 0.01 m/s on the rig), far below a giver's transport.
+pub const OBJECT_MOVING_SPEED: f64 = 0.05;
+
+/// Reach segments found from kinematics alone, from the hand's and the object's positions
+/// (world, `object[i]` at frame `i`). A reach starts when the hand itself moves (its own
+/// speed); it ends at contact, where the hand comes to rest on the object: on a standing object
+/// where the hand's speed falls, and when the object moved during the movement (a hand-over)
+/// where the hand's speed relative to the object falls.
 pub fn kinematic_segments(
     positions: &[[f64; 3]],
-    object_distance: &[f64],
+    object: &[[f64; 3]],
     rate_hz: f64,
     options: &SegmenterOptions,
 ) -> Vec<Segment> {
+    let object_distance: Vec<f64> = positions
+        .iter()
+        .zip(object)
+        .map(|(h, o)| ((h[0] - o[0]).powi(2) + (h[1] - o[1]).powi(2) + (h[2] - o[2]).powi(2)).sqrt())
+        .collect();
+    let relative: Vec<[f64; 3]> =
+        positions.iter().zip(object).map(|(h, o)| [h[0] - o[0], h[1] - o[1], h[2] - o[2]]).collect();
+    let object_speed = speeds(object, rate_hz, options.smoothing_s);
+    let relative_speed = speeds(&relative, rate_hz, options.smoothing_s);
     let v = speeds(positions, rate_hz, options.smoothing_s);
     let mut segments = Vec::new();
     let mut i = 0;
@@ -138,22 +154,19 @@ pub fn kinematic_segments(
             break;
         };
         let start = (i..onset).rev().find(|&k| v[k] < options.rest_speed).unwrap_or(i);
-        // Peak, then the first minimum under a fraction of it.
-        let mut peak_index = onset;
-        let mut k = onset;
-        while k + 1 < v.len() && v[k + 1] >= v[k] {
-            k += 1;
-        }
-        peak_index = peak_index.max(k);
-        let peak = v[peak_index];
-        let mut contact = None;
-        let mut k = peak_index;
-        while k + 1 < v.len() {
-            if v[k] < options.contact_fraction * peak && v[k + 1] >= v[k] {
-                contact = Some(k);
-                break;
+        let mut contact = contact_after(&v, onset, options.contact_fraction);
+        // Until the hand's own speed settles (or the data ends), did the object move?
+        let until = contact.unwrap_or(v.len() - 1);
+        if object_speed[start..=until].iter().any(|&s| s > OBJECT_MOVING_SPEED) {
+            // The approach relative to the object: from where it is fast (the hand may set off
+            // while the object already comes towards it).
+            let fast = (onset..=until).find(|&k| relative_speed[k] > options.move_speed);
+            contact = fast.and_then(|k| contact_after(&relative_speed, k, options.contact_fraction));
+            if contact.is_none() {
+                // The hand carried the object (a return after a hand-over): not a reach.
+                i = (onset..v.len()).find(|&k| v[k] < options.rest_speed).unwrap_or(v.len()).max(onset + 1);
+                continue;
             }
-            k += 1;
         }
         let Some(contact) = contact else { break };
         // A reach ends near the object, at least `min_approach` closer than it started (a
@@ -167,6 +180,22 @@ pub fn kinematic_segments(
         i = (contact..v.len()).find(|&k| v[k] < options.rest_speed).unwrap_or(v.len()).max(contact + 1);
     }
     segments
+}
+
+/// The first speed minimum under `fraction` of the peak that follows `onset`.
+fn contact_after(v: &[f64], onset: usize, fraction: f64) -> Option<usize> {
+    let mut k = onset;
+    while k + 1 < v.len() && v[k + 1] >= v[k] {
+        k += 1;
+    }
+    let peak = v[k];
+    while k + 1 < v.len() {
+        if v[k] < fraction * peak && v[k + 1] >= v[k] {
+            return Some(k);
+        }
+        k += 1;
+    }
+    None
 }
 
 #[cfg(test)]
@@ -201,8 +230,8 @@ mod tests {
         }
         push(&mut x, 0.0, 0.0, 0.5);
         let positions: Vec<[f64; 3]> = x.iter().map(|&v| [v, 0.0, 0.0]).collect();
-        let distance: Vec<f64> = x.iter().map(|&v| (0.45 - v).abs()).collect();
-        let segments = kinematic_segments(&positions, &distance, rate, &SegmenterOptions::default());
+        let object = vec![[0.45, 0.0, 0.0]; positions.len()];
+        let segments = kinematic_segments(&positions, &object, rate, &SegmenterOptions::default());
         assert_eq!(segments.len(), 2, "{segments:?}");
         let period = ((0.5 + 0.9 + 0.3 + 0.8) * rate) as usize;
         for (j, s) in segments.iter().enumerate() {
@@ -239,12 +268,7 @@ mod rig_tests {
             }
         }
         let positions = bridge_dropouts(&raw, &valid);
-        let distance: Vec<f64> = positions
-            .iter()
-            .zip(&objects)
-            .map(|(p, o)| ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2) + (p[2] - o[2]).powi(2)).sqrt())
-            .collect();
-        let found = kinematic_segments(&positions, &distance, 240.0, &SegmenterOptions::default());
+        let found = kinematic_segments(&positions, &objects, 240.0, &SegmenterOptions::default());
         let tolerance = (0.08 * 240.0) as i64; // 80 ms
         let mut matched = 0;
         for (start, contact) in &markers {

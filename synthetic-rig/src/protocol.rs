@@ -182,6 +182,8 @@ pub enum SessionError {
     RateOutOfRange(f64),
     #[error("unknown kinematic family `{0}`; use minimum-jerk, human or mixture")]
     UnknownKinematics(String),
+    #[error("unknown scene `{0}`; use table or handover")]
+    UnknownScene(String),
     #[error("{name} = {value} is out of range ({range})")]
     OutOfRange { name: &'static str, value: f64, range: &'static str },
 }

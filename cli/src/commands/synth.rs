@@ -49,6 +49,10 @@ pub struct SynthArgs {
     /// sub-movements, hesitations; synthetic-rig/KINEMATICS.md) or mixture (half each).
     #[arg(long, default_value = "minimum-jerk", value_parser = ["minimum-jerk", "human", "mixture"])]
     pub kinematics: String,
+    /// Where the object is: on the table (table), or handed over (handover: a giver carries it
+    /// to the receiver, who grasps it while it still moves; its hand is a third body, `giver`).
+    #[arg(long, default_value = "table", value_parser = ["table", "handover"])]
+    pub scene: String,
     /// Leave out the Foxglove views (smaller files for training data).
     #[arg(long)]
     pub no_views: bool,
@@ -79,6 +83,7 @@ impl SynthArgs {
             speed: 1.0,
             loop_playback: false,
             kinematics: self.kinematics.clone(),
+            scene: self.scene.clone(),
         }
         .session_options()
     }
@@ -107,6 +112,9 @@ pub fn execute(args: SynthArgs) -> anyhow::Result<ExitCode> {
     if args.kinematics != "minimum-jerk" {
         // Only then, so a minimum-jerk session stays byte-identical to earlier ones.
         metadata.insert("kinematics".into(), args.kinematics.clone());
+    }
+    if args.scene != "table" {
+        metadata.insert("scene".into(), args.scene.clone());
     }
     if args.no_annotations {
         // Only then, so an annotated session stays byte-identical to earlier ones.

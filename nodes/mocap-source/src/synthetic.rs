@@ -2,7 +2,7 @@
 
 use crate::schedule::SourceItem;
 use serde::{Deserialize, Serialize};
-use synthetic_rig::{KinematicFamily, Session, SessionOptions};
+use synthetic_rig::{KinematicFamily, Scene, Session, SessionOptions};
 
 /// `backend = "synthetic"`: the same trials `mpf synth` writes for the same options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,6 +25,9 @@ pub struct SyntheticConfig {
     /// The reaches' speed profiles: `minimum-jerk` (the rig's original), `human` (asymmetric by
     /// the grasp's precision, corrective sub-movements, hesitations) or `mixture`.
     pub kinematics: String,
+    /// `table` (the object stands still) or `handover` (a giver carries it to the receiver,
+    /// who grasps it while it moves; a third body, `giver`, is the giver's hand).
+    pub scene: String,
 }
 
 impl Default for SyntheticConfig {
@@ -39,6 +42,7 @@ impl Default for SyntheticConfig {
             speed: 1.0,
             loop_playback: false,
             kinematics: KinematicFamily::MinimumJerk.name().to_string(),
+            scene: Scene::Table.name().to_string(),
         }
     }
 }
@@ -54,6 +58,7 @@ impl SyntheticConfig {
             rate_hz: self.rate_hz,
             // An unknown name is refused by `check`.
             kinematics: KinematicFamily::from_name(&self.kinematics).unwrap_or_default(),
+            scene: Scene::from_name(&self.scene).unwrap_or_default(),
             ..Default::default()
         }
     }
@@ -63,6 +68,9 @@ impl SyntheticConfig {
     pub fn check(&self) -> Result<(), synthetic_rig::SessionError> {
         if KinematicFamily::from_name(&self.kinematics).is_none() {
             return Err(synthetic_rig::SessionError::UnknownKinematics(self.kinematics.clone()));
+        }
+        if Scene::from_name(&self.scene).is_none() {
+            return Err(synthetic_rig::SessionError::UnknownScene(self.scene.clone()));
         }
         Session::new(&object_catalogue::Catalogue::ycb(), self.session_options()).map(|_| ())
     }
