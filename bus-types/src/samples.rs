@@ -105,7 +105,7 @@ pub struct ObjectPoseEstimate {
 
 /// The hand's pose expressed in the object's frame: `inv(T_world_obj) * T_world_hand`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("mpf.HandInObject.v2")]
+#[type_name("mpf.HandInObject.v3")]
 #[repr(C)]
 pub struct HandInObject {
     pub trace: TraceHeader,
@@ -120,9 +120,27 @@ pub struct HandInObject {
     /// [`ObjectPoseEstimate`] reports it; 0 for a mocap-tracked object).
     pub object_translation_sigma_m: f32,
     pub object_rotation_sigma_rad: f32,
+    /// `T_world_obj`, the object pose the hand is expressed in: with it a reader tells the
+    /// hand's own motion from the object's (a hand-over, where the object moves). Identity
+    /// where no world is known.
+    pub object_in_world: Pose,
 }
 
 impl HandInObject {
+    /// The hand's position in the world (`object_in_world` applied to `pose`'s translation).
+    pub fn hand_in_world_position(&self) -> [f64; 3] {
+        let [x, y, z, w] = self.object_in_world.rotation_xyzw;
+        let p = self.pose.translation;
+        // v + 2w(q x v) + 2 q x (q x v), q the quaternion's vector part.
+        let t = [2.0 * (y * p[2] - z * p[1]), 2.0 * (z * p[0] - x * p[2]), 2.0 * (x * p[1] - y * p[0])];
+        let o = self.object_in_world.translation;
+        [
+            p[0] + w * t[0] + (y * t[2] - z * t[1]) + o[0],
+            p[1] + w * t[1] + (z * t[0] - x * t[2]) + o[1],
+            p[2] + w * t[2] + (x * t[1] - y * t[0]) + o[2],
+        ]
+    }
+
     /// One standard deviation (m) of the hand's position in the object frame that the object
     /// pose's uncertainty causes: the position's own, plus the rotation's lever over the hand's
     /// distance from the object's origin. 0 for a mocap-tracked object.
@@ -270,8 +288,9 @@ mod tests {
         assert_eq!(offset_of!(ObjectPoseEstimate, available_ns), 288);
         assert_eq!(offset_of!(ObjectPoseEstimate, pose), 296);
 
-        assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56 + 8);
+        assert_eq!(size_of::<HandInObject>(), 280 + 16 + 56 + 8 + 56);
         assert_eq!(offset_of!(HandInObject, object_translation_sigma_m), 352);
+        assert_eq!(offset_of!(HandInObject, object_in_world), 360);
         assert_eq!(offset_of!(HandInObject, object_pose_age_ns), 288);
         assert_eq!(offset_of!(HandInObject, pose), 296);
 
@@ -312,7 +331,7 @@ mod tests {
         unsafe {
             assert_eq!(<MocapFrame as ZeroCopySend>::type_name(), "mpf.MocapFrame.v1");
             assert_eq!(<ObjectPoseEstimate as ZeroCopySend>::type_name(), "mpf.ObjectPoseEstimate.v3");
-            assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v2");
+            assert_eq!(<HandInObject as ZeroCopySend>::type_name(), "mpf.HandInObject.v3");
             assert_eq!(<GraspPrediction as ZeroCopySend>::type_name(), "mpf.GraspPrediction.v2");
             assert_eq!(<ControllerCommand as ZeroCopySend>::type_name(), "mpf.ControllerCommand.v1");
             assert_eq!(<TrialAnnotation as ZeroCopySend>::type_name(), "mpf.TrialAnnotation.v1");

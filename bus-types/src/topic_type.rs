@@ -207,7 +207,7 @@ mod tests {
     #[test]
     fn a_type_is_written_by_its_short_name_and_an_unknown_one_is_refused() {
         assert_eq!(serde_json::to_string(&TopicType::HandInObject).unwrap(), "\"HandInObject\"");
-        let versioned: TopicType = serde_json::from_str("\"mpf.HandInObject.v2\"").unwrap();
+        let versioned: TopicType = serde_json::from_str("\"mpf.HandInObject.v3\"").unwrap();
         assert_eq!(versioned, TopicType::HandInObject);
         let e = serde_json::from_str::<TopicType>("\"HandPose\"").unwrap_err().to_string();
         assert!(e.contains("unknown topic type `HandPose`") && e.contains("MocapFrame, "), "{e}");

@@ -12,7 +12,7 @@ use crate::frame::FrameOutput;
 use mpfnet::checkpoint::ObjectModel;
 use reach::commit::{CommitConfig, CommitEvent, CommitRule};
 use reach::fusion::{argmax, FusionConfig, PosteriorFilter};
-use reach::onset::{OnsetConfig, OnsetDetector, OnsetEvent, Phase};
+use reach::onset::{InWorld, OnsetConfig, OnsetDetector, OnsetEvent, Phase};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -145,6 +145,20 @@ impl ReachPredictor {
         frame: Option<&FrameOutput>,
         object_sigma_m: f64,
     ) -> Option<ReachOutput> {
+        self.observe_in_world(model, t_ns, (position, None), frame, object_sigma_m)
+    }
+
+    /// As [`observe_uncertain`](Self::observe_uncertain), with where the hand and the object are
+    /// in the world (`HandInObject::object_in_world`): a moving object (a hand-over) does not
+    /// start a reach while the hand rests ([`reach::onset`]).
+    pub fn observe_in_world(
+        &mut self,
+        model: &ObjectModel,
+        t_ns: u64,
+        (position, world): (Option<[f64; 3]>, Option<InWorld>),
+        frame: Option<&FrameOutput>,
+        object_sigma_m: f64,
+    ) -> Option<ReachOutput> {
         if self.object_id != Some(model.object_id) {
             self.reset();
             self.object_id = Some(model.object_id);
@@ -159,7 +173,7 @@ impl ReachPredictor {
         while self.recent.front().is_some_and(|(t, _, _)| t_ns.saturating_sub(*t) > horizon) {
             self.recent.pop_front();
         }
-        match self.onset.update(t_ns, position) {
+        match self.onset.update_in_world(t_ns, position, world) {
             OnsetEvent::ReachStarted { start_ns } => {
                 let mut filter = PosteriorFilter::new(model.classes(), self.config.fusion);
                 self.commit.reset();

@@ -26,7 +26,7 @@ use crate::domain::{service_name, BusDomain};
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CrossingTopic {
     pub topic: String,
-    /// The versioned type name (`mpf.HandInObject.v2`).
+    /// The versioned type name (`mpf.HandInObject.v3`).
     pub ty: String,
     /// Written here and read on another host (else read here, written elsewhere).
     pub outgoing: bool,

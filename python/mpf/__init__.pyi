@@ -40,11 +40,14 @@ class ReachPredictor:
         object_id: int,
         flags: Optional[int] = None,
         object_sigma: Optional[Tuple[float, float]] = None,
+        object_in_world: Optional[Tuple[float, float, float, float, float, float, float]] = None,
     ) -> Dict[str, Union[bool, int, float, List[float], None]]:
         """One hand pose captured at `t_ns` (ns, increasing); `flags` as the frame
         transformer set them (default: VALID for a sound pose); `object_sigma` the object
         pose's uncertainty (m, rad) with an estimator on the object (default: mocap-grade,
-        (0, 0)): an uncertain frame counts less, so the commit comes later. Returns valid, in_reach,
+        (0, 0)): an uncertain frame counts less, so the commit comes later; `object_in_world`
+        the object's pose in the world (x, y, z, qx, qy, qz, qw; default: standing still), so a
+        moving object (a hand-over) does not start a reach while the hand rests. Returns valid, in_reach,
         at_contact, committed, flipped, preshape, confidence, committed_preshape, cls, flips,
         wrist (7 values), time_to_contact_s (None when unknown), reach_start_ns,
         frame_preshape, frame_cls and frame_probability."""

@@ -213,11 +213,15 @@ impl ReachPredictor {
     /// quaternion. `object_sigma`: the uncertainty of the object pose the hand is expressed in,
     /// as (position sigma in m, rotation sigma in rad) — `/transformer/hand_in_object`'s
     /// `object_translation_sigma_m` and `object_rotation_sigma_rad` with an estimator on the
-    /// object; left out, a mocap-tracked object (0, 0). Returns a dict: `valid`, `in_reach`, `at_contact`,
+    /// object; left out, a mocap-tracked object (0, 0). `object_in_world`: the object's pose in
+    /// the world (7 values, `/transformer/hand_in_object`'s `object_in_world`), so a moving object
+    /// (a hand-over) does not start a reach while the hand rests; left out, the object stands
+    /// still. Returns a dict: `valid`, `in_reach`, `at_contact`,
     /// `committed`, `flipped`, `preshape`, `confidence`, `committed_preshape`, `cls`, `flips`,
     /// `wrist` (7 values), `time_to_contact_s` (None when unknown), `reach_start_ns`, and the
     /// frame's own `frame_preshape`, `frame_cls` and `frame_probability`.
-    #[pyo3(signature = (t_ns, pose, object_id, flags = None, object_sigma = None))]
+    #[pyo3(signature = (t_ns, pose, object_id, flags = None, object_sigma = None, object_in_world = None))]
+    #[allow(clippy::too_many_arguments)] // Python's keyword arguments, each optional
     fn push<'py>(
         &mut self,
         py: Python<'py>,
@@ -226,6 +230,7 @@ impl ReachPredictor {
         object_id: u32,
         flags: Option<u32>,
         object_sigma: Option<(f32, f32)>,
+        object_in_world: Option<[f64; 7]>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut sample = hand_sample(self.pushed, t_ns, &pose, object_id);
         if let Some(flags) = flags {
@@ -234,6 +239,9 @@ impl ReachPredictor {
         if let Some((translation_sigma_m, rotation_sigma_rad)) = object_sigma {
             sample.object_translation_sigma_m = translation_sigma_m;
             sample.object_rotation_sigma_rad = rotation_sigma_rad;
+        }
+        if let Some(o) = object_in_world {
+            sample.object_in_world = Pose { translation: [o[0], o[1], o[2]], rotation_xyzw: [o[3], o[4], o[5], o[6]] };
         }
         let p = self.predictor.predict(&sample);
         self.pushed += 1;

@@ -132,7 +132,8 @@ def test_the_node_s_recorded_answers_are_reproduced_bit_for_bit():
         t = hand["pose"]["translation"]
         q = hand["pose"]["rotation_xyzw"]
         sigma = (hand["object_translation_sigma_m"], hand["object_rotation_sigma_rad"])
-        got = stream.push(hand["trace"]["capture_ns"], tuple(t + q), hand["object_id"], hand["flags"], sigma)
+        world = hand["object_in_world"]["translation"] + hand["object_in_world"]["rotation_xyzw"]
+        got = stream.push(hand["trace"]["capture_ns"], tuple(t + q), hand["object_id"], hand["flags"], sigma, tuple(world))
         assert got["valid"] == bool(published["flags"] & 1), seq
         if not got["valid"]:
             continue

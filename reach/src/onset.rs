@@ -14,6 +14,13 @@
 //! fell after the true one). Defaults are the segmenter's thresholds (motion-field
 //! `SegmenterOptions`), except the approach, which the causal rule must see within
 //! `min_movement_s`.
+//!
+//! When the object moves (a hand-over: a giver carries it to the hand), the hand's position in
+//! the object frame moves with it while the hand itself rests. Given where the hand and the
+//! object are in the world ([`InWorld`]), rest, the reach's start and the return are the hand's
+//! own motion whenever the object moves faster than `object_moving_speed`; the reach and its
+//! contact are always the motion relative to the object, which is where the hand comes to rest on
+//! it. On a standing object both are the same motion, and the rule is the one above.
 
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -37,6 +44,9 @@ pub struct OnsetConfig {
     pub window_s: f64,
     /// A tracking gap longer than this (s) restarts the speed estimate.
     pub max_gap_s: f64,
+    /// The object counts as moving above this speed (m/s; the segmenter's
+    /// `OBJECT_MOVING_SPEED`): far above a tracked object's jitter, far below a giver's transport.
+    pub object_moving_speed: f64,
 }
 
 impl Default for OnsetConfig {
@@ -51,6 +61,7 @@ impl Default for OnsetConfig {
             max_reach_s: 3.0,
             window_s: 8.0 / 240.0,
             max_gap_s: 0.2,
+            object_moving_speed: 0.05,
         }
     }
 }
@@ -82,11 +93,21 @@ pub enum OnsetEvent {
     TimedOut,
 }
 
+/// Where the hand and the object are in the world (m), for one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InWorld {
+    pub hand: [f64; 3],
+    pub object: [f64; 3],
+}
+
+/// One recent sample: capture time, the hand in the object frame, and in the world if known.
+type Recent = (u64, [f64; 3], Option<InWorld>);
+
 /// The detector's state: a bounded window of recent samples, whatever the length of the run.
 #[derive(Debug, Clone)]
 pub struct OnsetDetector {
     config: OnsetConfig,
-    recent: VecDeque<(u64, [f64; 3])>,
+    recent: VecDeque<Recent>,
     phase: Phase,
     /// The last rest: capture time, distance to the object, position.
     last_rest: Option<(u64, f64, [f64; 3])>,
@@ -115,25 +136,41 @@ impl OnsetDetector {
     }
 
     /// One hand position in the object frame (so its norm is the distance to the object),
-    /// captured at `t_ns`; `None` for an untracked or rejected sample.
+    /// captured at `t_ns`; `None` for an untracked or rejected sample. The object is taken to
+    /// stand still; see [`update_in_world`](Self::update_in_world).
     pub fn update(&mut self, t_ns: u64, position: Option<[f64; 3]>) -> OnsetEvent {
+        self.update_in_world(t_ns, position, None)
+    }
+
+    /// As [`update`](Self::update), with where the hand and the object are in the world: while
+    /// the object moves, rest and the reach's start are the hand's own motion.
+    pub fn update_in_world(&mut self, t_ns: u64, position: Option<[f64; 3]>, world: Option<InWorld>) -> OnsetEvent {
         let Some(position) = position.filter(|p| p.iter().all(|v| v.is_finite())) else {
             return OnsetEvent::None;
         };
-        if self.recent.back().is_some_and(|(t, _)| t_ns <= *t) {
+        let world = world.filter(|w| w.hand.iter().chain(&w.object).all(|v| v.is_finite()));
+        if self.recent.back().is_some_and(|(t, _, _)| t_ns <= *t) {
             return OnsetEvent::None; // out of order or repeated: the past does not change
         }
-        if self.recent.back().is_some_and(|(t, _)| (t_ns - t) as f64 * 1e-9 > self.config.max_gap_s) {
+        if self.recent.back().is_some_and(|(t, _, _)| (t_ns - t) as f64 * 1e-9 > self.config.max_gap_s) {
             self.recent.clear();
         }
-        self.recent.push_back((t_ns, position));
+        self.recent.push_back((t_ns, position, world));
         // Drop the oldest sample while the rest still spans the window (1 us of slack for
         // capture stamps rounded to the nanosecond).
         let span_ns = (self.config.window_s * 1e9) as u64;
-        while self.recent.len() > 2 && self.recent.get(1).is_some_and(|(t, _)| t_ns - t + 1_000 >= span_ns) {
+        while self.recent.len() > 2 && self.recent.get(1).is_some_and(|(t, _, _)| t_ns - t + 1_000 >= span_ns) {
             self.recent.pop_front();
         }
-        let Some(speed) = self.speed() else { return OnsetEvent::None };
+        let Some(relative) = self.speed(|(_, p, _)| Some(*p)) else { return OnsetEvent::None };
+        // The hand's own speed: its world speed while the object moves, else the same as the
+        // relative one.
+        let object_speed = self.speed(|(_, _, w)| w.map(|w| w.object));
+        let own = match (object_speed, self.speed(|(_, _, w)| w.map(|w| w.hand))) {
+            (Some(o), Some(hand)) if o > self.config.object_moving_speed => hand,
+            _ => relative,
+        };
+        let speed = if matches!(self.phase, Phase::Reaching { .. }) { relative } else { own };
         let seconds = |from: u64| t_ns.saturating_sub(from) as f64 * 1e-9;
         match self.phase {
             Phase::Idle => {
@@ -192,10 +229,12 @@ impl OnsetDetector {
         }
     }
 
-    /// Speed (m/s) over the trailing window, once it holds at least two samples.
-    fn speed(&self) -> Option<f64> {
-        let (t0, p0) = self.recent.front()?;
-        let (t1, p1) = self.recent.back()?;
+    /// Speed (m/s) of a position (`at`: which one) over the trailing window, once it holds at
+    /// least two samples that have it.
+    fn speed(&self, at: impl Fn(&Recent) -> Option<[f64; 3]>) -> Option<f64> {
+        let first = self.recent.front()?;
+        let last = self.recent.back()?;
+        let (t0, p0, t1, p1) = (first.0, at(first)?, last.0, at(last)?);
         if t1 <= t0 {
             return None;
         }
@@ -332,6 +371,61 @@ mod tests {
             assert!((start - start_240).abs() <= tolerance_ms, "{hz} Hz: start {start} ms vs {start_240} ms");
             assert!((contact - contact_240).abs() <= tolerance_ms, "{hz} Hz: contact {contact} ms vs {contact_240} ms");
         }
+    }
+
+    /// A hand-over along x: the object comes from 1.2 m to 0.6 m (0.5-1.5 s) while the hand
+    /// rests at 0; the hand sets off at 0.9 s and holds the object at 0.55 m (1.7 s), then carries
+    /// it back to 0 (2.1-2.9 s). Samples: (t, hand in the object frame, hand and object in the world).
+    fn hand_over() -> Vec<(u64, [f64; 3], InWorld)> {
+        let min_jerk = |s: f64| {
+            let s = s.clamp(0.0, 1.0);
+            10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5)
+        };
+        let mut out = Vec::new();
+        for i in 0..(3.4 * HZ) as usize {
+            let t = i as f64 / HZ;
+            let mut object = 1.2 - 0.6 * min_jerk((t - 0.5) / 1.0);
+            let mut hand = 0.55 * min_jerk((t - 0.9) / 0.8);
+            if t > 2.1 {
+                hand = 0.55 * (1.0 - min_jerk((t - 2.1) / 0.8));
+                object = hand + 0.05;
+            }
+            let world = InWorld { hand: [hand, 0.1, 0.0], object: [object, 0.0, 0.0] };
+            out.push(((t * 1e9) as u64, [hand - object, 0.1, 0.0], world));
+        }
+        out
+    }
+
+    #[test]
+    fn a_hand_over_starts_when_the_hand_moves_and_ends_at_rest_on_the_moving_object() {
+        let run = |with_world: bool| {
+            let mut detector = OnsetDetector::new(OnsetConfig::default());
+            let mut events = Vec::new();
+            for (t, relative, world) in hand_over() {
+                match detector.update_in_world(t, Some(relative), with_world.then_some(world)) {
+                    OnsetEvent::None => {}
+                    event => events.push(event),
+                }
+            }
+            (events, detector.phase())
+        };
+        let (events, phase) = run(true);
+        let ms = 1_000_000;
+        let starts: Vec<u64> = events
+            .iter()
+            .filter_map(|e| if let OnsetEvent::ReachStarted { start_ns } = e { Some(*start_ns) } else { None })
+            .collect();
+        assert_eq!(starts.len(), 1, "one reach, and not the carried return: {events:?}");
+        assert!(starts[0].abs_diff(900 * ms) < 80 * ms, "start {} ms", starts[0] / ms);
+        let contact = events.iter().find_map(|e| if let OnsetEvent::Contact { contact_ns } = e { Some(*contact_ns) } else { None });
+        let contact = contact.expect("a contact");
+        assert!(contact.abs_diff(1700 * ms) < 150 * ms, "contact {} ms", contact / ms);
+        assert!(matches!(phase, Phase::Idle), "back at rest after the return: {phase:?}");
+        // Without the world, the object's approach reads as the hand's: a reach from the giver's
+        // start, while the hand still rests.
+        let (blind, _) = run(false);
+        let blind_start = blind.iter().find_map(|e| if let OnsetEvent::ReachStarted { start_ns } = e { Some(*start_ns) } else { None });
+        assert!(blind_start.is_some_and(|s| s < 800 * ms), "{blind:?}");
     }
 
     #[test]

@@ -90,11 +90,12 @@ class HandInObject(ctypes.Structure):
         ("pose", Pose),
         ("object_translation_sigma_m", ctypes.c_float),
         ("object_rotation_sigma_rad", ctypes.c_float),
+        ("object_in_world", Pose),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "mpf.HandInObject.v2"
+        return "mpf.HandInObject.v3"
 
 
 class GraspCandidate(ctypes.Structure):

@@ -81,6 +81,7 @@ impl JsonRecord for HandInObject {
         list.field("pose", |h| &mut h.pose);
         list.field("object_translation_sigma_m", |h| &mut h.object_translation_sigma_m);
         list.field("object_rotation_sigma_rad", |h| &mut h.object_rotation_sigma_rad);
+        list.field("object_in_world", |h| &mut h.object_in_world);
     }
 }
 

@@ -374,6 +374,7 @@ impl FrameTransformer {
         match (hand.pose.to_isometry(), object_pose.to_isometry()) {
             (Ok(world_hand), Ok(world_object)) => {
                 out.pose = Pose::from_isometry(&(world_object.inverse() * world_hand));
+                out.object_in_world = Pose::from_isometry(&world_object);
                 out.flags = if stale { SampleFlags::STALE } else { SampleFlags::VALID };
             }
             _ => {
@@ -405,9 +406,12 @@ mod tests {
         assert_eq!(out.flags, SampleFlags::VALID);
         assert_eq!(out.trace.origin_seq, 5);
         let object_hand = out.pose.to_isometry().unwrap();
-        // Composing back gives the hand in the world.
+        // Composing back gives the hand in the world, and the sample says where the object was.
         let recomposed = world_object * object_hand;
         assert!((recomposed.translation.vector - world_hand.translation.vector).norm() < 1e-12);
+        let hand_position = out.hand_in_world_position();
+        assert!((0..3).all(|k| (hand_position[k] - world_hand.translation.vector[k]).abs() < 1e-12));
+        assert_eq!(out.object_in_world, Pose::from_isometry(&world_object));
         assert!(recomposed.rotation.angle_to(&world_hand.rotation) < 1e-12);
         // The object's own position maps to the origin of the object frame.
         let at_object = FrameTransformer::new(Config::default())

@@ -22,6 +22,7 @@ use grasp_model::{
 };
 use pipeline_spec::{In, NodeKindDescriptor, NodeRole, Out};
 use reach::commit::CommitEvent;
+use reach::onset::InWorld;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -192,12 +193,13 @@ impl GraspPredictor {
         for (s, hand) in hands.iter().enumerate() {
             let Some((object, frame)) = &frames[s] else { continue };
             let object = &self.model.objects[*object];
-            let (t_ns, at) = (hand.trace.capture_ns, Some(hand.pose.translation));
+            let world = InWorld { hand: hand.hand_in_world_position(), object: hand.object_in_world.translation };
+            let (t_ns, at) = (hand.trace.capture_ns, (Some(hand.pose.translation), Some(world)));
             let sigma = hand.position_uncertainty_m();
             let sequence = sequences[s].take();
             let fused = match object.sequence {
-                Some(_) => self.reach.observe_uncertain(object, t_ns, at, sequence.as_ref().map(|s| &s.frame), sigma),
-                None => self.reach.observe_uncertain(object, t_ns, at, Some(frame), sigma),
+                Some(_) => self.reach.observe_in_world(object, t_ns, at, sequence.as_ref().map(|s| &s.frame), sigma),
+                None => self.reach.observe_in_world(object, t_ns, at, Some(frame), sigma),
             };
             if let Some(fused) = fused {
                 out[s].reach = reach_state(object, &fused, sequence.as_ref(), &self.end_pose);
