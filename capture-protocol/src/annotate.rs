@@ -646,8 +646,12 @@ mod rig_tests {
     fn hand_overs_are_found_where_the_hand_comes_to_rest_on_the_moving_object() {
         // The object moves while the receiver rests and while it reaches: a reach starts when
         // the hand itself moves, and ends where it stops relative to the object.
-        let options =
-            SessionOptions { seed: 31, max_trials: Some(80), scene: synthetic_rig::Scene::Handover, ..Default::default() };
+        let options = SessionOptions {
+            seed: 31,
+            max_trials: Some(80),
+            scene: synthetic_rig::Scene::Handover,
+            ..Default::default()
+        };
         let trials: Vec<TrialRecording> = Session::new(&Catalogue::ycb(), options).unwrap().collect();
         let (track, protocol) = session(&trials);
         let annotated = annotate(&track, &protocol, &AnnotateOptions::default());

@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context};
 use bus_types::{MocapFrame, TopicType, TrialAnnotation};
-use motion_field::field::{hand_in_object, trial_points, FieldSkip};
+use motion_field::field::{hand_in_object, positions_in_world, trial_points, FieldSkip, WorldPositions};
 use motion_field::{FieldOptions, FieldPoint, ReachTrack, TrialData};
 use std::path::Path;
 
@@ -30,6 +30,7 @@ struct Pending {
     annotation: TrialAnnotation,
     frames: Vec<MocapFrame>,
     track: Vec<(u64, Option<motion_field::FieldPose>)>,
+    in_world: Vec<Option<WorldPositions>>,
 }
 
 /// Reads `path`, segments its trials by their annotations and builds the field.
@@ -157,7 +158,7 @@ impl<'o> FieldBuilder<'o> {
     }
 
     fn on_annotation(&mut self, annotation: TrialAnnotation) {
-        self.pending.push(Pending { annotation, frames: Vec::new(), track: Vec::new() });
+        self.pending.push(Pending { annotation, frames: Vec::new(), track: Vec::new(), in_world: Vec::new() });
         self.trials += 1;
     }
 
@@ -178,6 +179,7 @@ impl<'o> FieldBuilder<'o> {
                 && t <= annotation.contact_ns
             {
                 trial.track.push((t, hand_in_object(frame, self.options)));
+                trial.in_world.push(positions_in_world(frame, self.options));
             }
             if t > annotation.contact_ns {
                 let trial = self.pending.remove(i);
@@ -209,6 +211,7 @@ impl<'o> FieldBuilder<'o> {
                     contact_ns: annotation.contact_ns,
                     grasp: p[0].grasp,
                     samples: trial.track,
+                    in_world: trial.in_world,
                 });
                 self.points.extend(p);
             }

@@ -13,7 +13,7 @@ use motion_field::{FieldPose, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
 use mpfnet::SequenceHead;
 use reach::commit::{CommitConfig, CommitEvent, CommitRule};
-use reach::onset::Phase;
+use reach::onset::{InWorld, Phase};
 use reach::score::{CommitScore, MethodScore, TrialCommit};
 
 /// The methods scored, in report order.
@@ -141,7 +141,8 @@ fn evaluate_track(setup: &ReachEvalSetup, track: &ReachTrack, eval: &mut ReachEv
     let mut run = TrackRun::new(setup);
     for (i, (t_ns, pose)) in track.samples.iter().enumerate() {
         let progress = track.progress(*t_ns);
-        let answers = run.advance(*t_ns, pose.as_ref(), progress);
+        let world = track.in_world.get(i).copied().flatten().map(|(hand, object)| InWorld { hand, object });
+        let answers = run.advance(*t_ns, (pose.as_ref(), world), progress);
         let (Some(pose), Some(frame)) = (pose, &answers.frame) else { continue };
         if !(0.0..=1.0).contains(&progress) || i % setup.score_every.max(1) != 0 {
             continue;
@@ -228,11 +229,12 @@ impl<'s, 'a> TrackRun<'s, 'a> {
     }
 
     /// Feeds one sample to every predictor, causally, and returns their answers.
-    fn advance(&mut self, t_ns: u64, pose: Option<&FieldPose>, progress: f64) -> Answers {
+    fn advance(&mut self, t_ns: u64, (pose, world): (Option<&FieldPose>, Option<InWorld>), progress: f64) -> Answers {
         let setup = self.setup;
         let model = setup.model;
         let frame = pose.map(|p| self.frames.predict(model, &encode_field(p, setup.input)));
-        let fused = self.mpfnet.predictor.observe(model, t_ns, pose.map(|p| p.translation), frame.as_ref());
+        let at = (pose.map(|p| p.translation), world);
+        let fused = self.mpfnet.predictor.observe_in_world(model, t_ns, at, frame.as_ref(), 0.0);
         match self.mpfnet.predictor.phase() {
             Phase::Reaching { start_ns } | Phase::Contact { start_ns, .. } => {
                 self.recognised = true;
@@ -255,7 +257,7 @@ impl<'s, 'a> TrackRun<'s, 'a> {
         });
         let sequence_fused = setup.sequence.and_then(|_| {
             let output = sequence.as_ref().map(|o| &o.frame);
-            self.sequence.predictor.observe(model, t_ns, pose.map(|p| p.translation), output)
+            self.sequence.predictor.observe_in_world(model, t_ns, at, output, 0.0)
         });
         let FusedRun { predictor, steps, commit } = &mut self.sequence;
         collect_steps(predictor, sequence_fused.as_ref(), progress, commit, steps);

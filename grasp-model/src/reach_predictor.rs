@@ -166,6 +166,15 @@ impl ReachPredictor {
         let frame = frame.filter(|f| f.is_finite() && f.probabilities.len() == model.classes());
         // The interval since the previous usable frame: what this frame's evidence is worth.
         let frame_dt_s = self.recent.back().map(|(t, _, _)| t_ns.saturating_sub(*t) as f64 * 1e-9);
+        let event = self.onset.update_in_world(t_ns, position, world);
+        // A carried object: where the hand will meet it is still open. (A standing object's
+        // jitter is no motion: its frames keep their plain update, bit for bit.)
+        let object_speed = self.onset.object_speed();
+        let object_sigma_m = if object_speed > self.config.onset.object_moving_speed {
+            object_sigma_m + object_speed * self.config.fusion.object_motion_s
+        } else {
+            object_sigma_m
+        };
         if let Some(f) = frame {
             self.recent.push_back((t_ns, f.probabilities.clone(), object_sigma_m));
         }
@@ -173,7 +182,7 @@ impl ReachPredictor {
         while self.recent.front().is_some_and(|(t, _, _)| t_ns.saturating_sub(*t) > horizon) {
             self.recent.pop_front();
         }
-        match self.onset.update_in_world(t_ns, position, world) {
+        match event {
             OnsetEvent::ReachStarted { start_ns } => {
                 let mut filter = PosteriorFilter::new(model.classes(), self.config.fusion);
                 self.commit.reset();

@@ -145,6 +145,7 @@ mod tests {
             contact_ns: 1_000_000_000,
             grasp: pose(0.02),
             samples: (0..240).map(|i| (i * 4_166_667, Some(pose(0.4 - i as f64 * 0.0015)))).collect(),
+            in_world: Vec::new(),
         }
     }
 

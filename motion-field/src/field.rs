@@ -64,6 +64,19 @@ pub struct ReachTrack {
     pub grasp: FieldPose,
     /// Capture time and the hand in the object frame (None where either body was untracked).
     pub samples: Vec<(u64, Option<FieldPose>)>,
+    /// The hand's and the object's positions in the world at each sample (None where either
+    /// was untracked; empty where not known): a moving object's motion told from the hand's.
+    pub in_world: Vec<Option<WorldPositions>>,
+}
+
+/// The hand's and the object's positions in the world (m).
+pub type WorldPositions = ([f64; 3], [f64; 3]);
+
+/// The hand's and the object's world positions in one frame, if both are tracked and sane.
+pub fn positions_in_world(frame: &MocapFrame, options: &FieldOptions) -> Option<WorldPositions> {
+    let hand = body_pose(frame, &options.hand_body)?.translation.vector;
+    let object = body_pose(frame, &options.object_body)?.translation.vector;
+    Some(([hand.x, hand.y, hand.z], [object.x, object.y, object.z]))
 }
 
 impl ReachTrack {

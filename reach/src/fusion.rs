@@ -24,11 +24,23 @@ pub struct FusionConfig {
     /// `1 / (1 + (sigma / uncertainty_scale_m)^2)`, so the posterior firms up, and the commit
     /// comes, later. 0 ignores the uncertainty.
     pub uncertainty_scale_m: f64,
+    /// A moving object (a hand-over) adds its speed times this (s) to the uncertainty: where the
+    /// hand will meet it is still open while it is carried, so the commit waits for it to slow.
+    /// 0 ignores the object's motion. 0.2 s: on hand-over seed 41 (the design seed), 0.1-0.3 s
+    /// moved the median first commit from 28 % to 68 % of the reach and the first commit's
+    /// accuracy from 60 % to 94 %; 0.2 s keeps the commit before mid-reach.
+    pub object_motion_s: f64,
 }
 
 impl Default for FusionConfig {
     fn default() -> Self {
-        Self { switch_s: 0.5, evidence_s: 0.05, probability_floor: 1e-4, uncertainty_scale_m: 0.15 }
+        Self {
+            switch_s: 0.5,
+            evidence_s: 0.05,
+            probability_floor: 1e-4,
+            uncertainty_scale_m: 0.15,
+            object_motion_s: 0.2,
+        }
     }
 }
 

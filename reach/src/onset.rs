@@ -113,6 +113,8 @@ pub struct OnsetDetector {
     last_rest: Option<(u64, f64, [f64; 3])>,
     moving_since: Option<u64>,
     peak_speed: f64,
+    /// The object's world speed over the window at the last sample (0 where unknown).
+    object_speed: f64,
 }
 
 fn distance(p: &[f64; 3]) -> f64 {
@@ -128,7 +130,14 @@ impl OnsetDetector {
             last_rest: None,
             moving_since: None,
             peak_speed: 0.0,
+            object_speed: 0.0,
         }
+    }
+
+    /// The object's speed in the world (m/s) over the window at the last sample; 0 where the
+    /// samples carry no world.
+    pub fn object_speed(&self) -> f64 {
+        self.object_speed
     }
 
     pub fn phase(&self) -> Phase {
@@ -166,6 +175,7 @@ impl OnsetDetector {
         // The hand's own speed: its world speed while the object moves, else the same as the
         // relative one.
         let object_speed = self.speed(|(_, _, w)| w.map(|w| w.object));
+        self.object_speed = object_speed.unwrap_or(0.0);
         let own = match (object_speed, self.speed(|(_, _, w)| w.map(|w| w.hand))) {
             (Some(o), Some(hand)) if o > self.config.object_moving_speed => hand,
             _ => relative,
@@ -417,14 +427,20 @@ mod tests {
             .collect();
         assert_eq!(starts.len(), 1, "one reach, and not the carried return: {events:?}");
         assert!(starts[0].abs_diff(900 * ms) < 80 * ms, "start {} ms", starts[0] / ms);
-        let contact = events.iter().find_map(|e| if let OnsetEvent::Contact { contact_ns } = e { Some(*contact_ns) } else { None });
+        let contact =
+            events
+                .iter()
+                .find_map(|e| if let OnsetEvent::Contact { contact_ns } = e { Some(*contact_ns) } else { None });
         let contact = contact.expect("a contact");
         assert!(contact.abs_diff(1700 * ms) < 150 * ms, "contact {} ms", contact / ms);
         assert!(matches!(phase, Phase::Idle), "back at rest after the return: {phase:?}");
         // Without the world, the object's approach reads as the hand's: a reach from the giver's
         // start, while the hand still rests.
         let (blind, _) = run(false);
-        let blind_start = blind.iter().find_map(|e| if let OnsetEvent::ReachStarted { start_ns } = e { Some(*start_ns) } else { None });
+        let blind_start =
+            blind
+                .iter()
+                .find_map(|e| if let OnsetEvent::ReachStarted { start_ns } = e { Some(*start_ns) } else { None });
         assert!(blind_start.is_some_and(|s| s < 800 * ms), "{blind:?}");
     }
 

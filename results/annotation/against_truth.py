@@ -5,7 +5,7 @@ without them plus its protocol), `mpf annotate` finds and labels the trials of t
 this compares them with the first, trial by trial: found, within 50 ms (reach start and
 contact), more than 100 ms off, and whether each of those is flagged in the review report.
 
-    python3 results/annotation/against_truth.py --seeds 21-40 [--mpf target/release/mpf]
+    python3 results/annotation/against_truth.py --seeds 21-40 [--mpf target/release/mpf] [--scene handover]
 
 Needs the `mpf` Python package (`pip install ./python`) for reading the recordings.
 """
@@ -48,6 +48,7 @@ def main():
     p.add_argument("--seeds", type=seeds, required=True, help="a range, e.g. 21-40")
     p.add_argument("--trials", type=int, default=60)
     p.add_argument("--mpf", default="target/release/mpf")
+    p.add_argument("--scene", default="table", choices=["table", "handover"], help="mpf synth --scene")
     a = p.parse_args()
     total = dict(planned=0, found=0, within_50=0, over_100=0, over_100_flagged=0, right_flagged=0)
     missed = []
@@ -55,7 +56,7 @@ def main():
         for s in a.seeds:
             d = Path(tmp)
             truth, raw, plan, out = d / f"t{s}.mcap", d / f"r{s}.mcap", d / f"p{s}.toml", d / f"a{s}.mcap"
-            common = [a.mpf, "synth", "--seed", str(s), "--trials", str(a.trials), "--no-views"]
+            common = [a.mpf, "synth", "--seed", str(s), "--trials", str(a.trials), "--no-views", "--scene", a.scene]
             subprocess.run(common + ["--out", truth], check=True, capture_output=True)
             subprocess.run(common + ["--no-annotations", "--protocol-out", plan, "--out", raw], check=True, capture_output=True)
             subprocess.run([a.mpf, "annotate", raw, "--protocol", plan, "--out", out], check=True, capture_output=True)

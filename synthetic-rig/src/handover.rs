@@ -150,13 +150,12 @@ impl Handover {
         receiver.phases.rest = sets_off;
         receiver.phases.reach = contact - sets_off;
         // The giver holds the object from the far side, 4-6 cm beyond its centre.
-        let toward = object_at_contact.inverse_transform_vector(
-            &(receiver_start.translation.vector - object_at_contact.translation.vector),
-        );
+        let toward = object_at_contact
+            .inverse_transform_vector(&(receiver_start.translation.vector - object_at_contact.translation.vector));
         let far_side = -toward.xy().try_normalize(1e-9).unwrap_or(nalgebra::Vector2::x());
         let giver_grip = Isometry3::translation(far_side.x * 0.10, far_side.y * 0.10, 0.05);
-        let retract = object_at_contact.transform_vector(&Vector3::new(far_side.x, far_side.y, 0.0)) * 0.25
-            - Vector3::z() * 0.15;
+        let retract =
+            object_at_contact.transform_vector(&Vector3::new(far_side.x, far_side.y, 0.0)) * 0.25 - Vector3::z() * 0.15;
         Self {
             giver,
             receiver,

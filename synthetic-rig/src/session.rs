@@ -263,7 +263,8 @@ impl Iterator for Session {
             Some(h) => times.clone().map(|t| h.object_at(t)).collect(),
             None => vec![object_pose; n_frames],
         };
-        let giver_truth: Option<Vec<Isometry3<f64>>> = handover.as_ref().map(|h| times.map(|t| h.giver_at(t)).collect());
+        let giver_truth: Option<Vec<Isometry3<f64>>> =
+            handover.as_ref().map(|h| times.map(|t| h.giver_at(t)).collect());
         // A dropout window (frames) while the hand is near the object, in some trials.
         let dropout_share = self.options.dropout_share.unwrap_or(DROPOUT_PROBABILITY);
         let dropout = dropout_window(&truth, reach_start_frame, &grasp_world, period, dropout_share, &mut rng);

@@ -43,3 +43,28 @@ fn a_pipeline_without_a_replay_source_is_refused_with_what_to_use() {
     assert!(!output.status.success());
     assert!(stderr.contains("no replay source") && stderr.contains("pipelines/replay.toml"), "{stderr}");
 }
+
+#[test]
+fn a_hand_over_is_committed_once_the_receiver_reaches_not_while_the_giver_brings_the_object() {
+    // recordings/handover.mcap: 12 hand-overs, the object carried towards a resting hand. Read
+    // in the object frame alone, the giver's approach looks like a reach, and the graph
+    // committed before the hand had moved (8 of 12 commits at 0 % of the reach).
+    let scratch = Scratch::new("handov");
+    let out = scratch.path.join("results");
+    let mut command = mpf(&scratch.path.join("runs"));
+    command.args(["eval", "--online", "recordings/handover.mcap", "--pipeline", "pipelines/handover.toml"]);
+    command.arg("--out-dir").arg(&out);
+    let output = Running::spawn(command).wait(Duration::from_secs(600));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    let scores: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("online.json")).expect("online.json")).unwrap();
+    let commit = &scores["commit"];
+    assert_eq!(commit["trials"], 12, "{scores}");
+    assert_eq!(commit["committed"], 12, "every hand-over committed: {stdout}");
+    assert!(commit["final_right"].as_u64().unwrap() >= 11, "{commit}");
+    let at: Vec<f64> = commit["commit_at"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(at.iter().all(|a| (0.1..1.0).contains(a)), "every commit during the receiver's reach: {at:?}");
+    let md = std::fs::read_to_string(out.join("online.md")).unwrap();
+    assert!(md.contains("Online and offline agree"), "{md}");
+}

@@ -51,6 +51,7 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.fusion.evidence_s", f.evidence_s, 1e-4, 60.0)?;
         check_range("reach.fusion.probability_floor", f.probability_floor, 1e-12, 0.5)?;
         check_range("reach.fusion.uncertainty_scale_m", f.uncertainty_scale_m, 0.0, 10.0)?;
+        check_range("reach.fusion.object_motion_s", f.object_motion_s, 0.0, 60.0)?;
         check_range("reach.commit.confidence", c.confidence, 0.0, 1.0)?;
         check_range("reach.commit.margin", c.margin, 0.0, 1.0)?;
         check_range("reach.commit.hold_s", c.hold_s, 0.0, 60.0)?;
@@ -65,6 +66,7 @@ impl pipeline_spec::CheckRanges for Config {
         check_range("reach.onset.max_reach_s", o.max_reach_s, 0.01, 600.0)?;
         check_range("reach.onset.window_s", o.window_s, 1e-3, 1.0)?;
         check_range("reach.onset.max_gap_s", o.max_gap_s, 0.0, 60.0)?;
+        check_range("reach.onset.object_moving_speed", o.object_moving_speed, 0.0, 1e9)?;
         check_range("reach.replay_s", self.reach.replay_s, 0.0, 10.0)?;
         let e = &self.reach.end_pose;
         check_range("reach.end_pose.relative_error", e.relative_error, 0.01, 10.0)?;
