@@ -167,14 +167,7 @@ impl ReachPredictor {
         // The interval since the previous usable frame: what this frame's evidence is worth.
         let frame_dt_s = self.recent.back().map(|(t, _, _)| t_ns.saturating_sub(*t) as f64 * 1e-9);
         let event = self.onset.update_in_world(t_ns, position, world);
-        // A carried object: where the hand will meet it is still open. (A standing object's
-        // jitter is no motion: its frames keep their plain update, bit for bit.)
-        let object_speed = self.onset.object_speed();
-        let object_sigma_m = if object_speed > self.config.onset.object_moving_speed {
-            object_sigma_m + object_speed * self.config.fusion.object_motion_s
-        } else {
-            object_sigma_m
-        };
+        let object_sigma_m = self.with_object_motion(object_sigma_m);
         if let Some(f) = frame {
             self.recent.push_back((t_ns, f.probabilities.clone(), object_sigma_m));
         }
@@ -234,6 +227,18 @@ impl ReachPredictor {
                 l.clone()
             }),
             Phase::Idle | Phase::TimedOut { .. } => None,
+        }
+    }
+
+    /// The frame's uncertainty with a carried object's: where the hand will meet it is still
+    /// open. A standing object's jitter is no motion: its frames keep their plain update, bit
+    /// for bit.
+    fn with_object_motion(&self, object_sigma_m: f64) -> f64 {
+        let object_speed = self.onset.object_speed();
+        if object_speed > self.config.onset.object_moving_speed {
+            object_sigma_m + object_speed * self.config.fusion.object_motion_s
+        } else {
+            object_sigma_m
         }
     }
 

@@ -161,26 +161,7 @@ impl OnsetDetector {
         if self.recent.back().is_some_and(|(t, _, _)| t_ns <= *t) {
             return OnsetEvent::None; // out of order or repeated: the past does not change
         }
-        if self.recent.back().is_some_and(|(t, _, _)| (t_ns - t) as f64 * 1e-9 > self.config.max_gap_s) {
-            self.recent.clear();
-        }
-        self.recent.push_back((t_ns, position, world));
-        // Drop the oldest sample while the rest still spans the window (1 us of slack for
-        // capture stamps rounded to the nanosecond).
-        let span_ns = (self.config.window_s * 1e9) as u64;
-        while self.recent.len() > 2 && self.recent.get(1).is_some_and(|(t, _, _)| t_ns - t + 1_000 >= span_ns) {
-            self.recent.pop_front();
-        }
-        let Some(relative) = self.speed(|(_, p, _)| Some(*p)) else { return OnsetEvent::None };
-        // The hand's own speed: its world speed while the object moves, else the same as the
-        // relative one.
-        let object_speed = self.speed(|(_, _, w)| w.map(|w| w.object));
-        self.object_speed = object_speed.unwrap_or(0.0);
-        let own = match (object_speed, self.speed(|(_, _, w)| w.map(|w| w.hand))) {
-            (Some(o), Some(hand)) if o > self.config.object_moving_speed => hand,
-            _ => relative,
-        };
-        let speed = if matches!(self.phase, Phase::Reaching { .. }) { relative } else { own };
+        let Some(speed) = self.record((t_ns, position, world)) else { return OnsetEvent::None };
         let seconds = |from: u64| t_ns.saturating_sub(from) as f64 * 1e-9;
         match self.phase {
             Phase::Idle => {
@@ -237,6 +218,33 @@ impl OnsetDetector {
                 OnsetEvent::None
             }
         }
+    }
+
+    /// Adds a sample to the window and returns the speed the current phase reads: the motion
+    /// relative to the object while reaching, else the hand's own (its world speed while the
+    /// object moves, else the same relative one).
+    fn record(&mut self, sample: Recent) -> Option<f64> {
+        let t_ns = sample.0;
+        if self.recent.back().is_some_and(|(t, _, _)| (t_ns - t) as f64 * 1e-9 > self.config.max_gap_s) {
+            self.recent.clear();
+        }
+        self.recent.push_back(sample);
+        // Drop the oldest sample while the rest still spans the window (1 us of slack for
+        // capture stamps rounded to the nanosecond).
+        let span_ns = (self.config.window_s * 1e9) as u64;
+        while self.recent.len() > 2 && self.recent.get(1).is_some_and(|(t, _, _)| t_ns - t + 1_000 >= span_ns) {
+            self.recent.pop_front();
+        }
+        let object_speed = self.speed(|(_, _, w)| w.map(|w| w.object));
+        self.object_speed = object_speed.unwrap_or(0.0);
+        let relative = self.speed(|(_, p, _)| Some(*p))?;
+        if matches!(self.phase, Phase::Reaching { .. }) {
+            return Some(relative);
+        }
+        Some(match (object_speed, self.speed(|(_, _, w)| w.map(|w| w.hand))) {
+            (Some(o), Some(hand)) if o > self.config.object_moving_speed => hand,
+            _ => relative,
+        })
     }
 
     /// Speed (m/s) of a position (`at`: which one) over the trailing window, once it holds at

@@ -237,8 +237,8 @@ mod tests {
             assert!((on_object.translation.vector - trial.plan.grasp.pose.translation.vector).norm() < 1e-3);
             assert!(on_object.rotation.angle_to(&trial.plan.grasp.pose.rotation) < 0.01);
             // After contact it stays in the hand, through the hold and the return.
-            for i in contact + 1..trial.truth.len() {
-                let held = o[i].inverse() * trial.truth[i];
+            for (object, hand) in o.iter().zip(&trial.truth).skip(contact + 1) {
+                let held = object.inverse() * hand;
                 assert!((held.translation.vector - trial.plan.grasp.pose.translation.vector).norm() < 1e-9);
             }
             let end = trial.truth.len() - 1;
