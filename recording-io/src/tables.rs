@@ -205,6 +205,7 @@ mod tests {
             pose: Pose { translation: [0.1 * sequence as f64, 0.2, 0.3], rotation_xyzw: [0.0, 0.0, 0.0, 1.0] },
             object_translation_sigma_m: 0.02,
             object_rotation_sigma_rad: 0.05,
+            object_in_world: Pose { translation: [1.0, 2.0, 0.5], rotation_xyzw: [0.0, 0.0, 0.6, 0.8] },
         }
     }
 
