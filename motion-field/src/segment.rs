@@ -131,6 +131,9 @@ pub fn kinematic_segments(
     rate_hz: f64,
     options: &SegmenterOptions,
 ) -> Vec<Segment> {
+    // One track per frame: a shorter one limits both.
+    let n = positions.len().min(object.len());
+    let (positions, object) = (&positions[..n], &object[..n]);
     let object_distance: Vec<f64> = positions
         .iter()
         .zip(object)

@@ -235,10 +235,11 @@ impl GraspPredictor {
         for (s, hand) in hands.iter().enumerate() {
             let usable = hand.flags.contains(SampleFlags::VALID)
                 && !hand.flags.intersects(SampleFlags::STALE | SampleFlags::REJECTED_INPUT);
-            // An uncertainty that is not a size (NaN, negative: a foreign writer's) is bad input
-            // like a NaN pose, not a certain object.
+            // An uncertainty that is not a size (NaN, negative: a foreign writer's), or an object
+            // pose that is not a pose, is bad input like a NaN pose, not a certain object.
             let sigmas = [hand.object_translation_sigma_m, hand.object_rotation_sigma_rad];
-            let encoded = match sigmas.iter().all(|s| s.is_finite() && *s >= 0.0) {
+            let object_known = hand.object_in_world.validate().is_ok();
+            let encoded = match object_known && sigmas.iter().all(|s| s.is_finite() && *s >= 0.0) {
                 true => encode(hand.pose.translation, hand.pose.rotation_xyzw, self.model.input).map_err(|_| ()),
                 false => Err(()),
             };

@@ -56,9 +56,17 @@ fn an_uncertain_object_frame_commits_later_and_a_mocap_one_as_before() {
     for (a, b) in baseline.iter().zip(&uncertain) {
         assert_eq!(a.best, b.best, "the frame's own answer does not depend on the uncertainty");
     }
-    // An uncertainty that is not a size (a foreign writer's NaN or negative) is rejected input,
-    // as a NaN pose is: nothing VALID comes of it.
-    for broken in [predict(&with_sigma(f32::NAN, 0.0)), predict(&with_sigma(0.01, -1.0))] {
+    // An uncertainty that is not a size (a foreign writer's NaN or negative), or an object pose
+    // with a non-unit quaternion, is rejected input, as a NaN pose is: nothing VALID comes of it.
+    let unposed: Vec<HandInObject> = certain
+        .iter()
+        .map(|h| {
+            let mut h = *h;
+            h.object_in_world.rotation_xyzw = [0.0, 0.0, 0.3, 0.3];
+            h
+        })
+        .collect();
+    for broken in [predict(&with_sigma(f32::NAN, 0.0)), predict(&with_sigma(0.01, -1.0)), predict(&unposed)] {
         assert!(broken.iter().all(|p| !p.flags.contains(SampleFlags::VALID)));
         assert!(broken.iter().filter(|p| p.flags.contains(SampleFlags::REJECTED_INPUT)).count() > per_reach);
     }
