@@ -127,18 +127,11 @@ pub struct HandInObject {
 }
 
 impl HandInObject {
-    /// The hand's position in the world (`object_in_world` applied to `pose`'s translation).
-    pub fn hand_in_world_position(&self) -> [f64; 3] {
-        let [x, y, z, w] = self.object_in_world.rotation_xyzw;
-        let p = self.pose.translation;
-        // v + 2w(q x v) + 2 q x (q x v), q the quaternion's vector part.
-        let t = [2.0 * (y * p[2] - z * p[1]), 2.0 * (z * p[0] - x * p[2]), 2.0 * (x * p[1] - y * p[0])];
-        let o = self.object_in_world.translation;
-        [
-            p[0] + w * t[0] + (y * t[2] - z * t[1]) + o[0],
-            p[1] + w * t[1] + (z * t[0] - x * t[2]) + o[1],
-            p[2] + w * t[2] + (x * t[1] - y * t[0]) + o[2],
-        ]
+    /// The hand's position in the world (`object_in_world` applied to `pose`), if both are
+    /// poses (finite, unit quaternions).
+    pub fn hand_in_world_position(&self) -> Option<[f64; 3]> {
+        let world = self.object_in_world.to_isometry().ok()? * self.pose.to_isometry().ok()?;
+        Some(world.translation.vector.into())
     }
 
     /// One standard deviation (m) of the hand's position in the object frame that the object

@@ -409,7 +409,7 @@ mod tests {
         // Composing back gives the hand in the world, and the sample says where the object was.
         let recomposed = world_object * object_hand;
         assert!((recomposed.translation.vector - world_hand.translation.vector).norm() < 1e-12);
-        let hand_position = out.hand_in_world_position();
+        let hand_position = out.hand_in_world_position().expect("both are poses");
         assert!((0..3).all(|k| (hand_position[k] - world_hand.translation.vector[k]).abs() < 1e-12));
         assert_eq!(out.object_in_world, Pose::from_isometry(&world_object));
         assert!(recomposed.rotation.angle_to(&world_hand.rotation) < 1e-12);

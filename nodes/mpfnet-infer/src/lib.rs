@@ -195,8 +195,9 @@ impl GraspPredictor {
         for (s, hand) in hands.iter().enumerate() {
             let Some((object, frame)) = &frames[s] else { continue };
             let object = &self.model.objects[*object];
-            let world = InWorld { hand: hand.hand_in_world_position(), object: hand.object_in_world.translation };
-            let (t_ns, at) = (hand.trace.capture_ns, (Some(hand.pose.translation), Some(world)));
+            let world =
+                hand.hand_in_world_position().map(|h| InWorld { hand: h, object: hand.object_in_world.translation });
+            let (t_ns, at) = (hand.trace.capture_ns, (Some(hand.pose.translation), world));
             let sigma = hand.position_uncertainty_m();
             let sequence = sequences[s].take();
             let fused = match object.sequence {
