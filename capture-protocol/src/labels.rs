@@ -6,6 +6,16 @@ use crate::annotate::{Frames, SessionTrack};
 use crate::protocol::PlannedTrial;
 use bus_types::{MocapFrame, Pose, TraceHeader, TrialAnnotation};
 
+/// Why the annotator cannot run on a recording's frames.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum UnusableTrack {
+    #[error("no mocap frames; record the hand and the object first")]
+    NoFrames,
+    /// `role` is `hand` or `object`: the option that names its body.
+    #[error("no frame tracks a rigid body named `{body}`; name the {role}'s body (--{role}-body, {role}_body=)")]
+    NeverTracked { body: String, role: &'static str },
+}
+
 /// The hand and object tracks of a recording's frames, with their world poses.
 #[derive(Debug, Clone, Default)]
 pub struct BodyTrack {
@@ -32,17 +42,15 @@ impl BodyTrack {
 
     /// Why the annotator cannot run on it: no frames, or a body never tracked (named, with
     /// what to change).
-    pub fn check(&self, hand_body: &str, object_body: &str) -> Result<(), String> {
+    pub fn check(&self, hand_body: &str, object_body: &str) -> Result<(), UnusableTrack> {
         if self.track.capture_ns.is_empty() {
-            return Err("no mocap frames; record the hand and the object first".into());
+            return Err(UnusableTrack::NoFrames);
         }
-        for (name, valid, option) in
+        for (name, valid, role) in
             [(hand_body, &self.track.hand_valid, "hand"), (object_body, &self.track.object_valid, "object")]
         {
             if !valid.iter().any(|v| *v) {
-                return Err(format!(
-                    "no frame tracks a rigid body named `{name}`; name the {option}'s body (--{option}-body, {option}_body=)"
-                ));
+                return Err(UnusableTrack::NeverTracked { body: name.to_string(), role });
             }
         }
         Ok(())

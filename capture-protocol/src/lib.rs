@@ -20,5 +20,5 @@ pub use console::{
     scripted_decision, Console, ConsoleOptions, Decided, Decision, DecisionRecord, PendingReach, Phase, Refusal,
     ResumePoint, Tally,
 };
-pub use labels::{trial_annotation, BodyTrack};
+pub use labels::{trial_annotation, BodyTrack, UnusableTrack};
 pub use protocol::{Order, PlannedTrial, Protocol, ProtocolError};

@@ -20,3 +20,13 @@ pub fn node_kinds() -> Vec<NodeKindDescriptor> {
         pipeline_spec::hosts::LINK_DESCRIPTOR,
     ]
 }
+
+/// The kinds whose config `file` is what they write, not a file they read: loggers (they take
+/// any input) and the LSL recorder.
+pub fn file_writers() -> Vec<&'static str> {
+    node_kinds()
+        .iter()
+        .filter(|k| k.accepts_any_input || k.kind == mpf_lsl::INLET_DESCRIPTOR.kind)
+        .map(|k| k.kind)
+        .collect()
+}

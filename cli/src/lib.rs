@@ -5,4 +5,4 @@ pub mod commands;
 mod kinds;
 
 pub use commands::{execute, Cli};
-pub use kinds::node_kinds;
+pub use kinds::{file_writers, node_kinds};

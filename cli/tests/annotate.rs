@@ -4,32 +4,20 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use test_support::ok;
 
 fn mpf() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mpf"))
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mpf-annotate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    test_support::scratch(&format!("annotate-{name}"))
 }
 
 fn run(command: &mut Command) -> std::process::Output {
     command.output().unwrap()
 }
 
-fn ok(command: &mut Command) -> String {
-    let out = run(command);
-    assert!(
-        out.status.success(),
-        "{command:?}:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 fn annotations(path: &Path) -> Vec<serde_json::Value> {
     let recording = recording_io::read_recording(path, |_| true).unwrap();

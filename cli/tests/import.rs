@@ -6,43 +6,14 @@
 use mocap_import::export::{marker_set, write_session, Export};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use test_support::{mocap_frames, ok, refused};
 
 fn mpf() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mpf"))
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mpf-import-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn ok(command: &mut Command) -> String {
-    let out = command.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{command:?}:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn refused(command: &mut Command) -> String {
-    let out = command.output().unwrap();
-    assert!(!out.status.success(), "{command:?} should fail:\n{}", String::from_utf8_lossy(&out.stdout));
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
-    let recording = recording_io::read_recording(path, |_| true).unwrap();
-    recording
-        .messages
-        .iter()
-        .filter(|m| m.topic_type() == Some(bus_types::TopicType::MocapFrame))
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect()
+    test_support::scratch(&format!("import-{name}"))
 }
 
 /// Each annotation's labels and its reach start and contact from the session's first frame.
@@ -134,10 +105,12 @@ fn a_session_in_every_lab_format_imports_to_the_same_poses_annotations_and_score
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-const FIXTURES: &str = "../mocap-import/tests/fixtures";
-
 #[test]
 fn bad_takes_are_refused_with_where_and_nothing_is_written() {
+    let Some(fixtures) = test_support::shared_fixture_folder("real-takes", "bad_takes_are_refused_with_where_and_nothing_is_written")
+    else {
+        return;
+    };
     let dir = scratch("bad");
     let out = dir.join("out.mcap");
     let text = dir.join("notes.txt");
@@ -145,17 +118,17 @@ fn bad_takes_are_refused_with_where_and_nothing_is_written() {
     let error = refused(mpf().arg("import").arg(&text).arg("--out").arg(&out));
     assert!(error.contains("not a take mpf can read: it starts `hello, this is not a take`"), "{error}");
     // A markers-only take without a marker set says what to give.
-    let take = Path::new(FIXTURES).join("motive_1.24_markers_only_gliderstudio.csv");
+    let take = fixtures.join("motive_1.24_markers_only_gliderstudio.csv");
     let error = refused(mpf().arg("import").arg(&take).arg("--out").arg(&out));
     assert!(error.contains("the take has markers only (5 markers); give a marker set with --markers FILE"), "{error}");
     // A glob that fits two markers is refused with both.
     let set = dir.join("set.toml");
     std::fs::write(&set, "[body.hand]\nmarkers = [\"*:RWR*\", \"*:RFIN\", \"*:RELB\"]\n").unwrap();
-    let take = Path::new(FIXTURES).join("motive_optitrack_ktk_tennis_serve.c3d");
+    let take = fixtures.join("motive_optitrack_ktk_tennis_serve.c3d");
     let error = refused(mpf().arg("import").arg(&take).arg("--markers").arg(&set).arg("--out").arg(&out));
     assert!(error.contains("`*:RWR*` matches 2 markers (Derrick:RWRA, Derrick:RWRB)"), "{error}");
     // A cell that is not a number: file, line and column; the half-written output is gone.
-    let csv = std::fs::read_to_string(Path::new(FIXTURES).join("motive_1.24_rigidbody_gliderstudio.csv")).unwrap();
+    let csv = std::fs::read_to_string(fixtures.join("motive_1.24_rigidbody_gliderstudio.csv")).unwrap();
     let mut lines: Vec<String> = csv.lines().map(String::from).collect();
     lines[100] = lines[100].replacen(",", ",x", 2);
     let bad = dir.join("bad.csv");
@@ -164,7 +137,7 @@ fn bad_takes_are_refused_with_where_and_nothing_is_written() {
     assert!(error.contains("bad.csv:101:2: `x0.") && error.contains("is not a number"), "{error}");
     assert!(!out.exists() && !dir.join("out.mcap.partial").exists());
     // A C3D cut short imports what it holds and says so.
-    let c3d = std::fs::read(Path::new(FIXTURES).join("optotrak_ktk_racing_probing_olecrane_R.c3d")).unwrap();
+    let c3d = std::fs::read(fixtures.join("optotrak_ktk_racing_probing_olecrane_R.c3d")).unwrap();
     let cut = dir.join("cut.c3d");
     std::fs::write(&cut, &c3d[..c3d.len() * 2 / 3]).unwrap();
     std::fs::write(&set, "[body.head]\nmarkers = [\"Head1\", \"Head2\", \"Head3\"]\n").unwrap();

@@ -5,28 +5,16 @@ use motion_field::FieldOptions;
 use mpfnet::checkpoint::ModelFile;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use test_support::ok as run;
 
 fn mpf() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mpf"))
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mpf-science-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    test_support::scratch(&format!("science-{name}"))
 }
 
-fn run(command: &mut Command) -> String {
-    let out = command.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{:?} failed:\n{}\n{}",
-        command,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 fn tiny_session(dir: &Path) -> PathBuf {
     let data = dir.join("tiny.mcap");

@@ -8,7 +8,7 @@
 //! leads and the network's classes decide; nearer the object the regression leads, and the
 //! class whose centroid it reaches; at contact the hand itself.
 
-use crate::sequence::SequenceOutput;
+use crate::frame::SequenceOutput;
 use motion_field::{FieldPose, PoseMetric};
 use mpfnet::checkpoint::ObjectModel;
 use nalgebra::{Vector3, Vector4};

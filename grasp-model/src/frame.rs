@@ -1,5 +1,7 @@
-//! One frame through an object's network.
+//! One frame through an object's network, and the answers a frame gets (the classes alone,
+//! or the sequence head's with its regressed end pose).
 
+use motion_field::FieldPose;
 use mpfnet::checkpoint::ObjectModel;
 
 /// A network's answer to one input.
@@ -87,6 +89,19 @@ impl FramePredictor {
         let logits = self.logits(model, encoded);
         logits.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0)
     }
+}
+
+/// One frame's answer of the sequence head.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceOutput {
+    /// The present pose the answer was made at.
+    pub now: FieldPose,
+    pub frame: FrameOutput,
+    pub wrist: Option<FieldPose>,
+    /// Estimated time to contact (s, never negative), when finite.
+    pub time_to_contact_s: Option<f64>,
+    /// What the regressed end pose leaves to go (m, pose metric: 0.1 m per radian).
+    pub to_go_m: Option<f64>,
 }
 
 #[cfg(test)]

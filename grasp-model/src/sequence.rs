@@ -21,6 +21,8 @@ use crate::encoding::encode_field;
 use crate::end_pose::EndPoseConfig;
 use crate::fit::fit_normalisation;
 use crate::frame::FrameOutput;
+/// Where [`crate::end_pose`] reads it too.
+pub use crate::frame::SequenceOutput;
 use motion_field::eval::ClassTable;
 use motion_field::{FieldPose, PoseMetric, ReachTrack};
 use mpfnet::checkpoint::{InputKind, ObjectModel};
@@ -166,19 +168,6 @@ pub fn decode_target(values: &[f32], now: &FieldPose) -> Option<FieldPose> {
     );
     let pose = FieldPose::from_isometry(&iso);
     pose.translation.iter().chain(&pose.rotation_xyzw).all(|c| c.is_finite()).then_some(pose)
-}
-
-/// One frame's answer of the sequence head.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SequenceOutput {
-    /// The present pose the answer was made at.
-    pub now: FieldPose,
-    pub frame: FrameOutput,
-    pub wrist: Option<FieldPose>,
-    /// Estimated time to contact (s, never negative), when finite.
-    pub time_to_contact_s: Option<f64>,
-    /// What the regressed end pose leaves to go (m, pose metric: 0.1 m per radian).
-    pub to_go_m: Option<f64>,
 }
 
 /// The answer of `object`'s sequence head for a window input (not normalised) taken at the

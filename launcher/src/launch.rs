@@ -1,6 +1,10 @@
 //! A whole launch: run directory, bus domain and services, node specs, supervision, cleanup.
 
 use crate::layout::RunLayout;
+pub use crate::outcome::{NodeReport, RunOutcome, StopReason};
+use crate::outcome::outcome;
+pub use crate::specs::REALTIME_ENV;
+use crate::specs::{realtime_of, topic_refs, Launch, SpecWriter};
 use crate::runs::{self, RunRecord};
 use crate::signals;
 use crate::supervisor::{
@@ -30,110 +34,7 @@ pub struct LaunchOptions {
     pub ready_timeout: Duration,
 }
 
-/// Why a launch stopped.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum StopReason {
-    /// Every source finished (a replay reached its end).
-    SourcesFinished,
-    /// Every node finished.
-    AllNodesFinished,
-    DurationElapsed,
-    Signal,
-    /// A required node failed for good.
-    RequiredNodeFailed(String),
-    /// `mpf attach`: the pipeline it joined stopped.
-    TargetRunEnded,
-    /// A node of a lock-stepped run exited: its counters restart from zero and the gate could
-    /// never balance again, so the run stops at once, naming it (not the source that would stall).
-    LockstepNodeExited {
-        node: String,
-        exit: String,
-    },
-    /// Start-up failed (a node exited or never opened its ports).
-    StartupFailed(String),
-}
-
-impl std::fmt::Display for StopReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StopReason::SourcesFinished => write!(f, "every source finished"),
-            StopReason::AllNodesFinished => write!(f, "every node finished"),
-            StopReason::DurationElapsed => write!(f, "the --duration elapsed"),
-            StopReason::Signal => write!(f, "interrupted (Ctrl-C or a signal)"),
-            StopReason::RequiredNodeFailed(node) => write!(f, "required node `{node}` failed"),
-            StopReason::TargetRunEnded => write!(f, "the run it was attached to stopped"),
-            StopReason::LockstepNodeExited { node, exit } => write!(
-                f,
-                "node `{node}` {exit} in a lock-stepped run, which cannot survive a restart (the gate \
-                 counts every sample since the start); rerun, or run without bus.lockstep to let it restart"
-            ),
-            StopReason::StartupFailed(node) => write!(f, "node `{node}` failed during start-up"),
-        }
-    }
-}
-
-/// The result of a launch.
-#[derive(Debug, Clone)]
-pub struct RunOutcome {
-    pub run_id: String,
-    pub run_dir: PathBuf,
-    pub reason: StopReason,
-    /// Per node: restarts and how it ended.
-    pub nodes: Vec<NodeReport>,
-}
-
-/// How one node fared.
-#[derive(Debug, Clone)]
-pub struct NodeReport {
-    pub id: String,
-    pub required: bool,
-    pub restarts: u32,
-    pub failed: bool,
-    pub last_exit: Option<String>,
-    pub log: PathBuf,
-}
-
-impl RunOutcome {
-    /// The files of the run (or attach) this outcome is of.
-    pub fn layout(&self) -> RunLayout {
-        RunLayout::new(&self.run_dir)
-    }
-
-    /// True unless a required node failed.
-    pub fn success(&self) -> bool {
-        !self.nodes.iter().any(|n| n.required && n.failed)
-            && !matches!(
-                self.reason,
-                StopReason::RequiredNodeFailed(_)
-                    | StopReason::LockstepNodeExited { .. }
-                    | StopReason::StartupFailed(_)
-            )
-    }
-}
-
 /// Checks every node binary exists before anything starts; names each missing one.
-/// `MPF_REALTIME=off` ignores every node's `realtime` table: debug builds, shared CI machines,
-/// a laptop on battery. Anything else (or unset) applies them.
-pub const REALTIME_ENV: &str = "MPF_REALTIME";
-
-fn realtime_of(node: &pipeline_spec::NodeDecl, bus: &pipeline_spec::BusSettings) -> pipeline_spec::Realtime {
-    if std::env::var(REALTIME_ENV).is_ok_and(|v| v == "off") {
-        if !node.realtime.is_default() {
-            tracing::debug!(node = %node.id, "realtime settings ignored ({REALTIME_ENV}=off)");
-        }
-        return Default::default();
-    }
-    let mut realtime = node.realtime.clone();
-    // A SCHED_FIFO publisher waiting for a full SCHED_OTHER reader keeps it off the CPU it
-    // waits for (iceoryx2's wait then fails: measured). Backpressure is for throughput, not
-    // latency: FIFO is left out there.
-    if bus.backpressure == Some(true) && realtime.scheduling != pipeline_spec::Scheduling::Other {
-        tracing::info!(node = %node.id, "realtime: SCHED_FIFO not applied under backpressure (a real-time publisher would starve the reader it waits for)");
-        realtime.scheduling = pipeline_spec::Scheduling::Other;
-    }
-    realtime
-}
-
 pub fn check_binaries(pipeline: &Pipeline, bin_dir: &Path) -> anyhow::Result<()> {
     let missing: Vec<String> = pipeline
         .nodes
@@ -166,37 +67,10 @@ fn qos(pipeline: &Pipeline, subscribers: usize) -> TopicQos {
     }
 }
 
-fn topic_refs(pipeline: &Pipeline, known: &[TopicRef]) -> BTreeMap<String, TopicRef> {
-    let mut refs: BTreeMap<String, TopicRef> = known.iter().map(|t| (t.name.clone(), t.clone())).collect();
-    for topic in &pipeline.topics {
-        refs.insert(topic.name.clone(), TopicRef { name: topic.name.clone(), ty: topic.ty });
-    }
-    refs
-}
-
 struct Prepared {
     supervisor: Supervisor,
     _topics: Vec<TopicHandles>,
     _bus_node: node_kit::BusNode,
-}
-
-/// A fresh run, or an attach into a running one.
-#[derive(Clone, Copy)]
-enum Launch<'a> {
-    /// The run owns its graph: lock-step applies, every topic is its own.
-    Fresh,
-    /// `mpf attach`: nodes join the running graph (they are not waited for by its lock-step
-    /// gate) and may read the topics it already has.
-    Attach { target_topics: &'a [TopicRef] },
-}
-
-impl Launch<'_> {
-    fn known_topics(&self) -> &[TopicRef] {
-        match self {
-            Launch::Fresh => &[],
-            Launch::Attach { target_topics } => target_topics,
-        }
-    }
 }
 
 /// Creates the topics of `pipeline` in `domain`, writes the node specs and builds the
@@ -278,79 +152,6 @@ fn create_topics(bus_node: &node_kit::BusNode, pipeline: &Pipeline) -> anyhow::R
         tracing::debug!(topic = %topic.name, ty = %topic.ty, "topic created");
     }
     Ok(handles)
-}
-
-/// What every node's spec shares, and how one node's spec is made from it.
-struct SpecWriter<'a> {
-    pipeline: &'a Pipeline,
-    run_id: &'a str,
-    domain: &'a BusDomain,
-    layout: &'a RunLayout,
-    launch: Launch<'a>,
-    refs: BTreeMap<String, TopicRef>,
-    /// `{id: {kind, config}}` of every node of the launch.
-    summary: serde_json::Map<String, serde_json::Value>,
-    lockstep: Option<node_kit::lockstep::LockstepSpec>,
-}
-
-impl SpecWriter<'_> {
-    fn spec(&self, node: &pipeline_spec::NodeDecl) -> NodeSpec {
-        let bus = &self.pipeline.bus;
-        let inputs = node
-            .inputs
-            .iter()
-            .map(|input| InputSpec {
-                name: input.name.clone(),
-                topics: input.topics.iter().filter_map(|t| self.refs.get(t).cloned()).collect(),
-                buffer_size: bus.buffer_size,
-            })
-            .collect();
-        let outputs = node
-            .outputs
-            .iter()
-            .filter_map(|o| {
-                let name = format!("{}.{o}", node.id);
-                self.refs.get(&name).map(|topic| OutputSpec { name: o.clone(), topic: topic.clone() })
-            })
-            .collect();
-        NodeSpec {
-            run_id: self.run_id.to_string(),
-            node_id: node.id.clone(),
-            kind: node.kind.clone(),
-            bus_prefix: self.domain.prefix.clone(),
-            bus_root: self.domain.root.to_string_lossy().into_owned(),
-            inputs,
-            outputs,
-            config: node.config.clone(),
-            files: Some(self.layout.node_files(&node.id)),
-            pipeline: serde_json::Value::Object(self.summary.clone()),
-            lockstep: self.lockstep.clone(),
-            attached: matches!(self.launch, Launch::Attach { .. }),
-            transport: if bus.unix_sockets { node_kit::Transport::UnixSockets } else { node_kit::Transport::Iceoryx2 },
-            realtime: realtime_of(node, bus),
-            backpressure: bus.backpressure.unwrap_or(false),
-            socket_peers: if bus.unix_sockets { self.socket_peers(node) } else { Default::default() },
-        }
-    }
-
-    /// The socket baseline: for each topic the node writes, its readers' sockets.
-    fn socket_peers(&self, node: &pipeline_spec::NodeDecl) -> BTreeMap<String, Vec<String>> {
-        self.pipeline
-            .topics
-            .iter()
-            .filter(|t| t.publisher == node.id)
-            .map(|t| {
-                let readers = t
-                    .subscribers
-                    .iter()
-                    .map(|(reader, _)| {
-                        node_kit::socket_path(&self.domain.root, &t.name, reader).to_string_lossy().into_owned()
-                    })
-                    .collect();
-                (t.name.clone(), readers)
-            })
-            .collect()
-    }
 }
 
 fn report_event(event: &SupervisorEvent) {
@@ -474,26 +275,6 @@ fn supervise(
     tracing::info!(?reason, "stopping: sources first, the rest after they drain");
     supervisor.shutdown();
     reason
-}
-
-fn outcome(run_id: &str, run_dir: &Path, reason: StopReason, supervisor: &Supervisor) -> RunOutcome {
-    RunOutcome {
-        run_id: run_id.to_string(),
-        run_dir: run_dir.to_path_buf(),
-        reason,
-        nodes: supervisor
-            .nodes
-            .iter()
-            .map(|n| NodeReport {
-                id: n.id.clone(),
-                required: n.policy.required,
-                restarts: n.restarts,
-                failed: n.status == NodeStatus::Failed,
-                last_exit: n.last_exit.map(|e| e.to_string()),
-                log: n.paths.log.clone(),
-            })
-            .collect(),
-    }
 }
 
 /// Runs a pipeline to its end: fresh domain, services up front, nodes supervised, ordered

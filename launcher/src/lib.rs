@@ -11,9 +11,11 @@
 pub mod doctor;
 pub mod launch;
 pub mod layout;
+mod outcome;
 mod realtime;
 pub mod runs;
 mod signals;
+mod specs;
 pub mod supervisor;
 
 pub use launch::{attach_to_run, run_pipeline, LaunchOptions, RunOutcome};

@@ -138,6 +138,28 @@ struct ColumnRows {
     ids: Vec<String>,
     quantities: Vec<String>,
     axes: Vec<String>,
+    /// Rows whose first two cells are empty, in file order: the quantities alone in Motive 2.x;
+    /// types, names, IDs and quantities in older exports (Format Version 1.21), which label no
+    /// header row.
+    unlabelled: Vec<Vec<String>>,
+}
+
+impl ColumnRows {
+    /// Gives the unlabelled rows their meaning. With labelled `Type` and `Name` rows the last
+    /// unlabelled one holds the quantities; without them (Motive 1.x) the rows come in the
+    /// order Motive writes them: types, names, IDs (if present), quantities.
+    fn assign_unlabelled(&mut self) {
+        let mut rows = std::mem::take(&mut self.unlabelled);
+        if self.types.is_empty() && self.names.is_empty() && rows.len() >= 3 {
+            self.quantities = rows.pop().unwrap_or_default();
+            let mut rows = rows.into_iter();
+            self.types = rows.next().unwrap_or_default();
+            self.names = rows.next().unwrap_or_default();
+            self.ids = rows.next().unwrap_or_default();
+        } else if let Some(quantities) = rows.pop() {
+            self.quantities = quantities;
+        }
+    }
 }
 
 impl<R: std::io::BufRead> MotiveCsv<R> {
@@ -270,12 +292,13 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
             match (first, second) {
                 ("Frame", _) => {
                     rows.axes = cells;
+                    rows.assign_unlabelled();
                     return Ok(rows);
                 }
                 (_, "Type") => rows.types = cells,
                 (_, "Name") => rows.names = cells,
                 (_, "ID") => rows.ids = cells,
-                ("", "") if cells.len() > 2 => rows.quantities = cells,
+                ("", "") if cells.len() > 2 => rows.unlabelled.push(cells),
                 _ => {}
             }
         }
@@ -330,7 +353,9 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
                         }
                     };
                     let position = [need("Position", "X")?, need("Position", "Y")?, need("Position", "Z")?];
-                    let error = find(ty, name, "Mean Marker Error", "");
+                    // `Error Per Marker` in exports before Motive 2.
+                    let error =
+                        find(ty, name, "Mean Marker Error", "").or_else(|| find(ty, name, "Error Per Marker", ""));
                     let id =
                         rows.ids.get(position[0]).and_then(|v| v.parse().ok()).unwrap_or(self.bodies.len() as u32 + 1);
                     self.bodies.push(BodyColumns { rotation, position, error });
@@ -740,6 +765,34 @@ mod tests {
             frame.markers.reverse();
         }
         same(&read, &expected);
+    }
+
+    /// Motive 1.x (Format Version 1.21): no `Type`, `Name` and `ID` labels, quoted IDs,
+    /// `Frame,Time`, `Error Per Marker` and unnamed `Marker Quality` axes. The file is ours,
+    /// written in that layout.
+    #[test]
+    fn a_motive_1_21_export_with_unlabelled_header_rows_reads() {
+        let text = include_str!("../tests/data/motive_1.21_unlabelled_header.csv");
+        let (header, frames) = read_all(text.as_bytes());
+        assert_eq!(header.bodies, ["hand", "cup"]);
+        assert_eq!(header.body_ids, [1, 2], "the quoted IDs");
+        assert_eq!(header.markers, ["Unlabeled 1000"]);
+        assert_eq!(header.rate_hz, 120.0);
+        assert_eq!(frames.len(), 4);
+        let hand = frames[1].bodies[0].as_ref().unwrap();
+        let expected = UpAxis::Y.position([0.11, 0.905, -0.195]);
+        assert!((0..3).all(|k| (hand.pose.translation[k] - expected[k]).abs() < 1e-9), "{hand:?}");
+        let q = UpAxis::Y.rotation([0.0, 0.0, 0.087156, 0.996195]);
+        let dot: f64 = hand.pose.rotation_xyzw.iter().zip(&q).map(|(a, b)| a * b).sum();
+        assert!(dot.abs() > 1.0 - 1e-9, "{hand:?}");
+        assert!((hand.mean_error_m - 0.00041).abs() < 1e-9, "Error Per Marker read: {hand:?}");
+        assert!(frames[2].bodies[1].is_none() && frames[2].markers[0].is_none(), "blank cells are untracked");
+        assert!(frames[3].bodies[1].is_some());
+        let marker = frames[0].markers[0].unwrap();
+        assert_eq!(marker, UpAxis::Y.position([0.4, 0.01, 0.1]));
+        assert!((frames[3].time_s - 0.025).abs() < 1e-9);
+        let csv = MotiveCsv::new("old.csv", text.as_bytes(), None).unwrap();
+        assert!(csv.notes().iter().any(|n| n.contains("Rigid Body Marker")), "{:?}", csv.notes());
     }
 
     #[test]

@@ -418,7 +418,7 @@ impl<S: Service, T: BusSample> Drop for Inbox<S, T> {
 /// The socket a reader binds for `topic` in the socket baseline (short, hashed: socket paths
 /// are limited to 108 bytes).
 pub fn socket_path(bus_root: &std::path::Path, topic: &str, reader: &str) -> PathBuf {
-    bus_root.join("sockets").join(format!("{:016x}.sock", crate::lockstep::name_hash(&format!("{topic}|{reader}"))))
+    bus_root.join("sockets").join(format!("{:016x}.sock", seeded::fnv1a(format!("{topic}|{reader}").as_bytes())))
 }
 
 /// An inbox whose type is chosen at run time.

@@ -1,6 +1,6 @@
 //! Reading a pipeline file and what it includes, then applying `--set` overrides.
 
-use crate::diagnostics::{Diagnostic, Diagnostics, SourceMap};
+use crate::diagnostics::{edit_distance, Diagnostic, Diagnostics, SourceMap};
 use crate::kinds::NodeKindDescriptor;
 use crate::model::Pipeline;
 use crate::tree::{from_de_table, At, Entry, Sv, SvKind};
@@ -89,22 +89,6 @@ fn unknown_node(tree: &Sv, over: &Override) -> Option<Diagnostic> {
             nodes.join(", ")
         ),
     })
-}
-
-/// Levenshtein distance, for "did you mean".
-pub(crate) fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut previous = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let substitution = previous + usize::from(ca != *cb);
-            previous = row[j + 1];
-            row[j + 1] = substitution.min(row[j] + 1).min(row[j + 1] + 1);
-        }
-    }
-    row[b.len()]
 }
 
 fn apply_override(tree: &mut Sv, over: &Override, sources: &mut SourceMap) {

@@ -498,7 +498,7 @@ fn annotate_frames<'py>(
     for frame in &frames {
         bodies.push(frame, hand_body, object_body);
     }
-    bodies.check(hand_body, object_body).map_err(PyValueError::new_err)?;
+    bodies.check(hand_body, object_body).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let annotated = py.detach(|| capture_protocol::annotate(&bodies.track, &plan, &Default::default()));
     let (mut table, mut times) = (Vec::new(), Vec::new());
     for (planned, found, _) in annotated.labelled() {

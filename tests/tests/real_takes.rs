@@ -1,36 +1,13 @@
-//! The real takes of other labs (`mocap-import/tests/fixtures`, sources and licences in its
-//! `SOURCES.md`): each is inspected, imported (a marker set where it has only markers) and
+//! The real takes of other labs (`../shared/fixtures/real-takes`, sources and licences in its
+//! `SOURCES.md`; read there, never copied into the tree): each is inspected, imported (a marker set where it has only markers) and
 //! replayed through `pipelines/replay.toml` with its own body names: 0 gaps, nothing invalid
 //! marked VALID, every pose view in a frame that `/tf` has.
 
 use mpf_integration_tests::*;
 use std::path::Path;
 use std::process::Command;
+use test_support::{mocap_frames, ok};
 
-fn ok(command: &mut Command) -> String {
-    let out = command.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{command:?}:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
-    let recording = recording_io::read_recording(path, |_| true).unwrap();
-    recording
-        .messages
-        .iter()
-        .filter(|m| m.topic_type() == Some(bus_types::TopicType::MocapFrame))
-        .map(|m| bus_types::BusJson::from_json(&m.json().unwrap()).unwrap())
-        .collect()
-}
-
-fn fixtures() -> std::path::PathBuf {
-    workspace_root().join("mocap-import/tests/fixtures")
-}
 
 /// A marker set per real take: which of its markers form two bodies.
 fn fixture_sets() -> Vec<(&'static str, &'static str)> {
@@ -66,10 +43,16 @@ fn fixture_sets() -> Vec<(&'static str, &'static str)> {
 
 #[test]
 fn real_takes_of_other_labs_import_inspect_and_replay_with_nothing_invalid_marked_valid() {
+    let Some(fixtures) = test_support::shared_fixture_folder(
+        "real-takes",
+        "real_takes_of_other_labs_import_inspect_and_replay_with_nothing_invalid_marked_valid",
+    ) else {
+        return;
+    };
     let scratch = Scratch::new("realtakes");
     let dir = scratch.path.clone();
     for (file, set) in fixture_sets() {
-        let take = fixtures().join(file);
+        let take = fixtures.join(file);
         let report = ok(mpf(&dir.join("runs")).current_dir(&dir).arg("inspect").arg(&take));
         assert!(
             report.contains("next:\n  mpf ") && report.contains("mpf import") && report.contains("speed over time"),

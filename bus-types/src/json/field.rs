@@ -1,9 +1,8 @@
 //! The leaves of the JSON views: numbers, names, fixed arrays, and the path that names where a
 //! foreign document went wrong.
 
-use super::proto::{
-    expect_wire, get_len, get_varint, put_key, put_varint, read_fixed, take, write_repeated, ProtoError, ProtoKind,
-    Wire,
+use super::wire::{
+    expect_wire, fail, get_len, get_varint, put_key, put_len_delimited, put_varint, take, ProtoError, ProtoKind, Wire,
 };
 use super::JsonError;
 use crate::layout::{FieldKind, Scalar};
@@ -474,3 +473,56 @@ macro_rules! flags_as_bits {
     )*};
 }
 flags_as_bits!(crate::SampleFlags, crate::ReachFlags);
+
+/// A repeated field: numbers packed, others one entry each.
+pub(crate) fn write_repeated<T: JsonField>(items: &[T], number: u32, out: &mut Vec<u8>) {
+    if items.is_empty() {
+        return;
+    }
+    if T::PACKED {
+        put_key(number, Wire::Len, out);
+        put_len_delimited(out, |out| items.iter().for_each(|item| item.write_proto_value(out)));
+    } else {
+        for item in items {
+            put_key(number, T::WIRE, out);
+            item.write_proto_value(out);
+        }
+    }
+}
+
+/// Appends one occurrence (a packed run, or one entry) to a filled array.
+pub(super) fn read_repeated<T: JsonField, const N: usize>(
+    items: &mut [T; N],
+    count: &mut u32,
+    wire: Wire,
+    buf: &mut &[u8],
+    noun: &str,
+) -> Result<(), ProtoError> {
+    let mut push = |item: T| {
+        let slot = items.get_mut(*count as usize).ok_or_else(|| fail(format!("more than {N} {noun}")))?;
+        *slot = item;
+        *count += 1;
+        Ok(())
+    };
+    if T::PACKED && wire == Wire::Len {
+        let mut run = get_len(buf)?;
+        while !run.is_empty() {
+            push(T::read_proto_value(T::WIRE, &mut run)?)?;
+        }
+        return Ok(());
+    }
+    push(T::read_proto_value(wire, buf)?)
+}
+
+/// A fixed array's occurrence: packed values, or one entry, from position `seen` on.
+pub(crate) fn read_fixed<T: JsonField, const N: usize>(
+    items: &mut [T; N],
+    wire: Wire,
+    buf: &mut &[u8],
+    seen: &mut usize,
+) -> Result<(), ProtoError> {
+    let mut count = *seen as u32;
+    let read = read_repeated(items, &mut count, wire, buf, T::NOUN);
+    *seen = count as usize;
+    read
+}

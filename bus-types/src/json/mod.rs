@@ -7,11 +7,14 @@
 //! schema are all visits of that list (`record.rs`).
 
 mod field;
+mod list;
 mod proto;
 mod record;
 mod views;
+mod wire;
 
-pub use proto::{proto_message_name, ProtoError};
+pub use proto::proto_message_name;
+pub use wire::ProtoError;
 
 use crate::{
     BusSample, ControllerCommand, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, TrialAnnotation,
@@ -68,7 +71,7 @@ pub trait BusProto: Sized {
 
 /// A top-level view: the record's object plus the schema's header. Its `required` lists every
 /// property (a bus type has no optional top-level field), sorted as its keys are.
-fn top_level_schema<S: record::JsonRecord>(title: &str) -> Value {
+fn top_level_schema<S: list::JsonRecord>(title: &str) -> Value {
     let properties = record::schema_properties::<S>();
     let required: Vec<&String> = properties.keys().collect();
     json!({
@@ -80,7 +83,7 @@ fn top_level_schema<S: record::JsonRecord>(title: &str) -> Value {
     })
 }
 
-fn from_json_bytes<S: record::JsonRecord>(bytes: &[u8]) -> Result<S, JsonError> {
+fn from_json_bytes<S: list::JsonRecord>(bytes: &[u8]) -> Result<S, JsonError> {
     let mut deserializer = serde_json::Deserializer::from_slice(bytes);
     let direct = S::deserialize(&mut deserializer).and_then(|sample| deserializer.end().map(|()| sample));
     match direct {

@@ -10,136 +10,12 @@
 //! never read back. Reading accepts what proto3 allows (packed or not, fields in any order,
 //! unknown fields skipped) and names the field of what is wrong.
 
-use super::field::JsonField;
-use super::record::{FieldList, JsonRecord};
+use super::field::{read_repeated, JsonField};
+use super::list::{FieldList, JsonRecord};
+use super::wire::{get_varint, skip, Described, ProtoError, ProtoKind, Wire};
 use prost_types::field_descriptor_proto::{Label, Type};
 use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
 use serde_json::Value;
-use std::collections::BTreeSet;
-
-/// A protobuf message that is not the sample it should be.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ProtoError {
-    /// Dotted path to the offending field (`bodies.pose.translation`), empty for the message.
-    pub path: String,
-    pub message: String,
-}
-
-impl core::fmt::Display for ProtoError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        if self.path.is_empty() {
-            write!(f, "not a protobuf message of this type: {}", self.message)
-        } else {
-            write!(f, "protobuf field `{}`: {}", self.path, self.message)
-        }
-    }
-}
-
-impl std::error::Error for ProtoError {}
-
-fn fail(message: impl Into<String>) -> ProtoError {
-    ProtoError { path: String::new(), message: message.into() }
-}
-
-/// The wire types of proto3.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Wire {
-    Varint = 0,
-    Fixed64 = 1,
-    Len = 2,
-    Fixed32 = 5,
-}
-
-impl Wire {
-    fn of(bits: u64) -> Result<Wire, ProtoError> {
-        match bits {
-            0 => Ok(Wire::Varint),
-            1 => Ok(Wire::Fixed64),
-            2 => Ok(Wire::Len),
-            5 => Ok(Wire::Fixed32),
-            other => Err(fail(format!("wire type {other} (groups) is not proto3"))),
-        }
-    }
-}
-
-pub(crate) fn put_varint(mut value: u64, out: &mut Vec<u8>) {
-    while value >= 0x80 {
-        out.push((value as u8) | 0x80);
-        value >>= 7;
-    }
-    out.push(value as u8);
-}
-
-pub(crate) fn get_varint(buf: &mut &[u8]) -> Result<u64, ProtoError> {
-    let mut value = 0u64;
-    for shift in (0..64).step_by(7) {
-        let (&byte, rest) = buf.split_first().ok_or_else(|| fail("the message ends inside a number"))?;
-        *buf = rest;
-        value |= u64::from(byte & 0x7f) << shift;
-        if byte < 0x80 {
-            return Ok(value);
-        }
-    }
-    Err(fail("a varint longer than 10 bytes"))
-}
-
-pub(crate) fn put_key(number: u32, wire: Wire, out: &mut Vec<u8>) {
-    put_varint((u64::from(number) << 3) | wire as u64, out);
-}
-
-pub(crate) fn take<'a>(buf: &mut &'a [u8], n: usize) -> Result<&'a [u8], ProtoError> {
-    if buf.len() < n {
-        return Err(fail(format!("the message ends {} bytes short", n - buf.len())));
-    }
-    let (head, rest) = buf.split_at(n);
-    *buf = rest;
-    Ok(head)
-}
-
-pub(crate) fn get_len<'a>(buf: &mut &'a [u8]) -> Result<&'a [u8], ProtoError> {
-    let n = get_varint(buf)?;
-    take(buf, usize::try_from(n).map_err(|_| fail("a length past memory"))?)
-}
-
-/// Writes `body` as a length-delimited value: written in place, then its length put before it.
-pub(crate) fn put_len_delimited(out: &mut Vec<u8>, body: impl FnOnce(&mut Vec<u8>)) {
-    let start = out.len();
-    body(out);
-    // The length's varint, built on the stack (no allocation per nested message).
-    let (mut prefix, mut n, mut len) = ([0u8; 10], 0, (out.len() - start) as u64);
-    while len >= 0x80 {
-        prefix[n] = (len as u8) | 0x80;
-        len >>= 7;
-        n += 1;
-    }
-    prefix[n] = len as u8;
-    out.splice(start..start, prefix[..=n].iter().copied());
-}
-
-fn skip(wire: Wire, buf: &mut &[u8]) -> Result<(), ProtoError> {
-    match wire {
-        Wire::Varint => get_varint(buf).map(drop),
-        Wire::Fixed64 => take(buf, 8).map(drop),
-        Wire::Fixed32 => take(buf, 4).map(drop),
-        Wire::Len => get_len(buf).map(drop),
-    }
-}
-
-/// How a value is declared in the schema.
-pub(crate) enum ProtoKind {
-    Scalar(Type),
-    /// A message: its name and how to describe it (and what it holds).
-    Message(&'static str, fn(&mut Described)),
-    Repeated(Box<ProtoKind>),
-}
-
-/// The messages of one file, each once.
-#[derive(Default)]
-pub(crate) struct Described {
-    pub(crate) messages: Vec<DescriptorProto>,
-    named: BTreeSet<&'static str>,
-    package: String,
-}
 
 /// A record's message name: its Rust type's own name.
 pub(crate) fn message_name<S>() -> &'static str {
@@ -272,22 +148,6 @@ impl<S> FieldList<S> for Write<'_, S> {
     }
 }
 
-/// A repeated field: numbers packed, others one entry each.
-pub(crate) fn write_repeated<T: JsonField>(items: &[T], number: u32, out: &mut Vec<u8>) {
-    if items.is_empty() {
-        return;
-    }
-    if T::PACKED {
-        put_key(number, Wire::Len, out);
-        put_len_delimited(out, |out| items.iter().for_each(|item| item.write_proto_value(out)));
-    } else {
-        for item in items {
-            put_key(number, T::WIRE, out);
-            item.write_proto_value(out);
-        }
-    }
-}
-
 /// Reads a record from the body of its message.
 pub(crate) fn read_record<S: JsonRecord>(mut buf: &[u8]) -> Result<S, ProtoError> {
     let mut sample = S::default();
@@ -364,48 +224,3 @@ impl<S> FieldList<S> for ReadNth<'_, '_, S> {
     }
 }
 
-/// Appends one occurrence (a packed run, or one entry) to a filled array.
-fn read_repeated<T: JsonField, const N: usize>(
-    items: &mut [T; N],
-    count: &mut u32,
-    wire: Wire,
-    buf: &mut &[u8],
-    noun: &str,
-) -> Result<(), ProtoError> {
-    let mut push = |item: T| {
-        let slot = items.get_mut(*count as usize).ok_or_else(|| fail(format!("more than {N} {noun}")))?;
-        *slot = item;
-        *count += 1;
-        Ok(())
-    };
-    if T::PACKED && wire == Wire::Len {
-        let mut run = get_len(buf)?;
-        while !run.is_empty() {
-            push(T::read_proto_value(T::WIRE, &mut run)?)?;
-        }
-        return Ok(());
-    }
-    push(T::read_proto_value(wire, buf)?)
-}
-
-/// A fixed array's occurrence: packed values, or one entry, from position `seen` on.
-pub(crate) fn read_fixed<T: JsonField, const N: usize>(
-    items: &mut [T; N],
-    wire: Wire,
-    buf: &mut &[u8],
-    seen: &mut usize,
-) -> Result<(), ProtoError> {
-    let mut count = *seen as u32;
-    let read = read_repeated(items, &mut count, wire, buf, T::NOUN);
-    *seen = count as usize;
-    read
-}
-
-/// Checks a scalar's wire type.
-pub(crate) fn expect_wire(wire: Wire, want: Wire) -> Result<(), ProtoError> {
-    if wire == want {
-        Ok(())
-    } else {
-        Err(fail(format!("wire type {} where {} was expected", wire as u8, want as u8)))
-    }
-}

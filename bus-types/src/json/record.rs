@@ -3,49 +3,15 @@
 //! read under another and left out of the schema.
 
 use super::field::{err, field, write_array, write_serde, JsonField, Path, PrefixVisitor, Seed};
-use super::proto::{
-    describe_record, expect_wire, get_len, message_name, put_len_delimited, read_record, write_record, ProtoError,
-    ProtoKind, Wire,
-};
+use super::list::{FieldList, JsonRecord};
+use super::proto::{describe_record, message_name, read_record, write_record};
+use super::wire::{expect_wire, get_len, put_len_delimited, ProtoError, ProtoKind, Wire};
 use super::JsonError;
 use crate::layout::{FieldKind, FieldLayout, RecordLayout};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, Visitor};
 use serde_json::{json, Map, Value};
 use std::marker::PhantomData;
 
-/// A struct whose JSON view is the object of its fields, in the order [`Self::fields`] lists
-/// them (the order of a schema's `required`; written keys are sorted, as serde_json sorts a map).
-pub(crate) trait JsonRecord: Copy + Default {
-    fn fields<L: FieldList<Self>>(list: &mut L);
-}
-
-/// What a record's field list is visited by. Each field names its JSON key once and reaches
-/// its storage through a function, so reading fills a default record and writing reads a copy.
-pub(crate) trait FieldList<S> {
-    /// A field read and written as its type's view, with a schema of its own.
-    fn field_as<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value);
-    /// A field that may be absent (recordings made before it existed): absent, it keeps its
-    /// default; it is not required by the schema. Written as any field is.
-    fn optional<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T, schema: fn() -> Value) {
-        self.field_as(key, at, schema);
-    }
-    /// A fixed array of which the first `count` entries are filled: only those are written,
-    /// and reading fills a prefix of at most `N` and sets the count. `noun` names the entries
-    /// in an error ("at most 8 bodies, found 9").
-    fn filled<T: JsonField, const N: usize>(
-        &mut self,
-        key: &'static str,
-        noun: &'static str,
-        at: fn(&mut S) -> (&mut [T; N], &mut u32),
-    );
-    /// A value computed from the record, written for readers' convenience and never read back.
-    fn derived<T: JsonField>(&mut self, key: &'static str, of: fn(&S) -> T);
-
-    /// A field read and written as its type's view.
-    fn field<T: JsonField>(&mut self, key: &'static str, at: fn(&mut S) -> &mut T) {
-        self.field_as(key, at, T::schema);
-    }
-}
 
 fn filled_prefix<T, const N: usize>(items: &[T; N], count: u32) -> &[T] {
     // A corrupt count from a foreign writer is clamped.

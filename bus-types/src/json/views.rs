@@ -1,7 +1,7 @@
 //! Every sample type's JSON view, as the list of its fields. Reserved fields and the counts of
 //! filled arrays have no key: the arrays' lengths carry the counts.
 
-use super::record::{FieldList, JsonRecord};
+use super::list::{FieldList, JsonRecord};
 use crate::{
     ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, Pose, ReachState,
     RigidBody, StageStamp, TraceHeader, TrialAnnotation,

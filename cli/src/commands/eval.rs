@@ -1,17 +1,20 @@
 //! `mpf eval`: MPFNet beside kNN under the point, trial and subject protocols.
 
-use super::train::{InputChoice, ModelArgs, NoiseChoice};
+use super::train::{stub_error_model, InputChoice, ModelArgs, NoiseChoice};
 use anyhow::Context;
 use evaluation::dataset::{by_object, data_label, load_fields};
 use evaluation::experiment::ExperimentConfig;
 use evaluation::protocols::{protocol_folds, run_configuration, Configuration, ProtocolKind};
 use evaluation::results::{write_report, ReportHeader};
+use evaluation::shift::ShiftSettings;
+use evaluation::training::TrainSettings;
 use motion_field::eval::Protocol;
 use motion_field::{FieldOptions, PoseMetric};
 use mpfnet::checkpoint::InputKind;
 use object_catalogue::Catalogue;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use synthetic_rig::KinematicFamily;
 
 /// Score MPFNet and its baselines on a recording (protocols, a trained model, or online).
 ///
@@ -174,13 +177,96 @@ impl ReachArgs {
     }
 }
 
+/// `--online`: the session replayed through the graph ([`graph_run::evaluate_online`]).
+fn execute_online(args: &EvalArgs, session: &std::path::Path, run_root: &std::path::Path) -> anyhow::Result<ExitCode> {
+    let request = graph_run::OnlineRequest {
+        session: session.to_path_buf(),
+        pipeline: args.pipeline.clone().unwrap_or_else(|| PathBuf::from(graph_run::DEFAULT_PIPELINE)),
+        overrides: args.overrides.clone(),
+        model: args.model_file.clone(),
+        objects: args.objects.clone(),
+        bin_dir: args.bin_dir.clone().unwrap_or_else(super::default_bin_dir),
+        run_root: run_root.to_path_buf(),
+        out_dir: args.out_dir.clone(),
+        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+    };
+    let evaluation = graph_run::evaluate_online(&request, &crate::node_kinds(), &crate::file_writers())?;
+    print!("{}", evaluation.markdown);
+    println!("written to {}", args.out_dir.display());
+    if !evaluation.agree {
+        eprintln!(
+            "warning: the graph's figures differ from the offline ones by more than {} points (table above)",
+            graph_run::AGREEMENT_POINTS
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--protocol shift`: what each shift of the reaches costs a model.
+fn execute_shift(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let noise = args.noises.first().copied().unwrap_or(NoiseChoice::None);
+    let input = args.inputs.first().copied().unwrap_or(InputChoice::SevenD);
+    let settings = ShiftSettings {
+        train_on: args.train_on.iter().filter_map(|n| KinematicFamily::from_name(n)).collect(),
+        train_seed: args.model.seed,
+        train_trials: args.train_trials,
+        test_seed: args.test_seed,
+        test_trials: args.test_trials,
+        objects: args.objects.clone(),
+        train: TrainSettings {
+            k: args.ks.first().copied().unwrap_or(100),
+            input: input.kind(),
+            noise: noise.options(args.model.seed),
+            config: args.model.train_config(),
+            sequence_hidden: Some(args.sequence_hidden.clone()),
+        },
+        reach: args.reach.config(),
+        score_every: args.score_every as usize,
+        estimator: stub_error_model(args.model.seed),
+    };
+    anyhow::ensure!(
+        settings.test_seed != settings.train_seed,
+        "--test-seed must differ from the training seed (--seed {}): the test sessions must be unseen",
+        settings.train_seed
+    );
+    let given = match &args.model_file {
+        Some(path) => {
+            let file = mpfnet::checkpoint::ModelFile::load(path).map_err(|e| {
+                anyhow::anyhow!("mpf eval cannot use {}: {e}; train one with `mpf train`", path.display())
+            })?;
+            Some((format!("`{}`", path.display()), file))
+        }
+        None => None,
+    };
+    anyhow::ensure!(given.is_some() || !settings.train_on.is_empty(), "nothing to score: give --train-on or --model");
+    let bar = indicatif::ProgressBar::new_spinner()
+        .with_style(indicatif::ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("valid template"));
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let table = evaluation::shift::run(&settings, given, |step| bar.set_message(step.to_string()))?;
+    bar.finish_and_clear();
+    let mut md = format!(
+        "# mpf eval --protocol shift\n\nCommand: `mpf {}`\n\nEach model trained on a synthetic session of one kinematic family (seed {}, {} trials), scored on a session of every family it did not see (seed {}, {} trials each: the same trials, only the family differs). A reach is scored as the inference node answers it (the sequence head fused, the commit rule; a reach never committed counts as wrong). Object poses are mocap-grade except in the `estimator` family. In brackets: the cost against the model's own score on the reference family (minimum-jerk).\n\n",
+        std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        settings.train_seed,
+        settings.train_trials.map(|n| n.to_string()).unwrap_or_else(|| "4200".into()),
+        settings.test_seed,
+        settings.test_trials
+    );
+    md.push_str(&evaluation::shift::markdown(&table));
+    std::fs::create_dir_all(&args.out_dir)?;
+    std::fs::write(args.out_dir.join("shift.md"), &md)?;
+    print!("{md}");
+    println!("written to {}", args.out_dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn execute(args: EvalArgs, run_root: &std::path::Path) -> anyhow::Result<ExitCode> {
     if let Some(session) = &args.online {
-        return super::eval_online::execute(&args, session, run_root);
+        return execute_online(&args, session, run_root);
     }
     if args.protocol.contains(&ProtocolChoice::Shift) {
         anyhow::ensure!(args.protocol.len() == 1, "--protocol shift runs on its own: give it alone");
-        return super::eval_shift::execute(&args);
+        return execute_shift(&args);
     }
     anyhow::ensure!(
         !args.data.is_empty(),

@@ -6,14 +6,11 @@ mod check;
 mod doctor;
 mod echo;
 mod eval;
-mod eval_online;
-mod eval_shift;
 mod graph;
 mod import;
 mod inspect;
 mod kinds;
 mod kinematics;
-mod preflight;
 mod ps;
 mod recover;
 mod run;
@@ -94,59 +91,10 @@ pub struct PipelineArgs {
 }
 
 impl PipelineArgs {
-    /// Loads and validates the pipeline, then checks what it needs from this machine (the
-    /// files its nodes read, shared memory): what `mpf run` and `mpf check` start with.
+    /// Loads and validates the pipeline, then readies it for a run on this machine
+    /// ([`graph_run::load_for_run`]): what `mpf run` and `mpf check` start with.
     pub fn load_for_run(&self) -> anyhow::Result<pipeline_spec::Pipeline> {
-        let mut pipeline = self.load()?;
-        // A replay as fast as possible is lossless: publishers wait for full readers (unless the
-        // file says `[bus] backpressure = false`, or lock-step already paces the source).
-        if pipeline.bus.backpressure.is_none() && !pipeline.bus.lockstep {
-            if let Some(node) = pipeline.nodes.iter().find(|n| is_fast_replay(n)) {
-                tracing::info!(
-                    "`{}` replays at speed = 0: backpressure on, publishers wait for full readers (`--set bus.backpressure=false` to overwrite instead)",
-                    node.id
-                );
-                pipeline.bus.backpressure = Some(true);
-            }
-        }
-        // Faster than real time the estimator's hop falls behind the frames' direct path: the
-        // transformer holds each frame until the estimator has released past it, so it joins the
-        // estimate a paced run joins (lock-step already lets one frame through at a time).
-        if !pipeline.bus.lockstep && fast_replay(&pipeline) {
-            for node in pipeline.nodes.iter_mut().filter(|n| n.kind == "frame-transformer") {
-                if node.inputs.iter().any(|i| i.name == "object") {
-                    tracing::info!(
-                        "`{}` holds each frame until the estimator has released past it (speed = 0)",
-                        node.id
-                    );
-                    node.config["wait_for_estimates"] = serde_json::Value::Bool(true);
-                }
-            }
-        }
-        let kinds = crate::node_kinds();
-        // Kinds whose `file` is what they write: loggers, and the LSL recorder.
-        let recorders: Vec<&str> = kinds
-            .iter()
-            .filter(|k| k.accepts_any_input || k.kind == mpf_lsl::INLET_DESCRIPTOR.kind)
-            .map(|k| k.kind)
-            .collect();
-        let problems = preflight::problems(&pipeline, &recorders);
-        if !problems.is_empty() {
-            anyhow::bail!(
-                "{}\n{}: cannot run here: {} problem{}",
-                problems.join("\n"),
-                self.file.display(),
-                problems.len(),
-                if problems.len() == 1 { "" } else { "s" }
-            );
-        }
-        // Settings this machine cannot honour still run; the user hears it before the numbers do.
-        let realtime: Vec<(&str, &pipeline_spec::Realtime)> =
-            pipeline.nodes.iter().map(|n| (n.id.as_str(), &n.realtime)).collect();
-        for warning in pipeline_spec::machine_warnings(&realtime, pipeline_spec::cpus_online()) {
-            eprintln!("{}: warning: {warning}", self.file.display());
-        }
-        Ok(pipeline)
+        graph_run::load_for_run(&self.file, &self.overrides, &crate::node_kinds(), &crate::file_writers())
     }
 
     /// Loads and validates the pipeline, printing every problem found.
@@ -154,37 +102,13 @@ impl PipelineArgs {
         self.load_with(Vec::new())
     }
 
+    /// As [`Self::load`], with topics a running graph already has (an attached fragment).
     pub fn load_with(
         &self,
         external_topics: Vec<(String, bus_types::TopicType)>,
     ) -> anyhow::Result<pipeline_spec::Pipeline> {
-        let overrides = self
-            .overrides
-            .iter()
-            .map(|o| pipeline_spec::parse_override(o))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(anyhow::Error::msg)?;
-        let options = pipeline_spec::LoadOptions { overrides, external_topics };
-        pipeline_spec::load_pipeline(&self.file, &crate::node_kinds(), &options).map_err(|diagnostics| {
-            let n = diagnostics.0.len();
-            anyhow::anyhow!(
-                "{diagnostics}\n{} invalid: {n} problem{}",
-                self.file.display(),
-                if n == 1 { "" } else { "s" }
-            )
-        })
+        graph_run::load(&self.file, &self.overrides, &crate::node_kinds(), external_topics)
     }
-}
-
-/// A replay source as fast as possible (`speed = 0`).
-fn is_fast_replay(node: &pipeline_spec::NodeDecl) -> bool {
-    use mpf_mocap_source::Pacing;
-    let pacing = node.config["speed"].as_f64().map(Pacing::from_speed);
-    node.kind == "mocap-source" && node.config["backend"] == "replay" && pacing == Some(Pacing::AsFastAsPossible)
-}
-
-fn fast_replay(pipeline: &pipeline_spec::Pipeline) -> bool {
-    pipeline.nodes.iter().any(is_fast_replay)
 }
 
 /// Parses `10s`, `500ms`, `2m`, `1h` or a plain number of seconds.

@@ -127,21 +127,7 @@ fn print_losses(run_dir: &Path) -> u64 {
 
 /// The end-of-run table: each node, its restarts and how it ended.
 pub fn print_outcome(outcome: &launcher::RunOutcome) {
-    println!("run {} stopped: {}", outcome.run_id, outcome.reason);
-    println!("{:<20} {:>8}  {:<10} last exit", "node", "restarts", "status");
-    for node in &outcome.nodes {
-        let status = if node.failed {
-            if node.required {
-                "FAILED"
-            } else {
-                "failed"
-            }
-        } else {
-            "ok"
-        };
-        println!("{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"));
-    }
-    println!("logs: {}", outcome.layout().logs_dir().display());
+    println!("{outcome}");
     // Summaries nodes left for the user (the online evaluation).
     if let Ok(entries) = std::fs::read_dir(outcome.layout().summaries_dir()) {
         let mut files: Vec<_> = entries.flatten().map(|e| e.path()).collect();

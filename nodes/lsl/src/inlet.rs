@@ -13,7 +13,7 @@
 use crate::clock::ClockMap;
 use lsl::Pullable;
 use node_kit::now_ns;
-use pipeline_spec::{NodeKindDescriptor, NodeRole};
+pub use crate::kinds::{InletConfig, INLET_DESCRIPTOR};
 use recording_io::{RecordingWriter, WriterOptions};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -21,72 +21,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// `[nodes.<id>.config]` of an lsl-inlet.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct InletConfig {
-    /// The MCAP written; `{run_id}` and `{node}` are replaced. An existing file is never
-    /// overwritten.
-    pub file: String,
-    /// An LSL XPath predicate choosing the streams (`type='EMG'`, `name='Tobii'`); empty: all.
-    pub query: String,
-    /// Also record mpf's own outlets (source id `mpf:...`).
-    pub include_own: bool,
-    /// How often (s) to look for new streams.
-    pub resolve_every_s: f64,
-    /// How often (s) to measure the clock mapping again.
-    pub clock_every_s: f64,
-    /// How much (s) each inlet buffers while the node is busy (LSL's `max_buflen`).
-    pub max_buffer_s: u32,
-    /// The most samples read from one stream in one wake.
-    pub max_chunk: usize,
-    /// How often (ms) the file is flushed: a crash loses at most this much.
-    pub flush_interval_ms: u64,
-}
-
-impl Default for InletConfig {
-    fn default() -> Self {
-        Self {
-            file: "recordings/runs/{run_id}-lsl.mcap".into(),
-            query: String::new(),
-            include_own: false,
-            resolve_every_s: 1.0,
-            clock_every_s: 5.0,
-            max_buffer_s: 360,
-            max_chunk: 4096,
-            flush_interval_ms: 250,
-        }
-    }
-}
-
-impl InletConfig {
-    /// The file for a run.
-    pub fn path_for(&self, run_id: &str, node: &str) -> PathBuf {
-        PathBuf::from(self.file.replace("{run_id}", run_id).replace("{node}", node))
-    }
-}
-
-impl pipeline_spec::CheckRanges for InletConfig {
-    fn check_ranges(&self) -> Result<(), pipeline_spec::ConfigIssue> {
-        use pipeline_spec::check_range;
-        check_range("resolve_every_s", self.resolve_every_s, 0.05, 3600.0)?;
-        check_range("clock_every_s", self.clock_every_s, 0.1, 3600.0)?;
-        check_range("max_buffer_s", f64::from(self.max_buffer_s), 1.0, 86_400.0)?;
-        check_range("max_chunk", self.max_chunk as f64, 1.0, 1e7)?;
-        check_range("flush_interval_ms", self.flush_interval_ms as f64, 10.0, 600_000.0)
-    }
-}
-
-pub const INLET_DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
-    kind: "lsl-inlet",
-    binary: "mpf-lsl-inlet",
-    role: NodeRole::Source,
-    summary: "records other Lab Streaming Layer streams (EMG, EEG, markers) beside the run, on mpf's clock",
-    inputs: &[],
-    accepts_any_input: false,
-    outputs: &[],
-    validate_config: pipeline_spec::validate_checked_config_as::<InletConfig>,
-};
 
 /// The schema name of a recorded LSL sample's channel: recording-io owns the format, as it
 /// reads it back (`read_sample_tables`).

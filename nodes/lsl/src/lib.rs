@@ -9,12 +9,23 @@
 //!   with its LSL time and the same instant on mpf's clock.
 //! - [`clock`]: the one mapping between LSL's clock and mpf's, measured and stored.
 
+//!
+//! Without the `liblsl` feature (default on) the crate is [`kinds`] alone: what `mpf`'s registry
+//! of node kinds needs, without building liblsl from source.
+
+#[cfg(feature = "liblsl")]
 pub mod clock;
+#[cfg(feature = "liblsl")]
 pub mod inlet;
+pub mod kinds;
+#[cfg(feature = "liblsl")]
 pub mod outlet;
 
-pub use inlet::{InletConfig, InletRecorder, INLET_DESCRIPTOR};
-pub use outlet::{OutletConfig, PredictionOutlet, OUTLET_DESCRIPTOR, PREDICTION};
+#[cfg(feature = "liblsl")]
+pub use inlet::InletRecorder;
+pub use kinds::{InletConfig, OutletConfig, INLET_DESCRIPTOR, OUTLET_DESCRIPTOR, PREDICTION};
+#[cfg(feature = "liblsl")]
+pub use outlet::PredictionOutlet;
 
 /// The source id prefix of mpf's own outlets: an inlet leaves them out unless asked.
 pub const OWN_SOURCE_PREFIX: &str = "mpf:";

@@ -13,51 +13,9 @@
 use crate::clock::ClockMap;
 use bus_types::{GraspPrediction, ReachFlags, SampleFlags};
 use lsl::ExPushable;
-use pipeline_spec::{In, NodeKindDescriptor, NodeRole};
-use serde::{Deserialize, Serialize};
+pub use crate::kinds::{OutletConfig, OUTLET_DESCRIPTOR, PREDICTION};
 use std::time::{Duration, Instant};
 
-/// `[nodes.<id>.config]` of an lsl-outlet.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OutletConfig {
-    /// The streams are `<name>-predictions` and `<name>-commits`.
-    pub name: String,
-    /// Before the node reports ready, wait this long (s) for an LSL consumer of the
-    /// predictions, so a recorder started first misses nothing (the launcher waits for
-    /// readiness: give `mpf run --ready-timeout` at least as long). 0: do not wait.
-    pub wait_for_consumers_s: f64,
-    /// The pre-shape names, in index order; empty: the YCB catalogue's (the shipped model's).
-    pub preshapes: Vec<String>,
-}
-
-impl Default for OutletConfig {
-    fn default() -> Self {
-        Self { name: "mpf".into(), wait_for_consumers_s: 0.0, preshapes: Vec::new() }
-    }
-}
-
-impl pipeline_spec::CheckRanges for OutletConfig {
-    fn check_ranges(&self) -> Result<(), pipeline_spec::ConfigIssue> {
-        if self.name.is_empty() {
-            return Err(pipeline_spec::ConfigIssue { path: vec!["name".into()], message: "must not be empty".into() });
-        }
-        pipeline_spec::check_range("wait_for_consumers_s", self.wait_for_consumers_s, 0.0, 3600.0)
-    }
-}
-
-pub const PREDICTION: In<GraspPrediction> = In::new("prediction");
-
-pub const OUTLET_DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
-    kind: "lsl-outlet",
-    binary: "mpf-lsl-outlet",
-    role: NodeRole::Sink,
-    summary: "predictions and commits -> Lab Streaming Layer streams (capture time on LSL's clock)",
-    inputs: &[PREDICTION.descriptor()],
-    accepts_any_input: false,
-    outputs: &[],
-    validate_config: pipeline_spec::validate_checked_config_as::<OutletConfig>,
-};
 
 /// The predictions stream's channels: label and unit, in sample order.
 pub const CHANNELS: [(&str, &str); 19] = [

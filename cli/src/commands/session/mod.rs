@@ -1,6 +1,5 @@
 //! `mpf session`: a capture at the rig, run from a terminal console.
 
-mod recorder;
 mod screen;
 
 use super::annotate::load_protocol;
@@ -10,7 +9,7 @@ use bus_types::{MocapFrame, TopicType};
 use capture_protocol::{Console, ConsoleOptions, Decided, Decision};
 use node_kit::{IpcService, NodeContext};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
-use recorder::SessionRecorder;
+use session_recording::SessionRecorder;
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
