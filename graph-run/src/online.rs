@@ -6,7 +6,7 @@
 
 use anyhow::{bail, Context};
 use evaluation::dataset::{by_object, load_fields};
-use crate::report::{OnlineReport, AGREEMENT_POINTS, PLOT_FILE};
+use crate::report::{OnlineReport, PLOT_FILE};
 use mpf_online_eval::OnlineScores;
 use object_catalogue::Catalogue;
 use std::path::{Path, PathBuf};

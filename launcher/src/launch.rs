@@ -4,7 +4,7 @@ use crate::layout::RunLayout;
 pub use crate::outcome::{NodeReport, RunOutcome, StopReason};
 use crate::outcome::outcome;
 pub use crate::specs::REALTIME_ENV;
-use crate::specs::{realtime_of, topic_refs, Launch, SpecWriter};
+use crate::specs::{topic_refs, Launch, SpecWriter};
 use crate::runs::{self, RunRecord};
 use crate::signals;
 use crate::supervisor::{
@@ -12,10 +12,9 @@ use crate::supervisor::{
 };
 use anyhow::{bail, Context};
 use node_kit::{
-    create_topic, BusDomain, InputSpec, IpcService, NodeSpec, OutputSpec, TopicHandles, TopicQos, TopicRef,
+    create_topic, BusDomain, IpcService, TopicHandles, TopicQos, TopicRef,
 };
 use pipeline_spec::{NodeKindDescriptor, NodeRole, Pipeline};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -40,7 +40,7 @@ pub use reader::{
     MessageRef, ReadError, RecordedMessage, Recording,
 };
 pub use recover::{recover, RecoverError, Recovered};
-pub use segments::{read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
+pub use segments::{next_segment, read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
 pub use tables::{read_sample_tables, BadSample, LslTable, SampleTable, SampleTables, TablesError, LSL_SAMPLE_SCHEMA};
 #[cfg(feature = "views")]
 pub use views::{views_of, TfFrames, View, ViewMessage};

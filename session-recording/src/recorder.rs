@@ -124,9 +124,9 @@ impl SessionRecorder {
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }
-        let (path, existing) = mpf_logger::next_segment(out);
+        let (path, existing) = recording_io::next_segment(out);
         let (resume, run_id, previous) = if existing.is_empty() {
-            (ResumePoint::default(), format!("session-{}", node_kit::now_ns() / 1_000_000), None)
+            (ResumePoint::default(), format!("session-{}", unix_ms()), None)
         } else {
             let earlier = read_earlier(out, protocol_text)?;
             if earlier.resume.next_planned as usize >= planned {
@@ -246,4 +246,9 @@ impl SessionRecorder {
         writer.finish()?;
         Ok(path)
     }
+}
+
+/// Milliseconds since the Unix epoch: a fresh session's run id.
+fn unix_ms() -> u128 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis()).unwrap_or(0)
 }

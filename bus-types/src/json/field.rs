@@ -475,7 +475,7 @@ macro_rules! flags_as_bits {
 flags_as_bits!(crate::SampleFlags, crate::ReachFlags);
 
 /// A repeated field: numbers packed, others one entry each.
-pub(crate) fn write_repeated<T: JsonField>(items: &[T], number: u32, out: &mut Vec<u8>) {
+pub(super) fn write_repeated<T: JsonField>(items: &[T], number: u32, out: &mut Vec<u8>) {
     if items.is_empty() {
         return;
     }

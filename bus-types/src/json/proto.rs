@@ -10,7 +10,7 @@
 //! never read back. Reading accepts what proto3 allows (packed or not, fields in any order,
 //! unknown fields skipped) and names the field of what is wrong.
 
-use super::field::{read_repeated, JsonField};
+use super::field::{read_repeated, write_repeated, JsonField};
 use super::list::{FieldList, JsonRecord};
 use super::wire::{get_varint, skip, Described, ProtoError, ProtoKind, Wire};
 use prost_types::field_descriptor_proto::{Label, Type};

@@ -2,7 +2,6 @@
 //! and the frames, in integer or float storage.
 
 use super::parameters::BLOCK;
-use crate::take::RawFrame;
 
 /// How [`write_c3d`] stores the points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -12,6 +12,8 @@
 //! one instead of overwriting. Counts are cumulative: a restart resumes them from the last
 //! stats the earlier segment holds, so the last segment's `mpf.logger` covers the recording.
 
+/// Where a logger writes (recording-io owns the segments' names).
+pub use recording_io::next_segment;
 use bus_types::TopicType;
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
 use recording_io::{RecordingWriter, WriterOptions};
@@ -191,27 +193,6 @@ fn distinct(mut ranges: Vec<(u64, u64)>) -> u64 {
         }
     }
     total
-}
-
-/// Where a logger writes: the configured file, or, when that exists (an earlier start of this
-/// logger, or another run's recording), the first free `<stem>-<n>.<ext>` beside it. A
-/// recorder never overwrites a file. Returns the path and the existing segments, oldest first.
-pub fn next_segment(configured: &Path) -> (PathBuf, Vec<PathBuf>) {
-    let mut existing = Vec::new();
-    if !configured.exists() {
-        return (configured.to_path_buf(), existing);
-    }
-    existing.push(configured.to_path_buf());
-    let stem = configured.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = configured.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
-    for n in 1.. {
-        let candidate = configured.with_file_name(format!("{stem}-{n}{ext}"));
-        if !candidate.exists() {
-            return (candidate, existing);
-        }
-        existing.push(candidate);
-    }
-    unreachable!("some segment number is free")
 }
 
 /// What an earlier segment of this logger left: its counts at its last flush, and the samples

@@ -15,7 +15,7 @@ use lsl::Pullable;
 use node_kit::now_ns;
 pub use crate::kinds::{InletConfig, INLET_DESCRIPTOR};
 use recording_io::{RecordingWriter, WriterOptions};
-use serde::{Deserialize, Serialize};
+
 use serde_json::json;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

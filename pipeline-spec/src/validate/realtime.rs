@@ -2,7 +2,7 @@
 
 use super::checker::Checker;
 use crate::realtime::{Realtime, Scheduling, WaitStrategy};
-use crate::tree::{Entry, SvKind};
+use crate::tree::{At, Entry, SvKind};
 
 const REALTIME_KEYS: &[&str] = &["cpus", "policy", "priority", "nice", "lock_memory", "wait", "spin_us"];
 

@@ -3,7 +3,8 @@
 
 use super::checker::{Checker, RawNode};
 use crate::model::{InputDecl, InputSource, NodeDecl, Topic};
-use crate::tree::{At, Entry, SvKind};
+use crate::kinds::NodeKindDescriptor;
+use crate::tree::{At, Entry};
 use bus_types::TopicType;
 use std::collections::{BTreeMap, BTreeSet};
 
