@@ -27,7 +27,7 @@ fn ci_runs_the_readme_test_command() {
 
 #[test]
 fn the_main_command_runs_a_shipped_pipeline() {
-    let main_command = readme_command("# 1. Build every binary");
+    let main_command = readme_command("# 1. Build the demo's binaries");
     let pipeline = main_command.split_whitespace().find(|w| w.ends_with(".toml")).expect("a pipeline file");
     let loaded = pipeline_spec::load_pipeline(&root().join(pipeline), &mpf::node_kinds(), &Default::default()).unwrap();
     // Every file a node of the main pipeline reads (a recording, a model) is committed.
@@ -44,6 +44,33 @@ fn the_main_command_runs_a_shipped_pipeline() {
         }
     }
     assert!(files >= 1, "the main pipeline reads a shipped file");
+}
+
+/// The packages the `build-demo` alias of .cargo/config.toml builds.
+fn build_demo_packages() -> Vec<String> {
+    let config = std::fs::read_to_string(root().join(".cargo/config.toml")).unwrap();
+    let config: toml::Table = toml::from_str(&config).unwrap();
+    let alias = config["alias"]["build-demo"].as_array().expect("the build-demo alias is a list");
+    let words: Vec<&str> = alias.iter().map(|w| w.as_str().unwrap()).collect();
+    words.windows(2).filter(|w| w[0] == "-p").map(|w| w[1].to_string()).collect()
+}
+
+#[test]
+fn the_main_command_builds_every_binary_its_pipeline_runs_and_nothing_heavy_besides() {
+    let main_command = readme_command("# 1. Build the demo's binaries");
+    assert!(main_command.starts_with("cargo build-demo && target/release/mpf run "), "{main_command}");
+    let pipeline = main_command.split_whitespace().find(|w| w.ends_with(".toml")).expect("a pipeline file");
+    let loaded = pipeline_spec::load_pipeline(&root().join(pipeline), &mpf::node_kinds(), &Default::default()).unwrap();
+    let packages = build_demo_packages();
+    assert!(packages.iter().any(|p| p == "mpf"), "{packages:?}");
+    for node in &loaded.nodes {
+        // Every node binary is its package's name.
+        assert!(packages.contains(&node.binary), "`cargo build-demo` does not build `{}` (node `{}`)", node.binary, node.id);
+    }
+    // The heavy builds the demo never runs stay out of it.
+    for heavy in ["mpf-zenoh-link", "mpf-lsl", "mpf-bench", "mpf-python", "mpf-integration-tests"] {
+        assert!(!packages.iter().any(|p| p == heavy), "`cargo build-demo` builds {heavy}, which the demo does not run");
+    }
 }
 
 #[test]
