@@ -19,7 +19,7 @@ mod topic_type;
 mod trace;
 
 pub use flags::{ReachFlags, SampleFlags};
-pub use json::{proto_message_name, BusJson, BusProto, JsonError, ProtoError};
+pub use json::{is_proto_message_name, proto_message_name, BusJson, BusProto, JsonError, ProtoError};
 pub use pose::{Pose, PoseError, UNIT_NORM_TOLERANCE};
 pub use samples::{
     ControllerCommand, GraspCandidate, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, ReachState,

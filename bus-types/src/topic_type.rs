@@ -71,7 +71,7 @@ impl TopicType {
     pub fn from_name(name: &str) -> Option<TopicType> {
         TopicType::ALL
             .into_iter()
-            .find(|t| t.name() == name || t.type_name() == name || crate::proto_message_name(t.type_name()) == name)
+            .find(|t| t.name() == name || t.type_name() == name || crate::is_proto_message_name(t.type_name(), name))
     }
 
     /// Runs `visitor` with this type as a generic parameter.
@@ -202,6 +202,18 @@ mod tests {
             assert!(version.is_some_and(|v| v.parse::<u32>().is_ok()), "{}", t.type_name());
         }
         assert_eq!(TopicType::from_name("Mocapframe"), None);
+    }
+
+    #[test]
+    fn protobuf_message_names_are_recognised_as_the_built_name_is() {
+        for t in TopicType::ALL {
+            let proto = crate::proto_message_name(t.type_name());
+            assert!(crate::is_proto_message_name(t.type_name(), &proto), "{proto}");
+            assert_eq!(TopicType::from_name(&proto), Some(t));
+            for near in [&proto[1..], &format!("{proto}x"), &proto.replace(".v", ".w"), t.type_name()] {
+                assert!(!crate::is_proto_message_name(t.type_name(), near), "{near}");
+            }
+        }
     }
 
     #[test]

@@ -31,6 +31,8 @@ pub struct StreamedSchema {
 pub struct StreamedChannel {
     pub channel: Channel,
     pub schema: Option<Arc<StreamedSchema>>,
+    /// The bus type its schema names, found once per channel (not once per message).
+    pub topic_type: Option<bus_types::TopicType>,
 }
 
 /// One message as it streams past.
@@ -55,9 +57,9 @@ enum Field {
     Map32,
 }
 
-const SCHEMA: u8 = 0x03;
-const CHANNEL: u8 = 0x04;
-const MESSAGE: u8 = 0x05;
+pub(crate) const SCHEMA: u8 = 0x03;
+pub(crate) const CHANNEL: u8 = 0x04;
+pub(crate) const MESSAGE: u8 = 0x05;
 const ATTACHMENT: u8 = 0x09;
 const METADATA: u8 = 0x0C;
 
@@ -113,7 +115,7 @@ fn fits(data: &[u8], layout: &[Field]) -> bool {
 }
 
 /// A record the reader gave, parsed if it is one of `wanted` and its lengths fit.
-fn parse_wanted<'a>(opcode: u8, data: &'a [u8], wanted: &[u8]) -> Result<Option<Record<'a>>, McapError> {
+pub(crate) fn parse_wanted<'a>(opcode: u8, data: &'a [u8], wanted: &[u8]) -> Result<Option<Record<'a>>, McapError> {
     if !wanted.contains(&opcode) {
         return Ok(None);
     }
@@ -151,10 +153,10 @@ pub fn for_each_side_record(bytes: &[u8], mut on_record: impl FnMut(Record<'_>))
     }
 }
 
-const CHUNK: u8 = 0x06;
+pub(crate) const CHUNK: u8 = 0x06;
 const FOOTER: u8 = 0x02;
 
-fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
+pub(crate) fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
     Some(u64::from_le_bytes(bytes.get(at..at.checked_add(8)?)?.try_into().ok()?))
 }
 
@@ -200,6 +202,68 @@ fn overrunning_chunk(bytes: &[u8], passed: &dyn Fn(usize)) -> Option<(usize, u64
     }
 }
 
+/// The schemas and channels read so far and the messages delivered: what both readers (this
+/// streamed one and `parallel_read`'s) do with each schema, channel and message record.
+#[derive(Default)]
+pub(crate) struct Delivery {
+    schemas: HashMap<u16, Arc<StreamedSchema>>,
+    channels: HashMap<u16, StreamedChannel>,
+    pub(crate) delivered: usize,
+}
+
+impl Delivery {
+    /// One record: a schema or channel remembered, a message handed to `on_message`, any other
+    /// record skipped; a record whose lengths do not fit, or a message of an unknown channel,
+    /// is damage (with the count delivered before it).
+    pub(crate) fn record(
+        &mut self,
+        opcode: u8,
+        data: &[u8],
+        on_message: &mut impl FnMut(StreamedMessage<'_>),
+    ) -> Result<(), (usize, McapError)> {
+        let delivered = self.delivered;
+        let Some(record) = parse_wanted(opcode, data, &[SCHEMA, CHANNEL, MESSAGE]).map_err(|e| (delivered, e))? else {
+            return Ok(());
+        };
+        match record {
+            Record::Schema { header, data } => {
+                let schema = StreamedSchema { name: header.name, encoding: header.encoding, data: data.into_owned() };
+                self.schemas.insert(header.id, Arc::new(schema));
+            }
+            Record::Channel(channel) => {
+                // Schema id 0 means none; an unknown one is damage.
+                let schema = match channel.schema_id {
+                    0 => None,
+                    id => Some(
+                        self.schemas
+                            .get(&id)
+                            .cloned()
+                            .ok_or((delivered, McapError::UnknownSchema(channel.topic.clone(), id)))?,
+                    ),
+                };
+                let topic_type = schema.as_ref().and_then(|s| bus_types::TopicType::from_name(&s.name));
+                self.channels.insert(channel.id, StreamedChannel { channel, schema, topic_type });
+            }
+            Record::Message { header, data } => {
+                let channel = self
+                    .channels
+                    .get(&header.channel_id)
+                    .ok_or((delivered, McapError::UnknownChannel(header.sequence, header.channel_id)))?;
+                on_message(StreamedMessage {
+                    channel,
+                    sequence: header.sequence,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: &data,
+                });
+                self.delivered += 1;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
 /// Calls `on_message` for every message of `bytes` (an MCAP file; its end magic may be
 /// missing) until the end or the first error, which is returned after the intact messages were
 /// delivered. Returns the number of messages delivered.
@@ -229,9 +293,7 @@ pub fn for_each_record(
     passed(0);
     let mut rest = &bytes[..overrun.map_or(bytes.len(), |(at, _)| at)];
     let mut consumed = 0usize;
-    let mut schemas: HashMap<u16, Arc<StreamedSchema>> = HashMap::new();
-    let mut channels: HashMap<u16, StreamedChannel> = HashMap::new();
-    let mut delivered = 0usize;
+    let mut delivery = Delivery::default();
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -244,7 +306,7 @@ pub fn for_each_record(
                 continue;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
-            Err(e) => return Err((delivered, e)),
+            Err(e) => return Err((delivery.delivered, e)),
         };
         if opcode == METADATA || opcode == ATTACHMENT {
             if let Ok(Some(record)) = parse_wanted(opcode, data, &[METADATA, ATTACHMENT]) {
@@ -252,46 +314,11 @@ pub fn for_each_record(
             }
             continue;
         }
-        let Some(record) = parse_wanted(opcode, data, &[SCHEMA, CHANNEL, MESSAGE]).map_err(|e| (delivered, e))? else {
-            continue;
-        };
-        match record {
-            Record::Schema { header, data } => {
-                let schema = StreamedSchema { name: header.name, encoding: header.encoding, data: data.into_owned() };
-                schemas.insert(header.id, Arc::new(schema));
-            }
-            Record::Channel(channel) => {
-                // Schema id 0 means none; an unknown one is damage.
-                let schema = match channel.schema_id {
-                    0 => None,
-                    id => Some(
-                        schemas
-                            .get(&id)
-                            .cloned()
-                            .ok_or((delivered, McapError::UnknownSchema(channel.topic.clone(), id)))?,
-                    ),
-                };
-                channels.insert(channel.id, StreamedChannel { channel, schema });
-            }
-            Record::Message { header, data } => {
-                let channel = channels
-                    .get(&header.channel_id)
-                    .ok_or((delivered, McapError::UnknownChannel(header.sequence, header.channel_id)))?;
-                on_message(StreamedMessage {
-                    channel,
-                    sequence: header.sequence,
-                    log_time: header.log_time,
-                    publish_time: header.publish_time,
-                    data: &data,
-                });
-                delivered += 1;
-            }
-            _ => {}
-        }
+        delivery.record(opcode, data, &mut on_message)?;
     }
     match overrun {
-        Some((_, len)) => Err((delivered, McapError::RecordTooLarge { opcode: CHUNK, len })),
-        None => Ok(delivered),
+        Some((_, len)) => Err((delivery.delivered, McapError::RecordTooLarge { opcode: CHUNK, len })),
+        None => Ok(delivery.delivered),
     }
 }
 

@@ -61,7 +61,7 @@ pub struct SampleError {
 
 /// The bus type a recorded channel carries, from its schema name (JSON's or protobuf's).
 pub fn topic_type_of(m: &MessageRef<'_>) -> Option<TopicType> {
-    TopicType::from_name(m.schema_name)
+    m.topic_type
 }
 
 /// The message as a `T`, when its channel carries `T`s: `None` for another channel, an error

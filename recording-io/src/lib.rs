@@ -23,6 +23,7 @@ mod background;
 mod bounded;
 mod encoding;
 mod mapped;
+mod parallel_read;
 mod prefix_file;
 mod reader;
 mod recover;
@@ -44,7 +45,7 @@ pub use segments::{next_segment, read_session, run_metadata, segment_chain, stre
 pub use tables::{read_sample_tables, BadSample, LslTable, SampleTable, SampleTables, TablesError, LSL_SAMPLE_SCHEMA};
 #[cfg(feature = "views")]
 pub use views::{views_of, TfFrames, View, ViewMessage};
-pub use writer::{RecordingWriter, WriteError, WriterOptions};
+pub use writer::{has_views, RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).
 pub fn mcap_topic(bus_topic: &str) -> String {

@@ -72,6 +72,8 @@ pub struct Recording {
 pub struct MessageRef<'a> {
     pub topic: &'a str,
     pub schema_name: &'a str,
+    /// The bus type `schema_name` names (JSON's or protobuf's), `None` for another schema.
+    pub topic_type: Option<bus_types::TopicType>,
     pub message_encoding: &'a str,
     pub sequence: u32,
     pub log_time: u64,
@@ -192,7 +194,13 @@ fn stream_mapped(
         }
         mapped.passed(to);
     };
-    let delivered = crate::bounded::for_each_record(bytes, |m| on_message(message_ref(&m)), |_| {}, &advance);
+    // A whole file is decompressed on a second thread; one cut off or damaged anywhere is
+    // streamed as it goes (`parallel_read`).
+    let delivered = if crate::parallel_read::fits_whole(bytes) {
+        crate::parallel_read::for_each_message_threaded(bytes, |m| on_message(message_ref(&m)), &advance)
+    } else {
+        crate::bounded::for_each_record(bytes, |m| on_message(message_ref(&m)), |_| {}, &advance)
+    };
     let damage = damage_of(path, delivered)?;
     // What the reader did not reach (after damage) still belongs to the file's hash.
     advance(bytes.len());
@@ -203,6 +211,7 @@ fn message_ref<'a>(m: &'a crate::bounded::StreamedMessage<'a>) -> MessageRef<'a>
     MessageRef {
         topic: &m.channel.channel.topic,
         schema_name: m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or(""),
+        topic_type: m.channel.topic_type,
         message_encoding: &m.channel.channel.message_encoding,
         sequence: m.sequence,
         log_time: m.log_time,

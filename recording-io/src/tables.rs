@@ -151,16 +151,19 @@ pub fn read_sample_tables(first: &Path, keep: impl Fn(&str) -> bool) -> Result<S
                 }
                 return;
             }
-            let Some(topic_type) = TopicType::from_name(m.schema_name) else {
-                other_channels.entry(m.topic.to_string()).or_insert_with(|| m.schema_name.to_string());
+            // Keyed by topic: a key is allocated once per channel, never per message.
+            let Some(topic_type) = m.topic_type else {
+                if !other_channels.contains_key(m.topic) {
+                    other_channels.insert(m.topic.to_string(), m.schema_name.to_string());
+                }
                 return;
             };
-            let table = tables.entry(m.topic.to_string()).or_insert_with(|| SampleTable {
-                topic_type,
-                bytes: Vec::new(),
-                log_time: Vec::new(),
-                layout: topic_type.layout(),
-            });
+            if !tables.contains_key(m.topic) {
+                let table =
+                    SampleTable { topic_type, bytes: Vec::new(), log_time: Vec::new(), layout: topic_type.layout() };
+                tables.insert(m.topic.to_string(), table);
+            }
+            let table = tables.get_mut(m.topic).expect("inserted above");
             match topic_type.visit(AppendSample { encoding: m.message_encoding, data: m.data, out: &mut table.bytes }) {
                 Ok(()) => table.log_time.push(m.log_time),
                 Err(error) => bad = bad_sample(topic_type.type_name(), error.to_string()),

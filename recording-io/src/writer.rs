@@ -23,6 +23,11 @@ pub enum WriteError {
     NotASample { path: PathBuf, topic: String, error: bus_types::JsonError },
 }
 
+/// Whether samples of `ty` have Foxglove views (the views give none for the others).
+pub fn has_views(ty: TopicType) -> bool {
+    !matches!(ty, TopicType::ControllerCommand | TopicType::TrialAnnotation)
+}
+
 /// Closed chunks kept in memory before they are written out, when nothing flushes.
 const COMMIT_BYTES: usize = 1 << 20;
 
@@ -279,8 +284,26 @@ impl RecordingWriter {
                 self.write_on(channel_id, sequence, log_time_ns, publish_time_ns, &data)?;
             }
         }
+        self.write_views(bus_topic, ty, sample, sequence, log_time_ns, publish_time_ns)
+    }
+
+    /// Writes the Foxglove views of a bus sample (given as its JSON view) on their channels,
+    /// where this writer writes views: the sample's own channel is written apart (a recorder
+    /// writes it straight from the sample with [`Self::write_sample_encoded`] and builds the
+    /// JSON view only for the types that have views, [`crate::has_views`]).
+    #[cfg_attr(not(feature = "views"), allow(unused_variables))]
+    pub fn write_views(
+        &mut self,
+        bus_topic: &str,
+        ty: TopicType,
+        sample: &serde_json::Value,
+        sequence: u64,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
         #[cfg(feature = "views")]
         if self.options.foxglove_views {
+            let topic = mcap_topic(bus_topic);
             for view in views_of(ty, &topic, sample, &self.options.object_frame, &mut self.tf_frames) {
                 self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
             }

@@ -13,7 +13,7 @@ mod record;
 mod views;
 mod wire;
 
-pub use proto::proto_message_name;
+pub use proto::{is_proto_message_name, proto_message_name};
 pub use wire::ProtoError;
 
 use crate::{

@@ -115,6 +115,18 @@ pub fn proto_message_name(type_name: &str) -> String {
     format!("{package}.{message}")
 }
 
+/// Whether `name` is [`proto_message_name`] of `type_name`, without building it: readers ask
+/// this of every channel's schema name, and a recording has many.
+pub fn is_proto_message_name(type_name: &str, name: &str) -> bool {
+    let Some((rest, version)) = type_name.rsplit_once('.') else { return false };
+    let (prefix, message) = rest.rsplit_once('.').unwrap_or(("", rest));
+    name.strip_prefix(prefix)
+        .and_then(|n| n.strip_prefix('.'))
+        .and_then(|n| n.strip_prefix(version))
+        .and_then(|n| n.strip_prefix('.'))
+        .is_some_and(|n| n == message)
+}
+
 /// Writes a record's fields (the body of its message).
 pub(crate) fn write_record<S: JsonRecord>(sample: &S, out: &mut Vec<u8>) {
     let mut copy = *sample;

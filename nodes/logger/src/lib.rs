@@ -95,6 +95,9 @@ impl Config {
             foxglove_views: self.foxglove_views,
             object_frame: self.object_frame.clone(),
             sample_encoding: self.encoding,
+            // zstd 1, as a bulk import writes: a recorder keeps up with the graph first (the
+            // file is a few percent larger than at zstd's default 3; BENCHMARKS.md).
+            compression_level: 1,
             ..Default::default()
         })
     }
@@ -392,23 +395,17 @@ impl Logger {
             LogClock::Receive => (sample.recv_ns, sample.trace.capture_ns),
             LogClock::Capture => (sample.trace.capture_ns, sample.recv_ns),
         };
-        if writer.writes_views() {
-            // The views are made from the JSON view.
-            writer.write_sample_at(&sample.topic, sample.ty, &sample.json(), log_time, publish_time)?;
-        } else {
-            self.scratch.clear();
-            match writer.sample_encoding() {
-                recording_io::SampleEncoding::Protobuf => sample.write_proto(&mut self.scratch),
-                recording_io::SampleEncoding::Json => sample.write_json(&mut self.scratch),
-            }
-            writer.write_sample_encoded(
-                &sample.topic,
-                sample.ty,
-                &sample.trace,
-                &self.scratch,
-                log_time,
-                publish_time,
-            )?;
+        // The sample's own channel straight from the sample; the views, where its type has
+        // any, from its JSON view (the one `Value` tree built, and only for those).
+        self.scratch.clear();
+        match writer.sample_encoding() {
+            recording_io::SampleEncoding::Protobuf => sample.write_proto(&mut self.scratch),
+            recording_io::SampleEncoding::Json => sample.write_json(&mut self.scratch),
+        }
+        writer.write_sample_encoded(&sample.topic, sample.ty, &sample.trace, &self.scratch, log_time, publish_time)?;
+        if writer.writes_views() && recording_io::has_views(sample.ty) {
+            let sequence = sample.trace.origin_seq;
+            writer.write_views(&sample.topic, sample.ty, &sample.json(), sequence, log_time, publish_time)?;
         }
         Ok(())
     }
