@@ -57,12 +57,15 @@ pub fn fits_whole(bytes: &[u8]) -> bool {
 }
 
 /// [`crate::bounded::for_each_record`]'s messages of a whole file (see [`fits_whole`]),
-/// decompressed on a second thread. `passed` is told how far the parsing has come.
+/// decompressed on a second thread. `passed` is told how far the parsing has come, first with
+/// 0: [`fits_whole`]'s scan touched every record's header (and the kernel maps pages around
+/// each), and none of it is needed before the parser gets there.
 pub fn for_each_message_threaded(
     bytes: &[u8],
     on_message: impl FnMut(crate::bounded::StreamedMessage<'_>),
     passed: &dyn Fn(usize),
 ) -> Result<usize, (usize, McapError)> {
+    passed(0);
     std::thread::scope(|scope| {
         let (blocks, received) = sync_channel(IN_FLIGHT);
         let (recycle, recycled) = sync_channel::<Vec<u8>>(IN_FLIGHT + 1);
@@ -188,8 +191,8 @@ mod tests {
     use crate::{RecordingWriter, WriterOptions};
     use bus_types::{BusJson, MocapFrame, TopicType};
 
-    fn recording(compression: Option<mcap::Compression>, frames: u64) -> Vec<u8> {
-        let dir = std::env::temp_dir().join(format!("mpf-parallel-{}-{frames}-{compression:?}", std::process::id()));
+    fn recording(test: &str, compression: Option<mcap::Compression>, frames: u64) -> Vec<u8> {
+        let dir = std::env::temp_dir().join(format!("mpf-parallel-{test}-{}-{compression:?}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("r.mcap");
         let options = WriterOptions { compression, chunk_size: 4096, ..Default::default() };
@@ -227,7 +230,7 @@ mod tests {
     #[test]
     fn every_compression_reads_as_the_streamed_reader_reads_it() {
         for compression in [Some(mcap::Compression::Zstd), Some(mcap::Compression::Lz4), None] {
-            let bytes = recording(compression, 3000);
+            let bytes = recording("same", compression, 3000);
             assert!(fits_whole(&bytes), "{compression:?}");
             let (expected, result) = streamed(&bytes);
             assert_eq!(result, Ok(3000));
@@ -237,7 +240,7 @@ mod tests {
 
     #[test]
     fn a_cut_file_is_not_whole_and_a_lying_chunk_is_damage_after_the_messages_before_it() {
-        let bytes = recording(Some(mcap::Compression::Zstd), 3000);
+        let bytes = recording("damage", Some(mcap::Compression::Zstd), 3000);
         assert!(!fits_whole(&bytes[..bytes.len() / 2]), "a cut file goes to the streamed reader");
         assert!(!fits_whole(b"not an mcap file"));
         // The second chunk's declared size, one byte more than its records decompress to.
