@@ -367,12 +367,17 @@ impl std::fmt::Debug for AnySample {
 
 /// A bus sample behind a pointer, with its JSON views (any [`BusSample`] is one).
 pub trait ErasedSample: Send {
+    /// The sample's own bytes (its `#[repr(C)]` layout).
+    fn bytes(&self) -> &[u8];
     fn to_json(&self) -> serde_json::Value;
     fn write_json(&self, out: &mut Vec<u8>);
     fn write_proto(&self, out: &mut Vec<u8>);
 }
 
 impl<T: BusSample> ErasedSample for T {
+    fn bytes(&self) -> &[u8] {
+        bytemuck::bytes_of(self)
+    }
     fn to_json(&self) -> serde_json::Value {
         bus_types::BusJson::to_json(self)
     }

@@ -44,7 +44,7 @@ pub use recover::{recover, RecoverError, Recovered};
 pub use segments::{next_segment, read_session, run_metadata, segment_chain, stream_session, stream_session_hashed};
 pub use tables::{read_sample_tables, BadSample, LslTable, SampleTable, SampleTables, TablesError, LSL_SAMPLE_SCHEMA};
 #[cfg(feature = "views")]
-pub use views::{views_of, TfFrames, View, ViewMessage};
+pub use views::{views_of, views_of_bytes, TfFrames, View, ViewMessage};
 pub use writer::{has_views, RecordingWriter, WriteError, WriterOptions};
 
 /// The MCAP topic of a bus topic (`source.mocap` -> `/source/mocap`).

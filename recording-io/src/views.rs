@@ -5,7 +5,7 @@
 //! these views into recordings and the live view serves them over the Foxglove WebSocket
 //! protocol, so a recording and a live run show the same panels.
 
-use bus_types::TopicType;
+use bus_types::{BusJson, GraspPrediction, HandInObject, MocapFrame, ObjectPoseEstimate, SampleFlags, TopicType};
 use foxglove::messages::{
     Color, CubePrimitive, FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate,
     TextPrimitive, Timestamp, Vector3,
@@ -71,23 +71,15 @@ fn time(ns: u64) -> Timestamp {
 }
 
 /// A finite pose from our JSON view, or `None` (Foxglove is never shown an invented pose).
-fn foxglove_pose(pose: &Value) -> Option<Pose> {
-    let number = |v: &Value| v.as_f64().filter(|x| x.is_finite());
-    let t = pose.get("translation")?.as_array()?;
-    let r = pose.get("rotation_xyzw")?.as_array()?;
-    if t.len() != 3 || r.len() != 4 {
-        return None;
-    }
-    let t: Vec<f64> = t.iter().map(number).collect::<Option<_>>()?;
-    let r: Vec<f64> = r.iter().map(number).collect::<Option<_>>()?;
-    Some(Pose {
-        position: Some(Vector3 { x: t[0], y: t[1], z: t[2] }),
-        orientation: Some(Quaternion { x: r[0], y: r[1], z: r[2], w: r[3] }),
+/// A bus pose as Foxglove's; `None` for a non-finite one (Foxglove is never shown an invented
+/// pose).
+fn foxglove_pose(pose: &bus_types::Pose) -> Option<Pose> {
+    let [x, y, z] = pose.translation;
+    let [qx, qy, qz, qw] = pose.rotation_xyzw;
+    [x, y, z, qx, qy, qz, qw].iter().all(|v| v.is_finite()).then_some(Pose {
+        position: Some(Vector3 { x, y, z }),
+        orientation: Some(Quaternion { x: qx, y: qy, z: qz, w: qw }),
     })
-}
-
-fn is_valid(sample: &Value) -> bool {
-    sample.get("flags").and_then(Value::as_u64).unwrap_or(0) & u64::from(bus_types::SampleFlags::VALID.bits()) != 0
 }
 
 fn pose_in_frame(topic: String, stamp: Timestamp, frame: &str, pose: Pose) -> View {
@@ -99,12 +91,10 @@ fn pose_in_frame(topic: String, stamp: Timestamp, frame: &str, pose: Pose) -> Vi
 
 /// The predicted grasp as a 3D marker: a hand-sized box at the predicted wrist pose and a label
 /// with the pre-shape and its probability (orange until the reach commits, green after).
-fn grasp_marker(topic: String, stamp: Timestamp, frame: &str, pose: Pose, sample: &Value) -> View {
-    let preshape = sample.pointer("/best/preshape").and_then(Value::as_u64).unwrap_or(0);
-    let probability = sample.pointer("/best/probability").and_then(Value::as_f64).unwrap_or(0.0);
-    let committed = sample.pointer("/reach/flags").and_then(Value::as_u64).unwrap_or(0)
-        & u64::from(bus_types::ReachFlags::COMMITTED.bits())
-        != 0;
+fn grasp_marker(topic: String, stamp: Timestamp, frame: &str, pose: Pose, sample: &GraspPrediction) -> View {
+    let preshape = sample.best.preshape;
+    let probability = sample.best.probability;
+    let committed = sample.reach.flags.contains(bus_types::ReachFlags::COMMITTED);
     let color =
         if committed { Color { r: 0.2, g: 0.8, b: 0.3, a: 0.8 } } else { Color { r: 1.0, g: 0.6, b: 0.1, a: 0.6 } };
     let label = format!("pre-shape {preshape}  p={probability:.2}{}", if committed { "  committed" } else { "" });
@@ -156,39 +146,74 @@ impl TfFrames {
 ///
 /// Invalid or non-finite poses produce no view: Foxglove is never shown an invented pose.
 pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &str, tf: &mut TfFrames) -> Vec<View> {
-    let capture_ns = sample.pointer("/trace/capture_ns").and_then(Value::as_u64).unwrap_or(0);
-    let stamp = time(capture_ns);
+    // One implementation of the views, over the typed sample: a JSON view that is not a
+    // sample of its type has none.
+    let typed = match ty {
+        TopicType::MocapFrame => MocapFrame::from_json(sample).ok().map(Viewed::Frame),
+        TopicType::ObjectPoseEstimate => ObjectPoseEstimate::from_json(sample).ok().map(Viewed::Estimate),
+        TopicType::HandInObject => HandInObject::from_json(sample).ok().map(Viewed::Hand),
+        TopicType::GraspPrediction => GraspPrediction::from_json(sample).ok().map(Viewed::Prediction),
+        TopicType::ControllerCommand | TopicType::TrialAnnotation => None,
+    };
+    typed.map(|t| views_of_typed(&t, mcap_topic, object_frame, tf)).unwrap_or_default()
+}
+
+/// [`views_of`] a bus sample given as its bytes (its `#[repr(C)]` layout, as a recorder holds
+/// it): no JSON tree is built. Bytes of another size than the type's give no views.
+pub fn views_of_bytes(ty: TopicType, mcap_topic: &str, bytes: &[u8], object_frame: &str, tf: &mut TfFrames) -> Vec<View> {
+    fn read<T: bytemuck::Pod>(bytes: &[u8]) -> Option<T> {
+        (bytes.len() == std::mem::size_of::<T>()).then(|| bytemuck::pod_read_unaligned(bytes))
+    }
+    let typed = match ty {
+        TopicType::MocapFrame => read(bytes).map(Viewed::Frame),
+        TopicType::ObjectPoseEstimate => read(bytes).map(Viewed::Estimate),
+        TopicType::HandInObject => read(bytes).map(Viewed::Hand),
+        TopicType::GraspPrediction => read(bytes).map(Viewed::Prediction),
+        TopicType::ControllerCommand | TopicType::TrialAnnotation => None,
+    };
+    typed.map(|t| views_of_typed(&t, mcap_topic, object_frame, tf)).unwrap_or_default()
+}
+
+/// A sample of a type that has views.
+enum Viewed {
+    Frame(MocapFrame),
+    Estimate(ObjectPoseEstimate),
+    Hand(HandInObject),
+    Prediction(GraspPrediction),
+}
+
+fn views_of_typed(sample: &Viewed, mcap_topic: &str, object_frame: &str, tf: &mut TfFrames) -> Vec<View> {
     let mut views = Vec::new();
-    match ty {
-        TopicType::MocapFrame => {
+    match sample {
+        Viewed::Frame(frame) => {
+            let stamp = time(frame.trace.capture_ns);
             let mut transforms = Vec::new();
-            for body in sample.get("bodies").and_then(Value::as_array).into_iter().flatten() {
-                if body.get("valid") != Some(&Value::Bool(true)) {
-                    continue;
+            for body in frame.bodies().iter().filter(|b| b.is_valid()) {
+                let name = body.name.as_string();
+                let Some(pose) = foxglove_pose(&body.pose) else { continue };
+                if !tf.bodies.contains(&name) {
+                    tf.bodies.insert(name.clone());
                 }
-                let name = body.get("name").and_then(Value::as_str).unwrap_or("body");
-                let Some(pose) = body.get("pose").and_then(foxglove_pose) else { continue };
-                if !tf.bodies.contains(name) {
-                    tf.bodies.insert(name.to_string());
-                }
+                views.push(pose_in_frame(format!("/pose/{name}"), stamp, "world", pose));
                 transforms.push(FrameTransform {
                     timestamp: Some(stamp),
                     parent_frame_id: "world".into(),
-                    child_frame_id: name.into(),
+                    child_frame_id: name,
                     translation: pose.position,
                     rotation: pose.orientation,
                 });
-                views.push(pose_in_frame(format!("/pose/{name}"), stamp, "world", pose));
             }
             if !transforms.is_empty() {
                 let tf = View { topic: "/tf".into(), message: ViewMessage::Transforms(FrameTransforms { transforms }) };
                 views.insert(0, tf);
             }
         }
-        TopicType::ObjectPoseEstimate | TopicType::HandInObject => {
-            let frame = if ty == TopicType::ObjectPoseEstimate { "world" } else { object_frame };
-            if let (true, Some(pose)) = (is_valid(sample), sample.get("pose").and_then(foxglove_pose)) {
-                if ty == TopicType::ObjectPoseEstimate && !tf.has_body(object_frame) {
+        Viewed::Estimate(ObjectPoseEstimate { trace, flags, pose, .. }) | Viewed::Hand(HandInObject { trace, flags, pose, .. }) => {
+            let estimate = matches!(sample, Viewed::Estimate(_));
+            let stamp = time(trace.capture_ns);
+            let frame = if estimate { "world" } else { object_frame };
+            if let (true, Some(pose)) = (flags.contains(SampleFlags::VALID), foxglove_pose(pose)) {
+                if estimate && !tf.has_body(object_frame) {
                     let transforms = vec![FrameTransform {
                         timestamp: Some(stamp),
                         parent_frame_id: "world".into(),
@@ -204,13 +229,14 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
                 views.push(pose_in_frame(format!("{mcap_topic}/pose"), stamp, frame, pose));
             }
         }
-        TopicType::GraspPrediction => {
-            if let (true, Some(pose)) = (is_valid(sample), sample.pointer("/best/wrist_pose").and_then(foxglove_pose)) {
+        Viewed::Prediction(prediction) => {
+            let stamp = time(prediction.trace.capture_ns);
+            let valid = prediction.flags.contains(SampleFlags::VALID);
+            if let (true, Some(pose)) = (valid, foxglove_pose(&prediction.best.wrist_pose)) {
                 views.push(pose_in_frame(format!("{mcap_topic}/wrist"), stamp, object_frame, pose));
-                views.push(grasp_marker(format!("{mcap_topic}/grasp"), stamp, object_frame, pose, sample));
+                views.push(grasp_marker(format!("{mcap_topic}/grasp"), stamp, object_frame, pose, prediction));
             }
         }
-        TopicType::ControllerCommand | TopicType::TrialAnnotation => {}
     }
     views
 }
@@ -235,6 +261,34 @@ mod tests {
         assert_eq!(tf.transforms[0].child_frame_id, "hand");
         assert_eq!(tf.transforms[0].timestamp, Some(Timestamp::new(1, 500_000_000)));
         assert_eq!(views[1].topic, "/pose/hand");
+    }
+
+    #[test]
+    fn views_from_a_samples_bytes_are_those_from_its_json_view() {
+        use bus_types::{HandInObject, ObjectPoseEstimate};
+        let at = BusPose { translation: [0.5, 0.1, 0.8], rotation_xyzw: [0.0, 0.6, 0.0, 0.8] };
+        let frame = MocapFrame::of_bodies(4, 1_250_000_000, &[(1, "hand", at), (2, "object", at)]);
+        let valid = |trace| (TraceHeader::new(4, trace), SampleFlags::VALID);
+        let (trace, flags) = valid(1_250_000_000);
+        let estimate = ObjectPoseEstimate { trace, flags, pose: at, ..Default::default() };
+        let hand = HandInObject { trace, flags, pose: at, ..Default::default() };
+        let mut prediction = GraspPrediction { trace, flags, ..Default::default() };
+        prediction.best.wrist_pose = at;
+        prediction.best.preshape = 3;
+        prediction.best.probability = 0.7;
+        let samples: [(TopicType, serde_json::Value, Vec<u8>); 4] = [
+            (TopicType::MocapFrame, frame.to_json(), bytemuck::bytes_of(&frame).to_vec()),
+            (TopicType::ObjectPoseEstimate, estimate.to_json(), bytemuck::bytes_of(&estimate).to_vec()),
+            (TopicType::HandInObject, hand.to_json(), bytemuck::bytes_of(&hand).to_vec()),
+            (TopicType::GraspPrediction, prediction.to_json(), bytemuck::bytes_of(&prediction).to_vec()),
+        ];
+        for (ty, json, bytes) in samples {
+            let from_json = views_of(ty, "/t", &json, "object", &mut TfFrames::default());
+            let from_bytes = views_of_bytes(ty, "/t", &bytes, "object", &mut TfFrames::default());
+            assert!(!from_json.is_empty(), "{ty:?} has views");
+            assert_eq!(from_json, from_bytes, "{ty:?}");
+            assert!(views_of_bytes(ty, "/t", &bytes[1..], "object", &mut TfFrames::default()).is_empty());
+        }
     }
 
     #[test]

@@ -291,6 +291,29 @@ impl RecordingWriter {
     /// where this writer writes views: the sample's own channel is written apart (a recorder
     /// writes it straight from the sample with [`Self::write_sample_encoded`] and builds the
     /// JSON view only for the types that have views, [`crate::has_views`]).
+    /// [`Self::write_views`] of a sample given as its bytes (its `#[repr(C)]` layout): the
+    /// views are drawn from the sample itself, no JSON tree built (a recorder's path).
+    #[cfg_attr(not(feature = "views"), allow(unused_variables))]
+    pub fn write_views_of_bytes(
+        &mut self,
+        bus_topic: &str,
+        ty: TopicType,
+        bytes: &[u8],
+        sequence: u64,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), WriteError> {
+        #[cfg(feature = "views")]
+        if self.options.foxglove_views {
+            let topic = mcap_topic(bus_topic);
+            let views = crate::views::views_of_bytes(ty, &topic, bytes, &self.options.object_frame, &mut self.tf_frames);
+            for view in views {
+                self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
+            }
+        }
+        Ok(())
+    }
+
     #[cfg_attr(not(feature = "views"), allow(unused_variables))]
     pub fn write_views(
         &mut self,

@@ -395,8 +395,7 @@ impl Logger {
             LogClock::Receive => (sample.recv_ns, sample.trace.capture_ns),
             LogClock::Capture => (sample.trace.capture_ns, sample.recv_ns),
         };
-        // The sample's own channel straight from the sample; the views, where its type has
-        // any, from its JSON view (the one `Value` tree built, and only for those).
+        // The sample's own channel and its views, both straight from the sample (no JSON tree).
         self.scratch.clear();
         match writer.sample_encoding() {
             recording_io::SampleEncoding::Protobuf => sample.write_proto(&mut self.scratch),
@@ -404,8 +403,8 @@ impl Logger {
         }
         writer.write_sample_encoded(&sample.topic, sample.ty, &sample.trace, &self.scratch, log_time, publish_time)?;
         if writer.writes_views() && recording_io::has_views(sample.ty) {
-            let sequence = sample.trace.origin_seq;
-            writer.write_views(&sample.topic, sample.ty, &sample.json(), sequence, log_time, publish_time)?;
+            let (sequence, bytes) = (sample.trace.origin_seq, sample.sample.bytes());
+            writer.write_views_of_bytes(&sample.topic, sample.ty, bytes, sequence, log_time, publish_time)?;
         }
         Ok(())
     }

@@ -4,7 +4,7 @@ use crate::schedule::{Schedule, SourceItem};
 use anyhow::{anyhow, bail, Context};
 use bus_types::{MocapFrame, TopicType, TrialAnnotation};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 
@@ -90,9 +90,10 @@ pub struct ReplayStream {
     topic: Option<String>,
     start_offset_s: f64,
     events: Receiver<StreamEvent>,
-    /// Read but not yet released, by (capture time, read order).
-    reorder: BTreeMap<(u64, u64), SourceItem>,
-    read: u64,
+    /// Read but not yet released, in capture order (ties in read order). A deque, not a map:
+    /// a recording is almost in order, so nearly every item goes on the back and leaves from
+    /// the front, where a tree moved kilobyte items within its nodes on every insert.
+    reorder: VecDeque<(u64, SourceItem)>,
     newest_ns: u64,
     /// Set once the current pass's reader has finished.
     ended: Option<PassSummary>,
@@ -110,8 +111,7 @@ impl ReplayStream {
             topic: topic.map(str::to_string),
             start_offset_s,
             events: std::sync::mpsc::sync_channel(1).1,
-            reorder: BTreeMap::new(),
-            read: 0,
+            reorder: VecDeque::new(),
             newest_ns: 0,
             ended: None,
             first_pass: None,
@@ -182,8 +182,7 @@ impl ReplayStream {
                 StreamEvent::Items(items) => {
                     for item in items {
                         self.newest_ns = self.newest_ns.max(item.capture_ns());
-                        self.reorder.insert((item.capture_ns(), self.read), item);
-                        self.read += 1;
+                        self.hold(item);
                     }
                     moved += self.release(schedule, false);
                     if schedule.queued() > 0 && self.reorder.len() > TOP_UP {
@@ -206,14 +205,26 @@ impl ReplayStream {
         Ok(true)
     }
 
+    /// Holds `item` in capture order, after every item of the same capture time read before it.
+    fn hold(&mut self, item: SourceItem) {
+        let capture = item.capture_ns();
+        if self.reorder.back().is_none_or(|(last, _)| *last <= capture) {
+            self.reorder.push_back((capture, item));
+        } else {
+            let at = self.reorder.partition_point(|(held, _)| *held <= capture);
+            self.reorder.insert(at, (capture, item));
+        }
+    }
+
     /// Moves into `schedule` what no later read can precede (or everything, at a pass's end).
     fn release(&mut self, schedule: &mut Schedule, all: bool) -> usize {
         let mut moved = 0;
-        while let Some(entry) = self.reorder.first_entry() {
-            if !all && entry.key().0 + REORDER_NS > self.newest_ns {
+        while let Some((capture, _)) = self.reorder.front() {
+            if !all && capture + REORDER_NS > self.newest_ns {
                 break;
             }
-            schedule.push(std::iter::once(entry.remove()));
+            let (_, item) = self.reorder.pop_front().expect("a front item");
+            schedule.push(std::iter::once(item));
             moved += 1;
         }
         moved
