@@ -18,7 +18,6 @@ fn run(command: &mut Command) -> std::process::Output {
     command.output().unwrap()
 }
 
-
 fn annotations(path: &Path) -> Vec<serde_json::Value> {
     let recording = recording_io::read_recording(path, |_| true).unwrap();
     recording

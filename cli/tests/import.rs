@@ -107,7 +107,8 @@ fn a_session_in_every_lab_format_imports_to_the_same_poses_annotations_and_score
 
 #[test]
 fn bad_takes_are_refused_with_where_and_nothing_is_written() {
-    let Some(fixtures) = test_support::shared_fixture_folder("real-takes", "bad_takes_are_refused_with_where_and_nothing_is_written")
+    let Some(fixtures) =
+        test_support::shared_fixture_folder("real-takes", "bad_takes_are_refused_with_where_and_nothing_is_written")
     else {
         return;
     };

@@ -65,7 +65,12 @@ fn the_main_command_builds_every_binary_its_pipeline_runs_and_nothing_heavy_besi
     assert!(packages.iter().any(|p| p == "mpf"), "{packages:?}");
     for node in &loaded.nodes {
         // Every node binary is its package's name.
-        assert!(packages.contains(&node.binary), "`cargo build-demo` does not build `{}` (node `{}`)", node.binary, node.id);
+        assert!(
+            packages.contains(&node.binary),
+            "`cargo build-demo` does not build `{}` (node `{}`)",
+            node.binary,
+            node.id
+        );
     }
     // The heavy builds the demo never runs stay out of it.
     for heavy in ["mpf-zenoh-link", "mpf-lsl", "mpf-bench", "mpf-python", "mpf-integration-tests"] {

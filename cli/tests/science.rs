@@ -15,7 +15,6 @@ fn scratch(name: &str) -> PathBuf {
     test_support::scratch(&format!("science-{name}"))
 }
 
-
 fn tiny_session(dir: &Path) -> PathBuf {
     let data = dir.join("tiny.mcap");
     run(mpf()

@@ -4,13 +4,13 @@
 //! (`reach::score`), so a difference is the graph's: frames lost, late or transformed
 //! differently, an estimator's noise.
 
+use crate::report::{OnlineReport, PLOT_FILE};
 use anyhow::{bail, Context};
 use evaluation::dataset::{by_object, load_fields};
-use crate::report::{OnlineReport, PLOT_FILE};
 use mpf_online_eval::OnlineScores;
 use object_catalogue::Catalogue;
-use std::path::{Path, PathBuf};
 use pipeline_spec::NodeKindDescriptor;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The pipeline `--online` uses when none is named.

@@ -13,8 +13,11 @@ pub fn load(
     kinds: &[NodeKindDescriptor],
     external_topics: Vec<(String, bus_types::TopicType)>,
 ) -> anyhow::Result<Pipeline> {
-    let overrides =
-        overrides.iter().map(|o| pipeline_spec::parse_override(o)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
+    let overrides = overrides
+        .iter()
+        .map(|o| pipeline_spec::parse_override(o))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
     let options = pipeline_spec::LoadOptions { overrides, external_topics };
     pipeline_spec::load_pipeline(file, kinds, &options).map_err(|diagnostics| {
         let n = diagnostics.0.len();

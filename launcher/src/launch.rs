@@ -1,19 +1,17 @@
 //! A whole launch: run directory, bus domain and services, node specs, supervision, cleanup.
 
 use crate::layout::RunLayout;
-pub use crate::outcome::{NodeReport, RunOutcome, StopReason};
 use crate::outcome::outcome;
-pub use crate::specs::REALTIME_ENV;
-use crate::specs::{topic_refs, Launch, SpecWriter};
+pub use crate::outcome::{NodeReport, RunOutcome, StopReason};
 use crate::runs::{self, RunRecord};
 use crate::signals;
+pub use crate::specs::REALTIME_ENV;
+use crate::specs::{topic_refs, Launch, SpecWriter};
 use crate::supervisor::{
     Decision, ExitKind, ManagedNode, NodePaths, NodePolicy, NodeStatus, Supervisor, SupervisorEvent,
 };
 use anyhow::{bail, Context};
-use node_kit::{
-    create_topic, BusDomain, IpcService, TopicHandles, TopicQos, TopicRef,
-};
+use node_kit::{create_topic, BusDomain, IpcService, TopicHandles, TopicQos, TopicRef};
 use pipeline_spec::{NodeKindDescriptor, NodeRole, Pipeline};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

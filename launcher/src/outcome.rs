@@ -117,7 +117,14 @@ impl std::fmt::Display for RunOutcome {
                 (true, false) => "failed",
                 (false, _) => "ok",
             };
-            writeln!(f, "{:<20} {:>8}  {:<10} {}", node.id, node.restarts, status, node.last_exit.as_deref().unwrap_or("-"))?;
+            writeln!(
+                f,
+                "{:<20} {:>8}  {:<10} {}",
+                node.id,
+                node.restarts,
+                status,
+                node.last_exit.as_deref().unwrap_or("-")
+            )?;
         }
         write!(f, "logs: {}", self.layout().logs_dir().display())
     }

@@ -163,7 +163,8 @@ fn parse_blocks(
             Block::Records(records, end) => {
                 let mut at = 0usize;
                 while at < records.len() {
-                    let overrun = || (delivery.delivered, McapError::RecordTooLarge { opcode: CHUNK, len: records.len() as u64 });
+                    let overrun =
+                        || (delivery.delivered, McapError::RecordTooLarge { opcode: CHUNK, len: records.len() as u64 });
                     let opcode = records[at];
                     let len = u64_at(&records, at + 1).and_then(|l| usize::try_from(l).ok()).ok_or_else(overrun)?;
                     let data = (at + 9).checked_add(len).and_then(|e| records.get(at + 9..e)).ok_or_else(overrun)?;

@@ -160,7 +160,13 @@ pub fn views_of(ty: TopicType, mcap_topic: &str, sample: &Value, object_frame: &
 
 /// [`views_of`] a bus sample given as its bytes (its `#[repr(C)]` layout, as a recorder holds
 /// it): no JSON tree is built. Bytes of another size than the type's give no views.
-pub fn views_of_bytes(ty: TopicType, mcap_topic: &str, bytes: &[u8], object_frame: &str, tf: &mut TfFrames) -> Vec<View> {
+pub fn views_of_bytes(
+    ty: TopicType,
+    mcap_topic: &str,
+    bytes: &[u8],
+    object_frame: &str,
+    tf: &mut TfFrames,
+) -> Vec<View> {
     fn read<T: bytemuck::Pod>(bytes: &[u8]) -> Option<T> {
         (bytes.len() == std::mem::size_of::<T>()).then(|| bytemuck::pod_read_unaligned(bytes))
     }
@@ -208,7 +214,8 @@ fn views_of_typed(sample: &Viewed, mcap_topic: &str, object_frame: &str, tf: &mu
                 views.insert(0, tf);
             }
         }
-        Viewed::Estimate(ObjectPoseEstimate { trace, flags, pose, .. }) | Viewed::Hand(HandInObject { trace, flags, pose, .. }) => {
+        Viewed::Estimate(ObjectPoseEstimate { trace, flags, pose, .. })
+        | Viewed::Hand(HandInObject { trace, flags, pose, .. }) => {
             let estimate = matches!(sample, Viewed::Estimate(_));
             let stamp = time(trace.capture_ns);
             let frame = if estimate { "world" } else { object_frame };

@@ -306,7 +306,8 @@ impl RecordingWriter {
         #[cfg(feature = "views")]
         if self.options.foxglove_views {
             let topic = mcap_topic(bus_topic);
-            let views = crate::views::views_of_bytes(ty, &topic, bytes, &self.options.object_frame, &mut self.tf_frames);
+            let views =
+                crate::views::views_of_bytes(ty, &topic, bytes, &self.options.object_frame, &mut self.tf_frames);
             for view in views {
                 self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
             }

@@ -8,6 +8,8 @@ mod annotated;
 mod recorder;
 mod review;
 
-pub use annotated::{apply_fixes, check_existing, read_session_frames, write_annotated_copy, AnnotatedCopy, SessionFrames};
+pub use annotated::{
+    apply_fixes, check_existing, read_session_frames, write_annotated_copy, AnnotatedCopy, SessionFrames,
+};
 pub use recorder::{decision_json, SessionRecorder, DECISIONS_TOPIC, DECISION_SCHEMA};
 pub use review::write_review;

@@ -35,8 +35,7 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// Every mocap frame of the recording at `path`, in order, whatever its encoding.
 pub fn mocap_frames(path: &Path) -> Vec<bus_types::MocapFrame> {
-    let recording =
-        recording_io::read_recording(path, |_| true).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let recording = recording_io::read_recording(path, |_| true).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     recording
         .messages
         .iter()

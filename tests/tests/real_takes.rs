@@ -8,7 +8,6 @@ use std::path::Path;
 use std::process::Command;
 use test_support::{mocap_frames, ok};
 
-
 /// A marker set per real take: which of its markers form two bodies.
 fn fixture_sets() -> Vec<(&'static str, &'static str)> {
     vec![

@@ -235,4 +235,3 @@ impl<S> FieldList<S> for ReadNth<'_, '_, S> {
         self.here();
     }
 }
-

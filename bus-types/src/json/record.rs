@@ -12,7 +12,6 @@ use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, Visi
 use serde_json::{json, Map, Value};
 use std::marker::PhantomData;
 
-
 fn filled_prefix<T, const N: usize>(items: &[T; N], count: u32) -> &[T] {
     // A corrupt count from a foreign writer is clamped.
     &items[..(count as usize).min(N)]

@@ -3,7 +3,9 @@
 use anyhow::{bail, Context};
 use bus_types::TrialAnnotation;
 use capture_protocol::{annotate, AnnotateOptions, Protocol};
-use session_recording::{apply_fixes, check_existing, read_session_frames, write_annotated_copy, write_review, AnnotatedCopy};
+use session_recording::{
+    apply_fixes, check_existing, read_session_frames, write_annotated_copy, write_review, AnnotatedCopy,
+};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -54,16 +56,10 @@ pub struct AnnotateArgs {
     pub report: Option<PathBuf>,
 }
 
-
-
 /// A protocol file, with the lab catalogue it names (beside it): the text and the parsed plan.
 pub(crate) fn load_protocol(path: &Path) -> anyhow::Result<(String, Protocol)> {
     Ok(Protocol::load(path)?)
 }
-
-
-
-
 
 pub fn execute(args: AnnotateArgs) -> anyhow::Result<ExitCode> {
     if args.out.canonicalize().ok().is_some() && args.out.canonicalize().ok() == args.input.canonicalize().ok() {

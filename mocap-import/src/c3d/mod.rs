@@ -25,8 +25,8 @@ pub use parameters::{NotCharacters, Parameter, Parameters, Processor};
 pub use write::{write_c3d, Storage};
 
 use crate::take::{metres_per_unit, RawFrame, TakeFormat, TakeHeader, TakeReader, UpAxis};
-use parameters::BLOCK;
 use crate::ImportError;
+use parameters::BLOCK;
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom};
 

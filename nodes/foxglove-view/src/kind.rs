@@ -39,4 +39,3 @@ pub const DESCRIPTOR: NodeKindDescriptor = NodeKindDescriptor {
     outputs: &[],
     validate_config: validate_config_as::<Config>,
 };
-

@@ -12,10 +12,10 @@
 //! one instead of overwriting. Counts are cumulative: a restart resumes them from the last
 //! stats the earlier segment holds, so the last segment's `mpf.logger` covers the recording.
 
-/// Where a logger writes (recording-io owns the segments' names).
-pub use recording_io::next_segment;
 use bus_types::TopicType;
 use pipeline_spec::{validate_config_as, NodeKindDescriptor, NodeRole};
+/// Where a logger writes (recording-io owns the segments' names).
+pub use recording_io::next_segment;
 use recording_io::{RecordingWriter, WriterOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

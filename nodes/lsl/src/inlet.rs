@@ -11,16 +11,15 @@
 //! `max_chunk` samples per stream per wake, so it cannot starve the rest.
 
 use crate::clock::ClockMap;
+pub use crate::kinds::{InletConfig, INLET_DESCRIPTOR};
 use lsl::Pullable;
 use node_kit::now_ns;
-pub use crate::kinds::{InletConfig, INLET_DESCRIPTOR};
 use recording_io::{RecordingWriter, WriterOptions};
 
 use serde_json::json;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
 
 /// The schema name of a recorded LSL sample's channel: recording-io owns the format, as it
 /// reads it back (`read_sample_tables`).

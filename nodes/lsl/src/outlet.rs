@@ -11,11 +11,10 @@
 //! up with other LSL streams recorded on the same clock.
 
 use crate::clock::ClockMap;
+pub use crate::kinds::{OutletConfig, OUTLET_DESCRIPTOR, PREDICTION};
 use bus_types::{GraspPrediction, ReachFlags, SampleFlags};
 use lsl::ExPushable;
-pub use crate::kinds::{OutletConfig, OUTLET_DESCRIPTOR, PREDICTION};
 use std::time::{Duration, Instant};
-
 
 /// The predictions stream's channels: label and unit, in sample order.
 pub const CHANNELS: [(&str, &str); 19] = [

@@ -2,8 +2,8 @@
 //! writers before readers (a cycle named), recorders last.
 
 use super::checker::{Checker, RawNode};
-use crate::model::{InputDecl, InputSource, NodeDecl, Topic};
 use crate::kinds::NodeKindDescriptor;
+use crate::model::{InputDecl, InputSource, NodeDecl, Topic};
 use crate::tree::{At, Entry};
 use bus_types::TopicType;
 use std::collections::{BTreeMap, BTreeSet};
