@@ -180,7 +180,9 @@ pub fn views_of_bytes(
     typed.map(|t| views_of_typed(&t, mcap_topic, object_frame, tf)).unwrap_or_default()
 }
 
-/// A sample of a type that has views.
+/// A sample of a type that has views. One lives on the stack for one call: its size is the
+/// point (a box would be an allocation per sample), so the variants are not boxed.
+#[allow(clippy::large_enum_variant)]
 enum Viewed {
     Frame(MocapFrame),
     Estimate(ObjectPoseEstimate),
