@@ -190,7 +190,7 @@ fn parse_blocks(
 mod tests {
     use super::*;
     use crate::{RecordingWriter, WriterOptions};
-    use bus_types::{BusJson, MocapFrame, TopicType};
+    use bus_types::{BusJson, MocapFrame, TopicType, TraceHeader};
 
     fn recording(test: &str, compression: Option<mcap::Compression>, frames: u64) -> Vec<u8> {
         let dir = std::env::temp_dir().join(format!("mpf-parallel-{test}-{}-{compression:?}", std::process::id()));
@@ -199,9 +199,7 @@ mod tests {
         let options = WriterOptions { compression, chunk_size: 4096, ..Default::default() };
         let mut writer = RecordingWriter::create(&path, options).unwrap();
         for n in 0..frames {
-            let mut frame = MocapFrame::default();
-            frame.frame_number = n;
-            frame.trace.capture_ns = 1_000 + n;
+            let frame = MocapFrame { frame_number: n, trace: TraceHeader::new(n, 1_000 + n), ..Default::default() };
             writer.write_sample("source.mocap", TopicType::MocapFrame, &frame.to_json(), 1_000 + n).unwrap();
         }
         writer.finish().unwrap();
