@@ -75,7 +75,16 @@ mod tests {
             overrides: overrides.iter().map(|o| pipeline_spec::parse_override(o).unwrap()).collect(),
             external_topics: vec![],
         };
-        pipeline_spec::load_pipeline(&root.join("pipelines/replay.toml"), &crate::node_kinds(), &options).unwrap()
+        // The kinds `pipelines/replay.toml` runs.
+        let kinds = [
+            mpf_mocap_source::DESCRIPTOR,
+            mpf_object_pose_stub::DESCRIPTOR,
+            mpf_frame_transformer::DESCRIPTOR,
+            mpf_mpfnet_infer::DESCRIPTOR,
+            mpf_online_eval::DESCRIPTOR,
+            mpf_logger::DESCRIPTOR,
+        ];
+        pipeline_spec::load_pipeline(&root.join("pipelines/replay.toml"), &kinds, &options).unwrap()
     }
 
     #[test]

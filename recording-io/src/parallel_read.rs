@@ -208,7 +208,10 @@ mod tests {
         bytes
     }
 
-    fn streamed(bytes: &[u8]) -> (Vec<(String, u64, Vec<u8>)>, Result<usize, String>) {
+    /// Each message's topic, log time and payload, and how the read ended.
+    type Read = (Vec<(String, u64, Vec<u8>)>, Result<usize, String>);
+
+    fn streamed(bytes: &[u8]) -> Read {
         let mut out = Vec::new();
         let r = crate::bounded::for_each_message(bytes, |m| {
             out.push((m.channel.channel.topic.clone(), m.log_time, m.data.to_vec()))
@@ -216,7 +219,7 @@ mod tests {
         (out, r.map_err(|e| e.1.to_string()))
     }
 
-    fn threaded(bytes: &[u8]) -> (Vec<(String, u64, Vec<u8>)>, Result<usize, String>) {
+    fn threaded(bytes: &[u8]) -> Read {
         let mut out = Vec::new();
         let r = for_each_message_threaded(
             bytes,

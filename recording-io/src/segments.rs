@@ -110,6 +110,27 @@ pub fn stream_session_hashed(
     Ok((chain, hashes, damage))
 }
 
+/// Where a logger writes: the configured file, or, when that exists (an earlier start of this
+/// logger, or another run's recording), the first free `<stem>-<n>.<ext>` beside it. A
+/// recorder never overwrites a file. Returns the path and the existing segments, oldest first.
+pub fn next_segment(configured: &Path) -> (PathBuf, Vec<PathBuf>) {
+    let mut existing = Vec::new();
+    if !configured.exists() {
+        return (configured.to_path_buf(), existing);
+    }
+    existing.push(configured.to_path_buf());
+    let stem = configured.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = configured.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    for n in 1.. {
+        let candidate = configured.with_file_name(format!("{stem}-{n}{ext}"));
+        if !candidate.exists() {
+            return (candidate, existing);
+        }
+        existing.push(candidate);
+    }
+    unreachable!("some segment number is free")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -156,24 +177,4 @@ mod tests {
         assert_eq!(segment_chain(&plain), std::slice::from_ref(&plain));
         let _ = std::fs::remove_dir_all(&dir);
     }
-}
-/// Where a logger writes: the configured file, or, when that exists (an earlier start of this
-/// logger, or another run's recording), the first free `<stem>-<n>.<ext>` beside it. A
-/// recorder never overwrites a file. Returns the path and the existing segments, oldest first.
-pub fn next_segment(configured: &Path) -> (PathBuf, Vec<PathBuf>) {
-    let mut existing = Vec::new();
-    if !configured.exists() {
-        return (configured.to_path_buf(), existing);
-    }
-    existing.push(configured.to_path_buf());
-    let stem = configured.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = configured.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
-    for n in 1.. {
-        let candidate = configured.with_file_name(format!("{stem}-{n}{ext}"));
-        if !candidate.exists() {
-            return (candidate, existing);
-        }
-        existing.push(candidate);
-    }
-    unreachable!("some segment number is free")
 }

@@ -5,7 +5,6 @@
 
 use mpf_integration_tests::*;
 use std::path::Path;
-use std::process::Command;
 use test_support::{mocap_frames, ok};
 
 /// A marker set per real take: which of its markers form two bodies.
