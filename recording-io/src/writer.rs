@@ -287,12 +287,10 @@ impl RecordingWriter {
         self.write_views(bus_topic, ty, sample, sequence, log_time_ns, publish_time_ns)
     }
 
-    /// Writes the Foxglove views of a bus sample (given as its JSON view) on their channels,
-    /// where this writer writes views: the sample's own channel is written apart (a recorder
-    /// writes it straight from the sample with [`Self::write_sample_encoded`] and builds the
-    /// JSON view only for the types that have views, [`crate::has_views`]).
-    /// [`Self::write_views`] of a sample given as its bytes (its `#[repr(C)]` layout): the
-    /// views are drawn from the sample itself, no JSON tree built (a recorder's path).
+    /// Writes the Foxglove views of a bus sample given as its bytes (its `#[repr(C)]` layout)
+    /// on their channels, where this writer writes views: drawn from the sample itself, no JSON
+    /// tree built. The sample's own channel is written apart ([`Self::write_sample_encoded`]);
+    /// a recorder calls this for the types that have views ([`crate::has_views`]).
     #[cfg_attr(not(feature = "views"), allow(unused_variables))]
     pub fn write_views_of_bytes(
         &mut self,
@@ -308,15 +306,14 @@ impl RecordingWriter {
             let topic = mcap_topic(bus_topic);
             let views =
                 crate::views::views_of_bytes(ty, &topic, bytes, &self.options.object_frame, &mut self.tf_frames);
-            for view in views {
-                self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
-            }
+            self.write_view_list(views, sequence, log_time_ns, publish_time_ns)?;
         }
         Ok(())
     }
 
+    /// [`Self::write_views_of_bytes`] of a sample given as its JSON view.
     #[cfg_attr(not(feature = "views"), allow(unused_variables))]
-    pub fn write_views(
+    fn write_views(
         &mut self,
         bus_topic: &str,
         ty: TopicType,
@@ -328,11 +325,15 @@ impl RecordingWriter {
         #[cfg(feature = "views")]
         if self.options.foxglove_views {
             let topic = mcap_topic(bus_topic);
-            for view in views_of(ty, &topic, sample, &self.options.object_frame, &mut self.tf_frames) {
-                self.write_view(&view, sequence, log_time_ns, publish_time_ns)?;
-            }
+            let views = views_of(ty, &topic, sample, &self.options.object_frame, &mut self.tf_frames);
+            self.write_view_list(views, sequence, log_time_ns, publish_time_ns)?;
         }
         Ok(())
+    }
+
+    #[cfg(feature = "views")]
+    fn write_view_list(&mut self, views: Vec<crate::View>, sequence: u64, log: u64, publish: u64) -> Result<(), WriteError> {
+        views.iter().try_for_each(|view| self.write_view(view, sequence, log, publish))
     }
 
     /// Writes a mocap frame on its channel, then its Foxglove views. Without views the JSON is
