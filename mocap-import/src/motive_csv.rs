@@ -298,7 +298,8 @@ impl<R: std::io::BufRead> MotiveCsv<R> {
                 (_, "Type") => rows.types = cells,
                 (_, "Name") => rows.names = cells,
                 (_, "ID") => rows.ids = cells,
-                ("", "") if cells.len() > 2 => rows.unlabelled.push(cells),
+                // A row of empty cells is no header row (it would shift the unlabelled ones).
+                ("", "") if cells.len() > 2 && cells.iter().any(|c| !c.is_empty()) => rows.unlabelled.push(cells),
                 _ => {}
             }
         }
@@ -773,6 +774,9 @@ mod tests {
     #[test]
     fn a_motive_1_21_export_with_unlabelled_header_rows_reads() {
         let text = include_str!("../tests/data/motive_1.21_unlabelled_header.csv");
+        // A row of empty cells among the header rows changes nothing.
+        let padded = text.replacen("\n,,Rigid Body", "\n,,,,,\n,,Rigid Body", 1);
+        assert_eq!(read_all(padded.as_bytes()).0, read_all(text.as_bytes()).0);
         let (header, frames) = read_all(text.as_bytes());
         assert_eq!(header.bodies, ["hand", "cup"]);
         assert_eq!(header.body_ids, [1, 2], "the quoted IDs");

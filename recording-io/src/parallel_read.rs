@@ -3,11 +3,13 @@
 //! `mpf.read_recording` are bound by decompression and parsing in turn, and a machine has at
 //! least two cores.
 //!
-//! Only a file whose records all fit inside it is read this way ([`fits_whole`]); a file cut
-//! off or damaged anywhere is read by [`crate::bounded::for_each_record`], which walks a chunk
-//! cut short as far as it goes. Every length is bounded here as there ([`RECORD_LIMIT`]), and
-//! a chunk that does not decompress to the size it declares is damage at that chunk, with
-//! every message before it delivered.
+//! Only a file whose records all fit inside it, with no compressed chunk over
+//! [`PARALLEL_CHUNK_LIMIT`], is read this way ([`fits_whole`]); a file cut off anywhere is read
+//! by [`crate::bounded::for_each_record`], which walks a chunk cut short as far as it goes.
+//! Every length is bounded here as there. A chunk that does not decompress to the size it
+//! declares stops the threaded read with the messages before it delivered, and the caller
+//! hands the rest to the streamed reader (`reader::stream_mapped`), so a damaged file gives
+//! exactly what it always gave.
 
 use crate::bounded::{u64_at, Delivery, CHANNEL, CHUNK, MESSAGE, RECORD_LIMIT, SCHEMA};
 use mcap::McapError;
@@ -32,6 +34,23 @@ enum Block<'a> {
     Damage(McapError),
 }
 
+/// The largest decompressed chunk read on the second thread: loggers write chunks of about 1 MiB,
+/// and with [`IN_FLIGHT`] of them queued and their buffers recycled, a few such chunks bound the
+/// memory even of a hostile file (a tiny chunk of zeros can declare 256 MiB). A file with a
+/// larger compressed chunk is streamed.
+const PARALLEL_CHUNK_LIMIT: usize = 8 << 20;
+
+/// Whether a chunk is stored uncompressed, or declares at most [`PARALLEL_CHUNK_LIMIT`] bytes.
+fn decompresses_small(chunk: &[u8]) -> bool {
+    let uncompressed = u64_at(chunk, 16).and_then(|n| usize::try_from(n).ok());
+    let name_len = chunk.get(28..32).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
+    match (uncompressed, name_len) {
+        (_, Some(0)) => true,
+        (Some(n), Some(_)) => n <= PARALLEL_CHUNK_LIMIT,
+        _ => false,
+    }
+}
+
 /// Whether every record from the magic on fits inside `bytes` up to a footer (or the end): the
 /// file is whole, and the threaded read gives exactly what the streamed one gives.
 pub fn fits_whole(bytes: &[u8]) -> bool {
@@ -45,7 +64,7 @@ pub fn fits_whole(bytes: &[u8]) -> bool {
         else {
             return false;
         };
-        if end > bytes.len() {
+        if end > bytes.len() || (opcode == CHUNK && !decompresses_small(&bytes[at + 9..end])) {
             return false;
         }
         if opcode == FOOTER {
@@ -119,13 +138,16 @@ fn chunk_records<'a>(
     let records_len = u64_at(chunk, name_end).and_then(|n| usize::try_from(n).ok()).ok_or_else(too_large)?;
     let records =
         (name_end + 8).checked_add(records_len).and_then(|end| chunk.get(name_end + 8..end)).ok_or_else(too_large)?;
-    if uncompressed > RECORD_LIMIT {
+    if compression.is_empty() {
+        // Stored as they are: the declared size is not needed (the streamed reader ignores it).
+        return Ok(Cow::Borrowed(records));
+    }
+    if uncompressed > PARALLEL_CHUNK_LIMIT {
         return Err(too_large());
     }
     buffer.clear();
     buffer.reserve(uncompressed);
     match compression {
-        b"" => return Ok(Cow::Borrowed(records)),
         b"zstd" => {
             let decompressor = match zstd {
                 Some(d) => d,
@@ -264,5 +286,18 @@ mod tests {
         let (whole, _) = streamed(&bytes);
         assert!(!messages.is_empty() && messages.len() < whole.len());
         assert_eq!(messages[..], whole[..messages.len()], "what came before the damage, as it was");
+        // What a reader of files gets: the threaded read, then the streamed reader past what it
+        // delivered, exactly what the streamed reader alone gives.
+        let mut out = Vec::new();
+        let result = crate::reader::stream_records(
+            &lying,
+            &mut |m| out.push((m.channel.channel.topic.clone(), m.log_time, m.data.to_vec())),
+            &|_| {},
+        );
+        assert_eq!((out, result.map_err(|e| e.1.to_string())), streamed(&lying));
+        // A compressed chunk declaring more than the limit is streamed, not read ahead.
+        let mut huge = bytes.clone();
+        huge[size_at..size_at + 8].copy_from_slice(&(PARALLEL_CHUNK_LIMIT as u64 + 1).to_le_bytes());
+        assert!(fits_whole(&bytes) && !fits_whole(&huge));
     }
 }

@@ -194,17 +194,36 @@ fn stream_mapped(
         }
         mapped.passed(to);
     };
-    // A whole file is decompressed on a second thread; one cut off or damaged anywhere is
-    // streamed as it goes (`parallel_read`).
-    let delivered = if crate::parallel_read::fits_whole(bytes) {
-        crate::parallel_read::for_each_message_threaded(bytes, |m| on_message(message_ref(&m)), &advance)
-    } else {
-        crate::bounded::for_each_record(bytes, |m| on_message(message_ref(&m)), |_| {}, &advance)
-    };
+    let delivered = stream_records(bytes, &mut |m| on_message(message_ref(&m)), &advance);
     let damage = damage_of(path, delivered)?;
     // What the reader did not reach (after damage) still belongs to the file's hash.
     advance(bytes.len());
     Ok((damage, hash.then(|| hash_name(hasher.get().0, bytes.len()))))
+}
+
+/// Every message of a mapped file: a whole file decompressed on a second thread; one cut off
+/// streamed as it goes (`parallel_read`). Where the threaded read meets damage inside a chunk,
+/// the streamed reader reads the file again from the start and hands on only what comes after
+/// the messages already delivered: a damaged file gives exactly what the streamed reader gives.
+pub(crate) fn stream_records(
+    bytes: &[u8],
+    on_message: &mut dyn FnMut(crate::bounded::StreamedMessage<'_>),
+    passed: &dyn Fn(usize),
+) -> Result<usize, (usize, mcap::McapError)> {
+    if !crate::parallel_read::fits_whole(bytes) {
+        return crate::bounded::for_each_record(bytes, on_message, |_| {}, passed);
+    }
+    match crate::parallel_read::for_each_message_threaded(bytes, &mut *on_message, passed) {
+        Ok(delivered) => Ok(delivered),
+        Err((delivered, _)) => {
+            let mut already = delivered;
+            let rest = |m: crate::bounded::StreamedMessage<'_>| match already {
+                0 => on_message(m),
+                _ => already -= 1,
+            };
+            crate::bounded::for_each_record(bytes, rest, |_| {}, passed)
+        }
+    }
 }
 
 fn message_ref<'a>(m: &'a crate::bounded::StreamedMessage<'a>) -> MessageRef<'a> {

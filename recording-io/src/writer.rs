@@ -332,7 +332,13 @@ impl RecordingWriter {
     }
 
     #[cfg(feature = "views")]
-    fn write_view_list(&mut self, views: Vec<crate::View>, sequence: u64, log: u64, publish: u64) -> Result<(), WriteError> {
+    fn write_view_list(
+        &mut self,
+        views: Vec<crate::View>,
+        sequence: u64,
+        log: u64,
+        publish: u64,
+    ) -> Result<(), WriteError> {
         views.iter().try_for_each(|view| self.write_view(view, sequence, log, publish))
     }
 
