@@ -10,6 +10,5 @@ mod prepare;
 mod report;
 
 pub use online::{evaluate_online, OnlineEvaluation, OnlineRequest, DEFAULT_PIPELINE};
-pub use preflight::problems as preflight_problems;
-pub use prepare::{is_fast_replay, load, load_for_run};
-pub use report::{OnlineReport, AGREEMENT_POINTS};
+pub use prepare::{load, load_for_run};
+pub use report::AGREEMENT_POINTS;

@@ -80,7 +80,7 @@ pub fn load_for_run(
 }
 
 /// A replay source as fast as possible (`speed = 0`).
-pub fn is_fast_replay(node: &NodeDecl) -> bool {
+fn is_fast_replay(node: &NodeDecl) -> bool {
     use mpf_mocap_source::Pacing;
     let pacing = node.config["speed"].as_f64().map(Pacing::from_speed);
     node.kind == "mocap-source" && node.config["backend"] == "replay" && pacing == Some(Pacing::AsFastAsPossible)

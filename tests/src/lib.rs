@@ -11,10 +11,8 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-/// The workspace root.
-pub fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
+/// The workspace root (test-support owns it).
+pub use test_support::workspace_root;
 
 /// The directory with `mpf` and the node binaries of this profile, built once per test run.
 pub fn bin_dir() -> &'static Path {

@@ -96,7 +96,7 @@ impl Config {
             object_frame: self.object_frame.clone(),
             sample_encoding: self.encoding,
             // zstd 1, as a bulk import writes: a recorder keeps up with the graph first (the
-            // file is a few percent larger than at zstd's default 3; BENCHMARKS.md).
+            // bench's protobuf file came out 0.99x the size at zstd 3; BENCHMARKS.md).
             compression_level: 1,
             ..Default::default()
         })
